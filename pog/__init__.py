@@ -1,0 +1,28 @@
+"""pog: Power-Oriented Graphs in Python.
+
+Build a power-oriented graph from typed blocks (:mod:`pog.graph`), derive its POG
+state-space model ``L ẋ = A x + B u``, ``y = C x + D u`` (:func:`pog.derive`), reduce it,
+compile and simulate it, and print it for a paper.
+"""
+
+from .errors import *  # noqa: F401,F403
+from .errors import __all__ as _errors_all
+from .expr import TIME, parse_expression
+from .graph import (EFFORT, FLOW, Capacitor, Connection, CoulombFriction, Damper,
+                    EffortSource, FlowSource, Graph, Gyrator, Inductor, Inertia, Mass,
+                    NonlinearStatic, Node, Parameter, Port, QuadraticDrag, Resistor, Section,
+                    Source, Spring, Static, Storage, Transformer, symbol_for)
+from .symbolic import Block, Model, PassivityReport, PowerBalance, derive
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Graph", "Node", "Section", "Parameter",
+    "Storage", "Inertia", "Mass", "Inductor", "Capacitor", "Spring",
+    "Static", "Damper", "Resistor", "NonlinearStatic", "CoulombFriction", "QuadraticDrag",
+    "Connection", "Transformer", "Gyrator",
+    "Source", "EffortSource", "FlowSource", "Port", "FLOW", "EFFORT", "symbol_for",
+    "derive", "Model", "Block", "PowerBalance", "PassivityReport",
+    "parse_expression", "TIME", "__version__",
+    *_errors_all,
+]

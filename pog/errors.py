@@ -1,0 +1,122 @@
+"""Errors raised by pog.
+
+Every error a user can provoke with a bad model, file or argument is a subclass of
+:class:`ModelError`. Each names what is wrong (a node, a section, a parameter, a file
+position) and, where one exists, what would be valid. The catalogue is ``docs/errors.md``.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "ModelError",
+    "DuplicateNameError",
+    "UnknownNodeTypeError",
+    "DanglingSectionError",
+    "DoubleConnectionError",
+    "OrientationError",
+    "OpenPortError",
+    "DependentStatesError",
+    "AlgebraicLoopError",
+    "DimensionError",
+    "CoefficientError",
+    "ExpressionError",
+    "UnitError",
+    "ParameterError",
+    "ModelFileError",
+    "ReductionError",
+]
+
+
+class ModelError(Exception):
+    """Base class of every error caused by the user's model, file or arguments.
+
+    Attributes
+    ----------
+    where:
+        The offending node, section, parameter or file position, as a short string.
+    hint:
+        What would be valid, or how to fix it (may be empty).
+    """
+
+    def __init__(self, message: str, *, where: str | None = None, hint: str | None = None):
+        self.where = where
+        self.hint = hint
+        self.message = message
+        text = message
+        if hint:
+            text = f"{text} ({hint})"
+        super().__init__(text)
+
+
+class DuplicateNameError(ModelError):
+    """Two nodes, parameters, states or inputs share one name."""
+
+
+class UnknownNodeTypeError(ModelError):
+    """A model file asks for a node type pog does not know."""
+
+
+class DanglingSectionError(ModelError):
+    """A power section names a node that does not exist, or a node lacks a section it needs."""
+
+
+class DoubleConnectionError(ModelError):
+    """A section is given twice, joins a node to itself, or a one-section node has several."""
+
+
+class OrientationError(ModelError):
+    """Power orientation through a connection block or a port join is inconsistent."""
+
+
+class OpenPortError(ModelError):
+    """A port (a power section left open for composition) is still open at derivation."""
+
+
+class DependentStatesError(ModelError):
+    """Two energy stores (or a source and a store) impose the same power variable.
+
+    Their states are not independent: a rigid connection, to be modelled by an elastic
+    element in between or removed by a rigid reduction (:mod:`pog.reduce`).
+    """
+
+
+class AlgebraicLoopError(ModelError):
+    """Static blocks feed each other without an energy store between them."""
+
+
+class DimensionError(ModelError):
+    """The sizes of a section's two ends, or of a gain matrix, do not match."""
+
+
+class CoefficientError(ModelError):
+    """An energy or dissipation coefficient is zero, negative, non-symmetric or malformed."""
+
+
+class ExpressionError(ModelError):
+    """An expression could not be parsed, or uses something the safe parser forbids."""
+
+
+class UnitError(ModelError):
+    """A value carries a unit pog does not know, or its text is malformed."""
+
+
+class ParameterError(ModelError):
+    """A parameter is unknown, declared twice, or given an invalid value."""
+
+
+class ModelFileError(ModelError):
+    """A model file is malformed; the message gives the file and, where known, line and column."""
+
+    def __init__(self, message: str, *, file: str | None = None, line: int | None = None,
+                 column: int | None = None, hint: str | None = None):
+        self.file, self.line, self.column = file, line, column
+        loc = file or "<model>"
+        if line is not None:
+            loc += f":{line}"
+            if column is not None:
+                loc += f":{column}"
+        super().__init__(f"{loc}: {message}", where=loc, hint=hint)
+
+
+class ReductionError(ModelError):
+    """A reduction cannot be applied as asked (rank loss, unknown element, bad choice of states)."""
