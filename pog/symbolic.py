@@ -51,11 +51,13 @@ class Block:
 
 @dataclasses.dataclass(frozen=True)
 class PowerBalance:
-    """Power balance of a model: ``Σ supplied = dE/dt + Σ dissipated + exchanged``.
+    """Power balance of a model: ``Σ supplied + exchanged = dE/dt + Σ dissipated``.
 
     All entries are sympy expressions in the states, inputs and parameters (W).
-    ``exchanged`` is the power taken in by time-varying energy coefficients (zero unless
-    ``L`` varies); ``skew_work`` is ``xᵀ A_w x`` and is identically zero for a valid model.
+    ``exchanged`` is the power brought in by time-varying energy coefficients (zero unless
+    ``L`` varies: ``+½ xᵀL̇x`` when the state is kept continuous, ``−½ xᵀL̇x`` when momentum
+    is, ``0`` for the energy-conserving reading); ``skew_work`` is ``xᵀ A_w x`` and is
+    identically zero for a valid model.
     """
 
     supplied: dict[str, sp.Expr]
@@ -65,9 +67,9 @@ class PowerBalance:
     skew_work: sp.Expr
 
     def residual(self) -> sp.Expr:
-        """``Σ supplied − dE/dt − Σ dissipated − exchanged``, simplified (0 for a valid model)."""
-        r = (sum(self.supplied.values(), sp.Integer(0)) - self.stored_rate
-             - sum(self.dissipated.values(), sp.Integer(0)) - self.exchanged)
+        """``Σ supplied + exchanged − dE/dt − Σ dissipated``, simplified (0 for a valid model)."""
+        r = (sum(self.supplied.values(), sp.Integer(0)) + self.exchanged - self.stored_rate
+             - sum(self.dissipated.values(), sp.Integer(0)))
         return sp.simplify(sp.expand(r))
 
 
@@ -133,12 +135,12 @@ class Model:
     @property
     def x(self) -> sp.Matrix:
         """The state vector as a column."""
-        return sp.Matrix(self.states)
+        return sp.Matrix(len(self.states), 1, list(self.states))
 
     @property
     def u(self) -> sp.Matrix:
         """The input vector as a column."""
-        return sp.Matrix(self.inputs)
+        return sp.Matrix(len(self.inputs), 1, list(self.inputs))
 
     @property
     def A_s(self) -> sp.Matrix:
@@ -255,7 +257,7 @@ class Model:
 
     # -- energy -----------------------------------------------------------------------
     def power_balance(self) -> PowerBalance:
-        """Power balance ``Σ uᵀy = dE/dt + Σ P_diss + P_exchanged``.
+        """Power balance ``Σ uᵀy + P_exchanged = dE/dt + Σ P_diss``.
 
         ``dE/dt = xᵀ L ẋ + ½ xᵀ L̇ x`` with ``L ẋ = A x + B u + n``, so
         ``dE/dt = xᵀ A_s x + xᵀ B u + xᵀ n + ½ xᵀ L̇ x`` (the skew part does no work).
@@ -421,24 +423,6 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     sources = [b for b in blocks if b.role == "source"]
     _check_coefficients(graph, stores)
 
-    xsym: dict[str, sp.Matrix] = {}
-    states: list[sp.Symbol] = []
-    layout: list[Block] = []
-    for b in stores:
-        syms = [symbol_for(s) for s in b.states]
-        xsym[b.name] = sp.Matrix(syms)
-        layout.append(Block(b.name, b.type_name, b.quantity, b.kind, len(states),
-                            len(states) + len(syms), sp.ImmutableMatrix(b.coefficient),
-                            None if getattr(b, "stiffness", None) is None
-                            else sp.ImmutableMatrix(b.stiffness), b.time_varying))
-        states.extend(syms)
-    usym: dict[str, sp.Matrix] = {}
-    inputs: list[sp.Symbol] = []
-    for b in sources:
-        syms = [symbol_for(s) for s in b.inputs]
-        usym[b.name] = sp.Matrix(syms)
-        inputs.extend(syms)
-
     tv_params = {p.name.replace(".", "__"): p.symbol for p in graph.parameters.values()
                  if p.time_varying}
 
@@ -447,6 +431,24 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         if not tv_params:
             return M
         return M.xreplace({sp.Symbol(k): v for k, v in tv_params.items()})
+
+    xsym: dict[str, sp.Matrix] = {}
+    states: list[sp.Symbol] = []
+    layout: list[Block] = []
+    for b in stores:
+        syms = [symbol_for(s) for s in b.states]
+        xsym[b.name] = sp.Matrix(syms)
+        layout.append(Block(b.name, b.type_name, b.quantity, b.kind, len(states),
+                            len(states) + len(syms), sp.ImmutableMatrix(resolve(b.coefficient)),
+                            None if getattr(b, "stiffness", None) is None
+                            else sp.ImmutableMatrix(resolve(b.stiffness)), b.time_varying))
+        states.extend(syms)
+    usym: dict[str, sp.Matrix] = {}
+    inputs: list[sp.Symbol] = []
+    for b in sources:
+        syms = [symbol_for(s) for s in b.inputs]
+        usym[b.name] = sp.Matrix(syms)
+        inputs.extend(syms)
 
     received_cache: dict[str, _Signal] = {}
     sent_cache: dict[tuple[str, str], _Signal] = {}
@@ -655,13 +657,15 @@ def _check_coefficients(graph: Graph, stores: Iterable[Node]) -> None:
                                    hint="pog supports L(t), not L(x); model the dependence "
                                         "through a state-modulated connection block")
         for i in range(L.rows):
-            d = L[i, i]
+            # physical parameters are positive: judge the sign of the diagonal under that
+            # assumption, so that "-J_1" is caught while "J_1" is accepted
+            d = L[i, i].xreplace({s: sp.Dummy(s.name, positive=True) for s in L[i, i].free_symbols})
             if d.is_zero:
                 raise CoefficientError(f"{where}: energy coefficient is zero", where=b.name,
                                        hint="a store needs L > 0; for K → ∞ or J → 0 use a "
                                             "rigid reduction (pog.reduce_rigid)")
             if d.is_negative or d.is_nonpositive:
-                raise CoefficientError(f"{where}: energy coefficient {d} is not positive",
+                raise CoefficientError(f"{where}: energy coefficient {L[i, i]} is not positive",
                                        where=b.name, hint="inertias, masses, inductances, "
                                                           "capacitances and compliances are > 0")
         num = L.xreplace(values)
