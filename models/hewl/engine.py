@@ -1,0 +1,155 @@
+"""The ICE's maps: full-load torque, motoring torque, minimum-consumption path, BSFC.
+
+The paper gives only the minimum-specific-consumption path, eq. (6),
+``T_path(w) = a0 + a1 w + a2 w²`` (``w`` rad/s, ``T`` N m). The rest follows the
+project's reference notes §5.1 (a ~205 kW, 8.5 L diesel; full-load curve and motoring
+torque from public engine data), built so that the map's minimum-consumption path *is*
+eq. (6): for a point ``(w, T)`` of power ``P = w T``, ``w*(P)`` is the path speed of that
+power and ``Δ = (w − w*)/w*``;
+
+    BSFC(w, T) = b_path(w*(P)) · (1 + 1.8 Δ² / (1 + 18 Δ²))      (g/kWh)
+
+with ``b_path`` a monotone cubic through the path's consumption. Below 150 N m the fuel
+*rate* is interpolated linearly in ``T`` between the motoring rate at ``T = 0`` and the map
+at 150 N m. All functions take SI units (rad/s, N m, W) and return SI or g/s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+from scipy.optimize import brentq, minimize_scalar
+
+__all__ = ["EngineMaps", "RPM"]
+
+RPM = 2 * np.pi / 60  # rad/s per rpm
+
+
+@dataclasses.dataclass(frozen=True)
+class EngineMaps:
+    """Engine data (defaults: notes §5.1; eq. (6) coefficients from the paper)."""
+
+    a0: float = -4.01e3
+    a1: float = 57.41
+    a2: float = -0.16
+    #: full-load torque: (rpm, N m)
+    full_load_rpm: Sequence[float] = (700, 800, 1000, 1200, 1350, 1500, 1650, 1800, 1900,
+                                      2000, 2100, 2250)
+    full_load_Nm: Sequence[float] = (650, 760, 1050, 1205, 1176, 1149, 1118, 1088, 1031, 979,
+                                     932, 0)
+    #: motoring torque T_f(w) = f0 + f2 w² (N m, w in rad/s)
+    friction_f0: float = 71.9
+    friction_f2: float = 1.78e-3
+    #: BSFC along the path: (rpm, g/kWh)
+    path_rpm: Sequence[float] = (950, 1000, 1100, 1200, 1306, 1400, 1500, 1600, 1700, 1800)
+    path_g_per_kWh: Sequence[float] = (420, 248, 212, 198, 192, 193, 195, 198, 202, 207)
+    #: path speeds over which P(w) = w T_path(w) is inverted (rad/s)
+    path_w_min: float = 95.0
+    path_w_max: float = 187.9
+    lhv_J_per_g: float = 43.0e3
+    fuel_density_g_per_L: float = 850.0
+    #: below this torque the fuel rate is interpolated towards motoring (N m)
+    low_torque_Nm: float = 150.0
+    #: motoring fuel rate: T_f w / (this efficiency · LHV)
+    motoring_efficiency: float = 0.42
+    idle_rpm: float = 700.0
+
+    # -- curves -------------------------------------------------------------------------
+    def path_torque(self, w):
+        """Eq. (6): torque on the minimum-consumption path at speed ``w`` (N m)."""
+        w = np.asarray(w, dtype=float)
+        return self.a0 + self.a1 * w + self.a2 * w**2
+
+    def path_power(self, w):
+        """Power on the path at speed ``w`` (W)."""
+        return np.asarray(w, dtype=float) * self.path_torque(w)
+
+    def path_speed(self, P: float) -> float:
+        """``w*(P)``: the path speed delivering power ``P`` (rad/s), clamped to the path's
+        speed range."""
+        lo, hi = self.path_w_min, self.path_w_max
+        if P <= self.path_power(lo):
+            return lo
+        if P >= self.path_power(hi):
+            return hi
+        return brentq(lambda w: self.path_power(w) - P, lo, hi, xtol=1e-12)
+
+    def full_load_torque(self, w):
+        """Maximum torque at speed ``w`` (N m), linear in the table, 0 outside it."""
+        return np.interp(np.asarray(w, dtype=float) / RPM, self.full_load_rpm,
+                         self.full_load_Nm, left=0.0, right=0.0)
+
+    def motoring_torque(self, w):
+        """Friction torque of the unfuelled engine ``T_f(w)`` (N m)."""
+        w = np.asarray(w, dtype=float)
+        return self.friction_f0 + self.friction_f2 * w**2
+
+    def path_bsfc(self, w):
+        """BSFC on the path at path speed ``w`` (g/kWh)."""
+        return self._b_path(np.asarray(w, dtype=float) / RPM)
+
+    @property
+    def _b_path(self):
+        return PchipInterpolator(self.path_rpm, self.path_g_per_kWh, extrapolate=True)
+
+    # -- the map --------------------------------------------------------------------------
+    def bsfc(self, w: float, T: float) -> float:
+        """Brake-specific fuel consumption at ``(w, T)`` (g/kWh), for ``T ≥ 150 N m``."""
+        P = w * T
+        ws = self.path_speed(P)
+        d = (w - ws) / ws
+        return float(self._b_path(ws / RPM) * (1 + 1.8 * d**2 / (1 + 18 * d**2)))
+
+    def fuel_rate(self, w: float, T: float) -> float:
+        """Fuel mass flow at ``(w, T)`` (g/s); ``T`` is the brake torque, clipped to the
+        full-load curve. At ``T ≤ 0`` the engine is motored and burns the motoring rate."""
+        w = max(float(w), 1e-6)
+        T = min(float(T), float(self.full_load_torque(w)))
+        motoring = float(self.motoring_torque(w)) * w / (self.motoring_efficiency *
+                                                          self.lhv_J_per_g)
+        if T <= 0:
+            return motoring
+        T0 = self.low_torque_Nm
+        if T < T0:
+            at_T0 = self.bsfc(w, T0) * w * T0 / 3.6e6
+            return motoring + (at_T0 - motoring) * T / T0
+        return self.bsfc(w, T) * w * T / 3.6e6
+
+    def fuel_rate_grid(self, w: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """:meth:`fuel_rate` on a grid (g/s); NaN above the full-load curve."""
+        W, TT = np.meshgrid(w, T)
+        out = np.vectorize(self.fuel_rate)(W, TT)
+        out[TT > self.full_load_torque(W)] = np.nan
+        return out
+
+    def minimum_consumption_path(self, powers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Recompute the minimum-consumption path from the map, numerically: for each power,
+        the speed of least fuel rate along the iso-power curve ``T = P/w`` (within full load).
+
+        Returns speeds (rad/s) and torques (N m); for a map consistent with eq. (6) these
+        lie on ``T_path``.
+        """
+        ws, Ts = [], []
+        lo, hi = self.idle_rpm * RPM, float(self.full_load_rpm[-2]) * RPM
+        for P in np.atleast_1d(powers):
+            def cost(w, P=P):
+                T = P / w
+                if T > self.full_load_torque(w) or T < self.low_torque_Nm:
+                    return 1e9 + abs(T)
+                return self.fuel_rate(w, T)
+            grid = np.linspace(lo, hi, 400)
+            w0 = grid[np.argmin([cost(w) for w in grid])]
+            step = grid[1] - grid[0]
+            res = minimize_scalar(cost, bounds=(max(lo, w0 - step), min(hi, w0 + step)),
+                                  method="bounded", options={"xatol": 1e-8})
+            ws.append(res.x)
+            Ts.append(P / res.x)
+        return np.array(ws), np.array(Ts)
+
+    def path_meets_full_load(self) -> float:
+        """Speed where eq. (6) meets the full-load curve (rad/s): the ``Q_max`` point."""
+        f = lambda w: self.path_torque(w) - self.full_load_torque(w)  # noqa: E731
+        return brentq(f, 1300 * RPM, 1900 * RPM, xtol=1e-12)
