@@ -9,10 +9,10 @@ S = Strategy()
 
 
 def test_q_req_by_steps_1_to_4():
-    # Δ_P = ½·50·(700² − 670²)/30 = 51.25 kW; P_req = 116.1 + 51.25 kW; w = 0.43e-3 P + 93.16
+    # Δ_P = ½·50·(700² − 670²)/30 = 34.25 kW; P_req = 116.1 + 51.25 kW; w = 0.43e-3 P + 93.16
     q, clamped = S.Q_req()
     assert not clamped
-    assert q.w == pytest.approx(0.43e-3 * (S.Q_opt.P + 51250.0) + 93.16)
+    assert q.w == pytest.approx(0.43e-3 * (S.Q_opt.P + 34250.0) + 93.16)
     assert q.w / RPM == pytest.approx(1507, abs=1)          # notes §5.2
     assert q.T == pytest.approx(float(S.engine.path_torque(q.w)))
 
@@ -20,7 +20,7 @@ def test_q_req_by_steps_1_to_4():
 def test_exact_inversion_lands_on_the_requested_power():
     s = Strategy(exact=True)
     q, _ = s.Q_req()
-    assert q.P == pytest.approx(S.Q_opt.P + 51250.0, rel=1e-9)
+    assert q.P == pytest.approx(S.Q_opt.P + 34250.0, rel=1e-9)
 
 
 def test_short_delta_t_is_clamped_to_q_max():
