@@ -120,6 +120,28 @@ class _Converter:
             return ".".join(reversed(parts))
         return None
 
+    def derivative(self, node: ast.Call, depth: int) -> sp.Basic:
+        """``Derivative(f(t), t)`` or ``Derivative(f(t), (t, k))``: time derivatives only,
+        as sympy prints them (the reduced and time-varying models contain them)."""
+        if len(node.args) != 2:
+            raise self.fail(node, "Derivative takes an expression and t, or (t, order)")
+        expr = self.visit(node.args[0], depth)
+        spec = node.args[1]
+        order = 1
+        if isinstance(spec, ast.Tuple):
+            if len(spec.elts) != 2:
+                raise self.fail(spec, "write the order as (t, k)")
+            var = self.visit(spec.elts[0], depth)
+            k = self.visit(spec.elts[1], depth)
+            if not (k.is_Integer and 1 <= int(k) <= 4):
+                raise self.fail(spec, "derivative order must be an integer from 1 to 4")
+            order = int(k)
+        else:
+            var = self.visit(spec, depth)
+        if var != TIME:
+            raise self.fail(spec, "only derivatives with respect to t are allowed")
+        return sp.Derivative(expr, (TIME, order))
+
     def visit(self, node: ast.AST, depth: int) -> sp.Basic:
         if depth > _MAX_DEPTH:
             raise self.fail(node, "expression nested too deeply")
@@ -180,6 +202,8 @@ class _Converter:
             fname = self.dotted(node.func)
             if fname is None:
                 raise self.fail(node, "only named functions may be called")
+            if fname in ("Derivative", "diff"):
+                return self.derivative(node, d)
             args = [self.visit(a, d) for a in node.args]
             if fname in FUNCTIONS:
                 try:

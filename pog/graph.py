@@ -938,7 +938,7 @@ class Graph:
 
 
 def _scoped_output(prefix: str, name: str) -> str:
-    return f"{prefix}_{name}"
+    return f"{prefix}.{name}"
 
 
 def _parse_value(value: Any, unit: str | None, where: str) -> tuple[float | None, str]:

@@ -335,11 +335,12 @@ class Model:
         from .export.text import to_text
         return to_text(self, **options)
 
-    def to_scipy(self, values: Mapping[str, float] | None = None, *, t: float = 0.0):
+    def to_scipy(self, values: Mapping[str, float] | None = None, *, t: float = 0.0,
+                 **options: Any):
         """Numeric LTI ``ẋ = L⁻¹A x + L⁻¹B u`` as ``scipy.signal.StateSpace``; see
         :func:`pog.export.lti.to_scipy`."""
         from .export.lti import to_scipy
-        return to_scipy(self, values, t=t)
+        return to_scipy(self, values, t=t, **options)
 
     def __repr__(self) -> str:
         return (f"Model({self.name!r}, {self.n_states} states, {len(self.inputs)} inputs, "
@@ -414,8 +415,8 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     to store ``i`` thus gives ``A[i, j] = K``, ``A[j, i] = −Kᵀ``; a static block ``β`` on
     ``v = gᵀ x`` gives ``−β g gᵀ``.
 
-    ``conjugate_outputs`` adds every source's conjugate output ``y`` (named ``y_<input>``)
-    before the graph's own outputs.
+    ``conjugate_outputs`` adds every source's conjugate output ``y`` (named ``y_<input>``,
+    ``em2.y_<input>`` in a scope) before the graph's own outputs.
     """
     graph.validate()
     blocks = graph.blocks
@@ -559,7 +560,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
                 Crows.append(crow)
                 Drows.append(drow)
                 ny.append(neg.n[i, 0] if neg.n is not None else sp.Integer(0))
-                out_names.append(f"y_{b.inputs[i]}")
+                out_names.append(_conjugate_name(b.inputs[i]))
     else:
         for b in sources:
             y = -received(b.name).expression(xsym, usym)
@@ -609,6 +610,12 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         history=(f"derived from graph {graph.name!r}: {len(blocks)} blocks, "
                  f"{len(graph.sections)} sections",),
     )
+
+
+def _conjugate_name(input_name: str) -> str:
+    """Name of a source's conjugate output: ``y_V_a``, or ``em2.y_V_q`` for a scoped input."""
+    scope, _, local = input_name.rpartition(".")
+    return f"{scope}.y_{local}" if scope else f"y_{local}"
 
 
 def _static_output(graph, b, sig, xsym, usym, resolve) -> sp.Matrix:

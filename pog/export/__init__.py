@@ -1,0 +1,20 @@
+"""Export of POG models: LaTeX for papers, JSON for tools, plain text, and numeric LTI.
+
+* :func:`to_latex` — the model in block-matrix form with a table of symbols
+  (:mod:`pog.export.latex`);
+* :func:`to_json` / :func:`model_from_json` — JSON-ready data and back
+  (:mod:`pog.export.jsonfmt`);
+* :func:`to_text` — a human-readable listing (:mod:`pog.export.text`);
+* :func:`to_scipy` / :func:`to_control` — ``ẋ = L⁻¹A x + L⁻¹B u``, ``y = C x + D u`` with
+  numbers, as ``scipy.signal.StateSpace`` or python-control (:mod:`pog.export.lti`).
+
+All of them read the symbolic layer (:class:`pog.Model`) only.
+"""
+
+from .jsonfmt import model_from_json, to_json
+from .latex import to_latex
+from .lti import OptionalDependencyError, to_control, to_scipy
+from .text import to_text
+
+__all__ = ["to_latex", "to_json", "to_text", "to_scipy", "to_control", "model_from_json",
+           "OptionalDependencyError"]
