@@ -24,6 +24,9 @@ __all__ = [
     "ParameterError",
     "ModelFileError",
     "ReductionError",
+    "LinearityError",
+    "SolverError",
+    "SignalError",
 ]
 
 
@@ -120,3 +123,31 @@ class ModelFileError(ModelError):
 
 class ReductionError(ModelError):
     """A reduction cannot be applied as asked (rank loss, unknown element, bad choice of states)."""
+
+
+class LinearityError(ModelError):
+    """A linear (LTI) export was asked of a model with nonlinear terms or state-modulated gains."""
+
+
+class SolverError(ModelError):
+    """A simulation could not go on: the solver failed, or hit its step or time budget.
+
+    ``time`` is where it stopped (s) and ``states`` the offending states by name (those
+    changing fastest, or not finite), with their values.
+    """
+
+    def __init__(self, message: str, *, time: float | None = None,
+                 states: dict | None = None, hint: str | None = None):
+        self.time = time
+        self.states = dict(states or {})
+        where = f"t = {time:.9g} s" if time is not None else None
+        if self.states:
+            listed = ", ".join(f"{k} = {v:.6g}" for k, v in list(self.states.items())[:6])
+            message = f"{message} at t = {time:.9g} s; offending states: {listed}"
+        elif time is not None:
+            message = f"{message} at t = {time:.9g} s"
+        super().__init__(message, where=where, hint=hint)
+
+
+class SignalError(ModelError):
+    """A control block, signal or input is malformed or connected wrongly."""
