@@ -212,6 +212,12 @@ class _Converter:
                     raise self.fail(node, f"bad call of {fname}: {exc}") from None
             if len(args) == 1 and args[0] == TIME and not fname.startswith("_"):
                 # a quantity that varies with time, such as R_q(t)
+                known = self.symbols.get(fname)
+                if isinstance(known, sp.core.function.AppliedUndef):
+                    return known
+                if not self.allow_unknown:
+                    raise self.fail(node, f"unknown time-varying quantity {fname!r}",
+                                    hint="declare it as a parameter with time_varying = true")
                 return sp.Function(fname.replace(".", "__"))(TIME)
             raise self.fail(node, f"unknown function {fname!r}",
                             hint="known: " + ", ".join(sorted(FUNCTIONS)) +

@@ -404,11 +404,16 @@ class NonlinearStatic(Node):
     type_name = "nonlinear"
     quantity = "nonlinear dissipation"
 
-    def __init__(self, name: str, function: Any, *, input: str = "v", description: str = ""):
+    def __init__(self, name: str, function: Any, *, input: str | sp.Symbol = "v",
+                 description: str = ""):
         super().__init__(name, description=description)
-        self.input = _check_name(input, f"node {name!r} input")
-        self.function = parse_expression(function, where=f"node {name!r} function")
-        self._v = sp.Symbol(self.input)
+        if isinstance(input, sp.Symbol):  # a placeholder of the library's own maps
+            self.input, self._v = input.name, input
+        else:
+            self.input = _check_name(input, f"node {name!r} input")
+            self._v = sp.Symbol(self.input)
+        self.function = parse_expression(function, symbols={self.input: self._v},
+                                         where=f"node {name!r} function")
 
     dim = 1
 
@@ -434,8 +439,8 @@ class CoulombFriction(NonlinearStatic):
 
     def __init__(self, name: str, b: Any, *, description: str = ""):
         b = parse_expression(b, where=f"node {name!r} coefficient")
-        v = sp.Symbol("v")
-        super().__init__(name, b * sp.sign(v), input="v", description=description)
+        v = sp.Dummy("v")  # cannot clash with a parameter named v
+        super().__init__(name, b * sp.sign(v), input=v, description=description)
 
 
 class QuadraticDrag(NonlinearStatic):
@@ -445,8 +450,8 @@ class QuadraticDrag(NonlinearStatic):
 
     def __init__(self, name: str, b: Any, *, description: str = ""):
         b = parse_expression(b, where=f"node {name!r} coefficient")
-        v = sp.Symbol("v")
-        super().__init__(name, b * sp.sign(v) * v**2, input="v", description=description)
+        v = sp.Dummy("v")
+        super().__init__(name, b * sp.sign(v) * v**2, input=v, description=description)
 
 
 class Connection(Node):

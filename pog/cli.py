@@ -1,0 +1,236 @@
+"""The ``pog`` command: derive, list and draw models written as model files.
+
+::
+
+    pog derive MODEL [--format text|latex|json] [--out FILE] [--set NAME=VALUE ...]
+                     [--standalone] [--force]
+    pog examples
+    pog draw MODEL --out FILE.png|FILE.svg [--layout layered|spring] [--show-values]
+             [--set NAME=VALUE ...] [--force]
+
+``MODEL`` is the path of a TOML model file (``docs/model-files.md``) or the name of an
+example shipped with pog (``pog examples`` lists them). ``--set`` gives a parameter a value
+(with a unit if wanted: ``--set L_a="2 mH"``) before the model is derived. Every mistake in a
+model, a file or an argument is reported on one line as ``pog: error: ...`` with exit code 2;
+an existing output file is never overwritten without ``--force``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import pathlib
+import sys
+import traceback
+from typing import Sequence, TextIO
+
+from .errors import ModelError, ModelFileError, ParameterError
+
+__all__ = ["main", "build_parser"]
+
+_FORMATS = ("text", "latex", "json")
+
+
+class _UsageError(Exception):
+    """A bad command line that argparse itself did not catch."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit code 2, like every other mistake
+        self.print_usage(sys.stderr)
+        raise _UsageError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``pog`` (subcommands ``derive``, ``examples``, ``draw``)."""
+    parser = _Parser(prog="pog", description="Power-Oriented Graphs: derive the POG state-space "
+                                             "model L x' = A x + B u of a model file.")
+    from . import __version__
+    parser.add_argument("--version", action="version", version=f"pog {__version__}")
+    parser.add_argument("--traceback", action="store_true",
+                        help="show the Python traceback of an internal error")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    tb = argparse.ArgumentParser(add_help=False)
+    tb.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS,
+                    help="show the Python traceback of an internal error")
+
+    d = sub.add_parser("derive", parents=[tb], help="derive the model and print L, A, B, C, D",
+                       description="Derive the POG model of MODEL (a model file or a shipped "
+                                   "example name) and write it as text, LaTeX or JSON.")
+    d.add_argument("model", metavar="MODEL", help="model file (.toml) or example name")
+    d.add_argument("--format", "-f", choices=_FORMATS, default="text",
+                   help="output format (default: text)")
+    d.add_argument("--out", "-o", metavar="FILE", help="write to FILE instead of stdout")
+    d.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
+                   dest="sets", help="give parameter NAME the value VALUE (SI, or with a unit: "
+                                     "'2 mH'); may be repeated")
+    d.add_argument("--standalone", action="store_true",
+                   help="with --format latex: a complete document, ready for pdflatex")
+    d.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+
+    sub.add_parser("examples", parents=[tb], help="list the example models shipped with pog",
+                   description="List the example models shipped with pog.")
+
+    w = sub.add_parser("draw", parents=[tb], help="draw the power-oriented graph to a PNG or SVG file",
+                       description="Draw MODEL's graph: typed blocks, sections as arrows in "
+                                   "the positive power direction.")
+    w.add_argument("model", metavar="MODEL", help="model file (.toml) or example name")
+    w.add_argument("--out", "-o", metavar="FILE", required=True,
+                   help="output file, .png or .svg")
+    w.add_argument("--layout", choices=("layered", "spring"), default="layered",
+                   help="block placement (default: layered, from the sources)")
+    w.add_argument("--show-values", action="store_true",
+                   help="print parameter values in the block labels")
+    w.add_argument("--set", metavar="NAME=VALUE", action="append", default=[], dest="sets",
+                   help="give parameter NAME the value VALUE before drawing")
+    w.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    return parser
+
+
+def resolve_model(arg: str) -> pathlib.Path:
+    """The model file named by ``arg``: an existing path, else a shipped example's name."""
+    from .modelfile import examples, example_path
+    p = pathlib.Path(arg)
+    if p.is_file():
+        return p
+    if p.exists():
+        raise ModelFileError("not a model file (a folder?)", file=arg)
+    stem = arg[:-5] if arg.endswith(".toml") else arg
+    if "/" not in arg and "\\" not in arg and stem in examples():
+        return example_path(stem)
+    from .modelfile import _closest
+    raise ModelFileError("no such model file, and no shipped example of that name", file=arg,
+                         hint=_closest(stem, examples(), "examples"))
+
+
+def load(arg: str, sets: Sequence[str] = ()):
+    """Load the model file named by ``arg`` and apply ``--set NAME=VALUE`` overrides."""
+    from .modelfile import load_model
+    from .units import to_si
+    from .modelfile import _closest
+    graph = load_model(resolve_model(arg))
+    for item in sets:
+        name, eq, value = item.partition("=")
+        name, value = name.strip(), value.strip()
+        if not eq or not name or not value:
+            raise ParameterError(f"--set {item!r}: expected NAME=VALUE", hint="e.g. --set "
+                                                                           "R_a=0.5 or "
+                                                                           "--set 'L_a=2 mH'")
+        if name not in graph.parameters:
+            raise ParameterError(f"--set: unknown parameter {name!r} of model {graph.name!r}",
+                                 where=name, hint=_closest(name, graph.parameters,
+                                                           "parameters"))
+        graph.set_value(name, to_si(value, where=f"--set {name}"))
+    return graph
+
+
+def _write(text: str, out: str | None, force: bool, stdout: TextIO) -> None:
+    if not text.endswith("\n"):
+        text += "\n"
+    if out is None:
+        stdout.write(text)
+        return
+    p = pathlib.Path(out)
+    if p.exists() and not force:
+        raise _UsageError(f"{out}: the file exists; pass --force to overwrite it")
+    try:
+        p.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise _UsageError(f"{out}: cannot write: {exc.strerror or exc}") from None
+
+
+def _derive(args, stdout: TextIO) -> int:
+    from .symbolic import derive
+    if args.standalone and args.format != "latex":
+        raise _UsageError("--standalone applies to --format latex only")
+    if args.out and pathlib.Path(args.out).exists() and not args.force:
+        raise _UsageError(f"{args.out}: the file exists; pass --force to overwrite it")
+    from .modelfile import locate_error
+    path = resolve_model(args.model)
+    graph = load(str(path), args.sets)
+    try:
+        model = derive(graph)
+    except ModelError as exc:
+        raise locate_error(exc, path) from exc
+    if args.format == "text":
+        text = model.to_text()
+    elif args.format == "latex":
+        text = model.to_latex(standalone=args.standalone)
+    else:
+        text = json.dumps(model.to_json(), indent=2)
+    _write(text, args.out, args.force, stdout)
+    return 0
+
+
+def _examples(args, stdout: TextIO) -> int:
+    from .modelfile import examples
+    listing = examples()
+    width = max((len(n) for n in listing), default=0)
+    for name, desc in listing.items():
+        stdout.write(f"{name:<{width}}  {desc}\n")
+    return 0
+
+
+def _draw(args, stdout: TextIO) -> int:
+    suffix = pathlib.Path(args.out).suffix.lower()
+    if suffix not in (".png", ".svg"):
+        what = repr(suffix) if suffix else "a file without extension"
+        raise _UsageError(f"{args.out}: draw writes .png or .svg files, not {what}")
+    if pathlib.Path(args.out).exists() and not args.force:
+        raise _UsageError(f"{args.out}: the file exists; pass --force to overwrite it")
+    graph = load(args.model, args.sets)
+    from .export.draw import draw
+    try:
+        draw(graph, args.out, layout=args.layout, show_values=args.show_values)
+    except OSError as exc:
+        raise _UsageError(f"{args.out}: cannot write: {exc.strerror or exc}") from None
+    stdout.write(f"wrote {args.out}\n")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
+         stderr: TextIO | None = None) -> int:
+    """Run ``pog`` with the arguments ``argv`` (default: ``sys.argv[1:]``); return the exit
+    code: 0 on success, 2 for a mistake in the model, a file or the arguments (one line on
+    stderr, no traceback), 1 for an internal error."""
+    stdout = stdout or sys.stdout
+    stderr = stderr or sys.stderr
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    traceback_wanted = "--traceback" in argv
+    try:
+        # argparse prints help and version on sys.stdout, usage on sys.stderr
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            args = parser.parse_args(argv)
+    except _UsageError as exc:
+        stderr.write(f"pog: error: {exc}\n")
+        return 2
+    except SystemExit as exc:  # --help, --version
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    if args.command is None:
+        parser.print_help(stderr)
+        return 2
+    run = {"derive": _derive, "examples": _examples, "draw": _draw}[args.command]
+    try:
+        return run(args, stdout)
+    except (ModelError, _UsageError) as exc:
+        stderr.write(f"pog: error: {_one_line(str(exc))}\n")
+        return 2
+    except KeyboardInterrupt:
+        stderr.write("pog: interrupted\n")
+        return 130
+    except Exception as exc:  # a bug in pog, not a mistake of the user
+        if traceback_wanted:
+            traceback.print_exc(file=stderr)
+        stderr.write(f"pog: internal error: {type(exc).__name__}: {_one_line(str(exc))} "
+                     "(please report it; --traceback shows where)\n")
+        return 1
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,342 @@
+"""Pictures of a power-oriented graph: a matplotlib figure (PNG, SVG) and Graphviz DOT text.
+
+Blocks are drawn by role, each with its own shape and colour:
+
+=========== ============== ==========================================================
+role        shape          blocks
+=========== ============== ==========================================================
+store       rectangle      inertia, mass, inductor, capacitor, spring, storage
+static      rounded box    damper, resistor, static, nonlinear, coulomb, quadratic
+connection  diamond        transformer, gyrator, connection (gyrators drawn darker)
+source      circle         effort_source, flow_source
+port        triangle       port (an open section, for composition)
+=========== ============== ==========================================================
+
+The label is the block's name and, when it is short, its coefficient (``L``, ``β``, gain
+``K``, stiffness ``K`` of a spring, ``f(v)``) in matplotlib mathtext; sections are arrows
+in the positive power direction, labelled with the section's name.
+
+The layered layout puts the sources in the first column and every other block in the
+column of its distance (in sections) from the nearest source, a breadth-first search on
+the undirected graph; blocks in a column are ordered by the mean height of their
+neighbours in the previous column, then by the order they were added, so the picture is
+the same on every run.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from typing import Any, Mapping
+
+import networkx as nx
+import sympy as sp
+
+from ..errors import ModelError
+from ..graph import Graph, Node
+
+__all__ = ["draw", "to_dot", "layered_layout", "ROLE_STYLE"]
+
+#: Face colour, edge colour and shape of each block role.
+ROLE_STYLE: dict[str, dict[str, str]] = {
+    "storage": {"face": "#cfe2f3", "edge": "#1f4e79", "shape": "box", "label": "store"},
+    "static": {"face": "#fce5cd", "edge": "#b45f06", "shape": "round", "label": "static"},
+    "connection": {"face": "#d9ead3", "edge": "#38761d", "shape": "diamond",
+                   "label": "connection"},
+    "source": {"face": "#f4cccc", "edge": "#990000", "shape": "circle", "label": "source"},
+    "port": {"face": "#eeeeee", "edge": "#666666", "shape": "triangle", "label": "port"},
+}
+_GYRATOR_FACE = "#b6d7a8"
+_DOT_SHAPES = {"box": "box", "round": "box", "diamond": "diamond", "circle": "circle",
+               "triangle": "triangle"}
+_MAX_LABEL = 28  # longest plain coefficient text put in a label
+_MAX_TEX = 60  # the same, in LaTeX source (which is longer than what it shows)
+
+
+# ----------------------------------------------------------------------------------------
+# Layout
+# ----------------------------------------------------------------------------------------
+
+def layered_layout(graph: Graph) -> dict[str, tuple[float, float]]:
+    """Column = distance from the nearest source (BFS), row = barycentre order; see the
+    module docstring. Returns ``{block name: (x, y)}`` in drawing units."""
+    order = {n: i for i, n in enumerate(graph.nx.nodes)}
+    und = graph.nx.to_undirected(as_view=True)
+    roots = [b.name for b in graph.blocks if b.role == "source"]
+    if not roots:
+        roots = [b.name for b in graph.blocks if b.role == "port"]
+    layer: dict[str, int] = {}
+    pending = sorted(graph.nx.nodes, key=order.__getitem__)
+    while len(layer) < len(order):
+        if not roots:
+            roots = [next(n for n in pending if n not in layer)]
+        dist = nx.multi_source_dijkstra_path_length(und, set(roots))
+        base = 0
+        for n, d in dist.items():
+            if n not in layer:
+                layer[n] = base + int(d)
+        roots = []
+    columns: dict[int, list[str]] = {}
+    for n in sorted(layer, key=lambda n: (layer[n], order[n])):
+        columns.setdefault(layer[n], []).append(n)
+    pos: dict[str, tuple[float, float]] = {}
+    dx, dy = 2.4, 1.5
+    for k in sorted(columns):
+        names = columns[k]
+        if k > 0:
+            def bary(n: str) -> tuple[float, int]:
+                ys = [pos[m][1] for m in und.neighbors(n) if m in pos]
+                return (-(sum(ys) / len(ys)) if ys else 0.0, order[n])
+            names = sorted(names, key=bary)
+        for i, n in enumerate(names):
+            pos[n] = (k * dx, -(i - (len(names) - 1) / 2) * dy)
+    return pos
+
+
+def _spring_layout(graph: Graph) -> dict[str, tuple[float, float]]:
+    raw = nx.spring_layout(graph.nx.to_undirected(as_view=True), seed=1, k=1.5)
+    scale = 1.6 * max(2.0, math.sqrt(len(graph)))
+    return {n: (float(x) * scale, float(y) * scale) for n, (x, y) in raw.items()}
+
+
+# ----------------------------------------------------------------------------------------
+# Labels
+# ----------------------------------------------------------------------------------------
+
+def _coefficient(block: Node) -> sp.Basic | sp.MatrixBase | None:
+    if block.role == "storage":
+        k = getattr(block, "stiffness", None)
+        return k if k is not None else block.coefficient
+    if block.role == "static":
+        return block.coefficient if hasattr(block, "coefficient") else block.function
+    if block.role == "connection":
+        return block.gain
+    return None
+
+
+def _scalar(value: Any) -> sp.Basic | None:
+    if isinstance(value, sp.MatrixBase):
+        if value.shape == (1, 1):
+            return value[0, 0]
+        return None
+    return value
+
+
+def _display_names(expr: sp.Basic) -> dict[sp.Symbol, str]:
+    """LaTeX names for scoped symbols (``em2__L_se`` → ``L_{se}^{(em2)}``)."""
+    out = {}
+    for s in expr.free_symbols:
+        if isinstance(s, sp.Symbol) and "__" in s.name:
+            *scope, last = s.name.split("__")
+            out[s] = sp.latex(sp.Symbol(last)) + r"^{(" + ".".join(scope) + ")}"
+    return out
+
+
+def _mathtext_ok(text: str) -> bool:
+    from matplotlib.mathtext import MathTextParser
+    try:
+        MathTextParser("path").parse(text)
+    except Exception:  # the parser raises ValueError, and others for odd input
+        return False
+    return True
+
+
+def _coefficient_text(block: Node, values: Mapping[sp.Basic, float],
+                      show_values: bool) -> str | None:
+    coef = _coefficient(block)
+    if coef is None:
+        if block.role == "source":
+            if len(block.inputs) > 3:
+                return f"{len(block.inputs)} inputs"
+            syms = [sp.Symbol(u.replace(".", "__")) for u in block.inputs]
+            tex = ", ".join(sp.latex(u, symbol_names=_display_names(u)) for u in syms)
+            return f"${tex}$" if _mathtext_ok(f"${tex}$") else ", ".join(block.inputs)
+        return None
+    scalar = _scalar(coef)
+    if scalar is None:
+        rows, cols = coef.shape
+        return f"{rows}×{cols}"
+    prefix = ("K = " if block.role == "storage" and getattr(block, "stiffness", None)
+              is not None else "")
+    tex = sp.latex(scalar, symbol_names=_display_names(scalar))
+    tex = tex.replace(r"\operatorname{sign}", r"\mathrm{sgn}")
+    text = None
+    if len(tex) <= _MAX_TEX and _mathtext_ok(f"${tex}$"):
+        text = f"{prefix}${tex}$"
+    elif len(str(scalar)) <= _MAX_LABEL:
+        text = prefix + str(scalar)
+    if show_values and values:
+        num = sp.sympify(scalar).xreplace(dict(values))
+        if num.is_number:
+            try:
+                v = float(num)
+                text = (text + " = " if text else "") + f"{v:.4g}"
+            except (TypeError, ValueError):
+                pass
+    return text
+
+
+def _values(graph: Graph) -> dict[sp.Basic, float]:
+    return {p.symbol: sp.Float(p.value) for p in graph.parameters.values()
+            if p.value is not None and not p.time_varying}
+
+
+# ----------------------------------------------------------------------------------------
+# Drawing
+# ----------------------------------------------------------------------------------------
+
+def _patch(shape: str, xy: tuple[float, float], face: str, edge: str):
+    from matplotlib.patches import Circle, FancyBboxPatch, Polygon
+    x, y = xy
+    w, h = 1.5, 0.8
+    if shape == "box":
+        return FancyBboxPatch((x - w / 2, y - h / 2), w, h, boxstyle="square,pad=0",
+                              fc=face, ec=edge, lw=1.4, zorder=3)
+    if shape == "round":
+        return FancyBboxPatch((x - w / 2, y - h / 2), w, h, boxstyle="round,pad=0,rounding_size=0.3",
+                              fc=face, ec=edge, lw=1.4, zorder=3)
+    if shape == "diamond":
+        return Polygon([(x - w / 2 - 0.1, y), (x, y + h / 2 + 0.12), (x + w / 2 + 0.1, y),
+                        (x, y - h / 2 - 0.12)], closed=True, fc=face, ec=edge, lw=1.4, zorder=3)
+    if shape == "circle":
+        return Circle((x, y), 0.5, fc=face, ec=edge, lw=1.4, zorder=3)
+    return Polygon([(x - 0.55, y - 0.4), (x + 0.55, y - 0.4), (x, y + 0.5)], closed=True,
+                   fc=face, ec=edge, lw=1.4, zorder=3)
+
+
+def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = "layered",
+         show_values: bool = False):
+    """Draw ``graph``: typed blocks, sections as arrows in the positive power direction.
+
+    Parameters
+    ----------
+    graph:
+        The power-oriented graph.
+    path:
+        Where to write the picture: a ``.png`` or ``.svg`` file (by extension); ``None``
+        only returns the figure.
+    layout:
+        ``"layered"`` (columns by distance from the sources, deterministic) or ``"spring"``
+        (networkx force layout with a fixed seed).
+    show_values:
+        Append the numeric value of scalar coefficients whose parameters all have values.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Built without pyplot, so no GUI backend is ever chosen or needed (the PNG is
+        rendered by Agg).
+    """
+    if not isinstance(graph, Graph):
+        raise ModelError(f"draw() takes a pog.Graph, not {type(graph).__name__}",
+                         hint="pog.modelfile.load_model(path) gives one")
+    suffix = None
+    if path is not None:
+        suffix = pathlib.Path(path).suffix.lower()
+        if suffix not in (".png", ".svg"):
+            raise ModelError(f"draw: cannot write {str(path)!r}: use a .png or .svg file name",
+                             where=str(path))
+    if layout == "layered":
+        pos = layered_layout(graph)
+    elif layout == "spring":
+        pos = _spring_layout(graph)
+    else:
+        raise ModelError(f"draw: unknown layout {layout!r}", hint="use 'layered' or 'spring'")
+
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import FancyArrowPatch
+
+    xs = [p[0] for p in pos.values()] or [0.0]
+    ys = [p[1] for p in pos.values()] or [0.0]
+    width = max(xs) - min(xs) + 2.4
+    height = max(ys) - min(ys) + 2.2
+    scale = 1.25
+    fig = Figure(figsize=(max(4.0, width * scale), max(3.0, height * scale)))
+    ax = fig.add_subplot()
+    ax.set_xlim(min(xs) - 1.2, max(xs) + 1.2)
+    ax.set_ylim(min(ys) - 1.1, max(ys) + 1.1)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    ax.set_title(graph.name)
+
+    values = _values(graph) if show_values else {}
+    patches = {}
+    for block in graph.blocks:
+        style = ROLE_STYLE.get(block.role, ROLE_STYLE["port"])
+        face = _GYRATOR_FACE if getattr(block, "gyrator", False) else style["face"]
+        patch = _patch(style["shape"], pos[block.name], face, style["edge"])
+        ax.add_patch(patch)
+        patches[block.name] = patch
+        coef = _coefficient_text(block, values, show_values)
+        label = block.name if coef is None else f"{block.name}\n{coef}"
+        ax.text(*pos[block.name], label, ha="center", va="center", fontsize=7.5, zorder=4)
+
+    same_layer = {}
+    for s in graph.sections:
+        a, b = pos[s.src], pos[s.dst]
+        same_layer[s.name] = abs(a[0] - b[0]) < 1e-9 and layout == "layered"
+    for s in graph.sections:
+        a, b = pos[s.src], pos[s.dst]
+        rad = 0.25 if same_layer[s.name] else 0.0
+        arrow = FancyArrowPatch(a, b, patchA=patches[s.src], patchB=patches[s.dst],
+                                arrowstyle="-|>", mutation_scale=12, lw=1.2, color="#333333",
+                                connectionstyle=f"arc3,rad={rad}", zorder=2)
+        ax.add_patch(arrow)
+        mx, my = (a[0] + b[0]) / 2, (a[1] + b[1]) / 2
+        if rad:
+            dxs, dys = b[0] - a[0], b[1] - a[1]
+            mx, my = mx + rad * dys / 2, my - rad * dxs / 2
+        ax.text(mx, my + 0.12, s.name, ha="center", va="bottom", fontsize=6.5, color="#333333",
+                zorder=5, bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.8))
+
+    roles = [r for r in ROLE_STYLE if any(b.role == r for b in graph.blocks)]
+    markers = {"box": "s", "round": "o", "diamond": "D", "circle": "o", "triangle": "^"}
+    handles = [Line2D([], [], ls="", marker=markers[ROLE_STYLE[r]["shape"]], ms=8,
+                      mfc=ROLE_STYLE[r]["face"], mec=ROLE_STYLE[r]["edge"],
+                      label=ROLE_STYLE[r]["label"]) for r in roles]
+    if handles:
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.02),
+                  ncol=len(handles), fontsize=7, frameon=False)
+    if path is not None:
+        fig.savefig(path, format=suffix[1:], dpi=150, bbox_inches="tight")
+    return fig
+
+
+# ----------------------------------------------------------------------------------------
+# Graphviz
+# ----------------------------------------------------------------------------------------
+
+def _dot_quote(text: str) -> str:
+    return '"' + str(text).replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+
+
+def to_dot(graph: Graph) -> str:
+    """The graph as Graphviz DOT text (``dot -Tsvg``): blocks shaped and coloured by role,
+    labelled with name and coefficient; sections as edges in the positive power direction,
+    labelled with their names. Needs no Graphviz installed to produce."""
+    lines = [f"digraph {_dot_quote(graph.name)} {{",
+             "  rankdir=LR;",
+             '  node [fontname="Helvetica", fontsize=10, style=filled];',
+             '  edge [fontname="Helvetica", fontsize=8];']
+    for block in graph.blocks:
+        style = ROLE_STYLE.get(block.role, ROLE_STYLE["port"])
+        coef = _coefficient(block)
+        scalar = _scalar(coef) if coef is not None else None
+        label = block.name
+        if scalar is not None:
+            label += "\n" + str(scalar)
+        elif coef is not None:
+            label += f"\n{coef.shape[0]}x{coef.shape[1]}"
+        elif block.role == "source":
+            label += "\n" + ", ".join(block.inputs)
+        face = _GYRATOR_FACE if getattr(block, "gyrator", False) else style["face"]
+        extra = ', style="rounded,filled"' if style["shape"] == "round" else ""
+        lines.append(f"  {_dot_quote(block.name)} [shape={_DOT_SHAPES[style['shape']]}, "
+                     f"fillcolor={_dot_quote(face)}, color={_dot_quote(style['edge'])}, "
+                     f"label={_dot_quote(label)}{extra}];")
+    for s in graph.sections:
+        lines.append(f"  {_dot_quote(s.src)} -> {_dot_quote(s.dst)} "
+                     f"[label={_dot_quote(s.name)}];")
+    lines.append("}")
+    return "\n".join(lines) + "\n"

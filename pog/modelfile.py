@@ -1,0 +1,998 @@
+"""Model files: a power-oriented graph written as TOML text.
+
+A model file declares parameters (with units, converted to SI once, here), typed blocks,
+the power sections between them, outputs, and other model files to include::
+
+    [model]
+    name = "dc_motor"
+    description = "DC motor: armature R-L, torque constant, rotor inertia with friction"
+
+    [parameters]
+    R_a = {value = "0.5 Ohm", description = "armature resistance"}
+    L_a = "1.2 mH"
+    K_t = 0.05                      # a bare number is SI
+    R_q = {time_varying = true}     # appears as R_q(t)
+    M = {}                          # symbolic: no value
+
+    [nodes.La]
+    type = "inductor"
+    L = "L_a"                       # or coefficient = "L_a"
+    state = "I_a"
+
+    [[sections]]                    # positive power from "from" to "to"
+    from = "V"
+    to = "La"
+
+    [outputs]
+    omega_rpm = "omega*30/pi"
+
+Nodes are created in the order they are written, so the state vector ``x`` lists the
+stores' states in file order. Expressions (coefficients, gains, nonlinear functions,
+outputs) are parsed by :func:`pog.parse_expression` with only the declared names allowed:
+the parameters (a time-varying one as ``name(t)``), every state and input declared by any
+node of the file or of an included file, and the time ``t``. Nothing is ever evaluated.
+
+Composition: ``[include.NAME] file = "other.toml"`` copies another model file in, every
+name scoped as ``NAME.name`` (``shared = [...]`` keeps some parameters unscoped; ``set =
+{...}`` overrides values of the included file); ``[[joins]] a = "em2.dc" b = "bus.em2"``
+joins two open ports into one section.
+
+Every mistake raises a :class:`pog.ModelFileError` whose message starts with
+``file:line:column`` (where known) and says what would be valid. Errors that the graph
+layer detects while the file is read keep their class too (a section to a missing node is
+both a ``ModelFileError`` and a ``DanglingSectionError``). The full format is described in
+``docs/model-files.md``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import pathlib
+import re
+from typing import Any, Iterable, Mapping, Sequence
+
+import sympy as sp
+
+from .errors import (DanglingSectionError, ExpressionError, ModelError, ModelFileError,
+                     UnknownNodeTypeError)
+from .expr import TIME, parse_expression
+from .graph import (Capacitor, Connection, CoulombFriction, Damper, EffortSource, FlowSource,
+                    Graph, Gyrator, Inductor, Inertia, Mass, Node, NonlinearStatic, Port,
+                    QuadraticDrag, Resistor, Spring, Static, Storage, Transformer, symbol_for)
+
+try:  # Python >= 3.11
+    import tomllib as _toml
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    try:
+        import tomli as _toml  # type: ignore[no-redef]
+    except ModuleNotFoundError:
+        _toml = None  # type: ignore[assignment]
+
+__all__ = ["load_model", "loads_model", "locate_error", "NODE_TYPES", "EXAMPLES_DIR",
+           "examples", "example_path"]
+
+#: Folder of the example model files shipped with pog.
+EXAMPLES_DIR = pathlib.Path(__file__).resolve().parent / "examples"
+
+_TOP_KEYS = ("model", "parameters", "include", "nodes", "sections", "joins", "outputs")
+_MODEL_KEYS = ("name", "description")
+_PARAMETER_KEYS = ("value", "unit", "description", "time_varying")
+_INCLUDE_KEYS = ("file", "shared", "set")
+_SECTION_KEYS = ("from", "to", "name", "chain")
+_JOIN_KEYS = ("a", "b", "name")
+_READINGS = ("state", "momentum", "energy")
+
+# A text that starts like a number followed by a unit ("1.2 mH", "5mm"): a quantity, not an
+# expression, when it does not parse as one.
+_QUANTITY = re.compile(r"^\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*[^\W\d_]")
+
+
+# ----------------------------------------------------------------------------------------
+# Node types: which keys each takes
+# ----------------------------------------------------------------------------------------
+
+class _Type:
+    """What a node type accepts: its coefficient key and aliases, and its other keys."""
+
+    def __init__(self, cls: type, coefficient: Sequence[str] = (), keys: Sequence[str] = (),
+                 required: Sequence[str] = (), doc: str = ""):
+        self.cls = cls
+        self.coefficient = tuple(coefficient)  # canonical name first, then aliases
+        self.keys = tuple(keys)
+        self.required = tuple(required)
+        self.doc = doc
+
+    @property
+    def valid_keys(self) -> tuple[str, ...]:
+        return ("type", "description", *self.coefficient, *self.keys)
+
+    def build(self, name: str, coefficient: Any, options: Mapping[str, Any]) -> Node:
+        if coefficient is None:
+            return self.cls(name, **options)
+        return self.cls(name, coefficient, **options)
+
+
+#: Every node type a model file may name, with the keys it accepts.
+NODE_TYPES: dict[str, _Type] = {
+    "storage": _Type(Storage, ("coefficient",),
+                     ("kind", "state", "time_varying"), ("coefficient", "kind"),
+                     "energy store of either kind: coefficient L, kind = 'flow' | 'effort'"),
+    "inertia": _Type(Inertia, ("coefficient", "J"), ("state", "time_varying"),
+                     ("coefficient",), "rotational inertia J (kg m^2), state: angular velocity"),
+    "mass": _Type(Mass, ("coefficient", "M"), ("state", "time_varying"),
+                  ("coefficient",), "mass M (kg), state: velocity"),
+    "inductor": _Type(Inductor, ("coefficient", "L"),
+                      ("state", "time_varying"), ("coefficient",),
+                      "inductance L (H), state: current"),
+    "capacitor": _Type(Capacitor, ("coefficient", "C"),
+                       ("state", "time_varying"), ("coefficient",),
+                       "capacitance C (F), state: voltage"),
+    "spring": _Type(Spring, (), ("stiffness", "K", "compliance", "state",
+                                          "time_varying"), (),
+                    "elastic element: stiffness K (or compliance 1/K), state: force/torque"),
+    "static": _Type(Static, ("coefficient",), ("dim",), ("coefficient",),
+                    "linear static (dissipative) block beta"),
+    "damper": _Type(Damper, ("coefficient", "b"), ("dim",), ("coefficient",),
+                    "linear damper / viscous friction b"),
+    "resistor": _Type(Resistor, ("coefficient", "R"), ("dim",),
+                      ("coefficient",), "resistance (or conductance) R"),
+    "nonlinear": _Type(NonlinearStatic, (), ("function", "input"),
+                       ("function",), "nonlinear static map f(v), v named by input"),
+    "coulomb": _Type(CoulombFriction, ("coefficient", "b"), (),
+                     ("coefficient",), "Coulomb friction b sgn(v)"),
+    "quadratic": _Type(QuadraticDrag, ("coefficient", "b"), (),
+                       ("coefficient",), "quadratic drag b sgn(v) v^2"),
+    "connection": _Type(Connection, ("gain", "K"), ("gyrator",),
+                        ("gain",), "connection block: gain K (out x in), gyrator = true|false"),
+    "transformer": _Type(Transformer, ("gain", "K"), (), ("gain",),
+                         "transformer (gear ratio): keeps the variables' kind"),
+    "gyrator": _Type(Gyrator, ("gain", "K"), (), ("gain",),
+                     "gyrator (motor constant): swaps flow and effort"),
+    "effort_source": _Type(EffortSource, (), ("input", "dim"), (),
+                           "effort source (force, torque, voltage) input"),
+    "flow_source": _Type(FlowSource, (), ("input", "dim"), (),
+                         "flow source (velocity, current) input"),
+    "port": _Type(Port, (), ("dim",), (),
+                  "open section, joined to another graph's port by [[joins]]"),
+}
+
+
+def _closest(name: str, candidates: Iterable[str], what: str = "known") -> str:
+    cands = sorted({str(c) for c in candidates})
+    near = difflib.get_close_matches(str(name), cands, n=3, cutoff=0.6)
+    if near:
+        return "did you mean " + " or ".join(repr(n) for n in near) + "?"
+    if not cands:
+        return f"none is {what}" if what != "known" else "nothing is declared"
+    shown = ", ".join(cands[:15]) + (", ..." if len(cands) > 15 else "")
+    return f"{what}: {shown}"
+
+
+# ----------------------------------------------------------------------------------------
+# Positions in the text (tomllib gives none for valid documents)
+# ----------------------------------------------------------------------------------------
+
+_HEADER = re.compile(r"^\s*(\[\[?)\s*(.+?)\s*(\]\]?)\s*(?:#.*)?$")
+_BARE_KEY = r"[A-Za-z0-9_-]+"
+_KEY_PATH = re.compile(rf"^\s*(?:{_BARE_KEY}|\"[^\"]*\"|'[^']*')"
+                       rf"(?:\s*\.\s*(?:{_BARE_KEY}|\"[^\"]*\"|'[^']*'))*\s*$")
+
+
+def _split_key(text: str) -> tuple[str, ...]:
+    parts, cur, quote = [], "", None
+    for ch in text:
+        if quote:
+            if ch == quote:
+                quote = None
+            else:
+                cur += ch
+        elif ch in "\"'":
+            quote = ch
+        elif ch == ".":
+            parts.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    parts.append(cur.strip())
+    return tuple(parts)
+
+
+class _Locator:
+    """Finds the line (and column) of a table header, a key or a value by scanning the text.
+
+    Only lines outside multi-line arrays and strings are read as headers or keys.
+    """
+
+    def __init__(self, text: str):
+        self.lines = text.splitlines()
+        self.toplevel: list[bool] = []  # line starts outside any bracket / multi-line string
+        self.headers: list[tuple[int, tuple[str, ...], bool]] = []  # (index, path, is_array)
+        depth, in_ml = 0, None
+        for i, line in enumerate(self.lines):
+            top = depth == 0 and in_ml is None
+            self.toplevel.append(top)
+            if top:
+                m = _HEADER.match(line)
+                if m and _KEY_PATH.match(m.group(2)) and len(m.group(1)) == len(m.group(3)):
+                    self.headers.append((i, _split_key(m.group(2)), m.group(1) == "[["))
+                    continue
+            depth, in_ml = self._scan(line, depth, in_ml)
+
+    @staticmethod
+    def _scan(line: str, depth: int, in_ml: str | None) -> tuple[int, str | None]:
+        i, n = 0, len(line)
+        while i < n:
+            if in_ml:
+                j = line.find(in_ml, i)
+                if j < 0:
+                    return depth, in_ml
+                i, in_ml = j + 3, None
+                continue
+            ch = line[i]
+            if ch == "#":
+                break
+            if line.startswith('"""', i) or line.startswith("'''", i):
+                in_ml = line[i:i + 3]
+                i += 3
+                continue
+            if ch in "\"'":
+                j = i + 1
+                while j < n and line[j] != ch:
+                    j += 2 if (ch == '"' and line[j] == "\\") else 1
+                i = j + 1
+                continue
+            if ch in "[{":
+                depth += 1
+            elif ch in "]}":
+                depth = max(0, depth - 1)
+            i += 1
+        return depth, in_ml
+
+    def _region(self, path: tuple[str, ...], index: int | None) -> tuple[int, int] | None:
+        """(first line after the header, end) of table ``path`` (its index-th if an array)."""
+        found = [k for k, (_, p, _) in enumerate(self.headers) if p == path]
+        if not path:
+            end = self.headers[0][0] if self.headers else len(self.lines)
+            return (0, end)
+        if not found:
+            return None
+        k = found[index if index is not None and index < len(found) else 0]
+        start = self.headers[k][0]
+        end = self.headers[k + 1][0] if k + 1 < len(self.headers) else len(self.lines)
+        return (start, end)
+
+    def _key_in(self, lo: int, hi: int, key: str) -> tuple[int, int] | None:
+        pat = re.compile(rf"^(\s*)(?:{re.escape(key)}|\"{re.escape(key)}\"|'{re.escape(key)}')"
+                         r"\s*[=.]")
+        for i in range(lo, hi):
+            if self.toplevel[i]:
+                m = pat.match(self.lines[i])
+                if m:
+                    return i, len(m.group(1))
+        return None
+
+    def locate(self, path: tuple[str, ...], key: str | None = None,
+               index: int | None = None) -> tuple[int | None, int | None]:
+        """1-based (line, column) of ``key`` in table ``path``, or of the table itself."""
+        region = self._region(path, index)
+        if region is not None:
+            lo, hi = region
+            if key is None:
+                if not path:
+                    return None, None
+                return lo + 1, len(self.lines[lo]) - len(self.lines[lo].lstrip()) + 1
+            start = lo + 1 if path else lo
+            hit = self._key_in(start, hi, key)
+            if hit:
+                return hit[0] + 1, hit[1] + 1
+            # a sub-table written as its own header: [path.key] or [path.key.more]
+            n = len(path) + 1
+            sub = [i for i, p, _ in self.headers if p[:n] == (*path, key)]
+            if sub:
+                return sub[0] + 1, 1
+            if path:
+                return lo + 1, 1
+            return None, None
+        if not path:
+            return None, None
+        # the table may be written inline (``La = {type = ...}``) or with dotted keys
+        line, col = self.locate(path[:-1], path[-1])
+        if line is None or key is None:
+            return line, col
+        m = re.search(rf"(?<![A-Za-z0-9_\"']){re.escape(key)}\s*=", self.lines[line - 1])
+        return (line, m.start() + 1) if m else (line, col)
+
+    def find_literal(self, text: str, line: int | None) -> tuple[int, int] | None:
+        """1-based (line, column of the first character inside the quotes) of the string
+        literal ``text``, searched from ``line`` over the next lines of the same statement."""
+        if line is None:
+            return None
+        for quote in ('"', "'"):
+            lit = quote + text + quote
+            for i in range(line - 1, min(len(self.lines), line + 40)):
+                if i > line - 1 and self.toplevel[i] and _HEADER.match(self.lines[i]):
+                    break
+                j = self.lines[i].find(lit)
+                if j >= 0:
+                    return i + 1, j + 2
+        return None
+
+
+# ----------------------------------------------------------------------------------------
+# Errors
+# ----------------------------------------------------------------------------------------
+
+_LOCATED: dict[type, type] = {}
+
+
+def _located_class(cls: type) -> type:
+    """A class that is both a ModelFileError and ``cls`` (e.g. a DanglingSectionError)."""
+    if issubclass(cls, ModelFileError) or not issubclass(cls, ModelError) or cls is ModelError:
+        return ModelFileError
+    if cls not in _LOCATED:
+        _LOCATED[cls] = type(f"ModelFile{cls.__name__}", (ModelFileError, cls),
+                             {"__module__": __name__,
+                              "__doc__": f"A {cls.__name__} found while reading a model file."})
+    return _LOCATED[cls]
+
+
+# ----------------------------------------------------------------------------------------
+# The loader
+# ----------------------------------------------------------------------------------------
+
+def _toml_module():
+    if _toml is None:  # pragma: no cover - Python 3.10 without tomli
+        raise ModelFileError("reading model files needs the TOML parser of Python 3.11+ or the "
+                             "'tomli' package on Python 3.10", hint="pip install tomli")
+    return _toml
+
+
+class _Loader:
+    def __init__(self, text: str, source: str, base: pathlib.Path, stack: tuple[str, ...]):
+        self.text = text
+        self.source = source
+        self.base = base
+        self.stack = stack
+        self.loc = _Locator(text)
+        self.symbols: dict[str, sp.Basic] = {"t": TIME}
+
+    # -- errors -----------------------------------------------------------------------
+    def error(self, message: str, path: tuple[str, ...] = (), key: str | None = None, *,
+              index: int | None = None, hint: str | None = None, cls: type = ModelFileError,
+              line: int | None = None, column: int | None = None) -> ModelFileError:
+        if line is None:
+            line, column = self.loc.locate(path, key, index)
+        return _located_class(cls)(message, file=self.source, line=line, column=column,
+                                   hint=hint)
+
+    def rewrap(self, exc: ModelError, path: tuple[str, ...] = (), key: str | None = None,
+               index: int | None = None) -> ModelFileError:
+        if isinstance(exc, ModelFileError):
+            return exc
+        return self.error(exc.message, path, key, index=index, hint=exc.hint, cls=type(exc))
+
+    # -- entry ------------------------------------------------------------------------
+    def load(self) -> Graph:
+        toml = _toml_module()
+        try:
+            data = toml.loads(self.text)
+        except toml.TOMLDecodeError as exc:
+            msg = str(exc)
+            m = re.search(r"\s*\(at line (\d+), column (\d+)\)\s*$", msg)
+            line = column = None
+            if m:
+                line, column = int(m.group(1)), int(m.group(2))
+                msg = msg[:m.start()]
+            elif msg.endswith("(at end of document)"):
+                line = max(1, len(self.loc.lines))
+                msg = msg[: -len("(at end of document)")].rstrip() + " at the end of the file"
+            raise ModelFileError(f"TOML syntax error: {msg}", file=self.source, line=line,
+                                 column=column,
+                                 hint="see docs/model-files.md for the format") from None
+        self.check_keys(data, _TOP_KEYS, (), "the top level")
+
+        model = self.table(data, "model", ())
+        self.check_keys(model, _MODEL_KEYS, ("model",), "[model]")
+        name = model.get("name", pathlib.Path(self.source).stem if not
+                         self.source.startswith("<") else "model")
+        description = model.get("description", "")
+        for key, value in (("name", name), ("description", description)):
+            if not isinstance(value, str):
+                raise self.error(f"[model] {key} must be a text, not {type(value).__name__}",
+                                 ("model",), key)
+        g = Graph(name, description=description)
+
+        self.parameters(g, self.table(data, "parameters", ()))
+        self.includes(g, self.table(data, "include", ()))
+        nodes = self.table(data, "nodes", ())
+        specs = self.first_pass(g, nodes)
+        for p in g.parameters.values():
+            self.symbols[p.name] = p.symbol
+        for block in g.blocks:  # included ones
+            for v in block.variable_names():
+                self.symbols[v] = symbol_for(v)
+        for node_name, (_, _, variables) in specs.items():
+            for v in variables:
+                self.symbols[v] = symbol_for(v)
+        for node_name, (typ, table, variables) in specs.items():
+            node = self.build_node(node_name, typ, table, variables)
+            try:
+                g.add(node)
+            except ModelError as exc:
+                raise self.rewrap(exc, ("nodes", node_name)) from exc
+        self.sections(g, data.get("sections", []))
+        self.joins(g, data.get("joins", []))
+        outputs = self.table(data, "outputs", ())
+        for oname, expr in outputs.items():
+            value = self.expression(expr, ("outputs",), oname, f"output {oname!r}")
+            try:
+                g.output(oname, value)
+            except ModelError as exc:
+                raise self.rewrap(exc, ("outputs",), oname) from exc
+        return g
+
+    # -- small readers ----------------------------------------------------------------------
+    def table(self, parent: Mapping[str, Any], key: str, path: tuple[str, ...]) -> dict:
+        value = parent.get(key, {})
+        if not isinstance(value, dict):
+            raise self.error(f"{key!r} must be a table ([{'.'.join((*path, key))}]), "
+                             f"not {type(value).__name__}", path, key)
+        return value
+
+    def check_keys(self, table: Mapping[str, Any], valid: Sequence[str],
+                   path: tuple[str, ...], what: str, index: int | None = None) -> None:
+        for key in table:
+            if key not in valid:
+                hint = _closest(key, valid, "valid keys")
+                if not hint.startswith("valid"):
+                    hint += "; valid keys: " + ", ".join(valid)
+                raise self.error(f"unknown key {key!r} in {what}", path, key, index=index,
+                                 hint=hint)
+
+    def text_value(self, value: Any, path, key, what, index=None) -> str:
+        if not isinstance(value, str):
+            raise self.error(f"{what} must be a text, not {type(value).__name__} {value!r}",
+                             path, key, index=index)
+        return value
+
+    def names_value(self, value: Any, path, key, what) -> list[str]:
+        if isinstance(value, str):
+            return [value]
+        if (isinstance(value, list) and value and all(isinstance(v, str) for v in value)):
+            return list(value)
+        raise self.error(f"{what} must be a name or a non-empty array of names, not {value!r}",
+                         path, key)
+
+    # -- parameters -------------------------------------------------------------------
+    def parameters(self, g: Graph, params: Mapping[str, Any]) -> None:
+        for name, spec in params.items():
+            what = f"parameter {name!r}"
+            options: dict[str, Any] = {}
+            if isinstance(spec, dict):
+                # a table, inline (R_a = {value = ...}) or not ([parameters.R_a])
+                path, vkey = ("parameters", name), "value"
+                self.check_keys(spec, _PARAMETER_KEYS, path, what)
+                value = spec.get("value")
+                if "unit" in spec:
+                    options["unit"] = self.text_value(spec["unit"], path, "unit",
+                                                      f"{what} unit")
+                options["description"] = self.text_value(spec.get("description", ""), path,
+                                                         "description", f"{what} description")
+                tv = spec.get("time_varying", False)
+                if not isinstance(tv, bool):
+                    raise self.error(f"{what}: time_varying must be true or false, not {tv!r}",
+                                     path, "time_varying")
+                options["time_varying"] = tv
+            else:
+                path, vkey = ("parameters",), name
+                value = spec
+            if value is not None and (isinstance(value, bool)
+                                      or not isinstance(value, (str, int, float))):
+                raise self.error(f"{what}: cannot use {value!r} as a value", path, vkey,
+                                 hint='a number (SI), a text with a unit such as "7.5 cm", or '
+                                      'a table {value = ..., unit = ..., description = ..., '
+                                      'time_varying = ...}; {} keeps it symbolic')
+            try:
+                g.parameter(name, value, **options)
+            except ModelError as exc:
+                line, col = self.loc.locate(path, vkey)
+                if isinstance(value, str):
+                    hit = self.loc.find_literal(value, line)
+                    if hit:
+                        line, col = hit
+                raise self.error(exc.message, hint=exc.hint, cls=type(exc), line=line,
+                                 column=col) from exc
+
+    # -- includes ---------------------------------------------------------------------
+    def includes(self, g: Graph, includes: Mapping[str, Any]) -> None:
+        for prefix, spec in includes.items():
+            path = ("include", prefix)
+            if not isinstance(spec, dict):
+                raise self.error(f"include {prefix!r} must be a table with file = \"...\"",
+                                 ("include",), prefix)
+            self.check_keys(spec, _INCLUDE_KEYS, path, f"[include.{prefix}]")
+            if "file" not in spec:
+                raise self.error(f"include {prefix!r} has no 'file' key", path,
+                                 hint='file = "other.toml" (relative to this file)')
+            rel = self.text_value(spec["file"], path, "file", f"include {prefix!r} file")
+            target = (self.base / rel).resolve()
+            if str(target) in self.stack:
+                raise self.error(f"include {prefix!r}: {rel!r} includes itself (a cycle of "
+                                 "includes)", path, "file")
+            try:
+                sub_text = target.read_text(encoding="utf-8")
+            except (OSError, UnicodeDecodeError) as exc:
+                raise self.error(f"include {prefix!r}: cannot read {rel!r}: "
+                                 f"{getattr(exc, 'strerror', None) or exc}", path, "file",
+                                 hint="the path is relative to the including file") from None
+            sub = _Loader(sub_text, _display_path(target, self.source, rel), target.parent,
+                          self.stack + (str(target),))
+            subgraph = sub.load()
+            raw_shared = spec.get("shared", [])
+            shared = [] if raw_shared == [] else self.names_value(
+                raw_shared, path, "shared", f"include {prefix!r} shared")
+            for s in shared:
+                if s not in subgraph.parameters:
+                    raise self.error(f"include {prefix!r}: shared parameter {s!r} is not "
+                                     f"declared in {rel!r}", path, "shared",
+                                     hint=_closest(s, subgraph.parameters, "its parameters"))
+                mine = g.parameters.get(s)
+                if mine is not None and mine.value is not None:
+                    subgraph.set_value(s, mine.value)
+            overrides = spec.get("set", {})
+            if not isinstance(overrides, dict):
+                raise self.error(f"include {prefix!r}: set must be a table of values", path,
+                                 "set")
+            for pname, value in overrides.items():
+                if pname not in subgraph.parameters:
+                    raise self.error(f"include {prefix!r}: set names unknown parameter "
+                                     f"{pname!r} of {rel!r}", path, "set",
+                                     hint=_closest(pname, subgraph.parameters,
+                                                   "its parameters"))
+                try:
+                    subgraph.set_value(pname, value)
+                except ModelError as exc:
+                    raise self.rewrap(exc, path, "set") from exc
+            try:
+                g.include(subgraph, prefix, shared=shared)
+            except ModelError as exc:
+                raise self.rewrap(exc, path) from exc
+
+    # -- nodes ------------------------------------------------------------------------
+    def first_pass(self, g: Graph, nodes: Mapping[str, Any]) -> dict:
+        """Check every node's type and keys and collect the state and input names."""
+        specs: dict[str, tuple[_Type, dict, list[str]]] = {}
+        owner: dict[str, str] = {}
+        for name, table in nodes.items():
+            path = ("nodes", name)
+            if not isinstance(table, dict):
+                raise self.error(f"node {name!r} must be a table ([nodes.{name}])", ("nodes",),
+                                 name)
+            if "type" not in table:
+                raise self.error(f"node {name!r} has no 'type'", path,
+                                 hint="valid types: " + ", ".join(NODE_TYPES))
+            tname = table["type"]
+            if not isinstance(tname, str) or tname not in NODE_TYPES:
+                hint = _closest(str(tname), NODE_TYPES, "valid types")
+                if not hint.startswith("valid"):
+                    hint += "; valid types: " + ", ".join(NODE_TYPES)
+                raise self.error(f"node {name!r}: unknown node type {tname!r}", path, "type",
+                                 hint=hint, cls=UnknownNodeTypeError)
+            typ = NODE_TYPES[tname]
+            self.check_keys(table, typ.valid_keys, path, f"node {name!r} (type {tname!r})")
+            coef_keys = [k for k in table if k in typ.coefficient]  # in file order
+            if len(coef_keys) > 1:
+                raise self.error(f"node {name!r}: {' and '.join(map(repr, coef_keys))} give the "
+                                 "same coefficient twice", path, coef_keys[1])
+            for req in typ.required:
+                present = bool(coef_keys) if req in typ.coefficient else req in table
+                if not present:
+                    alias = (" (or " + " or ".join(typ.coefficient[1:]) + ")"
+                             if req in typ.coefficient and len(typ.coefficient) > 1 else "")
+                    raise self.error(f"node {name!r} (type {tname!r}) needs the key "
+                                     f"{req!r}{alias}", path, hint=typ.doc)
+            if tname == "spring":
+                given = [k for k in ("stiffness", "K", "compliance") if k in table]
+                if len(given) != 1:
+                    raise self.error(f"node {name!r} (spring) needs exactly one of stiffness "
+                                     f"(or K) and compliance, got {given or 'none'}", path,
+                                     given[1] if len(given) > 1 else None)
+            variables = self.variable_names(name, tname, typ, table, coef_keys)
+            for v in variables:
+                if v in owner:
+                    raise self.error(f"node {name!r}: variable {v!r} is already defined by node "
+                                     f"{owner[v]!r}", path, _var_key(typ))
+                if v in g.parameters:
+                    raise self.error(f"node {name!r}: variable {v!r} is also declared as a "
+                                     "parameter", path, _var_key(typ),
+                                     hint="a state or input name must differ from every "
+                                          "parameter name")
+                owner[v] = name
+            specs[name] = (typ, table, variables)
+        return specs
+
+    def variable_names(self, name, tname, typ, table, coef_keys) -> list[str]:
+        path = ("nodes", name)
+        if typ.cls is Port or issubclass(typ.cls, (Static, NonlinearStatic, Connection)):
+            return []
+        if issubclass(typ.cls, Storage):
+            if "state" in table:
+                return self.names_value(table["state"], path, "state", f"node {name!r} state")
+            raw = table.get(coef_keys[0]) if coef_keys else next(
+                (table[k] for k in ("stiffness", "K", "compliance") if k in table), None)
+            n = len(raw) if isinstance(raw, list) else 1
+            return [f"x_{name}"] if n == 1 else [f"x_{name}_{i + 1}" for i in range(n)]
+        # sources
+        if "input" in table:
+            return self.names_value(table["input"], path, "input", f"node {name!r} input")
+        dim = self.dim(table, path, name)
+        return [name] if dim in (None, 1) else [f"{name}_{i + 1}" for i in range(dim)]
+
+    def dim(self, table, path, name) -> int | None:
+        if "dim" not in table:
+            return None
+        d = table["dim"]
+        if isinstance(d, bool) or not isinstance(d, int) or d < 1:
+            raise self.error(f"node {name!r}: dim must be a positive integer, not {d!r}", path,
+                             "dim")
+        return d
+
+    def build_node(self, name: str, typ: _Type, table: dict, variables: list[str]) -> Node:
+        path = ("nodes", name)
+        tname = table["type"]
+        opts: dict[str, Any] = {}
+        desc = table.get("description", "")
+        opts["description"] = self.text_value(desc, path, "description",
+                                              f"node {name!r} description")
+        coef = None
+        coef_key = next((k for k in typ.coefficient if k in table), None)
+        cls = typ.cls
+        if issubclass(cls, Storage):
+            opts["state"] = variables
+            if "time_varying" in table:
+                tv = table["time_varying"]
+                if tv not in _READINGS:
+                    raise self.error(f"node {name!r}: time_varying is the reading of a "
+                                     f"coefficient that changes in time, not {tv!r}", path,
+                                     "time_varying",
+                                     hint="use \"state\", \"momentum\" or \"energy\"; to make "
+                                          "a coefficient vary, declare its parameter with "
+                                          "time_varying = true")
+                opts["time_varying"] = tv
+            if cls is Storage:
+                opts["kind"] = self.text_value(table["kind"], path, "kind",
+                                               f"node {name!r} kind")
+            if cls is Spring:
+                if "compliance" in table:
+                    opts["compliance"] = self.matrix(table["compliance"], path, "compliance",
+                                                     f"node {name!r} compliance", diagonal=True)
+                else:
+                    key = "stiffness" if "stiffness" in table else "K"
+                    opts["stiffness"] = self.matrix(table[key], path, key,
+                                                    f"node {name!r} stiffness", diagonal=True)
+            else:
+                coef = self.matrix(table[coef_key], path, coef_key,
+                                   f"node {name!r} coefficient", diagonal=True)
+        elif issubclass(cls, (Static,)):
+            coef = self.matrix(table[coef_key], path, coef_key, f"node {name!r} coefficient",
+                               diagonal=True)
+            d = self.dim(table, path, name)
+            if d is not None:
+                opts["dim"] = d
+        elif cls in (CoulombFriction, QuadraticDrag):
+            coef = self.expression(table[coef_key], path, coef_key,
+                                   f"node {name!r} coefficient")
+            if sp.Symbol("v") in coef.free_symbols:
+                # these blocks write their argument as the symbol v
+                raise self.error(f"node {name!r}: its coefficient may not use a name 'v'",
+                                 path, coef_key, hint="rename it, or write the block as "
+                                                      "type = \"nonlinear\" with input = ...")
+        elif cls is NonlinearStatic:
+            var = table.get("input", "v")
+            var = self.text_value(var, path, "input", f"node {name!r} input")
+            if var in self.symbols:
+                raise self.error(f"node {name!r}: input name {var!r} is also a parameter, state "
+                                 "or input of the model", path, "input" if "input" in table
+                                 else "function",
+                                 hint="choose another name for the function's argument, e.g. "
+                                      "input = \"v_in\"")
+            opts["input"] = var
+            try:
+                placeholder = {var: sp.Symbol(var)}
+            except Exception:  # pragma: no cover - sympy accepts any text
+                placeholder = {}
+            coef = self.expression(table["function"], path, "function",
+                                   f"node {name!r} function", extra=placeholder)
+        elif issubclass(cls, Connection):
+            coef = self.matrix(table[coef_key], path, coef_key, f"node {name!r} gain",
+                               diagonal=False)
+            if cls is Connection and "gyrator" in table:
+                gy = table["gyrator"]
+                if not isinstance(gy, bool):
+                    raise self.error(f"node {name!r}: gyrator must be true or false, not {gy!r}",
+                                     path, "gyrator")
+                opts["gyrator"] = gy
+        elif cls in (EffortSource, FlowSource):
+            opts["input"] = variables
+        elif cls is Port:
+            d = self.dim(table, path, name)
+            if d is not None:
+                opts["dim"] = d
+        try:
+            return typ.build(name, coef, opts)
+        except ModelError as exc:
+            raise self.rewrap(exc, path, coef_key) from exc
+
+    # -- expressions ------------------------------------------------------------------
+    def expression(self, value: Any, path: tuple[str, ...], key: str, what: str, *,
+                   extra: Mapping[str, sp.Basic] | None = None, index=None) -> sp.Basic:
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise self.error(f"{what}: expected a number or an expression text, not "
+                             f"{type(value).__name__} {value!r}", path, key, index=index)
+        if isinstance(value, (int, float)):
+            if isinstance(value, float) and not math.isfinite(value):
+                raise self.error(f"{what}: {value!r} is not a finite number", path, key,
+                                 index=index)
+            return sp.Integer(value) if isinstance(value, int) else sp.Float(value)
+        symbols = dict(self.symbols)
+        if extra:
+            symbols.update(extra)
+        try:
+            expr = parse_expression(value, symbols=symbols, allow_unknown=False)
+        except ExpressionError as exc:
+            if _QUANTITY.match(value):
+                return sp.Float(self.quantity(value, path, key, what, index))
+            raise self.expression_error(exc, value, path, key, what, symbols, index) from None
+        for f in expr.atoms(sp.core.function.AppliedUndef):
+            fname = f.func.__name__
+            if fname.replace("__", ".") not in self.tv_names_of(symbols):
+                line, col = self.value_position(value, path, key, index,
+                                                value.find(fname.split("__")[-1]) + 1)
+                raise self.error(f"{what}: unknown time-varying quantity {fname}(t) in "
+                                 f"{value!r}", hint="declare it under [parameters] with "
+                                                    "time_varying = true", line=line,
+                                 column=col)
+        return expr
+
+    def tv_names_of(self, symbols: Mapping[str, sp.Basic]) -> set[str]:
+        return {n for n, s in symbols.items()
+                if isinstance(s, sp.core.function.AppliedUndef)}
+
+    def quantity(self, value: str, path, key, what, index) -> float:
+        from .units import to_si
+        try:
+            return to_si(value, where=what)
+        except ModelError as exc:
+            line, col = self.value_position(value, path, key, index, 1)
+            raise self.error(exc.message, hint=exc.hint, cls=type(exc), line=line,
+                             column=col) from None
+
+    def value_position(self, value: str, path, key, index, offset: int):
+        line, col = self.loc.locate(path, key, index)
+        hit = self.loc.find_literal(value, line)
+        if hit:
+            lead = len(value) - len(value.lstrip())
+            return hit[0], hit[1] + lead + max(offset, 1) - 1
+        return line, col
+
+    def expression_error(self, exc: ExpressionError, value: str, path, key, what, symbols,
+                         index) -> ModelFileError:
+        m = re.search(r"at column (\d+)", exc.message)
+        offset = int(m.group(1)) if m else 1
+        line, col = self.value_position(value, path, key, index, offset)
+        unknown = re.search(r"unknown name '([^']+)'", exc.message)
+        if unknown:
+            bad = unknown.group(1)
+            cands = [k for k in symbols if k != "t"]
+            near = _closest(bad, cands, "known names")
+            hint = (near + " Or declare it under [parameters]" if near.startswith("did")
+                    else "declare it under [parameters]; " + near)
+            return self.error(f"{what}: unknown name {bad!r} in {value!r}", hint=hint,
+                              cls=ExpressionError, line=line, column=col)
+        text = exc.message
+        return self.error(f"{what}: {text}", hint=exc.hint, cls=ExpressionError, line=line,
+                          column=col)
+
+    def matrix(self, value: Any, path, key, what, *, diagonal: bool):
+        """A scalar expression, an array of rows, or (for stores and static blocks) a flat
+        array meaning the diagonal."""
+        if not isinstance(value, list):
+            return self.expression(value, path, key, what)
+        if not value:
+            raise self.error(f"{what}: empty array", path, key)
+        if all(isinstance(r, list) for r in value):
+            lengths = [len(r) for r in value]
+            if len(set(lengths)) > 1 or 0 in lengths:
+                raise self.error(f"{what}: matrix rows have different lengths {lengths}", path,
+                                 key, hint="every row of a matrix has the same number of "
+                                           "entries")
+            return sp.Matrix([[self.expression(v, path, key, what) for v in r] for r in value])
+        if any(isinstance(r, list) for r in value):
+            raise self.error(f"{what}: mixes rows and scalars", path, key,
+                             hint="a matrix is an array of rows: [[a, b], [c, d]]")
+        if not diagonal:
+            raise self.error(f"{what}: a flat array is ambiguous for a gain", path, key,
+                             hint="write a matrix as an array of rows: [[a, b]] for a row, "
+                                  "[[a], [b]] for a column")
+        return sp.diag(*[self.expression(v, path, key, what) for v in value])
+
+    # -- sections and joins -----------------------------------------------------------
+    def entries(self, value: Any, key: str) -> list[dict]:
+        if not isinstance(value, list) or not all(isinstance(e, dict) for e in value):
+            raise self.error(f"{key!r} must be an array of tables ([[{key}]])", (), key)
+        return value
+
+    def sections(self, g: Graph, value: Any) -> None:
+        for i, entry in enumerate(self.entries(value, "sections")):
+            path = ("sections",)
+            self.check_keys(entry, _SECTION_KEYS, path, f"section {i + 1}", index=i)
+            if "chain" in entry:
+                if {"from", "to", "name"} & set(entry):
+                    raise self.error(f"section {i + 1}: chain replaces from/to and takes no "
+                                     "name", path, "chain", index=i)
+                ends = entry["chain"]
+                if (not isinstance(ends, list) or len(ends) < 2
+                        or not all(isinstance(e, str) for e in ends)):
+                    raise self.error(f"section {i + 1}: chain must be an array of at least two "
+                                     "node names", path, "chain", index=i)
+                pairs = [(a, b, None, "chain", "chain") for a, b in zip(ends, ends[1:])]
+            else:
+                for req in ("from", "to"):
+                    if req not in entry:
+                        raise self.error(f"section {i + 1} has no {req!r}", path, index=i,
+                                         hint="a section is from = \"A\", to = \"B\" (positive "
+                                              "power from A to B), optionally name = \"...\"")
+                a = self.text_value(entry["from"], path, "from", f"section {i + 1} from", i)
+                b = self.text_value(entry["to"], path, "to", f"section {i + 1} to", i)
+                name = entry.get("name")
+                if name is not None:
+                    name = self.text_value(name, path, "name", f"section {i + 1} name", i)
+                pairs = [(a, b, name, "from", "to")]
+            for a, b, name, ka, kb in pairs:
+                for end, k in ((a, ka), (b, kb)):
+                    if end not in g:
+                        line, col = self.loc.locate(path, k, i)
+                        hit = self.loc.find_literal(end, line)
+                        if hit:
+                            line, col = hit[0], hit[1] - 1
+                        raise self.error(f"section {i + 1} names unknown node {end!r}",
+                                         hint=_closest(end, g.nx.nodes, "nodes"),
+                                         cls=DanglingSectionError, line=line, column=col)
+                try:
+                    g.connect(a, b, name=name)
+                except ModelError as exc:
+                    raise self.rewrap(exc, path, None, index=i) from exc
+
+    def joins(self, g: Graph, value: Any) -> None:
+        for i, entry in enumerate(self.entries(value, "joins")):
+            path = ("joins",)
+            self.check_keys(entry, _JOIN_KEYS, path, f"join {i + 1}", index=i)
+            for req in ("a", "b"):
+                if req not in entry:
+                    raise self.error(f"join {i + 1} has no {req!r}", path, index=i,
+                                     hint='a join is a = "inc1.port", b = "inc2.port"')
+            a = self.text_value(entry["a"], path, "a", f"join {i + 1} a", i)
+            b = self.text_value(entry["b"], path, "b", f"join {i + 1} b", i)
+            for end, k in ((a, "a"), (b, "b")):
+                if end not in g:
+                    ports = [blk.name for blk in g.blocks if blk.role == "port"]
+                    raise self.error(f"join {i + 1} names unknown port {end!r}", path, k,
+                                     index=i, hint=_closest(end, ports, "ports"),
+                                     cls=DanglingSectionError)
+            name = entry.get("name")
+            if name is not None:
+                name = self.text_value(name, path, "name", f"join {i + 1} name", i)
+            try:
+                g.join(a, b, name=name)
+            except ModelError as exc:
+                raise self.rewrap(exc, path, None, index=i) from exc
+
+
+def _var_key(typ: _Type) -> str:
+    return "state" if issubclass(typ.cls, Storage) else "input"
+
+
+def _display_path(target: pathlib.Path, including: str, rel: str) -> str:
+    """How messages name an included file: as seen from where the including file is named."""
+    if including.startswith("<") or pathlib.Path(rel).is_absolute():
+        return str(target) if pathlib.Path(rel).is_absolute() else rel
+    return str(pathlib.Path(including).parent / rel)
+
+
+# ----------------------------------------------------------------------------------------
+# Public API
+# ----------------------------------------------------------------------------------------
+
+def loads_model(text: str, *, source: str = "<string>") -> Graph:
+    """Read a model from TOML ``text`` into a :class:`pog.Graph`.
+
+    ``source`` names the text in error messages (``source:line:column: ...``); files named by
+    ``[include.*]`` are found relative to the folder of ``source`` (the current folder when
+    ``source`` is ``"<string>"``).
+
+    Raises
+    ------
+    ModelFileError
+        On any mistake in the text (syntax, unknown type or key, missing key, bad expression
+        or unit, unknown name or node), with the position where it was found.
+    """
+    if not isinstance(text, str):
+        raise ModelFileError(f"model text must be a str, not {type(text).__name__}",
+                             file=source)
+    base = pathlib.Path.cwd() if source.startswith("<") else \
+        pathlib.Path(source).resolve().parent
+    stack = () if source.startswith("<") else (str(pathlib.Path(source).resolve()),)
+    return _Loader(text, source, base, stack).load()
+
+
+def load_model(path: str | pathlib.Path) -> Graph:
+    """Read the model file at ``path`` (TOML) into a :class:`pog.Graph`.
+
+    The graph's name is ``[model] name`` (default: the file's stem). See
+    :func:`loads_model` for the errors raised.
+    """
+    p = pathlib.Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ModelFileError("no such model file", file=str(path),
+                             hint="give the path of a .toml model file, or the name of a "
+                                  "shipped example (pog examples)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ModelFileError(f"cannot read the model file: "
+                             f"{getattr(exc, 'strerror', None) or exc}", file=str(path)) from None
+    return loads_model(text, source=str(path))
+
+
+def examples() -> dict[str, str]:
+    """The example models shipped with pog: ``{name: one-line description}``."""
+    out = {}
+    for f in sorted(EXAMPLES_DIR.glob("*.toml")):
+        try:
+            data = _toml_module().loads(f.read_text(encoding="utf-8"))
+            desc = str(data.get("model", {}).get("description", ""))
+        except Exception as exc:  # a broken example must not break the listing
+            desc = f"(unreadable: {exc})"
+        out[f.stem] = desc.strip().splitlines()[0] if desc.strip() else ""
+    return out
+
+
+def example_path(name: str) -> pathlib.Path:
+    """The path of the shipped example ``name`` (with or without ``.toml``)."""
+    stem = name[:-5] if name.endswith(".toml") else name
+    p = EXAMPLES_DIR / f"{stem}.toml"
+    if "/" in stem or "\\" in stem or not p.is_file():
+        raise ModelFileError(f"no shipped example named {name!r}", file=name,
+                             hint=_closest(stem, examples(), "examples"))
+    return p
+
+
+def locate_error(exc: ModelError, path: str | pathlib.Path) -> ModelError:
+    """``exc`` (raised later, e.g. by :func:`pog.derive` on a graph read from ``path``) with
+    the model file's position of the node it names, when that node is written in the file.
+
+    The result is a :class:`ModelFileError` that is also of ``exc``'s class; ``exc`` itself is
+    returned when it is already located or names no node of the file.
+    """
+    if isinstance(exc, ModelFileError) or not exc.where:
+        return exc
+    try:
+        text = pathlib.Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return exc
+    loc = _Locator(text)
+    for name in (w.strip() for w in str(exc.where).split(",")):
+        if not name:
+            continue
+        line = None
+        if loc._region(("nodes", name), None) is not None:
+            line = loc.locate(("nodes", name))[0]
+        else:
+            region = loc._region(("nodes",), None)
+            hit = loc._key_in(region[0] + 1, region[1], name) if region else None
+            line = hit[0] + 1 if hit else None
+        if line is not None:
+            return _located_class(type(exc))(exc.message, file=str(path), line=line,
+                                             hint=exc.hint)
+    return _located_class(type(exc))(exc.message, file=str(path), hint=exc.hint)
