@@ -9,7 +9,7 @@ strings and huge exponents are rejected with the column where they stand.
 from __future__ import annotations
 
 import ast
-from typing import Callable, Mapping
+from typing import Callable, Iterable, Mapping
 
 import sympy as sp
 
@@ -44,14 +44,16 @@ def parse_expression(
     symbols: Mapping[str, sp.Basic] | None = None,
     allow_unknown: bool = True,
     where: str | None = None,
+    functions: Iterable[str] = (),
 ) -> sp.Expr:
     """Parse ``text`` into a sympy expression without executing anything.
 
     Names resolve, in order, to ``symbols[name]``, the time ``t``, the constants ``pi``/``E``,
     and otherwise to a new plain ``sympy.Symbol`` (or an :class:`ExpressionError` when
     ``allow_unknown`` is false). ``f(t)`` with ``f`` not a known function is the time-varying
-    quantity ``Function('f')(t)``. Dotted names (``em2.L_se``, from composition) are accepted
-    and become the symbol ``em2__L_se``.
+    quantity ``Function('f')(t)``; with ``allow_unknown`` false, ``f`` must be a key of
+    ``symbols`` mapped to ``f(t)`` or be listed in ``functions``. Dotted names (``em2.L_se``,
+    from composition) are accepted and become the symbol ``em2__L_se``.
     """
     if isinstance(text, sp.Basic):
         return text
@@ -75,7 +77,7 @@ def parse_expression(
         raise ExpressionError(f"{_prefix(where)}cannot parse {text!r} at column {col}: {exc.msg}",
                               hint="use numbers, names, + - * / **, and functions such as "
                                    "sin, exp, sqrt, sign") from None
-    conv = _Converter(src, symbols or {}, allow_unknown, where)
+    conv = _Converter(src, symbols or {}, allow_unknown, where, set(functions))
     return conv.visit(tree.body, 0)
 
 
@@ -85,8 +87,9 @@ def _prefix(where: str | None) -> str:
 
 class _Converter:
     def __init__(self, src: str, symbols: Mapping[str, sp.Basic], allow_unknown: bool,
-                 where: str | None):
+                 where: str | None, functions: set[str]):
         self.src, self.symbols, self.allow_unknown, self.where = src, symbols, allow_unknown, where
+        self.functions = functions
 
     def fail(self, node: ast.AST, what: str, hint: str | None = None) -> ExpressionError:
         col = getattr(node, "col_offset", 0) + 1
@@ -215,7 +218,7 @@ class _Converter:
                 known = self.symbols.get(fname)
                 if isinstance(known, sp.core.function.AppliedUndef):
                     return known
-                if not self.allow_unknown:
+                if not self.allow_unknown and fname not in self.functions:
                     raise self.fail(node, f"unknown time-varying quantity {fname!r}",
                                     hint="declare it as a parameter with time_varying = true")
                 return sp.Function(fname.replace(".", "__"))(TIME)

@@ -16,7 +16,6 @@ of strings, one per state or output) and ``time_varying``.
 from __future__ import annotations
 
 import math
-import re
 import sys
 from decimal import Decimal
 from typing import Any, Mapping
@@ -26,7 +25,7 @@ from sympy.core.function import AppliedUndef
 from sympy.printing.str import StrPrinter
 
 from ..errors import ModelFileError
-from ..expr import TIME, parse_expression
+from ..expr import parse_expression
 from ..graph import Parameter
 from ..symbolic import Model
 
@@ -126,13 +125,6 @@ def to_json(model: Model, *, values: Mapping[str, float] | None = None) -> dict:
 
 # -- reading back ---------------------------------------------------------------------------
 
-# pog.parse_expression has no Derivative: a derivative of a time-varying quantity is read
-# by pattern (name and order only) and handed to the parser as a known symbol.
-_DERIVATIVE = re.compile(
-    r"Derivative\(\s*([A-Za-z][A-Za-z0-9_]*)\(\s*t\s*\)\s*,\s*"
-    r"(?:t|\(\s*t\s*,\s*([0-9]+)\s*\))\s*\)")
-
-
 def _fail(message: str, hint: str | None = None) -> ModelFileError:
     return ModelFileError(message, file="<json>", hint=hint)
 
@@ -150,18 +142,8 @@ def _parse(text: Any, where: str, symbols: Mapping[str, sp.Basic],
            functions: set[str]) -> sp.Expr:
     if isinstance(text, bool) or not isinstance(text, (str, int, float)):
         raise _fail(f"{where}: expected an expression text, got {text!r}")
-    if isinstance(text, str):
-        local = dict(symbols)
-
-        def placeholder(m: re.Match) -> str:
-            fname, order = m.group(1), int(m.group(2) or 1)
-            key = f"D{len(local)}__derivative__{fname}"
-            local[key] = sp.Derivative(sp.Function(fname)(TIME), (TIME, order))
-            return key
-
-        text = _DERIVATIVE.sub(placeholder, text)
-        symbols = local
-    expr = parse_expression(text, symbols=symbols, allow_unknown=False, where=f"JSON {where}")
+    expr = parse_expression(text, symbols=symbols, allow_unknown=False, where=f"JSON {where}",
+                            functions=functions)
     unknown = {f.func.__name__ for f in expr.atoms(AppliedUndef)} - functions
     if unknown:
         raise _fail(f"{where}: {', '.join(sorted(unknown))}(t) is not a parameter",
