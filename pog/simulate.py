@@ -1,0 +1,1051 @@
+"""Hybrid simulation of compiled POG models, with named results and an energy balance.
+
+:func:`simulate` integrates ``L(t) ẋ = A x + B u + n`` from a :class:`~pog.compile.CompiledModel`
+(or a model, compiled on the fly) with
+
+* ``"Radau"``, ``"BDF"``, ``"LSODA"``: stiff implicit solvers of :mod:`scipy.integrate`
+  with the exact Jacobian ``L⁻¹ ∂r/∂x`` (sparse for large models);
+* ``"RK45"``: explicit, for non-stiff (reduced) models;
+* ``"fixed-trapezoidal"``: the implicit trapezoidal rule with a fixed step ``dt``,
+  ``L (x₁ − x₀) = dt/2 (r(t₀, x₀) + r(t₁, x₁))``, solved by Newton's method with the exact
+  Jacobian; the same steps every run (real-time / hardware-in-the-loop use). With the C
+  backend the whole loop runs compiled.
+
+Events: zero crossings (:class:`ZeroCrossing`, located by the solver's root finding on its
+dense output) and scheduled times (:class:`Scheduled`), each with an optional state reset.
+Energy accounting integrates the power of every source and dissipative element as extra
+quadrature states, so that every run reports ``∫P_in dt (+ ∫P_exch dt) = ΔE + ∫P_diss dt``
+and its closure error (:class:`EnergyBalance`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import pathlib
+import sys
+import time as _time
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from .errors import ModelError, ParameterError, SignalError, SolverError
+
+__all__ = ["simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled", "EventRecord",
+           "METHODS"]
+
+METHODS = ("Radau", "BDF", "LSODA", "RK45", "fixed-trapezoidal")
+
+
+# ----------------------------------------------------------------------------------------
+# Events
+# ----------------------------------------------------------------------------------------
+
+class _Named:
+    """Read-only view of a state vector by display name (``x["J.omega"]``)."""
+
+    __slots__ = ("_v", "_idx")
+
+    def __init__(self, values, index: Mapping[str, int]):
+        self._v = values
+        self._idx = index
+
+    def __getitem__(self, name: str) -> float:
+        try:
+            return self._v[self._idx[name]]
+        except KeyError:
+            raise SignalError(f"no state {name!r}", where=name,
+                              hint="states: " + ", ".join(self._idx)) from None
+
+    def __contains__(self, name):
+        return name in self._idx
+
+    def keys(self):
+        return self._idx.keys()
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: float(self._v[i]) for k, i in self._idx.items()}
+
+
+@dataclasses.dataclass
+class ZeroCrossing:
+    """An event at the zeros of ``function(t, x)`` (``x`` readable by state name), or of an
+    expression text in the state names (``"C.v_C - 0.5"``).
+
+    ``direction``: +1 rising only, −1 falling only, 0 both. ``reset(t, x)`` may return a
+    ``{state: value}`` dict applied after the event. ``terminal``: stop the run at the
+    first such event (without a reset). Event times are located to the solver's tolerance.
+    """
+
+    name: str
+    function: Callable[[float, Any], float] | str
+    direction: int = 0
+    reset: Callable[[float, Any], Mapping[str, float] | None] | None = None
+    terminal: bool = False
+
+
+@dataclasses.dataclass
+class Scheduled:
+    """Events at given times (s), each with an optional ``reset(t, x) -> {state: value}``."""
+
+    name: str
+    times: Sequence[float]
+    reset: Callable[[float, Any], Mapping[str, float] | None] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class EventRecord:
+    """An event that happened: its name, time (s) and the states just before it."""
+
+    name: str
+    time: float
+    states: Mapping[str, float]
+
+
+# ----------------------------------------------------------------------------------------
+# Results
+# ----------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class EnergyBalance:
+    """``∫P_in dt + ∫P_exch dt = ΔE + ∫P_diss dt`` over a run (J), with its closure error.
+
+    ``supplied`` (by the sources), ``dissipated`` and ``exchanged`` (taken in through
+    time-varying energy coefficients ``L(t)``, :meth:`pog.Model.power_balance`) are per
+    element (J); ``stored_change`` is ``E(t_end) − E(t_0)`` per store (J). ``error`` is
+    ``Σ supplied + Σ exchanged − ΔE − Σ dissipated`` and ``relative_error`` divides it by
+    the largest of the terms.
+    """
+
+    supplied: Mapping[str, float]
+    dissipated: Mapping[str, float]
+    exchanged: Mapping[str, float]
+    stored_change: Mapping[str, float]
+    error: float
+    relative_error: float
+
+    def __str__(self) -> str:
+        rows = [f"  supplied   {k:>20s}: {v: .9g} J" for k, v in self.supplied.items()]
+        rows += [f"  dissipated {k:>20s}: {v: .9g} J" for k, v in self.dissipated.items()]
+        rows += [f"  exchanged  {k:>20s}: {v: .9g} J" for k, v in self.exchanged.items()]
+        rows += [f"  ΔE         {k:>20s}: {v: .9g} J" for k, v in self.stored_change.items()]
+        rows.append(f"  closure error: {self.error:.3g} J (relative {self.relative_error:.3g})")
+        return "energy balance\n" + "\n".join(rows)
+
+
+class Result:
+    """Named channels of a run, all sampled at :attr:`t` (s).
+
+    Channels: states by display name, inputs, outputs, the power of every source and
+    dissipative element (``P_<element>``, W), its running integral (``W_<element>``, J),
+    the stored energy of every store (``E_<store>``, J) and ``E_total``. ``result[name]``
+    gives one channel; :attr:`energy_balance` the balance of the whole run.
+    """
+
+    def __init__(self, t: np.ndarray, channels: dict[str, np.ndarray], *, units=None,
+                 energy_balance: EnergyBalance | None = None,
+                 events: Sequence[EventRecord] = (), stats: Mapping[str, Any] | None = None,
+                 state_names: Sequence[str] = ()):
+        self.t = t
+        self.channels = channels
+        self.energy_balance = energy_balance
+        self.events = list(events)
+        self.stats = dict(stats or {})
+        self.state_names = list(state_names)
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.channels)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The states as an ``(n, N)`` array."""
+        return np.array([self.channels[k] for k in self.state_names])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "t":
+            return self.t
+        try:
+            return self.channels[name]
+        except KeyError:
+            import difflib
+            near = difflib.get_close_matches(name, self.names, n=3)
+            raise SignalError(f"no channel {name!r} in the result", where=name,
+                              hint=("did you mean " + " or ".join(near) + "?") if near
+                              else "channels: " + ", ".join(self.names[:20])) from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.channels or name == "t"
+
+    def __repr__(self) -> str:
+        return (f"Result({len(self.t)} samples, t = {self.t[0]:g}…{self.t[-1]:g} s, "
+                f"{len(self.channels)} channels)")
+
+    @staticmethod
+    def _target(path, overwrite: bool) -> pathlib.Path:
+        p = pathlib.Path(path)
+        if p.exists() and not overwrite:
+            raise ModelError(f"file {str(p)!r} exists already", where=str(p),
+                             hint="pass overwrite=True to replace it, or choose another name")
+        return p
+
+    def to_csv(self, path, *, overwrite: bool = False, channels: Sequence[str] | None = None) -> pathlib.Path:
+        """Write ``t`` and the channels as CSV (header line of names); never replaces an
+        existing file unless ``overwrite``."""
+        p = self._target(path, overwrite)
+        names = list(channels or self.names)
+        data = np.column_stack([self.t] + [self[k] for k in names])
+        np.savetxt(p, data, delimiter=",", header=",".join(["t"] + names), comments="",
+                   fmt="%.17g")
+        return p
+
+    def to_npz(self, path, *, overwrite: bool = False) -> pathlib.Path:
+        """Write ``t`` and every channel to a NumPy ``.npz`` archive (names as keys)."""
+        p = self._target(path, overwrite)
+        if p.suffix != ".npz":
+            raise ModelError(f"{str(p)!r}: an npz archive needs the suffix .npz",
+                             where=str(p), hint="e.g. run.npz")
+        with open(p, "wb") as f:
+            np.savez(f, t=self.t, **self.channels)
+        return p
+
+    def to_pandas(self):
+        """The channels as a ``pandas.DataFrame`` indexed by ``t`` (needs pandas)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ModelError("to_pandas needs pandas", hint="pip install pandas, or use "
+                                                            "to_csv / to_npz") from None
+        return pd.DataFrame(self.channels, index=pd.Index(self.t, name="t"))
+
+
+# ----------------------------------------------------------------------------------------
+# Inputs and time-varying parameters
+# ----------------------------------------------------------------------------------------
+
+def _scalar_signal(value: Any, where: str) -> Callable[[float], float]:
+    if callable(value):
+        return value
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise SignalError(f"{where}: {value!r} is neither a number nor a function of t",
+                          where=where, hint="give a number, a function f(t) or a "
+                                            "pog.blocks.TimeTable") from None
+    if not math.isfinite(v):
+        raise SignalError(f"{where}: value {value!r} is not finite", where=where)
+    return lambda t, v=v: v
+
+
+def _input_function(cm, inputs) -> tuple[Callable[[float], np.ndarray], bool]:
+    """``u(t)`` as one function, and whether it is constant."""
+    m = len(cm.input_names)
+    if m == 0:
+        zero = np.zeros(0)
+        return (lambda t: zero), True
+    if inputs is None:
+        inputs = {}
+    if callable(inputs) and not isinstance(inputs, Mapping):
+        def u_all(t, f=inputs):
+            return np.asarray(f(t), dtype=float).reshape(m)
+        return u_all, False
+    if not isinstance(inputs, Mapping):
+        raise SignalError("inputs must be a mapping {input name: value or f(t)} or a "
+                          "function of t returning all inputs", where="inputs")
+    unknown = [k for k in inputs if k not in cm.input_names]
+    if unknown:
+        raise SignalError(f"unknown input(s) {unknown}", where=", ".join(unknown),
+                          hint="inputs of this model: " + ", ".join(cm.input_names))
+    missing = [k for k in cm.input_names if k not in inputs]
+    if missing:
+        raise SignalError(f"no value for input(s) {', '.join(missing)}",
+                          where=", ".join(missing),
+                          hint="give every input a number or a function of t (0 for none)")
+    fns = [_scalar_signal(inputs[k], f"input {k!r}") for k in cm.input_names]
+    if all(not callable(inputs[k]) for k in cm.input_names):
+        const = np.array([f(0.0) for f in fns], dtype=float)
+        return (lambda t: const), True
+    buf = np.empty(m)
+
+    def u_of(t):
+        out = np.empty(m)
+        for i, f in enumerate(fns):
+            out[i] = f(t)
+        return out
+    del buf
+    return u_of, False
+
+
+def _derivative(f, t: float) -> float:
+    d = getattr(f, "derivative", None)
+    if d is not None:
+        return float(d(t))
+    h = 1e-6 * max(1.0, abs(t))
+    return (float(f(t + h)) - float(f(t - h))) / (2 * h)
+
+
+def _split_params(cm, params: Mapping[str, Any] | None):
+    """Constant overrides, and the time-varying parameters as functions of t."""
+    params = dict(params or {})
+    const, tv = {}, {}
+    for k, v in params.items():
+        if k in cm.time_varying:
+            tv[k] = _scalar_signal(v, f"time-varying parameter {k!r}")
+        else:
+            const[k] = v
+    missing = [k for k in cm.time_varying if k not in tv]
+    if missing:
+        raise ParameterError(f"no function of time for time-varying parameter(s) "
+                             f"{', '.join(missing)}", where=", ".join(missing),
+                             hint="pass params={name: f} with f a function of t "
+                                  "(or a number)")
+    return const, tv
+
+
+# ----------------------------------------------------------------------------------------
+# The run
+# ----------------------------------------------------------------------------------------
+
+class _Budget(Exception):
+    pass
+
+
+class _Progress:
+    """A tqdm bar, shown only if tqdm is installed, stderr is a terminal and the run has
+    lasted more than ``after`` seconds."""
+
+    def __init__(self, t0: float, t1: float, enabled: bool | None, after: float = 3.0):
+        self.t0, self.t1 = t0, t1
+        self.start = _time.perf_counter()
+        self.after = after
+        self.bar = None
+        if enabled is None:
+            enabled = sys.stderr.isatty()
+        self.enabled = enabled
+        if enabled:
+            try:
+                import tqdm  # noqa: F401
+            except ImportError:
+                self.enabled = False
+
+    def update(self, t: float) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            if _time.perf_counter() - self.start < self.after:
+                return
+            from tqdm import tqdm
+            self.bar = tqdm(total=self.t1 - self.t0, unit="s(sim)", leave=False,
+                            file=sys.stderr)
+        self.bar.n = min(t - self.t0, self.t1 - self.t0)
+        self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
+             params: Mapping[str, Any] | None = None, method: str = "Radau",
+             rtol: float = 1e-6, atol: float = 1e-9, dt: float | None = None,
+             max_step: float = np.inf, first_step: float | None = None,
+             events: Iterable[ZeroCrossing | Scheduled] = (), t_eval=None,
+             dt_out: float | None = None, energy: bool = True,
+             max_steps: int = 2_000_000, max_wall_time: float | None = None,
+             progress: bool | None = None, backend: str = "auto",
+             cache_dir=None, p: np.ndarray | None = None) -> Result:
+    """Simulate ``model`` over ``t_span = (t0, t1)`` (s) from ``x0``.
+
+    ``model``: a :class:`~pog.compile.CompiledModel`, a :class:`pog.Model` or a closed loop
+    (compiled here, with ``backend``/``cache_dir``). ``x0``: ``{state name: value}``
+    (others start at 0) or an array. ``inputs``: ``{input name: number | f(t)}`` (every
+    input needs one) or one function of ``t`` returning all inputs. ``params``: overrides
+    of the parameter values by name, and functions of ``t`` for time-varying parameters;
+    ``p`` a ready parameter vector (:meth:`~pog.compile.CompiledModel.parameter_vector`).
+
+    ``method``: one of :data:`METHODS`; ``rtol``/``atol`` for the variable-step ones, ``dt``
+    (s) for ``"fixed-trapezoidal"``. Output at ``t_eval``, or every ``dt_out`` seconds,
+    else at every solver step (every ``dt`` for the fixed step). ``events``:
+    :class:`ZeroCrossing` and :class:`Scheduled`. ``energy``: integrate the powers and
+    report :attr:`Result.energy_balance`. The run stops with a
+    :class:`~pog.errors.SolverError` (time, offending states, hint) when the solver
+    fails or after ``max_steps`` right-hand-side evaluations or ``max_wall_time`` seconds.
+    """
+    from .compile import CompiledModel, compile_model
+
+    if method not in METHODS:
+        raise ModelError(f"unknown method {method!r}", where="method",
+                         hint="use one of " + ", ".join(METHODS))
+    cm = model if isinstance(model, CompiledModel) else compile_model(
+        model, backend=backend, cache_dir=cache_dir)
+    try:
+        t0, t1 = (float(v) for v in t_span)
+    except (TypeError, ValueError):
+        raise ModelError(f"t_span must be (t0, t1), got {t_span!r}", where="t_span") from None
+    if not (math.isfinite(t0) and math.isfinite(t1)) or t1 <= t0:
+        raise ModelError(f"t_span must have t0 < t1, got {t_span!r}", where="t_span")
+    n = cm.n
+    sindex = {name: i for i, name in enumerate(cm.state_names)}
+    x_init = _initial_state(cm, x0, sindex)
+    const, tvf = _split_params(cm, params)
+    if p is None:
+        p = cm.parameter_vector(const)
+    else:
+        p = np.asarray(p, dtype=float)
+        if p.shape != (len(cm.parameter_names),):
+            raise ParameterError(f"parameter vector has shape {p.shape}, expected "
+                                 f"({len(cm.parameter_names)},)", where="p",
+                                 hint="use CompiledModel.parameter_vector(overrides)")
+        if const:
+            raise ParameterError("give either p or parameter overrides in params, not both",
+                                 where="p")
+    u_of, u_const = _input_function(cm, inputs)
+    w_static = cm.runtime_vector()
+    tv_items = [(cm.time_varying[k], f) for k, f in tvf.items()]
+    w_state = {"w": w_static.copy()}  # discrete variables change at events
+
+    if tv_items:
+        def w_of(t):
+            w = w_state["w"].copy()
+            for (iv, idv), f in tv_items:
+                w[iv] = f(t)
+                w[idv] = _derivative(f, t)
+            return w
+    else:
+        def w_of(t):
+            return w_state["w"]
+
+    user_events = list(events)
+    for e in user_events:
+        if not isinstance(e, (ZeroCrossing, Scheduled)):
+            raise ModelError(f"events take pog.simulate.ZeroCrossing or Scheduled, got {e!r}",
+                             where="events")
+    internal = cm.extra.get("discrete_events", []) if isinstance(cm.extra, dict) else []
+    internal_sched = cm.extra.get("scheduled", []) if isinstance(cm.extra, dict) else []
+    if "discrete_init" in cm.extra:
+        for k, v in cm.extra["discrete_init"].items():
+            w_state["w"][int(k)] = v
+
+    npw = len(cm.power_names) if energy else 0
+    progress_bar = _Progress(t0, t1, progress)
+    wall0 = _time.perf_counter()
+    try:
+        if method == "fixed-trapezoidal":
+            if dt is None or not (dt > 0):
+                raise ModelError("method 'fixed-trapezoidal' needs a step dt > 0 (s)",
+                                 where="dt", hint="e.g. dt=1e-4")
+            T, X, Q, records, stats = _run_fixed(cm, t0, t1, dt, x_init, u_of, u_const, w_of,
+                                                 w_state, p, npw, user_events, internal,
+                                                 internal_sched, sindex, max_steps,
+                                                 max_wall_time, progress_bar, bool(tv_items))
+        else:
+            T, X, Q, records, stats = _run_variable(cm, method, t0, t1, x_init, u_of, w_of,
+                                                    w_state, p, npw, rtol, atol, max_step,
+                                                    first_step, user_events, internal,
+                                                    internal_sched, sindex, t_eval, dt_out,
+                                                    max_steps, max_wall_time, progress_bar)
+    finally:
+        progress_bar.close()
+    stats["wall_time"] = _time.perf_counter() - wall0
+    stats["method"] = method
+    stats["backend"] = cm.backend
+    if method == "fixed-trapezoidal" and (t_eval is not None or dt_out is not None):
+        T_old = T
+        T, X, Q = _resample(T, X, Q, t_eval, dt_out, t0, t1)
+        if w_state.get("history") is not None:
+            idx = np.clip(np.searchsorted(T_old, T, side="right") - 1, 0, len(T_old) - 1)
+            w_state["history"] = w_state["history"][:, idx]
+    return _make_result(cm, T, X, Q, u_of, w_of, w_state, p, npw, records, stats, energy)
+
+
+def _initial_state(cm, x0, sindex) -> np.ndarray:
+    n = cm.n
+    x = np.zeros(n)
+    if x0 is None:
+        return x
+    if isinstance(x0, Mapping):
+        for k, v in x0.items():
+            if k not in sindex:
+                import difflib
+                near = difflib.get_close_matches(str(k), list(sindex), n=3)
+                raise SignalError(f"x0 names an unknown state {k!r}", where=str(k),
+                                  hint=("did you mean " + " or ".join(near) + "?") if near
+                                  else "states: " + ", ".join(sindex))
+            x[sindex[k]] = float(v)
+        return x
+    arr = np.asarray(x0, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise SignalError(f"x0 has {arr.size} values, the model has {n} states",
+                          where="x0", hint="states: " + ", ".join(cm.state_names))
+    return arr.copy()
+
+
+def _event_function(e: ZeroCrossing, cm, sindex):
+    f = e.function
+    if isinstance(f, str):
+        import sympy as sp
+
+        from .expr import parse_expression
+        from .graph import symbol_for
+        syms = {name: symbol_for(name) for name in cm.state_names}
+        expr = parse_expression(f, symbols=syms, allow_unknown=False,
+                                where=f"event {e.name!r}")
+        order = [symbol_for(name) for name in cm.state_names]
+        fn = sp.lambdify([sp.Symbol("t"), order], expr, modules="math")
+        return lambda t, x: fn(t, x)
+    if not callable(f):
+        raise ModelError(f"event {e.name!r}: function must be callable or an expression text",
+                         where=e.name)
+    return lambda t, x: f(t, _Named(x, sindex))
+
+
+def _apply_reset(reset, t, x, sindex, name):
+    if reset is None:
+        return x
+    out = reset(t, _Named(x.copy(), sindex))
+    if out is None:
+        return x
+    x = x.copy()
+    if isinstance(out, Mapping):
+        for k, v in out.items():
+            if k not in sindex:
+                raise SignalError(f"event {name!r}: reset names an unknown state {k!r}",
+                                  where=name, hint="states: " + ", ".join(sindex))
+            x[sindex[k]] = float(v)
+        return x
+    arr = np.asarray(out, dtype=float).reshape(-1)
+    if arr.shape != x.shape:
+        raise SignalError(f"event {name!r}: reset returned {arr.size} values for {x.size} "
+                          "states", where=name)
+    return arr
+
+
+def _apply_internal(act: Mapping, w_state) -> None:
+    for k, v in act.get("set", {}).items():
+        w_state["w"][int(k)] = v
+
+
+def _offending(cm, t, x, u, p, w) -> dict[str, float]:
+    """States that are not finite or change fastest relative to their size."""
+    out = {}
+    bad = [i for i in range(cm.n) if not np.isfinite(x[i])]
+    if bad:
+        return {cm.state_names[i]: float(x[i]) for i in bad}
+    try:
+        d = np.asarray(cm.rhs(t, x, u, p, w))
+    except Exception:  # noqa: BLE001 - diagnosis only, the solver error is raised anyway
+        return {cm.state_names[i]: float(x[i]) for i in range(min(cm.n, 4))}
+    score = np.abs(d) / (np.abs(x) + 1e-3 * (np.abs(x).max() + 1e-12))
+    score[~np.isfinite(score)] = np.inf
+    for i in np.argsort(-score)[:4]:
+        out[cm.state_names[i]] = float(x[i])
+    return out
+
+
+def _run_variable(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, rtol, atol,
+                  max_step, first_step, user_events, internal, internal_sched, sindex,
+                  t_eval, dt_out, max_steps, max_wall_time, progress):
+    from scipy.integrate import solve_ivp
+
+    n = cm.n
+    counter = {"nfev": 0, "njev": 0}
+    wall0 = _time.perf_counter()
+    sparse = cm.sparse
+
+    def check_budget(t):
+        counter["nfev"] += 1
+        if counter["nfev"] > max_steps:
+            raise _Budget(f"more than {max_steps} right-hand-side evaluations")
+        if counter["nfev"] % 500 == 0:
+            progress.update(t)
+            if max_wall_time is not None and _time.perf_counter() - wall0 > max_wall_time:
+                raise _Budget(f"wall time above {max_wall_time} s")
+
+    if npw:
+        def fun(t, z):
+            check_budget(t)
+            x = z[:n]
+            u = u_of(t)
+            w = w_of(t)
+            out = np.empty(n + npw)
+            out[:n] = cm.rhs(t, x, u, p, w)
+            out[n:] = cm.power_point(t, x, u, p, w)
+            return out
+
+        def jac(t, z):
+            counter["njev"] += 1
+            J = cm.jacobian(t, z[:n], u_of(t), p, w_of(t))
+            if sparse:
+                import scipy.sparse as sps
+                return sps.block_diag([J, sps.csc_matrix((npw, npw))], format="csc")
+            out = np.zeros((n + npw, n + npw))
+            out[:n, :n] = J
+            return out
+    else:
+        def fun(t, z):
+            check_budget(t)
+            return cm.rhs(t, z, u_of(t), p, w_of(t))
+
+        def jac(t, z):
+            counter["njev"] += 1
+            return cm.jacobian(t, z, u_of(t), p, w_of(t))
+
+    # scheduled times, user and internal
+    sched: list[tuple[float, int, Any]] = []
+    for e in user_events:
+        if isinstance(e, Scheduled):
+            for tt in e.times:
+                if t0 < float(tt) < t1:
+                    sched.append((float(tt), 0, e))
+    for s in internal_sched:
+        for tt, act in zip(s["times"], s["actions"]):
+            if t0 < float(tt) < t1:
+                sched.append((float(tt), 1, act))
+    sched.sort(key=lambda a: (a[0], a[1]))
+    zc = [e for e in user_events if isinstance(e, ZeroCrossing)]
+    zc_fns = [_event_function(e, cm, sindex) for e in zc]
+
+    grid = None
+    if t_eval is not None:
+        grid = np.asarray(t_eval, dtype=float)
+    elif dt_out is not None:
+        k = int(math.floor((t1 - t0) / dt_out + 1e-9))
+        grid = t0 + dt_out * np.arange(k + 1)
+        if grid[-1] < t1 - 1e-12 * max(1, abs(t1)):
+            grid = np.append(grid, t1)
+
+    T_parts, X_parts, W_parts = [], [], []
+    records: list[EventRecord] = []
+    z = np.concatenate([x_init, np.zeros(npw)])
+    t = t0
+    nsteps = 0
+    kw = {}
+    if method in ("Radau", "BDF", "LSODA"):
+        kw["jac"] = jac
+        if sparse and method != "LSODA":
+            import scipy.sparse as sps
+            pat = sps.csc_matrix((np.ones(len(cm._jr)), (cm._jr, cm._jc)), shape=(n, n))
+            kw["jac_sparsity"] = None  # jac is given; the pattern is implied
+            del pat
+    atol_v = np.full(n + npw, atol)
+    if npw:
+        atol_v[n:] = max(atol, 1e-12)
+    si = 0
+    if first_step is not None:
+        kw["first_step"] = first_step
+    while t < t1:
+        t_next = sched[si][0] if si < len(sched) else t1
+        ev_list = []
+        for e, f in zip(zc, zc_fns):
+            def g(tt, zz, f=f):
+                return f(tt, zz[:n])
+            g.direction = e.direction
+            g.terminal = bool(e.terminal or e.reset is not None)
+            ev_list.append(g)
+        for k, d in enumerate(internal):
+            def g(tt, zz, k=k, d=d):
+                w = w_of(tt)
+                if "when" in d and any(w[int(i)] != v for i, v in d["when"].items()):
+                    return 1.0
+                return cm.events(tt, zz[:n], u_of(tt), p, w)[d["event"]]
+            g.direction = d.get("direction", 0)
+            g.terminal = True
+            ev_list.append(g)
+        seg_eval = None
+        if grid is not None:
+            lo = (grid >= t) if not T_parts else (grid > t)
+            seg_eval = np.append(grid[lo & (grid < t_next)], t_next)
+        try:
+            sol = solve_ivp(fun, (t, t_next), z, method=method, rtol=rtol, atol=atol_v,
+                            max_step=max_step, events=ev_list or None, t_eval=seg_eval,
+                            dense_output=False, **kw)
+        except _Budget as exc:
+            raise SolverError(f"simulation stopped: {exc}", time=t,
+                              states=_offending(cm, t, z[:n], u_of(t), p, w_of(t)),
+                              hint="the model may be stiff (use method='Radau' or 'BDF'), "
+                                   "raise max_steps / max_wall_time, or check for a "
+                                   "chattering event") from None
+        except ModelError:
+            raise
+        except (ValueError, FloatingPointError, ZeroDivisionError, OverflowError,
+                np.linalg.LinAlgError) as exc:
+            raise SolverError(f"solver {method} failed: {exc}", time=t,
+                              states=_offending(cm, t, z[:n], u_of(t), p, w_of(t)),
+                              hint="check parameter values and the initial state") from None
+        if sol.status == -1:
+            tf = float(sol.t[-1]) if len(sol.t) else t
+            zf = sol.y[:, -1] if sol.y.size else z
+            raise SolverError(f"solver {method} failed ({sol.message})", time=tf,
+                              states=_offending(cm, tf, zf[:n], u_of(tf), p, w_of(tf)),
+                              hint="the solution may blow up (check signs and parameter "
+                                   "values), or the model is stiff and needs 'Radau'/'BDF'"
+                                   " or a smaller max_step")
+        fired = None
+        if sol.status == 1:
+            best = np.inf
+            for k, te in enumerate(sol.t_events):
+                if len(te) and ev_list[k].terminal and te[-1] < best:
+                    best, fired = te[-1], k
+        if grid is None:
+            nsteps += len(sol.t) - 1
+            T_parts.append(sol.t)
+            X_parts.append(sol.y)
+        else:
+            keep = np.ones(len(sol.t), dtype=bool)
+            if fired is None and len(sol.t) and not np.any(grid == t_next):
+                keep[-1] = False  # the segment end was only asked for to carry the state
+            T_parts.append(sol.t[keep])
+            X_parts.append(sol.y[:, keep])
+        W_parts.append(np.repeat(w_state["w"][:, None], len(T_parts[-1]), axis=1))
+        for k, te in enumerate(sol.t_events or []):
+            if k < len(zc) and not ev_list[k].terminal:
+                for tk, yk in zip(te, sol.y_events[k]):
+                    records.append(EventRecord(zc[k].name, float(tk),
+                                               _Named(yk[:n], sindex).as_dict()))
+        if fired is not None:
+            te = float(sol.t_events[fired][-1])
+            ze = np.array(sol.y_events[fired][-1], dtype=float)
+            if fired < len(zc):
+                e = zc[fired]
+                records.append(EventRecord(e.name, te, _Named(ze[:n], sindex).as_dict()))
+                if e.reset is None:  # terminal, no reset: the run ends here
+                    z, t = ze, te
+                    break
+                ze[:n] = _apply_reset(e.reset, te, ze[:n], sindex, e.name)
+            else:
+                d = internal[fired - len(zc)]
+                records.append(EventRecord(d.get("name", "block event"), te,
+                                           _Named(ze[:n], sindex).as_dict()))
+                _apply_internal(d, w_state)
+            if grid is None:
+                T_parts.append(np.array([te]))
+                X_parts.append(ze[:, None])
+                W_parts.append(w_state["w"][:, None].copy())
+            z, t = ze, te
+            if len(records) > 100000:
+                raise SolverError("more than 100000 events: the event chatters", time=te,
+                                  states=_offending(cm, te, z[:n], u_of(te), p, w_of(te)),
+                                  hint="add hysteresis to the switching condition")
+            continue
+        z = sol.y[:, -1].copy()
+        t = t_next
+        while si < len(sched) and sched[si][0] <= t:
+            tt, kind, obj = sched[si]
+            if kind == 0:
+                records.append(EventRecord(obj.name, tt, _Named(z[:n], sindex).as_dict()))
+                z = z.copy()
+                z[:n] = _apply_reset(obj.reset, tt, z[:n], sindex, obj.name)
+                if grid is None:
+                    T_parts.append(np.array([tt]))
+                    X_parts.append(z[:, None])
+                    W_parts.append(w_state["w"][:, None].copy())
+            else:
+                records.append(EventRecord(obj.get("name", "scheduled"), tt,
+                                           _Named(z[:n], sindex).as_dict()))
+                _apply_internal(obj, w_state)
+            si += 1
+    T = np.concatenate(T_parts) if T_parts else np.array([t0])
+    X = np.concatenate(X_parts, axis=1) if X_parts else z[:, None]
+    Wd = np.concatenate(W_parts, axis=1) if W_parts else w_state["w"][:, None]
+    stats = dict(nfev=counter["nfev"], njev=counter["njev"], nsteps=nsteps)
+    w_state["history"] = Wd
+    return T, X[:n], X[n:], records, stats
+
+
+def _run_fixed(cm, t0, t1, dt, x_init, u_of, u_const, w_of, w_state, p, npw, user_events,
+               internal, internal_sched, sindex, max_steps, max_wall_time, progress,
+               has_tv):
+    """Fixed-step trapezoidal rule; events take effect at the end of the step in which they
+    occur (the step sequence never depends on the solution)."""
+    n = cm.n
+    nsteps = int(round((t1 - t0) / dt))
+    if abs(t0 + nsteps * dt - t1) > 1e-9 * max(1.0, abs(t1)):
+        raise ModelError(f"the span {t1 - t0:g} s is not a whole number of steps dt = {dt:g} s",
+                         where="dt", hint="choose dt dividing t1 - t0")
+    if nsteps > max_steps:
+        raise SolverError(f"{nsteps} fixed steps exceed max_steps = {max_steps}", time=t0,
+                          hint="raise max_steps or dt")
+    sched: list[tuple[int, int, Any]] = []
+    for e in user_events:
+        if isinstance(e, Scheduled):
+            for tt in e.times:
+                k = int(math.ceil((float(tt) - t0) / dt - 1e-9))
+                if 0 < k <= nsteps:
+                    sched.append((k, 0, e))
+    for s in internal_sched:
+        for tt, act in zip(s["times"], s["actions"]):
+            k = int(math.ceil((float(tt) - t0) / dt - 1e-9))
+            if 0 < k <= nsteps:
+                sched.append((k, 1, act))
+    sched.sort(key=lambda a: (a[0], a[1]))
+    zc = [e for e in user_events if isinstance(e, ZeroCrossing)]
+    zc_fns = [_event_function(e, cm, sindex) for e in zc]
+    T = t0 + dt * np.arange(nsteps + 1)
+    X = np.empty((n, nsteps + 1))
+    Q = np.zeros((npw, nsteps + 1))
+    X[:, 0] = x_init
+    records: list[EventRecord] = []
+    use_c = cm.backend == "c" and cm._lib is not None and not zc
+    wall0 = _time.perf_counter()
+    stats = dict(nsteps=nsteps, nfev=0, njev=0)
+
+    def g_all(k, x):
+        t = T[k]
+        vals = [f(t, x) for f in zc_fns]
+        if internal:
+            w = w_of(t)
+            ev = cm.events(t, x, u_of(t), p, w)
+            for d in internal:
+                if "when" in d and any(w[int(i)] != v for i, v in d["when"].items()):
+                    vals.append(1.0)
+                else:
+                    vals.append(ev[d["event"]])
+        return np.array(vals, dtype=float)
+
+    def crossed(g0, g1, direction):
+        if direction > 0:
+            return g0 < 0 <= g1
+        if direction < 0:
+            return g0 > 0 >= g1
+        return (g0 < 0 <= g1) or (g0 > 0 >= g1)
+
+    dirs = [e.direction for e in zc] + [d.get("direction", 0) for d in internal]
+    k = 0
+    g_prev = g_all(0, X[:, 0]) if dirs else None
+    si = 0
+    solver = _TrapPy(cm, p, dt) if not use_c else None
+    Wd = np.repeat(w_state["w"][:, None], nsteps + 1, axis=1)
+    w_state["history"] = Wd
+    while k < nsteps:
+        k_stop = sched[si][0] if si < len(sched) else nsteps
+        if use_c:
+            k_done = _trap_c(cm, T, X, Q, k, k_stop, u_of, w_of, p, npw, stats,
+                             bool(dirs), has_tv)
+        else:
+            k_done = k
+            while k_done < k_stop:
+                x1 = solver.step(T[k_done], X[:, k_done], u_of, w_of)
+                if x1 is None:
+                    raise SolverError("Newton iteration of the trapezoidal rule did not "
+                                      "converge", time=float(T[k_done]),
+                                      states=_offending(cm, T[k_done], X[:, k_done],
+                                                        u_of(T[k_done]), p, w_of(T[k_done])),
+                                      hint="reduce dt")
+                X[:, k_done + 1] = x1
+                if npw:
+                    ta, tb = T[k_done], T[k_done + 1]
+                    Pa = cm.power_point(ta, X[:, k_done], u_of(ta), p, w_of(ta))
+                    Pb = cm.power_point(tb, x1, u_of(tb), p, w_of(tb))
+                    Q[:, k_done + 1] = Q[:, k_done] + 0.5 * dt * (Pa + Pb)
+                k_done += 1
+                if dirs:
+                    g1 = g_all(k_done, x1)
+                    if any(crossed(a, b, d) for a, b, d in zip(g_prev, g1, dirs)):
+                        break
+                    g_prev = g1
+                if max_wall_time is not None and k_done % 1000 == 0 and \
+                        _time.perf_counter() - wall0 > max_wall_time:
+                    raise SolverError(f"wall time above {max_wall_time} s",
+                                      time=float(T[k_done]), hint="raise max_wall_time or dt")
+                if k_done % 2000 == 0:
+                    progress.update(T[k_done])
+        Wd[:, k + 1:k_done + 1] = w_state["w"][:, None]
+        k = k_done
+        if dirs:
+            g1 = g_all(k, X[:, k])
+            stop = False
+            for j, (a, b, d) in enumerate(zip(g_prev, g1, dirs)):
+                if crossed(a, b, d):
+                    x = X[:, k]
+                    if j < len(zc):
+                        e = zc[j]
+                        records.append(EventRecord(e.name, float(T[k]),
+                                                   _Named(x, sindex).as_dict()))
+                        if e.reset is not None:
+                            X[:, k] = _apply_reset(e.reset, T[k], x, sindex, e.name)
+                        elif e.terminal:
+                            stop = True
+                    else:
+                        d_ = internal[j - len(zc)]
+                        records.append(EventRecord(d_.get("name", "block event"), float(T[k]),
+                                                   _Named(x, sindex).as_dict()))
+                        _apply_internal(d_, w_state)
+            if stop:
+                w_state["history"] = Wd[:, :k + 1]
+                return T[:k + 1], X[:, :k + 1], Q[:, :k + 1], records, stats
+            g_prev = g_all(k, X[:, k])
+        while si < len(sched) and sched[si][0] <= k:
+            kk, kind, obj = sched[si]
+            if kind == 0:
+                records.append(EventRecord(obj.name, float(T[k]), _Named(X[:, k],
+                                                                          sindex).as_dict()))
+                X[:, k] = _apply_reset(obj.reset, T[k], X[:, k], sindex, obj.name)
+            else:
+                records.append(EventRecord(obj.get("name", "scheduled"), float(T[k]),
+                                           _Named(X[:, k], sindex).as_dict()))
+                _apply_internal(obj, w_state)
+            si += 1
+            if solver is not None:
+                solver.invalidate()
+            if dirs:
+                g_prev = g_all(k, X[:, k])
+    return T, X, Q, records, stats
+
+
+class _TrapPy:
+    """Trapezoidal step in Python: ``L(t1)(x1 − x0) = dt/2 (r0 + r1)`` by Newton's method
+    with the exact Jacobian; a constant linear model is factorised once."""
+
+    def __init__(self, cm, p, dt):
+        self.cm, self.p, self.dt = cm, p, dt
+        self.fact = None
+        self.reuse = cm.jac_const and cm.L_const
+
+    def invalidate(self):
+        self.fact = None
+
+    def step(self, ta, xa, u_of, w_of):
+        cm, p, h = self.cm, self.p, self.dt
+        tb = ta + h
+        ua, wa, ub, wb = u_of(ta), w_of(ta), u_of(tb), w_of(tb)
+        r0 = cm.residual(ta, xa, ua, p, wa)
+        L = cm.L(tb, p, wb)
+        x1 = np.array(xa, dtype=float)
+        if self.fact is None or not self.reuse:
+            J = cm.jacobian_residual(tb, x1, ub, p, wb)
+            M = L - 0.5 * h * J
+            if cm.sparse:
+                import scipy.sparse.linalg as spl
+                self.fact = ("splu", spl.splu(M.tocsc()))
+            else:
+                import scipy.linalg as sla
+                self.fact = ("lu", sla.lu_factor(M))
+        for it in range(20):
+            r1 = cm.residual(tb, x1, ub, p, wb)
+            res = 0.5 * h * (r0 + r1) - L @ (x1 - xa)
+            dx = cm._apply(self.fact, res)
+            x1 = x1 + dx
+            if not np.all(np.isfinite(x1)):
+                return None
+            if cm.jac_const or np.max(np.abs(dx)) <= 1e-12 * (1.0 + np.max(np.abs(x1))):
+                return x1
+        return None
+
+
+def _trap_c(cm, T, X, Q, k0, k1, u_of, w_of, p, npw, stats, with_events, has_tv):
+    """Run the compiled trapezoidal kernel from step ``k0`` to ``k1`` (or to a step where an
+    event function changed sign); returns the step index reached."""
+    import ctypes
+    lib = cm._lib
+    n = cm.n
+    m = len(cm.input_names)
+    nw = len(cm.runtime_names)
+    ksteps = k1 - k0
+    Tg = T[k0:k1 + 1]
+    U = np.ascontiguousarray(np.array([u_of(t) for t in Tg]).reshape(ksteps + 1, max(m, 0))
+                             if m else np.zeros((ksteps + 1, 1)))
+    W = np.ascontiguousarray(np.array([w_of(t) for t in Tg]).reshape(ksteps + 1, nw)
+                             if nw else np.zeros((ksteps + 1, 1)))
+    Xo = np.empty((ksteps + 1, n))
+    Qo = np.zeros(max(cm.meta and len(cm.power_names), 1))
+    x0 = np.ascontiguousarray(X[:, k0])
+    pv = np.ascontiguousarray(p if len(p) else np.zeros(1))
+    info = np.zeros(1, dtype=np.int32)
+    dp = ctypes.POINTER(ctypes.c_double)
+    ip = ctypes.POINTER(ctypes.c_int)
+    flags = (1 if (cm.jac_const and cm.L_const) else 0) | (2 if cm.jac_const else 0) | \
+        (4 if with_events else 0)
+    ret = lib.pog_trap(float(T[k0]), float(T[1] - T[0]), ksteps, x0.ctypes.data_as(dp),
+                       U.ctypes.data_as(dp), m if m else 1, W.ctypes.data_as(dp),
+                       nw if nw else 1, pv.ctypes.data_as(dp), Xo.ctypes.data_as(dp),
+                       Qo.ctypes.data_as(dp), cm._jr.ctypes.data_as(ip),
+                       cm._jc.ctypes.data_as(ip), cm._lr.ctypes.data_as(ip),
+                       cm._lc.ctypes.data_as(ip), 20, 1e-12, flags,
+                       info.ctypes.data_as(ip))
+    if ret < 0:
+        s = -ret - 1
+        reason = {1: "the Newton matrix L − dt/2 J is singular",
+                  2: "the state is not finite", 3: "Newton's method did not converge"}
+        raise SolverError(f"trapezoidal step failed: {reason.get(int(info[0]), 'error')}",
+                          time=float(Tg[s]),
+                          states=_offending(cm, Tg[s], Xo[s], u_of(Tg[s]), p, w_of(Tg[s])),
+                          hint="reduce dt, or check the parameter values")
+    done = int(ret)
+    X[:, k0:k0 + done + 1] = Xo[:done + 1].T
+    if npw:
+        # powers at the grid points (vectorised), integrated by the same trapezoid rule
+        tt = Tg[:done + 1]
+        Pw = cm.powers(tt, Xo[:done + 1].T, U[:done + 1].T[:m] if m else np.zeros((0, done + 1)),
+                       p, W[:done + 1].T[:nw] if nw else np.zeros((0, done + 1)))
+        Pw = np.broadcast_to(Pw, (npw, done + 1))
+        inc = 0.5 * (tt[1:] - tt[:-1]) * (Pw[:, 1:] + Pw[:, :-1])
+        Q[:, k0 + 1:k0 + done + 1] = Q[:, k0:k0 + 1] + np.cumsum(inc, axis=1)
+    stats["nfev"] += done
+    return k0 + done
+
+
+def _resample(T, X, Q, t_eval, dt_out, t0, t1):
+    if t_eval is not None:
+        grid = np.asarray(t_eval, dtype=float)
+    else:
+        k = int(math.floor((t1 - t0) / dt_out + 1e-9))
+        grid = t0 + dt_out * np.arange(k + 1)
+    Xi = np.array([np.interp(grid, T, row) for row in X])
+    Qi = np.array([np.interp(grid, T, row) for row in Q]) if len(Q) else np.zeros((0, len(grid)))
+    return grid, Xi, Qi
+
+
+def _make_result(cm, T, X, Q, u_of, w_of, w_state, p, npw, records, stats, energy) -> Result:
+    N = len(T)
+    m = len(cm.input_names)
+    U = np.array([u_of(t) for t in T]).T.reshape(m, N) if m else np.zeros((0, N))
+    nw = len(cm.runtime_names)
+    W = np.array([w_of(t) for t in T]).T.reshape(nw, N) if nw else np.zeros((0, N))
+    hist = w_state.get("history")
+    if nw and hist is not None and hist.shape == (nw, N):
+        # discrete variables as they were during the run; time-varying ones from f(t)
+        tv_rows = {i for pair in cm.time_varying.values() for i in pair}
+        for i in range(nw):
+            if i not in tv_rows:
+                W[i] = hist[i]
+    channels: dict[str, np.ndarray] = {}
+    for i, name in enumerate(cm.state_names):
+        channels[name] = X[i]
+    for i, name in enumerate(cm.input_names):
+        channels.setdefault(name, U[i])
+    Y = cm.outputs(T, X, U, p, W)
+    for i, name in enumerate(cm.output_names):
+        channels.setdefault(name, np.broadcast_to(Y[i], (N,)).astype(float))
+    for k, name in enumerate(cm.runtime_names):
+        if not name.startswith("d") or "/dt" not in name:
+            channels.setdefault(name, W[k])
+    P = np.broadcast_to(cm.powers(T, X, U, p, W), (len(cm.power_names), N))
+    for i, name in enumerate(cm.power_names):
+        channels[name] = np.array(P[i], dtype=float)
+    E = np.broadcast_to(cm.energies(T, X, U, p, W), (len(cm.energy_names), N))
+    for i, name in enumerate(cm.energy_names):
+        channels[name] = np.array(E[i], dtype=float)
+    if len(cm.energy_names):
+        channels["E_total"] = np.sum(E, axis=0)
+    balance = None
+    if energy and npw:
+        for i, name in enumerate(cm.power_names):
+            channels["W" + name[1:]] = Q[i] - Q[i, 0]
+        sup, dis, exc = {}, {}, {}
+        for i, (name, kind) in enumerate(zip(cm.power_names, cm.power_kinds)):
+            val = float(Q[i, -1] - Q[i, 0])
+            {"supply": sup, "dissipation": dis, "exchanged": exc}[kind][name[2:]] = val
+        dE = {name[2:]: float(E[i, -1] - E[i, 0]) for i, name in enumerate(cm.energy_names)}
+        err = sum(sup.values()) + sum(exc.values()) - sum(dE.values()) - sum(dis.values())
+        scale = max([abs(v) for v in (*sup.values(), *dis.values(), *exc.values(),
+                                      *dE.values())] + [abs(sum(dE.values()))] +
+                    [float(np.max(np.abs(channels.get("E_total", np.zeros(1)))))] + [1e-300])
+        balance = EnergyBalance(sup, dis, exc, dE, float(err), float(abs(err) / scale))
+    elif energy and len(cm.energy_names):
+        dE = {name[2:]: float(E[i, -1] - E[i, 0]) for i, name in enumerate(cm.energy_names)}
+        scale = max([abs(v) for v in dE.values()] + [1e-300])
+        balance = EnergyBalance({}, {}, {}, dE, float(-sum(dE.values())),
+                                float(abs(sum(dE.values())) / scale))
+    return Result(np.asarray(T, dtype=float), channels, energy_balance=balance, events=records,
+                  stats=stats, state_names=cm.state_names)
