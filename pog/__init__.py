@@ -13,6 +13,11 @@ from .graph import (EFFORT, FLOW, Capacitor, Connection, CoulombFriction, Damper
                     NonlinearStatic, Node, Parameter, Port, QuadraticDrag, Resistor, Section,
                     Source, Spring, Static, Storage, Transformer, symbol_for)
 from .symbolic import Block, Model, PassivityReport, PowerBalance, derive
+from .compile import CompiledModel, compile_model
+from .blocks import ClosedLoop
+# the function shadows its module's name on the package; `pog.simulate` is the function,
+# `from pog.simulate import Result` still reaches the module
+from .simulate import EnergyBalance, Result, Scheduled, ZeroCrossing, simulate
 
 __version__ = "0.1.0"
 
@@ -23,6 +28,8 @@ __all__ = [
     "Connection", "Transformer", "Gyrator",
     "Source", "EffortSource", "FlowSource", "Port", "FLOW", "EFFORT", "symbol_for",
     "derive", "Model", "Block", "PowerBalance", "PassivityReport",
+    "compile_model", "CompiledModel", "ClosedLoop",
+    "simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled",
     "parse_expression", "TIME", "__version__",
     *_errors_all,
 ]

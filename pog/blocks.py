@@ -496,6 +496,7 @@ class ClosedLoop:
         self.name = name or f"{plant.name}_loop"
         self.blocks: list[Block] = []
         self.driven: dict[str, str] = {}
+        self.driven_parameters: dict[str, str] = {}
         self._params: dict[str, float] = {}
 
     def add(self, *blocks: Block) -> "ClosedLoop":
@@ -508,15 +509,24 @@ class ClosedLoop:
         return self
 
     def drive(self, plant_input: str, signal: str) -> "ClosedLoop":
-        """Feed ``signal`` to the plant input named ``plant_input``."""
+        """Feed ``signal`` to the plant input named ``plant_input``, or to a time-varying
+        parameter of the plant (an inverter's modulation ``m_q(t)``, a gear ratio
+        ``R_q(t)``), which then follows the signal instead of a function of time."""
         names = self.plant.symbols
         inputs = [names[s] for s in self.plant.inputs]
-        if plant_input not in inputs:
-            raise SignalError(f"the plant has no input {plant_input!r}", where=plant_input,
-                              hint="inputs: " + ", ".join(inputs))
-        if plant_input in self.driven:
+        varying = [k for k, p in self.plant.parameters.items() if p.time_varying]
+        if plant_input not in inputs and plant_input not in varying:
+            raise SignalError(f"the plant has no input or time-varying parameter "
+                              f"{plant_input!r}", where=plant_input,
+                              hint="inputs: " + ", ".join(inputs) +
+                                   ("; time-varying parameters: " + ", ".join(varying)
+                                    if varying else ""))
+        if plant_input in self.driven or plant_input in self.driven_parameters:
             raise SignalError(f"plant input {plant_input!r} is driven twice", where=plant_input)
-        self.driven[plant_input] = signal
+        if plant_input in inputs:
+            self.driven[plant_input] = signal
+        else:
+            self.driven_parameters[plant_input] = signal
         return self
 
     # -- assembly ---------------------------------------------------------------------
@@ -575,6 +585,7 @@ class ClosedLoop:
                 signal(o)
         usub = {input_sym[k]: signal(v) for k, v in self.driven.items()}
         del sub_u
+        usub.update(self._parameter_substitution(spec, signal, state_sym))
         rhs = [e.xreplace(usub) for e in spec.rhs]
         outs = [e.xreplace(usub) for e in spec.outputs]
         powers = {k: (kind, e.xreplace(usub)) for k, (kind, e) in spec.powers.items()}
@@ -582,7 +593,8 @@ class ClosedLoop:
         states = list(spec.states) + [s for s, _, _ in new_states]
         names = list(spec.state_names) + [nm for _, nm, _ in new_states]
         rhs += [d for _, _, d in new_states]
-        L = sp.SparseMatrix(len(states), len(states), dict(sp.SparseMatrix(spec.L).todok()))
+        L = sp.SparseMatrix(len(states), len(states),
+                            {k: v.xreplace(usub) for k, v in sp.SparseMatrix(spec.L).todok().items()})
         for i in range(n0, len(states)):
             L[i, i] = 1
         ext = [s for s in spec.inputs if s not in usub]
@@ -613,11 +625,37 @@ class ClosedLoop:
             L=L, rhs=rhs, output_names=list(spec.output_names) + sig_names + drv,
             outputs=outs, parameters=params, parameter_symbols=psyms,
             runtime_names=rt_names, runtime_symbols=rt_syms, runtime_defaults=rt_def,
-            time_varying=dict(spec.time_varying), powers=powers, energies=dict(spec.energies),
+            time_varying={k: v for k, v in spec.time_varying.items()
+                          if k not in self.driven_parameters},
+            powers=powers, energies={k: e.xreplace(usub) for k, e in spec.energies.items()},
             events=ev_exprs, block_states=dict(spec.block_states),
             extra={"discrete_events": discrete_events, "scheduled": scheduled,
                    "discrete_init": {str(base_w + i): v
                                      for i, (_, _, v) in enumerate(runtime_extra)}})
+
+    def _parameter_substitution(self, spec, signal, state_sym) -> dict:
+        """Run-time symbols of driven time-varying parameters → their signals (and their
+        time derivatives, where the model needs them: those signals must not depend on a
+        state, whose derivative the algebra does not have)."""
+        out = {}
+        states = set(state_sym.values())
+        for name, sig in self.driven_parameters.items():
+            iv, idd = spec.time_varying[name]
+            expr = signal(sig)
+            out[spec.runtime_symbols[iv]] = expr
+            der = spec.runtime_symbols[idd]
+            used = any(der in e.free_symbols for e in (*spec.rhs, *spec.outputs,
+                                                       *[e for _, e in spec.powers.values()],
+                                                       *sp.SparseMatrix(spec.L).values()))
+            if used:
+                if expr.free_symbols & states:
+                    raise SignalError(
+                        f"the model needs d/dt of {name!r}, but the signal {sig!r} driving it "
+                        "depends on a state", where=name,
+                        hint="drive it with a signal of time (a TimeTable), or use the "
+                             "'state' reading of the time-varying coefficient")
+                out[der] = sp.diff(expr, TIME)
+        return out
 
     def _expand(self, b: Block, signal, new_states, runtime_extra, events, schedules,
                 resolved, base_w) -> None:
@@ -669,6 +707,12 @@ class ClosedLoop:
         for oname, e in out_expr.items():
             for k in self.driven:
                 if input_sym[k] in e.free_symbols:
+                    G.add_edge(k, oname, via=f"plant feed-through {k} → {oname}")
+        for k, v in self.driven_parameters.items():
+            G.add_edge(v, k, via=f"drive {k}")
+            sym = spec.runtime_symbols[spec.time_varying[k][0]]
+            for oname, e in out_expr.items():
+                if sym in e.free_symbols:
                     G.add_edge(k, oname, via=f"plant feed-through {k} → {oname}")
         try:
             cycle = nx.find_cycle(G)

@@ -227,3 +227,31 @@ def test_signal_errors():
         PI("pi", "a", K_P=1, K_I=0)
     with pytest.raises(SignalError, match="increase"):
         Lookup1D("tab", "a", [0, 0], [1, 2])
+
+
+def test_driving_a_time_varying_parameter_with_a_controller():
+    """A speed loop acting through a modulated gear ratio r(t) = K_P (w_ref − w), driven by a
+    block signal instead of a function of time; the ratio's derivative is not needed."""
+    import pog
+    from pog.blocks import ClosedLoop, Gain, Sum, Constant
+
+    g = pog.Graph("modulated")
+    g.parameter("r", time_varying=True)
+    g.parameter("J", 2.0)
+    g.parameter("b", 0.5)
+    g.add(pog.EffortSource("T", input="T"), pog.Transformer("R", "r"),
+          pog.Inertia("J", "J", state="w"), pog.Damper("b", "b"))
+    g.chain("T", "R", "J", "b")
+    # without the rotor inertia the source would impose the torque through r: add one
+    plant = pog.derive(g)
+    loop = ClosedLoop(plant)
+    loop.add(Constant("w_ref", 3.0), Sum("e", ["w_ref", "w"], "+-"), Gain("ratio", "e", 4.0),
+             Constant("T0", 1.0))
+    loop.drive("T", "T0")
+    loop.drive("r", "ratio")
+    res = pog.simulate(loop, (0.0, 20.0), {"w": 0.0}, method="Radau", rtol=1e-9, atol=1e-12)
+    # J ẇ = r·T0 − b w with r = 4 (3 − w): steady state 4 (3 − w) = 0.5 w → w = 12/4.5
+    assert res["w"][-1] == pytest.approx(12 / 4.5, rel=1e-6)
+    assert abs(res.energy_balance.relative_error) < 1e-6
+    with pytest.raises(pog.SignalError, match="no input or time-varying parameter 'q'"):
+        ClosedLoop(plant).drive("q", "T0")
