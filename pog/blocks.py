@@ -31,7 +31,7 @@ from .graph import _check_name, symbol_for
 
 __all__ = ["ClosedLoop", "Block", "Gain", "Sum", "Saturation", "PI", "FirstOrderLag",
            "RateLimiter", "Lookup1D", "Lookup2D", "TimeTable", "Hysteresis", "StateMachine",
-           "ScheduledSwitch", "Constant"]
+           "ScheduledSwitch", "Constant", "Expression"]
 
 
 class _Ctx:
@@ -128,6 +128,38 @@ class Sum(Block):
                     sp.Integer(0))]
 
 
+class Expression(Block):
+    """``y = f(inputs)``: a formula of signals and parameters, written as text and parsed by
+    the safe parser (never evaluated). ``inputs`` maps the names used in the formula to
+    signal names (or is a list of signal names used as they are, if they are identifiers);
+    other names in the formula must be parameters of the plant or of other blocks.
+
+    >>> Expression("I_pp", {"P": "P_pp", "V": "V_dc"}, "P / V")     # doctest: +SKIP
+    """
+
+    def __init__(self, name: str, inputs: Mapping[str, str] | Sequence[str], formula: str):
+        if isinstance(inputs, Mapping):
+            local = dict(inputs)
+        else:
+            local = {}
+            for s in inputs:
+                _check_name(s.replace(".", "_"), "formula input")
+                local[s.replace(".", "_")] = s
+        super().__init__(name, list(local.values()))
+        self.local = list(local)
+        from .expr import parse_expression
+        self._placeholders = {k: sp.Dummy(k) for k in self.local}
+        self.formula = parse_expression(formula, symbols=self._placeholders,
+                                        where=f"block {name!r} formula")
+
+    def equations(self, ins, ctx):
+        params = {s for s in self.formula.free_symbols if s not in self._placeholders.values()}
+        for s in params:
+            ctx.param(s.name, s.name.replace("__", "."))
+        return [self.formula.xreplace({self._placeholders[k]: v
+                                       for k, v in zip(self.local, ins)})]
+
+
 def _clip(v, lo, hi):
     if lo is not None:
         v = sp.Max(v, lo)
@@ -166,21 +198,34 @@ class PI(Block):
 
     def __init__(self, name: str, reference: str, measurement: str | None = None, *,
                  K_P: float | str, K_I: float | str, u_min: float | None = None,
-                 u_max: float | None = None, T_t: float | str | None = None):
+                 u_max: float | None = None, T_t: float | str | None = None,
+                 u_min_signal: str | None = None, u_max_signal: str | None = None):
         ins = [reference] + ([measurement] if measurement is not None else [])
-        super().__init__(name, ins, [name, f"{name}.v"])
+        self._n_err = len(ins)
+        for which, fixed, sig in (("u_min", u_min, u_min_signal), ("u_max", u_max, u_max_signal)):
+            if fixed is not None and sig is not None:
+                raise SignalError(f"PI {name!r}: give {which} or {which}_signal, not both",
+                                  where=name)
+        # limits that move with the plant (an engine's full-load torque at its speed)
+        self._limit_signals = [s for s in (u_min_signal, u_max_signal) if s is not None]
+        super().__init__(name, ins + self._limit_signals, [name, f"{name}.v"])
         if isinstance(K_I, (int, float)) and K_I <= 0:
             raise SignalError(f"PI {name!r}: K_I is an integral time and must be > 0 s",
                               where=name, hint="K_I = K_P / (integral gain)")
         self.K_P, self.K_I, self.u_min, self.u_max, self.T_t = K_P, K_I, u_min, u_max, T_t
+        self.u_min_signal, self.u_max_signal = u_min_signal, u_max_signal
 
     def equations(self, ins, ctx):
+        lim = dict(zip(self._limit_signals, ins[self._n_err:]))
+        ins = ins[:self._n_err]
         e = ins[0] - ins[1] if len(ins) == 2 else ins[0]
         KP = ctx.param("K_P", self.K_P)
         KI = ctx.param("K_I", self.K_I)
         Tt = KI if self.T_t is None else ctx.param("T_t", self.T_t)
-        lo = None if self.u_min is None else ctx.param("u_min", self.u_min)
-        hi = None if self.u_max is None else ctx.param("u_max", self.u_max)
+        lo = lim.get(self.u_min_signal) if self.u_min_signal else (
+            None if self.u_min is None else ctx.param("u_min", self.u_min))
+        hi = lim.get(self.u_max_signal) if self.u_max_signal else (
+            None if self.u_max is None else ctx.param("u_max", self.u_max))
         I = ctx.state_symbol("I")
         v = KP * e + I
         u = _clip(v, lo, hi)

@@ -255,3 +255,30 @@ def test_driving_a_time_varying_parameter_with_a_controller():
     assert abs(res.energy_balance.relative_error) < 1e-6
     with pytest.raises(pog.SignalError, match="no input or time-varying parameter 'q'"):
         ClosedLoop(plant).drive("q", "T0")
+
+
+def test_expression_block_and_signal_limits_of_a_pi():
+    """A PI whose upper limit is a signal (a speed-dependent torque limit), fed through an
+    Expression block; at steady state the limit binds and the integral does not wind up."""
+    import pog
+    from pog.blocks import PI, ClosedLoop, Constant, Expression
+
+    g = pog.Graph("spin")
+    g.parameter("J", 1.0)
+    g.parameter("b", 0.2)
+    g.add(pog.EffortSource("T", input="T"), pog.Inertia("J", "J", state="w"),
+          pog.Damper("b", "b"))
+    g.chain("T", "J", "b")
+    loop = ClosedLoop(pog.derive(g))
+    loop.add(Constant("w_ref", 10.0),
+             Expression("T_max", {"w": "w"}, "1 + 0.05*w"),   # limit rises with speed
+             PI("pi", "w_ref", "w", K_P=5.0, K_I=0.5, u_min=0.0, u_max_signal="T_max"))
+    loop.drive("T", "pi")
+    res = pog.simulate(loop, (0.0, 150.0), {"w": 0.0}, method="Radau", rtol=1e-8, atol=1e-10)
+    # limited: b w = 1 + 0.05 w → w = 1/0.15 below the reference
+    assert res["w"][-1] == pytest.approx(1 / 0.15, rel=1e-4)
+    assert res["pi"][-1] == pytest.approx(1 + 0.05 / 0.15, rel=1e-4)
+    with pytest.raises(pog.SignalError, match="not both"):
+        PI("p", "a", "b", K_P=1, K_I=1, u_max=2.0, u_max_signal="c")
+    with pytest.raises(pog.ExpressionError, match="column"):
+        Expression("bad", ["x"], "x.__class__")
