@@ -622,8 +622,16 @@ class ClosedLoop:
                               hint="a block output, a plant state, output or input, or 't'")
 
         def plant_out(name):
+            # only what the output feeds through: substituting every driven input would
+            # recurse through controllers that measure this very output
             e = out_expr[name]
-            return e.xreplace({input_sym[k]: signal(v) for k, v in self.driven.items()})
+            sub = {input_sym[k]: signal(v) for k, v in self.driven.items()
+                   if input_sym[k] in e.free_symbols}
+            for k, v in self.driven_parameters.items():
+                sym = spec.runtime_symbols[spec.time_varying[k][0]]
+                if sym in e.free_symbols:
+                    sub[sym] = signal(v)
+            return e.xreplace(sub)
 
         for b in self.blocks:
             for o in b.outputs:

@@ -1,0 +1,154 @@
+"""Every number of the HEWL model, in one place, with where it comes from.
+
+Values are SI. ``source`` is ``"Table I"`` (the paper's Table I), ``"paper"`` (its text or
+equations), ``"notes §N"`` (the project's reference notes, which give what the paper leaves
+out, with their reasoning: ``docs/hewl.md`` cites them) or ``"design"`` (a choice of this
+model, explained in ``docs/hewl.md``). Names are the model's parameter names: scoped
+(``em2.L_se``) for plant parameters, plain for controller, strategy and cycle settings.
+``hewl simulate --set NAME=VALUE`` overrides any of them, checked against ``bounds``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Iterator, Mapping
+
+__all__ = ["Param", "PARAMETERS", "defaults", "check_value"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Param:
+    """A parameter: SI value, unit, source, meaning, and the open interval it must lie in."""
+
+    value: float
+    unit: str
+    source: str
+    text: str
+    bounds: tuple[float, float] = (0.0, math.inf)
+
+
+def _machine(prefix: str, which: str) -> Iterator[tuple[str, Param]]:
+    yield from {
+        f"{prefix}.p": Param(4, "", "Table I", f"{which} pole pairs", (0.5, 64)),
+        f"{prefix}.L_se": Param(32.68e-6, "H", "Table I", f"{which} stator inductance L_s + M_s0/2"),
+        f"{prefix}.J_M": Param(0.22, "kg m^2", "Table I", f"{which} rotor inertia"),
+        f"{prefix}.R_s": Param(0.95e-3, "Ohm", "Table I", f"{which} stator resistance"),
+        f"{prefix}.K_q": Param(0.65, "N m/A", "Table I", f"{which} torque constant"),
+        f"{prefix}.b_M": Param(1e-3, "N m s/rad", "Table I", f"{which} rotor viscous friction",
+                               (-1e-300, math.inf)),
+        f"{prefix}.R_sq": Param(2.64e-9, "V/A^2", "Table I", f"{which} quadratic Joule losses",
+                                (-1e-300, math.inf)),
+        f"{prefix}.b_c": Param(0.83e-6, "N m", "Table I", f"{which} Coulomb friction",
+                               (-1e-300, math.inf)),
+        f"{prefix}.b_Mq": Param(3.4e-9, "N m s^2/rad^2", "Table I", f"{which} air friction",
+                                (-1e-300, math.inf)),
+    }.items()
+
+
+_NONNEG = (-1e-300, math.inf)
+
+PARAMETERS: dict[str, Param] = {
+    **dict(_machine("em2", "EM2")),
+    **dict(_machine("em1", "EM1")),
+    # planetary gear set (bodies c, p, s, r, a, m); gear inertias without the rotors, which
+    # the reduction lumps in: J_s = 0.67e-3 + J_M, J_m = 0.45e-3 + J_M (Table I)
+    "pg.J_c": Param(0.047, "kg m^2", "Table I", "carrier inertia (with the engine's, see notes §5.1)"),
+    "pg.J_p": Param(0.63e-3, "kg m^2", "Table I", "planet inertia"),
+    "pg.J_s": Param(0.67e-3, "kg m^2", "Table I", "sun gear inertia, without EM2's rotor"),
+    "pg.J_r": Param(0.06, "kg m^2", "Table I", "ring inertia"),
+    "pg.J_a": Param(8.6e-3, "kg m^2", "Table I", "gear a inertia"),
+    "pg.J_m": Param(0.45e-3, "kg m^2", "Table I", "gear m inertia, without EM1's rotor"),
+    **{f"pg.b_{b}": Param(1e-3, "N m s/rad", "notes §1", f"bearing friction of body {b}", _NONNEG)
+       for b in "cpsram"},
+    "pg.r_c": Param(0.076, "m", "notes §1", "carrier radius r_p + r_s (Table I prints 7.5 cm)"),
+    "pg.r_p": Param(0.034, "m", "Table I", "planet radius"),
+    "pg.r_s": Param(0.042, "m", "Table I", "sun radius"),
+    "pg.r_r1": Param(0.11, "m", "Table I", "ring inner radius"),
+    "pg.r_r2": Param(0.046, "m", "Table I", "ring outer radius"),
+    "pg.r_a1": Param(0.0264, "m", "Table I", "gear a radius on the ring"),
+    "pg.r_a2": Param(0.046, "m", "Table I", "gear a radius on gear m"),
+    "pg.r_m": Param(0.024, "m", "Table I", "gear m radius"),
+    **{f"pg.K_{k}": Param(1e8, "N/m", "notes §1", f"mesh stiffness {k} (elastic model only)")
+       for k in ("ps", "pr", "ra", "am")},
+    **{f"pg.b_{k}": Param(1e3, "N s/m", "design", f"mesh damping {k} (elastic model only)",
+                          _NONNEG) for k in ("ps", "pr", "ra", "am")},
+    "pg.K_sh": Param(1e8, "N m/rad", "design", "rotor-shaft stiffness (elastic model only)"),
+    # storage
+    "st.C_s": Param(50.0, "F", "Table I", "supercapacitor"),
+    "st.C_dc": Param(10e-3, "F", "Table I", "DC-bus capacitor"),
+    # transmission and vehicle
+    "tr.K_t": Param(4.01e7, "N m/rad", "Table I", "gearbox stiffness"),
+    "tr.d_t": Param(305.6, "N m s/rad", "Table I", "gearbox damping", _NONNEG),
+    "tr.J_t": Param(1.5e-3, "kg m^2", "Table I", "transmission shaft inertia"),
+    "tr.b_t": Param(2.4, "N m s/rad", "Table I", "transmission shaft friction", _NONNEG),
+    "tr.R_d": Param(21.22, "", "Table I", "differential ratio"),
+    "tr.K_w": Param(4.01e7, "N m/rad", "Table I", "differential stiffness (= K_t)"),
+    "tr.d_w": Param(305.6, "N m s/rad", "Table I", "differential damping (= d_t)", _NONNEG),
+    "tr.J_w": Param(4.25e3, "kg m^2", "Table I", "equivalent inertia of the four wheels"),
+    "tr.b_w": Param(24.0, "N m s/rad", "Table I", "wheel friction", _NONNEG),
+    "tr.R_r": Param(0.58, "m", "Table I", "wheel radius"),
+    "tr.K_v": Param(6.2e6, "N/m", "Table I", "tyre stiffness"),
+    "tr.d_v": Param(284.5e3, "N s/m", "Table I", "tyre damping", _NONNEG),
+    # gear ratios (R_q = 1/r forward, −1/r backward: notes §1)
+    **{f"r_{k}f": Param(v, "", "Table I", f"forward gear {k} ratio")
+       for k, v in zip((1, 2, 3, 4), (3.145, 1.984, 1.272, 0.936))},
+    **{f"r_{k}b": Param(v, "", "Table I", f"backward gear {k} ratio")
+       for k, v in zip((1, 2, 3), (3.251, 1.822, 0.945))},
+    "shift_ramp": Param(0.4, "s", "notes §5.3", "duration of a same-direction gear shift", (0.0, 5.0)),
+    # controllers (eqs. (8), (9), (11): K_I are integral times, notes §1)
+    "K_P_ice": Param(220.0, "N m s/rad", "Table I", "ICE speed PI gain"),
+    "K_I_ice": Param(1.87, "s", "Table I", "ICE speed PI integral time"),
+    "K_P2": Param(35.0, "", "Table I", "EM2 torque PI gain"),
+    "K_I2": Param(0.17, "s", "Table I", "EM2 torque PI integral time"),
+    "K_P1": Param(80.75, "N m s/rad", "Table I", "EM1 speed PI gain"),
+    "K_I1": Param(0.49, "s", "Table I", "EM1 speed PI integral time"),
+    "tau_s": Param(3e-3, "s", "Table I", "vector control: current tracking time constant"),
+    "V_dc_ref": Param(750.0, "V", "paper", "DC-bus voltage held by the DC/DC converter"),
+    "w_dc": Param(200.0, "rad/s", "design", "DC/DC voltage loop crossover"),
+    "T_dc": Param(0.05, "s", "design", "DC/DC voltage PI integral time"),
+    # strategy (notes §5.2)
+    "V_s_min": Param(620.0, "V", "notes §5.2", "supercapacitor: MAX threshold"),
+    "V_s_low": Param(670.0, "V", "notes §5.2", "supercapacitor: REQ threshold"),
+    "V_s_ref": Param(700.0, "V", "notes §5.2", "supercapacitor: reference (back to OPT)"),
+    "V_s_up": Param(730.0, "V", "notes §5.2", "supercapacitor: MIN threshold"),
+    "Delta_T": Param(30.0, "s", "notes §5.2", "time to recharge in REQ"),
+    "w_opt": Param(1306 * 2 * math.pi / 60, "rad/s", "paper", "Q_opt speed (1306 rpm)"),
+    "w_min": Param(1050 * 2 * math.pi / 60, "rad/s", "notes §5.1", "Q_min speed (1050 rpm)"),
+    "k1": Param(0.43e-3, "rad/s/W", "paper", "Q_req step 3 slope"),
+    "k2": Param(93.16, "rad/s", "paper", "Q_req step 3 offset"),
+    # initial state (paper Sec. IV)
+    "V_s0": Param(700.0, "V", "paper", "initial supercapacitor voltage"),
+    "V_dc0": Param(750.0, "V", "paper", "initial DC-bus voltage"),
+    # load (notes §5.3)
+    "C_rr": Param(0.03, "", "notes §5.3", "rolling-resistance coefficient", _NONNEG),
+    "v_eps": Param(0.05, "m/s", "design", "speed scale of the rolling resistance's sign"),
+    "pump_offset": Param(0.0, "W", "notes §5.3", "constant power added to the cycle's P_pp",
+                         (-1e-300, 1e6)),
+}
+
+
+def defaults() -> dict[str, float]:
+    """All default values by name (SI)."""
+    return {k: float(p.value) for k, p in PARAMETERS.items()}
+
+
+def check_value(name: str, value: float) -> float:
+    """``value`` if ``name`` is a parameter and ``value`` lies in its bounds; else ValueError
+    naming the parameter, the value and what is valid."""
+    if name not in PARAMETERS:
+        import difflib
+        near = difflib.get_close_matches(name, list(PARAMETERS), n=3)
+        raise KeyError(f"unknown parameter {name!r}" +
+                       (f"; did you mean {', '.join(near)}?" if near else ""))
+    lo, hi = PARAMETERS[name].bounds
+    if not (math.isfinite(value) and lo < value < hi):
+        unit = PARAMETERS[name].unit
+        raise ValueError(f"{name} = {value:g} {unit} is outside ({lo:g}, {hi:g}) {unit}".strip())
+    return float(value)
+
+
+def table(names: Mapping[str, Param] | None = None) -> list[tuple[str, str, str, str, str]]:
+    """Rows ``(name, value, unit, source, meaning)`` for documentation and reports."""
+    return [(k, f"{p.value:g}", p.unit, p.source, p.text)
+            for k, p in (names or PARAMETERS).items()]
