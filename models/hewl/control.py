@@ -1,0 +1,155 @@
+"""The HEWL's controllers and cycle signals, as pog control blocks around the plant.
+
+* Rule (7) on ``V_s`` (a latched :class:`pog.blocks.StateMachine`), the ICE set point of the
+  mode (``Q_opt``, ``Q_req``, ``Q_max``, ``Q_min`` on the minimum-consumption path);
+* the ICE speed PI, eq. (8), saturated by the full-load curve at the engine's speed;
+* the EM2 torque PI, eq. (9), acting on the ICE torque error;
+* the EM1 speed reference, eq. (10), from the desired vehicle speed, and its PI, eq. (11);
+* vector control of both machines (``I_d → 0``, ``I_q → T_des/K_q`` as first-order tracking
+  with time constant ``τ_s``), written as the voltages that give exactly that tracking
+  on the d-q model, applied through the inverters' modulations ``m = V/V_dc``;
+* the DC/DC converter's law, holding ``V_dc`` at its reference: the current it sends into
+  the bus balances the machines' and pumps' currents (feed-forward) plus a PI on the
+  voltage error with crossover ``w_dc`` (``docs/hewl.md``);
+* the cycle: desired speed, gear ratio (same-direction shifts ramped, shuttle shifts at
+  standstill stepped), digging force, pump power, vehicle mass.
+
+The plant is the reduced HEWL model (:func:`hewl.plant.plant_model`); every signal name
+below is a plant state or output (display names) or a block output.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import pog
+from pog.blocks import PI, ClosedLoop, Constant, Expression, Lookup1D, StateMachine, TimeTable
+
+from .cycle import Cycle
+from .engine import RPM, EngineMaps
+from .strategy import MODES, Strategy
+
+__all__ = ["closed_loop", "gear_ratio_table", "GRAVITY"]
+
+GRAVITY = 9.81
+
+
+def gear_ratio_table(cycle: Cycle, ratios: dict[int, float], *, ramp: float = 0.4,
+                     step: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """Breakpoints of ``R_q(t)`` from the cycle's gear schedule: a shift between gears of the
+    same direction is a linear ramp of ``ramp`` seconds (clutch overlap); a shuttle shift
+    (a change of sign, done at standstill) takes ``step`` seconds; gear 0 keeps the ratio."""
+    ts, gears = cycle.breakpoints["gear"]
+    ratio = None
+    times, values = [], []
+    for t, gear in zip(ts, gears):
+        gear = int(gear)
+        new = ratio if gear == 0 else ratios[gear]
+        if new is None:
+            new = ratios[1]
+        if ratio is None:
+            times.append(float(t))
+            values.append(new)
+        elif new != ratio:
+            dur = ramp if np.sign(new) == np.sign(ratio) else step
+            if times and t <= times[-1]:
+                t = times[-1] + 1e-6
+            times += [float(t), float(t) + dur]
+            values += [ratio, new]
+        ratio = new
+    end = cycle.duration
+    if times[-1] < end:
+        times.append(end)
+        values.append(ratio)
+    return np.array(times), np.array(values)
+
+
+def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
+                strategy: Strategy) -> ClosedLoop:
+    """The plant with its controllers and the cycle's signals.
+
+    ``values`` holds the plant and controller parameters by name (SI): the plant's own, and
+    ``K_P_ice, K_I_ice, K_P2, K_I2, K_P1, K_I1, tau_s, V_dc_ref, w_dc, T_dc, C_rr, v_eps`` and
+    the gear ratios ``r_1f … r_4f, r_1b … r_3b``.
+    """
+    v = values
+    eng = strategy.engine
+    loop = ClosedLoop(plant, name="hewl_loop")
+    ratios = {k: 1.0 / v[f"r_{k}f"] for k in (1, 2, 3, 4)}
+    ratios.update({-k: -1.0 / v[f"r_{k}b"] for k in (1, 2, 3)})
+    rq_t, rq_v = gear_ratio_table(cycle, ratios)
+
+    # cycle signals
+    loop.add(TimeTable("v_des", *cycle.breakpoints["v"]),
+             TimeTable("F_dig", *cycle.breakpoints["F_dig"]),
+             TimeTable("P_pp", *cycle.breakpoints["P_pp"]),
+             TimeTable("M_v", *cycle.breakpoints["M"], interpolation="previous"),
+             TimeTable("R_q", rq_t, rq_v))
+    loop.drive("tr.R_q", "R_q")
+    loop.drive("tr.M_v", "M_v")
+
+    # rule (7) and the ICE set point of each mode
+    s = strategy
+    loop.add(StateMachine("mode", "st.V_s", MODES, [
+        ("OPT", "MAX", s.V_min, -1), ("OPT", "REQ", s.V_low, -1), ("REQ", "MAX", s.V_min, -1),
+        ("OPT", "MIN", s.V_up, +1),
+        ("REQ", "OPT", s.V_ref, +1), ("MAX", "OPT", s.V_ref, +1), ("MIN", "OPT", s.V_ref, -1)],
+        initial="OPT"))
+    points = [s.point_of(m) for m in MODES]
+    idx = np.arange(len(MODES), dtype=float)
+    loop.add(Lookup1D("w_ice_des", "mode", idx, [q.w for q in points]),
+             Lookup1D("T_ice_des", "mode", idx, [q.T for q in points]))
+
+    # ICE speed PI (8), limited to [0, full load at the engine's speed]
+    wf = np.asarray(eng.full_load_rpm, dtype=float) * RPM
+    loop.add(Lookup1D("T_ice_max", "w_ice", wf, eng.full_load_Nm),
+             PI("ice_pi", "w_ice_des", "w_ice", K_P=v["K_P_ice"], K_I=v["K_I_ice"], u_min=0.0,
+                u_max_signal="T_ice_max"))
+    loop.drive("T_ice", "ice_pi")
+
+    # EM2 torque PI (9): drives the ICE torque to its set point
+    loop.add(PI("T_em2_des", "ice_pi", "T_ice_des", K_P=v["K_P2"], K_I=v["K_I2"]))
+
+    # constants of the laws below, as run-time parameters (changed without recompiling)
+    loop.add(Constant("tau_s", v["tau_s"]), Constant("C_rr_g", v["C_rr"] * GRAVITY),
+             Constant("v_eps", v["v_eps"]))
+
+    # EM1 speed reference (10) and PI (11)
+    # 1/R_q exactly wherever |R_q| ≥ 0.05 (every gear: |R_q| ≥ 0.3); a shuttle shift at
+    # standstill passes R_q through zero, where the reference is taken linear in R_q
+    loop.add(Expression("w_em1_des", {"vd": "v_des", "Rq": "R_q"},
+                        "vd*tr.R_d/tr.R_r*Rq/max(Rq**2, 0.0025)*pg.r_a2*pg.r_r2/(pg.r_a1*pg.r_m)"),
+             PI("T_em1_des", "w_em1_des", "w_em1", K_P=v["K_P1"], K_I=v["K_I1"]))
+
+    # vector control and inverters of both machines: the voltages that make the d-q model
+    # track I_d → 0, I_q → T_des/K_q with time constant τ_s, applied as m = V/V_dc
+    for em in ("em2", "em1"):
+        ins = {"Id": f"{em}.I_d", "Iq": f"{em}.I_q", "w": f"w_{em}", "V": "st.V_dc",
+               "T": f"T_{em}_des", "tau": "tau_s"}
+        P = f"{em}.p"
+        L, R, Kq, Rsq = (f"{em}.{k}" for k in ("L_se", "R_s", "K_q", "R_sq"))
+        loop.add(Expression(f"{em}_m_d", ins,
+                            f"({P}*{R}*Id - {P}**2*{L}*w*Iq - {P}*{L}*Id/tau)/V"),
+                 Expression(f"{em}_m_q", ins,
+                            f"({P}*{R}*Iq + {P}**2*{L}*w*Id + {Kq}*w + {Rsq}*sign(Iq)*Iq**2"
+                            f" + {P}*{L}*(T/{Kq} - Iq)/tau)/V"),
+                 Expression(f"I_{em}", {"Id": f"{em}.I_d", "Iq": f"{em}.I_q",
+                                        "md": f"{em}_m_d", "mq": f"{em}_m_q"},
+                            "md*Id + mq*Iq"))
+        loop.drive(f"{em}.m_d", f"{em}_m_d")
+        loop.drive(f"{em}.m_q", f"{em}_m_q")
+
+    # pumps and DC/DC converter
+    loop.add(Expression("I_pp", {"P": "P_pp", "V": "st.V_dc"}, "P/V"),
+             Constant("V_dc_ref", v["V_dc_ref"]),
+             PI("I_dc", "V_dc_ref", "st.V_dc", K_P=v["st.C_dc"] * v["w_dc"], K_I=v["T_dc"]),
+             Expression("g_L", {"a": "I_em2", "b": "I_em1", "c": "I_pp", "d": "I_dc",
+                                "Vs": "st.V_s"}, "(a + b + c + d)/Vs"))
+    loop.drive("st.I_pp", "I_pp")
+    loop.drive("st.g_L", "g_L")
+
+    # load: digging force plus rolling resistance, whose sign follows the speed
+    loop.add(Expression("F_l", {"Fd": "F_dig", "M": "M_v", "vv": "tr.v", "k": "C_rr_g",
+                                "eps": "v_eps"}, "Fd + k*M*tanh(vv/eps)"))
+    loop.drive("tr.F_l", "F_l")
+    return loop

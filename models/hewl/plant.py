@@ -1,0 +1,157 @@
+"""The whole HEWL plant as one power-oriented graph, and its reductions.
+
+Fig. 2 of the paper joins, through power sections: EM2 (on the sun) and EM1 (on gear m),
+each with its inverter on the DC bus; the supercapacitor behind the DC/DC converter; the
+ICE on the carrier; the planetary gear set; and, on the ring, the transmission and vehicle.
+Here each subsystem is its own graph (:mod:`hewl.pmsm`, :mod:`hewl.storage`,
+:mod:`hewl.planetary`, :mod:`hewl.transmission`) and :func:`plant_graph` joins them at
+their ports.
+
+The joined graph is fully elastic: every gear mesh is a spring (with its damper) and each
+machine's rotor sits on its gear through a stiff shaft. :func:`plant_model` derives it and
+removes the stiff modes by exact rigid reductions (:func:`pog.reduce.reduce_rigid`):
+
+* ``"elastic"`` (default): the meshes and rotor shafts are rigid (the rotor inertia lumps
+  into its gear, ``J_s = 0.67e-3 + J_M`` as Table I writes it; the paper's reduced planetary
+  model, eq. (4), keeps ``w_c`` and ``w_r``); ``K_t``, ``K_w`` and ``K_v`` stay elastic;
+* ``"rigid"``: also the gearbox spring ``K_t`` with the transmission shaft (a mode near
+  ``1.6·10⁵ rad/s``), through the time-varying ratio ``R_q(t)``: the reduction's ``T1(t)``
+  brings the ``−T1ᵀ L Ṫ1`` term.
+"""
+
+from __future__ import annotations
+
+import pog
+
+from .pmsm import pmsm
+from .storage import storage
+from .transmission import transmission
+
+__all__ = ["plant_graph", "planetary_graph", "plant_model", "OUTPUTS", "STIFF_ELEMENTS",
+           "KINDS"]
+
+#: the model variants of :func:`plant_model`
+KINDS = ("elastic", "rigid")
+#: elastic elements removed in every variant: the gear meshes and the rotor shafts
+STIFF_ELEMENTS = ("pg.Kps", "pg.Kpr", "pg.Kra", "pg.Kam", "pg.Ksh2", "pg.Ksh1")
+
+#: the paper's radius matrix R (eq. after (2)), row by row: mesh → {body: coefficient}
+RADIUS_ROWS = {
+    "ps": {"c": "r_c", "p": "-r_p", "s": "-r_s"},
+    "pr": {"c": "r_c", "p": "r_p", "r": "-r_r1"},
+    "ra": {"r": "-r_r2", "a": "-r_a1"},
+    "am": {"a": "-r_a2", "m": "-r_m"},
+}
+
+#: the plant's named outputs (display name → expression in the joined graph's names)
+OUTPUTS = {
+    "w_ice": "pg.w_c",
+    "w_em2": "em2.w_m",
+    "w_em1": "em1.w_m",
+    "w_r": "pg.w_r",
+    "w_s": "pg.w_s",
+    "w_p": "pg.w_p",
+    "w_a": "pg.w_a",
+    "w_m": "pg.w_m",
+}
+
+
+def planetary_graph() -> pog.Graph:
+    """The paper's planetary gear set, eq. (2), with one block per body and per mesh.
+
+    Bodies ``c, p, s, r, a, m``: inertias ``J_b`` (states ``w_b``) with bearing frictions
+    ``b_b``. Mesh ``k``: a spring ``K_k`` (state ``F_k``, the mesh force) with its damping
+    ``b_k`` in parallel, fed by the bodies through connection blocks of gains ``R[k, b]``, so
+    that the spring integrates ``R w`` and each body receives ``−Rᵀ F``. Ports: ``ice``
+    (carrier), ``ring``, and ``em2``/``em1``: the machines' rotors join the sun and gear m
+    through stiff shafts ``K_sh`` (removed by the rigid reduction).
+    """
+    g = pog.Graph("planetary", description="planetary gear set of the paper's Fig. 3")
+    for b in "cpsram":
+        g.add(pog.Inertia(b, f"J_{b}", state=f"w_{b}", description=f"body {b}"),
+              pog.Damper(f"b{b}", f"b_{b}", description=f"bearing friction of {b}"))
+        g.connect(b, f"b{b}")
+    for k, row in RADIUS_ROWS.items():
+        g.add(pog.Spring(f"K{k}", f"K_{k}", state=f"F_{k}", description=f"mesh {k}"),
+              pog.Damper(f"d{k}", f"b_{k}", description=f"mesh {k} damping"))
+        for b, r in row.items():
+            g.add(pog.Transformer(f"R{k}{b}", r, description=f"R[{k}, {b}]"))
+            g.chain(b, f"R{k}{b}", f"K{k}")
+            g.connect(f"R{k}{b}", f"d{k}")
+    g.add(pog.Port("ice"), pog.Port("ring"), pog.Port("em2"), pog.Port("em1"),
+          pog.Spring("Ksh2", "K_sh", state="T_sh2", description="EM2 rotor shaft"),
+          pog.Spring("Ksh1", "K_sh", state="T_sh1", description="EM1 rotor shaft"))
+    g.connect("ice", "c")
+    g.connect("r", "ring")
+    g.chain("em2", "Ksh2", "s")
+    g.chain("em1", "Ksh1", "m")
+    return g
+
+
+def plant_graph(planetary: pog.Graph | None = None) -> pog.Graph:
+    """The joined, fully elastic HEWL graph.
+
+    ``planetary`` is the planetary gear set's graph with ports ``ice`` (carrier),
+    ``em2`` (sun, through EM2's shaft), ``em1`` (gear m, through EM1's shaft) and ``ring``.
+    Inputs of the result: the ICE torque ``T_ice`` (N m), the pumps' current ``I_pp`` (A) and
+    the load force ``F_l`` (N). Time-varying parameters: the inverters' modulations
+    ``em2.m_d``, ``em2.m_q``, ``em1.m_d``, ``em1.m_q``, the DC/DC gain ``st.g_L``, the gear
+    ratio ``tr.R_q`` and the vehicle mass ``tr.M_v``: the controllers and the cycle drive them.
+    """
+    g = pog.Graph("hewl", description="power-split hybrid electric wheel loader (Fig. 2)")
+    g.include(pmsm(standalone=False), "em2")
+    g.include(pmsm(standalone=False), "em1")
+    g.include(storage(), "st")
+    g.include(planetary if planetary is not None else planetary_graph(), "pg")
+    g.include(transmission(), "tr")
+    g.join("st.em2", "em2.dc")
+    g.join("st.em1", "em1.dc")
+    g.join("em2.shaft", "pg.em2")
+    g.join("em1.shaft", "pg.em1")
+    g.join("pg.ring", "tr.ring")
+    g.add(pog.EffortSource("ice", input="T_ice", description="engine torque"),
+          pog.Port("ice_port"))
+    g.connect("ice", "ice_port")
+    g.join("ice_port", "pg.ice")
+    for name, expr in OUTPUTS.items():
+        g.output(name, expr)
+    return g
+
+
+def plant_model(kind: str = "elastic", values: dict[str, float] | None = None):
+    """The derived and reduced HEWL plant (see the module docstring for the variants),
+    with parameter values from ``values`` (by name, SI; default :func:`hewl.params.defaults`).
+
+    Returns a :class:`pog.reduce.ReducedModel`; its report says what was removed.
+    """
+    from pog.reduce import reduce_rigid
+
+    from .params import defaults
+
+    if kind not in KINDS:
+        raise pog.ModelError(f"unknown model variant {kind!r}", where="--model",
+                             hint="use " + " or ".join(KINDS))
+    vals = defaults()
+    vals.update(values or {})
+    g = plant_graph()
+    for name in g.parameters:
+        if name in vals and not g.parameters[name].time_varying:
+            g.set_value(name, vals[name])
+    full = pog.derive(g)
+    missing = [k for k, p in full.parameters.items() if p.value is None and not p.time_varying
+               and k in vals]
+    if missing:
+        full = _with_values(full, {k: vals[k] for k in missing})
+    elements = list(STIFF_ELEMENTS) + (["tr.Kt"] if kind == "rigid" else [])
+    keep = ["pg.w_c", "pg.w_r"]
+    return reduce_rigid(full, elements, keep=keep, name=f"hewl_{kind}")
+
+
+def _with_values(model: pog.Model, values: dict[str, float]) -> pog.Model:
+    """The model with numbers for parameters it declared only implicitly."""
+    import dataclasses
+
+    params = dict(model.parameters)
+    for k, v in values.items():
+        params[k] = dataclasses.replace(params[k], value=float(v))
+    return dataclasses.replace(model, parameters=params)
