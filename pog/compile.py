@@ -47,7 +47,7 @@ __all__ = ["compile_model", "CompiledModel", "SystemSpec", "spec_from_model", "c
            "CODEGEN_VERSION"]
 
 #: Bumped whenever the generated code changes, so that old cache entries are not reused.
-CODEGEN_VERSION = "3"
+CODEGEN_VERSION = "4"
 
 _SPARSE_FROM = 120  # from this many states on, Jacobians and L solves are sparse
 
@@ -311,6 +311,19 @@ def _maxv(a, b):
 
 '''
 
+_CSE_MEMO: dict[int, tuple[list, list]] = {}
+
+
+def _cse(exprs):
+    """Common subexpressions of a group of expressions, computed once per group object
+    (the Python and C printers of one generation share it: cse is most of the cost)."""
+    hit = _CSE_MEMO.get(id(exprs))
+    if hit is not None and hit[0] is exprs:
+        return hit[1]
+    out = sp.cse(list(exprs), symbols=sp.numbered_symbols("_c"), order="none")
+    _CSE_MEMO[id(exprs)] = (exprs, out)
+    return out
+
 
 def _py_function(name: str, args: str, exprs: Sequence[sp.Expr], access: Mapping[str, str],
                  printer: _PyPrinter, *, vector: bool, out_shape: str) -> str:
@@ -319,7 +332,7 @@ def _py_function(name: str, args: str, exprs: Sequence[sp.Expr], access: Mapping
     if not exprs:
         lines.append(f"    return numpy.zeros({out_shape})")
         return "\n".join(lines) + "\n"
-    repl, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols("_c"), order="none")
+    repl, reduced = _cse(exprs)
     used: set[str] = set()
     for e in [v for _, v in repl] + list(reduced):
         used |= {s.name for s in e.free_symbols}
@@ -370,17 +383,14 @@ def _c_function(name: str, exprs: Sequence[sp.Expr], access: Mapping[str, str],
              f"const double *w, double *out) {{"]
     lines.append("    (void)t; (void)x; (void)u; (void)p; (void)w;")
     if exprs:
-        repl, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols("_c"), order="none")
-        used: set[str] = set()
-        for e in [v for _, v in repl] + list(reduced):
-            used |= {s.name for s in e.free_symbols}
-        for ident in sorted(used):
-            if ident in access:
-                lines.append(f"    const double {ident} = {access[ident]};")
+        repl, reduced = _cse(exprs)
+        # read x[i], p[i], ... in place: thousands of local copies make the C build of a
+        # large model several times slower for no run-time gain
+        direct = {sp.Symbol(k): sp.Symbol(v) for k, v in access.items()}
         for s, v in repl:
-            lines.append(f"    const double {s.name} = {printer.doprint(v)};")
+            lines.append(f"    const double {s.name} = {printer.doprint(v.xreplace(direct))};")
         for i, e in enumerate(reduced):
-            lines.append(f"    out[{i}] = {printer.doprint(e)};")
+            lines.append(f"    out[{i}] = {printer.doprint(e.xreplace(direct))};")
     lines.append("}")
     return "\n".join(lines) + "\n"
 
@@ -438,17 +448,24 @@ def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
     pw = [sp.sympify(e).xreplace(mapping) for _, e in spec.powers.values()]
     en = [sp.sympify(e).xreplace(mapping) for e in spec.energies.values()]
     ev = [sp.sympify(e).xreplace(mapping) for e in spec.events.values()]
+    # ∂P/∂x of the powers: the quadratures of the energy balance are extra components of
+    # the compiled Rosenbrock method, which needs their exact Jacobian rows
+    pr_, pc_, pj = _jacobian_entries([sp.sympify(e) for _, e in spec.powers.values()],
+                                     spec.states)
+    pj = [e.xreplace(mapping) for e in pj]
     mapped = set(mapping.values())
-    for group in (rhs, jv, Lv, outs, pw, en, ev):
+    for group in (rhs, jv, Lv, outs, pw, en, ev, pj):
         _check_symbols(spec, group, {s: 1 for s in mapped})
-    L_const = not any(e.free_symbols & ({sp.Symbol("t")} | {mapping[s]
-                                                            for s in spec.runtime_symbols})
-                      for e in Lv)
+    tsym = sp.Symbol("t")
+    runtime = {mapping[s] for s in spec.runtime_symbols}
+    L_const = not any(e.free_symbols & ({tsym} | runtime) for e in Lv)
     diagonal = all(i == j for i, j in zip(Lr, Lc)) and len(Lr) == n
-    jac_const = not any(e.free_symbols & ({sp.Symbol("t")} | {mapping[s] for s in spec.states}
-                                          | {mapping[s] for s in spec.inputs}
-                                          | {mapping[s] for s in spec.runtime_symbols})
-                        for e in jv)
+    varying = {tsym} | runtime | {mapping[s] for s in spec.states} | \
+        {mapping[s] for s in spec.inputs}
+    jac_const = not any(e.free_symbols & varying for e in jv)
+    # explicit time in r, L or P (a time table, t in a block): the Rosenbrock method then
+    # needs ∂F/∂t
+    t_explicit = any(tsym in e.free_symbols for e in (*rhs, *Lv, *pw))
     scalar = _PyPrinter(vector=False)
     vector = _PyPrinter(vector=True)
     src = [_PY_HEADER.format(version=CODEGEN_VERSION)]
@@ -478,10 +495,11 @@ def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
         cp = _CPrinter()
         parts = [_C_HEADER]
         for name, exprs in (("pog_rhs", rhs), ("pog_jac", jv), ("pog_L", Lv),
-                            ("pog_out", outs), ("pog_pow", pw), ("pog_events", ev)):
+                            ("pog_out", outs), ("pog_pow", pw), ("pog_events", ev),
+                            ("pog_powjac", pj)):
             parts.append(_c_function(name, exprs, access, cp))
         parts.append(_C_SIZES.format(n=n, m=len(spec.inputs), nnz=len(jv), nL=len(Lv),
-                                     ny=len(outs), npw=len(pw), nev=len(ev)))
+                                     ny=len(outs), npw=len(pw), nev=len(ev), npj=len(pj)))
         parts.append(_C_KERNELS)
         c_source = "\n".join(parts)
     meta = dict(
@@ -495,8 +513,9 @@ def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
         energy_names=list(spec.energies), event_names=list(spec.events),
         jac_rows=jr, jac_cols=jc, L_rows=Lr, L_cols=Lc, L_const=L_const, L_diagonal=diagonal,
         jac_const=jac_const, block_states={k: list(v) for k, v in spec.block_states.items()},
-        extra=spec.extra,
+        extra=spec.extra, powjac_rows=pr_, powjac_cols=pc_, t_explicit=t_explicit,
     )
+    _CSE_MEMO.clear()
     return _Generated(key, meta, py_source, c_source)
 
 
@@ -506,6 +525,7 @@ def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
 
 _C_HEADER = r"""/* generated by pog.compile; do not edit */
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 static inline double pog_sign(double v) { return (double)((v > 0) - (v < 0)); }
 static inline double pog_heaviside(double v) { return v > 0 ? 1.0 : (v < 0 ? 0.0 : 0.5); }
@@ -528,54 +548,79 @@ int pog_ny = {ny}; int pog_npw = {npw}; int pog_nev = {nev};
 #define POG_NL {nL}
 #define POG_NEV {nev}
 #define POG_NPW {npw}
+#define POG_NPJ {npj}
 """
 
-# Compiled integration kernels (dense linear algebra; used for models up to a few hundred
-# states). The fixed-step trapezoidal rule
-#     L (x1 − x0) = h/2 (r(t0, x0) + r(t1, x1))
-# is solved by Newton's method with the exact Jacobian; the adaptive Rosenbrock method is
-# ROS3PW-free Rodas3 (Sandu et al. 1997): L-stable, stiffly accurate, order 3, embedded 2.
+# Compiled integration kernels. Linear algebra: band LU with partial pivoting of the matrix
+# permuted to a small bandwidth (reverse Cuthill-McKee, chosen in Python), so that a chain
+# of stages costs O(n) per factorisation and a small dense model is the band kl = ku = n-1.
+# Integrators: the fixed-step trapezoidal rule (Newton) and the adaptive Rosenbrock method
+# Rodas4 (Hairer & Wanner), whole loops in C calling the generated pog_rhs / pog_jac / pog_L.
 _C_KERNELS = r"""
-static const int *g_jr, *g_jc, *g_lr, *g_lc;
+/* ---- banded LU with partial pivoting (LAPACK dgbtf2 layout, column-major) ----------
+   Entry (i, j) of the (permuted) matrix lives at ab[j*ld + kv + i - j], kv = kl + ku,
+   ld = 2 kl + ku + 1: the extra kl diagonals above hold the fill of row exchanges.
+   A dense matrix is the band kl = ku = n - 1. */
+#define AB(i, j) ab[(size_t)(j) * ld + kv + (i) - (j)]
 
-static void build_L(double t, const double *p, const double *w, double *Ld) {
-    double lv[POG_NL > 0 ? POG_NL : 1];
-    pog_L(t, 0, 0, p, w, lv);
-    memset(Ld, 0, sizeof(double) * POG_N * POG_N);
-    for (int k = 0; k < POG_NL; k++) Ld[g_lr[k] * POG_N + g_lc[k]] = lv[k];
-}
-
-static void build_J(double t, const double *x, const double *u, const double *p,
-                    const double *w, double *Jd) {
-    double jv[POG_NNZ > 0 ? POG_NNZ : 1];
-    pog_jac(t, x, u, p, w, jv);
-    memset(Jd, 0, sizeof(double) * POG_N * POG_N);
-    for (int k = 0; k < POG_NNZ; k++) Jd[g_jr[k] * POG_N + g_jc[k]] += jv[k];
-}
-
-/* LU with partial pivoting in place (row-major); returns 0, or 1 if singular */
-static int lu_factor(double *a, int *piv, int n) {
+static int band_factor(double *ab, int *piv, int n, int kl, int ku) {
+    const int kv = kl + ku, ld = 2 * kl + ku + 1;
     for (int k = 0; k < n; k++) {
-        int pr = k; double best = fabs(a[k * n + k]);
-        for (int i = k + 1; i < n; i++) { double v = fabs(a[i * n + k]); if (v > best) { best = v; pr = i; } }
+        int km = kl < n - 1 - k ? kl : n - 1 - k;
+        int pr = k; double best = fabs(AB(k, k));
+        for (int i = k + 1; i <= k + km; i++) { double v = fabs(AB(i, k)); if (v > best) { best = v; pr = i; } }
         piv[k] = pr;
         if (best == 0.0 || !isfinite(best)) return 1;
-        if (pr != k) for (int j = 0; j < n; j++) { double tmp = a[k * n + j]; a[k * n + j] = a[pr * n + j]; a[pr * n + j] = tmp; }
-        double d = 1.0 / a[k * n + k];
-        for (int i = k + 1; i < n; i++) {
-            double f = a[i * n + k] * d;
-            if (f == 0.0) continue;
-            a[i * n + k] = f;
-            for (int j = k + 1; j < n; j++) a[i * n + j] -= f * a[k * n + j];
+        int jl = k + kv < n - 1 ? k + kv : n - 1;
+        if (pr != k) for (int j = k; j <= jl; j++) { double tmp = AB(k, j); AB(k, j) = AB(pr, j); AB(pr, j) = tmp; }
+        double d = 1.0 / AB(k, k);
+        for (int i = k + 1; i <= k + km; i++) AB(i, k) *= d;
+        for (int j = k + 1; j <= jl; j++) {
+            double akj = AB(k, j);
+            if (akj == 0.0) continue;
+            double *col = &AB(0, j);  /* AB(i, j) = col[i] */
+            const double *lk = &AB(0, k);
+            for (int i = k + 1; i <= k + km; i++) col[i] -= lk[i] * akj;
         }
     }
     return 0;
 }
 
-static void lu_solve(const double *a, const int *piv, double *b, int n) {
-    for (int k = 0; k < n; k++) { if (piv[k] != k) { double tmp = b[k]; b[k] = b[piv[k]]; b[piv[k]] = tmp; } }
-    for (int i = 0; i < n; i++) { double s = b[i]; for (int j = 0; j < i; j++) s -= a[i * n + j] * b[j]; b[i] = s; }
-    for (int i = n - 1; i >= 0; i--) { double s = b[i]; for (int j = i + 1; j < n; j++) s -= a[i * n + j] * b[j]; b[i] = s / a[i * n + i]; }
+static void band_solve(const double *ab, const int *piv, double *b, int n, int kl, int ku) {
+    const int kv = kl + ku, ld = 2 * kl + ku + 1;
+    for (int k = 0; k < n; k++) {
+        int pr = piv[k];
+        if (pr != k) { double tmp = b[k]; b[k] = b[pr]; b[pr] = tmp; }
+        int km = kl < n - 1 - k ? kl : n - 1 - k;
+        double bk = b[k];
+        if (bk != 0.0) for (int i = k + 1; i <= k + km; i++) b[i] -= AB(i, k) * bk;
+    }
+    for (int j = n - 1; j >= 0; j--) {
+        b[j] /= AB(j, j);
+        double bj = b[j];
+        int i0 = j - kv > 0 ? j - kv : 0;
+        if (bj != 0.0) for (int i = i0; i < j; i++) b[i] -= AB(i, j) * bj;
+    }
+}
+#undef AB
+
+/* the linear solver of one model: band LU of a permuted matrix (fill-reducing order) */
+typedef struct {
+    int n, kl, ku, ld;
+    const int *iperm;       /* iperm[original index] = position in the band ordering */
+    double *ab, *tmp;
+    int *piv;
+} pog_lin;
+
+static void lin_solve(pog_lin *s, double *b) {
+    for (int i = 0; i < s->n; i++) s->tmp[s->iperm[i]] = b[i];
+    band_solve(s->ab, s->piv, s->tmp, s->n, s->kl, s->ku);
+    for (int i = 0; i < s->n; i++) b[i] = s->tmp[s->iperm[i]];
+}
+
+/* y += L x for the nonzeros lv of L */
+static void L_mul_add(const double *lv, const int *lr, const int *lc, const double *x, double *y) {
+    for (int k = 0; k < POG_NL; k++) y[lr[k]] += lv[k] * x[lc[k]];
 }
 
 static int events_changed(const double *g0, const double *g1) {
@@ -591,21 +636,25 @@ static int events_changed(const double *g0, const double *g1) {
    Newton step is exact when flags&2, i.e. r affine in x).
    U, W: inputs and run-time values at the nsteps+1 grid points (row-major).
    X: out, states at the grid points ((nsteps+1) x n).
+   band = {kl, ku}; iperm, jpos, lpos: the band ordering and the band positions of the
+   Jacobian and L nonzeros.
    Returns the number of steps done (fewer than nsteps if flags&4 and an event function
    changed sign: the state after that step is the last one in X), or -(k+1) if step k failed
-   (info[0]: 1 singular matrix, 2 non-finite state, 3 no convergence). */
+   (info[0]: 1 singular matrix, 2 non-finite state, 3 no convergence, 4 out of memory). */
 int pog_trap(double t0, double h, int nsteps, const double *x0, const double *U, int m,
-             const double *W, int nw, const double *p, double *X, double *Q,
-             const int *jr, const int *jc, const int *lr, const int *lc,
+             const double *W, int nw, const double *p, double *X,
+             const int *lr, const int *lc, const int *band, const int *iperm,
+             const int *jpos, const int *lpos,
              int max_newton, double tol, int flags, int *info) {
-    g_jr = jr; g_jc = jc; g_lr = lr; g_lc = lc;
-    static double Ld[POG_N * POG_N], M[POG_N * POG_N], Jd[POG_N * POG_N];
-    static int piv[POG_N];
-    double r0[POG_N], r1[POG_N], res[POG_N], dx[POG_N], x1[POG_N];
-    double g0[POG_NEV > 0 ? POG_NEV : 1], g1[POG_NEV > 0 ? POG_NEV : 1];
-    const int n = POG_N;
+    const int n = POG_N, kl = band[0], ku = band[1], ld = 2 * kl + ku + 1;
     const int reuse = flags & 1, affine = flags & 2, with_events = (flags & 4) && POG_NEV > 0;
-    (void)Q;
+    double *mem = (double *)malloc(sizeof(double) * ((size_t)ld * n + 6 * (size_t)n + POG_NL + POG_NNZ + 2 * POG_NEV + 8));
+    int *piv = (int *)malloc(sizeof(int) * (size_t)(n + 1));
+    if (!mem || !piv) { free(mem); free(piv); info[0] = 4; return -1; }
+    pog_lin S = {n, kl, ku, ld, iperm, mem, mem + (size_t)ld * n, piv};
+    double *r0 = S.tmp + n, *r1 = r0 + n, *dx = r1 + n, *x1 = dx + n, *diff = x1 + n;
+    double *lv = diff + n, *jv = lv + POG_NL, *g0 = jv + POG_NNZ, *g1 = g0 + POG_NEV;
+    int ret = nsteps;
     memcpy(X, x0, sizeof(double) * n);
     pog_rhs(t0, x0, U, p, W, r0);
     if (with_events) pog_events(t0, x0, U, p, W, g0);
@@ -616,22 +665,21 @@ int pog_trap(double t0, double h, int nsteps, const double *x0, const double *U,
         const double *xa = X + (size_t)s * n;
         const double *ub = U + (size_t)(s + 1) * m, *wb = W + (size_t)(s + 1) * nw;
         if (!reuse || !have) {
-            build_L(tb, p, wb, Ld);
-            build_J(tb, xa, ub, p, wb, Jd);
-            for (int k = 0; k < n * n; k++) M[k] = Ld[k] - 0.5 * h * Jd[k];
-            if (lu_factor(M, piv, n)) { info[0] = 1; return -(s + 1); }
+            pog_L(tb, 0, 0, p, wb, lv);
+            pog_jac(tb, xa, ub, p, wb, jv);
+            memset(S.ab, 0, sizeof(double) * (size_t)ld * n);
+            for (int k = 0; k < POG_NL; k++) S.ab[lpos[k]] += lv[k];
+            for (int k = 0; k < POG_NNZ; k++) S.ab[jpos[k]] -= 0.5 * h * jv[k];
+            if (band_factor(S.ab, S.piv, n, kl, ku)) { info[0] = 1; ret = -(s + 1); goto done; }
             have = 1;
         }
         memcpy(x1, xa, sizeof(double) * n);
         int converged = 0;
         for (int it = 0; it < max_newton; it++) {
             pog_rhs(tb, x1, ub, p, wb, r1);
-            for (int i = 0; i < n; i++) {
-                double s1 = 0;
-                for (int j = 0; j < n; j++) s1 += Ld[i * n + j] * (x1[j] - xa[j]);
-                dx[i] = 0.5 * h * (r0[i] + r1[i]) - s1;
-            }
-            lu_solve(M, piv, dx, n);
+            for (int i = 0; i < n; i++) { diff[i] = x1[i] - xa[i]; dx[i] = 0.5 * h * (r0[i] + r1[i]); }
+            for (int k = 0; k < POG_NL; k++) dx[lr[k]] -= lv[k] * diff[lc[k]];
+            lin_solve(&S, dx);
             double nrm = 0, scale = 0;
             for (int i = 0; i < n; i++) {
                 x1[i] += dx[i];
@@ -639,21 +687,371 @@ int pog_trap(double t0, double h, int nsteps, const double *x0, const double *U,
                 if (a > nrm) nrm = a;
                 if (b > scale) scale = b;
             }
-            if (!isfinite(nrm) || !isfinite(scale)) { info[0] = 2; return -(s + 1); }
+            if (!isfinite(nrm) || !isfinite(scale)) { info[0] = 2; ret = -(s + 1); goto done; }
             if (affine || nrm <= tol * (1.0 + scale)) { converged = 1; break; }
         }
-        (void)res;
-        if (!converged) { info[0] = 3; return -(s + 1); }
+        if (!converged) { info[0] = 3; ret = -(s + 1); goto done; }
         double *xb = X + (size_t)(s + 1) * n;
         memcpy(xb, x1, sizeof(double) * n);
         pog_rhs(tb, x1, ub, p, wb, r0);
         if (with_events) {
             pog_events(tb, x1, ub, p, wb, g1);
-            if (events_changed(g0, g1)) return s + 1;
-            memcpy(g0, g1, sizeof(g0));
+            if (events_changed(g0, g1)) { ret = s + 1; goto done; }
+            memcpy(g0, g1, sizeof(double) * POG_NEV);
         }
     }
-    return nsteps;
+done:
+    free(mem); free(piv);
+    return ret;
+}
+
+/* ---- Rodas4: adaptive Rosenbrock method for L(t) x' = r(t, x) -------------------------
+   Hairer & Wanner, Solving ODEs II, §IV.7 (coefficients of their code RODAS, order 4 with
+   an embedded order-3 solution): L-stable, stiffly accurate, exact Jacobian, one LU of
+   E = L/(h γ) − ∂r/∂x per step. With the stage increments k_i (all at (t0, x0)):
+       E k_i = L̂ F(t0 + α_i h, x0 + Σ_j a_ij k_j) + L0 Σ_j (c_ij / h) k_j + γ_i h L0 ∂F/∂t,
+   where F = L(t)⁻¹ r and L̂ F = r when L is constant. x1 = x0 + Σ a_6j k_j + k_6 and the
+   error estimate is k_6. Quadratures q' = P(t, x) (powers, for the energy balance) are
+   extra components with the exact Jacobian ∂P/∂x: their rows of E are triangular.
+   Dense output: x(t0 + θh) = (1−θ) x0 + θ (x1 + (1−θ)(d2 + θ d3)).
+   Events: sign changes of the active event functions between accepted steps, located by
+   the Illinois method on the dense output; the run stops just past the zero.
+
+   iopt: kl, ku, npw, nonautonomous, jac_const, L_const, L_diagonal, max accepted steps in
+         this call, grid output (1) or every step (0), number of internal event functions
+         in use (0 or POG_NEV).
+   dopt: rtol, atol, atol of the quadratures, hmax, budget of r evaluations.
+   Returns 0 at t_end, 1 at an event (evout = time, index), 2 output buffer full, 3 step
+   limit of this call; -1 step size too small, -2 repeatedly singular E, -3 budget of
+   evaluations spent, -4 out of memory, -5 a callback failed. */
+typedef int (*pog_cb)(double t);
+
+typedef struct {
+    double *u, *w;
+    pog_cb uwcb;
+    const double *p;
+    int L_const, L_diag;
+    const int *lr, *lc;
+    const double *lv0;   /* L at the step start */
+    double *lvt;         /* L at a stage time */
+    pog_lin *SL;         /* for L(t) solves when L is not constant */
+    double *nfev;
+    int failed;
+} pog_ctx;
+
+static void uw_at(pog_ctx *c, double t) {
+    if (c->uwcb && c->uwcb(t)) c->failed = 1;
+}
+
+/* out = L̂ F(t, x): r when L is constant, else L0 L(t)⁻¹ r; q = P(t, x) */
+static void eval_F(pog_ctx *c, double t, const double *x, double *out, double *q, int npw,
+                   double *tmp) {
+    uw_at(c, t);
+    pog_rhs(t, x, c->u, c->p, c->w, out);
+    if (npw) pog_pow(t, x, c->u, c->p, c->w, q);
+    c->nfev[0] += 1;
+    if (c->L_const) return;
+    const int n = POG_N;
+    pog_L(t, 0, 0, c->p, c->w, c->lvt);
+    if (c->L_diag) {
+        for (int k = 0; k < POG_NL; k++) out[c->lr[k]] /= c->lvt[k];
+    } else {
+        pog_lin *S = c->SL;
+        const int kv = S->kl + S->ku;
+        memset(S->ab, 0, sizeof(double) * (size_t)S->ld * n);
+        for (int k = 0; k < POG_NL; k++) {
+            int i = S->iperm[c->lr[k]], j = S->iperm[c->lc[k]];
+            S->ab[(size_t)j * S->ld + kv + i - j] += c->lvt[k];
+        }
+        if (band_factor(S->ab, S->piv, n, S->kl, S->ku)) { c->failed = 2; return; }
+        lin_solve(S, out);
+    }
+    memset(tmp, 0, sizeof(double) * n);
+    L_mul_add(c->lv0, c->lr, c->lc, out, tmp);
+    memcpy(out, tmp, sizeof(double) * n);
+}
+
+static double pog_max(double a, double b) { return a > b ? a : b; }
+static double pog_min(double a, double b) { return a < b ? a : b; }
+
+static int crossed(double g0, double g1, double dir) {
+    if (dir > 0) return g0 < 0 && g1 >= 0;
+    if (dir < 0) return g0 > 0 && g1 <= 0;
+    return (g0 < 0 && g1 >= 0) || (g0 > 0 && g1 <= 0);
+}
+
+/* dense output of the last step at θ into out (N values) */
+static void dense_at(double th, int N, const double *y0, const double *y1, const double *d2,
+                     const double *d3, double *out) {
+    for (int i = 0; i < N; i++)
+        out[i] = (1 - th) * y0[i] + th * (y1[i] + (1 - th) * (d2[i] + th * d3[i]));
+}
+
+/* all event functions (internal ones, then the user's through evcb) at (t, x) */
+static void eval_g(pog_ctx *c, double t, const double *x, pog_cb evcb, double *xbuf,
+                   const double *gbuf, int nint, int nuev, double *g) {
+    uw_at(c, t);
+    if (nint) pog_events(t, x, c->u, c->p, c->w, g);
+    if (nuev) {
+        memcpy(xbuf, x, sizeof(double) * POG_N);
+        if (evcb(t)) c->failed = 1;
+        for (int k = 0; k < nuev; k++) g[nint + k] = gbuf[k];
+    }
+}
+
+int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb uwcb,
+              pog_cb evcb, double *xbuf, double *gbuf, int nuev, const double *p,
+              const int *iopt, const double *dopt, const int *iperm, const int *jpos,
+              const int *lpos, const int *lr, const int *lc, const int *pr, const int *pc,
+              const double *evdir, const int *evact, const double *grid, int ngrid,
+              int *gidx, double *Tout, double *Zout, int cap, int *count, double *stats,
+              double *evout) {
+    static const double
+        A21 = 1.544, A31 = 0.9466785280815826, A32 = 0.2557011698983284,
+        A41 = 3.314825187068521, A42 = 2.896124015972201, A43 = 0.9986419139977817,
+        A51 = 1.221224509226641, A52 = 6.019134481288629, A53 = 12.53708332932087,
+        A54 = -0.687886036105895,
+        C21 = -5.6688, C31 = -2.430093356833875, C32 = -0.2063599157091915,
+        C41 = -0.1073529058151375, C42 = -9.594562251023355, C43 = -20.47028614809616,
+        C51 = 7.496443313967647, C52 = -10.24680431464352, C53 = -33.99990352819905,
+        C54 = 11.70890893206160, C61 = 8.083246795921522, C62 = -7.981132988064893,
+        C63 = -31.52159432874371, C64 = 16.31930543123136, C65 = -6.058818238834054,
+        GAMMA = 0.25, AL2 = 0.386, AL3 = 0.21, AL4 = 0.63,
+        GM1 = 0.25, GM2 = -0.1043, GM3 = 0.1035, GM4 = -0.3620000000000023e-01,
+        D21 = 10.12623508344586, D22 = -7.487995877610167, D23 = -34.80091861555747,
+        D24 = -7.992771707568823, D25 = 1.025137723295662,
+        D31 = -0.6762803392801253, D32 = 6.087714651680015, D33 = 16.43084320892478,
+        D34 = 24.76722511418386, D35 = -6.594389125716872;
+    const double SAFE = 0.9, FACMIN = 0.2, FACMAX = 6.0, EPS = 2.220446049250313e-16;
+    const int n = POG_N, kl = iopt[0], ku = iopt[1], npw = iopt[2], nonauto = iopt[3];
+    const int jac_const = iopt[4], L_const = iopt[5], L_diag = iopt[6], max_acc = iopt[7];
+    const int grid_mode = iopt[8], nint = iopt[9];
+    const int N = n + npw, ld = 2 * kl + ku + 1, nev = nint + nuev;
+    const double rtol = dopt[0], atol = dopt[1], atolq = dopt[2], hmax = dopt[3];
+    const double budget = dopt[4];
+    int status = 0;
+    size_t nd = (size_t)ld * n * (L_const || L_diag ? 1 : 2) + 22 * (size_t)N + 2 * (size_t)n
+        + 2 * (size_t)POG_NL + POG_NNZ + POG_NPJ + 3 * (size_t)nev + 16;
+    double *mem = (double *)calloc(nd, sizeof(double));
+    int *piv = (int *)malloc(sizeof(int) * 2 * (size_t)(n + 1));
+    if (!mem || !piv) { free(mem); free(piv); return -4; }
+    double *q = mem;
+    pog_lin S = {n, kl, ku, ld, iperm, q, NULL, piv}; q += (size_t)ld * n;
+    pog_lin SLt = {n, kl, ku, ld, iperm, NULL, NULL, piv + n + 1};
+    if (!(L_const || L_diag)) { SLt.ab = q; q += (size_t)ld * n; }
+    S.tmp = q; q += n; SLt.tmp = q; q += n;
+    double *y0 = q; q += N; double *y1 = q; q += N; double *ys = q; q += N;
+    double *dy1 = q; q += N; double *dy = q; q += N; double *fx = q; q += N;
+    double *k1 = q; q += N; double *k2 = q; q += N; double *k3 = q; q += N;
+    double *k4 = q; q += N; double *k5 = q; q += N; double *k6 = q; q += N;
+    double *cs = q; q += N; double *rb = q; q += N; double *d2 = q; q += N;
+    double *d3 = q; q += N; double *zi = q; q += N; double *tmpn = q; q += N;
+    double *ftmp = q; q += N; double *g0 = q; q += nev + 1; double *g1 = q; q += nev + 1;
+    double *gt = q; q += nev + 1;
+    double *lv0 = q; q += POG_NL; double *lvt = q; q += POG_NL;
+    double *jv = q; q += POG_NNZ; double *pjv = q; q += POG_NPJ;
+    (void)zi; (void)q;
+    pog_ctx c = {u, w, uwcb, p, L_const, L_diag, lr, lc, lv0, lvt, &SLt, &stats[0], 0};
+    double t = tio[0], h = tio[1];
+    const double span = fabs(t_end - t);
+    memcpy(y0, z, sizeof(double) * N);
+    if (!(h > 0)) h = 1e-6 * pog_max(span, 1e-300);
+    h = pog_min(h, hmax);
+    int have_jac = 0, have_lu = 0, reject = 0, nacc_call = 0, nsing = 0, last = 0;
+    double h_lu = -1.0, hacc = 0.0, erracc = 1.0;
+    double hopt = h;
+    uw_at(&c, t);
+    pog_L(t, 0, 0, p, w, lv0);
+    if (nev) eval_g(&c, t, y0, evcb, xbuf, gbuf, nint, nuev, g0);
+    if (c.failed) { status = -5; goto out; }
+    while (1) {
+        if (t >= t_end) { status = 0; break; }
+        if (!grid_mode && *count + 2 > cap) { status = 2; break; }
+        if (nacc_call >= max_acc) { status = 3; break; }
+        if (stats[0] > budget) { status = -3; break; }
+        double hmin = 10.0 * EPS * pog_max(fabs(t), fabs(t_end));
+        if (h <= hmin) { status = -1; break; }
+        last = 0;
+        hopt = h;
+        if (t + 1.0001 * h >= t_end) { h = t_end - t; last = 1; }
+        if (!reject) {
+            /* Jacobian, L and ∂P/∂x at the step start; ∂F/∂t by a forward difference */
+            uw_at(&c, t);
+            if (!jac_const || !have_jac) {
+                pog_jac(t, y0, u, p, w, jv);
+                stats[1] += 1;
+                have_jac = 1;
+                have_lu = 0;
+            }
+            if (!L_const) { pog_L(t, 0, 0, p, w, lv0); have_lu = 0; }
+            if (npw) pog_powjac(t, y0, u, p, w, pjv);
+            eval_F(&c, t, y0, dy1, dy1 + n, npw, ftmp);
+            if (nonauto) {
+                /* one-sided (a restart sits on a kink of the inputs), second order, with
+                   a step tied to h: inputs given as Python functions carry rounding noise
+                   (~1e-11 relative, from their own differences) that a sqrt(eps) step
+                   would amplify into the stages */
+                double delt = pog_max(1e-3 * h, sqrt(EPS) * pog_max(1e-5, fabs(t)));
+                eval_F(&c, t + delt, y0, fx, fx + n, npw, ftmp);
+                eval_F(&c, t + 2 * delt, y0, k1, k1 + n, npw, ftmp);
+                for (int i = 0; i < N; i++) fx[i] = (4 * fx[i] - 3 * dy1[i] - k1[i]) / (2 * delt);
+            }
+            if (c.failed) { status = c.failed == 2 ? -2 : -5; break; }
+        }
+        const double fac = 1.0 / (h * GAMMA);
+        if (!have_lu || h != h_lu) {
+            memset(S.ab, 0, sizeof(double) * (size_t)ld * n);
+            for (int k = 0; k < POG_NL; k++) S.ab[lpos[k]] += fac * lv0[k];
+            for (int k = 0; k < POG_NNZ; k++) S.ab[jpos[k]] -= jv[k];
+            stats[4] += 1;
+            if (band_factor(S.ab, S.piv, n, kl, ku)) {
+                have_lu = 0;
+                if (++nsing >= 6) { status = -2; break; }
+                h *= 0.5; reject = 1; continue;
+            }
+            have_lu = 1; h_lu = h;
+        }
+        /* stage solve: k = E⁻¹ (F_i + hd fx + L0 cs/h...) with cs the Σ c_ij k_j (scaled) */
+#define STAGE(K, F, HD, WITHC)                                                          \
+        do {                                                                            \
+            for (int i = 0; i < N; i++) rb[i] = (F)[i] + ((HD) != 0.0 ? (HD) * fx[i] : 0.0); \
+            if (WITHC) {                                                                \
+                L_mul_add(lv0, lr, lc, cs, rb);                                         \
+                for (int i = n; i < N; i++) rb[i] += cs[i];                             \
+            }                                                                           \
+            memcpy(K, rb, sizeof(double) * n);                                          \
+            lin_solve(&S, K);                                                           \
+            for (int i = n; i < N; i++) (K)[i] = rb[i];                                 \
+            if (npw) for (int k = 0; k < POG_NPJ; k++) (K)[n + pr[k]] += pjv[k] * (K)[pc[k]]; \
+            for (int i = n; i < N; i++) (K)[i] /= fac;                                  \
+        } while (0)
+        const double hd1 = nonauto ? h * GM1 : 0.0, hd2 = nonauto ? h * GM2 : 0.0;
+        const double hd3 = nonauto ? h * GM3 : 0.0, hd4 = nonauto ? h * GM4 : 0.0;
+        STAGE(k1, dy1, hd1, 0);
+        for (int i = 0; i < N; i++) ys[i] = y0[i] + A21 * k1[i];
+        eval_F(&c, t + AL2 * h, ys, dy, dy + n, npw, ftmp);
+        for (int i = 0; i < N; i++) cs[i] = (C21 / h) * k1[i];
+        STAGE(k2, dy, hd2, 1);
+        for (int i = 0; i < N; i++) ys[i] = y0[i] + A31 * k1[i] + A32 * k2[i];
+        eval_F(&c, t + AL3 * h, ys, dy, dy + n, npw, ftmp);
+        for (int i = 0; i < N; i++) cs[i] = (C31 * k1[i] + C32 * k2[i]) / h;
+        STAGE(k3, dy, hd3, 1);
+        for (int i = 0; i < N; i++) ys[i] = y0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
+        eval_F(&c, t + AL4 * h, ys, dy, dy + n, npw, ftmp);
+        for (int i = 0; i < N; i++) cs[i] = (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]) / h;
+        STAGE(k4, dy, hd4, 1);
+        for (int i = 0; i < N; i++)
+            ys[i] = y0[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i];
+        eval_F(&c, t + h, ys, dy, dy + n, npw, ftmp);
+        for (int i = 0; i < N; i++)
+            cs[i] = (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]) / h;
+        STAGE(k5, dy, 0.0, 1);
+        for (int i = 0; i < N; i++) ys[i] += k5[i];        /* embedded solution */
+        eval_F(&c, t + h, ys, dy, dy + n, npw, ftmp);
+        for (int i = 0; i < N; i++)
+            cs[i] = (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]) / h;
+        STAGE(k6, dy, 0.0, 1);
+#undef STAGE
+        if (c.failed) { status = c.failed == 2 ? -2 : -5; break; }
+        double err = 0.0;
+        for (int i = 0; i < N; i++) {
+            y1[i] = ys[i] + k6[i];
+            double sk = (i < n ? atol : atolq) + rtol * pog_max(fabs(y0[i]), fabs(y1[i]));
+            double e = k6[i] / sk;
+            err += e * e;
+        }
+        err = sqrt(err / N);
+        if (!isfinite(err)) err = 1e10;
+        double f = pog_max(1.0 / FACMAX, pog_min(1.0 / FACMIN, pow(err, 0.25) / SAFE));
+        double hnew = h / f;
+        if (err <= 1.0) {
+            /* accepted; predictive controller of Gustafsson */
+            if (hacc > 0) {
+                double fg = (hacc / h) * pow(err * err / erracc, 0.25) / SAFE;
+                fg = pog_max(1.0 / FACMAX, pog_min(1.0 / FACMIN, fg));
+                f = pog_max(f, fg);
+                hnew = h / f;
+            }
+            hacc = h; erracc = pog_max(1e-2, err);
+            for (int i = 0; i < N; i++) {
+                d2[i] = D21 * k1[i] + D22 * k2[i] + D23 * k3[i] + D24 * k4[i] + D25 * k5[i];
+                d3[i] = D31 * k1[i] + D32 * k2[i] + D33 * k3[i] + D34 * k4[i] + D35 * k5[i];
+            }
+            double t1 = last ? t_end : t + h;
+            double th_stop = 1.0;
+            int fired = -1;
+            if (nev) {
+                eval_g(&c, t1, y1, evcb, xbuf, gbuf, nint, nuev, g1);
+                for (int k = 0; k < nev; k++) {
+                    if (!evact[k] || !crossed(g0[k], g1[k], evdir[k])) continue;
+                    /* Illinois on θ ∈ [lo, hi], g(lo) of the old sign, g(hi) of the new */
+                    double lo = 0.0, hi = 1.0, glo = g0[k], ghi = g1[k];
+                    int side = 0;
+                    for (int it = 0; it < 100 && (hi - lo) * h > 4 * EPS * pog_max(1.0, fabs(t1)); it++) {
+                        double th = (ghi != glo) ? (lo * ghi - hi * glo) / (ghi - glo) : 0.5 * (lo + hi);
+                        if (!(th > lo && th < hi)) th = 0.5 * (lo + hi);
+                        dense_at(th, N, y0, y1, d2, d3, tmpn);
+                        eval_g(&c, t + th * h, tmpn, evcb, xbuf, gbuf, nint, nuev, gt);
+                        double gm = gt[k];
+                        if (crossed(glo, gm, evdir[k]) || gm == 0.0) {
+                            hi = th; ghi = gm;
+                            if (side == 1) glo *= 0.5;
+                            side = 1;
+                        } else {
+                            lo = th; glo = gm;
+                            if (side == -1) ghi *= 0.5;
+                            side = -1;
+                        }
+                    }
+                    if (hi < th_stop) { th_stop = hi; fired = k; }
+                    else if (fired < 0) { fired = k; }
+                }
+                if (c.failed) { status = -5; break; }
+            }
+            double tlim = fired >= 0 ? (th_stop >= 1.0 ? t1 : t + th_stop * h) : t1;
+            if (fired >= 0 && th_stop < 1.0) dense_at(th_stop, N, y0, y1, d2, d3, ys);
+            else memcpy(ys, y1, sizeof(double) * N);
+            /* output */
+            if (grid_mode) {
+                while (*gidx < ngrid && grid[*gidx] <= tlim) {
+                    double tg = grid[*gidx];
+                    double *dst = Zout + (size_t)(*count) * N;
+                    if (tg == tlim) memcpy(dst, ys, sizeof(double) * N);
+                    else dense_at((tg - t) / h, N, y0, y1, d2, d3, dst);
+                    Tout[*count] = tg;
+                    (*count)++; (*gidx)++;
+                }
+            } else {
+                Tout[*count] = tlim;
+                memcpy(Zout + (size_t)(*count) * N, ys, sizeof(double) * N);
+                (*count)++;
+            }
+            stats[2] += 1;
+            nacc_call++;
+            memcpy(y0, ys, sizeof(double) * N);
+            t = tlim;
+            if (hnew > hmax) hnew = hmax;
+            if (reject && hnew > h) hnew = h;
+            reject = 0; nsing = 0;
+            h = hnew;
+            if (fired >= 0) {
+                evout[0] = tlim; evout[1] = fired;
+                status = 1;
+                break;
+            }
+            if (nev) memcpy(g0, g1, sizeof(double) * nev);
+            if (last) { t = t_end; h = pog_max(h, hopt); }
+        } else {
+            reject = 1;
+            stats[3] += 1;
+            h = hnew;
+        }
+    }
+out:
+    tio[0] = t; tio[1] = h;
+    memcpy(z, y0, sizeof(double) * N);
+    free(mem); free(piv);
+    return status;
 }
 """
 
@@ -701,7 +1099,10 @@ def _build_c(source: str, so_path: pathlib.Path) -> None:
     _write_atomic(c_path, source.encode())
     fd, tmp = tempfile.mkstemp(dir=so_path.parent, suffix=".so")
     os.close(fd)
-    cmd = [cc, "-O2", "-shared", "-fPIC", "-std=c99", "-o", tmp, str(c_path), "-lm"]
+    # -O1 for large generated sources: -O2 doubles the build time of straight-line code of
+    # a 1000-stage model for little run-time gain
+    opt = "-O2" if len(source) < 200_000 else "-O1"
+    cmd = [cc, opt, "-shared", "-fPIC", "-std=c99", "-o", tmp, str(c_path), "-lm"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     except subprocess.TimeoutExpired:
@@ -715,7 +1116,9 @@ def _build_c(source: str, so_path: pathlib.Path) -> None:
     os.replace(tmp, so_path)
 
 
-_C_BENEFIT_MAX_N = 400  # dense compiled kernels: beyond this the sparse numpy route wins
+# Beyond this size the C build of the generated functions takes longer than it saves (the
+# kernels themselves are banded and scale linearly).
+_C_BENEFIT_MAX_N = 5000
 
 
 def compile_model(model, *, backend: str = "auto",
@@ -724,8 +1127,9 @@ def compile_model(model, *, backend: str = "auto",
     :mod:`pog.blocks`) into a :class:`CompiledModel`.
 
     ``backend``: ``"numpy"`` (generated Python, always available), ``"c"`` (generated C
-    through the system compiler, plus compiled integration kernels) or ``"auto"`` (C when a
-    compiler is found and the model has at most a few hundred states, else numpy). Code is
+    through the system compiler, plus compiled integration kernels: the Rosenbrock method
+    ``"rodas"`` and the fixed-step trapezoidal rule) or ``"auto"`` (C when a compiler is
+    found and the model has at most a few thousand states, else numpy). Code is
     cached under :func:`cache_dir` by a hash of the model's structure, not of its values.
     """
     if backend not in ("auto", "numpy", "c"):
@@ -775,6 +1179,9 @@ def _as_spec(model) -> SystemSpec:
 
 
 _LOAD_LOCK = threading.Lock()
+
+#: ``int callback(double t)`` of the compiled Rosenbrock kernel (inputs, user events)
+RODAS_CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double)
 
 
 class CompiledModel:
@@ -838,6 +1245,10 @@ class CompiledModel:
         self._jac_py = ns["jac"]
         self._L_py = ns["Lvals"]
         self._events_py = ns["events"]
+        self._pr = np.asarray(m.get("powjac_rows", []), dtype=np.int32)
+        self._pc = np.asarray(m.get("powjac_cols", []), dtype=np.int32)
+        self.t_explicit = bool(m.get("t_explicit", True))
+        self._band: dict | None = None
         self._lib = None
         if self.backend == "c":
             self._load_c()
@@ -855,17 +1266,61 @@ class CompiledModel:
             lib = ctypes.CDLL(str(so))
         dp = ctypes.POINTER(ctypes.c_double)
         ip = ctypes.POINTER(ctypes.c_int)
-        for name in ("pog_rhs", "pog_jac", "pog_L", "pog_out", "pog_pow", "pog_events"):
+        for name in ("pog_rhs", "pog_jac", "pog_L", "pog_out", "pog_pow", "pog_events",
+                     "pog_powjac"):
             f = getattr(lib, name)
             f.restype = None
             f.argtypes = [ctypes.c_double, dp, dp, dp, dp, dp]
-        lib.pog_trap.restype = ctypes.c_int
-        lib.pog_trap.argtypes = [ctypes.c_double, ctypes.c_double, ctypes.c_int, dp, dp,
-                                 ctypes.c_int, dp, ctypes.c_int, dp, dp, dp, ip, ip, ip, ip,
-                                 ctypes.c_int, ctypes.c_double, ctypes.c_int, ip]
-        if hasattr(lib, "pog_rodas"):
-            lib.pog_rodas.restype = ctypes.c_int
+        ci, cd = ctypes.c_int, ctypes.c_double
+        lib.pog_trap.restype = ci
+        lib.pog_trap.argtypes = [cd, cd, ci, dp, dp, ci, dp, ci, dp, dp, ip, ip, ip, ip, ip, ip,
+                                 ci, cd, ci, ip]
+        lib.pog_rodas.restype = ci
+        lib.pog_rodas.argtypes = [cd, dp, dp, dp, dp, RODAS_CALLBACK, RODAS_CALLBACK, dp, dp, ci,
+                                  dp, ip, dp, ip, ip, ip, ip, ip, ip, ip, dp, ip, dp, ci, ip, dp,
+                                  dp, ci, ip, dp, dp]
         self._lib = lib
+
+    # -- linear algebra of the compiled kernels ----------------------------------------------
+    def band_structure(self) -> dict:
+        """The ordering and band of the Newton / Rosenbrock matrix ``c L − ∂r/∂x`` used by the
+        compiled kernels: a reverse Cuthill–McKee permutation when it narrows the band
+        (a chain of stages becomes tridiagonal-like), else the natural order. Returns
+        ``kl``, ``ku``, ``iperm`` (position of each state), ``jpos``/``lpos`` (band storage
+        index of each Jacobian / ``L`` nonzero) and ``flops`` (≈ cost of one LU)."""
+        if self._band is not None:
+            return self._band
+        n = self.n
+        rows = np.concatenate([self._jr, self._lr, np.arange(n)]).astype(np.int64)
+        cols = np.concatenate([self._jc, self._lc, np.arange(n)]).astype(np.int64)
+
+        def bands(iperm):
+            d = iperm[rows] - iperm[cols]
+            return int(max(d.max(), 0)), int(max((-d).max(), 0))
+
+        best = np.arange(n)
+        kl, ku = bands(best)
+        if n > 2:
+            import scipy.sparse as sps
+            from scipy.sparse.csgraph import reverse_cuthill_mckee
+            P = sps.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+            perm = np.asarray(reverse_cuthill_mckee((P + P.T).tocsr(), symmetric_mode=True))
+            iperm = np.empty(n, dtype=np.int64)
+            iperm[perm] = np.arange(n)
+            kl2, ku2 = bands(iperm)
+            if kl2 * (kl2 + ku2) < kl * (kl + ku):
+                best, kl, ku = iperm, kl2, ku2
+        ld = 2 * kl + ku + 1
+        kv = kl + ku
+
+        def pos(r, c):
+            i, j = best[r], best[c]
+            return np.ascontiguousarray(j * ld + kv + i - j, dtype=np.int32)
+
+        self._band = dict(kl=kl, ku=ku, iperm=np.ascontiguousarray(best, dtype=np.int32),
+                          jpos=pos(self._jr, self._jc), lpos=pos(self._lr, self._lc),
+                          flops=float(n) * (kl + 1) * (kl + ku + 1))
+        return self._band
 
     # -- parameters ---------------------------------------------------------------------
     def parameter_vector(self, overrides: Mapping[str, float] | None = None) -> np.ndarray:

@@ -3,6 +3,12 @@
 :func:`simulate` integrates ``L(t) ẋ = A x + B u + n`` from a :class:`~pog.compile.CompiledModel`
 (or a model, compiled on the fly) with
 
+* ``"rodas"``: Rodas4, an adaptive L-stable, stiffly accurate Rosenbrock method of order 4
+  (embedded order 3, Hairer & Wanner) with the exact Jacobian, compiled: the whole loop
+  (stages, band LU of ``L/(hγ) − ∂r/∂x`` in a fill-reducing order, step-size control, dense
+  output, event location) runs in the generated C library. The default (``"auto"``) for
+  models compiled with the C backend; with the numpy backend ``"auto"`` and ``"rodas"`` run
+  ``"Radau"``;
 * ``"Radau"``, ``"BDF"``, ``"LSODA"``: stiff implicit solvers of :mod:`scipy.integrate`
   with the exact Jacobian ``L⁻¹ ∂r/∂x`` (sparse for large models);
 * ``"RK45"``: explicit, for non-stiff (reduced) models;
@@ -35,7 +41,11 @@ from .errors import ModelError, ParameterError, SignalError, SolverError
 __all__ = ["simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled", "EventRecord",
            "METHODS"]
 
-METHODS = ("Radau", "BDF", "LSODA", "RK45", "fixed-trapezoidal")
+METHODS = ("auto", "rodas", "Radau", "BDF", "LSODA", "RK45", "fixed-trapezoidal")
+
+#: Above this cost of one band LU (floating-point operations) ``method="auto"`` prefers
+#: scipy's sparse Radau to the compiled Rosenbrock method (a wide band is dense work).
+_RODAS_MAX_FLOPS = 2e7
 
 
 # ----------------------------------------------------------------------------------------
@@ -281,7 +291,8 @@ def _derivative(f, t: float) -> float:
     d = getattr(f, "derivative", None)
     if d is not None:
         return float(d(t))
-    h = 1e-6 * max(1.0, abs(t))
+    # central difference with the step that balances truncation and rounding (eps^(1/3))
+    h = 6e-6 * max(1.0, abs(t))
     return (float(f(t + h)) - float(f(t - h))) / (2 * h)
 
 
@@ -347,7 +358,7 @@ class _Progress:
 
 
 def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
-             params: Mapping[str, Any] | None = None, method: str = "Radau",
+             params: Mapping[str, Any] | None = None, method: str = "auto",
              rtol: float = 1e-6, atol: float = 1e-9, dt: float | None = None,
              max_step: float = np.inf, first_step: float | None = None,
              events: Iterable[ZeroCrossing | Scheduled] = (), t_eval=None,
@@ -364,7 +375,9 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
     of the parameter values by name, and functions of ``t`` for time-varying parameters;
     ``p`` a ready parameter vector (:meth:`~pog.compile.CompiledModel.parameter_vector`).
 
-    ``method``: one of :data:`METHODS`; ``rtol``/``atol`` for the variable-step ones, ``dt``
+    ``method``: one of :data:`METHODS` (``"auto"``: the compiled ``"rodas"`` when the C
+    backend is loaded and the model's band is narrow enough, else ``"Radau"``);
+    ``rtol``/``atol`` for the variable-step ones, ``dt``
     (s) for ``"fixed-trapezoidal"``. Output at ``t_eval``, or every ``dt_out`` seconds,
     else at every solver step (every ``dt`` for the fixed step). ``events``:
     :class:`ZeroCrossing` and :class:`Scheduled`. ``energy``: integrate the powers and
@@ -428,6 +441,9 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
             w_state["w"][int(k)] = v
 
     npw = len(cm.power_names) if energy else 0
+    requested = method
+    if method in ("auto", "rodas"):
+        method = _choose_rodas(cm, internal, method)
     progress_bar = _Progress(t0, t1, progress)
     wall0 = _time.perf_counter()
     try:
@@ -439,6 +455,13 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
                                                  w_state, p, npw, user_events, internal,
                                                  internal_sched, sindex, max_steps,
                                                  max_wall_time, progress_bar, bool(tv_items))
+        elif method == "rodas":
+            T, X, Q, records, stats = _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of,
+                                                 w_state, p, npw, rtol, atol, max_step,
+                                                 first_step, user_events, internal,
+                                                 internal_sched, sindex, t_eval, dt_out,
+                                                 max_steps, max_wall_time, progress_bar,
+                                                 bool(tv_items))
         else:
             T, X, Q, records, stats = _run_variable(cm, method, t0, t1, x_init, u_of, w_of,
                                                     w_state, p, npw, rtol, atol, max_step,
@@ -449,6 +472,8 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
         progress_bar.close()
     stats["wall_time"] = _time.perf_counter() - wall0
     stats["method"] = method
+    if requested != method:
+        stats["requested_method"] = requested
     stats["backend"] = cm.backend
     if method == "fixed-trapezoidal" and (t_eval is not None or dt_out is not None):
         T_old = T
@@ -456,7 +481,8 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
         if w_state.get("history") is not None:
             idx = np.clip(np.searchsorted(T_old, T, side="right") - 1, 0, len(T_old) - 1)
             w_state["history"] = w_state["history"][:, idx]
-    return _make_result(cm, T, X, Q, u_of, w_of, w_state, p, npw, records, stats, energy)
+    return _make_result(cm, T, X, Q, u_of, w_of, w_state, p, npw, records, stats, energy,
+                        u_const=u_const, w_static=not tv_items)
 
 
 def _initial_state(cm, x0, sindex) -> np.ndarray:
@@ -543,9 +569,72 @@ def _offending(cm, t, x, u, p, w) -> dict[str, float]:
     return out
 
 
-def _run_variable(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, rtol, atol,
-                  max_step, first_step, user_events, internal, internal_sched, sindex,
-                  t_eval, dt_out, max_steps, max_wall_time, progress):
+_BLAS_CONTROL: list = []
+
+
+def _blas_thread_control():
+    """``(get, set)`` of the number of OpenBLAS threads of the loaded numpy/scipy, or None.
+
+    Why: scipy's Radau multiplies an ``(n, 3)`` real array by a complex vector each Newton
+    iteration; OpenBLAS runs that ``zgemv`` on all its threads, and on a loaded 2-core machine
+    the thread hand-off costs ~8 ms per product at n = 2000 against 10 µs on one thread —
+    that, not the linear algebra, made large sparse models cost super-linearly."""
+    if _BLAS_CONTROL:
+        return _BLAS_CONTROL[0]
+    found = None
+    try:
+        import ctypes
+        with open("/proc/self/maps") as f:
+            paths = sorted({line.split()[-1] for line in f if "openblas" in line.lower()
+                            and line.split()[-1].startswith("/")})
+        for path in paths:
+            lib = ctypes.CDLL(path)
+            for suffix in ("64_", ""):
+                for prefix in ("scipy_openblas", "openblas"):
+                    g = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
+                    st = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
+                    if g is not None and st is not None:
+                        g.restype = ctypes.c_int
+                        st.argtypes = [ctypes.c_int]
+                        found = (g, st)
+                        break
+                if found:
+                    break
+            if found:
+                break
+    except (OSError, AttributeError):
+        found = None
+    _BLAS_CONTROL.append(found)
+    return found
+
+
+class _OneBlasThread:
+    """Run the enclosed code with one OpenBLAS thread (restored afterwards)."""
+
+    def __init__(self, active: bool):
+        self.ctl = _blas_thread_control() if active else None
+        self.old = None
+
+    def __enter__(self):
+        if self.ctl is not None:
+            self.old = self.ctl[0]()
+            self.ctl[1](1)
+        return self
+
+    def __exit__(self, *exc):
+        if self.ctl is not None and self.old is not None:
+            self.ctl[1](self.old)
+        return False
+
+
+def _run_variable(*args, **kw):
+    with _OneBlasThread(active=args[0].n >= 100):
+        return _run_variable_impl(*args, **kw)
+
+
+def _run_variable_impl(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, rtol, atol,
+                       max_step, first_step, user_events, internal, internal_sched, sindex,
+                       t_eval, dt_out, max_steps, max_wall_time, progress):
     from scipy.integrate import solve_ivp
 
     n = cm.n
@@ -692,6 +781,9 @@ def _run_variable(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, rtol,
             T_parts.append(sol.t)
             X_parts.append(sol.y)
         else:
+            # a segment with no requested output time comes back with empty lists
+            sol.t = np.asarray(sol.t, dtype=float)
+            sol.y = np.asarray(sol.y, dtype=float).reshape(len(z), len(sol.t))
             keep = np.ones(len(sol.t), dtype=bool)
             if fired is None and len(sol.t) and not np.any(grid == t_next):
                 keep[-1] = False  # the segment end was only asked for to carry the state
@@ -948,10 +1040,11 @@ def _trap_c(cm, T, X, Q, k0, k1, u_of, w_of, p, npw, stats, with_events, has_tv)
     W = np.ascontiguousarray(np.array([w_of(t) for t in Tg]).reshape(ksteps + 1, nw)
                              if nw else np.zeros((ksteps + 1, 1)))
     Xo = np.empty((ksteps + 1, n))
-    Qo = np.zeros(max(cm.meta and len(cm.power_names), 1))
     x0 = np.ascontiguousarray(X[:, k0])
     pv = np.ascontiguousarray(p if len(p) else np.zeros(1))
     info = np.zeros(1, dtype=np.int32)
+    band = cm.band_structure()
+    bandv = np.array([band["kl"], band["ku"]], dtype=np.int32)
     dp = ctypes.POINTER(ctypes.c_double)
     ip = ctypes.POINTER(ctypes.c_int)
     flags = (1 if (cm.jac_const and cm.L_const) else 0) | (2 if cm.jac_const else 0) | \
@@ -959,14 +1052,15 @@ def _trap_c(cm, T, X, Q, k0, k1, u_of, w_of, p, npw, stats, with_events, has_tv)
     ret = lib.pog_trap(float(T[k0]), float(T[1] - T[0]), ksteps, x0.ctypes.data_as(dp),
                        U.ctypes.data_as(dp), m if m else 1, W.ctypes.data_as(dp),
                        nw if nw else 1, pv.ctypes.data_as(dp), Xo.ctypes.data_as(dp),
-                       Qo.ctypes.data_as(dp), cm._jr.ctypes.data_as(ip),
-                       cm._jc.ctypes.data_as(ip), cm._lr.ctypes.data_as(ip),
-                       cm._lc.ctypes.data_as(ip), 20, 1e-12, flags,
-                       info.ctypes.data_as(ip))
+                       cm._lr.ctypes.data_as(ip), cm._lc.ctypes.data_as(ip),
+                       bandv.ctypes.data_as(ip), band["iperm"].ctypes.data_as(ip),
+                       band["jpos"].ctypes.data_as(ip), band["lpos"].ctypes.data_as(ip),
+                       20, 1e-12, flags, info.ctypes.data_as(ip))
     if ret < 0:
         s = -ret - 1
         reason = {1: "the Newton matrix L − dt/2 J is singular",
-                  2: "the state is not finite", 3: "Newton's method did not converge"}
+                  2: "the state is not finite", 3: "Newton's method did not converge",
+                  4: "out of memory"}
         raise SolverError(f"trapezoidal step failed: {reason.get(int(info[0]), 'error')}",
                           time=float(Tg[s]),
                           states=_offending(cm, Tg[s], Xo[s], u_of(Tg[s]), p, w_of(Tg[s])),
@@ -985,6 +1079,285 @@ def _trap_c(cm, T, X, Q, k0, k1, u_of, w_of, p, npw, stats, with_events, has_tv)
     return k0 + done
 
 
+# ----------------------------------------------------------------------------------------
+# The compiled Rosenbrock method
+# ----------------------------------------------------------------------------------------
+
+def _choose_rodas(cm, internal, method: str) -> str:
+    """``"rodas"`` when the compiled kernel can run this model, else ``"Radau"``."""
+    lib = getattr(cm, "_lib", None)
+    if cm.backend != "c" or lib is None or not hasattr(lib, "pog_rodas"):
+        return "Radau"
+    # one zero-crossing function per block event (what the kernel's event masks assume)
+    if len({d["event"] for d in internal}) != len(internal):
+        return "Radau"
+    if method == "auto" and cm.band_structure()["flops"] > _RODAS_MAX_FLOPS:
+        return "Radau"
+    return "rodas"
+
+
+_RODAS_ERRORS = {
+    -1: ("step size too small", "the solution may blow up (check signs and parameter values), "
+                                "or a discontinuity that is not an event forces tiny steps; "
+                                "loosen rtol/atol or declare the switching as an event"),
+    -2: ("the matrix L/(hγ) − ∂r/∂x is repeatedly singular",
+         "check the parameter values (masses, inertias, compliances > 0)"),
+    -4: ("out of memory", "use method='Radau' for this model"),
+}
+
+
+def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, atol,
+               max_step, first_step, user_events, internal, internal_sched, sindex, t_eval,
+               dt_out, max_steps, max_wall_time, progress, has_tv):
+    """Drive the compiled Rodas4 kernel (``pog_rodas``) over ``(t0, t1)``: segments between
+    scheduled events, restarts after zero crossings (with their resets and the block
+    events' discrete updates), output at the grid or at every accepted step."""
+    import ctypes
+
+    from .compile import RODAS_CALLBACK
+
+    lib = cm._lib
+    n = cm.n
+    N = n + npw
+    m = len(cm.input_names)
+    nw = len(cm.runtime_names)
+    band = cm.band_structure()
+    dp = ctypes.POINTER(ctypes.c_double)
+    ip = ctypes.POINTER(ctypes.c_int)
+
+    def P(a, kind=dp):
+        return a.ctypes.data_as(kind)
+
+    ub = np.zeros(max(m, 1))
+    wb = np.zeros(max(nw, 1))
+    failure: list[BaseException] = []
+    need_cb = (not u_const) or has_tv
+
+    def uw(t):
+        try:
+            if m:
+                ub[:m] = u_of(t)
+            if nw:
+                wb[:nw] = w_of(t)
+            return 0
+        except BaseException as exc:  # noqa: BLE001 - re-raised in Python below
+            failure.append(exc)
+            return 1
+
+    uw_cb = RODAS_CALLBACK(uw) if need_cb else ctypes.cast(None, RODAS_CALLBACK)
+
+    zc = [e for e in user_events if isinstance(e, ZeroCrossing)]
+    zc_fns = [_event_function(e, cm, sindex) for e in zc]
+    xbuf = np.zeros(n)
+    gbuf = np.zeros(max(len(zc), 1))
+
+    def ev(t):
+        try:
+            for k, f in enumerate(zc_fns):
+                gbuf[k] = float(f(t, xbuf))
+            return 0
+        except BaseException as exc:  # noqa: BLE001 - re-raised in Python below
+            failure.append(exc)
+            return 1
+
+    ev_cb = RODAS_CALLBACK(ev) if zc else ctypes.cast(None, RODAS_CALLBACK)
+    nint = len(cm.event_names) if internal else 0
+    by_fn = {int(d["event"]): d for d in internal}
+    nev = nint + len(zc)
+    evdir = np.zeros(max(nev, 1))
+    evact = np.zeros(max(nev, 1), dtype=np.int32)
+    for k, e in enumerate(zc):
+        evdir[nint + k] = e.direction
+        evact[nint + k] = 1
+
+    def refresh_masks():
+        w = w_state["w"]
+        for k in range(nint):
+            d = by_fn.get(k)
+            if d is None:
+                evact[k] = 0
+                continue
+            evdir[k] = d.get("direction", 0)
+            evact[k] = int(not ("when" in d and any(w[int(i)] != v
+                                                    for i, v in d["when"].items())))
+
+    # scheduled times, user and internal
+    sched: list[tuple[float, int, Any]] = []
+    for e in user_events:
+        if isinstance(e, Scheduled):
+            for tt in e.times:
+                if t0 < float(tt) < t1:
+                    sched.append((float(tt), 0, e))
+    for sc in internal_sched:
+        for tt, act in zip(sc["times"], sc["actions"]):
+            if t0 < float(tt) < t1:
+                sched.append((float(tt), 1, act))
+    sched.sort(key=lambda a: (a[0], a[1]))
+
+    grid = None
+    if t_eval is not None:
+        grid = np.asarray(t_eval, dtype=float)
+    elif dt_out is not None:
+        k = int(math.floor((t1 - t0) / dt_out + 1e-9))
+        grid = t0 + dt_out * np.arange(k + 1)
+        if grid[-1] < t1 - 1e-12 * max(1, abs(t1)):
+            grid = np.append(grid, t1)
+    z = np.ascontiguousarray(np.concatenate([x_init, np.zeros(npw)]))
+    T_parts: list[np.ndarray] = []
+    Z_parts: list[np.ndarray] = []
+    W_parts: list[np.ndarray] = []
+    if grid is not None:
+        if np.any(np.diff(grid) < 0):
+            raise ModelError("t_eval must be increasing", where="t_eval")
+        at0 = grid[grid == t0]
+        if len(at0):
+            T_parts.append(at0[:1].copy())
+            Z_parts.append(z[None, :].copy())
+            W_parts.append(w_state["w"][:, None].copy())
+        grid_c = np.ascontiguousarray(grid[(grid > t0) & (grid <= t1)])
+        cap = max(len(grid_c), 1)
+    else:
+        T_parts.append(np.array([t0]))
+        Z_parts.append(z[None, :].copy())
+        W_parts.append(w_state["w"][:, None].copy())
+        grid_c = np.zeros(1)
+        cap = 4096
+    Tout = np.empty(cap)
+    Zout = np.empty((cap, N))
+    count = np.zeros(1, dtype=np.int32)
+    gidx = np.zeros(1, dtype=np.int32)
+    stats_v = np.zeros(5)
+    evout = np.zeros(2)
+    hmax = float(max_step) if np.isfinite(max_step) else 10.0 * (t1 - t0)
+    tio = np.array([t0, float(first_step) if first_step else 0.0])
+    iopt = np.array([band["kl"], band["ku"], npw,
+                     int(cm.t_explicit or need_cb), int(cm.jac_const), int(cm.L_const),
+                     int(cm.L_diagonal), 2000, int(grid is not None), nint], dtype=np.int32)
+    dopt = np.array([rtol, atol, max(atol, 1e-12), hmax, float(max_steps)])
+    pv = np.ascontiguousarray(p if len(p) else np.zeros(1))
+    records: list[EventRecord] = []
+    wall0 = _time.perf_counter()
+    si = 0
+    flushed = 0
+
+    def flush():
+        nonlocal flushed
+        c = int(count[0])
+        if c > flushed:
+            T_parts.append(Tout[flushed:c].copy())
+            Z_parts.append(Zout[flushed:c].copy())
+            W_parts.append(np.repeat(w_state["w"][:, None], c - flushed, axis=1))
+        flushed = c
+        if grid is None:
+            count[0] = 0
+            flushed = 0
+
+    def fail(status):
+        t, zz = float(tio[0]), z[:n]
+        if status == -5:
+            exc = failure[0] if failure else RuntimeError("callback failed")
+            if isinstance(exc, ModelError):
+                raise exc
+            raise SolverError(f"an input, parameter or event function raised "
+                              f"{type(exc).__name__}: {exc}", time=t,
+                              hint="check the functions of t given in inputs / params / "
+                                   "events") from exc
+        if status == -3:
+            raise SolverError(f"simulation stopped: more than {max_steps} right-hand-side "
+                              "evaluations", time=t,
+                              states=_offending(cm, t, zz, u_of(t), p, w_of(t)),
+                              hint="raise max_steps / max_wall_time, or check for a "
+                                   "chattering event")
+        what, hint = _RODAS_ERRORS.get(status, ("failed", "try method='Radau'"))
+        raise SolverError(f"solver rodas: {what}", time=t,
+                          states=_offending(cm, t, zz, u_of(t), p, w_of(t)), hint=hint)
+
+    stop = False
+    t = t0
+    while t < t1 and not stop:
+        t_next = sched[si][0] if si < len(sched) else t1
+        while True:
+            refresh_masks()
+            if not need_cb:
+                if m:
+                    ub[:m] = u_of(t)
+                if nw:
+                    wb[:nw] = w_state["w"]
+            status = lib.pog_rodas(
+                float(t_next), P(tio), P(z), P(ub), P(wb), uw_cb, ev_cb, P(xbuf), P(gbuf),
+                len(zc), P(pv), P(iopt, ip), P(dopt), P(band["iperm"], ip),
+                P(band["jpos"], ip), P(band["lpos"], ip), P(cm._lr, ip), P(cm._lc, ip),
+                P(cm._pr, ip), P(cm._pc, ip), P(evdir), P(evact, ip), P(grid_c), len(grid_c),
+                P(gidx, ip), P(Tout), P(Zout), cap, P(count, ip), P(stats_v), P(evout))
+            t = float(tio[0])
+            if status < 0:
+                flush()
+                fail(status)
+            if status == 2 or status == 3:
+                flush()
+                progress.update(t)
+                if max_wall_time is not None and _time.perf_counter() - wall0 > max_wall_time:
+                    raise SolverError(f"simulation stopped: wall time above {max_wall_time} s",
+                                      time=t, states=_offending(cm, t, z[:n], u_of(t), p,
+                                                                w_of(t)),
+                                      hint="raise max_wall_time, or check for a chattering "
+                                           "event")
+                continue
+            flush()
+            if status == 0:
+                break
+            # status 1: an event at te = t with the state z (before any reset)
+            k = int(evout[1])
+            if k < nint:
+                d = by_fn[k]
+                records.append(EventRecord(d.get("name", "block event"), t,
+                                           _Named(z[:n], sindex).as_dict()))
+                _apply_internal(d, w_state)
+            else:
+                e = zc[k - nint]
+                records.append(EventRecord(e.name, t, _Named(z[:n], sindex).as_dict()))
+                if e.reset is not None:
+                    z[:n] = _apply_reset(e.reset, t, z[:n].copy(), sindex, e.name)
+                elif e.terminal:
+                    stop = True
+                    break
+            if grid is None:
+                T_parts.append(np.array([t]))
+                Z_parts.append(z[None, :].copy())
+                W_parts.append(w_state["w"][:, None].copy())
+            if len(records) > 100000:
+                raise SolverError("more than 100000 events: the event chatters", time=t,
+                                  states=_offending(cm, t, z[:n], u_of(t), p, w_of(t)),
+                                  hint="add hysteresis to the switching condition")
+            if t >= t_next:
+                break
+        if stop:
+            break
+        t = t_next
+        while si < len(sched) and sched[si][0] <= t:
+            tt, kind, obj = sched[si]
+            if kind == 0:
+                records.append(EventRecord(obj.name, tt, _Named(z[:n], sindex).as_dict()))
+                z[:n] = _apply_reset(obj.reset, tt, z[:n].copy(), sindex, obj.name)
+            else:
+                records.append(EventRecord(obj.get("name", "scheduled"), tt,
+                                           _Named(z[:n], sindex).as_dict()))
+                _apply_internal(obj, w_state)
+            if grid is None:
+                T_parts.append(np.array([tt]))
+                Z_parts.append(z[None, :].copy())
+                W_parts.append(w_state["w"][:, None].copy())
+            si += 1
+    T = np.concatenate(T_parts) if T_parts else np.array([t0])
+    Z = np.concatenate(Z_parts, axis=0).T if Z_parts else z[:, None]
+    Wd = np.concatenate(W_parts, axis=1) if W_parts else w_state["w"][:, None]
+    w_state["history"] = Wd
+    stats = dict(nfev=int(stats_v[0]), njev=int(stats_v[1]), nsteps=int(stats_v[2]),
+                 nrejected=int(stats_v[3]), nlu=int(stats_v[4]),
+                 band=(band["kl"], band["ku"]))
+    return T, Z[:n], Z[n:], records, stats
+
+
 def _resample(T, X, Q, t_eval, dt_out, t0, t1):
     if t_eval is not None:
         grid = np.asarray(t_eval, dtype=float)
@@ -996,12 +1369,20 @@ def _resample(T, X, Q, t_eval, dt_out, t0, t1):
     return grid, Xi, Qi
 
 
-def _make_result(cm, T, X, Q, u_of, w_of, w_state, p, npw, records, stats, energy) -> Result:
+def _make_result(cm, T, X, Q, u_of, w_of, w_state, p, npw, records, stats, energy, *,
+                 u_const=False, w_static=False) -> Result:
     N = len(T)
     m = len(cm.input_names)
-    U = np.array([u_of(t) for t in T]).T.reshape(m, N) if m else np.zeros((0, N))
+    # constant inputs / no time-varying parameters: no Python call per sample
+    if m and u_const:
+        U = np.repeat(np.asarray(u_of(T[0]), dtype=float).reshape(m, 1), N, axis=1)
+    else:
+        U = np.array([u_of(t) for t in T]).T.reshape(m, N) if m else np.zeros((0, N))
     nw = len(cm.runtime_names)
-    W = np.array([w_of(t) for t in T]).T.reshape(nw, N) if nw else np.zeros((0, N))
+    if nw and w_static:
+        W = np.repeat(np.asarray(w_state["w"], dtype=float).reshape(nw, 1), N, axis=1)
+    else:
+        W = np.array([w_of(t) for t in T]).T.reshape(nw, N) if nw else np.zeros((0, N))
     hist = w_state.get("history")
     if nw and hist is not None and hist.shape == (nw, N):
         # discrete variables as they were during the run; time-varying ones from f(t)
