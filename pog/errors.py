@@ -27,6 +27,7 @@ __all__ = [
     "LinearityError",
     "SolverError",
     "SignalError",
+    "GeometryError",
 ]
 
 
@@ -151,3 +152,8 @@ class SolverError(ModelError):
 
 class SignalError(ModelError):
     """A control block, signal or input is malformed or connected wrongly."""
+
+
+class GeometryError(ModelError):
+    """A gear set's radii contradict each other (a planet's axis distance, ``R 1 ≠ 0`` on a
+    carrier's meshes); the message names the relation and both values."""

@@ -433,14 +433,24 @@ class NonlinearStatic(Node):
 
 
 class CoulombFriction(NonlinearStatic):
-    """Coulomb friction ``b sgn(w)`` (``b`` in N m or N)."""
+    """Coulomb friction ``b sgn(w)`` (``b`` in N m or N).
+
+    ``smoothing`` (a speed, or a parameter name) replaces ``sgn(w)`` by ``tanh(w/smoothing)``:
+    a friction that is linear below that speed. Give it when the speed dwells at zero (a
+    vehicle at rest): no step-size control can cross a sign discontinuity again and again.
+    Without it the term stays ``b sgn(w)``, exactly.
+    """
 
     type_name = "coulomb"
 
-    def __init__(self, name: str, b: Any, *, description: str = ""):
+    def __init__(self, name: str, b: Any, *, smoothing: Any = None, description: str = ""):
         b = parse_expression(b, where=f"node {name!r} coefficient")
         v = sp.Dummy("v")  # cannot clash with a parameter named v
-        super().__init__(name, b * sp.sign(v), input=v, description=description)
+        if smoothing is None:
+            f = b * sp.sign(v)
+        else:
+            f = b * sp.tanh(v / parse_expression(smoothing, where=f"node {name!r} smoothing"))
+        super().__init__(name, f, input=v, description=description)
 
 
 class QuadraticDrag(NonlinearStatic):

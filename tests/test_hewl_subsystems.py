@@ -15,7 +15,7 @@ def same(M, expected):
 def test_pmsm_is_the_papers_dq_model():
     m = pog.derive(pmsm())
     p, L_se, R_s, K_q, J_M, b_M, w_m, I_q = sp.symbols("p L_se R_s K_q J_M b_M w_m I_q")
-    R_sq, b_c, b_Mq = sp.symbols("R_sq b_c b_Mq")
+    R_sq, b_c, b_Mq, w_eps = sp.symbols("R_sq b_c b_Mq w_eps")
     assert [s.name for s in m.states] == ["I_d", "I_q", "w_m"]
     assert same(m.L, sp.diag(p * L_se, p * L_se, J_M))
     assert same(m.A, [[-p * R_s, p**2 * w_m * L_se, 0],
@@ -23,7 +23,7 @@ def test_pmsm_is_the_papers_dq_model():
                       [0, K_q, -b_M]])
     assert same(m.B, sp.diag(1, 1, -1))
     assert same(m.nonlinear, [0, -R_sq * sp.sign(I_q) * I_q**2,
-                              -b_c * sp.sign(w_m) - b_Mq * sp.sign(w_m) * w_m**2])
+                              -b_c * sp.tanh(w_m / w_eps) - b_Mq * sp.sign(w_m) * w_m**2])
     assert m.power_balance().residual() == 0
 
 

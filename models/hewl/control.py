@@ -26,7 +26,7 @@ import pog
 from pog.blocks import PI, ClosedLoop, Constant, Expression, Lookup1D, StateMachine, TimeTable
 
 from .cycle import Cycle
-from .engine import RPM, EngineMaps
+from .engine import RPM
 from .strategy import MODES, Strategy
 
 __all__ = ["closed_loop", "gear_ratio_table", "GRAVITY"]

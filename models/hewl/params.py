@@ -43,6 +43,8 @@ def _machine(prefix: str, which: str) -> Iterator[tuple[str, Param]]:
                                (-1e-300, math.inf)),
         f"{prefix}.b_Mq": Param(3.4e-9, "N m s^2/rad^2", "Table I", f"{which} air friction",
                                 (-1e-300, math.inf)),
+        f"{prefix}.w_eps": Param(0.01, "rad/s", "design",
+                                 f"{which} speed scale of the Coulomb friction's sign"),
     }.items()
 
 

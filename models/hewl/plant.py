@@ -56,7 +56,7 @@ OUTPUTS = {
 }
 
 
-def planetary_graph() -> pog.Graph:
+def planetary_graph(*, standalone: bool = False) -> pog.Graph:
     """The paper's planetary gear set, eq. (2), with one block per body and per mesh.
 
     Bodies ``c, p, s, r, a, m``: inertias ``J_b`` (states ``w_b``) with bearing frictions
@@ -65,6 +65,10 @@ def planetary_graph() -> pog.Graph:
     that the spring integrates ``R w`` and each body receives ``−Rᵀ F``. Ports: ``ice``
     (carrier), ``ring``, and ``em2``/``em1``: the machines' rotors join the sun and gear m
     through stiff shafts ``K_sh`` (removed by the rigid reduction).
+
+    ``standalone=True`` gives the paper's eq. (2) itself: a torque input ``T_b`` on every
+    body (``u = T``), no ports and no shafts (the rotors are then inside ``J_s`` and ``J_m``,
+    as Table I writes them).
     """
     g = pog.Graph("planetary", description="planetary gear set of the paper's Fig. 3")
     for b in "cpsram":
@@ -78,6 +82,11 @@ def planetary_graph() -> pog.Graph:
             g.add(pog.Transformer(f"R{k}{b}", r, description=f"R[{k}, {b}]"))
             g.chain(b, f"R{k}{b}", f"K{k}")
             g.connect(f"R{k}{b}", f"d{k}")
+    if standalone:
+        for b in "cpsram":
+            g.add(pog.EffortSource(f"T{b}", input=f"T_{b}", description=f"torque on {b}"))
+            g.connect(f"T{b}", b)
+        return g
     g.add(pog.Port("ice"), pog.Port("ring"), pog.Port("em2"), pog.Port("em1"),
           pog.Spring("Ksh2", "K_sh", state="T_sh2", description="EM2 rotor shaft"),
           pog.Spring("Ksh1", "K_sh", state="T_sh1", description="EM1 rotor shaft"))
@@ -144,7 +153,35 @@ def plant_model(kind: str = "elastic", values: dict[str, float] | None = None):
         full = _with_values(full, {k: vals[k] for k in missing})
     elements = list(STIFF_ELEMENTS) + (["tr.Kt"] if kind == "rigid" else [])
     keep = ["pg.w_c", "pg.w_r"]
-    return reduce_rigid(full, elements, keep=keep, name=f"hewl_{kind}")
+    reduced = reduce_rigid(full, elements, keep=keep, name=f"hewl_{kind}")
+    return _with_ring_torque(reduced)
+
+
+def _with_ring_torque(model):
+    """Add the output ``T_r``: the torque the transmission applies to the ring (N m, as an
+    input torque of the ring in eq. (5)), ``−R_q (T_t + d_t (R_q w_r − w_t))``. When the
+    gearbox spring is rigid its torque ``T_t`` is the constraint force of the reduction."""
+    import dataclasses
+
+    import sympy as sp
+
+    parent = model.parent
+    sym = {parent.symbols[s]: s for s in parent.states}
+    Rq = parent.parameters["tr.R_q"].symbol
+    d_t = parent.parameters["tr.d_t"].symbol
+    T_t, w_r, w_t = sym["tr.T_t"], sym["pg.w_r"], sym["tr.w_t"]
+    expr = -Rq * (T_t + d_t * (Rq * w_r - w_t))
+    sub = dict(model.reconstruction)
+    if T_t not in sub:
+        sub[T_t] = model.constraint_forces[T_t]
+    expr = expr.xreplace(sub)
+    n_y = len(model.outputs)
+    C = sp.SparseMatrix(model.C).row_insert(n_y, sp.zeros(1, model.n_states))
+    D = sp.SparseMatrix(model.D).row_insert(n_y, sp.zeros(1, len(model.inputs)))
+    ny = sp.Matrix(model.output_nonlinear).row_insert(n_y, sp.Matrix([[expr]]))
+    return dataclasses.replace(model, outputs=model.outputs + ("T_r",),
+                               C=sp.ImmutableSparseMatrix(C), D=sp.ImmutableSparseMatrix(D),
+                               output_nonlinear=sp.ImmutableMatrix(ny))
 
 
 def _with_values(model: pog.Model, values: dict[str, float]) -> pog.Model:

@@ -7,7 +7,10 @@ In the rotating d-q frame, with ``p`` pole pairs and per-pole-pair ``L_se``, ``R
     J_M ẇ_m    =                   K_q I_q   − b_M w_m             − Γ̄_e
 
 with ``V̄_q = V_q − R_sq sgn(I_q) I_q²`` and ``Γ̄_e = T_e + b_c sgn(w_m) + b_Mq sgn(w_m) w_m²``
-(notes §1: the printed ``sgn(ωI_q)`` is damaged). The blocks: two inductors ``p L_se``, the
+(notes §1: the printed ``sgn(ωI_q)`` is damaged), and ``sgn(w_m)`` of the Coulomb term
+taken as ``tanh(w_m/w_eps)`` (a machine at rest would otherwise stall any step-size
+control; with ``w_eps`` = 0.01 rad/s and ``b_c`` = 0.83 µN m the difference is far below
+every other torque). The blocks: two inductors ``p L_se``, the
 state-modulated gyrator ``p² w_m L_se`` between them, the torque-constant gyrator ``K_q``
 to the rotor inertia, the resistances, the nonlinear losses as explicit static maps.
 
@@ -36,6 +39,7 @@ PARAMETERS = {
     "R_sq": ("V/A^2", "quadratic Joule-loss term"),
     "b_c": ("N m", "rotor Coulomb friction"),
     "b_Mq": ("N m s^2/rad^2", "air-friction term"),
+    "w_eps": ("rad/s", "speed below which the Coulomb friction is taken linear"),
 }
 
 
@@ -58,7 +62,8 @@ def pmsm(name: str = "pmsm", *, standalone: bool = True) -> pog.Graph:
           pog.Gyrator("Kq", "K_q", description="torque constant"),
           pog.Inertia("J", "J_M", state="w_m", description="rotor inertia"),
           pog.Damper("bM", "b_M", description="rotor viscous friction"),
-          pog.CoulombFriction("bc", "b_c", description="rotor Coulomb friction"),
+          pog.CoulombFriction("bc", "b_c", smoothing="w_eps",
+                              description="rotor Coulomb friction b_c tanh(w/w_eps)"),
           pog.QuadraticDrag("bMq", "b_Mq", description="air friction b_Mq sgn(w) w^2"))
     g.connect("Ld", "Rd")
     g.connect("Lq", "Rq")

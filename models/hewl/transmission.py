@@ -62,6 +62,7 @@ def transmission(name: str = "transmission", *, standalone: bool = False) -> pog
     g.connect("Jt", "bt")
     g.connect("Jw", "bw")
     if standalone:
+        g.parameter("J_r", None, unit="kg m^2", description="ring gear inertia")
         g.add(pog.EffortSource("ring", input="T_r", description="ring torque"),
               pog.Inertia("Jr", "J_r", state="w_r", description="ring gear"))
         g.chain("ring", "Jr", "Rq")

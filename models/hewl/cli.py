@@ -1,0 +1,128 @@
+"""The ``hewl`` command: simulate the wheel loader, print its equations, write its report.
+
+Every user mistake (a bad cycle file, an unknown ``--set`` name, a value out of range)
+ends with one line ``hewl: error: …`` on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+from typing import Sequence
+
+import pog
+
+__all__ = ["main", "SUBSYSTEMS"]
+
+from .subsystems import SUBSYSTEMS
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except pog.ModelError as exc:
+        print(f"hewl: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hewl: interrupted", file=sys.stderr)
+        return 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hewl", description="The power-split hybrid electric "
+                                "wheel loader (HEWL) of the reference paper, built with pog.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("simulate", help="simulate a work cycle; write results, summary, figures")
+    s.add_argument("--cycle", default="paper",
+                   help="a shipped cycle (paper, realistic) or a CSV file (default: paper)")
+    s.add_argument("--model", default="elastic", choices=("elastic", "rigid"),
+                   help="elastic: K_t, K_w, K_v elastic (default); rigid: also K_t rigid")
+    s.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a parameter (SI, or with a unit: st.C_s='40 F')")
+    s.add_argument("--out", default="hewl-out", help="output folder (default: ./hewl-out)")
+    s.add_argument("--force", action="store_true", help="write into an existing output folder")
+    s.add_argument("--exact-qreq", action="store_true",
+                   help="Q_req by inverting the path's power instead of the paper's linear fit")
+    s.add_argument("--no-figures", action="store_true", help="skip fig7-9")
+    s.set_defaults(func=_simulate)
+
+    e = sub.add_parser("equations", help="print a subsystem's POG model")
+    e.add_argument("subsystem", choices=SUBSYSTEMS)
+    e.add_argument("--reduced", action="store_true",
+                   help="after the rigid reduction (planetary: eq. (4); full: the elastic "
+                        "variant's 14 states; transmission: K_t rigid)")
+    e.add_argument("--format", default="text", choices=("text", "latex", "json"))
+    e.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a parameter of the subsystem (SI, or with a unit)")
+    e.set_defaults(func=_equations)
+
+    r = sub.add_parser("report", help="write one document with every subsystem's equations, "
+                                      "the reductions, Table I and the figures")
+    r.add_argument("--out", default="hewl-report", help="output folder (default ./hewl-report)")
+    r.add_argument("--force", action="store_true")
+    r.add_argument("--figures", default=None,
+                   help="a folder of a simulate run whose fig7-9 to include")
+    r.set_defaults(func=_report)
+    return p
+
+
+def output_folder(path: str, force: bool) -> pathlib.Path:
+    """``path`` if it is new, empty or ``force``; otherwise the first free ``path-2``,
+    ``path-3``…, so that a previous run is never overwritten."""
+    out = pathlib.Path(path)
+    if force or not out.exists() or not any(out.iterdir()):
+        return out
+    k = 2
+    while pathlib.Path(f"{path}-{k}").exists():
+        k += 1
+    new = pathlib.Path(f"{path}-{k}")
+    print(f"hewl: {out} exists; writing to {new} (use --force to overwrite)", file=sys.stderr)
+    return new
+
+
+def _simulate(args) -> int:
+    from .simulation import parse_overrides, simulate_hewl, summary_table, write_outputs
+
+    overrides = parse_overrides(args.set)
+    out = output_folder(args.out, args.force)
+    run = simulate_hewl(args.cycle, kind=args.model, overrides=overrides,
+                        exact_qreq=args.exact_qreq)
+    files = write_outputs(run, out, figures=not args.no_figures)
+    print(summary_table(run.summary))
+    print(f"wrote {', '.join(f.name for f in files)} to {out}")
+    return 0
+
+
+def _equations(args) -> int:
+    from .subsystems import subsystem_model
+
+    model = subsystem_model(args.subsystem, reduced=args.reduced, overrides=args.set)
+    if args.format == "json":
+        print(json.dumps(model.to_json(), indent=2))
+    elif args.format == "latex":
+        print(model.to_latex())
+    else:
+        print(model.to_text())
+        report = getattr(model, "report", None)
+        if report is not None:
+            print()
+            print(report)
+    return 0
+
+
+def _report(args) -> int:
+    from .report import write_report
+
+    out = output_folder(args.out, args.force)
+    files = write_report(out, figures=args.figures)
+    print(f"wrote {', '.join(f.name for f in files)} to {out}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,142 @@
+"""The paper's Figs. 7–9 from a simulated cycle (matplotlib, no display needed).
+
+* Fig. 7: planetary speeds (ICE and EM1 desired and actual, EM2, ring) and torques (ICE and
+  EM2 desired and actual; EM1 desired and actual, and the ring's load torque);
+* Fig. 8: vehicle speed (desired and actual, with ``t1, t2, t1', t2'``), engaged gear,
+  motive and load forces with the pumps' power, and ``V_s`` with the thresholds of rule (7);
+* Fig. 9: the ICE operating points on the BSFC map, with the minimum-consumption path and
+  ``Q_opt``, ``Q_req``, ``Q_max``, ``Q_min``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from .engine import RPM
+
+__all__ = ["fig7", "fig8", "fig9"]
+
+
+def _axes(rows: int, height: float = 2.6, sharex: bool = True):
+    fig = Figure(figsize=(10, height * rows), layout="constrained")
+    axes = fig.subplots(rows, 1, sharex=sharex)
+    return fig, np.atleast_1d(axes)
+
+
+def fig7(run) -> Figure:
+    """Planetary gear set angular velocities and torques."""
+    c = run.columns
+    t = c["t"]
+    fig, ax = _axes(3)
+    k = 30 / np.pi
+    ax[0].plot(t, c["w_ice_des"] * k, "--", color="C0", label=r"$\omega_{ice,des}$")
+    ax[0].plot(t, c["w_ice"] * k, color="C0", label=r"$\omega_{ice}=\omega_c$")
+    ax[0].plot(t, c["w_em1_des"] * k, "--", color="C1", label=r"$\omega_{EM1,des}$")
+    ax[0].plot(t, c["w_em1"] * k, color="C1", label=r"$\omega_{EM1}=\omega_m$")
+    ax[0].plot(t, c["w_em2"] * k, color="C2", label=r"$\omega_{EM2}=\omega_s$")
+    ax[0].plot(t, c["w_r"] * k, color="C3", label=r"$\omega_r$")
+    ax[0].set_ylabel("speed [rpm]")
+    ax[1].plot(t, c["T_ice_des"], "--", color="C0", label=r"$T_{ice,des}$")
+    ax[1].plot(t, c["T_ice"], color="C0", label=r"$T_{ice}=T_c$")
+    ax[1].plot(t, c["T_em2_des"], "--", color="C2", label=r"$T_{EM2,des}$")
+    ax[1].plot(t, c["T_em2"], color="C2", label=r"$T_{EM2}=T_s$")
+    ax[1].set_ylabel("torque [N m]")
+    ax[2].plot(t, c["T_em1_des"], "--", color="C1", label=r"$T_{EM1,des}$")
+    ax[2].plot(t, c["T_em1"], color="C1", label=r"$T_{EM1}=T_m$")
+    ax[2].plot(t, c["T_r"], color="C3", label=r"$T_r$ (load on the ring)")
+    ax[2].set_ylabel("torque [N m]")
+    ax[2].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(loc="upper right", fontsize=8, ncol=3)
+    fig.suptitle(f"Fig. 7 — planetary gear set ({run.summary['model']} model, cycle "
+                 f"{run.summary['cycle']})")
+    return fig
+
+
+def fig8(run) -> Figure:
+    """Vehicle speed; engaged gear; wheel forces and pumps' power; supercapacitor voltage."""
+    c = run.columns
+    t = c["t"]
+    fig, ax = _axes(4)
+    ax[0].plot(t, c["v_des"] * 3.6, "b--", label=r"$v_{des}$")
+    ax[0].plot(t, c["v"] * 3.6, "k", lw=1, label="$v$")
+    steps = run.cycle.step_times("M")
+    ax[0].plot(steps, np.interp(steps, t, c["v"]) * 3.6, "ro", label=r"$t_1, t_2, t_1', t_2'$")
+    ax[0].set_ylabel("speed [km/h]")
+    ax[1].step(t, c["gear"], where="post", color="C4")
+    ax[1].set_ylabel("gear")
+    ax[1].set_yticks(range(-3, 5))
+    motive = _motive_force(run)
+    ax[2].plot(t, motive / 1e3, color="C0", label="motive (tyre) force")
+    ax[2].plot(t, c["F_l"] / 1e3, "k--", label="load force $F_l$")
+    ax[2].set_ylabel("force [kN]")
+    a2 = ax[2].twinx()
+    a2.plot(t, c["P_pp"] / 1e3, color="violet", label="pumps $P_{pp}$")
+    a2.set_ylabel("power [kW]", color="violet")
+    s = run.strategy
+    ax[3].plot(t, c["V_s"], color="C2", label="$V_s$")
+    for name, v, style in (("min", s.V_min, ":"), ("low", s.V_low, "--"), ("ref", s.V_ref, "-."),
+                           ("up", s.V_up, "--")):
+        ax[3].axhline(v, color="gray", ls=style, lw=0.8)
+        ax[3].text(t[-1], v, f" $V_{{s,{name}}}$", va="center", fontsize=8)
+    ax[3].set_ylabel("voltage [V]")
+    ax[3].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    for a in (ax[0], ax[3]):
+        a.legend(loc="upper right", fontsize=8, ncol=3)
+    h1, l1 = ax[2].get_legend_handles_labels()
+    h2, l2 = a2.get_legend_handles_labels()
+    ax[2].legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8, ncol=3)
+    fig.suptitle("Fig. 8 — vehicle speed, gear, forces and pumps' power, supercapacitor")
+    return fig
+
+
+def _motive_force(run) -> np.ndarray:
+    res = run.result
+    if "tr.F_v" in res:
+        d_v = run.values["tr.d_v"]
+        R_r = run.values["tr.R_r"]
+        return res["tr.F_v"] + d_v * (R_r * res["tr.w_w"] - res["tr.v"])
+    return np.full_like(run.columns["t"], np.nan)
+
+
+def fig9(run) -> Figure:
+    """ICE operating points on its specific-consumption map."""
+    eng = run.strategy.engine
+    fig = Figure(figsize=(9, 6.5), layout="constrained")
+    ax = fig.subplots()
+    w = np.linspace(700, 2250, 120) * RPM
+    T = np.linspace(0, 1250, 120)
+    W, TT = np.meshgrid(w, T)
+    bsfc = np.full(W.shape, np.nan)
+    full = eng.full_load_torque(w)
+    for j, wj in enumerate(w):
+        for i, Ti in enumerate(T):
+            if eng.low_torque_Nm <= Ti <= full[j]:
+                bsfc[i, j] = eng.bsfc(wj, Ti)
+    levels = [192, 194, 197, 200, 205, 210, 220, 235, 250, 275, 300, 350]
+    cs = ax.contour(W / RPM, TT, bsfc, levels=levels, cmap="viridis", linewidths=0.8)
+    ax.clabel(cs, fmt="%d", fontsize=7)
+    ax.plot(w / RPM, full, "k", lw=1.5, label="full load")
+    wp = np.linspace(eng.path_w_min, eng.path_meets_full_load(), 100)
+    ax.plot(wp / RPM, eng.path_torque(wp), "m", lw=2, label="minimum-consumption path, eq. (6)")
+    c = run.columns
+    ax.plot(c["w_ice"] / RPM, c["T_ice"], ".", color="C3", ms=2, alpha=0.5,
+            label="operating points")
+    s = run.strategy
+    for name, q in (("opt", s.Q_opt), ("req", s.Q_req()[0]), ("max", s.Q_max),
+                    ("min", s.Q_min)):
+        ax.plot(q.w / RPM, q.T, "o", mfc="white", mec="k", ms=8)
+        ax.annotate(f"$Q_{{{name}}}$", (q.w / RPM, q.T), textcoords="offset points",
+                    xytext=(6, -12), fontsize=10)
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel("engine torque [N m]")
+    ax.set_xlim(700, 2250)
+    ax.set_ylim(0, 1300)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("Fig. 9 — ICE operating points on the BSFC map (g/kWh)")
+    return fig

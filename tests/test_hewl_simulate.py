@@ -1,0 +1,118 @@
+"""The HEWL on the default (paper) work cycle: what the paper shows, checked on the run."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from hewl.cli import main
+from hewl.simulation import COLUMNS, simulate_hewl
+
+
+@pytest.fixture(scope="module")
+def elastic(tmp_path_factory):
+    return simulate_hewl("paper", kind="elastic",
+                         cache_dir=str(tmp_path_factory.mktemp("cache")))
+
+
+@pytest.fixture(scope="module")
+def rigid(tmp_path_factory):
+    return simulate_hewl("paper", kind="rigid", cache_dir=str(tmp_path_factory.mktemp("cache")))
+
+
+def test_vehicle_follows_the_desired_speed(elastic):
+    s = elastic.summary
+    assert s["speed_rms_error"] < 0.1
+    assert s["speed_max_error"] < 0.5          # reported; the largest error is at shifts
+
+
+def test_dc_bus_is_held_at_750_V(elastic):
+    assert elastic.summary["vdc_max_deviation"] < 0.01 * 750
+
+
+def test_paper_sequence_of_operating_points(elastic):
+    modes = [m for _, m in elastic.summary["modes"]]
+    assert modes == ["OPT", "REQ", "OPT"]
+    s = elastic.strategy
+    assert s.V_min < elastic.summary["vs_min"] and elastic.summary["vs_max"] < s.V_up
+
+
+def test_ice_on_the_minimum_consumption_path_at_steady_state(elastic):
+    assert elastic.summary["ice_path_max_relative_deviation"] < 0.02
+
+
+def test_whole_vehicle_energy_balance_closes(elastic):
+    eb = elastic.summary["energy_balance"]
+    assert abs(eb["relative_error"]) < 5e-3
+    # and every term is there: fuel in, engine losses, storage, dissipation, pumps, load
+    assert eb["fuel_J"] > eb["engine_shaft_J"] > 0
+    assert eb["pumps_J"] > 0 and eb["dissipated_J"] > 0
+
+
+def test_elastic_and_rigid_drivelines_agree(elastic, rigid):
+    dv = elastic.columns["v"] - rigid.columns["v"]
+    assert np.sqrt(np.mean(dv**2)) < 0.02
+    f1, f2 = elastic.summary["fuel_g"], rigid.summary["fuel_g"]
+    assert abs(f1 - f2) / f1 < 5e-3
+    assert rigid.summary["states"] != elastic.summary["states"]
+
+
+def test_eq_5_holds_at_steady_state(elastic):
+    """At rest after the cycle (speeds constant): T_c + (2 r_c/r_s) T_s = 0 and
+    −(r_r1/r_s) T_s + T_r + (r_a2 r_r2/(r_a1 r_m)) T_m = 0, up to the bearing frictions."""
+    c = elastic.columns
+    v = elastic.values
+    late = c["t"] > 80.0
+    Tc, Ts, Tm, Tr = (c[k][late] for k in ("T_ice", "T_em2", "T_em1", "T_r"))
+    rc, rs, rr1 = v["pg.r_c"], v["pg.r_s"], v["pg.r_r1"]
+    k = v["pg.r_a2"] * v["pg.r_r2"] / (v["pg.r_a1"] * v["pg.r_m"])
+    first = Tc + 2 * rc / rs * Ts
+    second = -rr1 / rs * Ts + Tr + k * Tm
+    assert np.max(np.abs(first)) < 0.02 * np.max(np.abs(Tc))
+    assert np.max(np.abs(second)) < 0.02 * np.max(np.abs(rr1 / rs * Ts))
+
+
+def test_cli_writes_results_summary_and_figures(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["simulate", "--out", str(out), "--model", "rigid", "--set", "Delta_T=25"])
+    assert code == 0
+    with open(out / "results.csv") as f:
+        rows = list(csv.reader(f))
+    assert tuple(rows[0]) == COLUMNS
+    t = np.array([float(r[0]) for r in rows[1:]])
+    assert np.all(np.diff(t) <= 0.01 + 1e-9) and t[-1] == pytest.approx(89.0)
+    assert {r[COLUMNS.index("mode")] for r in rows[1:]} <= {"OPT", "REQ", "MAX", "MIN"}
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("duration_s", "fuel_g", "energy_balance_error", "speed_rms_error",
+                "speed_max_error", "vdc_max_deviation", "vs_min", "vs_max", "modes",
+                "ice_path_rms_deviation", "wall_time_s", "states"):
+        assert key in summary
+    for fig in ("fig7.png", "fig8.png", "fig9.png"):
+        assert (out / fig).stat().st_size > 20_000
+    assert "fuel" in capsys.readouterr().out
+    # a second run does not overwrite the first
+    assert main(["simulate", "--out", str(out), "--no-figures", "--model", "rigid"]) == 0
+    assert (tmp_path / "run-2" / "results.csv").exists()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["simulate", "--set", "st.C_x=3"], "unknown parameter 'st.C_x'"),
+    (["simulate", "--set", "st.C_s=-3"], "outside"),
+    (["simulate", "--set", "Delta_T"], "NAME=VALUE"),
+    (["simulate", "--cycle", "nowhere.csv"], "nowhere.csv"),
+    (["equations", "planetary", "--set", "r_c=7.5 cm"], "inconsistent geometry"),
+])
+def test_cli_errors_are_one_line(argv, words, capsys, tmp_path):
+    assert main(argv + (["--out", str(tmp_path / "o")] if argv[0] == "simulate" else [])) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("hewl: error:") and words in err and err.count("\n") == 1
+
+
+def test_cli_cycle_file_errors_name_file_line_column(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t [s],v [km/h]\n0,0\n1,abc\n")
+    assert main(["simulate", "--cycle", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert f"{bad}:3:2" in capsys.readouterr().err
