@@ -13,6 +13,9 @@ from .graph import (EFFORT, FLOW, Capacitor, Connection, CoulombFriction, Damper
                     NonlinearStatic, Node, Parameter, Port, QuadraticDrag, Resistor, Section,
                     Source, Spring, Static, Storage, Transformer, symbol_for)
 from .symbolic import Block, Model, PassivityReport, PowerBalance, derive
+from .reduce import (ReducedModel, ReductionReport, congruence, local_modes, reduce_massless,
+                     reduce_rigid, switch_reset)
+from .gears import GearSet
 from .compile import CompiledModel, compile_model
 from .blocks import ClosedLoop
 # the function shadows its module's name on the package; `pog.simulate` is the function,
@@ -28,6 +31,8 @@ __all__ = [
     "Connection", "Transformer", "Gyrator",
     "Source", "EffortSource", "FlowSource", "Port", "FLOW", "EFFORT", "symbol_for",
     "derive", "Model", "Block", "PowerBalance", "PassivityReport",
+    "congruence", "reduce_rigid", "reduce_massless", "local_modes", "switch_reset",
+    "ReducedModel", "ReductionReport", "GearSet",
     "compile_model", "CompiledModel", "ClosedLoop",
     "simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled",
     "parse_expression", "TIME", "__version__",

@@ -607,6 +607,7 @@ class Graph:
         self.parameters: dict[str, Parameter] = {}
         self.outputs: dict[str, sp.Basic] = {}
         self._var_owner: dict[str, str] = {}
+        self._section_names: set[str] = set()
 
     # -- parameters -------------------------------------------------------------------
     def parameter(self, name: str, value: Any = None, *, unit: str | None = None,
@@ -679,7 +680,7 @@ class Graph:
                 f"nodes {a!r} and {b!r} are already joined by a section", where=f"{a}->{b}",
                 hint="for two parallel paths, put the second through its own block")
         sname = name or f"{a}->{b}"
-        if any(d["section"].name == sname for _, _, d in self.nx.edges(data=True)):
+        if sname in self._section_names:
             raise DuplicateNameError(f"section name {sname!r} is used twice", where=sname)
         for end in (a, b):
             block = self.block(end)
@@ -690,6 +691,7 @@ class Graph:
                     hint="a source or port drives one section; branch through a block")
         section = Section(sname, a, b)
         self.nx.add_edge(a, b, section=section)
+        self._section_names.add(sname)
         return section
 
     def chain(self, *names: str | Node) -> list[Section]:
@@ -818,6 +820,8 @@ class Graph:
             src, dst = sa.src, sb.dst
         else:
             src, dst = sb.src, sa.dst
+        for s in (sa, sb):
+            self._section_names.discard(s.name)
         self.nx.remove_node(port_a)
         self.nx.remove_node(port_b)
         return self.connect(src, dst, name=name or f"{port_a}~{port_b}")

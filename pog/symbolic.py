@@ -238,6 +238,12 @@ class Model:
         """A copy with some parameters replaced by numbers or expressions (by name or symbol)."""
         sub = {}
         for k, v in values.items():
+            if isinstance(k, str) and k not in self.parameters:
+                import difflib
+                near = difflib.get_close_matches(k, list(self.parameters), n=3)
+                raise ParameterError(f"unknown parameter {k!r} for model {self.name!r}",
+                                     where=k, hint=("did you mean " + " or ".join(near) + "?")
+                                     if near else "see Model.parameters")
             sym = self.parameters[k].symbol if isinstance(k, str) else k
             sub[sym] = sp.sympify(v) if not isinstance(v, sp.Basic) else v
 
@@ -399,7 +405,11 @@ class _Signal:
 def _mul(G: sp.Matrix, M: sp.Matrix) -> sp.Matrix:
     if G.shape == (1, 1):
         g = G[0, 0]
-        return M if g == 1 else (-M if g == -1 else M * g)
+        if g == 1:
+            return M
+        if M.shape == (1, 1):  # scalar chains: skip sympy's matrix product machinery
+            return sp.Matrix([[g * M[0, 0]]])
+        return -M if g == -1 else M * g
     return G * M
 
 

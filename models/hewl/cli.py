@@ -59,6 +59,8 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--format", default="text", choices=("text", "latex", "json"))
     e.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter of the subsystem (SI, or with a unit)")
+    e.add_argument("--no-check-geometry", action="store_true",
+                   help="accept planetary radii that violate the set's geometry, knowingly")
     e.set_defaults(func=_equations)
 
     r = sub.add_parser("report", help="write one document with every subsystem's equations, "
@@ -101,7 +103,8 @@ def _simulate(args) -> int:
 def _equations(args) -> int:
     from .subsystems import subsystem_model
 
-    model = subsystem_model(args.subsystem, reduced=args.reduced, overrides=args.set)
+    model = subsystem_model(args.subsystem, reduced=args.reduced, overrides=args.set,
+                            check_geometry=not args.no_check_geometry)
     if args.format == "json":
         print(json.dumps(model.to_json(), indent=2))
     elif args.format == "latex":

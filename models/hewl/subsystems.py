@@ -56,8 +56,10 @@ def _overrides(model_parameters: Mapping[str, pog.Parameter],
 
 
 def subsystem_model(name: str, *, reduced: bool = False,
-                    overrides: Sequence[str] | Mapping[str, float] | None = None) -> pog.Model:
-    """The POG model of one subsystem (see the module docstring)."""
+                    overrides: Sequence[str] | Mapping[str, float] | None = None,
+                    check_geometry: bool = True) -> pog.Model:
+    """The POG model of one subsystem (see the module docstring). ``check_geometry=False``
+    accepts radii that violate the planetary set's geometry (Table I's ``r_c = 7.5 cm``)."""
     from pog.reduce import reduce_rigid
 
     vals = defaults()
@@ -65,7 +67,7 @@ def subsystem_model(name: str, *, reduced: bool = False,
         from .planetary import planetary_gear_set, planetary_model
 
         extra = _overrides(planetary_gear_set().graph().parameters, overrides)
-        return planetary_model(extra, reduced=reduced)
+        return planetary_model(extra, reduced=reduced, check_geometry=check_geometry)
     if name == "full":
         from .plant import plant_graph, plant_model
 
