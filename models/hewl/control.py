@@ -2,6 +2,8 @@
 
 * Rule (7) on ``V_s`` (a latched :class:`pog.blocks.StateMachine`), the ICE set point of the
   mode (``Q_opt``, ``Q_req``, ``Q_max``, ``Q_min`` on the minimum-consumption path);
+* between modes, the set point glides along the path (the speed rate-limited, the torque
+  on eq. (6));
 * the ICE speed PI, eq. (8), saturated by the full-load curve at the engine's speed;
 * the EM2 torque PI, eq. (9), acting on the ICE torque error;
 * the EM1 speed reference, eq. (10), from the desired vehicle speed, and its PI, eq. (11);
@@ -23,7 +25,8 @@ from __future__ import annotations
 import numpy as np
 
 import pog
-from pog.blocks import PI, ClosedLoop, Constant, Expression, Lookup1D, StateMachine, TimeTable
+from pog.blocks import (PI, ClosedLoop, Constant, Expression, Lookup1D, RateLimiter, StateMachine,
+                        TimeTable)
 
 from .cycle import Cycle
 from .engine import RPM
@@ -95,10 +98,16 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
         ("OPT", "MIN", s.V_up, +1),
         ("REQ", "OPT", s.V_ref, +1), ("MAX", "OPT", s.V_ref, +1), ("MIN", "OPT", s.V_ref, -1)],
         initial="OPT"))
+    # the set point glides along the path from one mode's point to the next (a rate limit on
+    # the speed, the torque on eq. (6)): a step would ask EM2, through the gain of PI (9),
+    # for tens of kN m for an instant
     points = [s.point_of(m) for m in MODES]
     idx = np.arange(len(MODES), dtype=float)
-    loop.add(Lookup1D("w_ice_des", "mode", idx, [q.w for q in points]),
-             Lookup1D("T_ice_des", "mode", idx, [q.T for q in points]))
+    e = s.engine
+    loop.add(Lookup1D("w_ice_target", "mode", idx, [q.w for q in points]),
+             RateLimiter("w_ice_des", "w_ice_target", rising=v["ice_rate"]),
+             Expression("T_ice_des", {"w": "w_ice_des"},
+                        f"{e.a0!r} + {e.a1!r}*w + {e.a2!r}*w**2"))
 
     # ICE speed PI (8), limited to [0, full load at the engine's speed]
     wf = np.asarray(eng.full_load_rpm, dtype=float) * RPM

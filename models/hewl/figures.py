@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from .engine import RPM
+from .strategy import MODES
 
 __all__ = ["fig7", "fig8", "fig9"]
 
@@ -81,6 +82,16 @@ def fig8(run) -> Figure:
                            ("up", s.V_up, "--")):
         ax[3].axhline(v, color="gray", ls=style, lw=0.8)
         ax[3].text(t[-1], v, f" $V_{{s,{name}}}$", va="center", fontsize=8)
+    # shade the time spent away from Q_opt, labelled with the mode of rule (7)
+    modes = c["mode"]
+    change = np.flatnonzero(np.diff(modes)) + 1
+    starts = np.r_[0, change]
+    ends = np.r_[change, len(modes) - 1]
+    for a, b in zip(starts, ends):
+        if modes[a] != 0:
+            ax[3].axvspan(t[a], t[b], color="orange", alpha=0.15)
+            ax[3].text((t[a] + t[b]) / 2, s.V_up, MODES[modes[a]], ha="center", va="bottom",
+                       fontsize=8)
     ax[3].set_ylabel("voltage [V]")
     ax[3].set_xlabel("time [s]")
     for a in ax:
@@ -124,7 +135,7 @@ def fig9(run) -> Figure:
     wp = np.linspace(eng.path_w_min, eng.path_meets_full_load(), 100)
     ax.plot(wp / RPM, eng.path_torque(wp), "m", lw=2, label="minimum-consumption path, eq. (6)")
     c = run.columns
-    ax.plot(c["w_ice"] / RPM, c["T_ice"], ".", color="C3", ms=2, alpha=0.5,
+    ax.plot(c["w_ice"] / RPM, c["T_ice"], ".", color="C3", ms=3, alpha=0.6, zorder=5,
             label="operating points")
     s = run.strategy
     for name, q in (("opt", s.Q_opt), ("req", s.Q_req()[0]), ("max", s.Q_max),

@@ -106,6 +106,7 @@ PARAMETERS: dict[str, Param] = {
     "K_P1": Param(80.75, "N m s/rad", "Table I", "EM1 speed PI gain"),
     "K_I1": Param(0.49, "s", "Table I", "EM1 speed PI integral time"),
     "tau_s": Param(3e-3, "s", "Table I", "vector control: current tracking time constant"),
+    "ice_rate": Param(30.0, "rad/s^2", "design", "rate at which the ICE set point moves along the path"),
     "V_dc_ref": Param(750.0, "V", "paper", "DC-bus voltage held by the DC/DC converter"),
     "w_dc": Param(200.0, "rad/s", "design", "DC/DC voltage loop crossover"),
     "T_dc": Param(0.05, "s", "design", "DC/DC voltage PI integral time"),

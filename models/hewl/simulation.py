@@ -100,13 +100,22 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     wall0 = time.perf_counter()
     plant = plant_model(kind, values)
     loop = closed_loop(plant, cyc, values, strategy)
+    wall1 = time.perf_counter()
     compiled = pog.compile_model(loop, cache_dir=cache_dir)
+    wall2 = time.perf_counter()
     x0 = initial_state(values, strategy)
     res = pog.simulate(compiled, (0.0, cyc.duration), x0, method=method, rtol=rtol,
                        atol=atol, dt_out=DT_OUT, progress=progress, params=_runtime(values))
-    wall = time.perf_counter() - wall0
+    wall3 = time.perf_counter()
+    wall = wall3 - wall0
     columns = _columns(res, cyc, values, strategy.engine)
     summary = _summary(columns, res, cyc, strategy, plant, kind, wall)
+    # where the wall time goes (s): model building, compiling (or the cache hit),
+    # integrating, post-processing into the columns and the summary
+    summary["timing_s"] = {"model": wall1 - wall0, "compile": wall2 - wall1,
+                           "simulate": wall3 - wall2,
+                           "postprocess": time.perf_counter() - wall3,
+                           "method": res.stats.get("method", method)}
     return HewlRun(columns, summary, res, cyc, strategy, values)
 
 
@@ -116,7 +125,7 @@ def initial_state(values: Mapping[str, float], strategy: Strategy) -> dict[str, 
     from eq. (5): ``T_s = −r_s T_c / (2 r_c)``) so that the run does not begin with a jump."""
     q = strategy.Q_opt
     return {"pg.w_c": q.w, "st.V_s": values["V_s0"], "st.V_dc": values["V_dc0"],
-            "ice_pi.I": q.T,
+            "ice_pi.I": q.T, "w_ice_des.y": q.w,
             "T_em2_des.I": -q.T * values["pg.r_s"] / (2 * values["pg.r_c"])}
 
 
@@ -125,7 +134,8 @@ def _runtime(values: Mapping[str, float]) -> dict[str, float]:
     names = {"ice_pi.K_P": "K_P_ice", "ice_pi.K_I": "K_I_ice", "T_em2_des.K_P": "K_P2",
              "T_em2_des.K_I": "K_I2", "T_em1_des.K_P": "K_P1", "T_em1_des.K_I": "K_I1",
              "tau_s.value": "tau_s", "v_eps.value": "v_eps", "V_dc_ref.value": "V_dc_ref",
-             "I_dc.K_I": "T_dc"}
+             "I_dc.K_I": "T_dc", "w_ice_des.rising": "ice_rate",
+             "w_ice_des.falling": "ice_rate"}
     out = {k: values[v] for k, v in names.items()}
     out["C_rr_g.value"] = values["C_rr"] * 9.81
     out["I_dc.K_P"] = values["st.C_dc"] * values["w_dc"]
@@ -148,8 +158,7 @@ def _columns(res: pog.Result, cyc: Cycle, values, eng: EngineMaps) -> dict[str, 
         "w_r": res["w_r"], "T_r": res["T_r"], "V_s": res["st.V_s"], "V_dc": res["st.V_dc"],
         "mode": mode_idx,
     }
-    cols["fuel_rate"] = np.array([eng.fuel_rate(w, T) for w, T in zip(cols["w_ice"],
-                                                                        cols["T_ice"])])
+    cols["fuel_rate"] = eng.fuel_rate_v(cols["w_ice"], cols["T_ice"])
     return cols
 
 
