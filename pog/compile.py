@@ -47,7 +47,7 @@ __all__ = ["compile_model", "CompiledModel", "SystemSpec", "spec_from_model", "c
            "CODEGEN_VERSION"]
 
 #: Bumped whenever the generated code changes, so that old cache entries are not reused.
-CODEGEN_VERSION = "4"
+CODEGEN_VERSION = "6"
 
 _SPARSE_FROM = 120  # from this many states on, Jacobians and L solves are sparse
 
@@ -367,8 +367,10 @@ class _CPrinter:
             def _print_Pow(self, e):
                 b, x = e.args
                 if x.is_Integer and 1 < abs(int(x)) <= 4:
+                    # the product is parenthesised as a whole: the Mul printer sees a
+                    # Pow (tighter than * and /) and adds none, and a/(b)*(b) is a, not a/b²
                     s = "*".join([f"({self._print(b)})"] * abs(int(x)))
-                    return s if x > 0 else f"(1.0/({s}))"
+                    return f"({s})" if x > 0 else f"(1.0/({s}))"
                 return super()._print_Pow(e)
 
         self.printer = P()
@@ -459,6 +461,11 @@ def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
     tsym = sp.Symbol("t")
     runtime = {mapping[s] for s in spec.runtime_symbols}
     L_const = not any(e.free_symbols & ({tsym} | runtime) for e in Lv)
+    # what L depends on besides constants: the solvers hold L fixed between events when it
+    # reads only discrete run-time values (a vehicle mass switched at scheduled times)
+    L_syms = set().union(*(e.free_symbols for e in Lv)) if Lv else set()
+    L_t = tsym in L_syms
+    L_runtime = [i for i, s in enumerate(spec.runtime_symbols) if mapping[s] in L_syms]
     diagonal = all(i == j for i, j in zip(Lr, Lc)) and len(Lr) == n
     varying = {tsym} | runtime | {mapping[s] for s in spec.states} | \
         {mapping[s] for s in spec.inputs}
@@ -514,6 +521,7 @@ def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
         jac_rows=jr, jac_cols=jc, L_rows=Lr, L_cols=Lc, L_const=L_const, L_diagonal=diagonal,
         jac_const=jac_const, block_states={k: list(v) for k, v in spec.block_states.items()},
         extra=spec.extra, powjac_rows=pr_, powjac_cols=pc_, t_explicit=t_explicit,
+        L_t=L_t, L_runtime=L_runtime,
     )
     _CSE_MEMO.clear()
     return _Generated(key, meta, py_source, c_source)
@@ -717,7 +725,8 @@ done:
    Events: sign changes of the active event functions between accepted steps, located by
    the Illinois method on the dense output; the run stops just past the zero.
 
-   iopt: kl, ku, npw, nonautonomous, jac_const, L_const, L_diagonal, max accepted steps in
+   iopt: kl, ku, npw, nonautonomous, jac_const, L_const (constant within this call),
+         L_diagonal, max accepted steps in
          this call, grid output (1) or every step (0), number of internal event functions
          in use (0 or POG_NEV).
    dopt: rtol, atol, atol of the quadratures, hmax, budget of r evaluations.
@@ -1248,6 +1257,9 @@ class CompiledModel:
         self._pr = np.asarray(m.get("powjac_rows", []), dtype=np.int32)
         self._pc = np.asarray(m.get("powjac_cols", []), dtype=np.int32)
         self.t_explicit = bool(m.get("t_explicit", True))
+        #: L reads t / these run-time values (None: unknown, an older cache entry)
+        self.L_t = bool(m.get("L_t", True))
+        self.L_runtime = m.get("L_runtime")
         self._band: dict | None = None
         self._lib = None
         if self.backend == "c":
@@ -1447,21 +1459,26 @@ class CompiledModel:
         """Values of the control blocks' zero-crossing functions."""
         return self._events_py(t, x, u, p, w)
 
-    # vectorised post-processing: x is (n, N), u (m, N), w (nw, N), t (N,)
+    # vectorised post-processing: x is (n, N), u (m, N), w (nw, N), t (N,). A Piecewise is
+    # evaluated branch by branch over all samples (numpy.select); the branches not selected
+    # may divide by zero there, which is no error of the selected values
     def outputs(self, t, x, u, p, w=()) -> np.ndarray:
         """``y = C x + D u + n_y`` (vectorised over columns of ``x``)."""
-        return self._py["outputs_v"](t, x, u, p, w)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return self._py["outputs_v"](t, x, u, p, w)
 
     def powers(self, t, x, u, p, w=()) -> np.ndarray:
         """Power of every source, dissipative element and time-varying coefficient (W)."""
-        return self._py["powers_v"](t, x, u, p, w)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return self._py["powers_v"](t, x, u, p, w)
 
     def power_point(self, t, x, u, p, w=()) -> np.ndarray:
         return self._py["powers"](t, x, u, p, w)
 
     def energies(self, t, x, u, p, w=()) -> np.ndarray:
         """Stored energy of every store (J)."""
-        return self._py["energies_v"](t, x, u, p, w)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return self._py["energies_v"](t, x, u, p, w)
 
     def __repr__(self) -> str:
         return (f"CompiledModel({self.meta['name']!r}, {self.n} states, backend="

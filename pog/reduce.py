@@ -43,7 +43,7 @@ from .errors import ReductionError
 from .expr import TIME
 from .graph import EFFORT, FLOW
 from .graph import Parameter
-from .symbolic import Block, Model, PowerBalance
+from .symbolic import Block, Model, PowerBalance, _linear_split
 
 __all__ = ["ReducedModel", "ReductionReport", "congruence", "reduce_rigid",
            "reduce_massless", "switch_reset", "local_modes"]
@@ -620,7 +620,7 @@ def _apply(model: Model, T1rows: Rows, new_syms: list[sp.Symbol], *, removed: se
         Drows = _rows(Dm)
         for i, r in C_removed.items():
             extra = sp.Add(*[v * fvals[model.states[j]] for j, v in r.items()])
-            crow, drow, rest_ = _split(sp.expand(extra), x1, model.inputs)
+            crow, drow, rest_ = _linear_split(sp.expand(extra), x1, model.inputs)
             for j, v in crow.items():
                 C1.setdefault(i, {})[j] = C1.get(i, {}).get(j, 0) + v
             for j, v in drow.items():
@@ -660,23 +660,6 @@ def _apply(model: Model, T1rows: Rows, new_syms: list[sp.Symbol], *, removed: se
         parent=model, T1=report.T1 if report.T1.shape == (n, n1) else _sparse(T1rows, n, n1),
         reconstruction=recon,
         constraint_forces=forces_map, report=report)
-
-
-def _split(expr: sp.Expr, states, inputs):
-    xs = list(states) + list(inputs)
-    xset = set(xs)
-    crow, drow = {}, {}
-    rest = expr
-    for i, s in enumerate(xs):
-        c = sp.diff(expr, s)
-        if c == 0 or c.free_symbols & xset:
-            continue
-        if i < len(states):
-            crow[i] = c
-        else:
-            drow[i - len(states)] = c
-        rest = rest - c * s
-    return crow, drow, sp.expand(rest)
 
 
 def _reduced_blocks(model: Model, T1rows: Rows, T1T: Rows, x1: list[sp.Symbol], L1: Rows,

@@ -1230,8 +1230,14 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
     evout = np.zeros(2)
     hmax = float(max_step) if np.isfinite(max_step) else 10.0 * (t1 - t0)
     tio = np.array([t0, float(first_step) if first_step else 0.0])
+    # L that reads no time and only discrete run-time values is constant within each kernel
+    # call (calls end at every event and scheduled time, where the discrete values change):
+    # the stages then need no solve with L(t) — for a full L one band LU per stage less
+    tv_rows = {i for pair in cm.time_varying.values() for i in pair}
+    L_frozen = cm.L_const or (not cm.L_t and cm.L_runtime is not None
+                              and not (set(cm.L_runtime) & tv_rows))
     iopt = np.array([band["kl"], band["ku"], npw,
-                     int(cm.t_explicit or need_cb), int(cm.jac_const), int(cm.L_const),
+                     int(cm.t_explicit or need_cb), int(cm.jac_const), int(L_frozen),
                      int(cm.L_diagonal), 2000, int(grid is not None), nint], dtype=np.int32)
     dopt = np.array([rtol, atol, max(atol, 1e-12), hmax, float(max_steps)])
     pv = np.ascontiguousarray(p if len(p) else np.zeros(1))

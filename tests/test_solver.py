@@ -151,6 +151,70 @@ def test_pi_loop_first_order_plant(cache):
     assert r.energy_balance.relative_error <= 1e-6
 
 
+def reflected_graph(R=None):
+    """A wheel inertia J_w with a motor inertia J_m behind a gear of ratio R (motor speed
+    = wheel speed / R): J = J_w + J_m/R², and a motor-side damper b seen as b/R³ (with a
+    cube, so that every small power is printed). ``R=None``: R is time-varying."""
+    g = pog.Graph("reflected")
+    for k, v in dict(J_m=0.02, J_w=0.5, b=0.05).items():
+        g.parameter(k, v)
+    if R is None:
+        g.parameter("R", time_varying=True)
+    else:
+        g.parameter("R", R)
+    g.add(pog.EffortSource("T", input="T_in"),
+          pog.Inertia("J", "J_w + J_m/R**2", state="w", time_varying="energy"),
+          pog.Damper("d", "b/R**3"))
+    g.connect("T", "J")
+    g.connect("J", "d")
+    return g
+
+
+@pytest.mark.parametrize("method", ["rodas", "fixed-trapezoidal"])
+def test_reflected_inertia_decay_in_compiled_kernels(cache, method):
+    """Free decay J ω' = −(b/R³) ω with J = J_w + J_m/R²: ω = ω0 exp(−b t/(R³ J)). The
+    compiled kernels evaluate the generated C code, in which a quotient by a small power
+    (J_m/R²) must keep its parentheses (J_m/(R)*(R) would be J_m: a 10× wrong inertia
+    here, the failure of the HEWL closed loop)."""
+    R = 0.5
+    cm = compile_model(pog.derive(reflected_graph(R)), backend="c", cache_dir=cache)
+    J = 0.5 + 0.02 / R**2
+    rate = 0.05 / R**3 / J
+    grid = np.linspace(0, 2, 201)
+    kw = dict(dt=1e-3) if method == "fixed-trapezoidal" else dict(t_eval=grid)
+    r = simulate(cm, (0, 2), {"w": 1.0}, inputs={"T_in": 0.0}, method=method, rtol=1e-10,
+                 atol=1e-12, **kw)
+    tol = 1e-6 if method == "fixed-trapezoidal" else 1e-8  # O(dt²) for the trapezoid
+    np.testing.assert_allclose(r["w"], np.exp(-rate * r.t), rtol=0, atol=tol)
+    # the energy channel uses the same coefficient: E = J ω²/2
+    np.testing.assert_allclose(r["E_J"], 0.5 * J * r["w"] ** 2, rtol=1e-12)
+
+
+def test_gear_ratio_from_time_table_matches_radau(cache):
+    """The HEWL pattern on one inertia: a gear ratio R(t) from a linear TimeTable (kinks at
+    scheduled restarts) drives L(t) = J_w + J_m/R(t)² (energy reading, with dR/dt), a
+    saturated PI holds the speed. rodas (generated C) and Radau (generated Python) agree,
+    and the balance with the exchanged power ∫ ½ ω² dJ/dt dt closes."""
+    from pog.blocks import TimeTable
+    loop = ClosedLoop(pog.derive(reflected_graph()))
+    loop.add(TimeTable("R_t", [0.0, 0.5, 0.9, 2.0, 2.4, 3.0], [0.3, 0.3, 0.6, 0.6, 0.2, 0.2]),
+             Constant("w_ref", 5.0),
+             PI("pi", "w_ref", "w", K_P=4.0, K_I=0.2, u_min=-3.0, u_max=3.0))
+    loop.drive("R", "R_t")
+    loop.drive("T_in", "pi")
+    cm = compile_model(loop, backend="c", cache_dir=cache)
+    assert not cm.L_const
+    grid = np.linspace(0, 3, 301)
+    ref = simulate(cm, (0, 3), method="Radau", rtol=1e-10, atol=1e-12, t_eval=grid)
+    r = simulate(cm, (0, 3), method="rodas", rtol=1e-8, atol=1e-10, t_eval=grid)
+    assert r.stats["method"] == "rodas"
+    scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
+    assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
+    # the PI saturates while the ratio steps the inertia up (the Min/Max kinks are crossed)
+    assert np.max(np.abs(r["pi"])) == pytest.approx(3.0)
+    assert abs(r.energy_balance.relative_error) < 1e-6
+
+
 # ----------------------------------------------------------------------------------------
 # agreement with Radau
 # ----------------------------------------------------------------------------------------

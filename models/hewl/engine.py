@@ -118,6 +118,39 @@ class EngineMaps:
             return motoring + (at_T0 - motoring) * T / T0
         return self.bsfc(w, T) * w * T / 3.6e6
 
+    def path_speed_v(self, P) -> np.ndarray:
+        """:meth:`path_speed` for an array of powers (W → rad/s): bisection on the path's
+        speed range, which ``P(w) = w T_path(w)`` crosses once (60 halvings: 1e-16 of it)."""
+        P = np.asarray(P, dtype=float)
+        lo = np.full(P.shape, self.path_w_min)
+        hi = np.full(P.shape, self.path_w_max)
+        rising = self.path_power(self.path_w_max) > self.path_power(self.path_w_min)
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            below = (self.path_power(mid) < P) == rising
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+        out = 0.5 * (lo + hi)
+        out = np.where(P <= self.path_power(self.path_w_min), self.path_w_min, out)
+        return np.where(P >= self.path_power(self.path_w_max), self.path_w_max, out)
+
+    def fuel_rate_v(self, w, T) -> np.ndarray:
+        """:meth:`fuel_rate` over arrays of speeds and torques (g/s), the same formulas
+        evaluated for all samples at once (a run's 10 ms samples)."""
+        w = np.maximum(np.asarray(w, dtype=float), 1e-6)
+        T = np.minimum(np.asarray(T, dtype=float), self.full_load_torque(w))
+        motoring = self.motoring_torque(w) * w / (self.motoring_efficiency * self.lhv_J_per_g)
+        T0 = self.low_torque_Nm
+        Tm = np.maximum(T, T0)  # the map's torque: T itself, or 150 N m below it
+
+        P = w * Tm
+        ws = self.path_speed_v(P)
+        d = (w - ws) / ws
+        b = self._b_path(ws / RPM) * (1 + 1.8 * d**2 / (1 + 18 * d**2))
+        mapped = b * w * Tm / 3.6e6
+        low = motoring + (mapped - motoring) * T / T0
+        return np.where(T <= 0, motoring, np.where(T < T0, low, mapped))
+
     def fuel_rate_grid(self, w: np.ndarray, T: np.ndarray) -> np.ndarray:
         """:meth:`fuel_rate` on a grid (g/s); NaN above the full-load curve."""
         W, TT = np.meshgrid(w, T)

@@ -86,7 +86,7 @@ class HewlRun:
 def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
                   overrides: Mapping[str, float] | None = None, exact_qreq: bool = False,
                   progress: bool | None = None, cache_dir: str | None = None,
-                  method: str = "Radau", rtol: float = 1e-6, atol: float = 1e-6) -> HewlRun:
+                  method: str = "auto", rtol: float = 1e-6, atol: float = 1e-6) -> HewlRun:
     """Simulate the HEWL on ``cycle`` (a shipped name, a CSV path, or a :class:`Cycle`)."""
     if kind not in KINDS:
         raise pog.ModelError(f"unknown model variant {kind!r}", where="--model",
