@@ -19,13 +19,12 @@ between) are reported by name (:class:`~pog.errors.AlgebraicLoopError`).
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 import sympy as sp
 
-from .errors import AlgebraicLoopError, ModelError, SignalError
+from .errors import AlgebraicLoopError, SignalError
 from .expr import TIME
 from .graph import _check_name, symbol_for
 
@@ -580,7 +579,6 @@ class ClosedLoop:
 
         spec = spec_from_model(self.plant)
         self._params = {}
-        signals: dict[str, sp.Expr] = {"t": TIME}
         state_sym = dict(zip(spec.state_names, spec.states))
         input_sym = dict(zip(spec.input_names, spec.inputs))
         out_expr = dict(zip(spec.output_names, spec.outputs))

@@ -85,7 +85,8 @@ _READINGS = ("state", "momentum", "energy")
 
 # A text that starts like a number followed by a unit ("1.2 mH", "5mm"): a quantity, not an
 # expression, when it does not parse as one.
-_QUANTITY = re.compile(r"^\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*[^\W\d_]")
+# (written so that matching is linear in the length: "\d+\.?\d*" backtracks quadratically)
+_QUANTITY = re.compile(r"^\s*[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?\s*[^\W\d_]")
 
 
 # ----------------------------------------------------------------------------------------
@@ -390,6 +391,13 @@ class _Loader:
             raise ModelFileError(f"TOML syntax error: {msg}", file=self.source, line=line,
                                  column=column,
                                  hint="see docs/model-files.md for the format") from None
+        except (ValueError, RecursionError, MemoryError) as exc:
+            # tomllib's own limits: integers of over 4300 digits, arrays or tables nested
+            # thousands deep
+            why = str(exc) if isinstance(exc, ValueError) else "values nested too deeply"
+            raise ModelFileError(f"TOML value cannot be read: {why.split(';')[0]}",
+                                 file=self.source,
+                                 hint="see docs/model-files.md for the format") from None
         self.check_keys(data, _TOP_KEYS, (), "the top level")
 
         model = self.table(data, "model", ())
@@ -640,7 +648,6 @@ class _Loader:
 
     def build_node(self, name: str, typ: _Type, table: dict, variables: list[str]) -> Node:
         path = ("nodes", name)
-        tname = table["type"]
         opts: dict[str, Any] = {}
         desc = table.get("description", "")
         opts["description"] = self.text_value(desc, path, "description",

@@ -25,7 +25,7 @@ import sympy as sp
 
 from .errors import CoefficientError, ModelError, ParameterError
 from .expr import TIME
-from .graph import EFFORT, FLOW, Graph, Node, Parameter, Section, symbol_for
+from .graph import Graph, Node, Parameter, Section, symbol_for
 
 __all__ = ["Model", "Block", "PowerBalance", "PassivityReport", "derive"]
 
