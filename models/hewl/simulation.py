@@ -263,6 +263,15 @@ def _atomic_write(path: pathlib.Path, text: str) -> pathlib.Path:
     return path
 
 
+def _timing(s: Mapping[str, Any]) -> str:
+    t = s.get("timing_s")
+    if not t:
+        return ""
+    sim = max(t.get("simulate", 0.0), 1e-9)
+    return (f" (model {t.get('model', 0):.2f} s, compile {t.get('compile', 0):.2f} s, "
+            f"simulation {sim:.3f} s = {s['duration_s'] / sim:.0f}× real time)")
+
+
 def summary_table(summary: Mapping[str, Any]) -> str:
     """A short table of the run for the terminal."""
     s = summary
@@ -276,8 +285,7 @@ def summary_table(summary: Mapping[str, Any]) -> str:
         f"  V_s                  {s['vs_min']:10.1f} … {s['vs_max']:.1f} V",
         "  modes                " + " → ".join(m for _, m in s["modes"]),
         f"  energy balance       {s['energy_balance_error']:10.2e} (relative closure)",
-        f"  wall time            {s['wall_time_s']:10.2f} s "
-        f"({s['duration_s'] / max(s['wall_time_s'], 1e-9):.0f}× real time)",
+        f"  wall time            {s['wall_time_s']:10.2f} s" + _timing(s),
     ]
     if s.get("ice_path_rms_deviation") is not None:
         lines.insert(5, f"  ICE off the path     {s['ice_path_rms_deviation']:10.3f} N m rms "
