@@ -96,8 +96,8 @@ def fig8(run) -> Figure:
     ax[3].set_xlabel("time [s]")
     for a in ax:
         a.grid(alpha=0.3)
-    for a in (ax[0], ax[3]):
-        a.legend(loc="upper right", fontsize=8, ncol=3)
+    ax[0].legend(loc="upper right", fontsize=8, ncol=3)
+    ax[3].legend(loc="lower left", fontsize=8)
     h1, l1 = ax[2].get_legend_handles_labels()
     h2, l2 = a2.get_legend_handles_labels()
     ax[2].legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8, ncol=3)
