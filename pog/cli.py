@@ -92,9 +92,14 @@ def resolve_model(arg: str) -> pathlib.Path:
     """The model file named by ``arg``: an existing path, else a shipped example's name."""
     from .modelfile import examples, example_path
     p = pathlib.Path(arg)
-    if p.is_file():
+    try:
+        is_file, exists = p.is_file(), p.exists()
+    except (OSError, ValueError) as exc:  # a name too long for the file system, a NUL
+        raise ModelFileError(f"not a usable file name: {getattr(exc, 'strerror', None) or exc}",
+                             file=arg[:80]) from None
+    if is_file:
         return p
-    if p.exists():
+    if exists:
         raise ModelFileError("not a model file (a folder?)", file=arg)
     stem = arg[:-5] if arg.endswith(".toml") else arg
     if "/" not in arg and "\\" not in arg and stem in examples():
@@ -204,7 +209,7 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
         with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
             args = parser.parse_args(argv)
     except _UsageError as exc:
-        stderr.write(f"pog: error: {exc}\n")
+        stderr.write(f"pog: error: {_one_line(str(exc))}\n")
         return 2
     except SystemExit as exc:  # --help, --version
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2

@@ -26,6 +26,9 @@ MAX_EXPONENT = 64
 #: Longest expression text accepted, in characters.
 MAX_LENGTH = 10_000
 _MAX_DEPTH = 60
+_ARITHMETIC = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
+               ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b}
+_FLOAT_MAX = 1.7976931348623157e308
 
 #: Named functions an expression may call, by name.
 FUNCTIONS: Mapping[str, Callable[..., sp.Expr]] = {
@@ -77,8 +80,31 @@ def parse_expression(
         raise ExpressionError(f"{_prefix(where)}cannot parse {text!r} at column {col}: {exc.msg}",
                               hint="use numbers, names, + - * / **, and functions such as "
                                    "sin, exp, sqrt, sign") from None
+    except ValueError as exc:  # a NUL character, on Python < 3.12
+        raise ExpressionError(f"{_prefix(where)}cannot parse {text!r}: {exc}") from None
+    except (RecursionError, MemoryError):
+        # Python's own parser gives up on thousands of nested operators ("-----1", "1+1+...")
+        raise ExpressionError(f"{_prefix(where)}expression nested too deeply to parse",
+                              hint=f"at most {_MAX_DEPTH} levels of operators and calls") from None
     conv = _Converter(src, symbols or {}, allow_unknown, where, set(functions))
-    return conv.visit(tree.body, 0)
+    expr = conv.visit(tree.body, 0)
+    _check_finite(expr, text, where)
+    return expr
+
+
+def _check_finite(expr: sp.Basic, text: str, where: str | None) -> None:
+    """Reject ``1/0``, ``log(0)``, an empty ``max()`` and numbers beyond double range: sympy
+    would carry them as ``zoo``/``oo`` and the model would be silently meaningless."""
+    if expr.has(sp.zoo, sp.oo, -sp.oo, sp.nan):
+        raise ExpressionError(f"{_prefix(where)}{text!r} is not finite ({expr})",
+                              hint="look for a division by zero, log(0) or an empty min/max")
+    if expr.has(sp.I):
+        raise ExpressionError(f"{_prefix(where)}{text!r} is not real ({expr})",
+                              hint="look for the square root or log of a negative number")
+    for num in expr.atoms(sp.Number):
+        if abs(num) > _FLOAT_MAX:
+            raise ExpressionError(f"{_prefix(where)}a number in {text!r} is beyond "
+                                  "floating-point range", hint=f"|value| <= {_FLOAT_MAX:.4g}")
 
 
 def _prefix(where: str | None) -> str:
@@ -145,6 +171,22 @@ class _Converter:
             raise self.fail(spec, "only derivatives with respect to t are allowed")
         return sp.Derivative(expr, (TIME, order))
 
+    def bounded(self, node: ast.AST, value: sp.Basic) -> sp.Basic:
+        """``value`` if it has symbols or is a finite double; a constant such as
+        ``exp(1000)`` is rejected here, bottom-up, before a larger one (``exp(exp(1000))``)
+        could make sympy's evaluation overflow or run for ever."""
+        if value.is_Number or value.free_symbols or not value.has(sp.Function, sp.Pow,
+                                                                   sp.NumberSymbol):
+            return value
+        try:
+            num = complex(value.evalf(15))
+        except (TypeError, ValueError, OverflowError, ZeroDivisionError):
+            raise self.fail(node, f"the constant {value} has no finite value") from None
+        if not abs(num) <= _FLOAT_MAX:  # also catches nan
+            raise self.fail(node, f"the constant {value} is beyond floating-point range",
+                            hint=f"|value| <= {_FLOAT_MAX:.4g}")
+        return value
+
     def visit(self, node: ast.AST, depth: int) -> sp.Basic:
         if depth > _MAX_DEPTH:
             raise self.fail(node, "expression nested too deeply")
@@ -174,6 +216,19 @@ class _Converter:
             if isinstance(node.op, ast.UAdd):
                 return operand
             raise self.fail(node, f"operator {type(node.op).__name__} is not allowed")
+        if isinstance(node, ast.BinOp) and type(node.op) in _ARITHMETIC:
+            # walk the left spine of a + b - c * d … without recursion, so that a long flat
+            # sum or product is not mistaken for deep nesting
+            chain = []
+            cur: ast.AST = node
+            while isinstance(cur, ast.BinOp) and type(cur.op) in _ARITHMETIC:
+                chain.append(cur)
+                cur = cur.left
+            acc = self.visit(cur, d)
+            for link in reversed(chain):
+                acc = self.bounded(link, _ARITHMETIC[type(link.op)](acc,
+                                                                    self.visit(link.right, d)))
+            return acc
         if isinstance(node, ast.BinOp):
             left = self.visit(node.left, d)
             if isinstance(node.op, ast.Pow):
@@ -190,7 +245,7 @@ class _Converter:
                 if left.is_Number and right.is_Number and abs(left) > 1 and right > 0:
                     if float(right) * float(sp.log(abs(left), 10)) > 300:
                         raise self.fail(node, "power is too large")
-                return left ** right
+                return self.bounded(node, left ** right)
             right = self.visit(node.right, d)
             ops = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
                    ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b}
@@ -198,7 +253,7 @@ class _Converter:
             if op is None:
                 raise self.fail(node, f"operator {type(node.op).__name__} is not allowed",
                                 hint="use + - * / **")
-            return op(left, right)
+            return self.bounded(node, op(left, right))
         if isinstance(node, ast.Call):
             if node.keywords:
                 raise self.fail(node, "keyword arguments are not allowed")
@@ -210,9 +265,10 @@ class _Converter:
             args = [self.visit(a, d) for a in node.args]
             if fname in FUNCTIONS:
                 try:
-                    return FUNCTIONS[fname](*args)
+                    value = FUNCTIONS[fname](*args)
                 except (TypeError, ValueError) as exc:
                     raise self.fail(node, f"bad call of {fname}: {exc}") from None
+                return self.bounded(node, value)
             if len(args) == 1 and args[0] == TIME and not fname.startswith("_"):
                 # a quantity that varies with time, such as R_q(t)
                 known = self.symbols.get(fname)

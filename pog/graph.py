@@ -966,7 +966,10 @@ def _parse_value(value: Any, unit: str | None, where: str) -> tuple[float | None
     if isinstance(value, bool):
         raise ParameterError(f"{where}: a boolean is not a value", where=where)
     if isinstance(value, (int, float)):
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # an integer of hundreds of digits
+            v = math.inf
         if unit:
             from .units import unit_factor
             v *= unit_factor(unit, where=where)

@@ -50,6 +50,7 @@ import difflib
 import math
 import pathlib
 import re
+import sys
 from typing import Any, Iterable, Mapping, Sequence
 
 import sympy as sp
@@ -738,7 +739,8 @@ class _Loader:
             raise self.error(f"{what}: expected a number or an expression text, not "
                              f"{type(value).__name__} {value!r}", path, key, index=index)
         if isinstance(value, (int, float)):
-            if isinstance(value, float) and not math.isfinite(value):
+            if (not math.isfinite(value) if isinstance(value, float)
+                    else abs(value) > sys.float_info.max):
                 raise self.error(f"{what}: {value!r} is not a finite number", path, key,
                                  index=index)
             return sp.Integer(value) if isinstance(value, int) else sp.Float(value)

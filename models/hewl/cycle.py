@@ -102,9 +102,15 @@ def load_cycle(path_or_name: str | pathlib.Path, *, empty_mass: float = 14.4e3) 
     """Load a cycle from a CSV file, or a shipped cycle by name (see :func:`shipped_cycles`)."""
     shipped = shipped_cycles()
     p = pathlib.Path(path_or_name)
-    if str(path_or_name) in shipped and not p.exists():
-        p = shipped[str(path_or_name)]
-    if not p.exists():
+    try:
+        exists = p.exists()
+    except (OSError, ValueError) as exc:  # a name too long for the file system, a NUL
+        raise pog.ModelFileError(f"not a usable file name: "
+                                 f"{getattr(exc, 'strerror', None) or exc}",
+                                 file=str(path_or_name)[:80]) from None
+    if str(path_or_name) in shipped and not exists:
+        p, exists = shipped[str(path_or_name)], True
+    if not exists:
         raise pog.ModelFileError(f"no cycle file or shipped cycle named {str(path_or_name)!r}",
                                  file=str(path_or_name),
                                  hint="shipped cycles: " + ", ".join(shipped))
@@ -128,7 +134,7 @@ def loads_cycle(text: str, *, source: str = "<cycle>", name: str = "cycle",
         raise err("the cycle file has no header line",
                   hint="first line: t [s],v [km/h],gear,F_dig [kN],P_pp [kW],M [kg]")
     head_no, head = lines[0]
-    header = next(csv.reader(io.StringIO(head)))
+    header = _cells(head, err, head_no)
     columns: list[tuple[str, float]] = []
     for j, cell in enumerate(header, 1):
         m = _HEADER.match(cell)
@@ -165,7 +171,7 @@ def loads_cycle(text: str, *, source: str = "<cycle>", name: str = "cycle",
     data: dict[str, list[tuple[float, float]]] = {c: [] for c in names if c != "t"}
     last_t = -math.inf
     for line_no, ln in lines[1:]:
-        cells = next(csv.reader(io.StringIO(ln)))
+        cells = _cells(ln, err, line_no)
         if len(cells) != len(columns):
             raise err(f"{len(cells)} cells where the header has {len(columns)}", line_no,
                       hint="leave a cell empty (two commas) for no breakpoint")
@@ -223,6 +229,16 @@ def loads_cycle(text: str, *, source: str = "<cycle>", name: str = "cycle",
             ts, vs = np.r_[ts, end], np.r_[vs, vs[-1]]
         bp[cname] = (ts, vs)
     return Cycle(name=name, breakpoints=bp, source=source)
+
+
+def _cells(line: str, err, line_no: int) -> list[str]:
+    """The cells of one CSV line; the csv module's own limits (a cell of over 128 kB, an
+    unterminated quote) become located errors."""
+    try:
+        return next(csv.reader(io.StringIO(line)))
+    except csv.Error as exc:
+        raise err(f"cannot read the line as CSV: {exc}", line_no,
+                  hint="cells are numbers separated by commas") from None
 
 
 def _same_dimension(unit: str, si_unit: str) -> bool:
