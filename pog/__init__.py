@@ -21,6 +21,8 @@ from .blocks import ClosedLoop
 # the function shadows its module's name on the package; `pog.simulate` is the function,
 # `from pog.simulate import Result` still reaches the module
 from .simulate import EnergyBalance, Result, Scheduled, ZeroCrossing, simulate
+from . import study
+from .study import ModelCase, Study
 
 __version__ = "0.1.0"
 
@@ -35,6 +37,7 @@ __all__ = [
     "ReducedModel", "ReductionReport", "GearSet",
     "compile_model", "CompiledModel", "ClosedLoop",
     "simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled",
+    "study", "Study", "ModelCase",
     "parse_expression", "TIME", "__version__",
     *_errors_all,
 ]

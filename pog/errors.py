@@ -28,6 +28,7 @@ __all__ = [
     "SolverError",
     "SignalError",
     "GeometryError",
+    "StudyError",
 ]
 
 
@@ -157,3 +158,8 @@ class SignalError(ModelError):
 class GeometryError(ModelError):
     """A gear set's radii contradict each other (a planet's axis distance, ``R 1 ≠ 0`` on a
     carrier's meshes); the message names the relation and both values."""
+
+
+class StudyError(ModelError):
+    """A study is malformed (its space, case, metrics, executor or result store), or its
+    executor cannot run (a missing optional dependency, a dead worker)."""

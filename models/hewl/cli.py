@@ -25,17 +25,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.func(args)
     except pog.ModelError as exc:
-        print(f"hewl: error: {exc}", file=sys.stderr)
+        print(f"hewl: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("hewl: interrupted", file=sys.stderr)
         return 130
 
 
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line (an argument may hold a newline), exit code 2
+        self.print_usage(sys.stderr)
+        print(f"hewl: error: {_one_line(message)}", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="hewl", description="The power-split hybrid electric "
-                                "wheel loader (HEWL) of the reference paper, built with pog.")
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="hewl", description="The power-split hybrid electric "
+                "wheel loader (HEWL) of the reference paper, built with pog.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser("simulate", help="simulate a work cycle; write results, summary, figures")
     s.add_argument("--cycle", default="paper",
@@ -70,6 +81,29 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--figures", default=None,
                    help="a folder of a simulate run whose fig7-9 to include")
     r.set_defaults(func=_report)
+
+    w = sub.add_parser("sweep", help="a design study: the cycle over a grid or samples of "
+                                     "parameters; table, best cases, plots")
+    w.add_argument("--param", action="append", default=[], metavar="NAME=LO:HI:N",
+                   help="a swept parameter (SI): N values from LO to HI (repeat for a grid)")
+    w.add_argument("--samples", type=int, default=None, metavar="N",
+                   help="N Latin-hypercube samples of the --param ranges instead of the grid")
+    w.add_argument("--seed", type=int, default=0, help="seed of --samples (default 0)")
+    w.add_argument("--cycle", default="paper", help="a shipped cycle or a CSV file")
+    w.add_argument("--model", default="rigid", choices=("elastic", "rigid"),
+                   help="model variant (default: rigid, the fast one)")
+    w.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a fixed override of every case")
+    g = w.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: every core; 1: in this process)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a Dask scheduler (tcp://host:8786); needs pip install -e \".[dask]\"")
+    w.add_argument("--out", default="hewl-sweep",
+                   help="output folder (default ./hewl-sweep); an unfinished study there "
+                        "resumes")
+    w.add_argument("--no-figures", action="store_true", help="skip the plots")
+    w.set_defaults(func=_sweep)
     return p
 
 
@@ -124,6 +158,21 @@ def _report(args) -> int:
     out = output_folder(args.out, args.force)
     files = write_report(out, figures=args.figures)
     print(f"wrote {', '.join(f.name for f in files)} to {out}")
+    return 0
+
+
+def _sweep(args) -> int:
+    from .simulation import parse_overrides
+    from .study import run_sweep
+
+    if not args.param:
+        raise pog.StudyError("hewl sweep needs at least one --param NAME=LO:HI:N",
+                             where="--param", hint="e.g. --param st.C_s=30:70:5")
+    files = run_sweep(args.param, out=args.out, samples=args.samples, seed=args.seed,
+                      cycle=args.cycle, kind=args.model, base=parse_overrides(args.set),
+                      workers=args.workers, scheduler=args.scheduler,
+                      figures=not args.no_figures)
+    print(f"wrote {', '.join(f.name for f in files)} to {args.out}")
     return 0
 
 

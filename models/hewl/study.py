@@ -1,0 +1,372 @@
+"""HEWL design studies: one work cycle per case, over a space of parameter values.
+
+:class:`HewlCase` is the case function of a :class:`pog.study.Study`: ``params`` (HEWL
+parameter names of :mod:`hewl.params`, SI) → the scalars of the run's summary
+(:data:`METRICS`). It gives the same figures as :func:`hewl.simulation.simulate_hewl`, but
+builds the heavy part once per worker process and per *structure*: the symbolic plant, the
+closed loop and its compiled model are kept in a module-level cache, and a case only makes
+a new parameter vector.
+
+Which parameters are cheap (a new parameter vector of the same compiled model):
+
+* every plant parameter (``st.C_s``, ``em2.R_s``, ``tr.J_w``…): the plant's parameters are
+  run-time parameters of the compiled model;
+* the controller gains and constants (``K_P_ice``, ``tau_s``, ``w_dc``, ``ice_rate``…);
+* the initial values ``V_s0``, ``V_dc0``;
+* the strategy's set points (``Delta_T``, ``st.C_s``, ``w_opt``, ``w_min``, ``k1``, ``k2``):
+  the ICE speed each mode asks for is read from a table whose entries are run-time
+  parameters here (``simulate_hewl`` bakes them into the code, so that each new value of
+  ``Delta_T`` or ``C_s`` there costs a C build).
+
+The others (the cycle, ``pump_offset``, the gear ratios ``r_*``, the thresholds ``V_s_*``)
+select a structure: the first case of each builds it (about a second, plus a C build the
+first time it is ever seen: the compiled code is cached on disk).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from typing import Any, Mapping
+
+import sympy as sp
+
+import pog
+from pog.blocks import Block
+
+from .control import closed_loop
+from .cycle import load_cycle
+from .params import check_value, defaults
+from .plant import KINDS, plant_model
+from .simulation import DT_OUT, _columns, _runtime, _summary, initial_state, strategy_from
+from .strategy import MODES
+
+__all__ = ["HewlCase", "METRICS", "FAST", "ModeTable", "run_case", "run_sweep", "parse_axis",
+           "BEST"]
+
+#: the summary scalars a case returns
+METRICS = ("fuel_g", "speed_rms_error", "speed_max_error", "vs_min", "vs_max",
+           "vdc_max_deviation", "energy_balance_error", "n_mode_switches")
+
+#: parameters that _runtime() maps to the closed loop's run-time parameters
+_RUNTIME_FROM = ("K_P_ice", "K_I_ice", "K_P2", "K_I2", "K_P1", "K_I1", "tau_s", "v_eps",
+                 "V_dc_ref", "T_dc", "ice_rate", "C_rr", "st.C_dc", "w_dc")
+#: parameters read only by the strategy's set points, or by the initial state
+_POINTS_FROM = ("Delta_T", "st.C_s", "w_opt", "w_min", "k1", "k2", "V_s0", "V_dc0")
+#: the block of :func:`hewl.control.closed_loop` replaced by a :class:`ModeTable`
+_TABLE = "w_ice_target"
+
+#: (cycle, kind, exact, structural values, cache dir) → _Entry, in this process
+_LOOPS: dict[tuple, "_Entry"] = {}
+
+
+class ModeTable(Block):
+    """``y = y_m`` for the integer mode ``m`` (0 … k−1), the ``y_m`` being run-time
+    parameters ``<name>.y<m>`` (rad/s here: the ICE speed each mode asks for).
+
+    At the integer modes it equals the linear table :class:`pog.blocks.Lookup1D` over the
+    breakpoints ``0 … k−1`` that :func:`hewl.control.closed_loop` uses, whose values are
+    baked into the code."""
+
+    def __init__(self, name: str, input: str, values):
+        super().__init__(name, [input])
+        self.values = [float(v) for v in values]
+
+    def equations(self, ins, ctx):
+        ys = [ctx.param(f"y{i}", v) for i, v in enumerate(self.values)]
+        m = ins[0]
+        pieces = [(y, m < sp.Float(i + 0.5)) for i, y in enumerate(ys[:-1])]
+        return [sp.Piecewise(*pieces, (ys[-1], True))]
+
+
+class _Entry:
+    def __init__(self, compiled, plant, cycle, plant_names):
+        self.compiled, self.plant, self.cycle = compiled, plant, cycle
+        self.plant_names = plant_names
+
+
+FAST: frozenset[str] = frozenset()  # filled on first use: plant names ∪ the lists above
+
+
+def _fast_names(plant) -> frozenset[str]:
+    global FAST
+    if not FAST:
+        names = {k for k, p in plant.parameters.items() if not p.time_varying}
+        FAST = frozenset(names | set(_RUNTIME_FROM) | set(_POINTS_FROM))
+    return FAST
+
+
+def _set_points(strategy) -> list[float]:
+    with warnings.catch_warnings():
+        # a clamped Q_req is part of the design space being swept, not news per case
+        warnings.simplefilter("ignore", UserWarning)
+        return [strategy.point_of(m).w for m in MODES]
+
+
+def _entry(cycle: str, kind: str, values: Mapping[str, float], exact: bool,
+           cache_dir: str | None) -> _Entry:
+    """The compiled closed loop of this structure, built once per process."""
+    structural = tuple(sorted((k, float(v)) for k, v in values.items()
+                              if k not in FAST)) if FAST else None
+    key = (cycle, kind, exact, structural, cache_dir)
+    got = _LOOPS.get(key) if structural is not None else None
+    if got is not None:
+        return got
+    plant = plant_model(kind, dict(values))
+    _fast_names(plant)
+    structural = tuple(sorted((k, float(v)) for k, v in values.items() if k not in FAST))
+    key = (cycle, kind, exact, structural, cache_dir)
+    if key in _LOOPS:
+        return _LOOPS[key]
+    cyc = load_cycle(cycle, empty_mass=14.4e3)
+    if values["pump_offset"]:
+        cyc = cyc.with_pump_offset(values["pump_offset"])
+    strategy = strategy_from(values, exact=exact)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        loop = closed_loop(plant, cyc, dict(values), strategy)
+    where = [i for i, b in enumerate(loop.blocks) if b.name == _TABLE]
+    if len(where) != 1:
+        raise pog.ModelError(f"the HEWL closed loop has no block {_TABLE!r} to make "
+                             "run-time", where="hewl.study",
+                             hint="hewl.control.closed_loop changed; update hewl.study")
+    loop.blocks[where[0]] = ModeTable(_TABLE, loop.blocks[where[0]].inputs[0],
+                                      _set_points(strategy))
+    compiled = pog.compile_model(loop, cache_dir=cache_dir)
+    names = [k for k in compiled.parameter_names if k in values]
+    _LOOPS[key] = entry = _Entry(compiled, plant, cyc, names)
+    return entry
+
+
+def run_case(values: Mapping[str, float], *, cycle: str = "paper", kind: str = "rigid",
+             exact_qreq: bool = False, cache_dir: str | None = None, method: str = "auto",
+             rtol: float = 1e-6, atol: float = 1e-6) -> dict[str, Any]:
+    """The summary (:func:`hewl.simulation.simulate_hewl`'s) of one run with the complete
+    parameter ``values`` (SI), through the per-process cache of compiled loops."""
+    wall0 = time.perf_counter()
+    entry = _entry(cycle, kind, values, exact_qreq, cache_dir)
+    strategy = strategy_from(values, exact=exact_qreq)
+    cm = entry.compiled
+    over = {k: values[k] for k in entry.plant_names}
+    over.update(_runtime(values))
+    over.update({f"{_TABLE}.y{i}": w for i, w in enumerate(_set_points(strategy))})
+    p = cm.parameter_vector(over)
+    res = pog.simulate(cm, (0.0, entry.cycle.duration), initial_state(values, strategy),
+                       method=method, rtol=rtol, atol=atol, dt_out=DT_OUT, progress=False,
+                       p=p)
+    columns = _columns(res, entry.cycle, values, strategy.engine)
+    return _summary(columns, res, entry.cycle, strategy, entry.plant, kind,
+                    time.perf_counter() - wall0)
+
+
+class HewlCase:
+    """The HEWL on one cycle as a study case: ``params`` (HEWL parameter names, SI) →
+    :data:`METRICS`. ``base``: fixed overrides of every case. Picklable; :meth:`setup`
+    (called once per worker by :meth:`pog.study.Study.run`) builds the default structure.
+    """
+
+    metric_names = list(METRICS)
+
+    def __init__(self, cycle: str = "paper", kind: str = "rigid", *,
+                 base: Mapping[str, float] | None = None, exact_qreq: bool = False,
+                 cache_dir: str | None = None, rtol: float = 1e-6, atol: float = 1e-6):
+        if kind not in KINDS:
+            raise pog.ModelError(f"unknown model variant {kind!r}", where="--model",
+                                 hint="use " + " or ".join(KINDS))
+        if not isinstance(cycle, str):
+            raise pog.StudyError("a HEWL study takes a cycle by name or CSV path",
+                                 where="cycle", hint="e.g. 'paper' or 'realistic'")
+        self.cycle, self.kind, self.exact_qreq = cycle, kind, exact_qreq
+        self.base = {k: _checked(k, v) for k, v in (base or {}).items()}
+        self.cache_dir, self.rtol, self.atol = cache_dir, rtol, atol
+        self.__name__ = f"hewl_{kind}_{cycle}"
+
+    def values(self, params: Mapping[str, Any]) -> dict[str, float]:
+        v = defaults()
+        v.update(self.base)
+        v.update({k: _checked(k, x) for k, x in params.items()})
+        return v
+
+    def setup(self) -> None:
+        _entry(self.cycle, self.kind, self.values({}), self.exact_qreq, self.cache_dir)
+
+    def __call__(self, params: Mapping[str, Any]) -> dict[str, float]:
+        s = run_case(self.values(params), cycle=self.cycle, kind=self.kind,
+                     exact_qreq=self.exact_qreq, cache_dir=self.cache_dir, rtol=self.rtol,
+                     atol=self.atol)
+        out = {k: float(s[k]) for k in METRICS if k != "n_mode_switches"}
+        out["n_mode_switches"] = float(len(s["modes"]) - 1)
+        return out
+
+
+def _checked(name: str, value: Any) -> float:
+    try:
+        v = check_value(name, float(value))
+    except KeyError as exc:
+        raise pog.ParameterError(str(exc).strip('"'), where=name,
+                                 hint="hewl parameters are listed in docs/hewl.md") from None
+    except (TypeError, ValueError) as exc:
+        raise pog.ParameterError(str(exc), where=name) from None
+    if not math.isfinite(v):
+        raise pog.ParameterError(f"parameter {name!r}: value {value!r} is not finite",
+                                 where=name)
+    return v
+
+
+# ----------------------------------------------------------------------------------------
+# hewl sweep
+# ----------------------------------------------------------------------------------------
+
+#: how "best" reads for each metric: the smallest, or the largest (vs_min: most headroom)
+BEST = {"fuel_g": "min", "speed_rms_error": "min", "speed_max_error": "min",
+        "vs_min": "max", "vs_max": "min", "vdc_max_deviation": "min",
+        "energy_balance_error": "absmin", "n_mode_switches": "min"}
+
+
+def parse_axis(text: str) -> tuple[str, float, float, int]:
+    """``NAME=LO:HI:N`` → ``(name, lo, hi, n)`` (SI values; ``N ≥ 1``, ``LO ≤ HI``)."""
+    hint = "e.g. --param st.C_s=30:70:5 (N values from LO to HI)"
+    name, eq, rng = text.partition("=")
+    parts = rng.split(":")
+    if not eq or len(parts) != 3 or not name.strip():
+        raise pog.StudyError(f"--param {text!r}: expected NAME=LO:HI:N", where=text, hint=hint)
+    name = name.strip()
+    try:
+        lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise pog.StudyError(f"--param {text!r}: LO and HI must be numbers, N an integer",
+                             where=name, hint=hint) from None
+    if n < 1 or hi < lo:
+        raise pog.StudyError(f"--param {text!r}: needs N ≥ 1 and LO ≤ HI", where=name,
+                             hint=hint)
+    for v in (lo, hi):
+        _checked(name, v)
+    return name, lo, hi, n
+
+
+def run_sweep(params: list[str], *, out, samples: int | None = None, seed: int = 0,
+              cycle: str = "paper", kind: str = "rigid",
+              base: Mapping[str, float] | None = None, workers: int | None = None,
+              scheduler: str | None = None, figures: bool = True, progress: bool = True,
+              cache_dir: str | None = None):
+    """``hewl sweep``: run the study into ``out/cases.csv`` (resumable), then write
+    ``table.csv`` (in the space's order), ``best.json`` / ``best.md`` (the best case per
+    metric, :data:`BEST`) and the plots ``heatmap_fuel_g.png`` (two swept grid
+    parameters) and ``fuel_vs_tracking.png``. Returns the files written."""
+    import json
+    import pathlib
+
+    import numpy as np
+
+    from pog.study import Study, grid, samples as sample_space
+
+    axes = [parse_axis(t) for t in params]
+    names = [a[0] for a in axes]
+    if len(set(names)) != len(names):
+        raise pog.StudyError("a parameter is swept twice", where=", ".join(names))
+    if samples is not None:
+        if samples < 1:
+            raise pog.StudyError("--samples must be ≥ 1", where="--samples")
+        flat = [a for a in axes if a[1] == a[2]]
+        if flat:
+            raise pog.StudyError(f"--samples needs LO < HI for {flat[0][0]}", where=flat[0][0])
+        space = sample_space({n: (lo, hi) for n, lo, hi, _ in axes}, samples, seed=seed)
+    else:
+        space = grid({n: np.linspace(lo, hi, k) for n, lo, hi, k in axes})
+    case = HewlCase(cycle, kind, base=base, cache_dir=cache_dir)
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if scheduler is not None:
+        executor = "dask"
+    elif workers == 1:
+        executor = "serial"
+    else:
+        executor = "processes"
+    res = Study(case, space).run(out / "cases.csv", executor=executor, workers=workers,
+                                 scheduler=scheduler, progress=progress)
+    files = [res.to_csv(out / "table.csv")]
+    best = {}
+    for m, how in BEST.items():
+        ok = [r for r in res.ok if math.isfinite(r[m])]
+        if not ok:
+            continue
+        key = (lambda r: abs(r[m])) if how == "absmin" else (lambda r: r[m])
+        r = (max if how == "max" else min)(ok, key=key)
+        best[m] = {"best": how, "value": r[m], "case_id": r["case_id"],
+                   "params": {n: r[n] for n in space.names}}
+    summary = {"cycle": cycle, "model": kind, "cases": len(res), "failed": len(res.failed),
+               "parameters": list(space.names), "space": space.kind,
+               "seed": seed if samples is not None else None, "best": best,
+               "failures": [{"case_id": r["case_id"], "error": r["error"],
+                             "params": {n: r[n] for n in space.names}}
+                            for r in res.failed]}
+    (out / "best.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    files.append(out / "best.json")
+    lines = [f"# HEWL sweep: {kind} model, cycle {cycle!r}", "",
+             f"{len(res)} cases ({space.kind}), {len(res.failed)} failed.", "",
+             "| metric | best | value | " + " | ".join(space.names) + " |",
+             "|---|---|---|" + "---|" * len(space.names)]
+    for m, b in best.items():
+        lines.append(f"| {m} | {b['best']} | {b['value']:.6g} | " +
+                     " | ".join(f"{b['params'][n]:.6g}" for n in space.names) + " |")
+    (out / "best.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    files.append(out / "best.md")
+    if figures and res.ok:
+        files += _plots(res, space, out, grid_axes=samples is None)
+    return files
+
+
+def _plots(res, space, out, *, grid_axes: bool):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    files = []
+    fuel, err = res["fuel_g"], res["speed_rms_error"]
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    ok = np.isfinite(fuel) & np.isfinite(err)
+    ax.scatter(err[ok], fuel[ok], s=18, color="tab:blue", label="cases")
+    # the Pareto front: no other case has both less fuel and less tracking error
+    order = np.argsort(err[ok])
+    front, best = [], np.inf
+    for i in order:
+        if fuel[ok][i] < best:
+            best = fuel[ok][i]
+            front.append(i)
+    ax.plot(err[ok][front], fuel[ok][front], "-o", color="tab:red", ms=4, label="Pareto front")
+    ax.set_xlabel("speed tracking error, rms (m/s)")
+    ax.set_ylabel("fuel (g)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "fuel_vs_tracking.png", dpi=110)
+    plt.close(fig)
+    files.append(out / "fuel_vs_tracking.png")
+    if grid_axes and len(space.names) == 2:
+        a, b = space.names
+        xa = sorted({p[a] for p in space.points})
+        xb = sorted({p[b] for p in space.points})
+        Z = np.full((len(xb), len(xa)), np.nan)
+        for r in res.rows:
+            Z[xb.index(r[b]), xa.index(r[a])] = r["fuel_g"]
+        fig, ax = plt.subplots(figsize=(5.5, 4.2))
+        im = ax.pcolormesh(_edges(xa), _edges(xb), Z, shading="flat", cmap="viridis")
+        fig.colorbar(im, ax=ax, label="fuel (g)")
+        ax.set_xlabel(a)
+        ax.set_ylabel(b)
+        fig.tight_layout()
+        fig.savefig(out / "heatmap_fuel_g.png", dpi=110)
+        plt.close(fig)
+        files.append(out / "heatmap_fuel_g.png")
+    return files
+
+
+def _edges(xs):
+    import numpy as np
+
+    xs = np.asarray(xs, dtype=float)
+    if len(xs) == 1:
+        return np.array([xs[0] - 0.5, xs[0] + 0.5])
+    mid = (xs[1:] + xs[:-1]) / 2
+    return np.concatenate([[2 * xs[0] - mid[0]], mid, [2 * xs[-1] - mid[-1]]])

@@ -1,0 +1,788 @@
+"""Design studies: one model (or one case function) run over a parameter space.
+
+A study is a *case* — a function ``params -> {metric: scalar}`` that runs one simulation —
+and a *space* of parameter points: a full grid (:func:`grid`), an explicit list
+(:func:`points`) or random / Latin-hypercube samples with a seed (:func:`samples`).
+:class:`ModelCase` makes a case of a :class:`pog.CompiledModel` and named metrics of its
+run. :meth:`Study.run` runs the cases on an executor — ``"serial"``, local processes
+(``"processes"``, the default, every core) or a Dask cluster (``"dask"``, optional:
+``pip install -e ".[dask]"``) — and appends each finished case to a CSV result store as it
+arrives (flushed and synced), so that:
+
+* an interrupted study, run again on the same store, recomputes nothing already stored;
+* a failing case records its error text next to its parameters, and the study goes on;
+* the table read back is the same on every executor: rows in the order of the space,
+  each identified by its case id, a hash of its parameter values (:func:`case_id`).
+
+The case is shipped to each worker once, not once per case: a process pool receives it in
+its initializer, a Dask cluster by one broadcast. A case with a ``setup()`` method has it
+called once per worker process (a module-level cache keyed by the case's token), which is
+where heavy state (a compiled model, a closed loop) is built.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+import pathlib
+import pickle
+import sys
+import time
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from .errors import ParameterError, StudyError
+
+__all__ = ["Study", "StudyResult", "Space", "ModelCase", "grid", "points", "samples",
+           "case_id", "case_seed", "read_store", "EXECUTORS", "FIXED_COLUMNS"]
+
+#: the executors of :meth:`Study.run`
+EXECUTORS = ("serial", "processes", "dask")
+#: the columns of every result store, before the parameters and the metrics
+FIXED_COLUMNS = ("case_id", "index", "status", "error", "wall_s")
+_DASK_HINT = 'pip install -e ".[dask]"  (or: pip install "dask[distributed]")'
+
+Value = float | int | str
+
+
+# ----------------------------------------------------------------------------------------
+# Parameter spaces
+# ----------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Space:
+    """An ordered list of parameter points (``name → value``, SI or a text such as a cycle
+    name); every point has the same ``names``."""
+
+    names: tuple[str, ...]
+    points: tuple[dict[str, Value], ...]
+    kind: str = "points"
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def __iter__(self) -> Iterator[dict[str, Value]]:
+        return iter(dict(p) for p in self.points)
+
+    def __add__(self, other: "Space") -> "Space":
+        if set(other.names) != set(self.names):
+            raise StudyError("spaces with different parameters cannot be joined",
+                             where=", ".join(other.names), hint="expected " +
+                             ", ".join(self.names))
+        return Space(self.names, self.points + other.points, "points")
+
+
+def _value(name: str, v: Any) -> Value:
+    if isinstance(v, (str, bool)):
+        return v if isinstance(v, str) else int(v)
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise ParameterError(f"parameter {name!r}: value {v!r} is neither a number nor a text",
+                             where=name) from None
+    if not math.isfinite(f):
+        raise ParameterError(f"parameter {name!r}: value {v!r} is not finite", where=name)
+    return f
+
+
+def _check_name(name: Any) -> str:
+    if not isinstance(name, str) or not name or any(c in name for c in ",\n\r\"") \
+            or name in FIXED_COLUMNS:
+        raise ParameterError(f"parameter name {name!r} cannot be a column of the result store",
+                             where=str(name), hint="use a name without commas, quotes or "
+                             "newlines, other than " + ", ".join(FIXED_COLUMNS))
+    return name
+
+
+def grid(axes: Mapping[str, Sequence[Any]] | None = None, **more: Sequence[Any]) -> Space:
+    """The full grid (Cartesian product) of the axes, the last axis varying fastest.
+
+    ``grid({"R": [1, 2], "C": [0.1, 0.2, 0.3]})`` has 6 points."""
+    axes = {**(axes or {}), **more}
+    if not axes:
+        raise StudyError("a grid needs at least one axis", hint='e.g. grid({"R": [1, 2]})')
+    names = tuple(_check_name(k) for k in axes)
+    values = []
+    for k in names:
+        vs = [_value(k, v) for v in np.atleast_1d(np.asarray(axes[k], dtype=object))]
+        if not vs:
+            raise StudyError(f"grid axis {k!r} has no values", where=k)
+        values.append(vs)
+    pts = tuple(dict(zip(names, combo)) for combo in itertools.product(*values))
+    return Space(names, pts, "grid")
+
+
+def points(rows: Iterable[Mapping[str, Any]]) -> Space:
+    """An explicit list of parameter points (each a mapping with the same names)."""
+    rows = [dict(r) for r in rows]
+    if not rows:
+        raise StudyError("an explicit list of points is empty")
+    names = tuple(_check_name(k) for k in rows[0])
+    for i, r in enumerate(rows):
+        if set(r) != set(names):
+            raise StudyError(f"point {i} has parameters {sorted(r)}, point 0 has "
+                             f"{sorted(names)}", where=f"point {i}")
+    return Space(names, tuple({k: _value(k, r[k]) for k in names} for r in rows), "points")
+
+
+def samples(bounds: Mapping[str, tuple[float, float]], n: int, *, seed: int,
+            method: str = "lhs", log: Sequence[str] = ()) -> Space:
+    """``n`` samples of the box ``bounds`` (``name → (low, high)``), reproducible from
+    ``seed``: ``method="lhs"`` a Latin hypercube (each parameter's range cut into ``n``
+    equal strata, one sample in each; ``scipy.stats.qmc.LatinHypercube``), ``"random"``
+    independent uniform draws. Parameters in ``log`` are sampled uniformly in ``log10``."""
+    if method not in ("lhs", "random"):
+        raise StudyError(f"unknown sampling method {method!r}", where="method",
+                         hint="use 'lhs' or 'random'")
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise StudyError(f"number of samples must be a positive integer, got {n!r}",
+                         where="n")
+    names = tuple(_check_name(k) for k in bounds)
+    if not names:
+        raise StudyError("samples need at least one parameter range")
+    lo, hi = [], []
+    for k in names:
+        try:
+            a, b = (float(v) for v in bounds[k])
+        except (TypeError, ValueError):
+            raise StudyError(f"range of {k!r} must be (low, high), got {bounds[k]!r}",
+                             where=k) from None
+        if not (math.isfinite(a) and math.isfinite(b) and a < b):
+            raise StudyError(f"range of {k!r} must have low < high, got {bounds[k]!r}", where=k)
+        if k in log:
+            if a <= 0:
+                raise StudyError(f"log-sampled {k!r} needs a positive range", where=k)
+            a, b = math.log10(a), math.log10(b)
+        lo.append(a)
+        hi.append(b)
+    unknown = [k for k in log if k not in names]
+    if unknown:
+        raise StudyError(f"log names unknown parameter(s) {unknown}", where=", ".join(unknown))
+    d = len(names)
+    if method == "lhs":
+        from scipy.stats import qmc
+        unit = qmc.LatinHypercube(d=d, seed=np.random.default_rng(seed)).random(n)
+    else:
+        unit = np.random.default_rng(seed).random((n, d))
+    x = np.asarray(lo) + unit * (np.asarray(hi) - np.asarray(lo))
+    pts = []
+    for row in x:
+        pts.append({k: float(10 ** v if k in log else v) for k, v in zip(names, row)})
+    return Space(names, tuple(pts), method)
+
+
+def case_id(params: Mapping[str, Any]) -> str:
+    """The stable id of a case: a hash (16 hex digits) of its parameter names and values,
+    independent of their order, of the executor and of the process."""
+    canon = json.dumps({k: (repr(float(v)) if not isinstance(v, str) else v)
+                        for k, v in sorted(params.items())}, sort_keys=True)
+    return hashlib.sha256(canon.encode()).hexdigest()[:16]
+
+
+def case_seed(params: Mapping[str, Any]) -> int:
+    """A deterministic seed (0 ≤ seed < 2³²) for a stochastic case, from its case id: the
+    same on every executor and every re-run."""
+    return int(case_id(params)[:8], 16)
+
+
+# ----------------------------------------------------------------------------------------
+# Cases
+# ----------------------------------------------------------------------------------------
+
+def _reduce(kind: str, channel: str, res) -> float:
+    y = np.asarray(res[channel], dtype=float)
+    if kind == "final":
+        return float(y[-1])
+    if kind == "max":
+        return float(np.max(y))
+    if kind == "min":
+        return float(np.min(y))
+    if kind == "mean":
+        from scipy.integrate import trapezoid
+        span = res.t[-1] - res.t[0]
+        return float(trapezoid(y, res.t) / span) if span > 0 else float(y[0])
+    if kind == "rms":
+        from scipy.integrate import trapezoid
+        span = res.t[-1] - res.t[0]
+        return float(np.sqrt(trapezoid(y**2, res.t) / span)) if span > 0 else abs(float(y[0]))
+    if kind == "absmax":
+        return float(np.max(np.abs(y)))
+    raise AssertionError(kind)  # checked in ModelCase
+
+
+_REDUCTIONS = ("final", "max", "min", "mean", "rms", "absmax")
+
+
+class ModelCase:
+    """A case of a compiled model: parameters by name → :func:`pog.simulate` → metrics.
+
+    ``metrics`` maps a metric name to ``"KIND:CHANNEL"`` with KIND one of ``final``,
+    ``max``, ``min``, ``absmax``, ``mean`` and ``rms`` (time averages over the run,
+    trapezoidal), or to a function ``f(result) -> float`` (module-level, so that it can be
+    pickled for a process pool or a cluster). A study parameter that names a state
+    (``x0:NAME``) sets its initial value; the others are parameter overrides
+    (:meth:`pog.CompiledModel.parameter_vector`). ``simulate_options`` go to
+    :func:`pog.simulate` (``inputs``, ``method``, ``rtol``…; picklable values).
+    """
+
+    def __init__(self, compiled, t_span: tuple[float, float], metrics: Mapping[str, Any], *,
+                 x0: Mapping[str, float] | None = None, **simulate_options: Any):
+        from .compile import CompiledModel
+
+        if not isinstance(compiled, CompiledModel):
+            raise StudyError(f"ModelCase takes a pog.CompiledModel, got "
+                             f"{type(compiled).__name__}", hint="use pog.compile_model(model)")
+        if not metrics:
+            raise StudyError("a model study needs at least one metric",
+                             hint='e.g. metrics={"v_end": "final:v"}')
+        names = set(compiled.state_names) | set(compiled.output_names) | \
+            set(compiled.input_names)
+        self.metrics: dict[str, Any] = {}
+        for k, spec in metrics.items():
+            _check_name(k)
+            if isinstance(spec, str):
+                kind, _, ch = spec.partition(":")
+                if kind not in _REDUCTIONS or not ch:
+                    raise StudyError(f"metric {k!r}: {spec!r} is not KIND:CHANNEL", where=k,
+                                     hint="KIND is one of " + ", ".join(_REDUCTIONS))
+                if ch not in names:
+                    raise StudyError(f"metric {k!r}: model {compiled.meta['name']!r} has no "
+                                     f"channel {ch!r}", where=k,
+                                     hint="channels: " + ", ".join(sorted(names)))
+                self.metrics[k] = (kind, ch)
+            elif callable(spec):
+                self.metrics[k] = spec
+            else:
+                raise StudyError(f"metric {k!r}: {spec!r} is neither KIND:CHANNEL nor a "
+                                 "function of the result", where=k)
+        self.compiled = compiled
+        self.t_span = tuple(float(v) for v in t_span)
+        self.x0 = dict(x0 or {})
+        self.options = simulate_options
+
+    @property
+    def metric_names(self) -> list[str]:
+        return list(self.metrics)
+
+    def __call__(self, params: Mapping[str, Any]) -> dict[str, float]:
+        from .simulate import simulate
+
+        x0 = dict(self.x0)
+        over = {}
+        for k, v in params.items():
+            if k.startswith("x0:"):
+                x0[k[3:]] = float(v)
+            else:
+                over[k] = v
+        p = self.compiled.parameter_vector(over)
+        res = simulate(self.compiled, self.t_span, x0 or None, p=p, progress=False,
+                       **self.options)
+        out = {}
+        for k, m in self.metrics.items():
+            out[k] = _reduce(m[0], m[1], res) if isinstance(m, tuple) else float(m(res))
+        return out
+
+
+# ----------------------------------------------------------------------------------------
+# One case on a worker (module-level: picklable, and the per-process cache lives here)
+# ----------------------------------------------------------------------------------------
+
+#: cases made ready in this process (their ``setup()`` done), by token
+_READY: dict[str, Any] = {}
+
+
+def _ready(token: str, case: Any) -> Any:
+    """The case of ``token``, set up once in this process."""
+    got = _READY.get(token)
+    if got is None:
+        setup = getattr(case, "setup", None)
+        if callable(setup):
+            setup()
+        _READY[token] = got = case
+    return got
+
+
+def _init_worker(token: str, payload: bytes) -> None:
+    """Process-pool initializer: receive the case once, and set it up."""
+    _ready(token, pickle.loads(payload))
+
+
+def _scalar(k: str, v: Any) -> float | str:
+    if isinstance(v, str):
+        return v
+    if v is None:
+        return float("nan")
+    arr = np.asarray(v)
+    if arr.shape != ():
+        raise StudyError(f"metric {k!r} is not a scalar (shape {arr.shape})", where=k,
+                         hint="return one number per metric (reduce channels in the case)")
+    return float(arr)
+
+
+def _run_one(token: str, params: dict[str, Value], case: Any = None) -> dict[str, Any]:
+    """Run one case; never raises for the case's own errors: they become the row's
+    ``error`` (its type and message)."""
+    fn = _ready(token, case) if case is not None else _READY[token]
+    t0 = time.perf_counter()
+    try:
+        out = fn(dict(params))
+        if not isinstance(out, Mapping):
+            raise StudyError(f"the case returned {type(out).__name__}, not a mapping of "
+                             "metrics", hint="return {metric name: number}")
+        metrics = {str(k): _scalar(str(k), v) for k, v in out.items()}
+        return {"status": "ok", "error": "", "wall_s": time.perf_counter() - t0,
+                "metrics": metrics}
+    except Exception as exc:  # the case failed: record it, go on
+        text = f"{type(exc).__name__}: {exc}".replace("\r", " ").replace("\n", " ")
+        return {"status": "error", "error": text, "wall_s": time.perf_counter() - t0,
+                "metrics": {}}
+
+
+def _run_task(token: str, params: dict[str, Value]) -> dict[str, Any]:
+    return _run_one(token, params)
+
+
+def _run_remote(case: Any, token: str, params: dict[str, Value]) -> dict[str, Any]:
+    return _run_one(token, params, case)
+
+
+# ----------------------------------------------------------------------------------------
+# The result store
+# ----------------------------------------------------------------------------------------
+
+def _cell(v: Any) -> str:
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("" if math.isnan(v) else repr(v))
+    return str(v)
+
+
+def _parse(text: str) -> float | str:
+    if text == "":
+        return float("nan")
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+class _Store:
+    """An append-only CSV file: a header line, then one line per finished case, each
+    written whole, flushed and synced before the next case is taken."""
+
+    def __init__(self, path: pathlib.Path, params: Sequence[str], metrics: Sequence[str] | None):
+        self.path = path
+        self.params = list(params)
+        self.metrics = list(metrics) if metrics is not None else None
+        self.header: list[str] | None = None
+        self.done: dict[str, dict[str, Any]] = {}
+        self._held: list[tuple[dict, dict]] = []
+        if path.exists() and path.stat().st_size > 0:
+            self._load()
+
+    def _load(self) -> None:
+        header, rows = _read_csv(self.path, repair=True)
+        stored = _stored_parameters(self.path, header)
+        if header[:len(FIXED_COLUMNS)] != list(FIXED_COLUMNS) or stored != self.params:
+            raise StudyError(f"result store {self.path.name} belongs to another study "
+                             f"(its columns: {', '.join(header)})", where=str(self.path),
+                             hint="use a new store, or the same parameters as before")
+        self.header = header
+        self.metrics = header[len(FIXED_COLUMNS) + len(self.params):]
+        for r in rows:
+            self.done[r["case_id"]] = r
+
+    def _write_header(self) -> None:
+        self.header = list(FIXED_COLUMNS) + self.params + list(self.metrics or [])
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        # which columns are parameters: the CSV alone cannot say where they end
+        _meta_path(self.path).write_text(json.dumps(
+            {"parameters": self.params, "metrics": list(self.metrics or [])}) + "\n",
+            encoding="utf-8")
+        self._append(",".join(_quote(h) for h in self.header) + "\n", mode="w")
+
+    def _append(self, text: str, mode: str = "a") -> None:
+        with open(self.path, mode, encoding="utf-8", newline="") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+
+    def add(self, cid: str, index: int, params: dict, outcome: dict) -> dict[str, Any]:
+        if outcome["status"] == "ok":
+            if self.metrics is None:
+                self.metrics = list(outcome["metrics"])
+            extra = [k for k in outcome["metrics"] if k not in self.metrics]
+            if extra:
+                outcome = {"status": "error", "wall_s": outcome["wall_s"], "metrics": {},
+                           "error": f"StudyError: the case returned metric(s) {extra} not "
+                                    f"in the store's columns {self.metrics}"}
+        if self.header is None:
+            if self.metrics is None:
+                # no metric names yet (only failures so far): hold the row until a success
+                # fixes the columns; a held failure lost to a kill is just run again
+                self._held.append((dict(cid=cid, index=index, params=params), outcome))
+                return self._row(cid, index, params, outcome)
+            self._write_header()
+            held, self._held = self._held, []
+            for h, o in held:
+                self._write_row(h["cid"], h["index"], h["params"], o)
+        return self._write_row(cid, index, params, outcome)
+
+    def _row(self, cid, index, params, outcome) -> dict[str, Any]:
+        row = {"case_id": cid, "index": index, "status": outcome["status"],
+               "error": outcome["error"], "wall_s": outcome["wall_s"]}
+        row.update(params)
+        for k in self.metrics or []:
+            row[k] = outcome["metrics"].get(k, float("nan"))
+        return row
+
+    def _write_row(self, cid, index, params, outcome) -> dict[str, Any]:
+        row = self._row(cid, index, params, outcome)
+        self._append(",".join(_quote(_cell(row[h])) for h in self.header) + "\n")
+        self.done[cid] = row
+        return row
+
+    def close(self) -> None:
+        if self._held:
+            self.metrics = []
+            self._write_header()
+            for h, o in self._held:
+                self._write_row(h["cid"], h["index"], h["params"], o)
+            self._held = []
+
+
+def _meta_path(path: pathlib.Path) -> pathlib.Path:
+    return path.with_name(path.name + ".json")
+
+
+def _stored_parameters(path: pathlib.Path, header: list[str]) -> list[str] | None:
+    try:
+        names = json.loads(_meta_path(path).read_text(encoding="utf-8"))["parameters"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    n = len(FIXED_COLUMNS)
+    return list(names) if header[n:n + len(names)] == list(names) else None
+
+
+def _quote(text: str) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="").writerow([text])
+    return buf.getvalue()
+
+
+def _read_csv(path: pathlib.Path, *, repair: bool = False) -> tuple[list[str], list[dict]]:
+    raw = path.read_text(encoding="utf-8")
+    if raw and not raw.endswith("\n"):
+        # a line cut by a kill in the middle of its write: drop it (its case runs again)
+        raw = raw[:raw.rfind("\n") + 1]
+        if repair:
+            with open(path, "r+", encoding="utf-8") as f:
+                f.truncate(len(raw.encode("utf-8")))
+    reader = csv.reader(io.StringIO(raw))
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise StudyError(f"result store {path.name} has no header", where=str(path),
+                         hint="delete the file and run the study again") from None
+    rows = []
+    for line in reader:
+        if len(line) != len(header):
+            continue
+        r = dict(zip(header, line))
+        out = {}
+        for k, v in r.items():
+            if k in ("case_id", "status", "error"):
+                out[k] = v
+            elif k == "index":
+                out[k] = int(v)
+            else:
+                out[k] = _parse(v)
+        rows.append(out)
+    return header, rows
+
+
+def read_store(path: str | os.PathLike) -> "StudyResult":
+    """The table of a result store (``path``, with its column list ``path.json``), rows
+    ordered by case index then case id (one row per case: the last one written wins)."""
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise StudyError(f"no result store {path}", where=str(path))
+    header, rows = _read_csv(path)
+    last = {r["case_id"]: r for r in rows}
+    ordered = sorted(last.values(), key=lambda r: (r["index"], r["case_id"]))
+    return StudyResult(header, ordered, parameters=_stored_parameters(path, header),
+                       computed=0, path=path)
+
+
+# ----------------------------------------------------------------------------------------
+# Results
+# ----------------------------------------------------------------------------------------
+
+class StudyResult:
+    """The table of a study: one row per case (a dict by column), in the space's order.
+
+    ``computed`` is how many cases this run computed (the others came from the store)."""
+
+    def __init__(self, columns: Sequence[str], rows: list[dict], *, parameters, computed: int,
+                 path: pathlib.Path | None, n_fixed: int = len(FIXED_COLUMNS)):
+        self.columns = list(columns)
+        self.rows = rows
+        self.parameters = list(parameters) if parameters is not None else None
+        self.metrics = (self.columns[n_fixed + len(self.parameters):]
+                        if self.parameters is not None else None)
+        self.computed = computed
+        self.path = path
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __iter__(self):
+        return iter(self.rows)
+
+    def __getitem__(self, column: str) -> np.ndarray:
+        """A column as an array (numbers as floats, texts as objects)."""
+        if column not in self.columns:
+            raise StudyError(f"no column {column!r}", where=column,
+                             hint="columns: " + ", ".join(self.columns))
+        vals = [r.get(column) for r in self.rows]
+        try:
+            return np.asarray(vals, dtype=float)
+        except (TypeError, ValueError):
+            return np.asarray(vals, dtype=object)
+
+    @property
+    def ok(self) -> list[dict]:
+        return [r for r in self.rows if r["status"] == "ok"]
+
+    @property
+    def failed(self) -> list[dict]:
+        return [r for r in self.rows if r["status"] != "ok"]
+
+    def table(self, *, timing: bool = False) -> list[tuple]:
+        """The rows as tuples in column order; without ``timing`` the ``wall_s`` column is
+        left out, so that the same study gives the same table on every executor."""
+        cols = [c for c in self.columns if timing or c != "wall_s"]
+        return [tuple(_cell(r.get(c)) if isinstance(r.get(c), float) else r.get(c)
+                      for c in cols) for r in self.rows]
+
+    def best(self, metric: str, *, minimize: bool = True) -> dict | None:
+        """The successful row with the smallest (or largest) finite ``metric``."""
+        ok = [r for r in self.ok if isinstance(r.get(metric), float)
+              and math.isfinite(r[metric])]
+        if not ok:
+            return None
+        return (min if minimize else max)(ok, key=lambda r: r[metric])
+
+    def to_csv(self, path: str | os.PathLike) -> pathlib.Path:
+        """The table, in order, as a new CSV file."""
+        path = pathlib.Path(path)
+        with open(path, "w", encoding="utf-8", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(self.columns)
+            for r in self.rows:
+                w.writerow([_cell(r.get(c)) for c in self.columns])
+        return path
+
+    def __repr__(self) -> str:
+        return (f"<StudyResult {len(self.rows)} cases, {len(self.failed)} failed, "
+                f"{self.computed} computed now>")
+
+
+# ----------------------------------------------------------------------------------------
+# Progress
+# ----------------------------------------------------------------------------------------
+
+class _Progress:
+    """``done/total cases, rate, time left`` on one stderr line (a callback may replace it)."""
+
+    def __init__(self, total: int, already: int, enabled: bool | Callable):
+        self.total, self.done, self.fresh = total, already, 0
+        self.start = time.perf_counter()
+        self.callback = enabled if callable(enabled) else None
+        self.enabled = bool(enabled)
+        self.last = 0.0
+
+    def step(self) -> None:
+        self.done += 1
+        self.fresh += 1
+        el = time.perf_counter() - self.start
+        rate = self.fresh / el if el > 0 else float("inf")
+        left = (self.total - self.done) / rate if rate > 0 else float("inf")
+        if self.callback is not None:
+            self.callback(self.done, self.total, rate, left)
+        elif self.enabled and (el - self.last > 0.5 or self.done == self.total):
+            self.last = el
+            sys.stderr.write(f"\r{self.done}/{self.total} cases, {rate:.2f} cases/s, "
+                             f"{left:.0f} s left   ")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.callback is None and self.fresh:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+# ----------------------------------------------------------------------------------------
+# The study
+# ----------------------------------------------------------------------------------------
+
+class Study:
+    """A case (``params -> {metric: scalar}``; e.g. a :class:`ModelCase`) over a
+    :class:`Space`.
+
+    ``metrics``: the metric names (the store's columns); default: those of a
+    :class:`ModelCase`, else those the first successful case returns.
+    """
+
+    def __init__(self, case: Callable[[dict], Mapping[str, Any]], space: Space, *,
+                 metrics: Sequence[str] | None = None, name: str | None = None):
+        if not callable(case):
+            raise StudyError(f"a study's case must be callable, got {type(case).__name__}",
+                             hint="pass a function params -> {metric: value}, or a "
+                                  "pog.study.ModelCase")
+        if not isinstance(space, Space):
+            raise StudyError(f"a study's space must be a pog.study.Space, got "
+                             f"{type(space).__name__}",
+                             hint="use pog.study.grid, points or samples")
+        self.case = case
+        self.space = space
+        self.metrics = list(metrics) if metrics is not None else \
+            getattr(case, "metric_names", None)
+        self.name = name or getattr(case, "__name__", type(case).__name__)
+
+    def cases(self) -> list[tuple[str, int, dict]]:
+        """``(case id, index, params)`` of every point; duplicates run once."""
+        seen, out = set(), []
+        for i, p in enumerate(self.space.points):
+            cid = case_id(p)
+            if cid not in seen:
+                seen.add(cid)
+                out.append((cid, i, dict(p)))
+        return out
+
+    def run(self, store: str | os.PathLike, *, executor: str = "processes",
+            workers: int | None = None, client: Any = None, scheduler: str | None = None,
+            retry_failed: bool = False, progress: bool | Callable = False,
+            mp_context: Any = None) -> StudyResult:
+        """Run every case not already in ``store`` (a CSV path) and return the whole table.
+
+        ``executor``: ``"serial"`` (this process), ``"processes"`` (a local process pool of
+        ``workers`` processes, default every core) or ``"dask"`` (a ``distributed.Client``
+        given as ``client``, or the ``scheduler`` address ``"tcp://host:8786"``).
+        ``retry_failed`` runs the cases stored as failed again. ``progress``: ``True`` for a
+        line on stderr, or a function ``(done, total, rate /s, seconds left)``.
+        """
+        if executor not in EXECUTORS:
+            raise StudyError(f"unknown executor {executor!r}", where="executor",
+                             hint="use " + ", ".join(EXECUTORS))
+        if (client is not None or scheduler is not None) and executor != "dask":
+            executor = "dask"
+        if workers is not None and (not isinstance(workers, (int, np.integer)) or workers < 1):
+            raise StudyError(f"workers must be a positive integer, got {workers!r}",
+                             where="workers")
+        path = pathlib.Path(store)
+        st = _Store(path, self.space.names, self.metrics)
+        todo = [c for c in self.cases() if c[0] not in st.done or
+                (retry_failed and st.done[c[0]]["status"] != "ok")]
+        bar = _Progress(len(self.cases()), len(self.cases()) - len(todo), progress)
+        token = hashlib.sha256(f"{id(self.case)}:{time.time_ns()}:{os.getpid()}"
+                               .encode()).hexdigest()[:16]
+        try:
+            if todo:
+                runner = {"serial": self._serial, "processes": self._processes,
+                          "dask": self._dask}[executor]
+                runner(todo, st, bar, token, workers=workers, client=client,
+                       scheduler=scheduler, mp_context=mp_context)
+        finally:
+            st.close()
+            bar.close()
+            _READY.pop(token, None)
+        rows = []
+        for cid, i, p in self.cases():
+            r = dict(st.done[cid])
+            r["index"] = i
+            rows.append(r)
+        return StudyResult(st.header or list(FIXED_COLUMNS) + list(self.space.names),
+                           rows, parameters=self.space.names, computed=len(todo), path=path)
+
+    # -- executors --------------------------------------------------------------------
+    def _serial(self, todo, st, bar, token, **_):
+        _ready(token, self.case)
+        for cid, i, p in todo:
+            st.add(cid, i, p, _run_task(token, p))
+            bar.step()
+
+    def _processes(self, todo, st, bar, token, *, workers, mp_context, **_):
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            payload = pickle.dumps(self.case)
+        except Exception as exc:
+            raise StudyError(f"the case cannot be sent to worker processes: {exc}",
+                             hint="define the case function at module level (not a lambda "
+                                  "or a closure), or use executor='serial'") from None
+        n = min(workers or os.cpu_count() or 1, len(todo))
+        pool = ProcessPoolExecutor(max_workers=n, initializer=_init_worker,
+                                   initargs=(token, payload), mp_context=mp_context)
+        try:
+            futures = {pool.submit(_run_task, token, p): (cid, i, p) for cid, i, p in todo}
+            for fut in as_completed(futures):
+                cid, i, p = futures[fut]
+                try:
+                    outcome = fut.result()
+                except BrokenProcessPool:
+                    raise StudyError("a worker process died (killed, or out of memory); the "
+                                     "finished cases are stored", where=str(st.path),
+                                     hint="run the study again to resume") from None
+                st.add(cid, i, p, outcome)
+                bar.step()
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+
+    def _dask(self, todo, st, bar, token, *, client, scheduler, **_):
+        try:
+            import distributed
+        except ImportError:
+            raise StudyError("executor 'dask' needs dask.distributed, which is not installed",
+                             where="executor", hint=_DASK_HINT) from None
+        own = client is None
+        if own:
+            if scheduler is None:
+                raise StudyError("executor 'dask' needs a client or a scheduler address",
+                                 where="scheduler",
+                                 hint="pass client=distributed.Client(...) or "
+                                      "scheduler='tcp://host:8786'")
+            client = distributed.Client(scheduler)
+        try:
+            # one copy of the case per worker, not one per task
+            remote = client.scatter(self.case, broadcast=True, hash=False)
+            futures = {}
+            for cid, i, p in todo:
+                f = client.submit(_run_remote, remote, token, p, pure=False,
+                                  key=f"pog-case-{token}-{cid}")
+                futures[f] = (cid, i, p)
+            try:
+                for fut in distributed.as_completed(list(futures)):
+                    cid, i, p = futures[fut]
+                    try:
+                        outcome = fut.result()
+                    except Exception as exc:  # the worker itself was lost
+                        outcome = {"status": "error", "wall_s": float("nan"), "metrics": {},
+                                   "error": f"{type(exc).__name__}: {exc}"}
+                    st.add(cid, i, p, outcome)
+                    bar.step()
+            except BaseException:
+                client.cancel(list(futures))
+                raise
+        finally:
+            if own:
+                client.close()
