@@ -1,0 +1,91 @@
+"""Reference-result regression: committed trajectories (a few channels, decimated) compared
+within tolerance tubes, so that a change that moves the physics fails loudly and on purpose.
+
+Regenerate the references, only when a change is meant to move them, with
+``python tests/test_reference.py --regenerate`` (and say why in the commit message).
+"""
+
+from __future__ import annotations
+
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+REF = pathlib.Path(__file__).resolve().parent / "reference"
+
+#: channel → absolute half-width of the tube (SI units)
+HEWL_TUBES = {"v": 0.01, "V_s": 0.5, "w_ice": 0.5, "T_ice": 5.0, "T_em1": 5.0, "T_em2": 5.0,
+              "w_r": 0.5}
+DC_TUBES = {"I_a": 1e-6, "omega": 1e-6}
+
+
+def _read(name: str) -> dict[str, np.ndarray]:
+    lines = [ln for ln in (REF / name).read_text().splitlines() if not ln.startswith("#")]
+    head = lines[0].split(",")
+    data = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
+    return {h: data[:, i] for i, h in enumerate(head)}
+
+
+def _hewl_run(cache_dir=None):
+    from hewl.simulation import simulate_hewl
+    return simulate_hewl("paper", kind="elastic", cache_dir=cache_dir).columns
+
+
+def _dc_motor_run():
+    import pog
+    from pog.modelfile import example_path, load_model
+
+    m = pog.derive(load_model(example_path("dc_motor")))
+    res = pog.simulate(m, (0.0, 0.5), {}, inputs={u: (1.0 if i == 0 else 0.0)
+                                                  for i, u in enumerate(m.symbols[s] for s in
+                                                                        m.inputs)},
+                       backend="numpy", method="Radau", rtol=1e-10, atol=1e-12,
+                       t_eval=np.linspace(0.0, 0.5, 51))
+    return {"t": res.t, **{k: res[k] for k in DC_TUBES}}
+
+
+def _check(ref: dict[str, np.ndarray], run: dict[str, np.ndarray], tubes: dict[str, float]):
+    for ch, width in tubes.items():
+        got = np.interp(ref["t"], run["t"], run[ch])
+        worst = int(np.argmax(np.abs(got - ref[ch])))
+        assert abs(got[worst] - ref[ch][worst]) <= width, (
+            f"{ch} left its tube at t = {ref['t'][worst]:g} s: {got[worst]:.6g} vs the "
+            f"reference {ref[ch][worst]:.6g} (± {width:g})")
+
+
+def test_hewl_default_cycle_stays_in_its_tubes(tmp_path):
+    _check(_read("hewl_paper_elastic.csv"), _hewl_run(str(tmp_path)), HEWL_TUBES)
+
+
+def test_dc_motor_example_step_response_stays_in_its_tubes():
+    _check(_read("dc_motor_step.csv"), _dc_motor_run(), DC_TUBES)
+
+
+def _write(name: str, data: dict[str, np.ndarray], keep, note: str) -> None:
+    cols = list(data)
+    with open(REF / name, "w") as f:
+        f.write(f"# {note}\n# Regenerate on purpose only, when a change is meant to move the "
+                "physics:\n#   python tests/test_reference.py --regenerate\n")
+        f.write(",".join(cols) + "\n")
+        for i in keep:
+            f.write(",".join(f"{data[k][i]:.9g}" for k in cols) + "\n")
+
+
+def regenerate() -> None:
+    c = _hewl_run()
+    t = c["t"]
+    keep = np.flatnonzero(np.isclose((t * 100).round() % 50, 0))
+    _write("hewl_paper_elastic.csv", {k: c[k] for k in ["t", *HEWL_TUBES]}, keep,
+           "Reference trajectory of `hewl simulate` (paper cycle, elastic model), every 0.5 s.")
+    d = _dc_motor_run()
+    _write("dc_motor_step.csv", d, range(len(d["t"])),
+           "Step response of the shipped dc_motor example (1 V), every 10 ms.")
+
+
+if __name__ == "__main__":
+    if "--regenerate" in sys.argv:
+        regenerate()
+    else:
+        sys.exit(pytest.main([__file__, "-q"]))
