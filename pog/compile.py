@@ -47,7 +47,7 @@ __all__ = ["compile_model", "CompiledModel", "SystemSpec", "spec_from_model", "c
            "CODEGEN_VERSION"]
 
 #: Bumped whenever the generated code changes, so that old cache entries are not reused.
-CODEGEN_VERSION = "6"
+CODEGEN_VERSION = "8"
 
 _SPARSE_FROM = 120  # from this many states on, Jacobians and L solves are sparse
 
@@ -98,6 +98,8 @@ class SystemSpec:
         """A hash of everything the generated code depends on (not of parameter values)."""
         h = hashlib.sha256()
         h.update(CODEGEN_VERSION.encode())
+        # the kernels' text too: an edited kernel never meets a library built from the old one
+        h.update(hashlib.sha256((_C_HEADER + _C_KERNELS).encode()).digest())
         for part in (self.states, self.inputs, self.state_names, self.input_names,
                      self.output_names, list(self.parameter_symbols.items()),
                      self.runtime_symbols, list(self.powers), list(self.energies),
@@ -436,6 +438,28 @@ def _jacobian_entries(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol]):
     return rows, cols, vals
 
 
+def _time_derivatives(exprs: Sequence[sp.Expr], tsym: sp.Symbol) -> list[sp.Expr] | None:
+    """``∂e/∂t`` of each expression (explicit time only; the same almost-everywhere rules as
+    :func:`_jacobian_entries`: a Piecewise of a time table differentiates branch by branch,
+    its breakpoints are solver restarts). ``None`` when some derivative cannot be written
+    as code (the kernel then differences in t)."""
+    out: list[sp.Expr] = []
+    for e in exprs:
+        e = sp.sympify(e)
+        if tsym not in e.free_symbols:
+            out.append(sp.Integer(0))
+            continue
+        try:
+            _, _, d = _jacobian_entries([e], [tsym])
+        except Exception:  # noqa: BLE001 - an expression sympy cannot differentiate
+            return None
+        d = d[0] if d else sp.Integer(0)
+        if d.has(sp.Derivative, sp.Subs):
+            return None
+        out.append(d)
+    return out
+
+
 def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
     mapping, access = _symbol_map(spec)
     n = spec.n
@@ -450,13 +474,8 @@ def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
     pw = [sp.sympify(e).xreplace(mapping) for _, e in spec.powers.values()]
     en = [sp.sympify(e).xreplace(mapping) for e in spec.energies.values()]
     ev = [sp.sympify(e).xreplace(mapping) for e in spec.events.values()]
-    # ∂P/∂x of the powers: the quadratures of the energy balance are extra components of
-    # the compiled Rosenbrock method, which needs their exact Jacobian rows
-    pr_, pc_, pj = _jacobian_entries([sp.sympify(e) for _, e in spec.powers.values()],
-                                     spec.states)
-    pj = [e.xreplace(mapping) for e in pj]
     mapped = set(mapping.values())
-    for group in (rhs, jv, Lv, outs, pw, en, ev, pj):
+    for group in (rhs, jv, Lv, outs, pw, en, ev):
         _check_symbols(spec, group, {s: 1 for s in mapped})
     tsym = sp.Symbol("t")
     runtime = {mapping[s] for s in spec.runtime_symbols}
@@ -470,9 +489,15 @@ def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
     varying = {tsym} | runtime | {mapping[s] for s in spec.states} | \
         {mapping[s] for s in spec.inputs}
     jac_const = not any(e.free_symbols & varying for e in jv)
-    # explicit time in r, L or P (a time table, t in a block): the Rosenbrock method then
-    # needs ∂F/∂t
-    t_explicit = any(tsym in e.free_symbols for e in (*rhs, *Lv, *pw))
+    # explicit time in r or L (a time table, t in a block): the Rosenbrock method then
+    # needs ∂F/∂t (the powers P are integrated after each step, not by the stages)
+    t_explicit = any(tsym in e.free_symbols for e in (*rhs, *Lv))
+    # ∂r/∂t and ∂L/∂t for the Rosenbrock stages: exact and two right-hand sides per step
+    # cheaper than differences in t (each of which, with L(t), also factorises L)
+    dt_exprs = _time_derivatives([*rhs, *Lv], tsym) if t_explicit else None
+    dt_symbolic = dt_exprs is not None
+    if dt_exprs is None:
+        dt_exprs = []
     scalar = _PyPrinter(vector=False)
     vector = _PyPrinter(vector=True)
     src = [_PY_HEADER.format(version=CODEGEN_VERSION)]
@@ -503,10 +528,12 @@ def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
         parts = [_C_HEADER]
         for name, exprs in (("pog_rhs", rhs), ("pog_jac", jv), ("pog_L", Lv),
                             ("pog_out", outs), ("pog_pow", pw), ("pog_events", ev),
-                            ("pog_powjac", pj)):
+                            ("pog_dt", dt_exprs)):
             parts.append(_c_function(name, exprs, access, cp))
         parts.append(_C_SIZES.format(n=n, m=len(spec.inputs), nnz=len(jv), nL=len(Lv),
-                                     ny=len(outs), npw=len(pw), nev=len(ev), npj=len(pj)))
+                                     ny=len(outs), npw=len(pw), nev=len(ev), 
+                                     nen=len(en), nw=len(spec.runtime_symbols)))
+        parts.append(_c_function("pog_en", en, access, cp))
         parts.append(_C_KERNELS)
         c_source = "\n".join(parts)
     meta = dict(
@@ -520,8 +547,8 @@ def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
         energy_names=list(spec.energies), event_names=list(spec.events),
         jac_rows=jr, jac_cols=jc, L_rows=Lr, L_cols=Lc, L_const=L_const, L_diagonal=diagonal,
         jac_const=jac_const, block_states={k: list(v) for k, v in spec.block_states.items()},
-        extra=spec.extra, powjac_rows=pr_, powjac_cols=pc_, t_explicit=t_explicit,
-        L_t=L_t, L_runtime=L_runtime,
+        extra=spec.extra, t_explicit=t_explicit,
+        L_t=L_t, L_runtime=L_runtime, dt_symbolic=dt_symbolic,
     )
     _CSE_MEMO.clear()
     return _Generated(key, meta, py_source, c_source)
@@ -556,7 +583,11 @@ int pog_ny = {ny}; int pog_npw = {npw}; int pog_nev = {nev};
 #define POG_NL {nL}
 #define POG_NEV {nev}
 #define POG_NPW {npw}
-#define POG_NPJ {npj}
+#define POG_NEN {nen}
+#define POG_M {m}
+#define POG_NW {nw}
+#define POG_NY {ny}
+#define POG_NDT ({n} + {nL})
 """
 
 # Compiled integration kernels. Linear algebra: band LU with partial pivoting of the matrix
@@ -567,7 +598,8 @@ int pog_ny = {ny}; int pog_npw = {npw}; int pog_nev = {nev};
 _C_KERNELS = r"""
 /* ---- banded LU with partial pivoting (LAPACK dgbtf2 layout, column-major) ----------
    Entry (i, j) of the (permuted) matrix lives at ab[j*ld + kv + i - j], kv = kl + ku,
-   ld = 2 kl + ku + 1: the extra kl diagonals above hold the fill of row exchanges.
+   ld = 2 kl + ku + 1: the extra kl diagonals above hold the fill of row exchanges. After
+   band_factor the diagonal holds the reciprocals of the pivots of U.
    A dense matrix is the band kl = ku = n - 1. */
 #define AB(i, j) ab[(size_t)(j) * ld + kv + (i) - (j)]
 
@@ -582,6 +614,7 @@ static int band_factor(double *ab, int *piv, int n, int kl, int ku) {
         int jl = k + kv < n - 1 ? k + kv : n - 1;
         if (pr != k) for (int j = k; j <= jl; j++) { double tmp = AB(k, j); AB(k, j) = AB(pr, j); AB(pr, j) = tmp; }
         double d = 1.0 / AB(k, k);
+        AB(k, k) = d;  /* the solves multiply by the reciprocal pivots: no division chain */
         for (int i = k + 1; i <= k + km; i++) AB(i, k) *= d;
         for (int j = k + 1; j <= jl; j++) {
             double akj = AB(k, j);
@@ -604,7 +637,7 @@ static void band_solve(const double *ab, const int *piv, double *b, int n, int k
         if (bk != 0.0) for (int i = k + 1; i <= k + km; i++) b[i] -= AB(i, k) * bk;
     }
     for (int j = n - 1; j >= 0; j--) {
-        b[j] /= AB(j, j);
+        b[j] *= AB(j, j);
         double bj = b[j];
         int i0 = j - kv > 0 ? j - kv : 0;
         if (bj != 0.0) for (int i = i0; i < j; i++) b[i] -= AB(i, j) * bj;
@@ -612,15 +645,76 @@ static void band_solve(const double *ab, const int *piv, double *b, int n, int k
 }
 #undef AB
 
-/* the linear solver of one model: band LU of a permuted matrix (fill-reducing order) */
+/* ---- sparse LU with diagonal pivots in a fixed fill-reducing order ---------------------
+   The plan (pattern with fill, update targets in loop order) is built in Python
+   (_sparse_lu_plan); sp[0] = number of values, sp[1..11] offsets of its parts. Threshold
+   pivoting on the matrix scaled by D = diag(|a_ii|)^(-1/2) (the stiff, badly scaled stores
+   of a model: a compliance of 1e-8 next to a mass of 1e4; elimination without pivoting is
+   invariant under that scaling): a pivot smaller than SP_TAU times the largest scaled entry
+   below it fails the factorisation, and the caller uses the band LU with partial
+   pivoting. s: n doubles of scratch. */
+#define SP_TAU 0.01  /* the default threshold of HSL MA48 */
+static int sp_factor(const int *sp, double *v, int n, double *s) {
+    const int *diag = sp + sp[1], *ls = sp + sp[2], *lrow = sp + sp[3], *lpos = sp + sp[4];
+    const int *us = sp + sp[5], *upos = sp + sp[7], *upd = sp + sp[8];
+    int c = 0;
+    for (int k = 0; k < n; k++) {
+        s[k] = sqrt(fabs(v[diag[k]]));
+        if (!(s[k] > 0.0) || !isfinite(s[k])) return 1;
+    }
+    for (int k = 0; k < n; k++) {
+        /* |a_kk| / s_k >= SP_TAU |a_ik| / s_i */
+        double piv = v[diag[k]], cmax = 0.0;
+        for (int a = ls[k]; a < ls[k + 1]; a++) {
+            double q = fabs(v[lpos[a]]) / s[lrow[a]];
+            if (q > cmax) cmax = q;
+        }
+        if (!(fabs(piv) >= SP_TAU * cmax * s[k]) || piv == 0.0 || !isfinite(piv)) return 1;
+        double d = 1.0 / piv;
+        v[diag[k]] = d;  /* reciprocal pivots, as in band_factor */
+        for (int a = ls[k]; a < ls[k + 1]; a++) {
+            double l = (v[lpos[a]] *= d);
+            if (l == 0.0) { c += us[k + 1] - us[k]; continue; }
+            for (int b = us[k]; b < us[k + 1]; b++) v[upd[c++]] -= l * v[upos[b]];
+        }
+    }
+    return 0;
+}
+
+static void sp_solve(const int *sp, const double *v, double *x, int n) {
+    const int *diag = sp + sp[1], *ls = sp + sp[2], *lrow = sp + sp[3], *lpos = sp + sp[4];
+    const int *us = sp + sp[5], *ucol = sp + sp[6], *upos = sp + sp[7];
+    for (int k = 0; k < n; k++) {
+        double xk = x[k];
+        if (xk != 0.0) for (int a = ls[k]; a < ls[k + 1]; a++) x[lrow[a]] -= v[lpos[a]] * xk;
+    }
+    for (int k = n - 1; k >= 0; k--) {
+        double acc = x[k];
+        for (int b = us[k]; b < us[k + 1]; b++) acc -= v[upos[b]] * x[ucol[b]];
+        x[k] = acc * v[diag[k]];
+    }
+}
+
+/* the linear solver of one model: band LU of a permuted matrix (fill-reducing order), or
+   the sparse LU of a plan when `sparse` is set */
 typedef struct {
     int n, kl, ku, ld;
     const int *iperm;       /* iperm[original index] = position in the band ordering */
     double *ab, *tmp;
     int *piv;
+    const int *sp;          /* sparse plan (or NULL) and its values */
+    double *spv;
+    int sparse;
 } pog_lin;
 
 static void lin_solve(pog_lin *s, double *b) {
+    if (s->sparse) {
+        const int *ip = s->sp + s->sp[11];
+        for (int i = 0; i < s->n; i++) s->tmp[ip[i]] = b[i];
+        sp_solve(s->sp, s->spv, s->tmp, s->n);
+        for (int i = 0; i < s->n; i++) b[i] = s->tmp[ip[i]];
+        return;
+    }
     for (int i = 0; i < s->n; i++) s->tmp[s->iperm[i]] = b[i];
     band_solve(s->ab, s->piv, s->tmp, s->n, s->kl, s->ku);
     for (int i = 0; i < s->n; i++) b[i] = s->tmp[s->iperm[i]];
@@ -719,16 +813,19 @@ done:
    E = L/(h γ) − ∂r/∂x per step. With the stage increments k_i (all at (t0, x0)):
        E k_i = L̂ F(t0 + α_i h, x0 + Σ_j a_ij k_j) + L0 Σ_j (c_ij / h) k_j + γ_i h L0 ∂F/∂t,
    where F = L(t)⁻¹ r and L̂ F = r when L is constant. x1 = x0 + Σ a_6j k_j + k_6 and the
-   error estimate is k_6. Quadratures q' = P(t, x) (powers, for the energy balance) are
-   extra components with the exact Jacobian ∂P/∂x: their rows of E are triangular.
+   error estimate is k_6. Quadratures q' = P(t, x) (powers, for the energy balance) follow
+   each accepted step by Simpson's rule on the dense output (quad_at): they need no stages
+   and take no part in the step size control.
    Dense output: x(t0 + θh) = (1−θ) x0 + θ (x1 + (1−θ)(d2 + θ d3)).
    Events: sign changes of the active event functions between accepted steps, located by
    the Illinois method on the dense output; the run stops just past the zero.
 
-   iopt: kl, ku, npw, nonautonomous, jac_const, L_const (constant within this call),
-         L_diagonal, max accepted steps in
-         this call, grid output (1) or every step (0), number of internal event functions
-         in use (0 or POG_NEV).
+   iopt: kl, ku, npw, nonautonomous (0 no, 1 ∂F/∂t by differences, 2 from the generated
+         pog_dt: ∂F/∂t = L⁻¹ (∂r/∂t − L̇ F)), jac_const, L_const (constant within this call),
+         L_diagonal, max accepted steps in this call, grid output (1) or every step (0),
+         number of internal event functions in use (0 or POG_NEV), kl and ku of L alone in
+         its ordering iperm_L (band positions lpos_L). spl: the sparse LU plan of
+         E (spl[0] = 0: none; stats[5] counts its fallbacks to the band LU).
    dopt: rtol, atol, atol of the quadratures, hmax, budget of r evaluations.
    Returns 0 at t_end, 1 at an event (evout = time, index), 2 output buffer full, 3 step
    limit of this call; -1 step size too small, -2 repeatedly singular E, -3 budget of
@@ -741,43 +838,77 @@ typedef struct {
     const double *p;
     int L_const, L_diag;
     const int *lr, *lc;
-    const double *lv0;   /* L at the step start */
-    double *lvt;         /* L at a stage time */
-    pog_lin *SL;         /* for L(t) solves when L is not constant */
+    const double *lv0;   /* L at the step start t0 */
+    double *lvt;         /* L at the time t_L (values, and its LU in SL) */
+    pog_lin *SL;         /* for L(t) solves when L is not constant: L's own band ordering */
+    const int *lposL;    /* band positions of the L nonzeros in SL */
     double *nfev;
     int failed;
+    int L_ok;            /* lvt / SL hold L(t_L) */
+    double t_L, t0;
 } pog_ctx;
 
 static void uw_at(pog_ctx *c, double t) {
     if (c->uwcb && c->uwcb(t)) c->failed = 1;
 }
 
-/* out = L̂ F(t, x): r when L is constant, else L0 L(t)⁻¹ r; q = P(t, x) */
+/* L(t) (values, and the band LU of a full L in its own, usually much narrower, ordering),
+   kept while t repeats: t + h is the time of the last two stages and the start of the next
+   step. Run-time values are functions of t within one kernel call. Returns 1 if singular. */
+static int L_at(pog_ctx *c, double t) {
+    if (c->L_ok && c->t_L == t) return 0;
+    pog_L(t, 0, 0, c->p, c->w, c->lvt);
+    c->L_ok = 0;
+    if (!c->L_diag) {
+        pog_lin *S = c->SL;
+        memset(S->ab, 0, sizeof(double) * (size_t)S->ld * S->n);
+        for (int k = 0; k < POG_NL; k++) S->ab[c->lposL[k]] += c->lvt[k];
+        if (band_factor(S->ab, S->piv, S->n, S->kl, S->ku)) { c->failed = 2; return 1; }
+    }
+    c->L_ok = 1; c->t_L = t;
+    return 0;
+}
+
+/* b ← L(t_L)⁻¹ b */
+static void L_solve(pog_ctx *c, double *b) {
+    if (c->L_diag) { for (int k = 0; k < POG_NL; k++) b[c->lr[k]] /= c->lvt[k]; }
+    else lin_solve(c->SL, b);
+}
+
+/* out = L̂ F(t, x): r when L is constant or t = t0, else L0 L(t)⁻¹ r; q = P(t, x) */
 static void eval_F(pog_ctx *c, double t, const double *x, double *out, double *q, int npw,
                    double *tmp) {
     uw_at(c, t);
     pog_rhs(t, x, c->u, c->p, c->w, out);
     if (npw) pog_pow(t, x, c->u, c->p, c->w, q);
     c->nfev[0] += 1;
-    if (c->L_const) return;
+    if (c->L_const || t == c->t0) return;
     const int n = POG_N;
-    pog_L(t, 0, 0, c->p, c->w, c->lvt);
-    if (c->L_diag) {
-        for (int k = 0; k < POG_NL; k++) out[c->lr[k]] /= c->lvt[k];
-    } else {
-        pog_lin *S = c->SL;
-        const int kv = S->kl + S->ku;
-        memset(S->ab, 0, sizeof(double) * (size_t)S->ld * n);
-        for (int k = 0; k < POG_NL; k++) {
-            int i = S->iperm[c->lr[k]], j = S->iperm[c->lc[k]];
-            S->ab[(size_t)j * S->ld + kv + i - j] += c->lvt[k];
-        }
-        if (band_factor(S->ab, S->piv, n, S->kl, S->ku)) { c->failed = 2; return; }
-        lin_solve(S, out);
-    }
+    if (L_at(c, t)) return;
+    L_solve(c, out);
     memset(tmp, 0, sizeof(double) * n);
     L_mul_add(c->lv0, c->lr, c->lc, out, tmp);
     memcpy(out, tmp, sizeof(double) * n);
+}
+
+/* outputs (which = 0), powers (1) or stored energies (2) at N samples: X (n x N), U (m x N),
+   W (nw x N) and out (k x N) row-major, one row per channel (the post-processing of a run) */
+void pog_eval_many(int which, int N, const double *T, const double *X, const double *U,
+                   const double *W, const double *p, double *out) {
+    const int k = which == 0 ? POG_NY : (which == 1 ? POG_NPW : POG_NEN);
+    double *buf = (double *)malloc(sizeof(double) * (POG_N + POG_M + POG_NW + (size_t)k + 4));
+    if (!buf) return;
+    double *x = buf, *u = x + POG_N + 1, *w = u + POG_M + 1, *o = w + POG_NW + 1;
+    for (size_t s = 0; s < (size_t)N; s++) {
+        for (int i = 0; i < POG_N; i++) x[i] = X[(size_t)i * N + s];
+        for (int i = 0; i < POG_M; i++) u[i] = U[(size_t)i * N + s];
+        for (int i = 0; i < POG_NW; i++) w[i] = W[(size_t)i * N + s];
+        if (which == 0) pog_out(T[s], x, u, p, w, o);
+        else if (which == 1) pog_pow(T[s], x, u, p, w, o);
+        else pog_en(T[s], x, u, p, w, o);
+        for (int i = 0; i < k; i++) out[(size_t)i * N + s] = o[i];
+    }
+    free(buf);
 }
 
 static double pog_max(double a, double b) { return a > b ? a : b; }
@@ -787,6 +918,17 @@ static int crossed(double g0, double g1, double dir) {
     if (dir > 0) return g0 < 0 && g1 >= 0;
     if (dir < 0) return g0 > 0 && g1 <= 0;
     return (g0 < 0 && g1 >= 0) || (g0 > 0 && g1 <= 0);
+}
+
+/* Q(t0 + θh) for the quadratures (out[n..n+npw)): Q0 + h ∫₀^θ of the parabola through
+   (0, P0), (1/2, Pm), (1, P1); θ = 1 is Simpson's rule */
+static void quad_at(double th, double h, int n, int npw, const double *y0, const double *p0,
+                    const double *pm, const double *p1, double *out) {
+    const double t2 = th * th, t3 = t2 * th;
+    const double w0 = h * (2.0 / 3.0 * t3 - 1.5 * t2 + th);
+    const double wm = h * (-4.0 / 3.0 * t3 + 2.0 * t2);
+    const double w1 = h * (2.0 / 3.0 * t3 - 0.5 * t2);
+    for (int i = 0; i < npw; i++) out[n + i] = y0[n + i] + w0 * p0[i] + wm * pm[i] + w1 * p1[i];
 }
 
 /* dense output of the last step at θ into out (N values) */
@@ -811,10 +953,10 @@ static void eval_g(pog_ctx *c, double t, const double *x, pog_cb evcb, double *x
 int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb uwcb,
               pog_cb evcb, double *xbuf, double *gbuf, int nuev, const double *p,
               const int *iopt, const double *dopt, const int *iperm, const int *jpos,
-              const int *lpos, const int *lr, const int *lc, const int *pr, const int *pc,
+              const int *lpos, const int *lr, const int *lc,
               const double *evdir, const int *evact, const double *grid, int ngrid,
               int *gidx, double *Tout, double *Zout, int cap, int *count, double *stats,
-              double *evout) {
+              double *evout, const int *iperm_L, const int *lpos_L, const int *spl) {
     static const double
         A21 = 1.544, A31 = 0.9466785280815826, A32 = 0.2557011698983284,
         A41 = 3.314825187068521, A42 = 2.896124015972201, A43 = 0.9986419139977817,
@@ -834,20 +976,21 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
     const double SAFE = 0.9, FACMIN = 0.2, FACMAX = 6.0, EPS = 2.220446049250313e-16;
     const int n = POG_N, kl = iopt[0], ku = iopt[1], npw = iopt[2], nonauto = iopt[3];
     const int jac_const = iopt[4], L_const = iopt[5], L_diag = iopt[6], max_acc = iopt[7];
-    const int grid_mode = iopt[8], nint = iopt[9];
-    const int N = n + npw, ld = 2 * kl + ku + 1, nev = nint + nuev;
-    const double rtol = dopt[0], atol = dopt[1], atolq = dopt[2], hmax = dopt[3];
+    const int grid_mode = iopt[8], nint = iopt[9], klL = iopt[10], kuL = iopt[11];
+    const int N = n + npw, ld = 2 * kl + ku + 1, nev = nint + nuev, ldL = 2 * klL + kuL + 1;
+    const double rtol = dopt[0], atol = dopt[1], hmax = dopt[3];
     const double budget = dopt[4];
     int status = 0;
-    size_t nd = (size_t)ld * n * (L_const || L_diag ? 1 : 2) + 22 * (size_t)N + 2 * (size_t)n
-        + 2 * (size_t)POG_NL + POG_NNZ + POG_NPJ + 3 * (size_t)nev + 16;
+    size_t nd = (size_t)ld * n + (L_const || L_diag ? 0 : (size_t)ldL * n) + 22 * (size_t)N
+        + 2 * (size_t)n + 2 * (size_t)POG_NL + POG_NNZ + POG_NDT
+        + 3 * (size_t)nev + (size_t)spl[0] + 3 * (size_t)npw + 16;
     double *mem = (double *)calloc(nd, sizeof(double));
     int *piv = (int *)malloc(sizeof(int) * 2 * (size_t)(n + 1));
     if (!mem || !piv) { free(mem); free(piv); return -4; }
     double *q = mem;
     pog_lin S = {n, kl, ku, ld, iperm, q, NULL, piv}; q += (size_t)ld * n;
-    pog_lin SLt = {n, kl, ku, ld, iperm, NULL, NULL, piv + n + 1};
-    if (!(L_const || L_diag)) { SLt.ab = q; q += (size_t)ld * n; }
+    pog_lin SLt = {n, klL, kuL, ldL, iperm_L, NULL, NULL, piv + n + 1};
+    if (!(L_const || L_diag)) { SLt.ab = q; q += (size_t)ldL * n; }
     S.tmp = q; q += n; SLt.tmp = q; q += n;
     double *y0 = q; q += N; double *y1 = q; q += N; double *ys = q; q += N;
     double *dy1 = q; q += N; double *dy = q; q += N; double *fx = q; q += N;
@@ -858,9 +1001,15 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
     double *ftmp = q; q += N; double *g0 = q; q += nev + 1; double *g1 = q; q += nev + 1;
     double *gt = q; q += nev + 1;
     double *lv0 = q; q += POG_NL; double *lvt = q; q += POG_NL;
-    double *jv = q; q += POG_NNZ; double *pjv = q; q += POG_NPJ;
+    double *jv = q; q += POG_NNZ;
+    double *dtv = q; q += POG_NDT;
+    double *pq0 = q; q += npw; double *pqm = q; q += npw; double *pq1 = q; q += npw;
+    int p0_ok = 0;  /* pq0 = P(t, y0) */
+    const int spon = spl[0] > 0;
+    if (spon) { S.sp = spl; S.spv = q; q += spl[0]; }
     (void)zi; (void)q;
-    pog_ctx c = {u, w, uwcb, p, L_const, L_diag, lr, lc, lv0, lvt, &SLt, &stats[0], 0};
+    pog_ctx c = {u, w, uwcb, p, L_const, L_diag, lr, lc, lv0, lvt, &SLt, lpos_L, &stats[0], 0,
+                 0, 0.0, 0.0};
     double t = tio[0], h = tio[1];
     const double span = fabs(t_end - t);
     memcpy(y0, z, sizeof(double) * N);
@@ -871,6 +1020,7 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
     double hopt = h;
     uw_at(&c, t);
     pog_L(t, 0, 0, p, w, lv0);
+    c.t0 = t;
     if (nev) eval_g(&c, t, y0, evcb, xbuf, gbuf, nint, nuev, g0);
     if (c.failed) { status = -5; goto out; }
     while (1) {
@@ -884,7 +1034,7 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
         hopt = h;
         if (t + 1.0001 * h >= t_end) { h = t_end - t; last = 1; }
         if (!reject) {
-            /* Jacobian, L and ∂P/∂x at the step start; ∂F/∂t by a forward difference */
+            /* Jacobian, L and the powers P at the step start; ∂F/∂t */
             uw_at(&c, t);
             if (!jac_const || !have_jac) {
                 pog_jac(t, y0, u, p, w, jv);
@@ -893,27 +1043,48 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
                 have_lu = 0;
             }
             if (!L_const) { pog_L(t, 0, 0, p, w, lv0); have_lu = 0; }
-            if (npw) pog_powjac(t, y0, u, p, w, pjv);
-            eval_F(&c, t, y0, dy1, dy1 + n, npw, ftmp);
-            if (nonauto) {
+            c.t0 = t;
+            eval_F(&c, t, y0, dy1, NULL, 0, ftmp);
+            if (npw && !p0_ok) { pog_pow(t, y0, u, p, w, pq0); p0_ok = 1; }
+            if (nonauto == 2) {
+                /* L0 ∂F/∂t = ∂r/∂t − L̇ L0⁻¹ r at (t0, x0); dy1 = r there */
+                pog_dt(t, y0, u, p, w, dtv);
+                memcpy(fx, dtv, sizeof(double) * n);
+                if (!L_const && !L_at(&c, t)) {
+                    memcpy(ftmp, dy1, sizeof(double) * n);
+                    L_solve(&c, ftmp);
+                    for (int k = 0; k < POG_NL; k++) fx[lr[k]] -= dtv[n + k] * ftmp[lc[k]];
+                }
+            } else if (nonauto) {
                 /* one-sided (a restart sits on a kink of the inputs), second order, with
                    a step tied to h: inputs given as Python functions carry rounding noise
                    (~1e-11 relative, from their own differences) that a sqrt(eps) step
                    would amplify into the stages */
                 double delt = pog_max(1e-3 * h, sqrt(EPS) * pog_max(1e-5, fabs(t)));
-                eval_F(&c, t + delt, y0, fx, fx + n, npw, ftmp);
-                eval_F(&c, t + 2 * delt, y0, k1, k1 + n, npw, ftmp);
-                for (int i = 0; i < N; i++) fx[i] = (4 * fx[i] - 3 * dy1[i] - k1[i]) / (2 * delt);
+                eval_F(&c, t + delt, y0, fx, NULL, 0, ftmp);
+                eval_F(&c, t + 2 * delt, y0, k1, NULL, 0, ftmp);
+                for (int i = 0; i < n; i++) fx[i] = (4 * fx[i] - 3 * dy1[i] - k1[i]) / (2 * delt);
             }
             if (c.failed) { status = c.failed == 2 ? -2 : -5; break; }
         }
         const double fac = 1.0 / (h * GAMMA);
         if (!have_lu || h != h_lu) {
-            memset(S.ab, 0, sizeof(double) * (size_t)ld * n);
-            for (int k = 0; k < POG_NL; k++) S.ab[lpos[k]] += fac * lv0[k];
-            for (int k = 0; k < POG_NNZ; k++) S.ab[jpos[k]] -= jv[k];
             stats[4] += 1;
-            if (band_factor(S.ab, S.piv, n, kl, ku)) {
+            S.sparse = 0;
+            if (spon) {
+                const int *sj = spl + spl[9], *sl = spl + spl[10];
+                memset(S.spv, 0, sizeof(double) * (size_t)spl[0]);
+                for (int k = 0; k < POG_NL; k++) S.spv[sl[k]] += fac * lv0[k];
+                for (int k = 0; k < POG_NNZ; k++) S.spv[sj[k]] -= jv[k];
+                S.sparse = !sp_factor(spl, S.spv, n, S.tmp);
+                if (!S.sparse) stats[5] += 1;
+            }
+            if (!S.sparse) {
+                memset(S.ab, 0, sizeof(double) * (size_t)ld * n);
+                for (int k = 0; k < POG_NL; k++) S.ab[lpos[k]] += fac * lv0[k];
+                for (int k = 0; k < POG_NNZ; k++) S.ab[jpos[k]] -= jv[k];
+            }
+            if (!S.sparse && band_factor(S.ab, S.piv, n, kl, ku)) {
                 have_lu = 0;
                 if (++nsing >= 6) { status = -2; break; }
                 h *= 0.5; reject = 1; continue;
@@ -923,53 +1094,47 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
         /* stage solve: k = E⁻¹ (F_i + hd fx + L0 cs/h...) with cs the Σ c_ij k_j (scaled) */
 #define STAGE(K, F, HD, WITHC)                                                          \
         do {                                                                            \
-            for (int i = 0; i < N; i++) rb[i] = (F)[i] + ((HD) != 0.0 ? (HD) * fx[i] : 0.0); \
-            if (WITHC) {                                                                \
-                L_mul_add(lv0, lr, lc, cs, rb);                                         \
-                for (int i = n; i < N; i++) rb[i] += cs[i];                             \
-            }                                                                           \
+            for (int i = 0; i < n; i++) rb[i] = (F)[i] + ((HD) != 0.0 ? (HD) * fx[i] : 0.0); \
+            if (WITHC) L_mul_add(lv0, lr, lc, cs, rb);                                  \
             memcpy(K, rb, sizeof(double) * n);                                          \
             lin_solve(&S, K);                                                           \
-            for (int i = n; i < N; i++) (K)[i] = rb[i];                                 \
-            if (npw) for (int k = 0; k < POG_NPJ; k++) (K)[n + pr[k]] += pjv[k] * (K)[pc[k]]; \
-            for (int i = n; i < N; i++) (K)[i] /= fac;                                  \
         } while (0)
         const double hd1 = nonauto ? h * GM1 : 0.0, hd2 = nonauto ? h * GM2 : 0.0;
         const double hd3 = nonauto ? h * GM3 : 0.0, hd4 = nonauto ? h * GM4 : 0.0;
         STAGE(k1, dy1, hd1, 0);
-        for (int i = 0; i < N; i++) ys[i] = y0[i] + A21 * k1[i];
-        eval_F(&c, t + AL2 * h, ys, dy, dy + n, npw, ftmp);
-        for (int i = 0; i < N; i++) cs[i] = (C21 / h) * k1[i];
+        for (int i = 0; i < n; i++) ys[i] = y0[i] + A21 * k1[i];
+        eval_F(&c, t + AL2 * h, ys, dy, NULL, 0, ftmp);
+        for (int i = 0; i < n; i++) cs[i] = (C21 / h) * k1[i];
         STAGE(k2, dy, hd2, 1);
-        for (int i = 0; i < N; i++) ys[i] = y0[i] + A31 * k1[i] + A32 * k2[i];
-        eval_F(&c, t + AL3 * h, ys, dy, dy + n, npw, ftmp);
-        for (int i = 0; i < N; i++) cs[i] = (C31 * k1[i] + C32 * k2[i]) / h;
+        for (int i = 0; i < n; i++) ys[i] = y0[i] + A31 * k1[i] + A32 * k2[i];
+        eval_F(&c, t + AL3 * h, ys, dy, NULL, 0, ftmp);
+        for (int i = 0; i < n; i++) cs[i] = (C31 * k1[i] + C32 * k2[i]) / h;
         STAGE(k3, dy, hd3, 1);
-        for (int i = 0; i < N; i++) ys[i] = y0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
-        eval_F(&c, t + AL4 * h, ys, dy, dy + n, npw, ftmp);
-        for (int i = 0; i < N; i++) cs[i] = (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]) / h;
+        for (int i = 0; i < n; i++) ys[i] = y0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
+        eval_F(&c, t + AL4 * h, ys, dy, NULL, 0, ftmp);
+        for (int i = 0; i < n; i++) cs[i] = (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]) / h;
         STAGE(k4, dy, hd4, 1);
-        for (int i = 0; i < N; i++)
+        for (int i = 0; i < n; i++)
             ys[i] = y0[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i];
-        eval_F(&c, t + h, ys, dy, dy + n, npw, ftmp);
-        for (int i = 0; i < N; i++)
+        eval_F(&c, t + h, ys, dy, NULL, 0, ftmp);
+        for (int i = 0; i < n; i++)
             cs[i] = (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]) / h;
         STAGE(k5, dy, 0.0, 1);
-        for (int i = 0; i < N; i++) ys[i] += k5[i];        /* embedded solution */
-        eval_F(&c, t + h, ys, dy, dy + n, npw, ftmp);
-        for (int i = 0; i < N; i++)
+        for (int i = 0; i < n; i++) ys[i] += k5[i];        /* embedded solution */
+        eval_F(&c, t + h, ys, dy, NULL, 0, ftmp);
+        for (int i = 0; i < n; i++)
             cs[i] = (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]) / h;
         STAGE(k6, dy, 0.0, 1);
 #undef STAGE
         if (c.failed) { status = c.failed == 2 ? -2 : -5; break; }
         double err = 0.0;
-        for (int i = 0; i < N; i++) {
+        for (int i = 0; i < n; i++) {
             y1[i] = ys[i] + k6[i];
-            double sk = (i < n ? atol : atolq) + rtol * pog_max(fabs(y0[i]), fabs(y1[i]));
+            double sk = atol + rtol * pog_max(fabs(y0[i]), fabs(y1[i]));
             double e = k6[i] / sk;
             err += e * e;
         }
-        err = sqrt(err / N);
+        err = sqrt(err / n);
         if (!isfinite(err)) err = 1e10;
         double f = pog_max(1.0 / FACMAX, pog_min(1.0 / FACMIN, pow(err, 0.25) / SAFE));
         double hnew = h / f;
@@ -982,11 +1147,22 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
                 hnew = h / f;
             }
             hacc = h; erracc = pog_max(1e-2, err);
-            for (int i = 0; i < N; i++) {
+            for (int i = 0; i < n; i++) {
                 d2[i] = D21 * k1[i] + D22 * k2[i] + D23 * k3[i] + D24 * k4[i] + D25 * k5[i];
                 d3[i] = D31 * k1[i] + D32 * k2[i] + D33 * k3[i] + D34 * k4[i] + D35 * k5[i];
             }
             double t1 = last ? t_end : t + h;
+            if (npw) {
+                /* the quadratures Q' = P: Simpson's rule on the dense output over the step,
+                   and within it the integral of the parabola through P(t0), P(t0 + h/2),
+                   P(t1) (grid points, events) */
+                dense_at(0.5, n, y0, y1, d2, d3, tmpn);
+                uw_at(&c, t + 0.5 * h);
+                pog_pow(t + 0.5 * h, tmpn, u, p, w, pqm);
+                uw_at(&c, t1);
+                pog_pow(t1, y1, u, p, w, pq1);
+                quad_at(1.0, h, n, npw, y0, pq0, pqm, pq1, y1);
+            }
             double th_stop = 1.0;
             int fired = -1;
             if (nev) {
@@ -999,7 +1175,7 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
                     for (int it = 0; it < 100 && (hi - lo) * h > 4 * EPS * pog_max(1.0, fabs(t1)); it++) {
                         double th = (ghi != glo) ? (lo * ghi - hi * glo) / (ghi - glo) : 0.5 * (lo + hi);
                         if (!(th > lo && th < hi)) th = 0.5 * (lo + hi);
-                        dense_at(th, N, y0, y1, d2, d3, tmpn);
+                        dense_at(th, n, y0, y1, d2, d3, tmpn);
                         eval_g(&c, t + th * h, tmpn, evcb, xbuf, gbuf, nint, nuev, gt);
                         double gm = gt[k];
                         if (crossed(glo, gm, evdir[k]) || gm == 0.0) {
@@ -1018,15 +1194,21 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
                 if (c.failed) { status = -5; break; }
             }
             double tlim = fired >= 0 ? (th_stop >= 1.0 ? t1 : t + th_stop * h) : t1;
-            if (fired >= 0 && th_stop < 1.0) dense_at(th_stop, N, y0, y1, d2, d3, ys);
-            else memcpy(ys, y1, sizeof(double) * N);
+            if (fired >= 0 && th_stop < 1.0) {
+                dense_at(th_stop, n, y0, y1, d2, d3, ys);
+                quad_at(th_stop, h, n, npw, y0, pq0, pqm, pq1, ys);
+            } else memcpy(ys, y1, sizeof(double) * N);
             /* output */
             if (grid_mode) {
                 while (*gidx < ngrid && grid[*gidx] <= tlim) {
                     double tg = grid[*gidx];
                     double *dst = Zout + (size_t)(*count) * N;
                     if (tg == tlim) memcpy(dst, ys, sizeof(double) * N);
-                    else dense_at((tg - t) / h, N, y0, y1, d2, d3, dst);
+                    else {
+                        double th = (tg - t) / h;
+                        dense_at(th, n, y0, y1, d2, d3, dst);
+                        quad_at(th, h, n, npw, y0, pq0, pqm, pq1, dst);
+                    }
                     Tout[*count] = tg;
                     (*count)++; (*gidx)++;
                 }
@@ -1038,6 +1220,9 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
             stats[2] += 1;
             nacc_call++;
             memcpy(y0, ys, sizeof(double) * N);
+            /* P at the new step start is P(t1, y1) unless an event cut the step */
+            p0_ok = npw && tlim == t1 && !(fired >= 0 && th_stop < 1.0);
+            if (p0_ok) memcpy(pq0, pq1, sizeof(double) * npw);
             t = tlim;
             if (hnew > hmax) hnew = hmax;
             if (reject && hnew > h) hnew = h;
@@ -1187,6 +1372,127 @@ def _as_spec(model) -> SystemSpec:
                      hint="pass a pog.Model (pog.derive(graph)) or a pog.blocks.ClosedLoop")
 
 
+def _band_order(n: int, r: np.ndarray, c: np.ndarray) -> tuple[int, int, np.ndarray]:
+    """(kl, ku, iperm) of the pattern (r, c) plus the diagonal: a reverse Cuthill–McKee
+    ordering when it narrows the band (LU cost ≈ n kl (kl + ku)), else the natural one."""
+    rows = np.concatenate([r, np.arange(n)]).astype(np.int64)
+    cols = np.concatenate([c, np.arange(n)]).astype(np.int64)
+
+    def bands(iperm):
+        d = iperm[rows] - iperm[cols]
+        return int(max(d.max(), 0)), int(max((-d).max(), 0))
+
+    best = np.arange(n)
+    kl, ku = bands(best)
+    if n > 2 and kl + ku > 0:
+        import scipy.sparse as sps
+        from scipy.sparse.csgraph import reverse_cuthill_mckee
+        P = sps.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+        perm = np.asarray(reverse_cuthill_mckee((P + P.T).tocsr(), symmetric_mode=True))
+        iperm = np.empty(n, dtype=np.int64)
+        iperm[perm] = np.arange(n)
+        kl2, ku2 = bands(iperm)
+        if kl2 * (kl2 + ku2) < kl * (kl + ku):
+            best, kl, ku = iperm, kl2, ku2
+    return kl, ku, best
+
+
+_SPARSE_LU_MAX_N = 400  # the elimination plan is built in Python: O(n²) sets
+
+
+def _min_degree_order(n: int, rows: np.ndarray, cols: np.ndarray) -> list[int]:
+    """A minimum-degree elimination order of the symmetric pattern of (rows, cols)."""
+    adj = [set() for _ in range(n)]
+    for i, j in zip(rows.tolist(), cols.tolist()):
+        if i != j:
+            adj[i].add(j)
+            adj[j].add(i)
+    alive = set(range(n))
+    order = []
+    for _ in range(n):
+        k = min(alive, key=lambda v: (len(adj[v]), v))
+        nb = adj[k]
+        for a in nb:
+            adj[a] |= nb
+            adj[a].discard(a)
+            adj[a].discard(k)
+        alive.discard(k)
+        order.append(k)
+        adj[k] = set()
+    return order
+
+
+def _sparse_lu_plan(n: int, rows: np.ndarray, cols: np.ndarray, kl: int, ku: int,
+                    jr: np.ndarray, jc: np.ndarray, lr: np.ndarray, lc: np.ndarray):
+    """The elimination plan of a sparse LU with diagonal pivots in a minimum-degree order
+    (the kernels check each pivot against its column and fall back to the band LU with
+    partial pivoting when it is small), packed into one int32 array; ``None`` when it would
+    not be cheaper than the band LU. Layout: a header of 12 offsets, then ``diag`` (n),
+    ``lstart``/``ustart`` (n + 1), ``lrow``/``lpos``, ``ucol``/``upos``, ``upd`` (the
+    update targets in loop order), the positions of the Jacobian and ``L`` nonzeros, and
+    ``iperm``."""
+    if n < 2 or n > _SPARSE_LU_MAX_N:
+        return None
+    order = _min_degree_order(n, rows, cols)
+    iperm = np.empty(n, dtype=np.int64)
+    iperm[order] = np.arange(n)
+    pat = [set() for _ in range(n)]  # row i of the permuted matrix: its column indices
+    for i, j in zip(iperm[rows].tolist(), iperm[cols].tolist()):
+        pat[i].add(j)
+    for i in range(n):
+        pat[i].add(i)
+    colpat = [set() for _ in range(n)]
+    for i in range(n):
+        for j in pat[i]:
+            colpat[j].add(i)
+    Lk, Uk = [], []
+    ops = 0
+    for k in range(n):
+        below = sorted(i for i in colpat[k] if i > k)
+        right = sorted(j for j in pat[k] if j > k)
+        for i in below:
+            for j in right:
+                if j not in pat[i]:
+                    pat[i].add(j)
+                    colpat[j].add(i)
+        Lk.append(below)
+        Uk.append(right)
+        ops += len(below) * (len(right) + 1)
+    solve_ops = sum(len(b) + len(r) for b, r in zip(Lk, Uk))
+    # a Rosenbrock step: one factorisation and six solves
+    if ops + 6 * solve_ops >= 0.7 * n * (kl * (kl + ku) + 6 * (2 * kl + ku)):
+        return None
+    posmap: dict[tuple[int, int], int] = {}
+    for i in range(n):
+        for j in sorted(pat[i]):
+            posmap[(i, j)] = len(posmap)
+    diag = [posmap[(k, k)] for k in range(n)]
+    lstart, lrow, lpos, ustart, ucol, upos, upd = [0], [], [], [0], [], [], []
+    for k in range(n):
+        for i in Lk[k]:
+            lrow.append(i)
+            lpos.append(posmap[(i, k)])
+            for j in Uk[k]:
+                upd.append(posmap[(i, j)])
+        for j in Uk[k]:
+            ucol.append(j)
+            upos.append(posmap[(k, j)])
+        lstart.append(len(lrow))
+        ustart.append(len(ucol))
+    jpos = [posmap[(int(iperm[i]), int(iperm[j]))] for i, j in zip(jr, jc)]
+    Lpos = [posmap[(int(iperm[i]), int(iperm[j]))] for i, j in zip(lr, lc)]
+    parts = [diag, lstart, lrow, lpos, ustart, ucol, upos, upd, jpos, Lpos,
+             iperm.tolist()]
+    head = [len(posmap)]
+    off = 12
+    for part in parts:
+        head.append(off)
+        off += len(part)
+    flat = head + [v for part in parts for v in part]
+    return dict(plan=np.ascontiguousarray(flat, dtype=np.int32), ops=ops,
+                solve_ops=solve_ops, nv=len(posmap))
+
+
 _LOAD_LOCK = threading.Lock()
 
 #: ``int callback(double t)`` of the compiled Rosenbrock kernel (inputs, user events)
@@ -1254,9 +1560,9 @@ class CompiledModel:
         self._jac_py = ns["jac"]
         self._L_py = ns["Lvals"]
         self._events_py = ns["events"]
-        self._pr = np.asarray(m.get("powjac_rows", []), dtype=np.int32)
-        self._pc = np.asarray(m.get("powjac_cols", []), dtype=np.int32)
         self.t_explicit = bool(m.get("t_explicit", True))
+        #: the C library has ∂r/∂t, ∂L/∂t, ∂P/∂t (pog_dt) for the Rosenbrock stages
+        self.dt_symbolic = bool(m.get("dt_symbolic", False))
         #: L reads t / these run-time values (None: unknown, an older cache entry)
         self.L_t = bool(m.get("L_t", True))
         self.L_runtime = m.get("L_runtime")
@@ -1279,7 +1585,7 @@ class CompiledModel:
         dp = ctypes.POINTER(ctypes.c_double)
         ip = ctypes.POINTER(ctypes.c_int)
         for name in ("pog_rhs", "pog_jac", "pog_L", "pog_out", "pog_pow", "pog_events",
-                     "pog_powjac"):
+                     "pog_dt", "pog_en"):
             f = getattr(lib, name)
             f.restype = None
             f.argtypes = [ctypes.c_double, dp, dp, dp, dp, dp]
@@ -1289,8 +1595,10 @@ class CompiledModel:
                                  ci, cd, ci, ip]
         lib.pog_rodas.restype = ci
         lib.pog_rodas.argtypes = [cd, dp, dp, dp, dp, RODAS_CALLBACK, RODAS_CALLBACK, dp, dp, ci,
-                                  dp, ip, dp, ip, ip, ip, ip, ip, ip, ip, dp, ip, dp, ci, ip, dp,
-                                  dp, ci, ip, dp, dp]
+                                  dp, ip, dp, ip, ip, ip, ip, ip, dp, ip, dp, ci, ip, dp,
+                                  dp, ci, ip, dp, dp, ip, ip, ip]
+        lib.pog_eval_many.restype = None
+        lib.pog_eval_many.argtypes = [ci, ci, dp, dp, dp, dp, dp, dp]
         self._lib = lib
 
     # -- linear algebra of the compiled kernels ----------------------------------------------
@@ -1299,39 +1607,36 @@ class CompiledModel:
         compiled kernels: a reverse Cuthill–McKee permutation when it narrows the band
         (a chain of stages becomes tridiagonal-like), else the natural order. Returns
         ``kl``, ``ku``, ``iperm`` (position of each state), ``jpos``/``lpos`` (band storage
-        index of each Jacobian / ``L`` nonzero) and ``flops`` (≈ cost of one LU)."""
+        index of each Jacobian / ``L`` nonzero) and ``flops`` (≈ cost of one LU); and the
+        same for ``L`` alone (``L_kl``, ``L_ku``, ``L_iperm``, ``L_lpos``), which the
+        Rosenbrock kernel factorises at the stage times when ``L`` depends on ``t``: an
+        energy matrix is mostly block diagonal, its own band much narrower than that of
+        ``c L − ∂r/∂x``."""
         if self._band is not None:
             return self._band
         n = self.n
-        rows = np.concatenate([self._jr, self._lr, np.arange(n)]).astype(np.int64)
-        cols = np.concatenate([self._jc, self._lc, np.arange(n)]).astype(np.int64)
+        kl, ku, best = _band_order(n, np.concatenate([self._jr, self._lr]),
+                                   np.concatenate([self._jc, self._lc]))
+        klL, kuL, bestL = _band_order(n, self._lr, self._lc)
 
-        def bands(iperm):
-            d = iperm[rows] - iperm[cols]
-            return int(max(d.max(), 0)), int(max((-d).max(), 0))
-
-        best = np.arange(n)
-        kl, ku = bands(best)
-        if n > 2:
-            import scipy.sparse as sps
-            from scipy.sparse.csgraph import reverse_cuthill_mckee
-            P = sps.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-            perm = np.asarray(reverse_cuthill_mckee((P + P.T).tocsr(), symmetric_mode=True))
-            iperm = np.empty(n, dtype=np.int64)
-            iperm[perm] = np.arange(n)
-            kl2, ku2 = bands(iperm)
-            if kl2 * (kl2 + ku2) < kl * (kl + ku):
-                best, kl, ku = iperm, kl2, ku2
-        ld = 2 * kl + ku + 1
-        kv = kl + ku
-
-        def pos(r, c):
-            i, j = best[r], best[c]
+        def pos(r, c, order, kl, ku):
+            ld, kv = 2 * kl + ku + 1, kl + ku
+            i, j = order[r], order[c]
             return np.ascontiguousarray(j * ld + kv + i - j, dtype=np.int32)
 
         self._band = dict(kl=kl, ku=ku, iperm=np.ascontiguousarray(best, dtype=np.int32),
-                          jpos=pos(self._jr, self._jc), lpos=pos(self._lr, self._lc),
-                          flops=float(n) * (kl + 1) * (kl + ku + 1))
+                          jpos=pos(self._jr, self._jc, best, kl, ku),
+                          lpos=pos(self._lr, self._lc, best, kl, ku),
+                          flops=float(n) * (kl + 1) * (kl + ku + 1),
+                          L_kl=klL, L_ku=kuL,
+                          L_iperm=np.ascontiguousarray(bestL, dtype=np.int32),
+                          L_lpos=pos(self._lr, self._lc, bestL, klL, kuL))
+        rows = np.concatenate([self._jr, self._lr]).astype(np.int64)
+        cols = np.concatenate([self._jc, self._lc]).astype(np.int64)
+        sp_plan = _sparse_lu_plan(n, rows, cols, kl, ku, self._jr, self._jc, self._lr,
+                                  self._lc)
+        #: sparse LU plan of the Rosenbrock matrix (pog_rodas), an int32 array ([0] = no plan)
+        self._band["sparse"] = sp_plan["plan"] if sp_plan else np.zeros(1, dtype=np.int32)
         return self._band
 
     # -- parameters ---------------------------------------------------------------------
@@ -1471,6 +1776,28 @@ class CompiledModel:
         """Power of every source, dissipative element and time-varying coefficient (W)."""
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             return self._py["powers_v"](t, x, u, p, w)
+
+    def _eval_many(self, which: int, t, x, u, p, w) -> np.ndarray | None:
+        """Outputs (0), powers (1) or energies (2) at the samples ``t`` (N,) in the compiled
+        library (``x`` (n, N), ``u`` (m, N), ``w`` (nw, N)); ``None`` without it."""
+        lib = self._lib
+        if lib is None or not hasattr(lib, "pog_eval_many"):
+            return None
+        k = (len(self.output_names), len(self.power_names), len(self.energy_names))[which]
+        N = len(t)
+        dp = ctypes.POINTER(ctypes.c_double)
+
+        def arr(a):
+            a = np.ascontiguousarray(a, dtype=float)
+            return a if a.size else np.zeros(1)
+
+        T, X, U, W, pv = arr(t), arr(x), arr(u), arr(w), arr(p)
+        out = np.empty((k, N))
+        if k and N:
+            lib.pog_eval_many(which, N, T.ctypes.data_as(dp), X.ctypes.data_as(dp),
+                              U.ctypes.data_as(dp), W.ctypes.data_as(dp),
+                              pv.ctypes.data_as(dp), out.ctypes.data_as(dp))
+        return out
 
     def power_point(self, t, x, u, p, w=()) -> np.ndarray:
         return self._py["powers"](t, x, u, p, w)

@@ -75,7 +75,8 @@ class _Named:
         return self._idx.keys()
 
     def as_dict(self) -> dict[str, float]:
-        return {k: float(self._v[i]) for k, i in self._idx.items()}
+        v = np.asarray(self._v, dtype=float).tolist()
+        return {k: v[i] for k, i in self._idx.items()}
 
 
 @dataclasses.dataclass
@@ -1226,7 +1227,7 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
     Zout = np.empty((cap, N))
     count = np.zeros(1, dtype=np.int32)
     gidx = np.zeros(1, dtype=np.int32)
-    stats_v = np.zeros(5)
+    stats_v = np.zeros(6)
     evout = np.zeros(2)
     hmax = float(max_step) if np.isfinite(max_step) else 10.0 * (t1 - t0)
     tio = np.array([t0, float(first_step) if first_step else 0.0])
@@ -1236,9 +1237,14 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
     tv_rows = {i for pair in cm.time_varying.values() for i in pair}
     L_frozen = cm.L_const or (not cm.L_t and cm.L_runtime is not None
                               and not (set(cm.L_runtime) & tv_rows))
-    iopt = np.array([band["kl"], band["ku"], npw,
-                     int(cm.t_explicit or need_cb), int(cm.jac_const), int(L_frozen),
-                     int(cm.L_diagonal), 2000, int(grid is not None), nint], dtype=np.int32)
+    # ∂F/∂t: from the generated ∂r/∂t, ∂L/∂t, ∂P/∂t (2) when time enters only explicitly;
+    # by differences (1) when inputs or parameters are Python functions of t
+    nonauto = 0
+    if need_cb or cm.t_explicit:
+        nonauto = 2 if (cm.t_explicit and cm.dt_symbolic and not need_cb) else 1
+    iopt = np.array([band["kl"], band["ku"], npw, nonauto, int(cm.jac_const), int(L_frozen),
+                     int(cm.L_diagonal), 2000, int(grid is not None), nint, band["L_kl"],
+                     band["L_ku"]], dtype=np.int32)
     dopt = np.array([rtol, atol, max(atol, 1e-12), hmax, float(max_steps)])
     pv = np.ascontiguousarray(p if len(p) else np.zeros(1))
     records: list[EventRecord] = []
@@ -1278,6 +1284,13 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
         raise SolverError(f"solver rodas: {what}", time=t,
                           states=_offending(cm, t, zz, u_of(t), p, w_of(t)), hint=hint)
 
+    # the buffers live through the run: their pointers are taken once
+    args_tail = (P(tio), P(z), P(ub), P(wb), uw_cb, ev_cb, P(xbuf), P(gbuf),
+                 len(zc), P(pv), P(iopt, ip), P(dopt), P(band["iperm"], ip),
+                 P(band["jpos"], ip), P(band["lpos"], ip), P(cm._lr, ip), P(cm._lc, ip),
+                 P(evdir), P(evact, ip), P(grid_c), len(grid_c),
+                 P(gidx, ip), P(Tout), P(Zout), cap, P(count, ip), P(stats_v), P(evout),
+                 P(band["L_iperm"], ip), P(band["L_lpos"], ip), P(band["sparse"], ip))
     stop = False
     t = t0
     while t < t1 and not stop:
@@ -1289,12 +1302,7 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
                     ub[:m] = u_of(t)
                 if nw:
                     wb[:nw] = w_state["w"]
-            status = lib.pog_rodas(
-                float(t_next), P(tio), P(z), P(ub), P(wb), uw_cb, ev_cb, P(xbuf), P(gbuf),
-                len(zc), P(pv), P(iopt, ip), P(dopt), P(band["iperm"], ip),
-                P(band["jpos"], ip), P(band["lpos"], ip), P(cm._lr, ip), P(cm._lc, ip),
-                P(cm._pr, ip), P(cm._pc, ip), P(evdir), P(evact, ip), P(grid_c), len(grid_c),
-                P(gidx, ip), P(Tout), P(Zout), cap, P(count, ip), P(stats_v), P(evout))
+            status = lib.pog_rodas(float(t_next), *args_tail)
             t = float(tio[0])
             if status < 0:
                 flush()
@@ -1360,7 +1368,8 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
     w_state["history"] = Wd
     stats = dict(nfev=int(stats_v[0]), njev=int(stats_v[1]), nsteps=int(stats_v[2]),
                  nrejected=int(stats_v[3]), nlu=int(stats_v[4]),
-                 band=(band["kl"], band["ku"]))
+                 nlu_pivoting=int(stats_v[5]), band=(band["kl"], band["ku"]),
+                 sparse_lu=bool(band["sparse"][0]))
     return T, Z[:n], Z[n:], records, stats
 
 
@@ -1401,16 +1410,26 @@ def _make_result(cm, T, X, Q, u_of, w_of, w_state, p, npw, records, stats, energ
         channels[name] = X[i]
     for i, name in enumerate(cm.input_names):
         channels.setdefault(name, U[i])
-    Y = cm.outputs(T, X, U, p, W)
+    # the compiled library evaluates the samples one by one, faster than the vectorised
+    # Python of a model full of Piecewise tables (numpy.select over every branch)
+    fast = getattr(cm, "_eval_many", None) if cm.backend == "c" else None
+    if fast is not None:  # contiguous once, not per call
+        Tc, Xc, Uc, Wc = (np.ascontiguousarray(a, dtype=float) for a in (T, X, U, W))
+
+    def many(which, vectorised):
+        out = fast(which, Tc, Xc, Uc, p, Wc) if fast is not None else None
+        return vectorised(T, X, U, p, W) if out is None else out
+
+    Y = many(0, cm.outputs)
     for i, name in enumerate(cm.output_names):
         channels.setdefault(name, np.broadcast_to(Y[i], (N,)).astype(float))
     for k, name in enumerate(cm.runtime_names):
         if not name.startswith("d") or "/dt" not in name:
             channels.setdefault(name, W[k])
-    P = np.broadcast_to(cm.powers(T, X, U, p, W), (len(cm.power_names), N))
+    P = np.broadcast_to(many(1, cm.powers), (len(cm.power_names), N))
     for i, name in enumerate(cm.power_names):
         channels[name] = np.array(P[i], dtype=float)
-    E = np.broadcast_to(cm.energies(T, X, U, p, W), (len(cm.energy_names), N))
+    E = np.broadcast_to(many(2, cm.energies), (len(cm.energy_names), N))
     for i, name in enumerate(cm.energy_names):
         channels[name] = np.array(E[i], dtype=float)
     if len(cm.energy_names):

@@ -203,7 +203,7 @@ def test_gear_ratio_from_time_table_matches_radau(cache):
     loop.drive("R", "R_t")
     loop.drive("T_in", "pi")
     cm = compile_model(loop, backend="c", cache_dir=cache)
-    assert not cm.L_const
+    assert not cm.L_const and cm.dt_symbolic  # ∂F/∂t from the generated ∂r/∂t, ∂L/∂t
     grid = np.linspace(0, 3, 301)
     ref = simulate(cm, (0, 3), method="Radau", rtol=1e-10, atol=1e-12, t_eval=grid)
     r = simulate(cm, (0, 3), method="rodas", rtol=1e-8, atol=1e-10, t_eval=grid)
@@ -309,9 +309,49 @@ def test_chain_uses_a_narrow_band_and_matches_radau(cache):
     assert r.energy_balance.relative_error < 1e-6
 
 
+def star_graph(k=6):
+    """A DC bus capacitor feeding k motors (inductor, resistor, gyrator, inertia, damper):
+    every branch couples to the bus, so no ordering gives a narrow band (≈ k each side),
+    while eliminating the branches first leaves no fill."""
+    g = pog.Graph(f"star{k}")
+    for name, v in dict(C=1e-3, R=0.05, La=1e-4, Kt=0.8, J=40.0, b=0.2, Rs=0.5).items():
+        g.parameter(name, v)
+    g.add(pog.EffortSource("V", input="V_in"), pog.Inductor("Ls", "La", state="I_s"),
+          pog.Resistor("rs", "Rs"), pog.Capacitor("bus", "C", state="V_b"))
+    g.connect("V", "Ls")
+    g.connect("Ls", "rs")
+    g.connect("Ls", "bus")
+    for i in range(k):
+        g.add(pog.Inductor(f"L{i}", "La", state=f"I{i}"), pog.Resistor(f"r{i}", "R"),
+              pog.Gyrator(f"kt{i}", "Kt"), pog.Inertia(f"J{i}", "J", state=f"w{i}"),
+              pog.Damper(f"b{i}", "b"))
+        g.connect("bus", f"L{i}")
+        g.connect(f"L{i}", f"r{i}")
+        g.connect(f"L{i}", f"kt{i}")
+        g.chain(f"kt{i}", f"J{i}", f"b{i}")
+    return g
+
+
+def test_star_topology_sparse_lu_matches_radau(cache):
+    """Badly scaled (inductances 1e-4 H next to inertias of 40 kg m²) and wide-banded: the
+    kernel factorises with the sparse LU in a minimum-degree order, with diagonal pivots
+    that pass the scaled threshold test, and agrees with Radau; the balance closes."""
+    cm = compile_model(pog.derive(star_graph()), backend="c", cache_dir=cache)
+    band = cm.band_structure()
+    assert band["kl"] >= 4 and band["sparse"][0] > 0
+    grid = np.linspace(0, 0.5, 26)
+    kw = dict(inputs={"V_in": lambda t: 100.0 * min(1.0, t / 0.1)}, t_eval=grid)
+    ref = simulate(cm, (0, 0.5), method="Radau", rtol=1e-10, atol=1e-10, **kw)
+    r = simulate(cm, (0, 0.5), method="rodas", rtol=1e-8, atol=1e-9, **kw)
+    assert r.stats["sparse_lu"] and r.stats["nlu_pivoting"] < r.stats["nlu"]
+    scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
+    assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
+    assert r.energy_balance.relative_error < 1e-6
+
+
 def test_lossless_balance_closes(cache):
-    """b = 0: ∫P_in = ΔE exactly for the system; the quadratures are Rosenbrock components
-    with their exact Jacobian rows."""
+    """b = 0: ∫P_in = ΔE exactly for the system; the quadratures follow each step by
+    Simpson's rule on the dense output."""
     cm = compile_model(pog.derive(msd_graph(b=0.0)), backend="c", cache_dir=cache)
     r = simulate(cm, (0, 10), {"v": 0.5}, inputs={"F_in": lambda t: 2 * math.sin(1.3 * t)},
                  method="rodas", rtol=1e-9, atol=1e-12)
