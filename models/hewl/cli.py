@@ -104,6 +104,18 @@ def _parser() -> argparse.ArgumentParser:
                         "resumes")
     w.add_argument("--no-figures", action="store_true", help="skip the plots")
     w.set_defaults(func=_sweep)
+
+    c = sub.add_parser("compare", help="the hybrid against a conventional (torque-converter) "
+                                       "wheel loader: fuel, operating points, energy flows")
+    c.add_argument("--cycle", action="append", default=None, metavar="NAME|FILE",
+                   help="a shipped cycle or a CSV file (repeatable; default: realistic "
+                        "and paper)")
+    c.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a parameter of both machines (SI, or with a unit)")
+    c.add_argument("--out", default="hewl-compare", help="output folder (default ./hewl-compare)")
+    c.add_argument("--force", action="store_true", help="write into an existing output folder")
+    c.add_argument("--no-figures", action="store_true", help="skip the figures")
+    c.set_defaults(func=_compare)
     return p
 
 
@@ -173,6 +185,19 @@ def _sweep(args) -> int:
                       workers=args.workers, scheduler=args.scheduler,
                       figures=not args.no_figures)
     print(f"wrote {', '.join(f.name for f in files)} to {args.out}")
+    return 0
+
+
+def _compare(args) -> int:
+    from .compare import DEFAULT_CYCLES, compare, table_md, write_comparison
+    from .simulation import parse_overrides
+
+    overrides = parse_overrides(args.set)
+    out = output_folder(args.out, args.force)
+    result, runs = compare(args.cycle or DEFAULT_CYCLES, overrides=overrides)
+    files = write_comparison(result, runs, out, figures=not args.no_figures)
+    print(table_md(result))
+    print(f"wrote {', '.join(f.name for f in files)} to {out}")
     return 0
 
 

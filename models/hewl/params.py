@@ -128,6 +128,25 @@ PARAMETERS: dict[str, Param] = {
     "v_eps": Param(0.05, "m/s", "design", "speed scale of the rolling resistance's sign"),
     "pump_offset": Param(0.0, "W", "notes §5.3", "constant power added to the cycle's P_pp",
                          (-1e-300, 1e6)),
+    # conventional wheel loader (hewl.conventional)
+    "cv.J_e": Param(2.7, "kg m^2", "notes §5.1", "engine inertia of the conventional loader "
+                                                 "(a real 8.5 L diesel, with the impeller)"),
+    "cv.J_tb": Param(0.5, "kg m^2", "design", "converter turbine and gearbox input inertia"),
+    "cv.eta_gb": Param(0.92, "", "notes §5.4", "gearbox and axle efficiency", (0.5, 1.0)),
+    "cv.w_eps": Param(1.0, "rad/s", "design", "speed scale of the gearbox loss's sign"),
+    "cv.K_P_gov": Param(200.0, "N m s/rad", "design", "engine governor PI gain"),
+    "cv.K_I_gov": Param(0.5, "s", "design", "engine governor PI integral time"),
+    "cv.w_hi": Param(2100 * 2 * math.pi / 60, "rad/s", "notes §5.4",
+                     "governor set point at full throttle (2100 rpm)"),
+    "cv.w_work": Param(1800 * 2 * math.pi / 60, "rad/s", "notes §5.4",
+                       "work-cycle engine speed for the hydraulics (1800 rpm)"),
+    "cv.P_pp_idle": Param(8e3, "W", "notes §5.3", "pump power at rest (no hydraulic work)"),
+    "cv.P_h": Param(30e3, "W", "design", "pump power from which the engine runs at w_work"),
+    "cv.K_P_drv": Param(2.0, "s/m", "design", "driver PI gain (throttle per m/s of error)"),
+    "cv.K_I_drv": Param(1.0, "s", "design", "driver PI integral time"),
+    "cv.F_b_max": Param(250e3, "N", "design", "service brake force at full pedal "
+                                                   "(holds the converter at stall)"),
+    "cv.v_eps_b": Param(0.02, "m/s", "design", "speed scale of the brake force's sign"),
 }
 
 

@@ -1,0 +1,261 @@
+"""``hewl compare``: the hybrid against the conventional wheel loader on the same cycles.
+
+Both machines run the identical cycle (desired speed, gears, digging force, pump power,
+mass; :mod:`hewl.cycle`) with the same engine maps. Per machine:
+
+* ``fuel_g``, ``fuel_L``: fuel burnt (the BSFC map at the engine's operating points);
+  for the hybrid, *charge-sustaining* fuel: the burnt fuel minus the fuel the net change of
+  the supercapacitor's energy stands for, ``Δm_f = ΔE_sc/(η LHV)`` with
+  ``ΔE_sc = C_s (V_s,end² − V_s0²)/2`` and ``η = 3.6e6/(BSFC(Q_opt) LHV)`` the engine's
+  efficiency at ``Q_opt``; the burnt fuel and the correction are reported too;
+* ``g_per_kWh_wheel``: fuel per kWh of positive work delivered to the load
+  (``∫ max(F_l v, 0) dt``: digging and rolling resistance);
+  ``g_per_kWh_pump``: fuel per kWh of pump work ``∫ P_pp dt``;
+* ``w_ice_std`` (rad/s), ``T_ice_std`` (N m): the spread of the engine's operating points;
+* ``path_share``: share of time within 2 % of the minimum-consumption path's torque at the
+  engine's speed, ``|T − T_path(w)| ≤ 0.02 T_path(w)``.
+
+``savings_pct = 100 (m_conv − m_hyb)/m_conv`` with the charge-sustaining hybrid fuel.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+from scipy.integrate import cumulative_trapezoid, trapezoid
+
+from .conventional import simulate_conventional
+from .cycle import Cycle, load_cycle
+from .engine import RPM, EngineMaps
+from .simulation import _atomic_write, simulate_hewl
+
+__all__ = ["compare", "machine_metrics", "charge_correction", "write_comparison",
+           "DEFAULT_CYCLES"]
+
+DEFAULT_CYCLES = ("realistic", "paper")
+#: the documented tolerance on the vehicle speed (m/s): the conventional machine's driver
+#: lags the profile through the converter by up to about this much (see hewl.conventional)
+SPEED_TOLERANCE = 0.6
+
+
+def machine_metrics(c: Mapping[str, np.ndarray], fuel_g: float,
+                    eng: EngineMaps | None = None) -> dict[str, float]:
+    """The comparison figures of one run's columns (module docstring)."""
+    eng = eng or EngineMaps()
+    t = c["t"]
+    wheel_J = float(trapezoid(np.maximum(c["F_l"] * c["v"], 0.0), t))
+    pump_J = float(trapezoid(c["P_pp"], t))
+    Tp = eng.path_torque(c["w_ice"])
+    on_path = np.abs(c["T_ice"] - Tp) <= 0.02 * np.abs(Tp)
+    return {"fuel_g": fuel_g, "fuel_L": fuel_g / eng.fuel_density_g_per_L,
+            "g_per_kWh_wheel": fuel_g / (wheel_J / 3.6e6) if wheel_J > 0 else None,
+            "g_per_kWh_pump": fuel_g / (pump_J / 3.6e6) if pump_J > 0 else None,
+            "wheel_kWh": wheel_J / 3.6e6, "pump_kWh": pump_J / 3.6e6,
+            "w_ice_std": float(np.std(c["w_ice"])), "T_ice_std": float(np.std(c["T_ice"])),
+            "path_share": float(trapezoid(on_path.astype(float), t) / (t[-1] - t[0])),
+            "speed_rms_error": float(np.sqrt(np.mean((c["v"] - c["v_des"]) ** 2))),
+            "speed_max_error": float(np.max(np.abs(c["v"] - c["v_des"]))),
+            "w_ice_min": float(np.min(c["w_ice"])),
+            # the cycle is followed: speed within SPEED_TOLERANCE, the engine never stalled
+            "follows_cycle": bool(np.max(np.abs(c["v"] - c["v_des"])) <= SPEED_TOLERANCE
+                                  and np.min(c["w_ice"]) >= 0.5 * eng.idle_rpm * RPM)}
+
+
+def charge_correction(C_s: float, V_s0: float, V_s_end: float, w_opt: float,
+                      eng: EngineMaps | None = None) -> dict[str, float]:
+    """``Δm_f = ΔE_sc/(η LHV)`` (g) for the supercapacitor's net energy change
+    ``ΔE_sc = C_s (V_s,end² − V_s0²)/2`` (J), ``η`` the engine's efficiency at ``Q_opt``."""
+    eng = eng or EngineMaps()
+    dE = 0.5 * C_s * (V_s_end**2 - V_s0**2)
+    bsfc = eng.bsfc(w_opt, float(eng.path_torque(w_opt)))
+    eta = 3.6e6 / (bsfc * eng.lhv_J_per_g)
+    return {"delta_E_sc_J": dE, "eta_Q_opt": eta, "delta_fuel_g": dE / (eta * eng.lhv_J_per_g)}
+
+
+def _cycle_for(name: str) -> Cycle:
+    return load_cycle(name, empty_mass=14.4e3)
+
+
+def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None = None,
+                  kind: str = "elastic") -> tuple[dict[str, Any], Any, Any]:
+    """Both machines on one cycle: the comparison entry and the two runs."""
+    cyc = cycle if isinstance(cycle, Cycle) else _cycle_for(cycle)
+    hyb = simulate_hewl(cyc, kind=kind, overrides=overrides)
+    conv = simulate_conventional(cyc, overrides=overrides)
+    eng = EngineMaps()
+    v = hyb.values
+    corr = charge_correction(v["st.C_s"], v["V_s0"], float(hyb.columns["V_s"][-1]),
+                             v["w_opt"], eng)
+    burnt = hyb.summary["fuel_g"]
+    hm = machine_metrics(hyb.columns, burnt - corr["delta_fuel_g"], eng)
+    hm.update({"fuel_burnt_g": burnt, "charge_correction_g": corr["delta_fuel_g"],
+               "charge_correction_pct": 100 * corr["delta_fuel_g"] / burnt,
+               "delta_E_sc_J": corr["delta_E_sc_J"], "eta_Q_opt": corr["eta_Q_opt"],
+               "energy_balance": hyb.summary["energy_balance"]})
+    cm = machine_metrics(conv.columns, conv.summary["fuel_g"], eng)
+    cm["energy_balance"] = conv.summary["energy_balance"]
+    entry = {"hybrid": hm, "conventional": cm,
+             "savings_pct": 100 * (cm["fuel_g"] - hm["fuel_g"]) / cm["fuel_g"],
+             "savings_uncorrected_pct": 100 * (cm["fuel_g"] - burnt) / cm["fuel_g"],
+             "duration_s": float(hyb.columns["t"][-1])}
+    return entry, hyb, conv
+
+
+def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, float] | None = None
+            ) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
+    """``{"cycles": {name: entry}}`` and the runs by cycle name."""
+    out: dict[str, Any] = {"cycles": {}}
+    runs = {}
+    for name in cycles:
+        entry, hyb, conv = compare_cycle(name, overrides=overrides)
+        key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
+        out["cycles"][key] = entry
+        runs[key] = (hyb, conv)
+    return out, runs
+
+
+def table_md(result: Mapping[str, Any]) -> str:
+    """The comparison as a Markdown table."""
+    rows = ["| cycle | machine | fuel [g] | fuel [L] | g/kWh wheel | g/kWh pump | "
+            "w_ice std [rpm] | T_ice std [N m] | path share | speed rms err [m/s] |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+
+    def f(x, fmt):
+        return "—" if x is None else format(x, fmt)
+
+    notes = []
+    for cyc, e in result["cycles"].items():
+        for m in ("hybrid", "conventional"):
+            d = e[m]
+            rows.append(f"| {cyc} | {m} | {d['fuel_g']:.1f} | {d['fuel_L']:.3f} | "
+                        f"{f(d['g_per_kWh_wheel'], '.0f')} | {f(d['g_per_kWh_pump'], '.0f')} | "
+                        f"{d['w_ice_std'] / RPM:.0f} | {d['T_ice_std']:.0f} | "
+                        f"{100 * d['path_share']:.0f} % | {d['speed_rms_error']:.3f} |")
+        h = e["hybrid"]
+        for m in ("hybrid", "conventional"):
+            if not e[m]["follows_cycle"]:
+                notes.append(f"- **{cyc}**: the {m} machine does NOT follow the cycle (speed "
+                             f"error up to {e[m]['speed_max_error']:.2f} m/s, engine down to "
+                             f"{e[m]['w_ice_min'] / RPM:.0f} rpm): its fuel is not comparable.")
+        notes.append(f"- **{cyc}**: savings {e['savings_pct']:.1f} % (charge-sustaining); "
+                     f"{e['savings_uncorrected_pct']:.1f} % on the fuel burnt. Hybrid "
+                     f"charge correction {h['charge_correction_g']:+.1f} g "
+                     f"({h['charge_correction_pct']:+.1f} % of {h['fuel_burnt_g']:.1f} g; "
+                     f"ΔE_sc = {h['delta_E_sc_J'] / 1e3:+.0f} kJ, η(Q_opt) = "
+                     f"{h['eta_Q_opt']:.3f}).")
+    return ("# Hybrid vs conventional wheel loader\n\n" + "\n".join(rows) + "\n\n"
+            + "\n".join(notes) + "\n")
+
+
+def _fig_bsfc(runs, eng: EngineMaps):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 6.5), layout="constrained")
+    ax = fig.subplots()
+    w = np.linspace(700, 2250, 100) * RPM
+    T = np.linspace(0, 1250, 100)
+    W, TT = np.meshgrid(w, T)
+    full = eng.full_load_torque(W)
+    bsfc = np.where((TT >= eng.low_torque_Nm) & (TT <= full),
+                    eng.fuel_rate_v(W, np.maximum(TT, 1.0)) * 3.6e6 / np.maximum(W * TT, 1.0),
+                    np.nan)
+    cs = ax.contour(W / RPM, TT, bsfc, levels=[192, 194, 197, 200, 205, 210, 220, 235, 250,
+                                               275, 300, 350], cmap="viridis", linewidths=0.8)
+    ax.clabel(cs, fmt="%d", fontsize=7)
+    ax.plot(w / RPM, eng.full_load_torque(w), "k", lw=1.5, label="full load")
+    wp = np.linspace(eng.path_w_min, eng.path_meets_full_load(), 100)
+    ax.plot(wp / RPM, eng.path_torque(wp), "m", lw=2, label="minimum-consumption path")
+    for k, (name, (hyb, conv)) in enumerate(runs.items()):
+        for run, mk, lab in ((hyb, "o", "hybrid"), (conv, "x", "conventional")):
+            c = run.columns
+            ax.plot(c["w_ice"][::5] / RPM, c["T_ice"][::5], mk, ms=2.5, alpha=0.5,
+                    color=f"C{2 * k + (lab == 'conventional')}", label=f"{lab}, {name}")
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel("engine torque [N m]")
+    ax.set_xlim(650, 2250)
+    ax.set_ylim(0, 1300)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8, markerscale=3)
+    ax.set_title("Engine operating points on the BSFC map (g/kWh)")
+    return fig
+
+
+def _fig_fuel(runs, result):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 3.2 * len(runs)), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(len(runs), 1))
+    for ax, (name, (hyb, conv)) in zip(axes, runs.items()):
+        for run, lab in ((hyb, "hybrid (burnt)"), (conv, "conventional")):
+            c = run.columns
+            ax.plot(c["t"], cumulative_trapezoid(c["fuel_rate"], c["t"], initial=0), label=lab)
+        h = result["cycles"][name]["hybrid"]
+        ax.plot(hyb.columns["t"][-1], h["fuel_g"], "o", color="C0",
+                label=f"hybrid, charge-sustaining ({h['charge_correction_g']:+.1f} g)")
+        ax.set_ylabel("cumulative fuel [g]")
+        ax.set_title(f"{name}: savings {result['cycles'][name]['savings_pct']:.1f} %")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    return fig
+
+
+def _fig_energy(result):
+    from matplotlib.figure import Figure
+
+    cycles = list(result["cycles"])
+    fig = Figure(figsize=(10, 2.6 * len(cycles) + 0.8), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(len(cycles), 1))
+    for ax, name in zip(axes, cycles):
+        e = result["cycles"][name]
+        hb, cb = e["hybrid"]["energy_balance"], e["conventional"]["energy_balance"]
+        rows = {
+            "hybrid": [("engine losses", hb["engine_losses_J"]),
+                       ("electric/driveline losses", hb["dissipated_J"]),
+                       ("pumps", hb["pumps_J"]), ("load (wheels)", hb["load_J"]),
+                       ("storage", hb["stored_change_J"])],
+            "conventional": [("engine losses", cb["engine_losses_J"]),
+                             ("converter", cb["converter_loss_J"]),
+                             ("gearbox", cb["gearbox_loss_J"]), ("brake", cb["brake_J"]),
+                             ("driveline friction", cb["driveline_friction_J"]),
+                             ("pumps", cb["pumps_J"]), ("load (wheels)", cb["load_J"]),
+                             ("storage", cb["stored_change_J"])],
+        }
+        colors = {}
+        for y, (m, parts) in enumerate(rows.items()):
+            left = 0.0
+            for lab, val in parts:
+                val = max(val, 0.0) / 1e6
+                col = colors.setdefault(lab, f"C{len(colors)}")
+                ax.barh(y, val, left=left, color=col, label=lab if lab not in
+                        ax.get_legend_handles_labels()[1] else None)
+                left += val
+        ax.set_yticks([0, 1], list(rows))
+        ax.set_xlabel("energy over the cycle [MJ] (fuel = bar length)")
+        ax.set_title(f"{name}: fuel → engine losses → converter/electric losses → wheels, "
+                     "pumps, storage")
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    return fig
+
+
+def write_comparison(result: Mapping[str, Any], runs, out: str | os.PathLike, *,
+                     figures: bool = True) -> list[pathlib.Path]:
+    """``comparison.json``, ``comparison.md`` and the figures into ``out``."""
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = [_atomic_write(out / "comparison.json", json.dumps(result, indent=2) + "\n"),
+             _atomic_write(out / "comparison.md", table_md(result))]
+    if figures:
+        eng = EngineMaps()
+        for name, fig in (("operating_points.png", _fig_bsfc(runs, eng)),
+                          ("cumulative_fuel.png", _fig_fuel(runs, result)),
+                          ("energy_flow.png", _fig_energy(result))):
+            tmp = out / f".{name}.partial.png"
+            fig.savefig(tmp, dpi=110)
+            os.replace(tmp, out / name)
+            files.append(out / name)
+    return files
