@@ -486,6 +486,23 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
                         u_const=u_const, w_static=not tv_items)
 
 
+def _schedule(user_events, internal_sched, t0: float, t1: float) -> list[tuple[float, int, Any]]:
+    """Scheduled times inside ``(t0, t1)``, sorted: ``(t, 0, user Scheduled event)`` before
+    ``(t, 1, internal action of a block)`` at the same time."""
+    sched: list[tuple[float, int, Any]] = []
+    for e in user_events:
+        if isinstance(e, Scheduled):
+            for tt in e.times:
+                if t0 < float(tt) < t1:
+                    sched.append((float(tt), 0, e))
+    for sc in internal_sched:
+        for tt, act in zip(sc["times"], sc["actions"]):
+            if t0 < float(tt) < t1:
+                sched.append((float(tt), 1, act))
+    sched.sort(key=lambda a: (a[0], a[1]))
+    return sched
+
+
 def _initial_state(cm, x0, sindex) -> np.ndarray:
     n = cm.n
     x = np.zeros(n)
@@ -681,18 +698,7 @@ def _run_variable_impl(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, 
             counter["njev"] += 1
             return cm.jacobian(t, z, u_of(t), p, w_of(t))
 
-    # scheduled times, user and internal
-    sched: list[tuple[float, int, Any]] = []
-    for e in user_events:
-        if isinstance(e, Scheduled):
-            for tt in e.times:
-                if t0 < float(tt) < t1:
-                    sched.append((float(tt), 0, e))
-    for s in internal_sched:
-        for tt, act in zip(s["times"], s["actions"]):
-            if t0 < float(tt) < t1:
-                sched.append((float(tt), 1, act))
-    sched.sort(key=lambda a: (a[0], a[1]))
+    sched = _schedule(user_events, internal_sched, t0, t1)
     zc = [e for e in user_events if isinstance(e, ZeroCrossing)]
     zc_fns = [_event_function(e, cm, sindex) for e in zc]
 
@@ -1182,18 +1188,7 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
             evact[k] = int(not ("when" in d and any(w[int(i)] != v
                                                     for i, v in d["when"].items())))
 
-    # scheduled times, user and internal
-    sched: list[tuple[float, int, Any]] = []
-    for e in user_events:
-        if isinstance(e, Scheduled):
-            for tt in e.times:
-                if t0 < float(tt) < t1:
-                    sched.append((float(tt), 0, e))
-    for sc in internal_sched:
-        for tt, act in zip(sc["times"], sc["actions"]):
-            if t0 < float(tt) < t1:
-                sched.append((float(tt), 1, act))
-    sched.sort(key=lambda a: (a[0], a[1]))
+    sched = _schedule(user_events, internal_sched, t0, t1)
 
     grid = None
     if t_eval is not None:

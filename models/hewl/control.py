@@ -32,7 +32,7 @@ from .cycle import Cycle
 from .engine import RPM
 from .strategy import MODES, Strategy
 
-__all__ = ["closed_loop", "gear_ratio_table", "GRAVITY"]
+__all__ = ["closed_loop", "add_cycle_signals", "gear_ratio_table", "GRAVITY"]
 
 GRAVITY = 9.81
 
@@ -67,6 +67,23 @@ def gear_ratio_table(cycle: Cycle, ratios: dict[int, float], *, ramp: float = 0.
     return np.array(times), np.array(values)
 
 
+def add_cycle_signals(loop: ClosedLoop, cycle: Cycle, values: dict[str, float]) -> None:
+    """The cycle's signals ``v_des``, ``F_dig``, ``P_pp``, ``M_v`` and the gear ratio ``R_q``
+    (from the gear schedule and the ratios ``r_kf``, ``r_kb``), driving the transmission's
+    time-varying ``tr.R_q`` and ``tr.M_v``."""
+    v = values
+    ratios = {k: 1.0 / v[f"r_{k}f"] for k in (1, 2, 3, 4)}
+    ratios.update({-k: -1.0 / v[f"r_{k}b"] for k in (1, 2, 3)})
+    rq_t, rq_v = gear_ratio_table(cycle, ratios, ramp=v["shift_ramp"])
+    loop.add(TimeTable("v_des", *cycle.breakpoints["v"]),
+             TimeTable("F_dig", *cycle.breakpoints["F_dig"]),
+             TimeTable("P_pp", *cycle.breakpoints["P_pp"]),
+             TimeTable("M_v", *cycle.breakpoints["M"], interpolation="previous"),
+             TimeTable("R_q", rq_t, rq_v))
+    loop.drive("tr.R_q", "R_q")
+    loop.drive("tr.M_v", "M_v")
+
+
 def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
                 strategy: Strategy) -> ClosedLoop:
     """The plant with its controllers and the cycle's signals.
@@ -78,18 +95,7 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
     v = values
     eng = strategy.engine
     loop = ClosedLoop(plant, name="hewl_loop")
-    ratios = {k: 1.0 / v[f"r_{k}f"] for k in (1, 2, 3, 4)}
-    ratios.update({-k: -1.0 / v[f"r_{k}b"] for k in (1, 2, 3)})
-    rq_t, rq_v = gear_ratio_table(cycle, ratios)
-
-    # cycle signals
-    loop.add(TimeTable("v_des", *cycle.breakpoints["v"]),
-             TimeTable("F_dig", *cycle.breakpoints["F_dig"]),
-             TimeTable("P_pp", *cycle.breakpoints["P_pp"]),
-             TimeTable("M_v", *cycle.breakpoints["M"], interpolation="previous"),
-             TimeTable("R_q", rq_t, rq_v))
-    loop.drive("tr.R_q", "R_q")
-    loop.drive("tr.M_v", "M_v")
+    add_cycle_signals(loop, cycle, v)
 
     # rule (7) and the ICE set point of each mode
     s = strategy

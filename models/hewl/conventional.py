@@ -56,9 +56,9 @@ import numpy as np
 from scipy.integrate import trapezoid
 
 import pog
-from pog.blocks import PI, ClosedLoop, Constant, Expression, Lookup1D, TimeTable
+from pog.blocks import PI, ClosedLoop, Constant, Expression, Lookup1D
 
-from .control import GRAVITY, gear_ratio_table
+from .control import GRAVITY, add_cycle_signals
 from .cycle import Cycle, load_cycle
 from .engine import RPM, EngineMaps
 from .params import defaults
@@ -148,16 +148,7 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
     v = values
     eng = EngineMaps()
     loop = ClosedLoop(model, name="conventional_loop")
-    ratios = {k: 1.0 / v[f"r_{k}f"] for k in (1, 2, 3, 4)}
-    ratios.update({-k: -1.0 / v[f"r_{k}b"] for k in (1, 2, 3)})
-    rq_t, rq_v = gear_ratio_table(cycle, ratios, ramp=v["shift_ramp"])
-    loop.add(TimeTable("v_des", *cycle.breakpoints["v"]),
-             TimeTable("F_dig", *cycle.breakpoints["F_dig"]),
-             TimeTable("P_pp", *cycle.breakpoints["P_pp"]),
-             TimeTable("M_v", *cycle.breakpoints["M"], interpolation="previous"),
-             TimeTable("R_q", rq_t, rq_v))
-    loop.drive("tr.R_q", "R_q")
-    loop.drive("tr.M_v", "M_v")
+    add_cycle_signals(loop, cycle, v)
 
     # torque converter: T_p = c(SR) w_e², T_t = TR(SR) T_p
     SR, C, TR = converter_tables()
