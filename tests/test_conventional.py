@@ -108,3 +108,92 @@ def test_hewl_compare_one_cycle(tmp_path):
     for f in ("comparison.md", "operating_points.png", "cumulative_fuel.png",
               "energy_flow.png"):
         assert (out / f).stat().st_size > 0
+
+
+# --- electric loss model (notes §5.5) ---------------------------------------------------------
+
+def _pmsm_efficiency(values, T, w):
+    """Steady-state efficiency of one machine with its inverter, from its POG model: with
+    ``I_d = 0``, ``I_q`` about ``T/K_q`` and the rotor at ``w``, the inputs ``(V_d, V_q, T_e)``
+    are what makes ``L ẋ = A x + B u + f(x) = 0``; efficiency = ``T_e w/(V_d I_d + V_q I_q)``."""
+    import sympy as sp
+
+    from hewl.pmsm import pmsm
+
+    g = pmsm("em2")
+    for k in g.parameters:
+        g.set_value(k, values[f"em2.{k}"])
+    m = pog.derive(g)
+    vals = m.values()
+    # the d-q coupling gyrator is modulated by w_m: A depends on the state
+    A = sp.lambdify(m.states, sp.Matrix(m.A.subs(vals)))
+    B = np.array(m.B.subs(vals), dtype=float)
+    f = sp.lambdify(m.states, sp.Matrix(m.nonlinear.subs(vals)))
+    names = [str(s) for s in m.states]
+    ins = [str(s) for s in m.inputs]
+    out = []
+    for Ti, wi in zip(np.ravel(T), np.ravel(w)):
+        x = {"I_d": 0.0, "I_q": Ti / values["em2.K_q"], "w_m": wi}
+        xv = np.array([x[n] for n in names])
+        r = np.asarray(A(*xv), dtype=float) @ xv + np.asarray(f(*xv), dtype=float).ravel()
+        u = dict(zip(ins, np.linalg.solve(B, -r)))
+        out.append(u["T_e"] * wi / (u["V_d"] * x["I_d"] + u["V_q"] * x["I_q"]))
+    return np.array(out).reshape(np.shape(T))
+
+
+import pog  # noqa: E402
+
+
+def test_loss_model_puts_the_best_efficiency_in_the_documented_range():
+    from hewl.params import defaults
+    from hewl.plant import apply_loss_model
+
+    v0 = defaults()
+    v1 = apply_loss_model({**v0, "loss_model": 1.0})
+    T, w = np.meshgrid(np.linspace(20, 350, 34), np.linspace(50, 550, 26))
+    eta0 = _pmsm_efficiency(v0, T, w)
+    eta1 = _pmsm_efficiency(v1, T, w)
+    assert eta0.max() > 0.99                       # Table I: better than any real machine
+    assert 0.93 <= eta1.max() <= 0.96              # notes §5.5: 93–96 % at best
+    assert np.all(eta1 < eta0)
+    # the best point is where the loss model puts it, at the efficiency asked for
+    best = _pmsm_efficiency(v1, np.array([v0["loss.T_em"]]), np.array([v0["loss.w_em"]]))[0]
+    assert best == pytest.approx(v0["loss.eta_em"], abs=2e-3)
+    assert eta1.max() == pytest.approx(best, abs=2e-3)
+
+
+def test_loss_model_keeps_the_energy_balance_closed_and_books_its_losses():
+    from hewl.simulation import simulate_hewl
+
+    runs = {lm: simulate_hewl("realistic", overrides={"loss_model": lm}) for lm in (0.0, 1.0)}
+    diss = {lm: r.result.energy_balance.dissipated for lm, r in runs.items()}
+    for lm, r in runs.items():
+        assert abs(r.summary["energy_balance"]["relative_error"]) < 5e-3, lm
+    assert "st.DCDC_loss" not in diss[0.0] and diss[1.0]["st.DCDC_loss"] > 0
+    for em in ("em1", "em2"):
+        for blk in ("Rq", "bM"):
+            assert diss[1.0][f"{em}.{blk}"] > diss[0.0][f"{em}.{blk}"], (em, blk)
+    # the machines follow the cycle as before, burning more fuel for the losses
+    assert runs[1.0].summary["fuel_g"] > runs[0.0].summary["fuel_g"]
+    c0, c1 = runs[0.0].columns, runs[1.0].columns
+    assert np.max(np.abs(c1["v"] - c1["v_des"])) < SPEED_TOLERANCE
+    assert np.max(np.abs(c1["V_dc"] - 750.0)) < 5.0
+
+
+def test_sensitivity_table_shape(tmp_path):
+    from hewl.compare import SENSITIVITY_COLUMNS, sensitivity, write_sensitivity
+
+    grid = {"st.C_s": [40.0, 50.0]}
+    rows = sensitivity("realistic", grid, losses=False)
+    assert [(r["parameter"], r["value"]) for r in rows] == [("st.C_s", 40.0), ("st.C_s", 50.0)]
+    for r in rows:
+        assert set(SENSITIVITY_COLUMNS) <= set(r)
+        assert r["savings_pct"] == pytest.approx(
+            100 * (r["fuel_conventional_g"] - r["fuel_hybrid_g"]) / r["fuel_conventional_g"])
+        assert r["savings_losses_pct"] is None
+    # C_s does not touch the conventional machine
+    assert rows[0]["fuel_conventional_g"] == rows[1]["fuel_conventional_g"]
+    files = write_sensitivity(rows, tmp_path, figures=False)
+    lines = (tmp_path / "sensitivity.csv").read_text().splitlines()
+    assert lines[0].split(",") == list(SENSITIVITY_COLUMNS) and len(lines) == 3
+    assert all(f.stat().st_size > 0 for f in files)

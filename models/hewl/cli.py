@@ -115,6 +115,11 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="hewl-compare", help="output folder (default ./hewl-compare)")
     c.add_argument("--force", action="store_true", help="write into an existing output folder")
     c.add_argument("--no-figures", action="store_true", help="skip the figures")
+    c.add_argument("--no-losses", action="store_true",
+                   help="skip the runs with the electric loss model (loss_model=1)")
+    c.add_argument("--sensitivity", action="store_true",
+                   help="also the savings against pump_offset, st.C_s and Delta_T, one at a "
+                        "time on the first cycle (sensitivity.csv/.md/.png)")
     c.set_defaults(func=_compare)
     return p
 
@@ -194,9 +199,16 @@ def _compare(args) -> int:
 
     overrides = parse_overrides(args.set)
     out = output_folder(args.out, args.force)
-    result, runs = compare(args.cycle or DEFAULT_CYCLES, overrides=overrides)
+    cycles = args.cycle or DEFAULT_CYCLES
+    result, runs = compare(cycles, overrides=overrides, losses=not args.no_losses)
     files = write_comparison(result, runs, out, figures=not args.no_figures)
     print(table_md(result))
+    if args.sensitivity:
+        from .compare import sensitivity, sensitivity_md, write_sensitivity
+
+        rows = sensitivity(cycles[0], overrides=overrides, losses=not args.no_losses)
+        files += write_sensitivity(rows, out, figures=not args.no_figures)
+        print(sensitivity_md(rows))
     print(f"wrote {', '.join(f.name for f in files)} to {out}")
     return 0
 

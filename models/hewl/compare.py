@@ -16,6 +16,14 @@ mass; :mod:`hewl.cycle`) with the same engine maps. Per machine:
   engine's speed, ``|T − T_path(w)| ≤ 0.02 T_path(w)``.
 
 ``savings_pct = 100 (m_conv − m_hyb)/m_conv`` with the charge-sustaining hybrid fuel.
+
+With ``losses=True`` (default) each cycle also has ``hybrid_losses``: the hybrid with the
+electric loss model (``loss_model = 1``, notes §5.5, :func:`hewl.plant.apply_loss_model`),
+and ``savings_losses_pct`` against the same conventional run (which has no electric path).
+``electric_losses_J`` books what the machines' stators and rotors and the DC/DC dissipate.
+
+:func:`sensitivity` varies the pump-load offset, ``C_s`` and ``Δ_T`` one at a time about the
+defaults and tabulates the savings with and without the loss model.
 """
 
 from __future__ import annotations
@@ -34,7 +42,7 @@ from .engine import RPM, EngineMaps
 from .simulation import _atomic_write, simulate_hewl
 
 __all__ = ["compare", "machine_metrics", "charge_correction", "write_comparison",
-           "DEFAULT_CYCLES"]
+           "sensitivity", "write_sensitivity", "DEFAULT_CYCLES", "SENSITIVITY_GRID"]
 
 DEFAULT_CYCLES = ("realistic", "paper")
 #: the documented tolerance on the vehicle speed (m/s): the conventional machine's driver
@@ -80,42 +88,178 @@ def _cycle_for(name: str) -> Cycle:
     return load_cycle(name, empty_mass=14.4e3)
 
 
-def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None = None,
-                  kind: str = "elastic") -> tuple[dict[str, Any], Any, Any]:
-    """Both machines on one cycle: the comparison entry and the two runs."""
-    cyc = cycle if isinstance(cycle, Cycle) else _cycle_for(cycle)
-    hyb = simulate_hewl(cyc, kind=kind, overrides=overrides)
-    conv = simulate_conventional(cyc, overrides=overrides)
-    eng = EngineMaps()
+def _hybrid_metrics(hyb, eng: EngineMaps) -> dict[str, Any]:
     v = hyb.values
     corr = charge_correction(v["st.C_s"], v["V_s0"], float(hyb.columns["V_s"][-1]),
                              v["w_opt"], eng)
     burnt = hyb.summary["fuel_g"]
     hm = machine_metrics(hyb.columns, burnt - corr["delta_fuel_g"], eng)
+    diss = hyb.result.energy_balance.dissipated
     hm.update({"fuel_burnt_g": burnt, "charge_correction_g": corr["delta_fuel_g"],
                "charge_correction_pct": 100 * corr["delta_fuel_g"] / burnt,
                "delta_E_sc_J": corr["delta_E_sc_J"], "eta_Q_opt": corr["eta_Q_opt"],
+               "electric_losses_J": float(sum(x for k, x in diss.items()
+                                              if k.split(".")[0] in ("em1", "em2", "st"))),
                "energy_balance": hyb.summary["energy_balance"]})
+    return hm
+
+
+def _savings(conv_g: float, hyb_g: float) -> float:
+    return 100 * (conv_g - hyb_g) / conv_g
+
+
+def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None = None,
+                  kind: str = "elastic", losses: bool = True
+                  ) -> tuple[dict[str, Any], Any, Any]:
+    """Both machines on one cycle: the comparison entry and the two runs (the hybrid's run
+    is the one with ``overrides``' own ``loss_model``, default off)."""
+    cyc = cycle if isinstance(cycle, Cycle) else _cycle_for(cycle)
+    hyb = simulate_hewl(cyc, kind=kind, overrides=overrides)
+    conv = simulate_conventional(cyc, overrides=overrides)
+    eng = EngineMaps()
+    hm = _hybrid_metrics(hyb, eng)
     cm = machine_metrics(conv.columns, conv.summary["fuel_g"], eng)
     cm["energy_balance"] = conv.summary["energy_balance"]
     entry = {"hybrid": hm, "conventional": cm,
-             "savings_pct": 100 * (cm["fuel_g"] - hm["fuel_g"]) / cm["fuel_g"],
-             "savings_uncorrected_pct": 100 * (cm["fuel_g"] - burnt) / cm["fuel_g"],
+             "savings_pct": _savings(cm["fuel_g"], hm["fuel_g"]),
+             "savings_uncorrected_pct": _savings(cm["fuel_g"], hm["fuel_burnt_g"]),
              "duration_s": float(hyb.columns["t"][-1])}
+    if losses and not (overrides or {}).get("loss_model"):
+        lossy = simulate_hewl(cyc, kind=kind, overrides={**(overrides or {}), "loss_model": 1.0})
+        lm = _hybrid_metrics(lossy, eng)
+        entry["hybrid_losses"] = lm
+        entry["savings_losses_pct"] = _savings(cm["fuel_g"], lm["fuel_g"])
+        entry["savings_losses_uncorrected_pct"] = _savings(cm["fuel_g"], lm["fuel_burnt_g"])
     return entry, hyb, conv
 
 
-def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, float] | None = None
-            ) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
+def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, float] | None = None,
+            losses: bool = True) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
     """``{"cycles": {name: entry}}`` and the runs by cycle name."""
     out: dict[str, Any] = {"cycles": {}}
     runs = {}
     for name in cycles:
-        entry, hyb, conv = compare_cycle(name, overrides=overrides)
+        entry, hyb, conv = compare_cycle(name, overrides=overrides, losses=losses)
         key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
         out["cycles"][key] = entry
         runs[key] = (hyb, conv)
     return out, runs
+
+
+#: the one-at-a-time sensitivity grid: parameter → values (SI); the middle ones are defaults
+SENSITIVITY_GRID: dict[str, tuple[float, ...]] = {
+    "pump_offset": (0.0, 10e3, 20e3),
+    "st.C_s": (25.0, 50.0, 100.0),
+    "Delta_T": (15.0, 30.0, 60.0),
+}
+SENSITIVITY_COLUMNS = ("parameter", "value", "fuel_conventional_g", "fuel_hybrid_g",
+                       "savings_pct", "fuel_hybrid_losses_g", "savings_losses_pct",
+                       "charge_correction_g", "conventional_follows_cycle",
+                       "hybrid_follows_cycle")
+
+
+def sensitivity(cycle: str | Cycle = "realistic", grid: Mapping[str, Iterable[float]] | None = None,
+                *, overrides: Mapping[str, float] | None = None, losses: bool = True
+                ) -> list[dict[str, Any]]:
+    """Savings with each parameter of ``grid`` (default :data:`SENSITIVITY_GRID`) varied
+    alone, the others at ``overrides`` or their defaults: one row per (parameter, value)
+    with the columns :data:`SENSITIVITY_COLUMNS` (``None`` for the loss model's columns
+    when ``losses`` is false). The conventional machine is re-run only when the value
+    changes what it sees (the pump offset); the hybrid at every point."""
+    cyc = cycle if isinstance(cycle, Cycle) else _cycle_for(cycle)
+    eng = EngineMaps()
+    base = dict(overrides or {})
+    conv_cache: dict[float, tuple[float, bool]] = {}
+    rows = []
+    for name, vals in (grid or SENSITIVITY_GRID).items():
+        for val in vals:
+            ov = {**base, name: float(val)}
+            key = ov.get("pump_offset", 0.0)
+            if key not in conv_cache:
+                cr = simulate_conventional(cyc, overrides=ov)
+                conv_cache[key] = (cr.summary["fuel_g"],
+                                   machine_metrics(cr.columns, cr.summary["fuel_g"],
+                                                   eng)["follows_cycle"])
+            m_conv, conv_ok = conv_cache[key]
+            hm = _hybrid_metrics(simulate_hewl(cyc, overrides={**ov, "loss_model": 0.0}), eng)
+            row = {"parameter": name, "value": float(val), "fuel_conventional_g": m_conv,
+                   "fuel_hybrid_g": hm["fuel_g"], "savings_pct": _savings(m_conv, hm["fuel_g"]),
+                   "fuel_hybrid_losses_g": None, "savings_losses_pct": None,
+                   "charge_correction_g": hm["charge_correction_g"],
+                   "conventional_follows_cycle": conv_ok,
+                   "hybrid_follows_cycle": hm["follows_cycle"]}
+            if losses:
+                lm = _hybrid_metrics(simulate_hewl(cyc, overrides={**ov, "loss_model": 1.0}),
+                                     eng)
+                row.update(fuel_hybrid_losses_g=lm["fuel_g"],
+                           savings_losses_pct=_savings(m_conv, lm["fuel_g"]))
+            rows.append(row)
+    return rows
+
+
+def _comparable(r: Mapping[str, Any]) -> str:
+    bad = [m for m in ("conventional", "hybrid") if not r[f"{m}_follows_cycle"]]
+    return "yes" if not bad else "no: " + " and ".join(bad) + " off the cycle"
+
+
+def sensitivity_md(rows: list[Mapping[str, Any]]) -> str:
+    """The sensitivity rows as a Markdown table."""
+    def f(x):
+        return "—" if x is None else f"{x:.1f}"
+
+    out = ["| parameter | value | conventional [g] | hybrid [g] | savings [%] | "
+           "hybrid, losses [g] | savings, losses [%] | charge corr. [g] | comparable |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['parameter']} | {r['value']:g} | {r['fuel_conventional_g']:.1f} | "
+                   f"{r['fuel_hybrid_g']:.1f} | {r['savings_pct']:.1f} | "
+                   f"{f(r['fuel_hybrid_losses_g'])} | {f(r['savings_losses_pct'])} | "
+                   f"{r['charge_correction_g']:+.1f} | "
+                   f"{_comparable(r)} |")
+    return "# Savings sensitivity (one parameter at a time)\n\n" + "\n".join(out) + "\n"
+
+
+def _fig_sensitivity(rows):
+    from matplotlib.figure import Figure
+
+    names = list(dict.fromkeys(r["parameter"] for r in rows))
+    units = {"pump_offset": ("pump-load offset [kW]", 1e-3), "st.C_s": ("C_s [F]", 1.0),
+             "Delta_T": ("Δ_T [s]", 1.0)}
+    fig = Figure(figsize=(4 * len(names), 3.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(names), sharey=True))
+    for ax, n in zip(axes, names):
+        rs = [r for r in rows if r["parameter"] == n]
+        lab, k = units.get(n, (n, 1.0))
+        x = [r["value"] * k for r in rs]
+        ax.plot(x, [r["savings_pct"] for r in rs], "o-", label="Table I machines")
+        if all(r["savings_losses_pct"] is not None for r in rs):
+            ax.plot(x, [r["savings_losses_pct"] for r in rs], "s--", label="with loss model")
+        ax.set_xlabel(lab)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("fuel savings vs conventional [%]")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Savings sensitivity (charge-sustaining, one parameter at a time)")
+    return fig
+
+
+def write_sensitivity(rows: list[Mapping[str, Any]], out: str | os.PathLike, *,
+                      figures: bool = True) -> list[pathlib.Path]:
+    """``sensitivity.csv``, ``sensitivity.md`` and ``sensitivity.png`` into ``out``."""
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = [",".join(SENSITIVITY_COLUMNS)]
+    for r in rows:
+        lines.append(",".join("" if r[c] is None else (str(r[c]) if isinstance(r[c], (str, bool))
+                                                       else repr(float(r[c])))
+                              for c in SENSITIVITY_COLUMNS))
+    files = [_atomic_write(out / "sensitivity.csv", "\n".join(lines) + "\n"),
+             _atomic_write(out / "sensitivity.md", sensitivity_md(rows))]
+    if figures:
+        tmp = out / ".sensitivity.partial.png"
+        _fig_sensitivity(rows).savefig(tmp, dpi=110)
+        os.replace(tmp, out / "sensitivity.png")
+        files.append(out / "sensitivity.png")
+    return files
 
 
 def table_md(result: Mapping[str, Any]) -> str:
@@ -135,9 +279,15 @@ def table_md(result: Mapping[str, Any]) -> str:
                         f"{f(d['g_per_kWh_wheel'], '.0f')} | {f(d['g_per_kWh_pump'], '.0f')} | "
                         f"{d['w_ice_std'] / RPM:.0f} | {d['T_ice_std']:.0f} | "
                         f"{100 * d['path_share']:.0f} % | {d['speed_rms_error']:.3f} |")
+        if "hybrid_losses" in e:
+            d = e["hybrid_losses"]
+            rows.append(f"| {cyc} | hybrid, loss model | {d['fuel_g']:.1f} | {d['fuel_L']:.3f} | "
+                        f"{f(d['g_per_kWh_wheel'], '.0f')} | {f(d['g_per_kWh_pump'], '.0f')} | "
+                        f"{d['w_ice_std'] / RPM:.0f} | {d['T_ice_std']:.0f} | "
+                        f"{100 * d['path_share']:.0f} % | {d['speed_rms_error']:.3f} |")
         h = e["hybrid"]
-        for m in ("hybrid", "conventional"):
-            if not e[m]["follows_cycle"]:
+        for m in ("hybrid", "hybrid_losses", "conventional"):
+            if m in e and not e[m]["follows_cycle"]:
                 notes.append(f"- **{cyc}**: the {m} machine does NOT follow the cycle (speed "
                              f"error up to {e[m]['speed_max_error']:.2f} m/s, engine down to "
                              f"{e[m]['w_ice_min'] / RPM:.0f} rpm): its fuel is not comparable.")
@@ -147,6 +297,14 @@ def table_md(result: Mapping[str, Any]) -> str:
                      f"({h['charge_correction_pct']:+.1f} % of {h['fuel_burnt_g']:.1f} g; "
                      f"ΔE_sc = {h['delta_E_sc_J'] / 1e3:+.0f} kJ, η(Q_opt) = "
                      f"{h['eta_Q_opt']:.3f}).")
+        if "hybrid_losses" in e:
+            hl = e["hybrid_losses"]
+            notes.append(f"- **{cyc}**, with the electric loss model: savings "
+                         f"{e['savings_losses_pct']:.1f} % (charge-sustaining), "
+                         f"{e['savings_losses_uncorrected_pct']:.1f} % on the fuel burnt; "
+                         f"electric losses {hl['electric_losses_J'] / 1e3:.0f} kJ against "
+                         f"{h['electric_losses_J'] / 1e3:.0f} kJ without; charge correction "
+                         f"{hl['charge_correction_g']:+.1f} g.")
     return ("# Hybrid vs conventional wheel loader\n\n" + "\n".join(rows) + "\n\n"
             + "\n".join(notes) + "\n")
 
@@ -212,12 +370,20 @@ def _fig_energy(result):
     axes = np.atleast_1d(fig.subplots(len(cycles), 1))
     for ax, name in zip(axes, cycles):
         e = result["cycles"][name]
-        hb, cb = e["hybrid"]["energy_balance"], e["conventional"]["energy_balance"]
+        cb = e["conventional"]["energy_balance"]
+
+        def hybrid_parts(m):
+            hb = m["energy_balance"]
+            return [("engine losses", hb["engine_losses_J"]),
+                    ("electric losses", m["electric_losses_J"]),
+                    ("driveline friction", hb["dissipated_J"] - m["electric_losses_J"]),
+                    ("pumps", hb["pumps_J"]), ("load (wheels)", hb["load_J"]),
+                    ("storage", hb["stored_change_J"])]
+
         rows = {
-            "hybrid": [("engine losses", hb["engine_losses_J"]),
-                       ("electric/driveline losses", hb["dissipated_J"]),
-                       ("pumps", hb["pumps_J"]), ("load (wheels)", hb["load_J"]),
-                       ("storage", hb["stored_change_J"])],
+            "hybrid": hybrid_parts(e["hybrid"]),
+            **({"hybrid, loss model": hybrid_parts(e["hybrid_losses"])}
+               if "hybrid_losses" in e else {}),
             "conventional": [("engine losses", cb["engine_losses_J"]),
                              ("converter", cb["converter_loss_J"]),
                              ("gearbox", cb["gearbox_loss_J"]), ("brake", cb["brake_J"]),
@@ -234,7 +400,7 @@ def _fig_energy(result):
                 ax.barh(y, val, left=left, color=col, label=lab if lab not in
                         ax.get_legend_handles_labels()[1] else None)
                 left += val
-        ax.set_yticks([0, 1], list(rows))
+        ax.set_yticks(range(len(rows)), list(rows))
         ax.set_xlabel("energy over the cycle [MJ] (fuel = bar length)")
         ax.set_title(f"{name}: fuel → engine losses → converter/electric losses → wheels, "
                      "pumps, storage")

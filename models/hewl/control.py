@@ -162,6 +162,13 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
                                 "Vs": "st.V_s"}, "(a + b + c + d)/Vs"))
     loop.drive("st.I_pp", "I_pp")
     loop.drive("st.g_L", "g_L")
+    if "st.G_L" in plant.parameters:
+        # the loss model's DC/DC losses R_L Î_L² with Î_L = g_L V_dc (hewl.storage); the
+        # voltage PI's integral makes up for the current they draw from the bus
+        from .plant import loss_coefficients
+        R_L = loss_coefficients(v)["R_L"]
+        loop.add(Expression("G_L", {"g": "g_L"}, f"{R_L!r}*g**2"))
+        loop.drive("st.G_L", "G_L")
 
     # load: digging force plus rolling resistance, whose sign follows the speed
     loop.add(Expression("F_l", {"Fd": "F_dig", "M": "M_v", "vv": "tr.v", "k": "C_rr_g",

@@ -147,6 +147,17 @@ PARAMETERS: dict[str, Param] = {
     "cv.F_b_max": Param(250e3, "N", "design", "service brake force at full pedal "
                                                    "(holds the converter at stall)"),
     "cv.v_eps_b": Param(0.02, "m/s", "design", "speed scale of the brake force's sign"),
+    # electric loss model (notes §5.5; hewl.plant.apply_loss_model, docs/conventional.md)
+    "loss_model": Param(0.0, "", "notes §5.5", "1: realistic machine, inverter and DC/DC "
+                                                "losses; 0: Table I's machines, lossless DC/DC",
+                        (-0.5, 1.5)),
+    "loss.eta_em": Param(0.95, "", "notes §5.5", "machine + inverter best efficiency",
+                         (0.5, 1.0)),
+    "loss.T_em": Param(200.0, "N m", "design", "torque of the best-efficiency point"),
+    "loss.w_em": Param(400.0, "rad/s", "design", "speed of the best-efficiency point"),
+    "loss.eta_dcdc": Param(0.975, "", "design", "DC/DC efficiency at loss.P_dcdc and V_s_ref",
+                           (0.5, 1.0)),
+    "loss.P_dcdc": Param(100e3, "W", "design", "DC/DC throughput of loss.eta_dcdc"),
 }
 
 

@@ -21,14 +21,16 @@ removes the stiff modes by exact rigid reductions (:func:`pog.reduce.reduce_rigi
 
 from __future__ import annotations
 
+from typing import Mapping
+
 import pog
 
 from .pmsm import pmsm
 from .storage import storage
 from .transmission import transmission
 
-__all__ = ["plant_graph", "planetary_graph", "plant_model", "OUTPUTS", "STIFF_ELEMENTS",
-           "KINDS"]
+__all__ = ["plant_graph", "planetary_graph", "plant_model", "apply_loss_model", "OUTPUTS",
+           "STIFF_ELEMENTS", "KINDS"]
 
 #: the model variants of :func:`plant_model`
 KINDS = ("elastic", "rigid")
@@ -97,7 +99,7 @@ def planetary_graph(*, standalone: bool = False) -> pog.Graph:
     return g
 
 
-def plant_graph(planetary: pog.Graph | None = None) -> pog.Graph:
+def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False) -> pog.Graph:
     """The joined, fully elastic HEWL graph.
 
     ``planetary`` is the planetary gear set's graph with ports ``ice`` (carrier),
@@ -106,11 +108,13 @@ def plant_graph(planetary: pog.Graph | None = None) -> pog.Graph:
     the load force ``F_l`` (N). Time-varying parameters: the inverters' modulations
     ``em2.m_d``, ``em2.m_q``, ``em1.m_d``, ``em1.m_q``, the DC/DC gain ``st.g_L``, the gear
     ratio ``tr.R_q`` and the vehicle mass ``tr.M_v``: the controllers and the cycle drive them.
+    ``losses=True``: also the DC/DC converter's loss conductance ``st.G_L``
+    (:func:`hewl.storage.storage`).
     """
     g = pog.Graph("hewl", description="power-split hybrid electric wheel loader (Fig. 2)")
     g.include(pmsm(standalone=False), "em2")
     g.include(pmsm(standalone=False), "em1")
-    g.include(storage(), "st")
+    g.include(storage(losses=losses), "st")
     g.include(planetary if planetary is not None else planetary_graph(), "pg")
     g.include(transmission(), "tr")
     g.join("st.em2", "em2.dc")
@@ -142,7 +146,10 @@ def plant_model(kind: str = "elastic", values: dict[str, float] | None = None):
                              hint="use " + " or ".join(KINDS))
     vals = defaults()
     vals.update(values or {})
-    g = plant_graph()
+    losses = bool(vals.get("loss_model", 0.0))
+    if losses:
+        vals = apply_loss_model(vals)
+    g = plant_graph(losses=losses)
     for name in g.parameters:
         if name in vals and not g.parameters[name].time_varying:
             g.set_value(name, vals[name])
@@ -155,6 +162,41 @@ def plant_model(kind: str = "elastic", values: dict[str, float] | None = None):
     keep = ["pg.w_c", "pg.w_r"]
     reduced = reduce_rigid(full, elements, keep=keep, name=f"hewl_{kind}")
     return _with_ring_torque(reduced)
+
+
+def loss_coefficients(values: Mapping[str, float]) -> dict[str, float]:
+    """The loss model's coefficients (notes §5.5) from its targets in ``values``.
+
+    Machine + inverter losses ``P = a T² + c w²`` (W): the copper and the inverter's
+    conduction losses grow with the current squared, ``I_q = T/K_q``; the iron and switching
+    losses are taken as growing with the speed squared. The efficiency ``T w/(T w + P)`` is
+    then best along ``T/w = √(c/a)``, where it is ``1/(1 + 2√(ac))``; the best point
+    ``(loss.T_em, loss.w_em)`` at efficiency ``loss.eta_em`` gives, with
+    ``k = (1/η − 1)/2``, ``a = k w*/T*`` (W/(N m)²) and ``c = k T*/w*`` (N m s/rad).
+    DC/DC: the series resistance with loss ``(1 − η_dcdc) P_dcdc`` at ``P_dcdc`` and
+    ``V_s_ref``: ``R_L = (1 − η_dcdc) V_s_ref²/P_dcdc`` (Ohm)."""
+    k = (1.0 / values["loss.eta_em"] - 1.0) / 2.0
+    T, w = values["loss.T_em"], values["loss.w_em"]
+    return {"a": k * w / T, "c": k * T / w,
+            "R_L": (1.0 - values["loss.eta_dcdc"]) * values["V_s_ref"] ** 2
+            / values["loss.P_dcdc"]}
+
+
+def apply_loss_model(values: Mapping[str, float]) -> dict[str, float]:
+    """``values`` with the loss model's machines: per pole pair the stator resistance
+    ``R_s = a K_q²/p`` (Joule loss ``p R_s I_q² = a T²``) and the rotor's viscous friction
+    ``b_M = c``, each never below its Table I value; and ``loss.R_L``, the DC/DC's series
+    resistance (:func:`loss_coefficients`). The losses stay graph elements (the stator
+    resistors, the rotor damper, the converter's loss conductance), so the power balance
+    books them and stays closed."""
+    out = dict(values)
+    co = loss_coefficients(values)
+    for em in ("em1", "em2"):
+        p, Kq = values[f"{em}.p"], values[f"{em}.K_q"]
+        out[f"{em}.R_s"] = max(values[f"{em}.R_s"], co["a"] * Kq**2 / p)
+        out[f"{em}.b_M"] = max(values[f"{em}.b_M"], co["c"])
+    out["loss.R_L"] = co["R_L"]
+    return out
 
 
 def _with_ring_torque(model):

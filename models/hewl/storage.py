@@ -8,6 +8,12 @@ gives ``g V_dc = Î_L``, and the block neither stores nor dissipates, which is e
 lossless converter. The pumps draw the equivalent current ``I_pp = P_pp / V_dc`` (a flow
 source). Each machine's inverter joins the bus at a port (``em1``, ``em2``), with power
 positive from the bus into the machine.
+
+With ``losses=True`` (the loss model, notes §5.5) the converter gets an equivalent series
+resistance ``R_L`` in the supercapacitor's current path, loss ``R_L Î_L²``: with
+``Î_L = g V_dc`` this is the shunt conductance ``G_L(t) = R_L g(t)²`` on the bus, a
+dissipative static block (power ``G_L V_dc² ≥ 0``) that the energy balance books like
+every other loss; the converter's control drives ``G_L`` from its own ``g``.
 """
 
 from __future__ import annotations
@@ -23,10 +29,11 @@ PARAMETERS = {
 
 
 def storage(name: str = "storage", *, machines: tuple[str, ...] = ("em2", "em1"),
-            standalone: bool = False) -> pog.Graph:
+            standalone: bool = False, losses: bool = False) -> pog.Graph:
     """Supercapacitor ``C_s`` (state ``V_s``), DC/DC gyrator ``g(t)``, DC bus ``C_dc`` (state
     ``V_dc``), pump current ``I_pp`` (input), and a port per machine. ``standalone=True``
-    replaces the machine ports by current inputs ``I_<machine>`` (A, drawn from the bus)."""
+    replaces the machine ports by current inputs ``I_<machine>`` (A, drawn from the bus).
+    ``losses=True`` adds the converter's loss conductance ``G_L(t)`` (S) on the bus."""
     g = pog.Graph(name, description="supercapacitor, DC/DC converter and DC bus (eq. (1))")
     for pname, (unit, text) in PARAMETERS.items():
         g.parameter(pname, None, unit=unit, description=text)
@@ -37,6 +44,11 @@ def storage(name: str = "storage", *, machines: tuple[str, ...] = ("em2", "em1")
           pog.Capacitor("Cdc", "C_dc", state="V_dc", description="DC-bus capacitor"),
           pog.FlowSource("pumps", input="I_pp", description="pumps' equivalent current"))
     g.chain("Cs", "DCDC", "Cdc", "pumps")
+    if losses:
+        g.parameter("G_L", time_varying=True,
+                    description="DC/DC loss conductance R_L g_L^2 (loss R_L I_s^2)")
+        g.add(pog.Resistor("DCDC_loss", "G_L", description="DC/DC converter losses"))
+        g.connect("Cdc", "DCDC_loss")
     for mach in machines:
         if standalone:
             g.add(pog.FlowSource(mach, input=f"I_{mach}", description=f"{mach} DC current"))
