@@ -273,15 +273,12 @@ def table_md(result: Mapping[str, Any]) -> str:
 
     notes = []
     for cyc, e in result["cycles"].items():
-        for m in ("hybrid", "conventional"):
-            d = e[m]
-            rows.append(f"| {cyc} | {m} | {d['fuel_g']:.1f} | {d['fuel_L']:.3f} | "
-                        f"{f(d['g_per_kWh_wheel'], '.0f')} | {f(d['g_per_kWh_pump'], '.0f')} | "
-                        f"{d['w_ice_std'] / RPM:.0f} | {d['T_ice_std']:.0f} | "
-                        f"{100 * d['path_share']:.0f} % | {d['speed_rms_error']:.3f} |")
-        if "hybrid_losses" in e:
-            d = e["hybrid_losses"]
-            rows.append(f"| {cyc} | hybrid, loss model | {d['fuel_g']:.1f} | {d['fuel_L']:.3f} | "
+        for key, label in (("hybrid", "hybrid"), ("conventional", "conventional"),
+                           ("hybrid_losses", "hybrid, loss model")):
+            if key not in e:
+                continue
+            d = e[key]
+            rows.append(f"| {cyc} | {label} | {d['fuel_g']:.1f} | {d['fuel_L']:.3f} | "
                         f"{f(d['g_per_kWh_wheel'], '.0f')} | {f(d['g_per_kWh_pump'], '.0f')} | "
                         f"{d['w_ice_std'] / RPM:.0f} | {d['T_ice_std']:.0f} | "
                         f"{100 * d['path_share']:.0f} % | {d['speed_rms_error']:.3f} |")
