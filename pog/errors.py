@@ -29,6 +29,7 @@ __all__ = [
     "SignalError",
     "GeometryError",
     "StudyError",
+    "SimulationInterruptedError",
 ]
 
 
@@ -163,3 +164,20 @@ class GeometryError(ModelError):
 class StudyError(ModelError):
     """A study is malformed (its space, case, metrics, executor or result store), or its
     executor cannot run (a missing optional dependency, a dead worker)."""
+
+
+class SimulationInterruptedError(SolverError):
+    """A simulation was interrupted (Ctrl-C, :class:`KeyboardInterrupt`) before its end.
+
+    ``time`` is the last time reached (s) and ``partial`` a :class:`pog.simulate.Result` of
+    the samples computed up to there (``partial.stats["interrupted"]`` is True), or None
+    when none could be kept.
+    """
+
+    def __init__(self, message: str, *, time: float | None = None, partial=None,
+                 hint: str | None = None):
+        self.partial = partial
+        super().__init__(message, time=time, hint=hint)
+
+
+# the short name reads better in ``except`` clauses; the catalogue lists the long one

@@ -36,7 +36,8 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .errors import ModelError, ParameterError, SignalError, SolverError
+from .errors import (ModelError, ParameterError, SignalError, SimulationInterruptedError,
+                     SolverError)
 
 __all__ = ["simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled", "EventRecord",
            "METHODS"]
@@ -366,7 +367,8 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
              dt_out: float | None = None, energy: bool = True,
              max_steps: int = 2_000_000, max_wall_time: float | None = None,
              progress: bool | None = None, backend: str = "auto",
-             cache_dir=None, p: np.ndarray | None = None) -> Result:
+             cache_dir=None, p: np.ndarray | None = None,
+             max_events: int = 10_000) -> Result:
     """Simulate ``model`` over ``t_span = (t0, t1)`` (s) from ``x0``.
 
     ``model``: a :class:`~pog.compile.CompiledModel`, a :class:`pog.Model` or a closed loop
@@ -384,7 +386,12 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
     :class:`ZeroCrossing` and :class:`Scheduled`. ``energy``: integrate the powers and
     report :attr:`Result.energy_balance`. The run stops with a
     :class:`~pog.errors.SolverError` (time, offending states, hint) when the solver
-    fails or after ``max_steps`` right-hand-side evaluations or ``max_wall_time`` seconds.
+    fails or after ``max_steps`` right-hand-side evaluations or ``max_wall_time`` seconds,
+    when a state, input or derivative is not finite (NaN/inf: the message names them), and
+    at an event storm (more than ``max_events`` events, or more than 100 within 1e-9 s:
+    a chattering switch). Ctrl-C (:class:`KeyboardInterrupt`) stops the run with a
+    :class:`~pog.errors.SimulationInterruptedError` whose ``partial`` is the
+    :class:`Result` computed so far (``partial.stats["interrupted"]`` is True).
     """
     from .compile import CompiledModel, compile_model
 
@@ -455,20 +462,37 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
             T, X, Q, records, stats = _run_fixed(cm, t0, t1, dt, x_init, u_of, u_const, w_of,
                                                  w_state, p, npw, user_events, internal,
                                                  internal_sched, sindex, max_steps,
-                                                 max_wall_time, progress_bar, bool(tv_items))
+                                                 max_wall_time, progress_bar, bool(tv_items),
+                                                 max_events=max_events)
         elif method == "rodas":
             T, X, Q, records, stats = _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of,
                                                  w_state, p, npw, rtol, atol, max_step,
                                                  first_step, user_events, internal,
                                                  internal_sched, sindex, t_eval, dt_out,
                                                  max_steps, max_wall_time, progress_bar,
-                                                 bool(tv_items))
+                                                 bool(tv_items), max_events=max_events)
         else:
             T, X, Q, records, stats = _run_variable(cm, method, t0, t1, x_init, u_of, w_of,
                                                     w_state, p, npw, rtol, atol, max_step,
                                                     first_step, user_events, internal,
                                                     internal_sched, sindex, t_eval, dt_out,
-                                                    max_steps, max_wall_time, progress_bar)
+                                                    max_steps, max_wall_time, progress_bar,
+                                                    max_events=max_events)
+    except _Interrupted as stopped:
+        T, X, Q, records, stats = stopped.parts
+        stats.update(interrupted=True, method=method, backend=cm.backend,
+                     wall_time=_time.perf_counter() - wall0)
+        t_stop = float(T[-1]) if len(T) else t0
+        try:
+            partial = _make_result(cm, T, X, Q, u_of, w_of, w_state, p, npw, records, stats,
+                                   energy, u_const=u_const, w_static=not tv_items)
+        except Exception:  # noqa: BLE001 - keep the interruption, even without samples
+            partial = None
+        raise SimulationInterruptedError(
+            f"simulation interrupted (Ctrl-C) after {len(T)} samples of ({t0:g}, {t1:g}) s",
+            time=t_stop, partial=partial,
+            hint="the samples computed up to there are in the error's .partial "
+                 "(stats['interrupted'] is True); run again to get the whole span") from None
     finally:
         progress_bar.close()
     stats["wall_time"] = _time.perf_counter() - wall0
@@ -587,6 +611,103 @@ def _offending(cm, t, x, u, p, w) -> dict[str, float]:
     return out
 
 
+#: an event storm: more than this many events within ``_STORM_WINDOW`` seconds (scaled by
+#: ``max(1, |t|)``, the resolution of time there) is a chattering switch, not physics
+_STORM_COUNT = 100
+_STORM_WINDOW = 1e-9
+
+
+def _check_storm(records, max_events, cm, t, x, u_of, p, w_of) -> None:
+    """Stop an event storm: more than ``max_events`` events in the run, or more than
+    ``_STORM_COUNT`` within ``_STORM_WINDOW`` s of simulated time."""
+    count = len(records)
+    if count <= _STORM_COUNT and count <= max_events:
+        return
+    recent = [r.name for r in records[-(_STORM_COUNT + 1):]]
+    name = max(set(recent), key=recent.count)
+    span = records[-1].time - records[-(_STORM_COUNT + 1)].time if count > _STORM_COUNT \
+        else math.inf
+    if count > max_events:
+        what = f"event storm: more than {max_events} events (mostly {name!r})"
+    elif span <= _STORM_WINDOW * max(1.0, abs(t)):
+        what = f"event storm: {_STORM_COUNT + 1} events of {name!r} within {span:.3g} s"
+    else:
+        return
+    raise SolverError(what, time=t, states=_offending(cm, t, x, u_of(t), p, w_of(t)),
+                      hint=f"event {name!r} chatters: a switch toggling back and forth "
+                           "wants hysteresis (or a deadband) in its switching condition; "
+                           "raise max_events only if so many events are genuine")
+
+
+def _nonfinite(cm, t, x, u_of, p, w_of) -> SolverError | None:
+    """A :class:`SolverError` naming what is not finite at ``(t, x)`` (states, inputs,
+    run-time values, derivatives), or None when everything is."""
+    t = float(t)
+    x = np.asarray(x, dtype=float)
+    parts, states = [], {}
+    bad_x = [i for i in range(cm.n) if not np.isfinite(x[i])]
+    if bad_x:
+        parts.append("state " + ", ".join(cm.state_names[i] for i in bad_x))
+        states = {cm.state_names[i]: float(x[i]) for i in bad_x}
+    try:
+        u = np.asarray(u_of(t), dtype=float).reshape(-1)
+        w = np.asarray(w_of(t), dtype=float).reshape(-1)
+    except Exception:  # noqa: BLE001 - diagnosis only
+        return None
+    bad_u = [cm.input_names[i] for i in range(min(len(u), len(cm.input_names)))
+             if not np.isfinite(u[i])]
+    if bad_u:
+        parts.append("input " + ", ".join(bad_u))
+    bad_w = [cm.runtime_names[i] for i in range(min(len(w), len(cm.runtime_names)))
+             if not np.isfinite(w[i])]
+    if bad_w:
+        parts.append("time-varying value " + ", ".join(bad_w))
+    if not bad_x:
+        try:
+            with np.errstate(all="ignore"):
+                d = np.asarray(cm.rhs(t, x, u, p, w), dtype=float).reshape(-1)
+        except Exception:  # noqa: BLE001 - diagnosis only
+            d = np.zeros(cm.n)
+        bad_d = [i for i in range(min(cm.n, len(d))) if not np.isfinite(d[i])]
+        if bad_d:
+            parts.append("derivative of " + ", ".join(cm.state_names[i] for i in bad_d))
+            states = {cm.state_names[i]: float(x[i]) for i in bad_d}
+    if not parts:
+        return None
+    return SolverError("non-finite values (NaN or inf): " + "; ".join(parts), time=t,
+                       states=states,
+                       hint="an input or time-varying parameter function returns NaN/inf, "
+                            "a parameter value is invalid (zero mass, negative root, division "
+                            "by zero), or the solution blows up (check signs and values)")
+
+
+class _Interrupted(Exception):
+    """KeyboardInterrupt inside a runner, with what it computed: ``parts`` is the runner's
+    usual ``(T, X, Q, records, stats)``."""
+
+    def __init__(self, parts):
+        super().__init__("interrupted")
+        self.parts = parts
+
+
+def _scipy_method(name: str, log: list):
+    """The scipy solver class ``name``, recording each accepted step ``(t, y)`` in ``log``
+    (so that an interrupted segment keeps what it computed)."""
+    import scipy.integrate as si
+
+    base = getattr(si, name)
+
+    class Recording(base):
+        def step(self):
+            msg = super().step()
+            if self.status != "failed":
+                log.append((float(self.t), np.array(self.y, dtype=float)))
+            return msg
+
+    Recording.__name__ = name
+    return Recording
+
+
 _BLAS_CONTROL: list = []
 
 
@@ -652,7 +773,8 @@ def _run_variable(*args, **kw):
 
 def _run_variable_impl(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, rtol, atol,
                        max_step, first_step, user_events, internal, internal_sched, sindex,
-                       t_eval, dt_out, max_steps, max_wall_time, progress):
+                       t_eval, dt_out, max_steps, max_wall_time, progress,
+                       max_events=10_000):
     from scipy.integrate import solve_ivp
 
     n = cm.n
@@ -678,6 +800,8 @@ def _run_variable_impl(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, 
             out = np.empty(n + npw)
             out[:n] = cm.rhs(t, x, u, p, w)
             out[n:] = cm.power_point(t, x, u, p, w)
+            if "bad" not in counter and not np.isfinite(out).all():
+                counter["bad"] = (t, z[:n].copy())
             return out
 
         def jac(t, z):
@@ -692,7 +816,10 @@ def _run_variable_impl(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, 
     else:
         def fun(t, z):
             check_budget(t)
-            return cm.rhs(t, z, u_of(t), p, w_of(t))
+            out = cm.rhs(t, z, u_of(t), p, w_of(t))
+            if "bad" not in counter and not np.isfinite(out).all():
+                counter["bad"] = (t, np.array(z, dtype=float))
+            return out
 
         def jac(t, z):
             counter["njev"] += 1
@@ -730,131 +857,178 @@ def _run_variable_impl(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, 
     si = 0
     if first_step is not None:
         kw["first_step"] = first_step
-    while t < t1:
-        t_next = sched[si][0] if si < len(sched) else t1
-        ev_list = []
-        for e, f in zip(zc, zc_fns):
-            def g(tt, zz, f=f):
-                return f(tt, zz[:n])
-            g.direction = e.direction
-            g.terminal = bool(e.terminal or e.reset is not None)
-            ev_list.append(g)
-        for k, d in enumerate(internal):
-            def g(tt, zz, k=k, d=d):
-                w = w_of(tt)
-                if "when" in d and any(w[int(i)] != v for i, v in d["when"].items()):
-                    return 1.0
-                return cm.events(tt, zz[:n], u_of(tt), p, w)[d["event"]]
-            g.direction = d.get("direction", 0)
-            g.terminal = True
-            ev_list.append(g)
-        seg_eval = None
-        if grid is not None:
-            lo = (grid >= t) if not T_parts else (grid > t)
-            seg_eval = np.append(grid[lo & (grid < t_next)], t_next)
-        try:
-            sol = solve_ivp(fun, (t, t_next), z, method=method, rtol=rtol, atol=atol_v,
-                            max_step=max_step, events=ev_list or None, t_eval=seg_eval,
-                            dense_output=False, **kw)
-        except _Budget as exc:
-            raise SolverError(f"simulation stopped: {exc}", time=t,
-                              states=_offending(cm, t, z[:n], u_of(t), p, w_of(t)),
-                              hint="the model may be stiff (use method='Radau' or 'BDF'), "
-                                   "raise max_steps / max_wall_time, or check for a "
-                                   "chattering event") from None
-        except ModelError:
-            raise
-        except (ValueError, FloatingPointError, ZeroDivisionError, OverflowError,
-                np.linalg.LinAlgError) as exc:
-            raise SolverError(f"solver {method} failed: {exc}", time=t,
-                              states=_offending(cm, t, z[:n], u_of(t), p, w_of(t)),
-                              hint="check parameter values and the initial state") from None
-        if sol.status == -1:
-            tf = float(sol.t[-1]) if len(sol.t) else t
-            zf = sol.y[:, -1] if sol.y.size else z
-            raise SolverError(f"solver {method} failed ({sol.message})", time=tf,
-                              states=_offending(cm, tf, zf[:n], u_of(tf), p, w_of(tf)),
-                              hint="the solution may blow up (check signs and parameter "
-                                   "values), or the model is stiff and needs 'Radau'/'BDF'"
-                                   " or a smaller max_step")
-        fired = None
-        if sol.status == 1:
-            best = np.inf
-            for k, te in enumerate(sol.t_events):
-                if len(te) and ev_list[k].terminal and te[-1] < best:
-                    best, fired = te[-1], k
-        if grid is None:
-            nsteps += len(sol.t) - 1
-            T_parts.append(sol.t)
-            X_parts.append(sol.y)
-        else:
-            # a segment with no requested output time comes back with empty lists
-            sol.t = np.asarray(sol.t, dtype=float)
-            sol.y = np.asarray(sol.y, dtype=float).reshape(len(z), len(sol.t))
-            keep = np.ones(len(sol.t), dtype=bool)
-            if fired is None and len(sol.t) and not np.any(grid == t_next):
-                keep[-1] = False  # the segment end was only asked for to carry the state
-            T_parts.append(sol.t[keep])
-            X_parts.append(sol.y[:, keep])
-        W_parts.append(np.repeat(w_state["w"][:, None], len(T_parts[-1]), axis=1))
-        for k, te in enumerate(sol.t_events or []):
-            if k < len(zc) and not ev_list[k].terminal:
-                for tk, yk in zip(te, sol.y_events[k]):
-                    records.append(EventRecord(zc[k].name, float(tk),
-                                               _Named(yk[:n], sindex).as_dict()))
-        if fired is not None:
-            te = float(sol.t_events[fired][-1])
-            ze = np.array(sol.y_events[fired][-1], dtype=float)
-            if fired < len(zc):
-                e = zc[fired]
-                records.append(EventRecord(e.name, te, _Named(ze[:n], sindex).as_dict()))
-                if e.reset is None:  # terminal, no reset: the run ends here
-                    z, t = ze, te
-                    break
-                ze[:n] = _apply_reset(e.reset, te, ze[:n], sindex, e.name)
-            else:
-                d = internal[fired - len(zc)]
-                records.append(EventRecord(d.get("name", "block event"), te,
-                                           _Named(ze[:n], sindex).as_dict()))
-                _apply_internal(d, w_state)
+    steps: list = []  # accepted steps of the segment being solved
+    solver_class = _scipy_method(method, steps)
+
+    def nonfinite_error(tf, zf):
+        err = _nonfinite(cm, tf, zf[:n], u_of, p, w_of)
+        if err is None and "bad" in counter:
+            tb, xb = counter["bad"]
+            err = _nonfinite(cm, tb, xb[:n], u_of, p, w_of)
+        return err
+
+    def finish():
+        T = np.concatenate(T_parts) if T_parts else np.array([t0])
+        X = np.concatenate(X_parts, axis=1) if X_parts else z[:, None]
+        Wd = np.concatenate(W_parts, axis=1) if W_parts else w_state["w"][:, None]
+        stats = dict(nfev=counter["nfev"], njev=counter["njev"], nsteps=nsteps)
+        w_state["history"] = Wd
+        return T, X[:n], X[n:], records, stats
+
+    seg = (t, z)
+    try:
+        while t < t1:
+            seg = (t, z)
+            steps.clear()
+            t_next = sched[si][0] if si < len(sched) else t1
+            ev_list = []
+            for e, f in zip(zc, zc_fns):
+                def g(tt, zz, f=f):
+                    return f(tt, zz[:n])
+                g.direction = e.direction
+                g.terminal = bool(e.terminal or e.reset is not None)
+                ev_list.append(g)
+            for k, d in enumerate(internal):
+                def g(tt, zz, k=k, d=d):
+                    w = w_of(tt)
+                    if "when" in d and any(w[int(i)] != v for i, v in d["when"].items()):
+                        return 1.0
+                    return cm.events(tt, zz[:n], u_of(tt), p, w)[d["event"]]
+                g.direction = d.get("direction", 0)
+                g.terminal = True
+                ev_list.append(g)
+            seg_eval = None
+            if grid is not None:
+                lo = (grid >= t) if not T_parts else (grid > t)
+                seg_eval = np.append(grid[lo & (grid < t_next)], t_next)
+            try:
+                sol = solve_ivp(fun, (t, t_next), z, method=solver_class, rtol=rtol,
+                                atol=atol_v,
+                                max_step=max_step, events=ev_list or None, t_eval=seg_eval,
+                                dense_output=False, **kw)
+            except _Budget as exc:
+                raise SolverError(f"simulation stopped: {exc}", time=t,
+                                  states=_offending(cm, t, z[:n], u_of(t), p, w_of(t)),
+                                  hint="the model may be stiff (use method='Radau' or 'BDF'), "
+                                       "raise max_steps / max_wall_time, or check for a "
+                                       "chattering event") from None
+            except ModelError:
+                raise
+            except (ValueError, FloatingPointError, ZeroDivisionError, OverflowError,
+                    np.linalg.LinAlgError) as exc:
+                tf, zf = steps[-1] if steps else (t, z)
+                err = nonfinite_error(tf, zf)
+                if err is not None:
+                    raise err from None
+                raise SolverError(f"solver {method} failed: {exc}", time=t,
+                                  states=_offending(cm, t, z[:n], u_of(t), p, w_of(t)),
+                                  hint="check parameter values and the initial state") from None
+            if sol.status == -1:
+                tf = float(sol.t[-1]) if len(sol.t) else t
+                zf = sol.y[:, -1] if sol.y.size else z
+                if steps:
+                    tf, zf = steps[-1]
+                err = nonfinite_error(tf, zf)
+                if err is not None:
+                    raise err from None
+                raise SolverError(f"solver {method} failed ({sol.message})", time=tf,
+                                  states=_offending(cm, tf, zf[:n], u_of(tf), p, w_of(tf)),
+                                  hint="the solution may blow up (check signs and parameter "
+                                       "values), or the model is stiff and needs 'Radau'/'BDF'"
+                                       " or a smaller max_step")
+            fired = None
+            if sol.status == 1:
+                best = np.inf
+                for k, te in enumerate(sol.t_events):
+                    if len(te) and ev_list[k].terminal and te[-1] < best:
+                        best, fired = te[-1], k
             if grid is None:
-                T_parts.append(np.array([te]))
-                X_parts.append(ze[:, None])
-                W_parts.append(w_state["w"][:, None].copy())
-            z, t = ze, te
-            if len(records) > 100000:
-                raise SolverError("more than 100000 events: the event chatters", time=te,
-                                  states=_offending(cm, te, z[:n], u_of(te), p, w_of(te)),
-                                  hint="add hysteresis to the switching condition")
-            continue
-        z = sol.y[:, -1].copy()
-        t = t_next
-        while si < len(sched) and sched[si][0] <= t:
-            tt, kind, obj = sched[si]
-            if kind == 0:
-                records.append(EventRecord(obj.name, tt, _Named(z[:n], sindex).as_dict()))
-                z = z.copy()
-                z[:n] = _apply_reset(obj.reset, tt, z[:n], sindex, obj.name)
-                if grid is None:
-                    T_parts.append(np.array([tt]))
-                    X_parts.append(z[:, None])
-                    W_parts.append(w_state["w"][:, None].copy())
+                nsteps += len(sol.t) - 1
+                T_parts.append(sol.t)
+                X_parts.append(sol.y)
             else:
-                records.append(EventRecord(obj.get("name", "scheduled"), tt,
-                                           _Named(z[:n], sindex).as_dict()))
-                _apply_internal(obj, w_state)
-            si += 1
-    T = np.concatenate(T_parts) if T_parts else np.array([t0])
-    X = np.concatenate(X_parts, axis=1) if X_parts else z[:, None]
-    Wd = np.concatenate(W_parts, axis=1) if W_parts else w_state["w"][:, None]
-    stats = dict(nfev=counter["nfev"], njev=counter["njev"], nsteps=nsteps)
-    w_state["history"] = Wd
-    return T, X[:n], X[n:], records, stats
+                # a segment with no requested output time comes back with empty lists
+                sol.t = np.asarray(sol.t, dtype=float)
+                sol.y = np.asarray(sol.y, dtype=float).reshape(len(z), len(sol.t))
+                keep = np.ones(len(sol.t), dtype=bool)
+                if fired is None and len(sol.t) and not np.any(grid == t_next):
+                    keep[-1] = False  # the segment end was only asked for to carry the state
+                T_parts.append(sol.t[keep])
+                X_parts.append(sol.y[:, keep])
+            W_parts.append(np.repeat(w_state["w"][:, None], len(T_parts[-1]), axis=1))
+            steps.clear()  # kept in T_parts now
+            for k, te in enumerate(sol.t_events or []):
+                if k < len(zc) and not ev_list[k].terminal:
+                    for tk, yk in zip(te, sol.y_events[k]):
+                        records.append(EventRecord(zc[k].name, float(tk),
+                                                   _Named(yk[:n], sindex).as_dict()))
+                    if len(te):
+                        _check_storm(records, max_events, cm, float(te[-1]),
+                                     sol.y_events[k][-1][:n], u_of, p, w_of)
+            if fired is not None:
+                te = float(sol.t_events[fired][-1])
+                ze = np.array(sol.y_events[fired][-1], dtype=float)
+                if fired < len(zc):
+                    e = zc[fired]
+                    records.append(EventRecord(e.name, te, _Named(ze[:n], sindex).as_dict()))
+                    if e.reset is None:  # terminal, no reset: the run ends here
+                        z, t = ze, te
+                        break
+                    ze[:n] = _apply_reset(e.reset, te, ze[:n], sindex, e.name)
+                else:
+                    d = internal[fired - len(zc)]
+                    records.append(EventRecord(d.get("name", "block event"), te,
+                                               _Named(ze[:n], sindex).as_dict()))
+                    _apply_internal(d, w_state)
+                if grid is None:
+                    T_parts.append(np.array([te]))
+                    X_parts.append(ze[:, None])
+                    W_parts.append(w_state["w"][:, None].copy())
+                z, t = ze, te
+                _check_storm(records, max_events, cm, te, z[:n], u_of, p, w_of)
+                continue
+            z = sol.y[:, -1].copy()
+            t = t_next
+            while si < len(sched) and sched[si][0] <= t:
+                tt, kind, obj = sched[si]
+                if kind == 0:
+                    records.append(EventRecord(obj.name, tt, _Named(z[:n], sindex).as_dict()))
+                    z = z.copy()
+                    z[:n] = _apply_reset(obj.reset, tt, z[:n], sindex, obj.name)
+                    if grid is None:
+                        T_parts.append(np.array([tt]))
+                        X_parts.append(z[:, None])
+                        W_parts.append(w_state["w"][:, None].copy())
+                else:
+                    records.append(EventRecord(obj.get("name", "scheduled"), tt,
+                                               _Named(z[:n], sindex).as_dict()))
+                    _apply_internal(obj, w_state)
+                si += 1
+    except KeyboardInterrupt:
+        if steps:
+            ts = np.array([seg[0]] + [a for a, _ in steps])
+            ys = np.column_stack([seg[1]] + [b for _, b in steps])
+            if grid is not None:
+                lo = (grid >= seg[0]) if not T_parts else (grid > seg[0])
+                tg = grid[lo & (grid <= ts[-1])]
+                ys = np.array([np.interp(tg, ts, row) for row in ys]).reshape(len(z), len(tg))
+                ts = tg
+            elif T_parts:
+                ts, ys = ts[1:], ys[:, 1:]
+            T_parts.append(ts)
+            X_parts.append(ys)
+            W_parts.append(np.repeat(w_state["w"][:, None], len(ts), axis=1))
+        raise _Interrupted(finish()) from None
+    return finish()
+
+
+#: steps per call of the compiled trapezoidal kernel
+_TRAP_CHUNK = 1000
 
 
 def _run_fixed(cm, t0, t1, dt, x_init, u_of, u_const, w_of, w_state, p, npw, user_events,
                internal, internal_sched, sindex, max_steps, max_wall_time, progress,
-               has_tv):
+               has_tv, max_events=10_000):
     """Fixed-step trapezoidal rule; events take effect at the end of the step in which they
     occur (the step sequence never depends on the solution)."""
     n = cm.n
@@ -916,79 +1090,106 @@ def _run_fixed(cm, t0, t1, dt, x_init, u_of, u_const, w_of, w_state, p, npw, use
     solver = _TrapPy(cm, p, dt) if not use_c else None
     Wd = np.repeat(w_state["w"][:, None], nsteps + 1, axis=1)
     w_state["history"] = Wd
-    while k < nsteps:
-        k_stop = sched[si][0] if si < len(sched) else nsteps
-        if use_c:
-            k_done = _trap_c(cm, T, X, Q, k, k_stop, u_of, w_of, p, npw, stats,
-                             bool(dirs), has_tv)
-        else:
-            k_done = k
-            while k_done < k_stop:
-                x1 = solver.step(T[k_done], X[:, k_done], u_of, w_of)
-                if x1 is None:
-                    raise SolverError("Newton iteration of the trapezoidal rule did not "
-                                      "converge", time=float(T[k_done]),
-                                      states=_offending(cm, T[k_done], X[:, k_done],
-                                                        u_of(T[k_done]), p, w_of(T[k_done])),
-                                      hint="reduce dt")
-                X[:, k_done + 1] = x1
-                if npw:
-                    ta, tb = T[k_done], T[k_done + 1]
-                    Pa = cm.power_point(ta, X[:, k_done], u_of(ta), p, w_of(ta))
-                    Pb = cm.power_point(tb, x1, u_of(tb), p, w_of(tb))
-                    Q[:, k_done + 1] = Q[:, k_done] + 0.5 * dt * (Pa + Pb)
-                k_done += 1
-                if dirs:
-                    g1 = g_all(k_done, x1)
-                    if any(crossed(a, b, d) for a, b, d in zip(g_prev, g1, dirs)):
-                        break
-                    g_prev = g1
-                if max_wall_time is not None and k_done % 1000 == 0 and \
-                        _time.perf_counter() - wall0 > max_wall_time:
-                    raise SolverError(f"wall time above {max_wall_time} s",
-                                      time=float(T[k_done]), hint="raise max_wall_time or dt")
-                if k_done % 2000 == 0:
-                    progress.update(T[k_done])
-        Wd[:, k + 1:k_done + 1] = w_state["w"][:, None]
-        k = k_done
-        if dirs:
-            g1 = g_all(k, X[:, k])
-            stop = False
-            for j, (a, b, d) in enumerate(zip(g_prev, g1, dirs)):
-                if crossed(a, b, d):
-                    x = X[:, k]
-                    if j < len(zc):
-                        e = zc[j]
-                        records.append(EventRecord(e.name, float(T[k]),
-                                                   _Named(x, sindex).as_dict()))
-                        if e.reset is not None:
-                            X[:, k] = _apply_reset(e.reset, T[k], x, sindex, e.name)
-                        elif e.terminal:
-                            stop = True
-                    else:
-                        d_ = internal[j - len(zc)]
-                        records.append(EventRecord(d_.get("name", "block event"), float(T[k]),
-                                                   _Named(x, sindex).as_dict()))
-                        _apply_internal(d_, w_state)
-            if stop:
-                w_state["history"] = Wd[:, :k + 1]
-                return T[:k + 1], X[:, :k + 1], Q[:, :k + 1], records, stats
-            g_prev = g_all(k, X[:, k])
-        while si < len(sched) and sched[si][0] <= k:
-            kk, kind, obj = sched[si]
-            if kind == 0:
-                records.append(EventRecord(obj.name, float(T[k]), _Named(X[:, k],
-                                                                          sindex).as_dict()))
-                X[:, k] = _apply_reset(obj.reset, T[k], X[:, k], sindex, obj.name)
+    reached = [0]  # the last step whose state (and energy) is computed
+    try:
+        while k < nsteps:
+            k_stop = sched[si][0] if si < len(sched) else nsteps
+            if use_c:
+                # in chunks, so that Ctrl-C loses at most one chunk of computed steps
+                k_done = _trap_c(cm, T, X, Q, k, min(k_stop, k + _TRAP_CHUNK), u_of, w_of, p,
+                                 npw, stats, bool(dirs), has_tv)
             else:
-                records.append(EventRecord(obj.get("name", "scheduled"), float(T[k]),
-                                           _Named(X[:, k], sindex).as_dict()))
-                _apply_internal(obj, w_state)
-            si += 1
-            if solver is not None:
-                solver.invalidate()
+                k_done = k
+                while k_done < k_stop:
+                    try:
+                        x1 = solver.step(T[k_done], X[:, k_done], u_of, w_of)
+                    except (ValueError, FloatingPointError, ZeroDivisionError,
+                            np.linalg.LinAlgError):
+                        x1 = None  # a non-finite Newton matrix: diagnosed below
+                    if x1 is None:
+                        err = _nonfinite(cm, T[k_done], X[:, k_done], u_of, p, w_of) or \
+                            _nonfinite(cm, T[k_done + 1], X[:, k_done], u_of, p, w_of)
+                        if err is not None:
+                            raise err
+                        raise SolverError("Newton iteration of the trapezoidal rule did not "
+                                          "converge", time=float(T[k_done]),
+                                          states=_offending(cm, T[k_done], X[:, k_done],
+                                                            u_of(T[k_done]), p, w_of(T[k_done])),
+                                          hint="reduce dt")
+                    X[:, k_done + 1] = x1
+                    if npw:
+                        ta, tb = T[k_done], T[k_done + 1]
+                        Pa = cm.power_point(ta, X[:, k_done], u_of(ta), p, w_of(ta))
+                        Pb = cm.power_point(tb, x1, u_of(tb), p, w_of(tb))
+                        Q[:, k_done + 1] = Q[:, k_done] + 0.5 * dt * (Pa + Pb)
+                    k_done += 1
+                    reached[0] = k_done
+                    if dirs:
+                        g1 = g_all(k_done, x1)
+                        if any(crossed(a, b, d) for a, b, d in zip(g_prev, g1, dirs)):
+                            break
+                        g_prev = g1
+                    if max_wall_time is not None and k_done % 1000 == 0 and \
+                            _time.perf_counter() - wall0 > max_wall_time:
+                        raise SolverError(f"wall time above {max_wall_time} s",
+                                          time=float(T[k_done]),
+                                          hint="raise max_wall_time or dt")
+                    if k_done % 2000 == 0:
+                        progress.update(T[k_done])
+            Wd[:, k + 1:k_done + 1] = w_state["w"][:, None]
+            if not np.isfinite(X[:, k:k_done + 1]).all():
+                j = k + int(np.argmin(np.isfinite(X[:, k:k_done + 1]).all(axis=0)))
+                err = _nonfinite(cm, T[j], X[:, j], u_of, p, w_of) or _nonfinite(
+                    cm, T[j - 1], X[:, j - 1], u_of, p, w_of) or SolverError(
+                    "non-finite state", time=float(T[j]), hint="reduce dt")
+                raise err
+            k = k_done
+            reached[0] = k
             if dirs:
+                g1 = g_all(k, X[:, k])
+                stop = False
+                for j, (a, b, d) in enumerate(zip(g_prev, g1, dirs)):
+                    if crossed(a, b, d):
+                        x = X[:, k]
+                        if j < len(zc):
+                            e = zc[j]
+                            records.append(EventRecord(e.name, float(T[k]),
+                                                       _Named(x, sindex).as_dict()))
+                            if e.reset is not None:
+                                X[:, k] = _apply_reset(e.reset, T[k], x, sindex, e.name)
+                            elif e.terminal:
+                                stop = True
+                        else:
+                            d_ = internal[j - len(zc)]
+                            records.append(EventRecord(d_.get("name", "block event"),
+                                                       float(T[k]), _Named(x, sindex).as_dict()))
+                            _apply_internal(d_, w_state)
+                        _check_storm(records, max_events, cm, float(T[k]), X[:, k], u_of, p,
+                                     w_of)
+                if stop:
+                    w_state["history"] = Wd[:, :k + 1]
+                    return T[:k + 1], X[:, :k + 1], Q[:, :k + 1], records, stats
                 g_prev = g_all(k, X[:, k])
+            while si < len(sched) and sched[si][0] <= k:
+                kk, kind, obj = sched[si]
+                if kind == 0:
+                    records.append(EventRecord(obj.name, float(T[k]), _Named(X[:, k],
+                                                                              sindex).as_dict()))
+                    X[:, k] = _apply_reset(obj.reset, T[k], X[:, k], sindex, obj.name)
+                else:
+                    records.append(EventRecord(obj.get("name", "scheduled"), float(T[k]),
+                                               _Named(X[:, k], sindex).as_dict()))
+                    _apply_internal(obj, w_state)
+                si += 1
+                if solver is not None:
+                    solver.invalidate()
+                if dirs:
+                    g_prev = g_all(k, X[:, k])
+    except KeyboardInterrupt:
+        kk = reached[0]
+        Wd[:, k + 1:kk + 1] = w_state["w"][:, None]
+        w_state["history"] = Wd[:, :kk + 1]
+        raise _Interrupted((T[:kk + 1], X[:, :kk + 1], Q[:, :kk + 1], records, stats)) from None
     return T, X, Q, records, stats
 
 
@@ -1115,7 +1316,7 @@ _RODAS_ERRORS = {
 
 def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, atol,
                max_step, first_step, user_events, internal, internal_sched, sindex, t_eval,
-               dt_out, max_steps, max_wall_time, progress, has_tv):
+               dt_out, max_steps, max_wall_time, progress, has_tv, max_events=10_000):
     """Drive the compiled Rodas4 kernel (``pog_rodas``) over ``(t0, t1)``: segments between
     scheduled events, restarts after zero crossings (with their resets and the block
     events' discrete updates), output at the grid or at every accepted step."""
@@ -1138,6 +1339,7 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
     ub = np.zeros(max(m, 1))
     wb = np.zeros(max(nw, 1))
     failure: list[BaseException] = []
+    first_bad: list[float] = []  # the first time an input or run-time value was not finite
     need_cb = (not u_const) or has_tv
 
     def uw(t):
@@ -1146,6 +1348,8 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
                 ub[:m] = u_of(t)
             if nw:
                 wb[:nw] = w_of(t)
+            if not first_bad and not (np.isfinite(ub).all() and np.isfinite(wb).all()):
+                first_bad.append(t)
             return 0
         except BaseException as exc:  # noqa: BLE001 - re-raised in Python below
             failure.append(exc)
@@ -1263,6 +1467,8 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
         t, zz = float(tio[0]), z[:n]
         if status == -5:
             exc = failure[0] if failure else RuntimeError("callback failed")
+            if isinstance(exc, KeyboardInterrupt):
+                raise KeyboardInterrupt
             if isinstance(exc, ModelError):
                 raise exc
             raise SolverError(f"an input, parameter or event function raised "
@@ -1275,6 +1481,11 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
                               states=_offending(cm, t, zz, u_of(t), p, w_of(t)),
                               hint="raise max_steps / max_wall_time, or check for a "
                                    "chattering event")
+        err = _nonfinite(cm, t, zz, u_of, p, w_of)
+        if err is None and first_bad:
+            err = _nonfinite(cm, first_bad[0], zz, u_of, p, w_of)
+        if err is not None:
+            raise err
         what, hint = _RODAS_ERRORS.get(status, ("failed", "try method='Radau'"))
         raise SolverError(f"solver rodas: {what}", time=t,
                           states=_offending(cm, t, zz, u_of(t), p, w_of(t)), hint=hint)
@@ -1286,86 +1497,92 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
                  P(evdir), P(evact, ip), P(grid_c), len(grid_c),
                  P(gidx, ip), P(Tout), P(Zout), cap, P(count, ip), P(stats_v), P(evout),
                  P(band["L_iperm"], ip), P(band["L_lpos"], ip), P(band["sparse"], ip))
+    def finish():
+        T = np.concatenate(T_parts) if T_parts else np.array([t0])
+        Z = np.concatenate(Z_parts, axis=0).T if Z_parts else z[:, None]
+        Wd = np.concatenate(W_parts, axis=1) if W_parts else w_state["w"][:, None]
+        w_state["history"] = Wd
+        stats = dict(nfev=int(stats_v[0]), njev=int(stats_v[1]), nsteps=int(stats_v[2]),
+                     nrejected=int(stats_v[3]), nlu=int(stats_v[4]),
+                     nlu_pivoting=int(stats_v[5]), band=(band["kl"], band["ku"]),
+                     sparse_lu=bool(band["sparse"][0]))
+        return T, Z[:n], Z[n:], records, stats
+
     stop = False
     t = t0
-    while t < t1 and not stop:
-        t_next = sched[si][0] if si < len(sched) else t1
-        while True:
-            refresh_masks()
-            if not need_cb:
-                if m:
-                    ub[:m] = u_of(t)
-                if nw:
-                    wb[:nw] = w_state["w"]
-            status = lib.pog_rodas(float(t_next), *args_tail)
-            t = float(tio[0])
-            if status < 0:
+    try:
+        while t < t1 and not stop:
+            t_next = sched[si][0] if si < len(sched) else t1
+            while True:
+                refresh_masks()
+                if not need_cb:
+                    if m:
+                        ub[:m] = u_of(t)
+                    if nw:
+                        wb[:nw] = w_state["w"]
+                status = lib.pog_rodas(float(t_next), *args_tail)
+                t = float(tio[0])
+                if status < 0:
+                    flush()
+                    fail(status)
+                if status == 2 or status == 3:
+                    flush()
+                    progress.update(t)
+                    if max_wall_time is not None and \
+                            _time.perf_counter() - wall0 > max_wall_time:
+                        raise SolverError("simulation stopped: wall time above "
+                                          f"{max_wall_time} s",
+                                          time=t, states=_offending(cm, t, z[:n], u_of(t), p,
+                                                                    w_of(t)),
+                                          hint="raise max_wall_time, or check for a chattering "
+                                               "event")
+                    continue
                 flush()
-                fail(status)
-            if status == 2 or status == 3:
-                flush()
-                progress.update(t)
-                if max_wall_time is not None and _time.perf_counter() - wall0 > max_wall_time:
-                    raise SolverError(f"simulation stopped: wall time above {max_wall_time} s",
-                                      time=t, states=_offending(cm, t, z[:n], u_of(t), p,
-                                                                w_of(t)),
-                                      hint="raise max_wall_time, or check for a chattering "
-                                           "event")
-                continue
-            flush()
-            if status == 0:
-                break
-            # status 1: an event at te = t with the state z (before any reset)
-            k = int(evout[1])
-            if k < nint:
-                d = by_fn[k]
-                records.append(EventRecord(d.get("name", "block event"), t,
-                                           _Named(z[:n], sindex).as_dict()))
-                _apply_internal(d, w_state)
-            else:
-                e = zc[k - nint]
-                records.append(EventRecord(e.name, t, _Named(z[:n], sindex).as_dict()))
-                if e.reset is not None:
-                    z[:n] = _apply_reset(e.reset, t, z[:n].copy(), sindex, e.name)
-                elif e.terminal:
-                    stop = True
+                if status == 0:
                     break
-            if grid is None:
-                T_parts.append(np.array([t]))
-                Z_parts.append(z[None, :].copy())
-                W_parts.append(w_state["w"][:, None].copy())
-            if len(records) > 100000:
-                raise SolverError("more than 100000 events: the event chatters", time=t,
-                                  states=_offending(cm, t, z[:n], u_of(t), p, w_of(t)),
-                                  hint="add hysteresis to the switching condition")
-            if t >= t_next:
+                # status 1: an event at te = t with the state z (before any reset)
+                k = int(evout[1])
+                if k < nint:
+                    d = by_fn[k]
+                    records.append(EventRecord(d.get("name", "block event"), t,
+                                               _Named(z[:n], sindex).as_dict()))
+                    _apply_internal(d, w_state)
+                else:
+                    e = zc[k - nint]
+                    records.append(EventRecord(e.name, t, _Named(z[:n], sindex).as_dict()))
+                    if e.reset is not None:
+                        z[:n] = _apply_reset(e.reset, t, z[:n].copy(), sindex, e.name)
+                    elif e.terminal:
+                        stop = True
+                        break
+                if grid is None:
+                    T_parts.append(np.array([t]))
+                    Z_parts.append(z[None, :].copy())
+                    W_parts.append(w_state["w"][:, None].copy())
+                _check_storm(records, max_events, cm, t, z[:n], u_of, p, w_of)
+                if t >= t_next:
+                    break
+            if stop:
                 break
-        if stop:
-            break
-        t = t_next
-        while si < len(sched) and sched[si][0] <= t:
-            tt, kind, obj = sched[si]
-            if kind == 0:
-                records.append(EventRecord(obj.name, tt, _Named(z[:n], sindex).as_dict()))
-                z[:n] = _apply_reset(obj.reset, tt, z[:n].copy(), sindex, obj.name)
-            else:
-                records.append(EventRecord(obj.get("name", "scheduled"), tt,
-                                           _Named(z[:n], sindex).as_dict()))
-                _apply_internal(obj, w_state)
-            if grid is None:
-                T_parts.append(np.array([tt]))
-                Z_parts.append(z[None, :].copy())
-                W_parts.append(w_state["w"][:, None].copy())
-            si += 1
-    T = np.concatenate(T_parts) if T_parts else np.array([t0])
-    Z = np.concatenate(Z_parts, axis=0).T if Z_parts else z[:, None]
-    Wd = np.concatenate(W_parts, axis=1) if W_parts else w_state["w"][:, None]
-    w_state["history"] = Wd
-    stats = dict(nfev=int(stats_v[0]), njev=int(stats_v[1]), nsteps=int(stats_v[2]),
-                 nrejected=int(stats_v[3]), nlu=int(stats_v[4]),
-                 nlu_pivoting=int(stats_v[5]), band=(band["kl"], band["ku"]),
-                 sparse_lu=bool(band["sparse"][0]))
-    return T, Z[:n], Z[n:], records, stats
+            t = t_next
+            while si < len(sched) and sched[si][0] <= t:
+                tt, kind, obj = sched[si]
+                if kind == 0:
+                    records.append(EventRecord(obj.name, tt, _Named(z[:n], sindex).as_dict()))
+                    z[:n] = _apply_reset(obj.reset, tt, z[:n].copy(), sindex, obj.name)
+                else:
+                    records.append(EventRecord(obj.get("name", "scheduled"), tt,
+                                               _Named(z[:n], sindex).as_dict()))
+                    _apply_internal(obj, w_state)
+                if grid is None:
+                    T_parts.append(np.array([tt]))
+                    Z_parts.append(z[None, :].copy())
+                    W_parts.append(w_state["w"][:, None].copy())
+                si += 1
+    except KeyboardInterrupt:
+        flush()
+        raise _Interrupted(finish()) from None
+    return finish()
 
 
 def _resample(T, X, Q, t_eval, dt_out, t0, t1):

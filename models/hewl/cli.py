@@ -101,7 +101,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="a Dask scheduler (tcp://host:8786); needs pip install -e \".[dask]\"")
     w.add_argument("--out", default="hewl-sweep",
                    help="output folder (default ./hewl-sweep); an unfinished study there "
-                        "resumes")
+                        "resumes, a finished one is kept (the new study goes to "
+                        "hewl-sweep-2, ...) unless --force")
+    w.add_argument("--force", action="store_true",
+                   help="write into the output folder even if it holds a finished study")
     w.add_argument("--no-figures", action="store_true", help="skip the plots")
     w.set_defaults(func=_sweep)
 
@@ -136,6 +139,16 @@ def output_folder(path: str, force: bool) -> pathlib.Path:
     new = pathlib.Path(f"{path}-{k}")
     print(f"hewl: {out} exists; writing to {new} (use --force to overwrite)", file=sys.stderr)
     return new
+
+
+def sweep_folder(path: str, force: bool) -> pathlib.Path:
+    """The folder of ``hewl sweep``: ``path`` itself when it is new, holds an unfinished
+    study (``cases.csv`` without ``best.json``: it resumes) or ``force``; otherwise, a
+    finished study being there, the first free ``path-2``, ``path-3``…"""
+    out = pathlib.Path(path)
+    if force or not (out / "best.json").exists():
+        return out
+    return output_folder(path, False)
 
 
 def _simulate(args) -> int:
@@ -185,11 +198,13 @@ def _sweep(args) -> int:
     if not args.param:
         raise pog.StudyError("hewl sweep needs at least one --param NAME=LO:HI:N",
                              where="--param", hint="e.g. --param st.C_s=30:70:5")
-    files = run_sweep(args.param, out=args.out, samples=args.samples, seed=args.seed,
-                      cycle=args.cycle, kind=args.model, base=parse_overrides(args.set),
+    base = parse_overrides(args.set)
+    out = sweep_folder(args.out, args.force)
+    files = run_sweep(args.param, out=out, samples=args.samples, seed=args.seed,
+                      cycle=args.cycle, kind=args.model, base=base,
                       workers=args.workers, scheduler=args.scheduler,
                       figures=not args.no_figures)
-    print(f"wrote {', '.join(f.name for f in files)} to {args.out}")
+    print(f"wrote {', '.join(f.name for f in files)} to {out}")
     return 0
 
 

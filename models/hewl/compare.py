@@ -255,11 +255,29 @@ def write_sensitivity(rows: list[Mapping[str, Any]], out: str | os.PathLike, *,
     files = [_atomic_write(out / "sensitivity.csv", "\n".join(lines) + "\n"),
              _atomic_write(out / "sensitivity.md", sensitivity_md(rows))]
     if figures:
-        tmp = out / ".sensitivity.partial.png"
-        _fig_sensitivity(rows).savefig(tmp, dpi=110)
-        os.replace(tmp, out / "sensitivity.png")
-        files.append(out / "sensitivity.png")
+        files.append(_atomic_figure(_fig_sensitivity(rows), out / "sensitivity.png"))
     return files
+
+
+def _atomic_figure(fig, path: pathlib.Path) -> pathlib.Path:
+    """Save ``fig`` to ``path`` through a temporary file and a rename, so that a broken
+    run never leaves a truncated image under the final name."""
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial.png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        try:
+            import matplotlib.pyplot as plt
+            plt.close(fig)
+        except Exception:  # noqa: BLE001 - closing is housekeeping only
+            pass
+    return path
 
 
 def table_md(result: Mapping[str, Any]) -> str:
@@ -417,8 +435,5 @@ def write_comparison(result: Mapping[str, Any], runs, out: str | os.PathLike, *,
         for name, fig in (("operating_points.png", _fig_bsfc(runs, eng)),
                           ("cumulative_fuel.png", _fig_fuel(runs, result)),
                           ("energy_flow.png", _fig_energy(result))):
-            tmp = out / f".{name}.partial.png"
-            fig.savefig(tmp, dpi=110)
-            os.replace(tmp, out / name)
-            files.append(out / name)
+            files.append(_atomic_figure(fig, out / name))
     return files
