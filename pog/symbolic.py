@@ -433,6 +433,8 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     stores = [b for b in blocks if b.role == "storage"]
     sources = [b for b in blocks if b.role == "source"]
     _check_coefficients(graph, stores)
+    _check_dissipation(graph, [b for b in blocks if b.role == "static"
+                               and hasattr(b, "coefficient")])
 
     tv_params = {p.name.replace(".", "__"): p.symbol for p in graph.parameters.values()
                  if p.time_varying}
@@ -697,6 +699,42 @@ def _check_coefficients(graph: Graph, stores: Iterable[Node]) -> None:
                     f"{where}: energy coefficient is not positive with the given values "
                     f"(smallest eigenvalue {ev.min():.6g}; parameters {', '.join(bad) or '-'})",
                     where=b.name, hint="check the parameter values and their signs")
+
+
+def _check_dissipation(graph: Graph, statics: Iterable[Node]) -> None:
+    """Linear static blocks must dissipate: ``β`` symmetric positive semidefinite. Judged
+    numerically with the given values, else by sign with parameters taken as positive, so
+    that ``-b_m`` or a value ``R_a = -1`` is an error rather than a silently active model."""
+    import numpy as np
+
+    values = {p.symbol: p.value for p in graph.parameters.values()
+              if p.value is not None and not p.time_varying}
+    hint = ("a static block takes power out (friction, damping, resistance >= 0); "
+            "a source of power is a source block")
+    for b in statics:
+        beta = b.coefficient
+        where = f"node {b.name!r}"
+        if not beta.is_symmetric():
+            raise CoefficientError(f"{where}: dissipation coefficient is not symmetric",
+                                   where=b.name, hint=hint)
+        for i in range(beta.rows):
+            d = beta[i, i].xreplace({s: sp.Dummy(s.name, positive=True)
+                                     for s in beta[i, i].free_symbols})
+            if d.is_negative:
+                raise CoefficientError(f"{where}: dissipation coefficient {beta[i, i]} is "
+                                       "negative", where=b.name, hint=hint)
+        num = beta.xreplace(values)
+        if not num.free_symbols and not num.atoms(sp.core.function.AppliedUndef):
+            try:
+                ev = np.linalg.eigvalsh(np.array(num.evalf(), dtype=float))
+            except (TypeError, ValueError):
+                continue
+            if ev.min() < -1e-12 * max(1.0, float(np.abs(ev).max())):
+                bad = sorted(s.name for s in beta.free_symbols)
+                raise CoefficientError(
+                    f"{where}: dissipation coefficient is negative with the given values "
+                    f"(smallest eigenvalue {ev.min():.6g}; parameters {', '.join(bad) or '-'})",
+                    where=b.name, hint=hint)
 
 
 def _collect_parameters(graph: Graph, doks, exprs, states, inputs) -> dict[str, Parameter]:

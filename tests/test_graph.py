@@ -222,3 +222,14 @@ def test_copy_is_independent():
     h.add(pog.Damper("extra", "c"))
     h.connect("J1", "extra")
     assert "extra" not in g and "extra" in h
+
+
+@pytest.mark.parametrize("coef, value", [("-b_1", None), ("b_1", -0.5), (-2, None)])
+def test_negative_dissipation_is_an_error(coef, value):
+    """A static block with β < 0 would be an active element in disguise."""
+    g = pog.Graph()
+    g.parameter("b_1", value)
+    g.add(pog.EffortSource("T"), pog.Inertia("J", "J_1"), pog.Damper("d", coef))
+    g.chain("T", "J", "d")
+    with pytest.raises(pog.CoefficientError, match="'d'.*negative"):
+        pog.derive(g)

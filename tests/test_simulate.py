@@ -256,11 +256,12 @@ def test_step_budget_raises_with_time_and_states(cache):
 
 def test_blow_up_is_reported(cache):
     """Negative damping of a huge size makes the solution explode; the solver stops with
-    a SolverError (RK45 step size collapses or the budget ends)."""
-    cm = compile_model(pog.derive(msd_graph(b=-1e4)), backend="numpy", cache_dir=cache)
+    a SolverError (RK45 step size collapses or the budget ends). derive refuses a negative
+    damper, so the value comes in at run time, past the model's checks."""
+    cm = compile_model(pog.derive(msd_graph(b=1.0)), backend="numpy", cache_dir=cache)
     with pytest.raises(SolverError):
         simulate(cm, (0, 100), {"v": 1.0}, inputs={"F_in": 0.0}, method="Radau",
-                 max_steps=20000)
+                 params={"b": -1e4}, max_steps=20000)
 
 
 def test_wall_time_budget(cache):

@@ -440,11 +440,12 @@ def test_block_events_hysteresis(cache):
 
 def test_blow_up_stops_with_solver_error(cache):
     """Negative damping of a huge size: the solution explodes; the solver stops with the
-    time and the offending states, never a hang."""
-    cm = compile_model(pog.derive(msd_graph(b=-1e4)), backend="c", cache_dir=cache)
+    time and the offending states, never a hang. (derive refuses a negative damper, so the
+    value comes in at run time.)"""
+    cm = compile_model(pog.derive(msd_graph(b=1.0)), backend="c", cache_dir=cache)
     with pytest.raises(SolverError) as info:
         simulate(cm, (0, 100), {"v": 1.0}, inputs={"F_in": 0.0}, method="rodas",
-                 max_steps=200_000)
+                 params={"b": -1e4}, max_steps=200_000)
     err = info.value
     assert err.time is not None and 0 <= err.time < 100
     assert err.states

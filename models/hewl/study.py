@@ -39,7 +39,8 @@ from .control import closed_loop
 from .cycle import load_cycle
 from .params import check_value, defaults
 from .plant import KINDS, plant_model
-from .simulation import DT_OUT, _columns, _runtime, _summary, initial_state, strategy_from
+from .simulation import (DT_OUT, _atomic_write, _columns, _runtime, _summary, initial_state,
+                         strategy_from)
 from .strategy import MODES
 
 __all__ = ["HewlCase", "METRICS", "FAST", "ModeTable", "run_case", "run_sweep", "parse_axis",
@@ -301,8 +302,9 @@ def run_sweep(params: list[str], *, out, samples: int | None = None, seed: int =
                "failures": [{"case_id": r["case_id"], "error": r["error"],
                              "params": {n: r[n] for n in space.names}}
                             for r in res.failed]}
-    (out / "best.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    files.append(out / "best.json")
+    # best.json marks a finished study (hewl sweep will not write into its folder again):
+    # it must never look complete before it is
+    files.append(_atomic_write(out / "best.json", json.dumps(summary, indent=2) + "\n"))
     lines = [f"# HEWL sweep: {kind} model, cycle {cycle!r}", "",
              f"{len(res)} cases ({space.kind}), {len(res.failed)} failed.", "",
              "| metric | best | value | " + " | ".join(space.names) + " |",
@@ -310,8 +312,7 @@ def run_sweep(params: list[str], *, out, samples: int | None = None, seed: int =
     for m, b in best.items():
         lines.append(f"| {m} | {b['best']} | {b['value']:.6g} | " +
                      " | ".join(f"{b['params'][n]:.6g}" for n in space.names) + " |")
-    (out / "best.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
-    files.append(out / "best.md")
+    files.append(_atomic_write(out / "best.md", "\n".join(lines) + "\n"))
     if figures and res.ok:
         files += _plots(res, space, out, grid_axes=samples is None)
     return files
