@@ -59,3 +59,15 @@ def test_malformed_cycles_are_located(text, line, col, words):
 def test_missing_file_lists_shipped_cycles():
     with pytest.raises(pog.ModelFileError, match="realistic"):
         load_cycle("no_such_cycle")
+
+
+def test_absurd_duration_is_refused_not_sampled():
+    with pytest.raises(pog.ModelFileError, match="longest cycle") as e:
+        loads_cycle("t [s],v [m/s]\n0,0\n1e308,0\n", source="big.csv")
+    assert e.value.line == 3
+
+
+def test_value_out_of_range_after_unit_conversion():
+    with pytest.raises(pog.ModelFileError, match="out of range") as e:
+        loads_cycle("t [s],v [m/s],P_pp [kW]\n0,0,1e307\n1,0,1\n", source="p.csv")
+    assert (e.value.line, e.value.column) == (2, 3)

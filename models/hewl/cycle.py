@@ -40,6 +40,9 @@ CHANNELS: Mapping[str, tuple[str, str, bool]] = {
     "M": ("kg", "step", False),
 }
 GEARS = (-3, -2, -1, 0, 1, 2, 3, 4)
+#: longest cycle accepted (s): a day of work; beyond, a typo (a time in ms read as s) would
+#: ask for more samples than memory holds
+MAX_DURATION = 86_400.0
 _HEADER = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[([^\]]*)\])?\s*$")
 
 
@@ -193,6 +196,8 @@ def loads_cycle(text: str, *, source: str = "<cycle>", name: str = "cycle",
                     raise err(f"unknown gear {cell!r}", line_no, j,
                               hint="gears: +1..+4 forward, -1..-3 reverse, 0 shuttle shift")
             row[cname] = val * factor
+            if not math.isfinite(row[cname]):  # finite as written, beyond range in SI
+                raise err(f"{cname}: {cell!r} is out of range in SI units", line_no, j)
             if cname == "M" and row[cname] <= 0:
                 raise err(f"vehicle mass {cell!r} is not positive", line_no, j)
             if cname == "P_pp" and row[cname] < 0:
@@ -201,6 +206,10 @@ def loads_cycle(text: str, *, source: str = "<cycle>", name: str = "cycle",
         t = row["t"]
         if t < 0:
             raise err(f"time {t:g} s is negative", line_no, 1)
+        if t > MAX_DURATION:
+            raise err(f"time {t:g} s is beyond the longest cycle accepted "
+                      f"({MAX_DURATION:g} s)", line_no, names.index("t") + 1,
+                      hint="times are in the unit of the t column's header, e.g. t [s]")
         if t <= last_t:
             raise err(f"time {t:g} s does not increase (previous {last_t:g} s)", line_no,
                       names.index("t") + 1, hint="times must be strictly increasing")
