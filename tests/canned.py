@@ -99,3 +99,28 @@ def planetary_elastic() -> pog.Graph:
     g.connect("J", "B_J")
     g.connect("R", "B_K")
     return g
+
+
+def rc_graph(R=2.0, C=0.5) -> pog.Graph:
+    """A capacitor ``C`` (state ``v``) discharging through a resistor ``R``."""
+    g = pog.Graph("rc")
+    g.parameter("C", C)
+    g.parameter("R", R)
+    g.add(pog.Capacitor("c", "C", state="v"), pog.Resistor("r", "1/R"))
+    g.connect("c", "r")
+    return g
+
+
+def msd_graph(M=2.0, K=50.0, b=0.3) -> pog.Graph:
+    """Mass ``M`` (state ``v``) on a spring ``K`` (state ``F_k``) and a damper ``b``, driven
+    by the force ``F_in``."""
+    g = pog.Graph("msd")
+    g.parameter("M", M)
+    g.parameter("K", K)
+    g.parameter("b", b)
+    g.add(pog.EffortSource("F", input="F_in"), pog.Mass("m", "M", state="v"),
+          pog.Spring("k", "K", state="F_k"), pog.Damper("d", "b"))
+    g.connect("F", "m")
+    g.connect("m", "k")
+    g.connect("m", "d")
+    return g

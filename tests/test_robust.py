@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import pog
+from canned import msd_graph as _msd
 from pog.compile import _find_cc, compile_model
 from pog.errors import SimulationInterruptedError, SolverError
 from pog.simulate import Result, ZeroCrossing, simulate
@@ -33,23 +34,10 @@ METHOD_CASES = [
 ]
 
 
-def msd_graph():
-    g = pog.Graph("msd")
-    g.parameter("M", M)
-    g.parameter("K", K)
-    g.parameter("b", B)
-    g.add(pog.EffortSource("F", input="F_in"), pog.Mass("m", "M", state="v"),
-          pog.Spring("k", "K", state="F_k"), pog.Damper("d", "b"))
-    g.connect("F", "m")
-    g.connect("m", "k")
-    g.connect("m", "d")
-    return g
-
-
 @pytest.fixture(scope="module")
 def models(tmp_path_factory):
     cache = tmp_path_factory.mktemp("robustcache")
-    m = pog.derive(msd_graph())
+    m = pog.derive(_msd(M, K, B))
     out = {"numpy": compile_model(m, backend="numpy")}
     if HAVE_CC:
         out["c"] = compile_model(m, backend="c", cache_dir=cache)

@@ -9,33 +9,12 @@ import numpy as np
 import pytest
 
 import pog
+from canned import msd_graph, rc_graph
 from pog.compile import compile_model
 from pog.errors import ModelError, ParameterError, SignalError, SolverError
 from pog.simulate import Scheduled, ZeroCrossing, simulate
 
 VARIABLE = ["Radau", "BDF", "LSODA", "RK45"]
-
-
-def rc_graph(R=2.0, C=0.5):
-    g = pog.Graph("rc")
-    g.parameter("C", C)
-    g.parameter("R", R)
-    g.add(pog.Capacitor("c", "C", state="v"), pog.Resistor("r", "1/R"))
-    g.connect("c", "r")
-    return g
-
-
-def msd_graph(M=2.0, K=50.0, b=0.3):
-    g = pog.Graph("msd")
-    g.parameter("M", M)
-    g.parameter("K", K)
-    g.parameter("b", b)
-    g.add(pog.EffortSource("F", input="F_in"), pog.Mass("m", "M", state="v"),
-          pog.Spring("k", "K", state="F_k"), pog.Damper("d", "b"))
-    g.connect("F", "m")
-    g.connect("m", "k")
-    g.connect("m", "d")
-    return g
 
 
 @pytest.fixture(scope="module")
