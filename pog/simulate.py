@@ -510,6 +510,20 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
                         u_const=u_const, w_static=not tv_items)
 
 
+def _output_grid(t0: float, t1: float, t_eval, dt_out) -> np.ndarray | None:
+    """The output times: ``t_eval``, or every ``dt_out`` from ``t0`` with ``t1`` last, or
+    ``None`` (every solver step)."""
+    if t_eval is not None:
+        return np.asarray(t_eval, dtype=float)
+    if dt_out is None:
+        return None
+    k = int(math.floor((t1 - t0) / dt_out + 1e-9))
+    grid = t0 + dt_out * np.arange(k + 1)
+    if grid[-1] < t1 - 1e-12 * max(1, abs(t1)):
+        grid = np.append(grid, t1)
+    return grid
+
+
 def _schedule(user_events, internal_sched, t0: float, t1: float) -> list[tuple[float, int, Any]]:
     """Scheduled times inside ``(t0, t1)``, sorted: ``(t, 0, user Scheduled event)`` before
     ``(t, 1, internal action of a block)`` at the same time."""
@@ -829,14 +843,7 @@ def _run_variable_impl(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, 
     zc = [e for e in user_events if isinstance(e, ZeroCrossing)]
     zc_fns = [_event_function(e, cm, sindex) for e in zc]
 
-    grid = None
-    if t_eval is not None:
-        grid = np.asarray(t_eval, dtype=float)
-    elif dt_out is not None:
-        k = int(math.floor((t1 - t0) / dt_out + 1e-9))
-        grid = t0 + dt_out * np.arange(k + 1)
-        if grid[-1] < t1 - 1e-12 * max(1, abs(t1)):
-            grid = np.append(grid, t1)
+    grid = _output_grid(t0, t1, t_eval, dt_out)
 
     T_parts, X_parts, W_parts = [], [], []
     records: list[EventRecord] = []
@@ -1394,14 +1401,7 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
 
     sched = _schedule(user_events, internal_sched, t0, t1)
 
-    grid = None
-    if t_eval is not None:
-        grid = np.asarray(t_eval, dtype=float)
-    elif dt_out is not None:
-        k = int(math.floor((t1 - t0) / dt_out + 1e-9))
-        grid = t0 + dt_out * np.arange(k + 1)
-        if grid[-1] < t1 - 1e-12 * max(1, abs(t1)):
-            grid = np.append(grid, t1)
+    grid = _output_grid(t0, t1, t_eval, dt_out)
     z = np.ascontiguousarray(np.concatenate([x_init, np.zeros(npw)]))
     T_parts: list[np.ndarray] = []
     Z_parts: list[np.ndarray] = []

@@ -124,3 +124,22 @@ def msd_graph(M=2.0, K=50.0, b=0.3) -> pog.Graph:
     g.connect("m", "k")
     g.connect("m", "d")
     return g
+
+
+def chain_graph(N: int, K: float = 1e5) -> pog.Graph:
+    """N inertias with dampers to ground, joined by N − 1 springs ``K``, torque on the first."""
+    g = pog.Graph(f"chain{N}")
+    g.parameter("J", 0.01)
+    g.parameter("K", K)
+    g.parameter("b", 0.1)
+    g.add(pog.EffortSource("T", input="T_in"))
+    prev = "T"
+    for i in range(N):
+        g.add(pog.Inertia(f"J{i}", "J", state=f"w{i}"), pog.Damper(f"b{i}", "b"))
+        g.connect(prev, f"J{i}")
+        g.connect(f"J{i}", f"b{i}")
+        if i < N - 1:
+            g.add(pog.Spring(f"K{i}", "K", state=f"F{i}"))
+            g.connect(f"J{i}", f"K{i}")
+            prev = f"K{i}"
+    return g

@@ -14,6 +14,7 @@ import pytest
 import sympy as sp
 
 import pog
+from canned import chain_graph
 from pog.compile import compile_model, spec_from_model, cache_dir
 from pog.errors import ModelError, ParameterError
 
@@ -216,26 +217,8 @@ def test_cache_dir_from_environment(tmp_path, monkeypatch):
     assert cache_dir() == tmp_path / "xdg" / "pog"
 
 
-def _chain_graph(N):
-    g = pog.Graph(f"chain{N}")
-    g.parameter("J", 0.01)
-    g.parameter("K", 1e4)
-    g.parameter("b", 0.1)
-    g.add(pog.EffortSource("T", input="T_in"))
-    prev = "T"
-    for i in range(N):
-        g.add(pog.Inertia(f"J{i}", "J", state=f"w{i}"), pog.Damper(f"b{i}", "b"))
-        g.connect(prev, f"J{i}")
-        g.connect(f"J{i}", f"b{i}")
-        if i < N - 1:
-            g.add(pog.Spring(f"K{i}", "K", state=f"F{i}"))
-            g.connect(f"J{i}", f"K{i}")
-            prev = f"K{i}"
-    return g
-
-
 def test_large_model_uses_sparse_algebra(tmp_path):
-    m = pog.derive(_chain_graph(70))  # 139 states
+    m = pog.derive(chain_graph(70, K=1e4))  # 139 states
     cm = compile_model(m, backend="numpy", cache_dir=tmp_path)
     assert cm.sparse
     p = cm.parameter_vector()

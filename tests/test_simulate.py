@@ -296,8 +296,8 @@ def test_model_is_compiled_on_the_fly(tmp_path):
 def test_sparse_chain_radau(cache):
     """A 139-state chain runs with the sparse Jacobian; a uniform speed is a rest state
     of the undamped-to-ground chain when no torque acts (b = 0)."""
-    from test_compile import _chain_graph
-    g = _chain_graph(70)
+    from canned import chain_graph
+    g = chain_graph(70, K=1e4)
     g.set_value("b", 0.0)
     cm = compile_model(pog.derive(g), backend="numpy", cache_dir=cache)
     assert cm.sparse

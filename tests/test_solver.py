@@ -10,32 +10,13 @@ import numpy as np
 import pytest
 
 import pog
-from canned import msd_graph, rc_graph
+from canned import chain_graph, msd_graph, rc_graph
 from pog.blocks import PI, ClosedLoop, Constant, Gain, Hysteresis, Sum
 from pog.compile import _find_cc, compile_model
 from pog.errors import SignalError, SolverError
 from pog.simulate import Scheduled, ZeroCrossing, simulate
 
 pytestmark = pytest.mark.skipif(_find_cc() is None, reason="needs a C compiler")
-
-
-def chain_graph(N):
-    """N inertias with dampers to ground, joined by N − 1 springs, torque on the first."""
-    g = pog.Graph(f"chain{N}")
-    g.parameter("J", 0.01)
-    g.parameter("K", 1e5)
-    g.parameter("b", 0.1)
-    g.add(pog.EffortSource("T", input="T_in"))
-    prev = "T"
-    for i in range(N):
-        g.add(pog.Inertia(f"J{i}", "J", state=f"w{i}"), pog.Damper(f"b{i}", "b"))
-        g.connect(prev, f"J{i}")
-        g.connect(f"J{i}", f"b{i}")
-        if i < N - 1:
-            g.add(pog.Spring(f"K{i}", "K", state=f"F{i}"))
-            g.connect(f"J{i}", f"K{i}")
-            prev = f"K{i}"
-    return g
 
 
 @pytest.fixture(scope="module")
