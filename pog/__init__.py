@@ -21,6 +21,7 @@ from .blocks import ClosedLoop
 # the function shadows its module's name on the package; `pog.simulate` is the function,
 # `from pog.simulate import Result` still reaches the module
 from .simulate import EnergyBalance, Result, Scheduled, ZeroCrossing, simulate
+from .batch import BatchResult, simulate_batch
 from . import study
 from .study import ModelCase, Study
 
@@ -37,6 +38,7 @@ __all__ = [
     "ReducedModel", "ReductionReport", "GearSet",
     "compile_model", "CompiledModel", "ClosedLoop",
     "simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled",
+    "simulate_batch", "BatchResult",
     "study", "Study", "ModelCase",
     "parse_expression", "TIME", "__version__",
     *_errors_all,

@@ -47,7 +47,7 @@ __all__ = ["compile_model", "CompiledModel", "SystemSpec", "spec_from_model", "c
            "CODEGEN_VERSION"]
 
 #: Bumped whenever the generated code changes, so that old cache entries are not reused.
-CODEGEN_VERSION = "8"
+CODEGEN_VERSION = "9"
 
 _SPARSE_FROM = 120  # from this many states on, Jacobians and L solves are sparse
 
@@ -1247,6 +1247,64 @@ out:
     free(mem); free(piv);
     return status;
 }
+
+/* K runs of pog_rodas over (t0, t_end], one per parameter vector, each with its own
+   adaptive step control, calling the kernel exactly as the Python driver does for a run
+   without events and without callbacks (constant inputs and run-time values): repeated
+   calls of at most iopt[7] accepted steps until it returns 0 (t_end) or fails.
+   Z0 (K x N), U (K x m), P (K x np): the initial states (with the quadratures, N = n +
+   iopt[2]), inputs and parameter vectors of the cases, row-major; w: the run-time values
+   (the same for every case). grid (ngrid): the output times after t0; tg (nt = at0 +
+   ngrid): all output times, t0 first when at0 = 1.
+   Out, per case k: Zout[k] (nt x N) the samples (t0's from Z0 when at0), Yout[k] (nt x ny,
+   when with_y) the outputs at the samples, status[k] (0 or pog_rodas' failure code),
+   count[k] the samples written, tend[k] / zend[k] (N) the time and state reached, stats[k]
+   (6) as pog_rodas'. A failing case ends only its own run. Returns the number of failed
+   cases, or -4 when out of memory. */
+int pog_rodas_batch(int K, double t0, double t_end, double h0, const double *Z0,
+                    const double *U, const double *w0, const double *P, int np_,
+                    const int *iopt, const double *dopt, const int *iperm, const int *jpos,
+                    const int *lpos, const int *lr, const int *lc, const double *grid,
+                    int ngrid, const double *tg, int at0, const int *iperm_L,
+                    const int *lpos_L, const int *spl, double *Zout, double *Yout,
+                    int with_y, int *status, int *count, double *tend, double *zend,
+                    double *stats) {
+    const int N = POG_N + iopt[2], nt = at0 + ngrid, cap = ngrid > 0 ? ngrid : 1;
+    double *mem = (double *)malloc(sizeof(double) *
+        ((size_t)POG_M + POG_NW + POG_N + POG_NY + (size_t)cap + 10));
+    if (!mem) return -4;
+    double *u = mem, *w = u + POG_M + 1, *xbuf = w + POG_NW + 1, *Tout = xbuf + POG_N + 1;
+    double gbuf[1] = {0.0}, evdir[1] = {0.0}, evout[2] = {0.0, 0.0};
+    int evact[1] = {0};
+    int nfail = 0;
+    for (int k = 0; k < K; k++) {
+        const double *p = P + (size_t)k * np_;
+        double *Zk = Zout + (size_t)k * nt * N, *z = zend + (size_t)k * N;
+        double tio[2] = {t0, h0};
+        int gidx = 0, cnt = 0, s;
+        memcpy(u, U + (size_t)k * POG_M, sizeof(double) * POG_M);
+        memcpy(w, w0, sizeof(double) * POG_NW);
+        memcpy(z, Z0 + (size_t)k * N, sizeof(double) * N);
+        if (at0) memcpy(Zk, z, sizeof(double) * N);
+        do {
+            s = pog_rodas(t_end, tio, z, u, w, NULL, NULL, xbuf, gbuf, 0, p, iopt, dopt,
+                          iperm, jpos, lpos, lr, lc, evdir, evact, grid, ngrid, &gidx, Tout,
+                          Zk + (size_t)at0 * N, cap, &cnt, stats + (size_t)k * 6, evout,
+                          iperm_L, lpos_L, spl);
+        } while (s == 3);
+        status[k] = s;
+        count[k] = at0 + cnt;
+        tend[k] = tio[0];
+        if (s != 0) nfail++;
+        if (with_y && POG_NY > 0) {
+            double *Yk = Yout + (size_t)k * nt * POG_NY;
+            for (int j = 0; j < at0 + cnt; j++)
+                pog_out(tg[j], Zk + (size_t)j * N, u, p, w, Yk + (size_t)j * POG_NY);
+        }
+    }
+    free(mem);
+    return nfail;
+}
 """
 
 
@@ -1599,6 +1657,11 @@ class CompiledModel:
                                   dp, ci, ip, dp, dp, ip, ip, ip]
         lib.pog_eval_many.restype = None
         lib.pog_eval_many.argtypes = [ci, ci, dp, dp, dp, dp, dp, dp]
+        if hasattr(lib, "pog_rodas_batch"):  # absent from a library built before version 9
+            lib.pog_rodas_batch.restype = ci
+            lib.pog_rodas_batch.argtypes = [ci, cd, cd, cd, dp, dp, dp, dp, ci, ip, dp, ip,
+                                            ip, ip, ip, ip, dp, ci, dp, ci, ip, ip, ip, dp,
+                                            dp, ci, ip, ip, dp, dp, dp]
         self._lib = lib
 
     # -- linear algebra of the compiled kernels ----------------------------------------------

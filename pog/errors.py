@@ -30,6 +30,7 @@ __all__ = [
     "GeometryError",
     "StudyError",
     "SimulationInterruptedError",
+    "BatchError",
 ]
 
 
@@ -164,6 +165,14 @@ class GeometryError(ModelError):
 class StudyError(ModelError):
     """A study is malformed (its space, case, metrics, executor or result store), or its
     executor cannot run (a missing optional dependency, a dead worker)."""
+
+
+class BatchError(ModelError):
+    """A model, an input or an option cannot run in a batch (:func:`pog.simulate_batch`, a
+    batched :class:`pog.study.ModelCase`): it needs Python during the run (inputs or
+    time-varying parameters given as functions, events, block events), or a solver other
+    than the compiled Rosenbrock kernel. The message names it; run such cases with
+    :func:`pog.simulate`, one call per case."""
 
 
 class SimulationInterruptedError(SolverError):

@@ -1321,6 +1321,45 @@ _RODAS_ERRORS = {
 }
 
 
+_BUDGET_HINT = "raise max_steps / max_wall_time, or check for a chattering event"
+
+
+def _rodas_options(cm, band, npw, need_cb, grid_mode, nint, rtol, atol, max_step, max_steps,
+                   t0, t1):
+    """The integer and real options (``iopt``, ``dopt``) of ``pog_rodas`` for this model."""
+    hmax = float(max_step) if np.isfinite(max_step) else 10.0 * (t1 - t0)
+    # L that reads no time and only discrete run-time values is constant within each kernel
+    # call (calls end at every event and scheduled time, where the discrete values change):
+    # the stages then need no solve with L(t) — for a full L one band LU per stage less
+    tv_rows = {i for pair in cm.time_varying.values() for i in pair}
+    L_frozen = cm.L_const or (not cm.L_t and cm.L_runtime is not None
+                              and not (set(cm.L_runtime) & tv_rows))
+    # ∂F/∂t: from the generated ∂r/∂t, ∂L/∂t, ∂P/∂t (2) when time enters only explicitly;
+    # by differences (1) when inputs or parameters are Python functions of t
+    nonauto = 0
+    if need_cb or cm.t_explicit:
+        nonauto = 2 if (cm.t_explicit and cm.dt_symbolic and not need_cb) else 1
+    iopt = np.array([band["kl"], band["ku"], npw, nonauto, int(cm.jac_const), int(L_frozen),
+                     int(cm.L_diagonal), 2000, int(grid_mode), nint, band["L_kl"],
+                     band["L_ku"]], dtype=np.int32)
+    dopt = np.array([rtol, atol, max(atol, 1e-12), hmax, float(max_steps)])
+    return iopt, dopt
+
+
+def _rodas_error(cm, status, t, zz, u_of, p, w_of, first_bad=None) -> SolverError:
+    """The located :class:`SolverError` of a failed ``pog_rodas`` call (status −1, −2, −4;
+    −3 is the spent budget): what is not finite at ``(t, zz)`` if anything, else the
+    solver's reason and the states changing fastest."""
+    err = _nonfinite(cm, t, zz, u_of, p, w_of)
+    if err is None and first_bad is not None:
+        err = _nonfinite(cm, first_bad, zz, u_of, p, w_of)
+    if err is not None:
+        return err
+    what, hint = _RODAS_ERRORS.get(status, ("failed", "try method='Radau'"))
+    return SolverError(f"solver rodas: {what}", time=t,
+                       states=_offending(cm, t, zz, u_of(t), p, w_of(t)), hint=hint)
+
+
 def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, atol,
                max_step, first_step, user_events, internal, internal_sched, sindex, t_eval,
                dt_out, max_steps, max_wall_time, progress, has_tv, max_events=10_000):
@@ -1428,23 +1467,9 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
     gidx = np.zeros(1, dtype=np.int32)
     stats_v = np.zeros(6)
     evout = np.zeros(2)
-    hmax = float(max_step) if np.isfinite(max_step) else 10.0 * (t1 - t0)
     tio = np.array([t0, float(first_step) if first_step else 0.0])
-    # L that reads no time and only discrete run-time values is constant within each kernel
-    # call (calls end at every event and scheduled time, where the discrete values change):
-    # the stages then need no solve with L(t) — for a full L one band LU per stage less
-    tv_rows = {i for pair in cm.time_varying.values() for i in pair}
-    L_frozen = cm.L_const or (not cm.L_t and cm.L_runtime is not None
-                              and not (set(cm.L_runtime) & tv_rows))
-    # ∂F/∂t: from the generated ∂r/∂t, ∂L/∂t, ∂P/∂t (2) when time enters only explicitly;
-    # by differences (1) when inputs or parameters are Python functions of t
-    nonauto = 0
-    if need_cb or cm.t_explicit:
-        nonauto = 2 if (cm.t_explicit and cm.dt_symbolic and not need_cb) else 1
-    iopt = np.array([band["kl"], band["ku"], npw, nonauto, int(cm.jac_const), int(L_frozen),
-                     int(cm.L_diagonal), 2000, int(grid is not None), nint, band["L_kl"],
-                     band["L_ku"]], dtype=np.int32)
-    dopt = np.array([rtol, atol, max(atol, 1e-12), hmax, float(max_steps)])
+    iopt, dopt = _rodas_options(cm, band, npw, need_cb, grid is not None, nint, rtol, atol,
+                                max_step, max_steps, t0, t1)
     pv = np.ascontiguousarray(p if len(p) else np.zeros(1))
     records: list[EventRecord] = []
     wall0 = _time.perf_counter()
@@ -1479,16 +1504,9 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
             raise SolverError(f"simulation stopped: more than {max_steps} right-hand-side "
                               "evaluations", time=t,
                               states=_offending(cm, t, zz, u_of(t), p, w_of(t)),
-                              hint="raise max_steps / max_wall_time, or check for a "
-                                   "chattering event")
-        err = _nonfinite(cm, t, zz, u_of, p, w_of)
-        if err is None and first_bad:
-            err = _nonfinite(cm, first_bad[0], zz, u_of, p, w_of)
-        if err is not None:
-            raise err
-        what, hint = _RODAS_ERRORS.get(status, ("failed", "try method='Radau'"))
-        raise SolverError(f"solver rodas: {what}", time=t,
-                          states=_offending(cm, t, zz, u_of(t), p, w_of(t)), hint=hint)
+                              hint=_BUDGET_HINT)
+        raise _rodas_error(cm, status, t, zz, u_of, p, w_of, first_bad[0] if first_bad
+                           else None)
 
     # the buffers live through the run: their pointers are taken once
     args_tail = (P(tio), P(z), P(ub), P(wb), uw_cb, ev_cb, P(xbuf), P(gbuf),

@@ -18,6 +18,11 @@ The case is shipped to each worker once, not once per case: a process pool recei
 its initializer, a Dask cluster by one broadcast. A case with a ``setup()`` method has it
 called once per worker process (a module-level cache keyed by the case's token), which is
 where heavy state (a compiled model, a closed loop) is built.
+
+A case with a ``batch`` size and a ``run_batch(list of params) -> list of (metrics or
+exception)`` method (:class:`ModelCase` with ``batch=B``) is sent to the workers in units of
+up to ``batch`` cases, each unit one task and one append to the store; every executor runs
+the same units, and the table is the same as without batches.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from .errors import ParameterError, StudyError
+from .errors import BatchError, ParameterError, StudyError
 
 __all__ = ["Study", "StudyResult", "Space", "ModelCase", "grid", "points", "samples",
            "case_id", "case_seed", "read_store", "EXECUTORS", "FIXED_COLUMNS"]
@@ -230,10 +235,16 @@ class ModelCase:
     (``x0:NAME``) sets its initial value; the others are parameter overrides
     (:meth:`pog.CompiledModel.parameter_vector`). ``simulate_options`` go to
     :func:`pog.simulate` (``inputs``, ``method``, ``rtol``…; picklable values).
+
+    ``batch=B`` runs up to ``B`` cases per task in one call of the compiled kernel
+    (:func:`pog.simulate_batch`, same results as one :func:`pog.simulate` per case); the
+    model and the options must be batchable (else :class:`~pog.errors.BatchError` here),
+    and the output grid (``t_eval`` or ``dt_out``) is required.
     """
 
     def __init__(self, compiled, t_span: tuple[float, float], metrics: Mapping[str, Any], *,
-                 x0: Mapping[str, float] | None = None, **simulate_options: Any):
+                 x0: Mapping[str, float] | None = None, batch: int | None = None,
+                 **simulate_options: Any):
         from .compile import CompiledModel
 
         if not isinstance(compiled, CompiledModel):
@@ -266,14 +277,30 @@ class ModelCase:
         self.t_span = tuple(float(v) for v in t_span)
         self.x0 = dict(x0 or {})
         self.options = simulate_options
+        if batch is not None:
+            from .batch import check_batchable
+
+            if isinstance(batch, bool) or not isinstance(batch, (int, np.integer)) or \
+                    batch < 1:
+                raise StudyError(f"batch must be a positive integer (cases per task), got "
+                                 f"{batch!r}", where="batch")
+            check_batchable(compiled, method=simulate_options.get("method", "auto"),
+                            inputs=simulate_options.get("inputs"), options=simulate_options)
+            if simulate_options.get("t_eval") is None and \
+                    simulate_options.get("dt_out") is None:
+                raise BatchError("a batched study needs a common output grid: give t_eval "
+                                 "or dt_out", where="t_eval",
+                                 hint="e.g. dt_out=0.01 (s), in the unbatched study too for "
+                                      "the same figures")
+            batch = int(batch)
+        #: cases per task (None: one :func:`pog.simulate` per case)
+        self.batch = batch
 
     @property
     def metric_names(self) -> list[str]:
         return list(self.metrics)
 
-    def __call__(self, params: Mapping[str, Any]) -> dict[str, float]:
-        from .simulate import simulate
-
+    def _split(self, params: Mapping[str, Any]) -> tuple[dict, dict]:
         x0 = dict(self.x0)
         over = {}
         for k, v in params.items():
@@ -281,12 +308,57 @@ class ModelCase:
                 x0[k[3:]] = float(v)
             else:
                 over[k] = v
+        return x0, over
+
+    def _metrics(self, res, full) -> dict[str, float]:
+        out = {}
+        for k, m in self.metrics.items():
+            out[k] = _reduce(m[0], m[1], res) if isinstance(m, tuple) else float(m(full()))
+        return out
+
+    def __call__(self, params: Mapping[str, Any]) -> dict[str, float]:
+        from .simulate import simulate
+
+        x0, over = self._split(params)
         p = self.compiled.parameter_vector(over)
         res = simulate(self.compiled, self.t_span, x0 or None, p=p, progress=False,
                        **self.options)
-        out = {}
-        for k, m in self.metrics.items():
-            out[k] = _reduce(m[0], m[1], res) if isinstance(m, tuple) else float(m(res))
+        return self._metrics(res, lambda: res)
+
+    def run_batch(self, cases: Sequence[Mapping[str, Any]]) -> list[dict | Exception]:
+        """The metrics of each case (or the exception that ended it), the cases run in one
+        :func:`pog.simulate_batch`: the same values as :meth:`__call__` case by case."""
+        from .batch import simulate_batch
+        from .simulate import _initial_state
+
+        cm = self.compiled
+        sindex = {name: i for i, name in enumerate(cm.state_names)}
+        out: list[Any] = [None] * len(cases)
+        ps, xs, where = [], [], []
+        for j, params in enumerate(cases):
+            try:
+                x0, over = self._split(params)
+                ps.append(cm.parameter_vector(over))
+                xs.append(_initial_state(cm, x0 or None, sindex))
+                where.append(j)
+            except Exception as exc:  # this case only: as __call__ would raise it
+                out[j] = exc
+        if where:
+            options = {k: v for k, v in self.options.items() if k != "progress"}
+            try:
+                br = simulate_batch(cm, self.t_span, np.array(ps), np.array(xs), **options)
+            except Exception as exc:  # the whole batch (a bad option): every case
+                for j in where:
+                    out[j] = exc
+                return out
+            for k, j in enumerate(where):
+                if br.errors[k] is not None:
+                    out[j] = br.errors[k]
+                    continue
+                try:
+                    out[j] = self._metrics(br.view(k), lambda k=k: br.case(k))
+                except Exception as exc:
+                    out[j] = exc
         return out
 
 
@@ -326,6 +398,21 @@ def _scalar(k: str, v: Any) -> float | str:
     return float(arr)
 
 
+def _outcome(out: Any, wall: float) -> dict[str, Any]:
+    """A case's row outcome from what it returned (or the exception that ended it)."""
+    try:
+        if isinstance(out, BaseException):
+            raise out
+        if not isinstance(out, Mapping):
+            raise StudyError(f"the case returned {type(out).__name__}, not a mapping of "
+                             "metrics", hint="return {metric name: number}")
+        metrics = {str(k): _scalar(str(k), v) for k, v in out.items()}
+        return {"status": "ok", "error": "", "wall_s": wall, "metrics": metrics}
+    except Exception as exc:  # the case failed: record it, go on
+        text = f"{type(exc).__name__}: {exc}".replace("\r", " ").replace("\n", " ")
+        return {"status": "error", "error": text, "wall_s": wall, "metrics": {}}
+
+
 def _run_one(token: str, params: dict[str, Value], case: Any = None) -> dict[str, Any]:
     """Run one case; never raises for the case's own errors: they become the row's
     ``error`` (its type and message)."""
@@ -333,24 +420,46 @@ def _run_one(token: str, params: dict[str, Value], case: Any = None) -> dict[str
     t0 = time.perf_counter()
     try:
         out = fn(dict(params))
-        if not isinstance(out, Mapping):
-            raise StudyError(f"the case returned {type(out).__name__}, not a mapping of "
-                             "metrics", hint="return {metric name: number}")
-        metrics = {str(k): _scalar(str(k), v) for k, v in out.items()}
-        return {"status": "ok", "error": "", "wall_s": time.perf_counter() - t0,
-                "metrics": metrics}
     except Exception as exc:  # the case failed: record it, go on
-        text = f"{type(exc).__name__}: {exc}".replace("\r", " ").replace("\n", " ")
-        return {"status": "error", "error": text, "wall_s": time.perf_counter() - t0,
-                "metrics": {}}
+        out = exc
+    return _outcome(out, time.perf_counter() - t0)
 
 
-def _run_task(token: str, params: dict[str, Value]) -> dict[str, Any]:
-    return _run_one(token, params)
+def _run_unit(token: str, unit: list[dict[str, Value]], case: Any = None) -> list[dict]:
+    """Run a unit of cases: one by one, or in one ``run_batch`` call when the case has
+    a ``batch`` size (each case's ``wall_s`` is then its share of the batch)."""
+    fn = _ready(token, case) if case is not None else _READY[token]
+    if not getattr(fn, "batch", None) or not callable(getattr(fn, "run_batch", None)):
+        return [_run_one(token, p, case) for p in unit]
+    t0 = time.perf_counter()
+    try:
+        outs = list(fn.run_batch([dict(p) for p in unit]))
+        if len(outs) != len(unit):
+            raise StudyError(f"run_batch returned {len(outs)} results for {len(unit)} "
+                             "cases", hint="return one result (or exception) per case")
+    except Exception as exc:  # the batch itself failed: every case of it records why
+        outs = [exc] * len(unit)
+    share = (time.perf_counter() - t0) / len(unit)
+    return [_outcome(o, share) for o in outs]
 
 
-def _run_remote(case: Any, token: str, params: dict[str, Value]) -> dict[str, Any]:
-    return _run_one(token, params, case)
+def _run_task(token: str, unit: list[dict[str, Value]]) -> list[dict]:
+    return _run_unit(token, unit)
+
+
+def _run_remote(case: Any, token: str, unit: list[dict[str, Value]]) -> list[dict]:
+    return _run_unit(token, unit, case)
+
+
+def _units(todo: list, case: Any, workers: int) -> list[list]:
+    """The cases in task-sized units: one case each, or batches of at most the case's
+    ``batch`` size, made smaller so that each of ``workers`` workers gets about four."""
+    size = getattr(case, "batch", None)
+    if not size or not callable(getattr(case, "run_batch", None)):
+        return [[c] for c in todo]
+    if workers > 1:
+        size = max(1, min(int(size), math.ceil(len(todo) / (4 * workers))))
+    return [todo[i:i + size] for i in range(0, len(todo), size)]
 
 
 # ----------------------------------------------------------------------------------------
@@ -414,6 +523,19 @@ class _Store:
             os.fsync(f.fileno())
 
     def add(self, cid: str, index: int, params: dict, outcome: dict) -> dict[str, Any]:
+        return self.add_many([(cid, index, params, outcome)])[0]
+
+    def add_many(self, items: Sequence[tuple[str, int, dict, dict]]) -> list[dict[str, Any]]:
+        """Store finished cases ``(case id, index, params, outcome)``: one append (flushed
+        and synced) for all of them."""
+        lines: list[str] = []
+        rows = [self._add(cid, i, p, o, lines) for cid, i, p, o in items]
+        if lines:
+            self._append("".join(lines))
+        return rows
+
+    def _add(self, cid: str, index: int, params: dict, outcome: dict,
+             lines: list[str]) -> dict[str, Any]:
         if outcome["status"] == "ok":
             if self.metrics is None:
                 self.metrics = list(outcome["metrics"])
@@ -431,8 +553,8 @@ class _Store:
             self._write_header()
             held, self._held = self._held, []
             for h, o in held:
-                self._write_row(h["cid"], h["index"], h["params"], o)
-        return self._write_row(cid, index, params, outcome)
+                self._write_row(h["cid"], h["index"], h["params"], o, lines)
+        return self._write_row(cid, index, params, outcome, lines)
 
     def _row(self, cid, index, params, outcome) -> dict[str, Any]:
         row = {"case_id": cid, "index": index, "status": outcome["status"],
@@ -442,9 +564,9 @@ class _Store:
             row[k] = outcome["metrics"].get(k, float("nan"))
         return row
 
-    def _write_row(self, cid, index, params, outcome) -> dict[str, Any]:
+    def _write_row(self, cid, index, params, outcome, lines: list[str]) -> dict[str, Any]:
         row = self._row(cid, index, params, outcome)
-        self._append(",".join(_quote(_cell(row[h])) for h in self.header) + "\n")
+        lines.append(",".join(_quote(_cell(row[h])) for h in self.header) + "\n")
         self.done[cid] = row
         return row
 
@@ -452,9 +574,11 @@ class _Store:
         if self._held:
             self.metrics = []
             self._write_header()
+            lines: list[str] = []
             for h, o in self._held:
-                self._write_row(h["cid"], h["index"], h["params"], o)
+                self._write_row(h["cid"], h["index"], h["params"], o, lines)
             self._held = []
+            self._append("".join(lines))
 
 
 def _meta_path(path: pathlib.Path) -> pathlib.Path:
@@ -712,11 +836,16 @@ class Study:
                            rows, parameters=self.space.names, computed=len(todo), path=path)
 
     # -- executors --------------------------------------------------------------------
+    @staticmethod
+    def _store_unit(st, bar, unit, outcomes) -> None:
+        st.add_many([(cid, i, p, o) for (cid, i, p), o in zip(unit, outcomes)])
+        for _ in unit:
+            bar.step()
+
     def _serial(self, todo, st, bar, token, **_):
         _ready(token, self.case)
-        for cid, i, p in todo:
-            st.add(cid, i, p, _run_task(token, p))
-            bar.step()
+        for unit in _units(todo, self.case, 1):
+            self._store_unit(st, bar, unit, _run_task(token, [p for _, _, p in unit]))
 
     def _processes(self, todo, st, bar, token, *, workers, mp_context, **_):
         from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -729,20 +858,20 @@ class Study:
                              hint="define the case function at module level (not a lambda "
                                   "or a closure), or use executor='serial'") from None
         n = min(workers or os.cpu_count() or 1, len(todo))
+        units = _units(todo, self.case, n)
+        n = min(n, len(units))
         pool = ProcessPoolExecutor(max_workers=n, initializer=_init_worker,
                                    initargs=(token, payload), mp_context=mp_context)
         try:
-            futures = {pool.submit(_run_task, token, p): (cid, i, p) for cid, i, p in todo}
+            futures = {pool.submit(_run_task, token, [p for _, _, p in u]): u for u in units}
             for fut in as_completed(futures):
-                cid, i, p = futures[fut]
                 try:
-                    outcome = fut.result()
+                    outcomes = fut.result()
                 except BrokenProcessPool:
                     raise StudyError("a worker process died (killed, or out of memory); the "
                                      "finished cases are stored", where=str(st.path),
                                      hint="run the study again to resume") from None
-                st.add(cid, i, p, outcome)
-                bar.step()
+                self._store_unit(st, bar, futures[fut], outcomes)
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
@@ -765,21 +894,25 @@ class Study:
         try:
             # one copy of the case per worker, not one per task
             remote = client.scatter(self.case, broadcast=True, hash=False)
+            try:
+                n = max(1, sum(client.nthreads().values()))
+            except Exception:  # noqa: BLE001 - the batch size only balances the load
+                n = 1
             futures = {}
-            for cid, i, p in todo:
-                f = client.submit(_run_remote, remote, token, p, pure=False,
-                                  key=f"pog-case-{token}-{cid}")
-                futures[f] = (cid, i, p)
+            for unit in _units(todo, self.case, n):
+                f = client.submit(_run_remote, remote, token, [p for _, _, p in unit],
+                                  pure=False, key=f"pog-case-{token}-{unit[0][0]}")
+                futures[f] = unit
             try:
                 for fut in distributed.as_completed(list(futures)):
-                    cid, i, p = futures[fut]
+                    unit = futures[fut]
                     try:
-                        outcome = fut.result()
+                        outcomes = fut.result()
                     except Exception as exc:  # the worker itself was lost
-                        outcome = {"status": "error", "wall_s": float("nan"), "metrics": {},
-                                   "error": f"{type(exc).__name__}: {exc}"}
-                    st.add(cid, i, p, outcome)
-                    bar.step()
+                        outcomes = [{"status": "error", "wall_s": float("nan"),
+                                     "metrics": {}, "error": f"{type(exc).__name__}: {exc}"}
+                                    for _ in unit]
+                    self._store_unit(st, bar, unit, outcomes)
             except BaseException:
                 client.cancel(list(futures))
                 raise

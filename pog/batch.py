@@ -1,0 +1,435 @@
+"""Batches: many parameter vectors of one compiled model, integrated in one compiled call.
+
+:func:`simulate_batch` runs ``K`` cases of the same :class:`~pog.compile.CompiledModel` —
+the same equations ``L(t) ẋ = A x + B u + n(t, x, u)`` with ``K`` parameter vectors ``p_k``,
+initial states ``x0_k`` and constant inputs ``u_k`` — by one call into the generated C
+library (``pog_rodas_batch``), which runs the compiled Rodas4 kernel once per case, each
+case with its own adaptive step size control, and writes every case's samples on the common
+output grid into preallocated arrays. What :func:`pog.simulate` pays in Python per run
+(input functions, ``ctypes`` marshalling of some thirty buffers, the result's channels and
+energy balance) is paid once per batch; :meth:`BatchResult.case` builds a full
+:class:`pog.Result` of one case on demand.
+
+A case is integrated exactly as :func:`pog.simulate` integrates it with the same method and
+tolerances (the same kernel calls in the same order), so the two agree to the last bit.
+
+What a batch cannot hold, because the compiled kernel would have to call back into Python
+during the run (each refused with :class:`~pog.errors.BatchError`; run those cases with
+:func:`pog.simulate`, one call per case):
+
+* inputs or time-varying parameters given as Python functions of ``t``;
+* events: :class:`~pog.simulate.ZeroCrossing` / :class:`~pog.simulate.Scheduled` given by the
+  user, and the block events of a closed loop (state machines, hysteresis switches,
+  scheduled switches), whose discrete updates run in Python between kernel calls;
+* methods other than ``"rodas"`` (the scipy solvers step in Python; the fixed-step
+  trapezoidal rule is not batched) and models without the C backend.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .errors import BatchError, ModelError, ParameterError, SignalError, SolverError
+from .simulate import (_BUDGET_HINT, _RODAS_MAX_FLOPS, Result, _initial_state, _make_result,
+                       _offending, _output_grid, _rodas_error, _rodas_options)
+
+__all__ = ["simulate_batch", "BatchResult", "BATCH_OPTIONS", "check_batchable"]
+
+#: the options of :func:`pog.simulate` that :func:`simulate_batch` takes too
+BATCH_OPTIONS = ("inputs", "method", "rtol", "atol", "max_step", "first_step", "t_eval",
+                 "dt_out", "energy", "max_steps", "max_events")
+
+_USE_SIMULATE = "run these cases with pog.simulate, one call per case"
+
+
+def check_batchable(cm, *, method: str = "auto", inputs: Any = None,
+                    options: Mapping[str, Any] | None = None) -> None:
+    """Raise :class:`~pog.errors.BatchError` naming what keeps ``cm`` (with these
+    :func:`pog.simulate` options) out of a batch; return None if it can be batched."""
+    from .compile import CompiledModel
+
+    if not isinstance(cm, CompiledModel):
+        raise BatchError(f"a batch takes a pog.CompiledModel, got {type(cm).__name__}",
+                         where="model", hint="compile it once with pog.compile_model(model)")
+    name = cm.meta.get("name", "?")
+    for k in options or {}:
+        if k not in BATCH_OPTIONS:
+            what = {"events": "events (ZeroCrossing / Scheduled) are Python functions called "
+                              "during the run",
+                    "params": "time-varying parameters are Python functions of t; constant "
+                              "overrides go in the batch's params",
+                    "dt": "the fixed-step trapezoidal rule is not batched",
+                    "max_wall_time": "a wall-time limit is not checked inside a batch (use "
+                                     "max_steps, which bounds every case)",
+                    }.get(k, "it is not an option of a batch (" + ", ".join(BATCH_OPTIONS) +
+                          ")")
+            raise BatchError(f"option {k!r} cannot be used in a batch: {what}", where=k,
+                             hint=_USE_SIMULATE)
+    if method not in ("auto", "rodas"):
+        raise BatchError(f"method {method!r} cannot run in a batch: only the compiled "
+                         "'rodas' kernel is batched", where="method",
+                         hint="use method='rodas' (or 'auto'), or " + _USE_SIMULATE)
+    lib = getattr(cm, "_lib", None)
+    if cm.backend != "c" or lib is None:
+        raise BatchError(f"model {name!r} is compiled with the {cm.backend!r} backend; a "
+                         "batch runs in the compiled C library", where="backend",
+                         hint="compile with backend='c' (needs a C compiler), or " +
+                              _USE_SIMULATE)
+    if not hasattr(lib, "pog_rodas_batch"):
+        raise BatchError(f"the C library of model {name!r} predates batches", where="backend",
+                         hint="compile the model again with this version of pog")
+    extra = cm.extra if isinstance(cm.extra, dict) else {}
+    if extra.get("discrete_events") or extra.get("scheduled"):
+        blocks = sorted({str(d.get("name", "block event"))
+                         for d in extra.get("discrete_events", [])} |
+                        {str(a.get("name", "scheduled")) for s in extra.get("scheduled", [])
+                         for a in s.get("actions", [])})
+        raise BatchError(f"model {name!r} has block events ({', '.join(blocks)}): the "
+                         "kernel stops at each of them and their discrete updates or "
+                         "restarts run in Python", where=", ".join(blocks), hint=_USE_SIMULATE)
+    if cm.time_varying:
+        tv = ", ".join(cm.time_varying)
+        raise BatchError(f"model {name!r} has time-varying parameters ({tv}), given as Python "
+                         "functions of t", where=tv, hint=_USE_SIMULATE)
+    if method == "auto" and cm.band_structure()["flops"] > _RODAS_MAX_FLOPS:
+        raise BatchError(f"model {name!r}: its band LU is too wide for method='auto' to "
+                         "choose the compiled kernel (pog.simulate would run Radau)",
+                         where="method", hint="pass method='rodas' to batch it anyway, or " +
+                                              _USE_SIMULATE)
+    if inputs is not None:
+        if callable(inputs) and not isinstance(inputs, Mapping):
+            raise BatchError("inputs given as one function of t cannot run in a batch",
+                             where="inputs", hint="give constants {input: value} (or one "
+                                                  "value per case), or " + _USE_SIMULATE)
+        if isinstance(inputs, Mapping):
+            fn = [k for k, v in inputs.items() if callable(v)]
+            if fn:
+                raise BatchError(f"input(s) {', '.join(map(str, fn))} given as functions of t "
+                                 "cannot run in a batch", where=", ".join(map(str, fn)),
+                                 hint="give constants (or one value per case), or " +
+                                      _USE_SIMULATE)
+
+
+class _CaseView:
+    """The channels of one case that :func:`pog.study` metric reductions read: ``t`` and
+    ``view[name]`` for states, inputs and outputs (the precedence of :class:`pog.Result`)."""
+
+    __slots__ = ("t", "_b", "_k")
+
+    def __init__(self, batch: "BatchResult", k: int):
+        self.t, self._b, self._k = batch.t, batch, k
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._b._channel(self._k, name)
+
+
+class BatchResult:
+    """The ``K`` runs of :func:`simulate_batch` on the common output times :attr:`t` (s).
+
+    ``x`` (K, n, nt) states, ``y`` (K, ny, nt) outputs, ``u`` (K, m) the constant inputs,
+    ``q`` (K, npw, nt) the integrals ``∫P dt`` (J) of the powers from ``t0`` (with
+    ``energy``), ``p`` (K, n_p) the parameter vectors; ``status[k]`` is ``"ok"`` or
+    ``"error"``, ``errors[k]`` the case's :class:`~pog.errors.SolverError` (or None), and the
+    samples of a failed case after its failure are NaN. ``batch[name]`` is a (K, nt) array
+    of a state, input or output; :meth:`case` the full :class:`pog.Result` of one case."""
+
+    def __init__(self, cm, t, Z, Y, U, P, w, npw, energy, status, errors, stats):
+        self.compiled = cm
+        self.t = t
+        n = cm.n
+        self._Z = Z                           # (K, nt, n + npw), as the kernel wrote it
+        self.x = Z[:, :, :n].transpose(0, 2, 1)
+        self.q = Z[:, :, n:].transpose(0, 2, 1)
+        self.y = Y.transpose(0, 2, 1)
+        self.u = U
+        self.p = P
+        self.w = w
+        self._npw, self._energy = npw, energy
+        self.status = status
+        self.errors = errors
+        self.stats = stats
+        self._index = {}
+        for i, name in enumerate(cm.state_names):
+            self._index.setdefault(name, ("x", i))
+        for i, name in enumerate(cm.input_names):
+            self._index.setdefault(name, ("u", i))
+        for i, name in enumerate(cm.output_names):
+            self._index.setdefault(name, ("y", i))
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+    @property
+    def ok(self) -> np.ndarray:
+        """Which cases ran to the end (a boolean array)."""
+        return np.array([s == "ok" for s in self.status], dtype=bool)
+
+    @property
+    def failed(self) -> list[int]:
+        """The indices of the failed cases."""
+        return [k for k, s in enumerate(self.status) if s != "ok"]
+
+    def _which(self, name: str) -> tuple[str, int]:
+        got = self._index.get(name)
+        if got is None:
+            raise SignalError(f"a batch has no channel {name!r}", where=str(name),
+                              hint="channels of a batch: states, inputs and outputs (" +
+                                   ", ".join(self._index) + "); the powers and energies are "
+                                   "in batch.case(k)")
+        return got
+
+    def _channel(self, k: int, name: str) -> np.ndarray:
+        kind, i = self._which(name)
+        if kind == "x":
+            return self._Z[k, :, i]
+        if kind == "y":
+            return self.y[k, i]
+        return np.full(len(self.t), self.u[k, i])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """A state, input or output of every case: a (K, nt) array."""
+        kind, i = self._which(name)
+        if kind == "x":
+            return self.x[:, i, :]
+        if kind == "y":
+            return self.y[:, i, :]
+        return np.repeat(self.u[:, i:i + 1], len(self.t), axis=1)
+
+    def view(self, k: int) -> _CaseView:
+        """Case ``k``'s time and channels (states, inputs, outputs) without building a
+        :class:`pog.Result`."""
+        return _CaseView(self, k)
+
+    def case(self, k: int) -> Result:
+        """The :class:`pog.Result` of case ``k`` (channels, powers, energies, energy balance),
+        equal to that of :func:`pog.simulate`; a failed case raises its error."""
+        if self.errors[k] is not None:
+            raise self.errors[k]
+        cm = self.compiled
+        n = cm.n
+        u, w = self.u[k].copy(), self.w
+        w_state = {"w": w.copy()}
+        return _make_result(cm, self.t, self._Z[k, :, :n].T, self._Z[k, :, n:].T,
+                            lambda t: u, lambda t: w_state["w"], w_state, self.p[k],
+                            self._npw, [], dict(self.stats[k]), self._energy, u_const=True,
+                            w_static=True)
+
+    def __repr__(self) -> str:
+        return (f"<BatchResult {len(self)} cases of {self.compiled.meta.get('name', '?')!r}, "
+                f"{len(self.failed)} failed, {len(self.t)} samples>")
+
+
+def _per_case(value, K: int | None, what: str) -> int | None:
+    """K implied by a per-case argument (a sequence of K items), checked against ``K``."""
+    if value is None:
+        return K
+    k = len(value)
+    if K is not None and k != K:
+        raise BatchError(f"{what} has {k} cases, another argument has {K}", where=what,
+                         hint="give every per-case argument the same number of cases")
+    return k
+
+
+def simulate_batch(model, t_span: tuple[float, float],
+                   params: Sequence[Mapping[str, float]] | np.ndarray | None = None,
+                   x0: Any = None, *, inputs: Mapping[str, Any] | None = None,
+                   method: str = "auto", rtol: float = 1e-6, atol: float = 1e-9,
+                   max_step: float = np.inf, first_step: float | None = None, t_eval=None,
+                   dt_out: float | None = None, energy: bool = True,
+                   max_steps: int = 2_000_000, max_events: int = 10_000,
+                   events: Sequence[Any] = ()) -> BatchResult:
+    """Integrate ``K`` cases of one compiled model over ``t_span = (t0, t1)`` (s) in one call
+    of the compiled Rodas4 kernel, each case with its own adaptive steps.
+
+    ``params``: ``K`` mappings of parameter overrides by name (each completed from the
+    model's values, :meth:`~pog.compile.CompiledModel.parameter_vector`), or a ``(K, n_p)``
+    array of whole parameter vectors in the order of ``parameter_names``. ``x0``: one
+    initial state for every case (``{state: value}``, others 0, or an array of ``n``), or
+    ``K`` of them (a list of mappings, or a ``(K, n)`` array). ``inputs``:
+    ``{input: number}``, or ``{input: [K numbers]}`` for one value per case: inputs are
+    constant in time. The output grid (``t_eval`` or every ``dt_out`` s, ``t1`` last) is
+    required and shared by every case. ``rtol``, ``atol``, ``max_step``, ``first_step``,
+    ``max_steps`` (right-hand-side evaluations, per case) and ``energy`` (integrate the
+    powers ``∫P dt`` for the energy balance of :meth:`BatchResult.case`) as in
+    :func:`pog.simulate`. ``max_events`` is accepted for symmetry (a batch has no events).
+
+    A case that fails (step size too small, non-finite values, the ``max_steps`` budget)
+    is recorded in ``status`` / ``errors`` with the time and the offending states, and the
+    other cases go on. What cannot be batched raises :class:`~pog.errors.BatchError`.
+    """
+    del max_events  # no events in a batch
+    check_batchable(model, method=method, inputs=inputs)
+    cm = model
+    if events:
+        raise BatchError("events (ZeroCrossing / Scheduled) cannot run in a batch: they are "
+                         "Python functions called during the run", where="events",
+                         hint=_USE_SIMULATE)
+    try:
+        t0, t1 = (float(v) for v in t_span)
+    except (TypeError, ValueError):
+        raise ModelError(f"t_span must be (t0, t1), got {t_span!r}", where="t_span") from None
+    if not (math.isfinite(t0) and math.isfinite(t1)) or t1 <= t0:
+        raise ModelError(f"t_span must have t0 < t1, got {t_span!r}", where="t_span")
+    grid = _output_grid(t0, t1, t_eval, dt_out)
+    if grid is None:
+        raise BatchError("a batch needs a common output grid: give t_eval or dt_out",
+                         where="t_eval", hint="e.g. dt_out=0.01 (s); output at every "
+                                              "solver step differs from case to case")
+    if np.any(np.diff(grid) < 0):
+        raise ModelError("t_eval must be increasing", where="t_eval")
+    n, m, npar = cm.n, len(cm.input_names), len(cm.parameter_names)
+    sindex = {name: i for i, name in enumerate(cm.state_names)}
+
+    # the number of cases, from the per-case arguments
+    K = None
+    P = None
+    if params is not None:
+        if isinstance(params, np.ndarray) or (len(params) and not isinstance(params[0],
+                                                                             Mapping)):
+            P = np.array(params, dtype=float)
+            if P.ndim != 2 or P.shape[1] != npar:
+                raise ParameterError(f"parameter vectors have shape {P.shape}, expected "
+                                     f"(K, {npar})", where="params",
+                                     hint="one row per case in the order of parameter_names, "
+                                          "or a list of override mappings")
+            K = P.shape[0]
+        else:
+            K = len(params)
+            P = np.array([cm.parameter_vector(o) for o in params], dtype=float)
+    x0_cases = None
+    if x0 is not None and not isinstance(x0, Mapping):
+        if isinstance(x0, (list, tuple)) and x0 and isinstance(x0[0], Mapping):
+            x0_cases = list(x0)
+        else:
+            arr = np.asarray(x0, dtype=float)
+            if arr.ndim == 2:
+                x0_cases = list(arr)
+    K = _per_case(x0_cases, K, "x0")
+    u_cases: dict[str, np.ndarray] = {}
+    if inputs is not None:
+        if not isinstance(inputs, Mapping):
+            raise SignalError("inputs must be a mapping {input name: value}", where="inputs")
+        unknown = [k for k in inputs if k not in cm.input_names]
+        if unknown:
+            raise SignalError(f"unknown input(s) {unknown}", where=", ".join(map(str, unknown)),
+                              hint="inputs of this model: " + ", ".join(cm.input_names))
+        for k, v in inputs.items():
+            a = np.asarray(v, dtype=float)
+            if a.ndim == 1:
+                K = _per_case(a, K, f"input {k!r}")
+            elif a.ndim != 0:
+                raise SignalError(f"input {k!r}: give a number or one number per case",
+                                  where=str(k))
+            u_cases[k] = a
+    missing = [k for k in cm.input_names if k not in u_cases]
+    if missing:
+        raise SignalError(f"no value for input(s) {', '.join(missing)}",
+                          where=", ".join(missing),
+                          hint="give every input a number (or one per case; 0 for none)")
+    K = 1 if K is None else K
+    if K < 1:
+        raise BatchError("a batch needs at least one case", where="params")
+    if P is None:
+        P = np.repeat(cm.parameter_vector()[None, :], K, axis=0)
+    U = np.empty((K, m))
+    for i, k in enumerate(cm.input_names):
+        U[:, i] = u_cases[k]
+    if not np.isfinite(U).all():
+        bad = [k for i, k in enumerate(cm.input_names) if not np.isfinite(U[:, i]).all()]
+        raise SignalError(f"input(s) {', '.join(bad)} not finite", where=", ".join(bad))
+    npw = len(cm.power_names) if energy else 0
+    N = n + npw
+    Z0 = np.zeros((K, N))
+    if x0_cases is not None:
+        for k, xk in enumerate(x0_cases):
+            Z0[k, :n] = _initial_state(cm, xk, sindex)
+    else:
+        Z0[:, :n] = _initial_state(cm, x0, sindex)[None, :]
+    w = cm.runtime_vector()
+    for k, v in (cm.extra.get("discrete_init", {}) if isinstance(cm.extra, dict) else
+                 {}).items():
+        w[int(k)] = v
+
+    return _run_batch(cm, t0, t1, grid, Z0, U, P, w, npw, energy, rtol, atol, max_step,
+                      first_step, max_steps)
+
+
+def _run_batch(cm, t0, t1, grid, Z0, U, P, w, npw, energy, rtol, atol, max_step, first_step,
+               max_steps) -> BatchResult:
+    import ctypes
+
+    K, N = Z0.shape
+    n = cm.n
+    ny = len(cm.output_names)
+    band = cm.band_structure()
+    at0 = int(bool(np.any(grid == t0)))
+    grid_c = np.ascontiguousarray(grid[(grid > t0) & (grid <= t1)])
+    tg = np.ascontiguousarray(np.concatenate([[t0], grid_c]) if at0 else grid_c)
+    nt = len(tg)
+    iopt, dopt = _rodas_options(cm, band, npw, False, True, 0, rtol, atol, max_step,
+                                max_steps, t0, t1)
+    Zout = np.full((K, nt, N), np.nan)
+    Yout = np.full((K, nt, max(ny, 1)), np.nan)
+    status = np.zeros(K, dtype=np.int32)
+    count = np.zeros(K, dtype=np.int32)
+    tend = np.zeros(K)
+    zend = np.zeros((K, N))
+    stats_v = np.zeros((K, 6))
+    Z0c = np.ascontiguousarray(Z0, dtype=float)
+    Uc = np.ascontiguousarray(U if U.shape[1] else np.zeros((K, 1)))
+    Pc = np.ascontiguousarray(P if P.shape[1] else np.zeros((K, 1)))
+    wc = np.ascontiguousarray(w if len(w) else np.zeros(1))
+    gc = grid_c if len(grid_c) else np.zeros(1)
+    dp = ctypes.POINTER(ctypes.c_double)
+    ip = ctypes.POINTER(ctypes.c_int)
+
+    def D(a):
+        return a.ctypes.data_as(dp)
+
+    def I(a):  # noqa: E743 - an int pointer
+        return a.ctypes.data_as(ip)
+
+    ret = cm._lib.pog_rodas_batch(
+        K, t0, t1, float(first_step) if first_step else 0.0, D(Z0c), D(Uc), D(wc), D(Pc),
+        P.shape[1], I(iopt), D(dopt), I(band["iperm"]), I(band["jpos"]), I(band["lpos"]),
+        I(cm._lr), I(cm._lc), D(gc), len(grid_c), D(tg), at0, I(band["L_iperm"]),
+        I(band["L_lpos"]), I(band["sparse"]), D(Zout), D(Yout), int(ny > 0), I(status),
+        I(count), D(tend), D(zend), D(stats_v))
+    if ret == -4:
+        raise SolverError(f"out of memory for a batch of {K} cases", time=t0,
+                          hint="run smaller batches")
+    errors: list[SolverError | None] = []
+    st_list, stats = [], []
+    for k in range(K):
+        s = int(status[k])
+        stats.append(dict(nfev=int(stats_v[k, 0]), njev=int(stats_v[k, 1]),
+                          nsteps=int(stats_v[k, 2]), nrejected=int(stats_v[k, 3]),
+                          nlu=int(stats_v[k, 4]), nlu_pivoting=int(stats_v[k, 5]),
+                          band=(band["kl"], band["ku"]), sparse_lu=bool(band["sparse"][0]),
+                          method="rodas", backend=cm.backend, batch=True))
+        if s == 0:
+            errors.append(None)
+            st_list.append("ok")
+            continue
+        t, zz = float(tend[k]), zend[k, :n].copy()
+        u_k = U[k].copy()
+        p_k = P[k]
+
+        def u_of(tt, u_k=u_k):
+            return u_k
+
+        def w_of(tt):
+            return w
+        if s == -3:
+            err = SolverError(f"simulation stopped: more than {max_steps} right-hand-side "
+                              "evaluations", time=t,
+                              states=_offending(cm, t, zz, u_k, p_k, w), hint=_BUDGET_HINT)
+        else:
+            err = _rodas_error(cm, s, t, zz, u_of, p_k, w_of)
+        errors.append(err)
+        st_list.append("error")
+    Y = Yout[:, :, :ny]
+    return BatchResult(cm, tg.copy(), Zout, Y, U, P, w, npw, energy, st_list, errors, stats)
