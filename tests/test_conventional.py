@@ -47,11 +47,13 @@ def test_energy_balance_closes(conv):
     eb = conv.summary["energy_balance"]
     assert abs(eb["relative_error"]) < 5e-3
     # every loss is a loss, and the fuel covers the shaft work
-    for k in ("converter_loss_J", "gearbox_loss_J", "brake_J", "driveline_friction_J",
-              "engine_losses_J"):
+    for k in ("converter_loss_J", "clutch_loss_J", "gearbox_loss_J", "brake_J",
+              "driveline_friction_J", "engine_losses_J"):
         assert eb[k] >= 0, k
     c = conv.columns
-    assert np.all(c["T_p"] * c["w_ice"] - c["T_t"] * c["w_tb"] >= -1e-6)
+    assert np.all(c["T_p"] * c["w_ice"] - c["T_t"] * c["w_tu"] >= -1e-6)
+    # the clutch only takes power: T_cl (w_tu − w_tb) ≥ 0 at every sample
+    assert np.all(c["T_cl"] * (c["w_tu"] - c["w_tb"]) >= -1e-9)
 
 
 def test_follows_the_speed_profile_and_engine_governed(conv):
@@ -105,6 +107,13 @@ def test_hewl_compare_one_cycle(tmp_path):
     conv, hyb = e["conventional"]["fuel_g"], e["hybrid"]["fuel_g"]
     assert e["savings_pct"] == pytest.approx(100 * (conv - hyb) / conv)
     assert hyb == pytest.approx(e["hybrid"]["fuel_burnt_g"] - e["hybrid"]["charge_correction_g"])
+    # the correction formula and four cycles in a row (a quarter of the correction per
+    # cycle) agree on the savings within 3 points
+    rep = e["hybrid"]["repeated"]
+    assert rep["repeats"] == 4
+    assert abs(rep["charge_correction_g"]) < 0.5 * abs(e["hybrid"]["charge_correction_g"])
+    assert abs(e["savings_repeated_pct"] - e["savings_pct"]) < 3.0
+    assert e["conventional"]["follows_cycle"] and e["conventional"]["pump_shortfall_pct"] < 2
     for f in ("comparison.md", "operating_points.png", "cumulative_fuel.png",
               "energy_flow.png"):
         assert (out / f).stat().st_size > 0
@@ -197,3 +206,102 @@ def test_sensitivity_table_shape(tmp_path):
     lines = (tmp_path / "sensitivity.csv").read_text().splitlines()
     assert lines[0].split(",") == list(SENSITIVITY_COLUMNS) and len(lines) == 3
     assert all(f.stat().st_size > 0 for f in files)
+
+
+# --- anti-stall pump control and the inching clutch ------------------------------------------
+
+def test_pumps_get_their_power_above_the_anti_stall_band_and_the_engine_never_stalls():
+    """The paper cycle asks ~165 kW of the pumps while digging: more than the engine can
+    give with the converter loaded. Anti-stall cuts the pump power above idle between
+    1000 and 1200 rpm; the engine settles there instead of stalling."""
+    from hewl.params import defaults
+
+    v = defaults()
+    run = simulate_conventional("paper")
+    c = run.columns
+    lo, hi, idle = v["cv.w_as_lo"], v["cv.w_as_hi"], v["cv.P_pp_idle"]
+    assert c["w_ice"].min() > 0.95 * lo
+    full = c["w_ice"] >= hi
+    assert np.allclose(c["P_pp_delivered"][full], c["P_pp"][full], rtol=1e-9, atol=1e-6)
+    s = np.clip((c["w_ice"] - lo) / (hi - lo), 0, 1)
+    law = np.minimum(c["P_pp"], idle) + np.maximum(c["P_pp"] - idle, 0) * s
+    assert np.allclose(c["P_pp_delivered"], law, rtol=1e-9, atol=1e-6)
+    assert 5 < run.summary["pump_shortfall_pct"] < 30
+    assert abs(run.summary["energy_balance"]["relative_error"]) < 5e-3
+
+
+def test_shortfall_makes_a_run_not_comparable():
+    from hewl.compare import PUMP_TOLERANCE_PCT, machine_metrics
+
+    run = simulate_conventional("paper")
+    m = machine_metrics(run.columns, run.summary["fuel_g"])
+    assert m["pump_shortfall_pct"] == pytest.approx(run.summary["pump_shortfall_pct"],
+                                                    rel=1e-6)
+    assert m["pump_shortfall_pct"] > PUMP_TOLERANCE_PCT and not m["follows_cycle"]
+
+
+def test_inching_opens_the_clutch_at_rest_and_saves_the_converter_at_stall(conv):
+    """At rest in gear (the cycle's last 25 s) the driver holds the vehicle with the
+    inching pedal: the clutch opens and the turbine runs with the engine instead of the
+    converter churning at stall (idle stall: w_e²/K(0)² · w_e ≈ 11.6 kW)."""
+    c = conv.columns
+    rest = c["t"] > 66.0
+    assert np.all(np.abs(c["v"][rest]) < 0.05)
+    assert c["clutch"][rest].max() < 0.05
+    P_conv = c["T_p"] * c["w_ice"] - c["T_t"] * c["w_tu"]
+    w_idle = EngineMaps().idle_rpm * RPM
+    stall = (w_idle / TC_K[0]) ** 2 * w_idle
+    assert P_conv[rest].mean() < 0.05 * stall
+
+
+def test_without_inching_the_clutch_stays_locked_and_the_brake_fights_the_converter(conv):
+    off = simulate_conventional("realistic", overrides={"cv.inching": 0})
+    eb_on, eb_off = conv.summary["energy_balance"], off.summary["energy_balance"]
+    assert np.all(off.columns["clutch"] == 1.0)
+    # a locked clutch slips only by T/(T_cl,max/w_ε): its loss is ~nothing
+    assert eb_off["clutch_loss_J"] < 0.01 * eb_off["engine_shaft_J"]
+    # the inching pedal removes most of what the brake and the converter waste
+    assert eb_on["brake_J"] + eb_on["converter_loss_J"] + eb_on["clutch_loss_J"] < \
+        0.6 * (eb_off["brake_J"] + eb_off["converter_loss_J"])
+    assert off.summary["fuel_g"] > conv.summary["fuel_g"]
+    assert off.summary["speed_max_error"] <= SPEED_TOLERANCE
+
+
+def test_anti_stall_band_must_be_ordered():
+    import pog
+
+    with pytest.raises(pog.ParameterError, match="cv.w_as_hi"):
+        simulate_conventional("realistic", overrides={"cv.w_as_hi": 100.0,
+                                                      "cv.w_as_lo": 110.0})
+
+
+# --- charge sustaining by repetition ---------------------------------------------------------
+
+def test_repeated_cycle_is_the_cycle_again_and_again():
+    from hewl.cycle import load_cycle
+
+    for name in ("realistic", "paper"):
+        c = load_cycle(name)
+        r = c.repeated(3)
+        assert r.duration == pytest.approx(3 * c.duration)
+        t = np.linspace(0.0, c.duration, 1201)[:-1]
+        for ch in c.breakpoints:
+            assert np.all(np.diff(r.breakpoints[ch][0]) >= 0), ch
+            for i in range(3):
+                a = np.asarray(r.value(ch, t + i * c.duration), dtype=float)
+                b = np.asarray(c.value(ch, t), dtype=float)
+                assert np.allclose(a, b, rtol=0, atol=1e-6 * max(1.0, np.abs(b).max())), \
+                    (name, ch, i)
+
+
+def test_rule_seven_starts_in_the_mode_the_initial_voltage_asks_for():
+    from hewl.simulation import simulate_hewl
+    from hewl.strategy import Strategy
+
+    s = Strategy()
+    assert [s.initial_mode(V) for V in (600.0, 650.0, 700.0, 741.0)] == \
+        ["MAX", "REQ", "OPT", "MIN"]
+    run = simulate_hewl("realistic", overrides={"V_s0": 741.0})
+    assert run.summary["modes"][0][1] == "MIN"
+    # at Q_min from the start the engine gives less than the cycle asks: V_s falls
+    assert run.summary["vs_final"] < 741.0

@@ -186,7 +186,8 @@ def sensitivity_rows(fuel_hybrid_g):
     return [{"parameter": "pump_offset", "value": 0.1, "fuel_conventional_g": 100.0,
              "fuel_hybrid_g": fuel_hybrid_g, "savings_pct": 100.0 - fuel_hybrid_g,
              "fuel_hybrid_losses_g": None, "savings_losses_pct": None,
-             "charge_correction_g": 0.0, "conventional_follows_cycle": True,
+             "charge_correction_g": 0.0, "hybrid_time_REQ_s": 0.0,
+             "conventional_pump_shortfall_pct": 0.0, "conventional_follows_cycle": True,
              "hybrid_follows_cycle": True}]
 
 

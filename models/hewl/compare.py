@@ -10,12 +10,21 @@ mass; :mod:`hewl.cycle`) with the same engine maps. Per machine:
   efficiency at ``Q_opt``; the burnt fuel and the correction are reported too;
 * ``g_per_kWh_wheel``: fuel per kWh of positive work delivered to the load
   (``∫ max(F_l v, 0) dt``: digging and rolling resistance);
-  ``g_per_kWh_pump``: fuel per kWh of pump work ``∫ P_pp dt``;
+  ``g_per_kWh_pump``: fuel per kWh of pump work delivered (``∫ P_pp dt``, less what the
+  conventional machine's anti-stall control cut: ``pump_shortfall_pct``);
 * ``w_ice_std`` (rad/s), ``T_ice_std`` (N m): the spread of the engine's operating points;
 * ``path_share``: share of time within 2 % of the minimum-consumption path's torque at the
   engine's speed, ``|T − T_path(w)| ≤ 0.02 T_path(w)``.
 
 ``savings_pct = 100 (m_conv − m_hyb)/m_conv`` with the charge-sustaining hybrid fuel.
+A run is *comparable* (``follows_cycle``) when its speed stays within
+:data:`SPEED_TOLERANCE` of the profile, its engine never stalls and it delivers the pump
+work within :data:`PUMP_TOLERANCE_PCT`.
+
+The correction is checked by repetition (``repeated=True``, default): the hybrid runs the
+cycle :data:`REPEATS` times back to back, so that the correction, bounded by rule (7)'s
+voltage band, is shared by that many cycles' fuel (``hybrid.repeated``: fuel per cycle;
+``savings_repeated_pct``).
 
 With ``losses=True`` (default) each cycle also has ``hybrid_losses``: the hybrid with the
 electric loss model (``loss_model = 1``, notes §5.5, :func:`hewl.plant.apply_loss_model`),
@@ -40,14 +49,20 @@ from .conventional import simulate_conventional
 from .cycle import Cycle, load_cycle
 from .engine import RPM, EngineMaps
 from .simulation import _atomic_write, simulate_hewl
+from .strategy import MODES
 
 __all__ = ["compare", "machine_metrics", "charge_correction", "write_comparison",
-           "sensitivity", "write_sensitivity", "DEFAULT_CYCLES", "SENSITIVITY_GRID"]
+           "sensitivity", "write_sensitivity", "repeated_hybrid", "DEFAULT_CYCLES",
+           "SENSITIVITY_GRID", "SPEED_TOLERANCE", "PUMP_TOLERANCE_PCT", "REPEATS"]
 
 DEFAULT_CYCLES = ("realistic", "paper")
 #: the documented tolerance on the vehicle speed (m/s): the conventional machine's driver
 #: lags the profile through the converter by up to about this much (see hewl.conventional)
 SPEED_TOLERANCE = 0.6
+#: the share of the cycle's pump work a comparable run may leave undelivered (%)
+PUMP_TOLERANCE_PCT = 2.0
+#: repetitions of the cycle in the charge-sustaining check (:func:`repeated_hybrid`)
+REPEATS = 4
 
 
 def machine_metrics(c: Mapping[str, np.ndarray], fuel_g: float,
@@ -56,7 +71,9 @@ def machine_metrics(c: Mapping[str, np.ndarray], fuel_g: float,
     eng = eng or EngineMaps()
     t = c["t"]
     wheel_J = float(trapezoid(np.maximum(c["F_l"] * c["v"], 0.0), t))
-    pump_J = float(trapezoid(c["P_pp"], t))
+    asked_J = float(trapezoid(c["P_pp"], t))
+    pump_J = float(trapezoid(c.get("P_pp_delivered", c["P_pp"]), t))
+    short = 100 * (asked_J - pump_J) / asked_J if asked_J > 0 else 0.0
     Tp = eng.path_torque(c["w_ice"])
     on_path = np.abs(c["T_ice"] - Tp) <= 0.02 * np.abs(Tp)
     return {"fuel_g": fuel_g, "fuel_L": fuel_g / eng.fuel_density_g_per_L,
@@ -67,10 +84,12 @@ def machine_metrics(c: Mapping[str, np.ndarray], fuel_g: float,
             "path_share": float(trapezoid(on_path.astype(float), t) / (t[-1] - t[0])),
             "speed_rms_error": float(np.sqrt(np.mean((c["v"] - c["v_des"]) ** 2))),
             "speed_max_error": float(np.max(np.abs(c["v"] - c["v_des"]))),
-            "w_ice_min": float(np.min(c["w_ice"])),
-            # the cycle is followed: speed within SPEED_TOLERANCE, the engine never stalled
+            "w_ice_min": float(np.min(c["w_ice"])), "pump_shortfall_pct": short,
+            # the cycle is followed: speed within SPEED_TOLERANCE, the engine never
+            # stalled, the pump work delivered
             "follows_cycle": bool(np.max(np.abs(c["v"] - c["v_des"])) <= SPEED_TOLERANCE
-                                  and np.min(c["w_ice"]) >= 0.5 * eng.idle_rpm * RPM)}
+                                  and np.min(c["w_ice"]) >= 0.5 * eng.idle_rpm * RPM
+                                  and short <= PUMP_TOLERANCE_PCT)}
 
 
 def charge_correction(C_s: float, V_s0: float, V_s_end: float, w_opt: float,
@@ -95,7 +114,11 @@ def _hybrid_metrics(hyb, eng: EngineMaps) -> dict[str, Any]:
     burnt = hyb.summary["fuel_g"]
     hm = machine_metrics(hyb.columns, burnt - corr["delta_fuel_g"], eng)
     diss = hyb.result.energy_balance.dissipated
+    t, mode = hyb.columns["t"], hyb.columns["mode"]
+    dt = np.diff(t, append=t[-1])
+    hm.update({f"time_{m}_s": float(dt[mode == k].sum()) for k, m in enumerate(MODES)})
     hm.update({"fuel_burnt_g": burnt, "charge_correction_g": corr["delta_fuel_g"],
+               "V_s0": float(v["V_s0"]), "V_s_end": float(hyb.columns["V_s"][-1]),
                "charge_correction_pct": 100 * corr["delta_fuel_g"] / burnt,
                "delta_E_sc_J": corr["delta_E_sc_J"], "eta_Q_opt": corr["eta_Q_opt"],
                "electric_losses_J": float(sum(x for k, x in diss.items()
@@ -108,8 +131,26 @@ def _savings(conv_g: float, hyb_g: float) -> float:
     return 100 * (conv_g - hyb_g) / conv_g
 
 
+def repeated_hybrid(cyc: Cycle, *, n: int = REPEATS, kind: str = "elastic",
+                    overrides: Mapping[str, float] | None = None,
+                    eng: EngineMaps | None = None) -> dict[str, Any]:
+    """The charge-sustaining check by repetition: the hybrid runs the cycle ``n`` times
+    back to back (:meth:`hewl.cycle.Cycle.repeated`), the strategy carrying its state from
+    one repetition to the next; the supercapacitor's net change is bounded by rule (7)'s
+    band, so its correction shrinks relative to the fuel as ``1/n``. Returns the fuel per
+    cycle, burnt and charge-sustaining (g), the correction per cycle, and the end voltage."""
+    eng = eng or EngineMaps()
+    run = simulate_hewl(cyc.repeated(n), kind=kind, overrides=overrides)
+    hm = _hybrid_metrics(run, eng)
+    return {"repeats": n, "fuel_g": hm["fuel_g"] / n, "fuel_burnt_g": hm["fuel_burnt_g"] / n,
+            "charge_correction_g": hm["charge_correction_g"] / n,
+            "charge_correction_pct": hm["charge_correction_pct"], "V_s_end": hm["V_s_end"],
+            "time_MIN_s": hm["time_MIN_s"] / n, "time_REQ_s": hm["time_REQ_s"] / n,
+            "follows_cycle": hm["follows_cycle"]}
+
+
 def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None = None,
-                  kind: str = "elastic", losses: bool = True
+                  kind: str = "elastic", losses: bool = True, repeated: bool = True
                   ) -> tuple[dict[str, Any], Any, Any]:
     """Both machines on one cycle: the comparison entry and the two runs (the hybrid's run
     is the one with ``overrides``' own ``loss_model``, default off)."""
@@ -124,6 +165,10 @@ def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None =
              "savings_pct": _savings(cm["fuel_g"], hm["fuel_g"]),
              "savings_uncorrected_pct": _savings(cm["fuel_g"], hm["fuel_burnt_g"]),
              "duration_s": float(hyb.columns["t"][-1])}
+    if repeated:
+        rep = repeated_hybrid(cyc, kind=kind, overrides=overrides, eng=eng)
+        hm["repeated"] = rep
+        entry["savings_repeated_pct"] = _savings(cm["fuel_g"], rep["fuel_g"])
     if losses and not (overrides or {}).get("loss_model"):
         lossy = simulate_hewl(cyc, kind=kind, overrides={**(overrides or {}), "loss_model": 1.0})
         lm = _hybrid_metrics(lossy, eng)
@@ -134,12 +179,14 @@ def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None =
 
 
 def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, float] | None = None,
-            losses: bool = True) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
+            losses: bool = True, repeated: bool = True
+            ) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
     """``{"cycles": {name: entry}}`` and the runs by cycle name."""
     out: dict[str, Any] = {"cycles": {}}
     runs = {}
     for name in cycles:
-        entry, hyb, conv = compare_cycle(name, overrides=overrides, losses=losses)
+        entry, hyb, conv = compare_cycle(name, overrides=overrides, losses=losses,
+                                         repeated=repeated)
         key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
         out["cycles"][key] = entry
         runs[key] = (hyb, conv)
@@ -154,7 +201,8 @@ SENSITIVITY_GRID: dict[str, tuple[float, ...]] = {
 }
 SENSITIVITY_COLUMNS = ("parameter", "value", "fuel_conventional_g", "fuel_hybrid_g",
                        "savings_pct", "fuel_hybrid_losses_g", "savings_losses_pct",
-                       "charge_correction_g", "conventional_follows_cycle",
+                       "charge_correction_g", "hybrid_time_REQ_s",
+                       "conventional_pump_shortfall_pct", "conventional_follows_cycle",
                        "hybrid_follows_cycle")
 
 
@@ -169,7 +217,7 @@ def sensitivity(cycle: str | Cycle = "realistic", grid: Mapping[str, Iterable[fl
     cyc = cycle if isinstance(cycle, Cycle) else _cycle_for(cycle)
     eng = EngineMaps()
     base = dict(overrides or {})
-    conv_cache: dict[float, tuple[float, bool]] = {}
+    conv_cache: dict[float, tuple[float, float, bool]] = {}
     rows = []
     for name, vals in (grid or SENSITIVITY_GRID).items():
         for val in vals:
@@ -177,15 +225,17 @@ def sensitivity(cycle: str | Cycle = "realistic", grid: Mapping[str, Iterable[fl
             key = ov.get("pump_offset", 0.0)
             if key not in conv_cache:
                 cr = simulate_conventional(cyc, overrides=ov)
-                conv_cache[key] = (cr.summary["fuel_g"],
-                                   machine_metrics(cr.columns, cr.summary["fuel_g"],
-                                                   eng)["follows_cycle"])
-            m_conv, conv_ok = conv_cache[key]
+                cm = machine_metrics(cr.columns, cr.summary["fuel_g"], eng)
+                conv_cache[key] = (cr.summary["fuel_g"], cm["pump_shortfall_pct"],
+                                   cm["follows_cycle"])
+            m_conv, short, conv_ok = conv_cache[key]
             hm = _hybrid_metrics(simulate_hewl(cyc, overrides={**ov, "loss_model": 0.0}), eng)
             row = {"parameter": name, "value": float(val), "fuel_conventional_g": m_conv,
                    "fuel_hybrid_g": hm["fuel_g"], "savings_pct": _savings(m_conv, hm["fuel_g"]),
                    "fuel_hybrid_losses_g": None, "savings_losses_pct": None,
                    "charge_correction_g": hm["charge_correction_g"],
+                   "hybrid_time_REQ_s": hm["time_REQ_s"],
+                   "conventional_pump_shortfall_pct": short,
                    "conventional_follows_cycle": conv_ok,
                    "hybrid_follows_cycle": hm["follows_cycle"]}
             if losses:
@@ -208,14 +258,15 @@ def sensitivity_md(rows: list[Mapping[str, Any]]) -> str:
         return "—" if x is None else f"{x:.1f}"
 
     out = ["| parameter | value | conventional [g] | hybrid [g] | savings [%] | "
-           "hybrid, losses [g] | savings, losses [%] | charge corr. [g] | comparable |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "hybrid, losses [g] | savings, losses [%] | charge corr. [g] | REQ [s] | "
+           "pump shortfall [%] | comparable |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         out.append(f"| {r['parameter']} | {r['value']:g} | {r['fuel_conventional_g']:.1f} | "
                    f"{r['fuel_hybrid_g']:.1f} | {r['savings_pct']:.1f} | "
                    f"{f(r['fuel_hybrid_losses_g'])} | {f(r['savings_losses_pct'])} | "
-                   f"{r['charge_correction_g']:+.1f} | "
-                   f"{_comparable(r)} |")
+                   f"{r['charge_correction_g']:+.1f} | {r['hybrid_time_REQ_s']:.1f} | "
+                   f"{r['conventional_pump_shortfall_pct']:.1f} | {_comparable(r)} |")
     return "# Savings sensitivity (one parameter at a time)\n\n" + "\n".join(out) + "\n"
 
 
@@ -305,13 +356,22 @@ def table_md(result: Mapping[str, Any]) -> str:
             if m in e and not e[m]["follows_cycle"]:
                 notes.append(f"- **{cyc}**: the {m} machine does NOT follow the cycle (speed "
                              f"error up to {e[m]['speed_max_error']:.2f} m/s, engine down to "
-                             f"{e[m]['w_ice_min'] / RPM:.0f} rpm): its fuel is not comparable.")
+                             f"{e[m]['w_ice_min'] / RPM:.0f} rpm, pump work short by "
+                             f"{e[m]['pump_shortfall_pct']:.1f} %): its fuel is not "
+                             "comparable.")
         notes.append(f"- **{cyc}**: savings {e['savings_pct']:.1f} % (charge-sustaining); "
                      f"{e['savings_uncorrected_pct']:.1f} % on the fuel burnt. Hybrid "
                      f"charge correction {h['charge_correction_g']:+.1f} g "
                      f"({h['charge_correction_pct']:+.1f} % of {h['fuel_burnt_g']:.1f} g; "
                      f"ΔE_sc = {h['delta_E_sc_J'] / 1e3:+.0f} kJ, η(Q_opt) = "
                      f"{h['eta_Q_opt']:.3f}).")
+        if "repeated" in h:
+            pr = h["repeated"]
+            notes.append(f"- **{cyc}**, the cycle {pr['repeats']} times in a row: the hybrid "
+                         f"burns {pr['fuel_burnt_g']:.1f} g per cycle, charge correction "
+                         f"{pr['charge_correction_g']:+.1f} g per cycle (V_s ends at "
+                         f"{pr['V_s_end']:.1f} V), charge-sustaining {pr['fuel_g']:.1f} g: "
+                         f"savings {e['savings_repeated_pct']:.1f} %.")
         if "hybrid_losses" in e:
             hl = e["hybrid_losses"]
             notes.append(f"- **{cyc}**, with the electric loss model: savings "
@@ -401,6 +461,7 @@ def _fig_energy(result):
                if "hybrid_losses" in e else {}),
             "conventional": [("engine losses", cb["engine_losses_J"]),
                              ("converter", cb["converter_loss_J"]),
+                             ("clutch (inching)", cb.get("clutch_loss_J", 0.0)),
                              ("gearbox", cb["gearbox_loss_J"]), ("brake", cb["brake_J"]),
                              ("driveline friction", cb["driveline_friction_J"]),
                              ("pumps", cb["pumps_J"]), ("load (wheels)", cb["load_J"]),

@@ -103,7 +103,7 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
         ("OPT", "MAX", s.V_min, -1), ("OPT", "REQ", s.V_low, -1), ("REQ", "MAX", s.V_min, -1),
         ("OPT", "MIN", s.V_up, +1),
         ("REQ", "OPT", s.V_ref, +1), ("MAX", "OPT", s.V_ref, +1), ("MIN", "OPT", s.V_ref, -1)],
-        initial="OPT"))
+        initial=s.initial_mode(v["V_s0"])))
     # the set point glides along the path from one mode's point to the next (a rate limit on
     # the speed, the torque on eq. (6)): a step would ask EM2, through the gain of PI (9),
     # for tens of kN m for an instant

@@ -5,7 +5,8 @@ Power-oriented graph (positive power from left to right)::
 
     ice (T_ice) → J_e (w_e) → pumps (T_pp ≈ P_pp/w_e)
                           └→ tc_p (T_p)          torque converter, pump side
-    tc_t (T_t) → J_tb (w_tb) → gb_loss (T_gl)    turbine side, gearbox/axle loss
+    tc_t (T_t) → J_tu (w_tu) ← cl_a (−T_cl)      turbine, clutch (turbine side)
+    cl_b (T_cl) → J_tb (w_tb) → gb_loss (T_gl)   clutch (gearbox side), gearbox/axle loss
                           └→ ring → transmission() (R_q(t), K_t, J_t, 1/R_d, K_w, J_w, R_r,
                                                     K_v, M_v(t)) → load (F_l), brake (F_b)
 
@@ -14,32 +15,45 @@ Power-oriented graph (positive power from left to right)::
   with the converter's impeller, ~2.7 kg m², notes §5.1). The governor is a PI on the
   engine speed whose output is limited to ``[0, T_full(w_e)]``.
 * Three-element torque converter, from the notes' table of the speed ratio
-  ``SR = w_tb/w_e``: pump torque ``T_p = c(SR) w_e |w_e|`` with ``c = 1/K(SR)²`` (``K`` the
+  ``SR = w_tu/w_e``: pump torque ``T_p = c(SR) w_e |w_e|`` with ``c = 1/K(SR)²`` (``K`` the
   capacity factor, rad/s/√(N m)), turbine torque ``T_t = TR(SR) T_p``. It takes
-  ``T_p w_e`` from the engine shaft and gives ``T_t w_tb`` to the turbine: it dissipates
+  ``T_p w_e`` from the engine shaft and gives ``T_t w_tu`` to the turbine: it dissipates
   ``T_p w_e (1 − SR·TR) ≥ 0``. Two choices keep it passive beyond the table (**design**):
   ``c(1.0) = 0`` (the table's ``K(1.0) = 40`` would leave ``w_e²/1600`` of torque at the
-  coupling point, where ``T_t = T_p`` and ``w_tb = w_e``, and power would flow backwards
+  coupling point, where ``T_t = T_p`` and ``w_tu = w_e``, and power would flow backwards
   for ``SR`` just above 1), and in overrun (``SR > 1``, the vehicle drives the engine)
   ``c(1 + δ) = −c(1 − δ)``, ``TR = 1``: the converter then brakes the turbine as a fluid
-  coupling, ``T_p (w_e − w_tb) ≥ 0``. Below ``SR = 0`` (the turbine turned backwards,
+  coupling, ``T_p (w_e − w_tu) ≥ 0``. Below ``SR = 0`` (the turbine turned backwards,
   during a shuttle shift) the stall values hold.
   The two torques are computed by :mod:`pog.blocks` (``Lookup1D``, ``Expression``) from
   the states and drive two effort sources; the converter's loss is then
   ``−(P_tc_p + P_tc_t)``, the sum of the two sources' powers, which the energy balance reports.
 * Pumps: the cycle's ``P_pp`` taken at the engine shaft, ``T_pp = P_pp/w_e`` (above
-  30 rad/s; below, linear in ``w_e``, so that a stalling engine is braked, not reversed).
+  30 rad/s; below, linear in ``w_e``, so that a stalling engine is braked, not reversed),
+  with an anti-stall cut (engine-speed-sensing pump control, **design**): below
+  ``w_as,hi`` = 1200 rpm, the full-load torque peak (below it the engine's torque falls
+  with its speed and a constant-power load would stall it), the pump power above idle is
+  scaled by ``s = clip((w_e − w_as,lo)/(w_as,hi − w_as,lo), 0, 1)``, ``w_as,lo`` = 1000 rpm:
+  ``P_pumps = min(P_pp, P_pp,idle) + max(P_pp − P_pp,idle, 0) s``. The hydraulic work the
+  engine could not deliver is the run's ``pump_shortfall_J`` (``∫ (P_pp − P_pumps) dt``).
+* Transmission clutch between the turbine ``J_tu`` and the gearbox input ``J_tb``:
+  ``T_cl = c T_cl,max tanh((w_tu − w_tb)/w_ε,cl)`` (a smoothed dry clutch, engaged
+  capacity 6 kN m, twice the converter's stall torque at 1800 rpm; ``c`` its engagement),
+  as two effort sources whose powers sum to ``−T_cl (w_tu − w_tb) ≤ 0``: its loss.
 * Gearbox and axles: ``transmission()`` of the hybrid (same ratios, shafts, wheels, tyre,
-  mass), joined at its ``ring`` port to the turbine, plus an efficiency ``η_gb`` (0.92,
-  notes §5.4: 0.9–0.93) as a friction torque on the turbine shaft,
-  ``T_gl = (1 − η_gb)|T_t| tanh(w_tb/w_ε)``: it takes ``(1 − η_gb)`` of the turbine's
-  power whatever its direction, ``T_gl w_tb ≥ 0``.
+  mass), joined at its ``ring`` port to the gearbox input, plus an efficiency ``η_gb``
+  (0.92, notes §5.4: 0.9–0.93) as a friction torque on that shaft,
+  ``T_gl = (1 − η_gb)|T_cl| tanh(w_tb/w_ε)``: it takes ``(1 − η_gb)`` of the power through
+  the gearbox whatever its direction, ``T_gl w_tb ≥ 0``.
 * Driver: a PI on the vehicle speed error in the direction of travel,
   ``e = sgn(R_q)(v_des − v)``, output ``u ∈ [−1, 1]``. ``u > 0`` is throttle: the
   governor's set point ``w_set = w_idle + u (w_hi − w_idle)`` (idle 700 rpm,
-  ``w_hi`` = 2100 rpm). ``u < 0`` is the service brake: a force
-  ``F_b = −u F_b,max tanh(v/v_ε)`` opposing the motion on the vehicle's mass, an effort
-  source that only takes power (``F_b v ≥ 0``): a dissipative element. The operator
+  ``w_hi`` = 2100 rpm). ``u < 0`` is the left pedal: its first part ``u_inch`` = 0.2
+  opens the clutch (inching, ``c = 1 − min(−u/u_inch, 1)``), the rest is the service brake,
+  a force ``F_b = max(−u − u_inch, 0)/(1 − u_inch) F_b,max tanh(v/v_ε)`` opposing the
+  motion on the vehicle's mass, an effort source that only takes power (``F_b v ≥ 0``): a
+  dissipative element. ``cv.inching = 0`` keeps the clutch engaged (``c = 1``) and makes
+  the whole pedal brake. The operator
   raises the engine to the work-cycle speed for the hydraulics: ``w_set`` is at least
   ``w_idle + h (w_work − w_idle)``, ``h = clip((P_pp − P_pp,idle)/(P_h − P_pp,idle), 0, 1)``
   (``w_work`` = 1800 rpm, ``P_pp,idle`` = 8 kW, ``P_h`` = 30 kW): so the engine is governed
@@ -102,24 +116,30 @@ def converter_torques(w_p, w_t) -> tuple[np.ndarray, np.ndarray]:
 
 def conventional_graph() -> pog.Graph:
     """The conventional loader's graph (module docstring). States ``w_e`` (engine),
-    ``w_tb`` (turbine) and the transmission's ``tr.T_t, tr.w_t, tr.T_w, tr.w_w, tr.F_v,
-    tr.v``; inputs ``T_ice, T_pp, T_p, T_t, T_gl, F_b`` (N m, N) and ``tr.F_l`` (N)."""
+    ``w_tu`` (turbine), ``w_tb`` (gearbox input) and the transmission's ``tr.T_t, tr.w_t, tr.T_w, tr.w_w, tr.F_v,
+    tr.v``; inputs ``T_ice, T_pp, T_p, T_t, T_cla, T_clb, T_gl, F_b`` (N m, N) and ``tr.F_l`` (N)."""
     g = pog.Graph("conventional", description="conventional wheel loader with a torque "
                                               "converter (notes §5.4)")
     g.parameter("J_e", None, unit="kg m^2", description="engine and impeller inertia")
-    g.parameter("J_tb", None, unit="kg m^2", description="turbine and gearbox input inertia")
+    g.parameter("J_tu", None, unit="kg m^2", description="converter turbine inertia")
+    g.parameter("J_tb", None, unit="kg m^2", description="gearbox input inertia")
     g.add(pog.EffortSource("ice", input="T_ice", description="engine brake torque"),
           pog.Inertia("Je", "J_e", state="w_e", description="crankshaft"),
           pog.EffortSource("pumps", input="T_pp", description="hydraulic pumps P_pp/w_e"),
           pog.EffortSource("tc_p", input="T_p", description="converter pump (impeller)"),
           pog.EffortSource("tc_t", input="T_t", description="converter turbine"),
-          pog.Inertia("Jtb", "J_tb", state="w_tb", description="turbine shaft"),
+          pog.Inertia("Jtu", "J_tu", state="w_tu", description="turbine"),
+          pog.EffortSource("cl_a", input="T_cla", description="clutch, turbine side"),
+          pog.EffortSource("cl_b", input="T_clb", description="clutch, gearbox side"),
+          pog.Inertia("Jtb", "J_tb", state="w_tb", description="gearbox input shaft"),
           pog.EffortSource("gb_loss", input="T_gl", description="gearbox and axle losses"),
           pog.Port("turbine"))
     g.connect("ice", "Je")
     g.connect("Je", "pumps")
     g.connect("Je", "tc_p")
-    g.connect("tc_t", "Jtb")
+    g.connect("tc_t", "Jtu")
+    g.connect("cl_a", "Jtu")
+    g.connect("cl_b", "Jtb")
     g.connect("Jtb", "gb_loss")
     g.connect("Jtb", "turbine")
     g.include(transmission(), "tr")
@@ -135,7 +155,7 @@ def conventional_model(values: Mapping[str, float] | None = None) -> pog.Model:
     vals = defaults()
     vals.update(values or {})
     g = conventional_graph()
-    names = {"J_e": "cv.J_e", "J_tb": "cv.J_tb"}
+    names = {"J_e": "cv.J_e", "J_tu": "cv.J_tu", "J_tb": "cv.J_tb"}
     for name, p in g.parameters.items():
         if p.time_varying:
             continue
@@ -147,12 +167,14 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
     """The plant with governor, driver, converter, pumps, brake and the cycle's signals."""
     v = values
     eng = EngineMaps()
+    inching = round(float(v["cv.inching"]))
+    ui = float(v["cv.u_inch"]) if inching else 0.0
     loop = ClosedLoop(model, name="conventional_loop")
     add_cycle_signals(loop, cycle, v)
 
     # torque converter: T_p = c(SR) w_e², T_t = TR(SR) T_p
     SR, C, TR = converter_tables()
-    loop.add(Expression("SR", {"we": "w_e", "wt": "w_tb"}, "wt/max(we, 1.0)"),
+    loop.add(Expression("SR", {"we": "w_e", "wt": "w_tu"}, "wt/max(we, 1.0)"),
              Lookup1D("tc_c", "SR", SR, C), Lookup1D("TR", "SR", SR, TR),
              Expression("T_pump", {"c": "tc_c", "we": "w_e"}, "c*we*abs(we)"),
              Expression("T_turb", {"r": "TR", "Tp": "T_pump"}, "r*Tp"))
@@ -161,13 +183,24 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
 
     # gearbox and axle efficiency as a friction torque on the turbine shaft
     loop.add(Constant("eta_gb", v["cv.eta_gb"]), Constant("w_eps", v["cv.w_eps"]),
-             Expression("T_gb_loss", {"Tt": "T_turb", "w": "w_tb", "eta": "eta_gb",
+             Expression("T_gb_loss", {"Tt": "T_cl", "w": "w_tb", "eta": "eta_gb",
                                       "eps": "w_eps"}, "(1 - eta)*abs(Tt)*tanh(w/eps)"))
     loop.drive("T_gl", "T_gb_loss")
 
-    # pumps at the engine shaft
+    # pumps at the engine shaft, with the anti-stall cut of the work above idle
     # (linear in w_e below 30 rad/s, so that a stalling engine is braked, not driven back)
-    loop.add(Expression("T_pumps", {"P": "P_pp", "we": "w_e"}, "P*we/max(we**2, 900.0)"))
+    lo, hi = v["cv.w_as_lo"], v["cv.w_as_hi"]
+    if not hi > lo:
+        raise pog.ParameterError(f"anti-stall band: cv.w_as_hi = {hi!r} rad/s must be above "
+                             f"cv.w_as_lo = {lo!r} rad/s", where="cv.w_as_hi",
+                             hint="e.g. --set cv.w_as_hi=125.7 --set cv.w_as_lo=104.7 "
+                                  "(1200 and 1000 rpm)")
+    P_idle = v["cv.P_pp_idle"]
+    loop.add(Expression("as_cut", {"we": "w_e"},
+                        f"min(max((we - {lo!r})/({hi - lo!r}), 0), 1)"),
+             Expression("P_pumps", {"P": "P_pp", "s": "as_cut"},
+                        f"min(P, {P_idle!r}) + max(P - {P_idle!r}, 0)*s"),
+             Expression("T_pumps", {"P": "P_pumps", "we": "w_e"}, "P*we/max(we**2, 900.0)"))
     loop.drive("T_pp", "T_pumps")
 
     # driver: PI on the speed error in the direction of travel → throttle or brake
@@ -183,8 +216,19 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
                         f"/({v['cv.P_h']!r} - {v['cv.P_pp_idle']!r}), 0), 1)*(ww - wi))"),
              Constant("F_b_max", v["cv.F_b_max"]), Constant("v_eps_b", v["cv.v_eps_b"]),
              Expression("F_brake", {"u": "driver", "F": "F_b_max", "vv": "tr.v",
-                                    "eps": "v_eps_b"}, "max(-u, 0)*F*tanh(vv/eps)"))
+                                    "eps": "v_eps_b"},
+                        f"max(-u - {ui!r}, 0)/{1 - ui!r}*F*tanh(vv/eps)"))
     loop.drive("F_b", "F_brake")
+
+    # transmission clutch with inching: the brake pedal's first part opens it
+    loop.add(Constant("T_cl_max", v["cv.T_cl_max"]), Constant("w_eps_cl", v["cv.w_eps_cl"]),
+             Expression("clutch", {"u": "driver"}, f"1 - min(max(-u, 0)/{ui!r}, 1)")
+             if inching else Constant("clutch", 1.0),
+             Expression("T_cl", {"c": "clutch", "T": "T_cl_max", "a": "w_tu", "b": "w_tb",
+                                 "eps": "w_eps_cl"}, "c*T*tanh((a - b)/eps)"),
+             Expression("T_cl_neg", {"T": "T_cl"}, "-T"))
+    loop.drive("T_cla", "T_cl_neg")
+    loop.drive("T_clb", "T_cl")
 
     # governor: PI on the engine speed, limited by the full-load curve
     wf = np.asarray(eng.full_load_rpm, dtype=float) * RPM
@@ -243,17 +287,23 @@ def simulate_conventional(cycle: str | Cycle = "realistic", *,
     cols = {"t": t, "v_des": res["v_des"], "v": res["tr.v"], "M_v": res["M_v"],
             "F_l": res["F_l"], "P_pp": res["P_pp"], "w_ice_des": res["w_set"],
             "w_ice": res["w_e"], "T_ice": res["T_ice"], "w_tb": res["w_tb"],
+            "w_tu": res["w_tu"], "T_cl": res["T_cl"], "clutch": res["clutch"],
             "T_p": res["T_pump"], "T_t": res["T_turb"], "SR": res["SR"],
-            "F_b": res["F_brake"], "driver": res["driver"]}
+            "F_b": res["F_brake"], "driver": res["driver"],
+            "P_pp_delivered": res["T_pumps"] * res["w_e"]}
     cols["fuel_rate"] = eng.fuel_rate_v(cols["w_ice"], cols["T_ice"])
     cols["P_wheel"] = cols["F_l"] * cols["v"]  # power into the load (W)
     fuel_g = float(trapezoid(cols["fuel_rate"], t))
+    pump_asked = float(trapezoid(cols["P_pp"], t))
+    pump_short = float(trapezoid(cols["P_pp"] - cols["P_pp_delivered"], t))
     eb = res.energy_balance
     err = cols["v"] - cols["v_des"]
     summary = {"cycle": cyc.name, "model": "conventional", "duration_s": float(t[-1] - t[0]),
                "fuel_g": fuel_g, "fuel_L": fuel_g / eng.fuel_density_g_per_L,
                "speed_rms_error": float(np.sqrt(np.mean(err**2))),
                "speed_max_error": float(np.max(np.abs(err))),
+               "pump_shortfall_J": pump_short,
+               "pump_shortfall_pct": 100 * pump_short / pump_asked if pump_asked else 0.0,
                "energy_balance": energy_flows(eb, fuel_g * eng.lhv_J_per_g),
                "wall_time_s": time.perf_counter() - wall0}
     return ConventionalRun(cols, summary, res, cyc)
@@ -269,11 +319,13 @@ def energy_flows(eb, fuel_J: float) -> dict[str, float]:
     out = {"fuel_J": fuel_J, "engine_shaft_J": shaft, "engine_losses_J": fuel_J - shaft,
            "pumps_J": -float(s["pumps"]),
            "converter_loss_J": -float(s["tc_p"]) - float(s["tc_t"]),
+           "clutch_loss_J": -float(s["cl_a"]) - float(s["cl_b"]),
            "gearbox_loss_J": -float(s["gb_loss"]), "brake_J": -float(s["brake"]),
            "load_J": -float(s["tr.load"]),
            "driveline_friction_J": float(sum(eb.dissipated.values())),
            "stored_change_J": float(sum(eb.stored_change.values()))}
-    closure = shaft - (out["pumps_J"] + out["converter_loss_J"] + out["gearbox_loss_J"]
+    closure = shaft - (out["pumps_J"] + out["converter_loss_J"] + out["clutch_loss_J"]
+                       + out["gearbox_loss_J"]
                        + out["brake_J"] + out["load_J"] + out["driveline_friction_J"]
                        + out["stored_change_J"])
     out["closure_J"] = closure

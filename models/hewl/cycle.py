@@ -89,6 +89,35 @@ class Cycle:
         return dataclasses.replace(self, name=name or f"{self.name}+{offset_W / 1e3:g}kW",
                                    breakpoints=bp)
 
+    def repeated(self, n: int) -> "Cycle":
+        """The cycle run ``n`` times back to back (``n`` × :attr:`duration`): each channel
+        holds its last value to the end of each repetition; where a linear channel's start
+        differs from its end, the next repetition ramps to it over 1 ms."""
+        n = int(n)
+        if n < 1:
+            raise pog.ParameterError(f"a cycle repeats a whole number of times >= 1, not {n}",
+                                     where="repeated")
+        D = self.duration
+        bp = {}
+        for ch, (ts, vs) in self.breakpoints.items():
+            linear = CHANNELS[ch][1] == "linear"
+            T, V = [], []
+            for i in range(n):
+                ti = np.asarray(ts, dtype=float) + i * D
+                if i and linear and vs[0] != V[-1][-1] and ti[0] <= T[-1][-1]:
+                    ti = ti.copy()
+                    ti[0] = T[-1][-1] + 1e-3
+                T.append(ti)
+                V.append(np.asarray(vs, dtype=float))
+                if ts[-1] < D:
+                    T.append(np.array([(i + 1) * D]))
+                    V.append(np.array([vs[-1]], dtype=float))
+            T, V = np.concatenate(T), np.concatenate(V)
+            keep = np.ones(len(T), dtype=bool)
+            keep[1:] = ~((np.diff(T) <= 0) & (np.diff(V) == 0))  # repeated identical points
+            bp[ch] = (T[keep], V[keep])
+        return dataclasses.replace(self, name=f"{self.name}x{n}", breakpoints=bp)
+
     def sample(self, dt: float = 0.01) -> dict[str, np.ndarray]:
         """Every channel on a uniform grid (for plots and CSV output)."""
         t = np.arange(0.0, self.duration + dt / 2, dt)

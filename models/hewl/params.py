@@ -131,7 +131,18 @@ PARAMETERS: dict[str, Param] = {
     # conventional wheel loader (hewl.conventional)
     "cv.J_e": Param(2.7, "kg m^2", "notes §5.1", "engine inertia of the conventional loader "
                                                  "(a real 8.5 L diesel, with the impeller)"),
-    "cv.J_tb": Param(0.5, "kg m^2", "design", "converter turbine and gearbox input inertia"),
+    "cv.J_tu": Param(0.3, "kg m^2", "design", "converter turbine inertia"),
+    "cv.J_tb": Param(0.2, "kg m^2", "design", "gearbox input inertia (behind the clutch)"),
+    "cv.T_cl_max": Param(6000.0, "N m", "design", "transmission clutch capacity, engaged "
+                                                  "(twice the converter's stall torque)"),
+    "cv.w_eps_cl": Param(0.5, "rad/s", "design", "slip speed scale of the clutch torque"),
+    "cv.inching": Param(1.0, "", "design", "1: the brake pedal's first part opens the "
+                                           "transmission clutch (inching); 0: the clutch "
+                                           "stays engaged and the brake works against the "
+                                           "converter", (-0.5, 1.5)),
+    "cv.u_inch": Param(0.2, "", "design", "inching: the first part of the brake pedal "
+                                          "that opens the clutch before the brake acts",
+                       (1e-3, 0.9)),
     "cv.eta_gb": Param(0.92, "", "notes §5.4", "gearbox and axle efficiency", (0.5, 1.0)),
     "cv.w_eps": Param(1.0, "rad/s", "design", "speed scale of the gearbox loss's sign"),
     "cv.K_P_gov": Param(200.0, "N m s/rad", "design", "engine governor PI gain"),
@@ -142,6 +153,11 @@ PARAMETERS: dict[str, Param] = {
                        "work-cycle engine speed for the hydraulics (1800 rpm)"),
     "cv.P_pp_idle": Param(8e3, "W", "notes §5.3", "pump power at rest (no hydraulic work)"),
     "cv.P_h": Param(30e3, "W", "design", "pump power from which the engine runs at w_work"),
+    "cv.w_as_hi": Param(1200 * 2 * math.pi / 60, "rad/s", "design",
+                        "anti-stall: pump power above idle is cut below this engine speed "
+                        "(1200 rpm, the full-load torque peak of notes §5.1)"),
+    "cv.w_as_lo": Param(1000 * 2 * math.pi / 60, "rad/s", "design",
+                        "anti-stall: pump power above idle is fully cut at this speed"),
     "cv.K_P_drv": Param(2.0, "s/m", "design", "driver PI gain (throttle per m/s of error)"),
     "cv.K_I_drv": Param(1.0, "s", "design", "driver PI integral time"),
     "cv.F_b_max": Param(250e3, "N", "design", "service brake force at full pedal "

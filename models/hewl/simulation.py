@@ -122,8 +122,10 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
 def initial_state(values: Mapping[str, float], strategy: Strategy) -> dict[str, float]:
     """Paper Sec. IV: at rest, the ICE at ``Q_opt``, ``V_s0``, ``V_dc0``; the controllers'
     integrators start at the steady state of ``Q_opt`` (ICE torque ``T_opt``, EM2 torque
-    from eq. (5): ``T_s = −r_s T_c / (2 r_c)``) so that the run does not begin with a jump."""
-    q = strategy.Q_opt
+    from eq. (5): ``T_s = −r_s T_c / (2 r_c)``) so that the run does not begin with a jump.
+    A ``V_s0`` outside rule (7)'s ``OPT`` band starts in the mode it asks for
+    (:meth:`Strategy.initial_mode`), at that mode's operating point."""
+    q = strategy.point_of(strategy.initial_mode(values["V_s0"]))
     return {"pg.w_c": q.w, "st.V_s": values["V_s0"], "st.V_dc": values["V_dc0"],
             "ice_pi.I": q.T, "w_ice_des.y": q.w,
             "T_em2_des.I": -q.T * values["pg.r_s"] / (2 * values["pg.r_c"])}

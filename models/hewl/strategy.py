@@ -91,6 +91,13 @@ class Strategy:
         clamped = not (lo <= w <= hi)
         return self.point(min(max(w, lo), hi)), clamped
 
+    def initial_mode(self, V_s0: float) -> str:
+        """The mode rule (7) is in at the start, from ``OPT`` and the initial voltage
+        ``V_s0`` (V): ``MAX`` at or below ``V_min``, ``REQ`` at or below ``V_low``, ``MIN``
+        at or above ``V_up``, else ``OPT`` (a run that starts outside the ``OPT`` band
+        crosses no threshold, so the latch must start in the mode the voltage asks for)."""
+        return RuleSeven(self).next_mode("OPT", float(V_s0))
+
     def point_of(self, mode: str) -> OperatingPoint:
         """The operating point a mode asks for."""
         if mode == "REQ":

@@ -108,16 +108,18 @@ def _set_points(strategy) -> list[float]:
 def _entry(cycle: str, kind: str, values: Mapping[str, float], exact: bool,
            cache_dir: str | None) -> _Entry:
     """The compiled closed loop of this structure, built once per process."""
+    # the latch's initial mode is compiled in; V_s0 (run-time otherwise) chooses it
+    mode0 = strategy_from(values, exact=exact).initial_mode(values["V_s0"])
     structural = tuple(sorted((k, float(v)) for k, v in values.items()
                               if k not in FAST)) if FAST else None
-    key = (cycle, kind, exact, structural, cache_dir)
+    key = (cycle, kind, exact, structural, mode0, cache_dir)
     got = _LOOPS.get(key) if structural is not None else None
     if got is not None:
         return got
     plant = plant_model(kind, dict(values))
     _fast_names(plant)
     structural = tuple(sorted((k, float(v)) for k, v in values.items() if k not in FAST))
-    key = (cycle, kind, exact, structural, cache_dir)
+    key = (cycle, kind, exact, structural, mode0, cache_dir)
     if key in _LOOPS:
         return _LOOPS[key]
     cyc = load_cycle(cycle, empty_mass=14.4e3)
