@@ -23,6 +23,11 @@ A case with a ``batch`` size and a ``run_batch(list of params) -> list of (metri
 exception)`` method (:class:`ModelCase` with ``batch=B``) is sent to the workers in units of
 up to ``batch`` cases, each unit one task and one append to the store; every executor runs
 the same units, and the table is the same as without batches.
+
+A :class:`ModelCase` with ``channels={name: dt}`` also keeps those channels of each run,
+resampled every ``dt`` seconds, in one ``.npz`` file per case in the folder
+``<store>.channels`` beside the store; a case's file is written (atomically) before its
+row, so every stored row has its channels, and :meth:`StudyResult.channels` reads them.
 """
 
 from __future__ import annotations
@@ -225,6 +230,59 @@ def _reduce(kind: str, channel: str, res) -> float:
 _REDUCTIONS = ("final", "max", "min", "mean", "rms", "absmax")
 
 
+def _check_channels(channels: Mapping[str, Any] | None, names: set[str],
+                    model: str) -> dict[str, float]:
+    if channels is None:
+        return {}
+    if not isinstance(channels, Mapping):
+        raise StudyError(f"channels must map a channel name to a sampling interval (s), "
+                         f"got {type(channels).__name__}", where="channels",
+                         hint='e.g. channels={"v": 0.1}')
+    out = {}
+    for ch, dt in channels.items():
+        if ch not in names:
+            raise StudyError(f"channels: model {model!r} has no channel {ch!r}",
+                             where=str(ch), hint="channels: " + ", ".join(sorted(names)))
+        try:
+            f = float(dt) if not isinstance(dt, bool) else float("nan")
+        except (TypeError, ValueError):
+            f = float("nan")
+        if not (math.isfinite(f) and f > 0):
+            raise StudyError(f"channel {ch!r}: the sampling interval must be a positive "
+                             f"number of seconds, got {dt!r}", where=str(ch),
+                             hint=f'e.g. channels={{"{ch}": 0.1}}')
+        out[ch] = f
+    return out
+
+
+def _channel_grid(t_span: tuple[float, float], dt: float) -> np.ndarray:
+    """The uniform grid ``t0, t0 + dt, …`` up to ``t1`` (``t1`` included when ``dt``
+    divides the span, to rounding) on which a study keeps a channel."""
+    t0, t1 = float(t_span[0]), float(t_span[1])
+    n = int(math.floor((t1 - t0) / dt * (1.0 + 1e-12) + 1e-9))
+    return np.minimum(t0 + dt * np.arange(n + 1), t1)
+
+
+def _decimate(channels: Mapping[str, float], t_span, res) -> dict[str, tuple]:
+    t = np.asarray(res.t, dtype=float)
+    out = {}
+    for ch, dt in channels.items():
+        tg = _channel_grid(t_span, dt)
+        out[ch] = (tg, np.interp(tg, t, np.asarray(res[ch], dtype=float)))
+    return out
+
+
+class _WithChannels(dict):
+    """A case's metrics, carrying its decimated channels (``name → (t, values)``)."""
+
+    def __init__(self, metrics: Mapping[str, Any], channels: dict[str, tuple]):
+        super().__init__(metrics)
+        self.channels = channels
+
+    def __reduce__(self):
+        return (_WithChannels, (dict(self), self.channels))
+
+
 class ModelCase:
     """A case of a compiled model: parameters by name → :func:`pog.simulate` → metrics.
 
@@ -240,10 +298,16 @@ class ModelCase:
     (:func:`pog.simulate_batch`, same results as one :func:`pog.simulate` per case); the
     model and the options must be batchable (else :class:`~pog.errors.BatchError` here),
     and the output grid (``t_eval`` or ``dt_out``) is required.
+
+    ``channels`` maps a channel (state, input or output) to a sampling interval ``dt`` (s):
+    each case keeps that channel on the uniform grid ``t0, t0 + dt, …`` up to ``t1``
+    (linear interpolation of the run's output), stored beside the study's table
+    (:meth:`StudyResult.channels`).
     """
 
     def __init__(self, compiled, t_span: tuple[float, float], metrics: Mapping[str, Any], *,
                  x0: Mapping[str, float] | None = None, batch: int | None = None,
+                 channels: Mapping[str, float] | None = None,
                  **simulate_options: Any):
         from .compile import CompiledModel
 
@@ -273,6 +337,9 @@ class ModelCase:
             else:
                 raise StudyError(f"metric {k!r}: {spec!r} is neither KIND:CHANNEL nor a "
                                  "function of the result", where=k)
+        #: the channels kept per case, name → sampling interval (s)
+        self.channels: dict[str, float] = _check_channels(channels, names,
+                                                          compiled.meta['name'])
         self.compiled = compiled
         self.t_span = tuple(float(v) for v in t_span)
         self.x0 = dict(x0 or {})
@@ -314,6 +381,8 @@ class ModelCase:
         out = {}
         for k, m in self.metrics.items():
             out[k] = _reduce(m[0], m[1], res) if isinstance(m, tuple) else float(m(full()))
+        if self.channels:
+            return _WithChannels(out, _decimate(self.channels, self.t_span, res))
         return out
 
     def __call__(self, params: Mapping[str, Any]) -> dict[str, float]:
@@ -407,7 +476,13 @@ def _outcome(out: Any, wall: float) -> dict[str, Any]:
             raise StudyError(f"the case returned {type(out).__name__}, not a mapping of "
                              "metrics", hint="return {metric name: number}")
         metrics = {str(k): _scalar(str(k), v) for k, v in out.items()}
-        return {"status": "ok", "error": "", "wall_s": wall, "metrics": metrics}
+        done = {"status": "ok", "error": "", "wall_s": wall, "metrics": metrics}
+        channels = out.channels if isinstance(out, _WithChannels) else None
+        if channels:
+            done["channels"] = {str(k): (np.asarray(t, dtype=float),
+                                         np.asarray(y, dtype=float))
+                                for k, (t, y) in channels.items()}
+        return done
     except Exception as exc:  # the case failed: record it, go on
         text = f"{type(exc).__name__}: {exc}".replace("\r", " ").replace("\n", " ")
         return {"status": "error", "error": text, "wall_s": wall, "metrics": {}}
@@ -581,6 +656,49 @@ class _Store:
             self._append("".join(lines))
 
 
+def _channels_dir(path: pathlib.Path) -> pathlib.Path:
+    """The folder of a store's kept channels: one ``<case_id>.npz`` per case."""
+    return path.with_name(path.name + ".channels")
+
+
+def _write_channels(folder: pathlib.Path, cid: str, channels: Mapping[str, tuple]) -> None:
+    """One case's channels, written whole or not at all (a temporary file, synced, then
+    renamed over the final name)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    names = list(channels)
+    arrays: dict[str, np.ndarray] = {"names": np.array(names, dtype=str)}
+    for j, k in enumerate(names):
+        arrays[f"t{j}"], arrays[f"y{j}"] = channels[k]
+    final = folder / f"{cid}.npz"
+    tmp = folder / f".{cid}.{os.getpid()}.tmp"
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, final)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _read_channels(path: pathlib.Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    with np.load(path, allow_pickle=False) as z:
+        names = [str(k) for k in z["names"]]
+        return {k: (z[f"t{j}"], z[f"y{j}"]) for j, k in enumerate(names)}
+
+
+def _has_channels(folder: pathlib.Path, cid: str, names: Sequence[str]) -> bool:
+    f = folder / f"{cid}.npz"
+    if not f.exists():
+        return False
+    try:
+        with np.load(f, allow_pickle=False) as z:
+            return set(names) <= {str(k) for k in z["names"]}
+    except Exception:  # noqa: BLE001 - an unreadable file: the case runs again
+        return False
+
+
 def _meta_path(path: pathlib.Path) -> pathlib.Path:
     return path.with_name(path.name + ".json")
 
@@ -703,6 +821,33 @@ class StudyResult:
             return None
         return (min if minimize else max)(ok, key=lambda r: r[metric])
 
+    def channels(self, case: str | int | Mapping[str, Any]) -> dict[str, tuple[np.ndarray,
+                                                                             np.ndarray]]:
+        """The channels kept for one case (``ModelCase(..., channels=...)``), ``name →
+        (t, values)``; ``case`` is a case id, a row of the table or a row number."""
+        if isinstance(case, Mapping):
+            cid = case.get("case_id")
+        elif isinstance(case, (int, np.integer)) and not isinstance(case, bool):
+            if not -len(self.rows) <= case < len(self.rows):
+                raise StudyError(f"no row {case} in a table of {len(self.rows)} rows",
+                                 where=str(case))
+            cid = self.rows[case]["case_id"]
+        else:
+            cid = case
+        row = next((r for r in self.rows if r["case_id"] == cid), None)
+        if row is None:
+            raise StudyError(f"no case {cid!r} in this table", where=str(cid),
+                             hint="pass a case id, a row of the table or a row number")
+        if self.path is None:
+            raise StudyError("this table has no result store, hence no channels",
+                             where=str(cid))
+        f = _channels_dir(self.path) / f"{cid}.npz"
+        if not f.exists():
+            why = (f"it failed ({row['error']})" if row["status"] != "ok" else
+                   "its study kept no channels (ModelCase(..., channels={name: dt}))")
+            raise StudyError(f"case {cid} has no stored channels: {why}", where=str(f))
+        return _read_channels(f)
+
     def to_csv(self, path: str | os.PathLike) -> pathlib.Path:
         """The table, in order, as a new CSV file."""
         path = pathlib.Path(path)
@@ -812,8 +957,19 @@ class Study:
                              where="workers")
         path = pathlib.Path(store)
         st = _Store(path, self.space.names, self.metrics)
-        todo = [c for c in self.cases() if c[0] not in st.done or
-                (retry_failed and st.done[c[0]]["status"] != "ok")]
+        keeps = list(getattr(self.case, "channels", None) or ()) \
+            if isinstance(self.case, ModelCase) else []
+
+        def stored(cid: str) -> bool:
+            row = st.done.get(cid)
+            if row is None or (retry_failed and row["status"] != "ok"):
+                return False
+            # a row without the channels this study keeps (a store of an earlier study
+            # without them) runs again
+            return not (keeps and row["status"] == "ok" and
+                        not _has_channels(_channels_dir(path), cid, keeps))
+
+        todo = [c for c in self.cases() if not stored(c[0])]
         bar = _Progress(len(self.cases()), len(self.cases()) - len(todo), progress)
         token = hashlib.sha256(f"{id(self.case)}:{time.time_ns()}:{os.getpid()}"
                                .encode()).hexdigest()[:16]
@@ -838,6 +994,9 @@ class Study:
     # -- executors --------------------------------------------------------------------
     @staticmethod
     def _store_unit(st, bar, unit, outcomes) -> None:
+        for (cid, _, _), o in zip(unit, outcomes):
+            if o.get("channels"):  # before the row: a stored row always has its channels
+                _write_channels(_channels_dir(st.path), cid, o.pop("channels"))
         st.add_many([(cid, i, p, o) for (cid, i, p), o in zip(unit, outcomes)])
         for _ in unit:
             bar.step()

@@ -14,8 +14,10 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
+import canned
 import pog
 from pog.study import ModelCase, Study, case_id, grid, points, read_store, samples
 
@@ -269,6 +271,91 @@ def test_dask_local_cluster_gives_the_same_table(rc_case, tmp_path):
     assert [r["y"] for r in setup] == [2.0 * i for i in range(6)]
     pids = log.read_text().split()
     assert len(pids) == len(set(pids)) <= 2
+
+
+# -- kept channels ------------------------------------------------------------------------
+
+CHANNELS = {"v": 0.1, "F_k": 0.25}
+MSD_KW = dict(x0={"v": 1.0}, inputs={"F_in": 0.0}, dt_out=0.01, rtol=1e-10, atol=1e-12)
+MSD_SPAN = (0.0, 2.0)
+
+
+@pytest.fixture(scope="module")
+def msd_cm(tmp_path_factory):
+    return pog.compile_model(pog.derive(canned.msd_graph()), backend="auto",
+                             cache_dir=str(tmp_path_factory.mktemp("cache_msd")))
+
+
+def _by_hand(cm, b, name, t):
+    kw = {k: v for k, v in MSD_KW.items() if k != "x0"}
+    res = pog.simulate(cm, MSD_SPAN, MSD_KW["x0"], params={"b": b}, **kw)
+    return np.interp(t, res.t, res[name])
+
+
+@pytest.mark.parametrize("executor,batch", [("serial", None), ("processes", None),
+                                            ("processes", 2)])
+def test_kept_channels_are_the_run_resampled(msd_cm, tmp_path, executor, batch):
+    if batch and msd_cm.backend != "c":
+        pytest.skip("no C compiler")
+    case = ModelCase(msd_cm, MSD_SPAN, {"v_end": "final:v"}, channels=CHANNELS,
+                     batch=batch, **MSD_KW)
+    space = grid({"b": [0.1, 0.5, 2.0]})
+    res = Study(case, space).run(tmp_path / "s.csv", executor=executor, workers=2)
+    assert len(res) == 3 and not res.failed
+    for i, row in enumerate(res):
+        got = res.channels(row)
+        assert set(got) == set(CHANNELS)
+        for name, dt in CHANNELS.items():
+            t, y = got[name]
+            n = round((MSD_SPAN[1] - MSD_SPAN[0]) / dt)
+            assert len(t) == n + 1 and t[0] == MSD_SPAN[0] and t[-1] == MSD_SPAN[1]
+            assert np.allclose(np.diff(t), dt, rtol=0, atol=1e-12)
+            assert np.max(np.abs(y - _by_hand(msd_cm, row["b"], name, t))) <= 1e-12
+        # a case id and a row number name the same case
+        assert np.array_equal(res.channels(row["case_id"])["v"][1], got["v"][1])
+        assert np.array_equal(res.channels(i)["v"][1], got["v"][1])
+
+
+def test_kept_channels_survive_a_resume(msd_cm, tmp_path):
+    log = tmp_path / "calls.log"
+    store = tmp_path / "s.csv"
+    space = grid({"b": [0.1, 0.5, 2.0]})
+    case = ModelCase(msd_cm, MSD_SPAN, {"v_end": "final:v"}, channels=CHANNELS, **MSD_KW)
+    first = Study(Counting(case, log), space).run(store, executor="serial")
+    again = Study(case, space).run(store, executor="processes", workers=2)
+    assert again.computed == 0 and again.table() == first.table()
+    back = read_store(store)
+    for i in range(3):
+        a, b = first.channels(i), back.channels(i)
+        for name in CHANNELS:
+            assert np.array_equal(a[name][0], b[name][0])
+            assert np.array_equal(a[name][1], b[name][1])
+    # a row whose channels file is gone runs again (and only that one)
+    cid = first.rows[1]["case_id"]
+    (tmp_path / "s.csv.channels" / f"{cid}.npz").unlink()
+    third = Study(case, space).run(store, executor="serial")
+    assert third.computed == 1 and third.table() == first.table()
+    assert np.array_equal(third.channels(cid)["v"][1], first.channels(1)["v"][1])
+    # a study without kept channels says so
+    bare = ModelCase(msd_cm, MSD_SPAN, {"v_end": "final:v"}, **MSD_KW)
+    assert bare.channels == {}
+    plain = Study(bare, space).run(tmp_path / "plain.csv", executor="serial")
+    with pytest.raises(pog.StudyError, match="kept no channels"):
+        plain.channels(0)
+
+
+@pytest.mark.parametrize("channels,match", [
+    ({"nope": 0.1}, "no channel 'nope'"),
+    ({"v": 0.0}, "channel 'v'.*positive"),
+    ({"v": -0.1}, "channel 'v'.*positive"),
+    ({"v": float("inf")}, "channel 'v'.*positive"),
+    ({"v": "fast"}, "channel 'v'.*positive"),
+])
+def test_bad_kept_channels_are_refused(msd_cm, channels, match):
+    with pytest.raises(pog.StudyError, match=match) as err:
+        ModelCase(msd_cm, MSD_SPAN, {"v_end": "final:v"}, channels=channels, **MSD_KW)
+    if "nope" in channels:
+        assert "F_k" in err.value.hint and "v" in err.value.hint
 
 
 # -- HEWL ---------------------------------------------------------------------------------
