@@ -202,10 +202,33 @@ def test_sensitivity_table_shape(tmp_path):
         assert r["savings_losses_pct"] is None
     # C_s does not touch the conventional machine
     assert rows[0]["fuel_conventional_g"] == rows[1]["fuel_conventional_g"]
+    # the runs are independent: on two processes, the same rows
+    assert sensitivity("realistic", grid, losses=False, workers=2) == rows
     files = write_sensitivity(rows, tmp_path, figures=False)
     lines = (tmp_path / "sensitivity.csv").read_text().splitlines()
     assert lines[0].split(",") == list(SENSITIVITY_COLUMNS) and len(lines) == 3
     assert all(f.stat().st_size > 0 for f in files)
+
+
+def test_delta_t_sensitivity_moves_to_a_cycle_that_enters_req(monkeypatch, tmp_path):
+    """Δ_T only acts in REQ; the realistic cycle never enters it, so the sensitivity adds
+    Δ_T on the paper cycle, where a longer recharge time asks a lower Q_req and REQ lasts
+    longer. The conventional machine cannot do that cycle's pump work: flagged."""
+    import hewl.compare as cmp
+
+    monkeypatch.setattr(cmp, "REQ_DELTA_T", (30.0, 120.0))
+    rows = cmp.sensitivity_all("realistic", {"Delta_T": [30.0]}, losses=False)
+    assert [(r["cycle"], r["value"]) for r in rows] == \
+        [("realistic", 30.0), ("paper", 30.0), ("paper", 120.0)]
+    assert rows[0]["hybrid_time_REQ_s"] == 0.0
+    short, long_ = rows[1], rows[2]
+    assert 0 < short["hybrid_time_REQ_s"] < long_["hybrid_time_REQ_s"]
+    assert short["fuel_hybrid_g"] != long_["fuel_hybrid_g"]
+    for r in rows[1:]:
+        assert cmp._comparable(r).startswith("no: conventional off the cycle (pump work")
+    cmp.write_sensitivity(rows, tmp_path)
+    assert "| paper | Delta_T | 120 |" in (tmp_path / "sensitivity.md").read_text()
+    assert (tmp_path / "sensitivity.png").stat().st_size > 0
 
 
 # --- anti-stall pump control and the inching clutch ------------------------------------------

@@ -183,7 +183,7 @@ def test_interrupted_error_built_directly():
 # ----------------------------------------------------------------------------------------
 
 def sensitivity_rows(fuel_hybrid_g):
-    return [{"parameter": "pump_offset", "value": 0.1, "fuel_conventional_g": 100.0,
+    return [{"cycle": "realistic", "parameter": "pump_offset", "value": 0.1, "fuel_conventional_g": 100.0,
              "fuel_hybrid_g": fuel_hybrid_g, "savings_pct": 100.0 - fuel_hybrid_g,
              "fuel_hybrid_losses_g": None, "savings_losses_pct": None,
              "charge_correction_g": 0.0, "hybrid_time_REQ_s": 0.0,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import sys
 from typing import Sequence
@@ -122,7 +123,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="skip the runs with the electric loss model (loss_model=1)")
     c.add_argument("--sensitivity", action="store_true",
                    help="also the savings against pump_offset, st.C_s and Delta_T, one at a "
-                        "time on the first cycle (sensitivity.csv/.md/.png)")
+                        "time on the first cycle, and Delta_T on the paper cycle if the "
+                        "first never enters REQ (sensitivity.csv/.md/.png)")
+    c.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="processes for the sensitivity's runs (default: all cores)")
     c.set_defaults(func=_compare)
     return p
 
@@ -213,15 +217,20 @@ def _compare(args) -> int:
     from .simulation import parse_overrides
 
     overrides = parse_overrides(args.set)
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise pog.ParameterError(f"--workers must be at least 1, not {workers}",
+                                 where="--workers")
     out = output_folder(args.out, args.force)
     cycles = args.cycle or DEFAULT_CYCLES
     result, runs = compare(cycles, overrides=overrides, losses=not args.no_losses)
     files = write_comparison(result, runs, out, figures=not args.no_figures)
     print(table_md(result))
     if args.sensitivity:
-        from .compare import sensitivity, sensitivity_md, write_sensitivity
+        from .compare import sensitivity_all, sensitivity_md, write_sensitivity
 
-        rows = sensitivity(cycles[0], overrides=overrides, losses=not args.no_losses)
+        rows = sensitivity_all(cycles[0], overrides=overrides, losses=not args.no_losses,
+                               workers=workers)
         files += write_sensitivity(rows, out, figures=not args.no_figures)
         print(sensitivity_md(rows))
     print(f"wrote {', '.join(f.name for f in files)} to {out}")

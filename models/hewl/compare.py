@@ -52,7 +52,7 @@ from .simulation import _atomic_write, simulate_hewl
 from .strategy import MODES
 
 __all__ = ["compare", "machine_metrics", "charge_correction", "write_comparison",
-           "sensitivity", "write_sensitivity", "repeated_hybrid", "DEFAULT_CYCLES",
+           "sensitivity", "sensitivity_all", "write_sensitivity", "repeated_hybrid", "DEFAULT_CYCLES",
            "SENSITIVITY_GRID", "SPEED_TOLERANCE", "PUMP_TOLERANCE_PCT", "REPEATS"]
 
 DEFAULT_CYCLES = ("realistic", "paper")
@@ -199,57 +199,109 @@ SENSITIVITY_GRID: dict[str, tuple[float, ...]] = {
     "st.C_s": (25.0, 50.0, 100.0),
     "Delta_T": (15.0, 30.0, 60.0),
 }
-SENSITIVITY_COLUMNS = ("parameter", "value", "fuel_conventional_g", "fuel_hybrid_g",
+#: Δ_T acts only in rule (7)'s REQ mode; where the first cycle never enters it, the
+#: sensitivity also runs these values on the cycle that does (:func:`sensitivity_all`)
+REQ_CYCLE, REQ_DELTA_T = "paper", (15.0, 30.0, 60.0, 120.0)
+SENSITIVITY_COLUMNS = ("cycle", "parameter", "value", "fuel_conventional_g", "fuel_hybrid_g",
                        "savings_pct", "fuel_hybrid_losses_g", "savings_losses_pct",
                        "charge_correction_g", "hybrid_time_REQ_s",
                        "conventional_pump_shortfall_pct", "conventional_follows_cycle",
                        "hybrid_follows_cycle")
 
 
+def _conventional_point(cyc: Cycle, ov: Mapping[str, float]) -> tuple[float, float, bool]:
+    eng = EngineMaps()
+    cr = simulate_conventional(cyc, overrides=ov)
+    cm = machine_metrics(cr.columns, cr.summary["fuel_g"], eng)
+    return cr.summary["fuel_g"], cm["pump_shortfall_pct"], cm["follows_cycle"]
+
+
+def _hybrid_point(cyc: Cycle, ov: Mapping[str, float]) -> dict[str, Any]:
+    return _hybrid_metrics(simulate_hewl(cyc, overrides=ov), EngineMaps())
+
+
+def _run_all(tasks: list[tuple], workers: int) -> list[Any]:
+    """``[f(*args) for f, *args in tasks]``, on ``workers`` processes when more than one
+    (only the small metric dicts travel back)."""
+    if workers <= 1 or len(tasks) <= 1:
+        return [f(*args) for f, *args in tasks]
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    with cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
+                                mp_context=mp.get_context("spawn")) as pool:
+        futures = [pool.submit(f, *args) for f, *args in tasks]
+        return [fu.result() for fu in futures]
+
+
 def sensitivity(cycle: str | Cycle = "realistic", grid: Mapping[str, Iterable[float]] | None = None,
-                *, overrides: Mapping[str, float] | None = None, losses: bool = True
-                ) -> list[dict[str, Any]]:
+                *, overrides: Mapping[str, float] | None = None, losses: bool = True,
+                workers: int = 1) -> list[dict[str, Any]]:
     """Savings with each parameter of ``grid`` (default :data:`SENSITIVITY_GRID`) varied
     alone, the others at ``overrides`` or their defaults: one row per (parameter, value)
     with the columns :data:`SENSITIVITY_COLUMNS` (``None`` for the loss model's columns
-    when ``losses`` is false). The conventional machine is re-run only when the value
-    changes what it sees (the pump offset); the hybrid at every point."""
+    when ``losses`` is false). The conventional machine is run once per pump offset (the
+    only parameter of the grid it sees); the hybrid at every point. The runs are
+    independent: ``workers > 1`` runs them on that many processes, same rows."""
     cyc = cycle if isinstance(cycle, Cycle) else _cycle_for(cycle)
-    eng = EngineMaps()
     base = dict(overrides or {})
-    conv_cache: dict[float, tuple[float, float, bool]] = {}
+    points = [(name, float(val), {**base, name: float(val)})
+              for name, vals in (grid or SENSITIVITY_GRID).items() for val in vals]
+    offsets = list(dict.fromkeys(ov.get("pump_offset", 0.0) for _, _, ov in points))
+    tasks: list[tuple] = [(_conventional_point, cyc, {**base, "pump_offset": off})
+                          for off in offsets]
+    for _, _, ov in points:
+        tasks.append((_hybrid_point, cyc, {**ov, "loss_model": 0.0}))
+        if losses:
+            tasks.append((_hybrid_point, cyc, {**ov, "loss_model": 1.0}))
+    out = iter(_run_all(tasks, workers))
+    conv = {off: next(out) for off in offsets}
     rows = []
-    for name, vals in (grid or SENSITIVITY_GRID).items():
-        for val in vals:
-            ov = {**base, name: float(val)}
-            key = ov.get("pump_offset", 0.0)
-            if key not in conv_cache:
-                cr = simulate_conventional(cyc, overrides=ov)
-                cm = machine_metrics(cr.columns, cr.summary["fuel_g"], eng)
-                conv_cache[key] = (cr.summary["fuel_g"], cm["pump_shortfall_pct"],
-                                   cm["follows_cycle"])
-            m_conv, short, conv_ok = conv_cache[key]
-            hm = _hybrid_metrics(simulate_hewl(cyc, overrides={**ov, "loss_model": 0.0}), eng)
-            row = {"parameter": name, "value": float(val), "fuel_conventional_g": m_conv,
-                   "fuel_hybrid_g": hm["fuel_g"], "savings_pct": _savings(m_conv, hm["fuel_g"]),
-                   "fuel_hybrid_losses_g": None, "savings_losses_pct": None,
-                   "charge_correction_g": hm["charge_correction_g"],
-                   "hybrid_time_REQ_s": hm["time_REQ_s"],
-                   "conventional_pump_shortfall_pct": short,
-                   "conventional_follows_cycle": conv_ok,
-                   "hybrid_follows_cycle": hm["follows_cycle"]}
-            if losses:
-                lm = _hybrid_metrics(simulate_hewl(cyc, overrides={**ov, "loss_model": 1.0}),
-                                     eng)
-                row.update(fuel_hybrid_losses_g=lm["fuel_g"],
-                           savings_losses_pct=_savings(m_conv, lm["fuel_g"]))
-            rows.append(row)
+    for name, val, ov in points:
+        m_conv, short, conv_ok = conv[ov.get("pump_offset", 0.0)]
+        hm = next(out)
+        row = {"cycle": cyc.name, "parameter": name, "value": val,
+               "fuel_conventional_g": m_conv,
+               "fuel_hybrid_g": hm["fuel_g"], "savings_pct": _savings(m_conv, hm["fuel_g"]),
+               "fuel_hybrid_losses_g": None, "savings_losses_pct": None,
+               "charge_correction_g": hm["charge_correction_g"],
+               "hybrid_time_REQ_s": hm["time_REQ_s"],
+               "conventional_pump_shortfall_pct": short,
+               "conventional_follows_cycle": conv_ok,
+               "hybrid_follows_cycle": hm["follows_cycle"]}
+        if losses:
+            lm = next(out)
+            row.update(fuel_hybrid_losses_g=lm["fuel_g"],
+                       savings_losses_pct=_savings(m_conv, lm["fuel_g"]))
+        rows.append(row)
     return rows
 
 
 def _comparable(r: Mapping[str, Any]) -> str:
     bad = [m for m in ("conventional", "hybrid") if not r[f"{m}_follows_cycle"]]
-    return "yes" if not bad else "no: " + " and ".join(bad) + " off the cycle"
+    if not bad:
+        return "yes"
+    why = " and ".join(bad) + " off the cycle"
+    if "conventional" in bad and r.get("conventional_pump_shortfall_pct", 0.0) > \
+            PUMP_TOLERANCE_PCT:
+        why += f" (pump work short by {r['conventional_pump_shortfall_pct']:.1f} %)"
+    return "no: " + why
+
+
+def sensitivity_all(cycle: str | Cycle = "realistic",
+                    grid: Mapping[str, Iterable[float]] | None = None, *,
+                    overrides: Mapping[str, float] | None = None, losses: bool = True,
+                    workers: int = 1) -> list[dict[str, Any]]:
+    """:func:`sensitivity` on ``cycle`` (over ``grid``); when its hybrid never entered the REQ mode at any
+    ``Delta_T`` (so that ``Delta_T`` could change nothing), also ``Delta_T`` over
+    :data:`REQ_DELTA_T` on :data:`REQ_CYCLE`, which enters it."""
+    rows = sensitivity(cycle, grid, overrides=overrides, losses=losses, workers=workers)
+    name = cycle.name if isinstance(cycle, Cycle) else str(cycle)
+    if name != REQ_CYCLE and all(r["hybrid_time_REQ_s"] == 0.0 for r in rows
+                                 if r["parameter"] == "Delta_T"):
+        rows += sensitivity(REQ_CYCLE, {"Delta_T": REQ_DELTA_T}, overrides=overrides,
+                            losses=losses, workers=workers)
+    return rows
 
 
 def sensitivity_md(rows: list[Mapping[str, Any]]) -> str:
@@ -257,12 +309,12 @@ def sensitivity_md(rows: list[Mapping[str, Any]]) -> str:
     def f(x):
         return "—" if x is None else f"{x:.1f}"
 
-    out = ["| parameter | value | conventional [g] | hybrid [g] | savings [%] | "
+    out = ["| cycle | parameter | value | conventional [g] | hybrid [g] | savings [%] | "
            "hybrid, losses [g] | savings, losses [%] | charge corr. [g] | REQ [s] | "
            "pump shortfall [%] | comparable |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        out.append(f"| {r['parameter']} | {r['value']:g} | {r['fuel_conventional_g']:.1f} | "
+        out.append(f"| {r['cycle']} | {r['parameter']} | {r['value']:g} | {r['fuel_conventional_g']:.1f} | "
                    f"{r['fuel_hybrid_g']:.1f} | {r['savings_pct']:.1f} | "
                    f"{f(r['fuel_hybrid_losses_g'])} | {f(r['savings_losses_pct'])} | "
                    f"{r['charge_correction_g']:+.1f} | {r['hybrid_time_REQ_s']:.1f} | "
@@ -271,25 +323,33 @@ def sensitivity_md(rows: list[Mapping[str, Any]]) -> str:
 
 
 def _fig_sensitivity(rows):
+    """One panel per (cycle, parameter): the savings where both machines are comparable,
+    else the hybrid's own charge-sustaining fuel (its savings would be against a machine
+    that did not do the cycle's work)."""
     from matplotlib.figure import Figure
 
-    names = list(dict.fromkeys(r["parameter"] for r in rows))
+    groups = list(dict.fromkeys((r["cycle"], r["parameter"]) for r in rows))
     units = {"pump_offset": ("pump-load offset [kW]", 1e-3), "st.C_s": ("C_s [F]", 1.0),
              "Delta_T": ("Δ_T [s]", 1.0)}
-    fig = Figure(figsize=(4 * len(names), 3.6), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(names), sharey=True))
-    for ax, n in zip(axes, names):
-        rs = [r for r in rows if r["parameter"] == n]
+    fig = Figure(figsize=(3.6 * len(groups), 3.8), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(groups)))
+    for ax, (cyc, n) in zip(axes, groups):
+        rs = [r for r in rows if (r["cycle"], r["parameter"]) == (cyc, n)]
         lab, k = units.get(n, (n, 1.0))
         x = [r["value"] * k for r in rs]
-        ax.plot(x, [r["savings_pct"] for r in rs], "o-", label="Table I machines")
-        if all(r["savings_losses_pct"] is not None for r in rs):
-            ax.plot(x, [r["savings_losses_pct"] for r in rs], "s--", label="with loss model")
+        ok = all(_comparable(r) == "yes" for r in rs)
+        key, lkey = (("savings_pct", "savings_losses_pct") if ok else
+                     ("fuel_hybrid_g", "fuel_hybrid_losses_g"))
+        ax.plot(x, [r[key] for r in rs], "o-", label="Table I machines")
+        if all(r[lkey] is not None for r in rs):
+            ax.plot(x, [r[lkey] for r in rs], "s--", label="with loss model")
         ax.set_xlabel(lab)
+        ax.set_ylabel("fuel savings vs conventional [%]" if ok else
+                      "hybrid fuel, charge-sustaining [g]")
+        ax.set_title(cyc if ok else f"{cyc} (conventional not comparable)", fontsize=9)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("fuel savings vs conventional [%]")
-    axes[0].legend(fontsize=8)
-    fig.suptitle("Savings sensitivity (charge-sustaining, one parameter at a time)")
+        ax.legend(fontsize=7)
+    fig.suptitle("Sensitivity (charge-sustaining, one parameter at a time)")
     return fig
 
 
