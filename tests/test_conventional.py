@@ -328,3 +328,11 @@ def test_rule_seven_starts_in_the_mode_the_initial_voltage_asks_for():
     assert run.summary["modes"][0][1] == "MIN"
     # at Q_min from the start the engine gives less than the cycle asks: V_s falls
     assert run.summary["vs_final"] < 741.0
+
+
+@pytest.mark.parametrize("name", ["loss_model", "cv.inching"])
+def test_switches_take_zero_or_one_only(name, capsys):
+    from hewl.cli import main
+
+    assert main(["compare", "--set", f"{name}=0.5", "--out", "unused"]) == 2
+    assert f"{name} is a switch: 0 or 1, not 0.5" in capsys.readouterr().err

@@ -167,7 +167,7 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
     """The plant with governor, driver, converter, pumps, brake and the cycle's signals."""
     v = values
     eng = EngineMaps()
-    inching = round(float(v["cv.inching"]))
+    inching = float(v["cv.inching"]) == 1.0
     ui = float(v["cv.u_inch"]) if inching else 0.0
     loop = ClosedLoop(model, name="conventional_loop")
     add_cycle_signals(loop, cycle, v)

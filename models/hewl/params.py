@@ -26,6 +26,8 @@ class Param:
     source: str
     text: str
     bounds: tuple[float, float] = (0.0, math.inf)
+    #: a switch: the values it may take (``None``: any value within ``bounds``)
+    choices: tuple[float, ...] | None = None
 
 
 def _machine(prefix: str, which: str) -> Iterator[tuple[str, Param]]:
@@ -139,7 +141,7 @@ PARAMETERS: dict[str, Param] = {
     "cv.inching": Param(1.0, "", "design", "1: the brake pedal's first part opens the "
                                            "transmission clutch (inching); 0: the clutch "
                                            "stays engaged and the brake works against the "
-                                           "converter", (-0.5, 1.5)),
+                                           "converter", (-0.5, 1.5), (0.0, 1.0)),
     "cv.u_inch": Param(0.2, "", "design", "inching: the first part of the brake pedal "
                                           "that opens the clutch before the brake acts",
                        (1e-3, 0.9)),
@@ -166,7 +168,7 @@ PARAMETERS: dict[str, Param] = {
     # electric loss model (notes §5.5; hewl.plant.apply_loss_model, docs/conventional.md)
     "loss_model": Param(0.0, "", "notes §5.5", "1: realistic machine, inverter and DC/DC "
                                                 "losses; 0: Table I's machines, lossless DC/DC",
-                        (-0.5, 1.5)),
+                        (-0.5, 1.5), (0.0, 1.0)),
     "loss.eta_em": Param(0.95, "", "notes §5.5", "machine + inverter best efficiency",
                          (0.5, 1.0)),
     "loss.T_em": Param(200.0, "N m", "design", "torque of the best-efficiency point"),
@@ -194,6 +196,10 @@ def check_value(name: str, value: float) -> float:
     if not (math.isfinite(value) and lo < value < hi):
         unit = PARAMETERS[name].unit
         raise ValueError(f"{name} = {value:g} {unit} is outside ({lo:g}, {hi:g}) {unit}".strip())
+    choices = PARAMETERS[name].choices
+    if choices is not None and float(value) not in choices:
+        raise ValueError(f"{name} is a switch: " + " or ".join(f"{c:g}" for c in choices) +
+                         f", not {value:g}")
     return float(value)
 
 
