@@ -27,14 +27,14 @@ during the run (each refused with :class:`~pog.errors.BatchError`; run those cas
 
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from .errors import BatchError, ModelError, ParameterError, SignalError, SolverError
 from .simulate import (_BUDGET_HINT, _RODAS_MAX_FLOPS, Result, _initial_state, _make_result,
-                       _offending, _output_grid, _rodas_error, _rodas_options)
+                       _offending, _output_grid, _rodas_error, _rodas_options,
+                       _time_span)
 
 __all__ = ["simulate_batch", "BatchResult", "BATCH_OPTIONS", "check_batchable"]
 
@@ -267,12 +267,7 @@ def simulate_batch(model, t_span: tuple[float, float],
         raise BatchError("events (ZeroCrossing / Scheduled) cannot run in a batch: they are "
                          "Python functions called during the run", where="events",
                          hint=_USE_SIMULATE)
-    try:
-        t0, t1 = (float(v) for v in t_span)
-    except (TypeError, ValueError):
-        raise ModelError(f"t_span must be (t0, t1), got {t_span!r}", where="t_span") from None
-    if not (math.isfinite(t0) and math.isfinite(t1)) or t1 <= t0:
-        raise ModelError(f"t_span must have t0 < t1, got {t_span!r}", where="t_span")
+    t0, t1 = _time_span(t_span)
     grid = _output_grid(t0, t1, t_eval, dt_out)
     if grid is None:
         raise BatchError("a batch needs a common output grid: give t_eval or dt_out",

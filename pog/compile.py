@@ -35,7 +35,7 @@ import subprocess
 import sys
 import tempfile
 import threading
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import sympy as sp
@@ -130,7 +130,7 @@ def spec_from_model(model) -> SystemSpec:
     """
     states = list(model.states)
     inputs = list(model.inputs)
-    n, m = len(states), len(inputs)
+    n = len(states)
     const_params: dict[str, float | None] = {}
     psyms: dict[str, sp.Symbol] = {}
     tv_names: list[str] = []

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import pathlib
 import sys
 import time as _time
@@ -400,13 +399,7 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
                          hint="use one of " + ", ".join(METHODS))
     cm = model if isinstance(model, CompiledModel) else compile_model(
         model, backend=backend, cache_dir=cache_dir)
-    try:
-        t0, t1 = (float(v) for v in t_span)
-    except (TypeError, ValueError):
-        raise ModelError(f"t_span must be (t0, t1), got {t_span!r}", where="t_span") from None
-    if not (math.isfinite(t0) and math.isfinite(t1)) or t1 <= t0:
-        raise ModelError(f"t_span must have t0 < t1, got {t_span!r}", where="t_span")
-    n = cm.n
+    t0, t1 = _time_span(t_span)
     sindex = {name: i for i, name in enumerate(cm.state_names)}
     x_init = _initial_state(cm, x0, sindex)
     const, tvf = _split_params(cm, params)
@@ -508,6 +501,17 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
             w_state["history"] = w_state["history"][:, idx]
     return _make_result(cm, T, X, Q, u_of, w_of, w_state, p, npw, records, stats, energy,
                         u_const=u_const, w_static=not tv_items)
+
+
+def _time_span(t_span) -> tuple[float, float]:
+    """``(t0, t1)`` as floats with ``t0 < t1``, both finite (s); else a located error."""
+    try:
+        t0, t1 = (float(v) for v in t_span)
+    except (TypeError, ValueError):
+        raise ModelError(f"t_span must be (t0, t1), got {t_span!r}", where="t_span") from None
+    if not (math.isfinite(t0) and math.isfinite(t1)) or t1 <= t0:
+        raise ModelError(f"t_span must have t0 < t1, got {t_span!r}", where="t_span")
+    return t0, t1
 
 
 def _output_grid(t0: float, t1: float, t_eval, dt_out) -> np.ndarray | None:
@@ -853,11 +857,6 @@ def _run_variable_impl(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, 
     kw = {}
     if method in ("Radau", "BDF", "LSODA"):
         kw["jac"] = jac
-        if sparse and method != "LSODA":
-            import scipy.sparse as sps
-            pat = sps.csc_matrix((np.ones(len(cm._jr)), (cm._jr, cm._jc)), shape=(n, n))
-            kw["jac_sparsity"] = None  # jac is given; the pattern is implied
-            del pat
     atol_v = np.full(n + npw, atol)
     if npw:
         atol_v[n:] = max(atol, 1e-12)

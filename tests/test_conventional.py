@@ -184,7 +184,7 @@ def test_loss_model_keeps_the_energy_balance_closed_and_books_its_losses():
             assert diss[1.0][f"{em}.{blk}"] > diss[0.0][f"{em}.{blk}"], (em, blk)
     # the machines follow the cycle as before, burning more fuel for the losses
     assert runs[1.0].summary["fuel_g"] > runs[0.0].summary["fuel_g"]
-    c0, c1 = runs[0.0].columns, runs[1.0].columns
+    c1 = runs[1.0].columns
     assert np.max(np.abs(c1["v"] - c1["v_des"])) < SPEED_TOLERANCE
     assert np.max(np.abs(c1["V_dc"] - 750.0)) < 5.0
 

@@ -4,7 +4,6 @@ position in the file."""
 
 from __future__ import annotations
 
-import math
 import pathlib
 import re
 
