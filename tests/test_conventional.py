@@ -204,6 +204,10 @@ def test_sensitivity_table_shape(tmp_path):
     assert rows[0]["fuel_conventional_g"] == rows[1]["fuel_conventional_g"]
     # the runs are independent: on two processes, the same rows
     assert sensitivity("realistic", grid, losses=False, workers=2) == rows
+    # a parameter of the conventional machine re-runs it: a lossier gearbox burns more
+    eta = sensitivity("realistic", {"cv.eta_gb": [0.90, 0.95]}, losses=False)
+    assert eta[0]["fuel_conventional_g"] > eta[1]["fuel_conventional_g"]
+    assert eta[0]["fuel_hybrid_g"] == eta[1]["fuel_hybrid_g"]
     files = write_sensitivity(rows, tmp_path, figures=False)
     lines = (tmp_path / "sensitivity.csv").read_text().splitlines()
     assert lines[0].split(",") == list(SENSITIVITY_COLUMNS) and len(lines) == 3

@@ -22,8 +22,8 @@ A run is *comparable* (``follows_cycle``) when its speed stays within
 work within :data:`PUMP_TOLERANCE_PCT`.
 
 The correction is checked by repetition (``repeated=True``, default): the hybrid runs the
-cycle :data:`REPEATS` times back to back, so that the correction, bounded by rule (7)'s
-voltage band, is shared by that many cycles' fuel (``hybrid.repeated``: fuel per cycle;
+cycle :data:`REPEATS` times back to back, so that the correction, which rule (7) keeps
+bounded, is shared by that many cycles' fuel (``hybrid.repeated``: fuel per cycle;
 ``savings_repeated_pct``).
 
 With ``losses=True`` (default) each cycle also has ``hybrid_losses``: the hybrid with the
@@ -48,12 +48,14 @@ from scipy.integrate import cumulative_trapezoid, trapezoid
 from .conventional import simulate_conventional
 from .cycle import Cycle, load_cycle
 from .engine import RPM, EngineMaps
+from .params import defaults
 from .simulation import _atomic_write, simulate_hewl
 from .strategy import MODES
 
 __all__ = ["compare", "machine_metrics", "charge_correction", "write_comparison",
-           "sensitivity", "sensitivity_all", "write_sensitivity", "repeated_hybrid", "DEFAULT_CYCLES",
-           "SENSITIVITY_GRID", "SPEED_TOLERANCE", "PUMP_TOLERANCE_PCT", "REPEATS"]
+           "sensitivity", "sensitivity_all", "write_sensitivity", "repeated_hybrid",
+           "DEFAULT_CYCLES", "SENSITIVITY_GRID", "SPEED_TOLERANCE", "PUMP_TOLERANCE_PCT",
+           "REPEATS"]
 
 DEFAULT_CYCLES = ("realistic", "paper")
 #: the documented tolerance on the vehicle speed (m/s): the conventional machine's driver
@@ -136,8 +138,9 @@ def repeated_hybrid(cyc: Cycle, *, n: int = REPEATS, kind: str = "elastic",
                     eng: EngineMaps | None = None) -> dict[str, Any]:
     """The charge-sustaining check by repetition: the hybrid runs the cycle ``n`` times
     back to back (:meth:`hewl.cycle.Cycle.repeated`), the strategy carrying its state from
-    one repetition to the next; the supercapacitor's net change is bounded by rule (7)'s
-    band, so its correction shrinks relative to the fuel as ``1/n``. Returns the fuel per
+    one repetition to the next; rule (7) keeps the supercapacitor's voltage near its band
+    (a few volts beyond ``V_s,up`` at most, where ``Q_min`` still charges at rest), so the
+    correction per cycle shrinks as ``1/n``. Returns the fuel per
     cycle, burnt and charge-sustaining (g), the correction per cycle, and the end voltage."""
     eng = eng or EngineMaps()
     run = simulate_hewl(cyc.repeated(n), kind=kind, overrides=overrides)
@@ -209,6 +212,22 @@ SENSITIVITY_COLUMNS = ("cycle", "parameter", "value", "fuel_conventional_g", "fu
                        "hybrid_follows_cycle")
 
 
+#: what the conventional machine does not read (the hybrid's electric path, planetary set,
+#: strategy and controllers): a sensitivity point that changes only these reuses its run
+_HYBRID_ONLY_PREFIXES = ("st.", "em1.", "em2.", "pg.", "loss.")
+_HYBRID_ONLY = frozenset({"loss_model", "Delta_T", "V_s_min", "V_s_low", "V_s_ref", "V_s_up",
+                          "w_opt", "w_min", "k1", "k2", "V_s0", "V_dc0", "V_dc_ref", "w_dc",
+                          "T_dc", "K_P_ice", "K_I_ice", "K_P1", "K_I1", "K_P2", "K_I2",
+                          "tau_s", "ice_rate"})
+
+
+def _conventional_key(ov: Mapping[str, float]) -> tuple:
+    vals = defaults()
+    vals.update(ov)
+    return tuple(sorted((k, float(x)) for k, x in vals.items()
+                        if k not in _HYBRID_ONLY and not k.startswith(_HYBRID_ONLY_PREFIXES)))
+
+
 def _conventional_point(cyc: Cycle, ov: Mapping[str, float]) -> tuple[float, float, bool]:
     eng = EngineMaps()
     cr = simulate_conventional(cyc, overrides=ov)
@@ -240,25 +259,26 @@ def sensitivity(cycle: str | Cycle = "realistic", grid: Mapping[str, Iterable[fl
     """Savings with each parameter of ``grid`` (default :data:`SENSITIVITY_GRID`) varied
     alone, the others at ``overrides`` or their defaults: one row per (parameter, value)
     with the columns :data:`SENSITIVITY_COLUMNS` (``None`` for the loss model's columns
-    when ``losses`` is false). The conventional machine is run once per pump offset (the
-    only parameter of the grid it sees); the hybrid at every point. The runs are
+    when ``losses`` is false). The conventional machine is run once per distinct value of
+    what it reads (the hybrid's own parameters, e.g. ``st.C_s`` and ``Delta_T``, reuse its
+    run); the hybrid at every point. The runs are
     independent: ``workers > 1`` runs them on that many processes, same rows."""
     cyc = cycle if isinstance(cycle, Cycle) else _cycle_for(cycle)
     base = dict(overrides or {})
     points = [(name, float(val), {**base, name: float(val)})
               for name, vals in (grid or SENSITIVITY_GRID).items() for val in vals]
-    offsets = list(dict.fromkeys(ov.get("pump_offset", 0.0) for _, _, ov in points))
-    tasks: list[tuple] = [(_conventional_point, cyc, {**base, "pump_offset": off})
-                          for off in offsets]
+    seen = {_conventional_key(ov): ov for _, _, ov in reversed(points)}
+    keys = list(dict.fromkeys(_conventional_key(ov) for _, _, ov in points))
+    tasks: list[tuple] = [(_conventional_point, cyc, seen[k]) for k in keys]
     for _, _, ov in points:
         tasks.append((_hybrid_point, cyc, {**ov, "loss_model": 0.0}))
         if losses:
             tasks.append((_hybrid_point, cyc, {**ov, "loss_model": 1.0}))
     out = iter(_run_all(tasks, workers))
-    conv = {off: next(out) for off in offsets}
+    conv = {k: next(out) for k in keys}
     rows = []
     for name, val, ov in points:
-        m_conv, short, conv_ok = conv[ov.get("pump_offset", 0.0)]
+        m_conv, short, conv_ok = conv[_conventional_key(ov)]
         hm = next(out)
         row = {"cycle": cyc.name, "parameter": name, "value": val,
                "fuel_conventional_g": m_conv,
@@ -292,9 +312,9 @@ def sensitivity_all(cycle: str | Cycle = "realistic",
                     grid: Mapping[str, Iterable[float]] | None = None, *,
                     overrides: Mapping[str, float] | None = None, losses: bool = True,
                     workers: int = 1) -> list[dict[str, Any]]:
-    """:func:`sensitivity` on ``cycle`` (over ``grid``); when its hybrid never entered the REQ mode at any
-    ``Delta_T`` (so that ``Delta_T`` could change nothing), also ``Delta_T`` over
-    :data:`REQ_DELTA_T` on :data:`REQ_CYCLE`, which enters it."""
+    """:func:`sensitivity` on ``cycle`` (over ``grid``); when its hybrid never entered the
+    REQ mode at any ``Delta_T`` (so that ``Delta_T`` could change nothing), also
+    ``Delta_T`` over :data:`REQ_DELTA_T` on :data:`REQ_CYCLE`, which enters it."""
     rows = sensitivity(cycle, grid, overrides=overrides, losses=losses, workers=workers)
     name = cycle.name if isinstance(cycle, Cycle) else str(cycle)
     if name != REQ_CYCLE and all(r["hybrid_time_REQ_s"] == 0.0 for r in rows
@@ -314,7 +334,8 @@ def sensitivity_md(rows: list[Mapping[str, Any]]) -> str:
            "pump shortfall [%] | comparable |",
            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        out.append(f"| {r['cycle']} | {r['parameter']} | {r['value']:g} | {r['fuel_conventional_g']:.1f} | "
+        out.append(f"| {r['cycle']} | {r['parameter']} | {r['value']:g} | "
+                   f"{r['fuel_conventional_g']:.1f} | "
                    f"{r['fuel_hybrid_g']:.1f} | {r['savings_pct']:.1f} | "
                    f"{f(r['fuel_hybrid_losses_g'])} | {f(r['savings_losses_pct'])} | "
                    f"{r['charge_correction_g']:+.1f} | {r['hybrid_time_REQ_s']:.1f} | "

@@ -116,8 +116,9 @@ def converter_torques(w_p, w_t) -> tuple[np.ndarray, np.ndarray]:
 
 def conventional_graph() -> pog.Graph:
     """The conventional loader's graph (module docstring). States ``w_e`` (engine),
-    ``w_tu`` (turbine), ``w_tb`` (gearbox input) and the transmission's ``tr.T_t, tr.w_t, tr.T_w, tr.w_w, tr.F_v,
-    tr.v``; inputs ``T_ice, T_pp, T_p, T_t, T_cla, T_clb, T_gl, F_b`` (N m, N) and ``tr.F_l`` (N)."""
+    ``w_tu`` (turbine), ``w_tb`` (gearbox input) and the transmission's ``tr.T_t, tr.w_t,
+    tr.T_w, tr.w_w, tr.F_v, tr.v``; inputs ``T_ice, T_pp, T_p, T_t, T_cla, T_clb, T_gl,
+    F_b`` (N m, N) and ``tr.F_l`` (N)."""
     g = pog.Graph("conventional", description="conventional wheel loader with a torque "
                                               "converter (notes §5.4)")
     g.parameter("J_e", None, unit="kg m^2", description="engine and impeller inertia")
@@ -191,10 +192,10 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
     # (linear in w_e below 30 rad/s, so that a stalling engine is braked, not driven back)
     lo, hi = v["cv.w_as_lo"], v["cv.w_as_hi"]
     if not hi > lo:
-        raise pog.ParameterError(f"anti-stall band: cv.w_as_hi = {hi!r} rad/s must be above "
-                             f"cv.w_as_lo = {lo!r} rad/s", where="cv.w_as_hi",
-                             hint="e.g. --set cv.w_as_hi=125.7 --set cv.w_as_lo=104.7 "
-                                  "(1200 and 1000 rpm)")
+        raise pog.ParameterError(f"anti-stall band: cv.w_as_hi = {hi!r} rad/s must be "
+                                 f"above cv.w_as_lo = {lo!r} rad/s", where="cv.w_as_hi",
+                                 hint="e.g. --set cv.w_as_hi=125.7 --set cv.w_as_lo=104.7 "
+                                      "(1200 and 1000 rpm)")
     P_idle = v["cv.P_pp_idle"]
     loop.add(Expression("as_cut", {"we": "w_e"},
                         f"min(max((we - {lo!r})/({hi - lo!r}), 0), 1)"),
