@@ -113,6 +113,7 @@ def test_hewl_compare_one_cycle(tmp_path):
     assert rep["repeats"] == 4
     assert abs(rep["charge_correction_g"]) < 0.5 * abs(e["hybrid"]["charge_correction_g"])
     assert abs(e["savings_repeated_pct"] - e["savings_pct"]) < 3.0
+    assert abs(e["savings_losses_repeated_pct"] - e["savings_losses_pct"]) < 3.0
     assert e["conventional"]["follows_cycle"] and e["conventional"]["pump_shortfall_pct"] < 2
     for f in ("comparison.md", "operating_points.png", "cumulative_fuel.png",
               "energy_flow.png"):

@@ -24,7 +24,8 @@ work within :data:`PUMP_TOLERANCE_PCT`.
 The correction is checked by repetition (``repeated=True``, default): the hybrid runs the
 cycle :data:`REPEATS` times back to back, so that the correction, which rule (7) keeps
 bounded, is shared by that many cycles' fuel (``hybrid.repeated``: fuel per cycle;
-``savings_repeated_pct``).
+``savings_repeated_pct``; with the loss model ``hybrid_losses.repeated`` and
+``savings_losses_repeated_pct``).
 
 With ``losses=True`` (default) each cycle also has ``hybrid_losses``: the hybrid with the
 electric loss model (``loss_model = 1``, notes §5.5, :func:`hewl.plant.apply_loss_model`),
@@ -178,6 +179,11 @@ def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None =
         entry["hybrid_losses"] = lm
         entry["savings_losses_pct"] = _savings(cm["fuel_g"], lm["fuel_g"])
         entry["savings_losses_uncorrected_pct"] = _savings(cm["fuel_g"], lm["fuel_burnt_g"])
+        if repeated:
+            rep = repeated_hybrid(cyc, kind=kind, eng=eng,
+                                  overrides={**(overrides or {}), "loss_model": 1.0})
+            lm["repeated"] = rep
+            entry["savings_losses_repeated_pct"] = _savings(cm["fuel_g"], rep["fuel_g"])
     return entry, hyb, conv
 
 
@@ -460,7 +466,10 @@ def table_md(result: Mapping[str, Any]) -> str:
                          f"{e['savings_losses_uncorrected_pct']:.1f} % on the fuel burnt; "
                          f"electric losses {hl['electric_losses_J'] / 1e3:.0f} kJ against "
                          f"{h['electric_losses_J'] / 1e3:.0f} kJ without; charge correction "
-                         f"{hl['charge_correction_g']:+.1f} g.")
+                         f"{hl['charge_correction_g']:+.1f} g" +
+                         (f"; four cycles in a row: {hl['repeated']['fuel_g']:.1f} g per "
+                          f"cycle, savings {e['savings_losses_repeated_pct']:.1f} %."
+                          if "repeated" in hl else "."))
     return ("# Hybrid vs conventional wheel loader\n\n" + "\n".join(rows) + "\n\n"
             + "\n".join(notes) + "\n")
 
