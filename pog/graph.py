@@ -308,6 +308,26 @@ class Capacitor(Storage):
                          description=description)
 
 
+def _compliance(K: sp.Matrix, name: str) -> sp.Matrix:
+    """``K⁻¹`` of a spring's stiffness, or a located error where it has none (a zero
+    stiffness on the diagonal, a singular matrix)."""
+    if K.rows == 1:
+        return sp.Matrix([[1 / K[0, 0]]])
+    if K.is_diagonal():
+        zero = [i for i in range(K.rows) if K[i, i].is_zero]
+        if zero:
+            raise CoefficientError(f"node {name!r}: stiffness entry {zero[0]} is zero "
+                                   f"(of {K.rows})", where=name,
+                                   hint="every spring of a vector needs K > 0; remove a "
+                                        "rigid one or reduce it with pog.reduce_rigid")
+    try:
+        return K.inv()
+    except (ValueError, ZeroDivisionError):  # sympy's NonInvertibleMatrixError is a ValueError
+        raise CoefficientError(f"node {name!r}: the stiffness matrix is singular "
+                               "(det K = 0), so it has no compliance K^-1", where=name,
+                               hint="a stiffness matrix must be positive definite") from None
+
+
 class Spring(Storage):
     """Elastic element of stiffness ``K`` (N/m or N m/rad); energy coefficient ``1/K``;
     state: its force or torque. Give ``stiffness`` (``K``) or ``compliance`` (``1/K``).
@@ -328,7 +348,7 @@ class Spring(Storage):
             if K.rows == 1 and K[0, 0].is_zero:
                 raise CoefficientError(f"node {name!r}: stiffness is zero", where=name,
                                        hint="a spring needs K > 0")
-            coefficient = K.inv() if K.rows > 1 else sp.Matrix([[1 / K[0, 0]]])
+            coefficient = _compliance(K, name)
         else:
             coefficient = compliance
             K = None

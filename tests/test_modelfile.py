@@ -679,3 +679,21 @@ def test_arbitrary_text_gives_model_file_errors_only(text):
         loads_model(text)
     except pog.ModelFileError:
         pass
+
+
+@pytest.mark.parametrize("stiffness, message", [
+    ('["0", "K_pr", "K_ra", "K_am"]', "stiffness entry 0 is zero"),
+    ('[["K_pr", "K_pr"], ["K_pr", "K_pr"]]', "the stiffness matrix is singular"),
+])
+def test_a_spring_without_compliance_is_named(stiffness, message):
+    """A zero mesh stiffness in the planetary example (found by the mutation fuzzer) used to
+    end in sympy's NonInvertibleMatrixError; it must name the node."""
+    text = example_path("planetary_elastic").read_text(encoding="utf-8")
+    text = text.replace('stiffness = ["K_ps", "K_pr", "K_ra", "K_am"]',
+                        f"stiffness = {stiffness}")
+    if "[[" in stiffness:
+        text = text.replace('state = ["F_ps", "F_pr", "F_ra", "F_am"]',
+                            'state = ["F_ps", "F_pr"]')
+    with pytest.raises(pog.CoefficientError, match=message) as info:
+        loads_model(text, source="mutated.toml")
+    assert "'K'" in str(info.value)
