@@ -7,6 +7,9 @@ code or a case that takes longer than its deadline fails. The runs are bounded
 (``max_examples`` and a per-case deadline) so that the whole file stays well under a
 minute; the number of cases tried per input kind and their outcomes are printed at the end
 (``pytest -s``) and written to ``fuzz_counts.json`` in pytest's temporary folder.
+
+The default run replays fixed examples (deterministic, as CI needs); set
+``POG_FUZZ_EXPLORE=1`` to draw new examples on every run and hunt for holes.
 """
 
 from __future__ import annotations
@@ -33,7 +36,11 @@ from hewl.cycle import loads_cycle  # noqa: E402
 
 COUNTS: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
 
-FUZZ = settings(max_examples=400, deadline=2000, derandomize=False, database=None,
+#: the default run (and so CI) replays the same examples every time, so that a commit
+#: cannot fail on a hole it did not open; POG_FUZZ_EXPLORE=1 draws new ones on each run,
+#: for hunting (a hole found that way becomes a fixed regression test)
+EXPLORE = bool(os.environ.get("POG_FUZZ_EXPLORE"))
+FUZZ = settings(max_examples=400, deadline=2000, derandomize=not EXPLORE, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                        HealthCheck.filter_too_much])
 FUZZ_CLI = settings(FUZZ, max_examples=300)
