@@ -320,6 +320,21 @@ def test_repeated_cycle_is_the_cycle_again_and_again():
                 b = np.asarray(c.value(ch, t), dtype=float)
                 assert np.allclose(a, b, rtol=0, atol=1e-6 * max(1.0, np.abs(b).max())), \
                     (name, ch, i)
+    # channels that start late and end early, with different start and end values, are
+    # held as in the cycle itself (a 1 ms ramp at each joint of a linear channel)
+    from hewl.cycle import Cycle
+
+    c = Cycle("late", {"v": (np.array([2.0, 5.0, 8.0]), np.array([1.0, 3.0, 2.0])),
+                       "gear": (np.array([0.0, 4.0]), np.array([1.0, 2.0])),
+                       "M": (np.array([0.0, 10.0]), np.array([14e3, 14e3]))})
+    r = c.repeated(3)
+    t = np.linspace(0.0, 10.0, 2001)[:-1]
+    away = t > 2e-3  # clear of the 1 ms joint
+    for ch in c.breakpoints:
+        for i in range(3):
+            a = np.asarray(r.value(ch, t + 10.0 * i), dtype=float)
+            b = np.asarray(c.value(ch, t), dtype=float)
+            assert np.allclose(a[away], b[away], atol=1e-9), (ch, i)
 
 
 def test_rule_seven_starts_in_the_mode_the_initial_voltage_asks_for():

@@ -102,16 +102,20 @@ class Cycle:
         for ch, (ts, vs) in self.breakpoints.items():
             linear = CHANNELS[ch][1] == "linear"
             T, V = [], []
+            ts0 = np.asarray(ts, dtype=float)
+            vs0 = np.asarray(vs, dtype=float)
+            if ts0[0] > 0:  # held at its first value from the start of each repetition
+                ts0, vs0 = np.concatenate([[0.0], ts0]), np.concatenate([[vs0[0]], vs0])
             for i in range(n):
-                ti = np.asarray(ts, dtype=float) + i * D
-                if i and linear and vs[0] != V[-1][-1] and ti[0] <= T[-1][-1]:
+                ti = ts0 + i * D
+                if i and linear and vs0[0] != V[-1][-1] and ti[0] <= T[-1][-1]:
                     ti = ti.copy()
                     ti[0] = T[-1][-1] + 1e-3
                 T.append(ti)
-                V.append(np.asarray(vs, dtype=float))
-                if ts[-1] < D:
+                V.append(vs0)
+                if ts0[-1] < D:
                     T.append(np.array([(i + 1) * D]))
-                    V.append(np.array([vs[-1]], dtype=float))
+                    V.append(np.array([vs0[-1]]))
             T, V = np.concatenate(T), np.concatenate(V)
             keep = np.ones(len(T), dtype=bool)
             keep[1:] = ~((np.diff(T) <= 0) & (np.diff(V) == 0))  # repeated identical points
