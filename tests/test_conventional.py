@@ -205,6 +205,7 @@ def test_sensitivity_table_shape(tmp_path):
     assert rows[0]["fuel_conventional_g"] == rows[1]["fuel_conventional_g"]
     # the runs are independent: on two processes, the same rows
     assert sensitivity("realistic", grid, losses=False, workers=2) == rows
+    assert not any(r["hybrid_q_req_clamped"] for r in rows)
     # a parameter of the conventional machine re-runs it: a lossier gearbox burns more
     eta = sensitivity("realistic", {"cv.eta_gb": [0.90, 0.95]}, losses=False)
     assert eta[0]["fuel_conventional_g"] > eta[1]["fuel_conventional_g"]
@@ -356,3 +357,28 @@ def test_switches_take_zero_or_one_only(name, capsys):
 
     assert main(["compare", "--set", f"{name}=0.5", "--out", "unused"]) == 2
     assert f"{name} is a switch: 0 or 1, not 0.5" in capsys.readouterr().err
+
+
+def test_a_clamped_q_req_is_a_column_of_the_sensitivity_not_a_warning():
+    """C_s = 100 F asks Delta_P = C_s (V_ref² − V_low²)/(2 Δ_T) = 68.5 kW on top of Q_opt:
+    beyond Q_max, so Q_req is clamped; the sensitivity row says so, silently."""
+    import warnings
+
+    import hewl.compare as cmp
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        hm = cmp._hybrid_point(cmp._cycle_for("realistic"), {"st.C_s": 100.0})
+    assert hm["q_req_clamped"] is True
+    assert cmp._hybrid_point(cmp._cycle_for("realistic"), {"st.C_s": 50.0})["q_req_clamped"] \
+        is False
+
+
+def test_hewl_prints_a_warning_as_one_line(tmp_path, capsys):
+    from hewl.cli import main
+
+    assert main(["simulate", "--cycle", "realistic", "--set", "st.C_s=100",
+                 "--out", str(tmp_path / "run"), "--no-figures"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["hewl: warning: Q_req for Delta_T = 30 s and C_s = 100 F (P_req = P_opt + "
+                   "68.5 kW) lies outside [Q_min, Q_max]: clamped to the path's end, 1619 rpm"]

@@ -186,7 +186,7 @@ def sensitivity_rows(fuel_hybrid_g):
     return [{"cycle": "realistic", "parameter": "pump_offset", "value": 0.1, "fuel_conventional_g": 100.0,
              "fuel_hybrid_g": fuel_hybrid_g, "savings_pct": 100.0 - fuel_hybrid_g,
              "fuel_hybrid_losses_g": None, "savings_losses_pct": None,
-             "charge_correction_g": 0.0, "hybrid_time_REQ_s": 0.0,
+             "charge_correction_g": 0.0, "hybrid_time_REQ_s": 0.0, "hybrid_q_req_clamped": False,
              "conventional_pump_shortfall_pct": 0.0, "conventional_follows_cycle": True,
              "hybrid_follows_cycle": True}]
 

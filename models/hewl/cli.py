@@ -11,6 +11,7 @@ import json
 import os
 import pathlib
 import sys
+import warnings
 from typing import Sequence
 
 import pog
@@ -24,7 +25,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return args.func(args)
     except pog.ModelError as exc:
         print(f"hewl: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
@@ -35,6 +38,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _one_line(text: str) -> str:
     return " ".join(text.split())
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as one line ``hewl: warning: ...`` on stderr (no source path and line)."""
+    print(f"hewl: warning: {_one_line(str(message))}", file=sys.stderr)
 
 
 class _Parser(argparse.ArgumentParser):

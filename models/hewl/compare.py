@@ -120,6 +120,7 @@ def _hybrid_metrics(hyb, eng: EngineMaps) -> dict[str, Any]:
     t, mode = hyb.columns["t"], hyb.columns["mode"]
     dt = np.diff(t, append=t[-1])
     hm.update({f"time_{m}_s": float(dt[mode == k].sum()) for k, m in enumerate(MODES)})
+    hm["q_req_clamped"] = bool(hyb.strategy.Q_req()[1])
     hm.update({"fuel_burnt_g": burnt, "charge_correction_g": corr["delta_fuel_g"],
                "V_s0": float(v["V_s0"]), "V_s_end": float(hyb.columns["V_s"][-1]),
                "charge_correction_pct": 100 * corr["delta_fuel_g"] / burnt,
@@ -213,7 +214,7 @@ SENSITIVITY_GRID: dict[str, tuple[float, ...]] = {
 REQ_CYCLE, REQ_DELTA_T = "paper", (15.0, 30.0, 60.0, 120.0)
 SENSITIVITY_COLUMNS = ("cycle", "parameter", "value", "fuel_conventional_g", "fuel_hybrid_g",
                        "savings_pct", "fuel_hybrid_losses_g", "savings_losses_pct",
-                       "charge_correction_g", "hybrid_time_REQ_s",
+                       "charge_correction_g", "hybrid_time_REQ_s", "hybrid_q_req_clamped",
                        "conventional_pump_shortfall_pct", "conventional_follows_cycle",
                        "hybrid_follows_cycle")
 
@@ -242,7 +243,12 @@ def _conventional_point(cyc: Cycle, ov: Mapping[str, float]) -> tuple[float, flo
 
 
 def _hybrid_point(cyc: Cycle, ov: Mapping[str, float]) -> dict[str, Any]:
-    return _hybrid_metrics(simulate_hewl(cyc, overrides=ov), EngineMaps())
+    import warnings
+
+    with warnings.catch_warnings():
+        # a clamped Q_req is part of the grid being swept; the row says so
+        warnings.filterwarnings("ignore", message="Q_req for Delta_T", category=UserWarning)
+        return _hybrid_metrics(simulate_hewl(cyc, overrides=ov), EngineMaps())
 
 
 def _run_all(tasks: list[tuple], workers: int) -> list[Any]:
@@ -292,6 +298,7 @@ def sensitivity(cycle: str | Cycle = "realistic", grid: Mapping[str, Iterable[fl
                "fuel_hybrid_losses_g": None, "savings_losses_pct": None,
                "charge_correction_g": hm["charge_correction_g"],
                "hybrid_time_REQ_s": hm["time_REQ_s"],
+               "hybrid_q_req_clamped": hm["q_req_clamped"],
                "conventional_pump_shortfall_pct": short,
                "conventional_follows_cycle": conv_ok,
                "hybrid_follows_cycle": hm["follows_cycle"]}
@@ -337,14 +344,16 @@ def sensitivity_md(rows: list[Mapping[str, Any]]) -> str:
 
     out = ["| cycle | parameter | value | conventional [g] | hybrid [g] | savings [%] | "
            "hybrid, losses [g] | savings, losses [%] | charge corr. [g] | REQ [s] | "
+           "Q_req clamped | "
            "pump shortfall [%] | comparable |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         out.append(f"| {r['cycle']} | {r['parameter']} | {r['value']:g} | "
                    f"{r['fuel_conventional_g']:.1f} | "
                    f"{r['fuel_hybrid_g']:.1f} | {r['savings_pct']:.1f} | "
                    f"{f(r['fuel_hybrid_losses_g'])} | {f(r['savings_losses_pct'])} | "
                    f"{r['charge_correction_g']:+.1f} | {r['hybrid_time_REQ_s']:.1f} | "
+                   f"{'yes' if r.get('hybrid_q_req_clamped') else 'no'} | "
                    f"{r['conventional_pump_shortfall_pct']:.1f} | {_comparable(r)} |")
     return "# Savings sensitivity (one parameter at a time)\n\n" + "\n".join(out) + "\n"
 

@@ -103,8 +103,11 @@ class Strategy:
         if mode == "REQ":
             q, clamped = self.Q_req()
             if clamped:
-                warnings.warn(f"Q_req for Delta_T = {self.Delta_T:g} s lies outside "
-                              "[Q_min, Q_max]: clamped to the path's end", stacklevel=2)
+                dP = 0.5 * self.C_s * (self.V_ref**2 - self.V_low**2) / self.Delta_T
+                warnings.warn(f"Q_req for Delta_T = {self.Delta_T:g} s and C_s = "
+                              f"{self.C_s:g} F (P_req = P_opt + {dP / 1e3:.1f} kW) lies "
+                              f"outside [Q_min, Q_max]: clamped to the path's end, "
+                              f"{q.w / RPM:.0f} rpm", stacklevel=2)
             return q
         return {"OPT": self.Q_opt, "MAX": self.Q_max, "MIN": self.Q_min}[mode]
 
