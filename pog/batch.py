@@ -48,7 +48,8 @@ _USE_SIMULATE = "run these cases with pog.simulate, one call per case"
 def check_batchable(cm, *, method: str = "auto", inputs: Any = None,
                     options: Mapping[str, Any] | None = None) -> None:
     """Raise :class:`~pog.errors.BatchError` naming what keeps ``cm`` (with these
-    :func:`pog.simulate` options) out of a batch; return None if it can be batched."""
+    :func:`pog.simulate` options) out of a batch; return None if it can be batched. Given
+    ``options``, they must name a common output grid (``t_eval`` or ``dt_out``)."""
     from .compile import CompiledModel
 
     if not isinstance(cm, CompiledModel):
@@ -68,6 +69,13 @@ def check_batchable(cm, *, method: str = "auto", inputs: Any = None,
                           ")")
             raise BatchError(f"option {k!r} cannot be used in a batch: {what}", where=k,
                              hint=_USE_SIMULATE)
+    if options is not None and options.get("t_eval") is None and \
+            options.get("dt_out") is None:
+        raise BatchError("a batch needs a common output grid: give t_eval or dt_out",
+                         where="t_eval", hint="e.g. dt_out=0.01 (s): output at every solver "
+                                              "step differs from case to case (give an "
+                                              "unbatched study the same grid for the same "
+                                              "figures)")
     if method not in ("auto", "rodas"):
         raise BatchError(f"method {method!r} cannot run in a batch: only the compiled "
                          "'rodas' kernel is batched", where="method",
@@ -261,18 +269,15 @@ def simulate_batch(model, t_span: tuple[float, float],
     other cases go on. What cannot be batched raises :class:`~pog.errors.BatchError`.
     """
     del max_events  # no events in a batch
-    check_batchable(model, method=method, inputs=inputs)
+    check_batchable(model, method=method, inputs=inputs,
+                    options={"t_eval": t_eval, "dt_out": dt_out})
     cm = model
     if events:
         raise BatchError("events (ZeroCrossing / Scheduled) cannot run in a batch: they are "
                          "Python functions called during the run", where="events",
                          hint=_USE_SIMULATE)
     t0, t1 = _time_span(t_span)
-    grid = _output_grid(t0, t1, t_eval, dt_out)
-    if grid is None:
-        raise BatchError("a batch needs a common output grid: give t_eval or dt_out",
-                         where="t_eval", hint="e.g. dt_out=0.01 (s); output at every "
-                                              "solver step differs from case to case")
+    grid = _output_grid(t0, t1, t_eval, dt_out)  # not None: check_batchable saw to it
     if np.any(np.diff(grid) < 0):
         raise ModelError("t_eval must be increasing", where="t_eval")
     n, m, npar = cm.n, len(cm.input_names), len(cm.parameter_names)

@@ -48,7 +48,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from .errors import BatchError, ParameterError, StudyError
+from .errors import ParameterError, StudyError
 
 __all__ = ["Study", "StudyResult", "Space", "ModelCase", "grid", "points", "samples",
            "case_id", "case_seed", "read_store", "EXECUTORS", "FIXED_COLUMNS"]
@@ -353,12 +353,6 @@ class ModelCase:
                                  f"{batch!r}", where="batch")
             check_batchable(compiled, method=simulate_options.get("method", "auto"),
                             inputs=simulate_options.get("inputs"), options=simulate_options)
-            if simulate_options.get("t_eval") is None and \
-                    simulate_options.get("dt_out") is None:
-                raise BatchError("a batched study needs a common output grid: give t_eval "
-                                 "or dt_out", where="t_eval",
-                                 hint="e.g. dt_out=0.01 (s), in the unbatched study too for "
-                                      "the same figures")
             batch = int(batch)
         #: cases per task (None: one :func:`pog.simulate` per case)
         self.batch = batch
