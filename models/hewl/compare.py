@@ -279,18 +279,20 @@ def sensitivity(cycle: str | Cycle = "realistic", grid: Mapping[str, Iterable[fl
     base = dict(overrides or {})
     points = [(name, float(val), {**base, name: float(val)})
               for name, vals in (grid or SENSITIVITY_GRID).items() for val in vals]
-    seen = {_conventional_key(ov): ov for _, _, ov in reversed(points)}
-    keys = list(dict.fromkeys(_conventional_key(ov) for _, _, ov in points))
-    tasks: list[tuple] = [(_conventional_point, cyc, seen[k]) for k in keys]
+    ckeys = [_conventional_key(ov) for _, _, ov in points]
+    first: dict[tuple, Mapping[str, float]] = {}  # one run per set of what it reads
+    for key, (_, _, ov) in zip(ckeys, points):
+        first.setdefault(key, ov)
+    tasks: list[tuple] = [(_conventional_point, cyc, ov) for ov in first.values()]
     for _, _, ov in points:
         tasks.append((_hybrid_point, cyc, {**ov, "loss_model": 0.0}))
         if losses:
             tasks.append((_hybrid_point, cyc, {**ov, "loss_model": 1.0}))
     out = iter(_run_all(tasks, workers))
-    conv = {k: next(out) for k in keys}
+    conv = {k: next(out) for k in first}
     rows = []
-    for name, val, ov in points:
-        m_conv, short, conv_ok = conv[_conventional_key(ov)]
+    for (name, val, ov), key in zip(points, ckeys):
+        m_conv, short, conv_ok = conv[key]
         hm = next(out)
         row = {"cycle": cyc.name, "parameter": name, "value": val,
                "fuel_conventional_g": m_conv,
