@@ -111,6 +111,19 @@ def rc_graph(R=2.0, C=0.5) -> pog.Graph:
     return g
 
 
+def rotor_graph(J=0.5, b=2.0) -> pog.Graph:
+    """First-order rotor ``J ω' = −b ω + T``: inertia ``J`` (state ``w``), friction ``b``,
+    driven by the torque ``T_in``."""
+    g = pog.Graph("rotor")
+    g.parameter("J", J)
+    g.parameter("b", b)
+    g.add(pog.EffortSource("T", input="T_in"), pog.Inertia("Jr", "J", state="w"),
+          pog.Damper("d", "b"))
+    g.connect("T", "Jr")
+    g.connect("Jr", "d")
+    return g
+
+
 def msd_graph(M=2.0, K=50.0, b=0.3) -> pog.Graph:
     """Mass ``M`` (state ``v``) on a spring ``K`` (state ``F_k``) and a damper ``b``, driven
     by the force ``F_in``."""

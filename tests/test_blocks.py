@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import pog
+from canned import rotor_graph
 from pog.blocks import (PI, ClosedLoop, Constant, FirstOrderLag, Gain, Hysteresis, Lookup1D,
                         Lookup2D, RateLimiter, Saturation, ScheduledSwitch, StateMachine, Sum,
                         TimeTable)
@@ -20,14 +21,7 @@ J, B = 0.5, 2.0
 
 def plant():
     """First-order plant J ω' = −b ω + T."""
-    g = pog.Graph("rotor")
-    g.parameter("J", J)
-    g.parameter("b", B)
-    g.add(pog.EffortSource("T", input="T_in"), pog.Inertia("Jr", "J", state="w"),
-          pog.Damper("d", "b"))
-    g.connect("T", "Jr")
-    g.connect("Jr", "d")
-    return pog.derive(g)
+    return pog.derive(rotor_graph(J, B))
 
 
 @pytest.fixture(scope="module")

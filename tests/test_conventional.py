@@ -239,14 +239,20 @@ def test_delta_t_sensitivity_moves_to_a_cycle_that_enters_req(monkeypatch, tmp_p
 
 # --- anti-stall pump control and the inching clutch ------------------------------------------
 
-def test_pumps_get_their_power_above_the_anti_stall_band_and_the_engine_never_stalls():
+@pytest.fixture(scope="module")
+def paper_conv():
+    return simulate_conventional("paper")
+
+
+def test_pumps_get_their_power_above_the_anti_stall_band_and_the_engine_never_stalls(
+        paper_conv):
     """The paper cycle asks ~165 kW of the pumps while digging: more than the engine can
     give with the converter loaded. Anti-stall cuts the pump power above idle between
     1000 and 1200 rpm; the engine settles there instead of stalling."""
     from hewl.params import defaults
 
     v = defaults()
-    run = simulate_conventional("paper")
+    run = paper_conv
     c = run.columns
     lo, hi, idle = v["cv.w_as_lo"], v["cv.w_as_hi"], v["cv.P_pp_idle"]
     assert c["w_ice"].min() > 0.95 * lo
@@ -259,10 +265,10 @@ def test_pumps_get_their_power_above_the_anti_stall_band_and_the_engine_never_st
     assert abs(run.summary["energy_balance"]["relative_error"]) < 5e-3
 
 
-def test_shortfall_makes_a_run_not_comparable():
+def test_shortfall_makes_a_run_not_comparable(paper_conv):
     from hewl.compare import PUMP_TOLERANCE_PCT, machine_metrics
 
-    run = simulate_conventional("paper")
+    run = paper_conv
     m = machine_metrics(run.columns, run.summary["fuel_g"])
     assert m["pump_shortfall_pct"] == pytest.approx(run.summary["pump_shortfall_pct"],
                                                     rel=1e-6)

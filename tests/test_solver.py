@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import pog
-from canned import chain_graph, msd_graph, rc_graph
+from canned import chain_graph, msd_graph, rc_graph, rotor_graph
 from pog.blocks import PI, ClosedLoop, Constant, Gain, Hysteresis, Sum
 from pog.compile import _find_cc, compile_model
 from pog.errors import SignalError, SolverError
@@ -94,14 +94,7 @@ def test_overdamped_stiff_modes(cache):
 def test_pi_loop_first_order_plant(cache):
     """With K_I = J/b the PI zero cancels the plant pole: ω = ω_ref (1 − e^{−K_P t/J})."""
     J, B, KP = 0.5, 2.0, 5.0
-    g = pog.Graph("rotor")
-    g.parameter("J", J)
-    g.parameter("b", B)
-    g.add(pog.EffortSource("T", input="T_in"), pog.Inertia("Jr", "J", state="w"),
-          pog.Damper("d", "b"))
-    g.connect("T", "Jr")
-    g.connect("Jr", "d")
-    loop = ClosedLoop(pog.derive(g)).add(Constant("w_ref", 10.0),
+    loop = ClosedLoop(pog.derive(rotor_graph(J, B))).add(Constant("w_ref", 10.0),
                                          PI("pi", "w_ref", "w", K_P=KP, K_I=J / B))
     loop.drive("T_in", "pi")
     cm = compile_model(loop, backend="c", cache_dir=cache)
@@ -373,14 +366,7 @@ def test_block_events_hysteresis(cache):
     """Torque 20 while the relay is off, none while on; it switches on at ω = 8 (t = τ ln 5)
     and off at ω = 2 (τ ln 4 later), τ = J/b — block events with their discrete modes."""
     J, B = 0.5, 2.0
-    g = pog.Graph("rotor")
-    g.parameter("J", J)
-    g.parameter("b", B)
-    g.add(pog.EffortSource("T", input="T_in"), pog.Inertia("Jr", "J", state="w"),
-          pog.Damper("d", "b"))
-    g.connect("T", "Jr")
-    g.connect("Jr", "d")
-    loop = ClosedLoop(pog.derive(g)).add(Hysteresis("h", "w", 2.0, 8.0), Constant("one", 1.0),
+    loop = ClosedLoop(pog.derive(rotor_graph(J, B))).add(Hysteresis("h", "w", 2.0, 8.0), Constant("one", 1.0),
                                          Sum("off", ["one", "h"], "+-"), Gain("g", "off", 20.0))
     loop.drive("T_in", "g")
     cm = compile_model(loop, backend="c", cache_dir=cache)
