@@ -82,10 +82,15 @@ class Strategy:
         w = self.engine.path_meets_full_load() if self.w_max is None else self.w_max
         return self.point(w)
 
+    @property
+    def Delta_P(self) -> float:
+        """Step 1: the extra power ``½ C_s (V_ref² − V_low²) / Δ_T`` (W) that recharges the
+        supercapacitor from ``V_low`` to ``V_ref`` in ``Δ_T``."""
+        return 0.5 * self.C_s * (self.V_ref**2 - self.V_low**2) / self.Delta_T
+
     def Q_req(self) -> tuple[OperatingPoint, bool]:
         """``Q_req`` by steps 1–4, and whether it had to be clamped to ``[Q_min, Q_max]``."""
-        dP = 0.5 * self.C_s * (self.V_ref**2 - self.V_low**2) / self.Delta_T
-        P = self.Q_opt.P + dP
+        P = self.Q_opt.P + self.Delta_P
         w = self.engine.path_speed(P) if self.exact else self.k1 * P + self.k2
         lo, hi = self.Q_min.w, self.Q_max.w
         clamped = not (lo <= w <= hi)
@@ -103,11 +108,10 @@ class Strategy:
         if mode == "REQ":
             q, clamped = self.Q_req()
             if clamped:
-                dP = 0.5 * self.C_s * (self.V_ref**2 - self.V_low**2) / self.Delta_T
                 warnings.warn(f"Q_req for Delta_T = {self.Delta_T:g} s and C_s = "
-                              f"{self.C_s:g} F (P_req = P_opt + {dP / 1e3:.1f} kW) lies "
-                              f"outside [Q_min, Q_max]: clamped to the path's end, "
-                              f"{q.w / RPM:.0f} rpm", stacklevel=2)
+                              f"{self.C_s:g} F (P_req = P_opt + "
+                              f"{self.Delta_P / 1e3:.1f} kW) lies outside [Q_min, Q_max]: "
+                              f"clamped to the path's end, {q.w / RPM:.0f} rpm", stacklevel=2)
             return q
         return {"OPT": self.Q_opt, "MAX": self.Q_max, "MIN": self.Q_min}[mode]
 

@@ -108,8 +108,9 @@ def _set_points(strategy) -> list[float]:
 def _entry(cycle: str, kind: str, values: Mapping[str, float], exact: bool,
            cache_dir: str | None) -> _Entry:
     """The compiled closed loop of this structure, built once per process."""
+    strategy = strategy_from(values, exact=exact)
     # the latch's initial mode is compiled in; V_s0 (run-time otherwise) chooses it
-    mode0 = strategy_from(values, exact=exact).initial_mode(values["V_s0"])
+    mode0 = strategy.initial_mode(values["V_s0"])
     structural = tuple(sorted((k, float(v)) for k, v in values.items()
                               if k not in FAST)) if FAST else None
     key = (cycle, kind, exact, structural, mode0, cache_dir)
@@ -125,7 +126,6 @@ def _entry(cycle: str, kind: str, values: Mapping[str, float], exact: bool,
     cyc = load_cycle(cycle, empty_mass=14.4e3)
     if values["pump_offset"]:
         cyc = cyc.with_pump_offset(values["pump_offset"])
-    strategy = strategy_from(values, exact=exact)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         loop = closed_loop(plant, cyc, dict(values), strategy)
