@@ -80,21 +80,16 @@ def check_batchable(cm, *, method: str = "auto", inputs: Any = None,
         raise BatchError(f"method {method!r} cannot run in a batch: only the compiled "
                          "'rodas' kernel is batched", where="method",
                          hint="use method='rodas' (or 'auto'), or " + _USE_SIMULATE)
-    lib = getattr(cm, "_lib", None)
-    if cm.backend != "c" or lib is None:
+    if cm.kernel is None:
         raise BatchError(f"model {name!r} is compiled with the {cm.backend!r} backend; a "
                          "batch runs in the compiled C library", where="backend",
                          hint="compile with backend='c' (needs a C compiler), or " +
                               _USE_SIMULATE)
-    if not hasattr(lib, "pog_rodas_batch"):
+    if cm.kernel.rodas_batch is None:
         raise BatchError(f"the C library of model {name!r} predates batches", where="backend",
                          hint="compile the model again with this version of pog")
-    extra = cm.extra if isinstance(cm.extra, dict) else {}
-    if extra.get("discrete_events") or extra.get("scheduled"):
-        blocks = sorted({str(d.get("name", "block event"))
-                         for d in extra.get("discrete_events", [])} |
-                        {str(a.get("name", "scheduled")) for s in extra.get("scheduled", [])
-                         for a in s.get("actions", [])})
+    if cm.discrete_events or cm.schedules:
+        blocks = sorted({d.name for d in cm.discrete_events} | {s.name for s in cm.schedules})
         raise BatchError(f"model {name!r} has block events ({', '.join(blocks)}): the "
                          "kernel stops at each of them and their discrete updates or "
                          "restarts run in Python", where=", ".join(blocks), hint=_USE_SIMULATE)
@@ -349,9 +344,8 @@ def simulate_batch(model, t_span: tuple[float, float],
     else:
         Z0[:, :n] = _initial_state(cm, x0, sindex)[None, :]
     w = cm.runtime_vector()
-    for k, v in (cm.extra.get("discrete_init", {}) if isinstance(cm.extra, dict) else
-                 {}).items():
-        w[int(k)] = v
+    for k, v in cm.discrete_init.items():
+        w[k] = v
 
     return _run_batch(cm, t0, t1, grid, Z0, U, P, w, npw, energy, rtol, atol, max_step,
                       first_step, max_steps)
@@ -392,10 +386,11 @@ def _run_batch(cm, t0, t1, grid, Z0, U, P, w, npw, energy, rtol, atol, max_step,
     def I(a):  # noqa: E743 - an int pointer
         return a.ctypes.data_as(ip)
 
-    ret = cm._lib.pog_rodas_batch(
+    kernel = cm.kernel
+    ret = kernel.rodas_batch(
         K, t0, t1, float(first_step) if first_step else 0.0, D(Z0c), D(Uc), D(wc), D(Pc),
         P.shape[1], I(iopt), D(dopt), I(band["iperm"]), I(band["jpos"]), I(band["lpos"]),
-        I(cm._lr), I(cm._lc), D(gc), len(grid_c), D(tg), at0, I(band["L_iperm"]),
+        I(kernel.L_rows), I(kernel.L_cols), D(gc), len(grid_c), D(tg), at0, I(band["L_iperm"]),
         I(band["L_lpos"]), I(band["sparse"]), D(Zout), D(Yout), int(ny > 0), I(status),
         I(count), D(tend), D(zend), D(stats_v))
     if ret == -4:

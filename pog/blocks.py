@@ -593,7 +593,7 @@ class ClosedLoop:
         new_states: list[tuple[sp.Symbol, str, sp.Expr]] = []
         runtime_extra: list[tuple[str, sp.Symbol, float]] = []
         events: list[tuple[str, sp.Expr, int, dict, dict]] = []
-        schedules: list[tuple[list, list]] = []
+        schedules: list[tuple[str, list, list]] = []
         base_w = len(spec.runtime_names)
         resolved: dict[str, sp.Expr] = {}
         sub_u = {input_sym[k]: None for k in self.driven}
@@ -664,13 +664,11 @@ class ClosedLoop:
         rt_syms = list(spec.runtime_symbols) + [s for _, s, _ in runtime_extra]
         rt_def = list(spec.runtime_defaults) + [v for _, _, v in runtime_extra]
         ev_exprs = {nm: e.xreplace(usub) for nm, e, _, _, _ in events}
-        discrete_events = []
-        for k, (nm, _, d, when, set_) in enumerate(events):
-            discrete_events.append({"event": k, "direction": d, "when": when, "set": set_,
-                                    "name": nm})
-        scheduled = [{"times": [float(t) for t in times], "actions": acts}
-                     for times, acts in schedules]
-        from .compile import SystemSpec
+        from .compile import DiscreteEvent, DiscreteSchedule, SystemSpec
+        discrete_events = [DiscreteEvent(nm, k, int(d), when, set_)
+                           for k, (nm, _, d, when, set_) in enumerate(events)]
+        scheduled = [DiscreteSchedule(name, tuple(float(t) for t in times), tuple(sets))
+                     for name, times, sets in schedules]
         return SystemSpec(
             name=self.name, states=states, state_names=names, inputs=ext, input_names=ext_names,
             L=L, rhs=rhs, output_names=list(spec.output_names) + sig_names + drv,
@@ -680,9 +678,8 @@ class ClosedLoop:
                           if k not in self.driven_parameters},
             powers=powers, energies={k: e.xreplace(usub) for k, e in spec.energies.items()},
             events=ev_exprs, block_states=dict(spec.block_states),
-            extra={"discrete_events": discrete_events, "scheduled": scheduled,
-                   "discrete_init": {str(base_w + i): v
-                                     for i, (_, _, v) in enumerate(runtime_extra)}})
+            discrete_events=discrete_events, schedules=scheduled,
+            discrete_init={base_w + i: v for i, (_, _, v) in enumerate(runtime_extra)})
 
     def _parameter_substitution(self, spec, signal, state_sym) -> dict:
         """Run-time symbols of driven time-varying parameters → their signals (and their
@@ -729,14 +726,13 @@ class ClosedLoop:
                 return sym
 
             def _idx(self, m):
-                return {str(local_discrete[k]): float(v) for k, v in m.items()}
+                return {local_discrete[k]: float(v) for k, v in m.items()}
 
             def event(self, name, expr, direction, *, when, set):
                 events.append((name, expr, direction, self._idx(when), self._idx(set)))
 
             def schedule(self, times, actions):
-                schedules.append((list(times), [{"set": self._idx(a), "name": f"{b.name}"}
-                                                for a in actions]))
+                schedules.append((b.name, list(times), [self._idx(a) for a in actions]))
 
         ctx = Ctx(loop, b)
         ins = [signal(i) for i in b.inputs]

@@ -44,10 +44,11 @@ from .errors import ModelError, ParameterError
 from .expr import TIME
 
 __all__ = ["compile_model", "CompiledModel", "SystemSpec", "spec_from_model", "cache_dir",
-           "CODEGEN_VERSION"]
+           "CODEGEN_VERSION", "DiscreteEvent", "DiscreteSchedule", "Kernel", "RODAS_CALLBACK"]
 
-#: Bumped whenever the generated code changes, so that old cache entries are not reused.
-CODEGEN_VERSION = "9"
+#: Bumped whenever the generated code or the cache entry's layout changes, so that old cache
+#: entries are not reused.
+CODEGEN_VERSION = "10"
 
 _SPARSE_FROM = 120  # from this many states on, Jacobians and L solves are sparse
 
@@ -55,6 +56,57 @@ _SPARSE_FROM = 120  # from this many states on, Jacobians and L solves are spars
 # ----------------------------------------------------------------------------------------
 # The system to compile
 # ----------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class DiscreteEvent:
+    """A zero crossing of a control block that changes discrete run-time values.
+
+    When the event function ``function`` (an index into :attr:`SystemSpec.events`) crosses
+    zero in ``direction`` (+1 rising, −1 falling, 0 either) while every discrete value
+    ``w[i] == when[i]``, the values ``w[i] = set[i]`` are assigned (indices into ``w``). A
+    :class:`~pog.blocks.StateMachine` transition or a hysteresis switch is one of these.
+    """
+
+    name: str
+    function: int
+    direction: int
+    when: Mapping[int, float]
+    set: Mapping[int, float]
+
+    def active(self, w: Sequence[float]) -> bool:
+        """Whether the guard ``w[i] == when[i]`` holds for the discrete values ``w``."""
+        return all(w[i] == v for i, v in self.when.items())
+
+    def to_json(self) -> dict:
+        return dict(name=self.name, function=self.function, direction=self.direction,
+                    when={str(k): v for k, v in self.when.items()},
+                    set={str(k): v for k, v in self.set.items()})
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "DiscreteEvent":
+        return cls(str(d["name"]), int(d["function"]), int(d["direction"]),
+                   {int(k): float(v) for k, v in d["when"].items()},
+                   {int(k): float(v) for k, v in d["set"].items()})
+
+
+@dataclasses.dataclass(frozen=True)
+class DiscreteSchedule:
+    """Discrete values assigned at fixed times by a control block (a gear schedule, a step
+    of a sampled table): at ``times[k]`` (s) the values ``w[i] = sets[k][i]``."""
+
+    name: str
+    times: tuple[float, ...]
+    sets: tuple[Mapping[int, float], ...]
+
+    def to_json(self) -> dict:
+        return dict(name=self.name, times=list(self.times),
+                    sets=[{str(k): v for k, v in s.items()} for s in self.sets])
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "DiscreteSchedule":
+        return cls(str(d["name"]), tuple(float(t) for t in d["times"]),
+                   tuple({int(k): float(v) for k, v in s.items()} for s in d["sets"]))
+
 
 @dataclasses.dataclass
 class SystemSpec:
@@ -65,8 +117,10 @@ class SystemSpec:
     names of the run-time quantities ``w`` with their symbols, ``powers`` maps a channel name
     to ``(kind, expression)`` with kind ``'supply'``, ``'dissipation'`` or ``'exchanged'``
     (W), ``energies`` maps each store to its stored energy (J). ``events`` are zero-crossing
-    functions ``g(t, x, u, p, w)`` of control blocks, by name. A model and a closed loop of a
-    model and control blocks (:mod:`pog.blocks`) both reduce to this.
+    functions ``g(t, x, u, p, w)`` of control blocks, by name; ``discrete_events`` and
+    ``schedules`` say which discrete run-time values they (and fixed times) change, and
+    ``discrete_init`` gives those values at the start (index into ``w`` → value). A model
+    and a closed loop of a model and control blocks (:mod:`pog.blocks`) both reduce to this.
     """
 
     name: str
@@ -88,7 +142,9 @@ class SystemSpec:
     energies: dict[str, sp.Expr]
     events: dict[str, sp.Expr] = dataclasses.field(default_factory=dict)
     block_states: dict[str, tuple[int, int]] = dataclasses.field(default_factory=dict)
-    extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+    discrete_events: list[DiscreteEvent] = dataclasses.field(default_factory=list)
+    schedules: list[DiscreteSchedule] = dataclasses.field(default_factory=list)
+    discrete_init: dict[int, float] = dataclasses.field(default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -108,7 +164,7 @@ class SystemSpec:
                      or isinstance(part[0], sp.Basic) else repr(part).encode())
             h.update(b"|")
         # discrete schedules and initial modes are baked into the metadata: part of the key
-        h.update(json.dumps([self.runtime_defaults, self.extra], sort_keys=True,
+        h.update(json.dumps([self.runtime_defaults, self._discrete_json()], sort_keys=True,
                             default=str).encode())
         for M in (sp.ImmutableSparseMatrix(self.L),):
             h.update(sp.srepr(sorted(M.todok().items(), key=lambda kv: kv[0])).encode())
@@ -119,6 +175,11 @@ class SystemSpec:
                 h.update(b";")
             h.update(b"|")
         return h.hexdigest()[:32]
+
+    def _discrete_json(self) -> dict:
+        return dict(discrete_events=[e.to_json() for e in self.discrete_events],
+                    schedules=[s.to_json() for s in self.schedules],
+                    discrete_init={str(k): v for k, v in self.discrete_init.items()})
 
 
 def spec_from_model(model) -> SystemSpec:
@@ -547,7 +608,7 @@ def _generate(spec: SystemSpec, key: str, want_c: bool) -> _Generated:
         energy_names=list(spec.energies), event_names=list(spec.events),
         jac_rows=jr, jac_cols=jc, L_rows=Lr, L_cols=Lc, L_const=L_const, L_diagonal=diagonal,
         jac_const=jac_const, block_states={k: list(v) for k, v in spec.block_states.items()},
-        extra=spec.extra, t_explicit=t_explicit,
+        discrete=spec._discrete_json(), t_explicit=t_explicit,
         L_t=L_t, L_runtime=L_runtime, dt_symbolic=dt_symbolic,
     )
     _CSE_MEMO.clear()
@@ -1557,6 +1618,29 @@ _LOAD_LOCK = threading.Lock()
 RODAS_CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double)
 
 
+class Kernel:
+    """The compiled C library of one model, as the solvers call it.
+
+    ``rodas`` (``pog_rodas``: Rodas4 with events and dense output from one time to the
+    next), ``trap`` (``pog_trap``: fixed-step trapezoidal rule), ``rodas_batch``
+    (``pog_rodas_batch``: K parameter vectors in one call) and ``eval_many``
+    (``pog_eval_many``: outputs, powers or energies at many samples) are the ctypes
+    functions with their argument types set; ``L_rows``/``L_cols`` the pattern of ``L``
+    that the kernels take. The C signatures are documented in the kernel sources.
+    """
+
+    def __init__(self, lib: ctypes.CDLL, L_rows: np.ndarray, L_cols: np.ndarray):
+        self.lib = lib
+        self.rodas = lib.pog_rodas
+        self.trap = lib.pog_trap
+        self.rodas_batch = getattr(lib, "pog_rodas_batch", None)
+        self.eval_many = lib.pog_eval_many
+        self.L_rows, self.L_cols = L_rows, L_cols
+
+    def __repr__(self) -> str:
+        return f"<pog kernel {self.lib._name}>"
+
+
 class CompiledModel:
     """A compiled model: numeric functions of ``(t, x, u, p, w)``.
 
@@ -1605,7 +1689,14 @@ class CompiledModel:
         self.time_varying: dict[str, tuple[int, int]] = {k: tuple(v) for k, v in
                                                          m["time_varying"].items()}
         self.block_states = {k: tuple(v) for k, v in m["block_states"].items()}
-        self.extra = m.get("extra", {})
+        d = m["discrete"]
+        #: the control blocks' discrete events and schedules, and the discrete values at t0
+        self.discrete_events: tuple[DiscreteEvent, ...] = tuple(
+            DiscreteEvent.from_json(e) for e in d["discrete_events"])
+        self.schedules: tuple[DiscreteSchedule, ...] = tuple(
+            DiscreteSchedule.from_json(e) for e in d["schedules"])
+        self.discrete_init: dict[int, float] = {int(k): float(v)
+                                                for k, v in d["discrete_init"].items()}
         self._jr = np.asarray(m["jac_rows"], dtype=np.int32)
         self._jc = np.asarray(m["jac_cols"], dtype=np.int32)
         self._lr = np.asarray(m["L_rows"], dtype=np.int32)
@@ -1625,7 +1716,8 @@ class CompiledModel:
         self.L_t = bool(m.get("L_t", True))
         self.L_runtime = m.get("L_runtime")
         self._band: dict | None = None
-        self._lib = None
+        #: the compiled C library as the solvers call it (None with the numpy backend)
+        self.kernel: Kernel | None = None
         if self.backend == "c":
             self._load_c()
         self._L_cache: tuple | None = None
@@ -1662,7 +1754,7 @@ class CompiledModel:
             lib.pog_rodas_batch.argtypes = [ci, cd, cd, cd, dp, dp, dp, dp, ci, ip, dp, ip,
                                             ip, ip, ip, ip, dp, ci, dp, ci, ip, ip, ip, dp,
                                             dp, ci, ip, ip, dp, dp, dp]
-        self._lib = lib
+        self.kernel = Kernel(lib, self._lr, self._lc)
 
     # -- linear algebra of the compiled kernels ----------------------------------------------
     def band_structure(self) -> dict:
@@ -1757,8 +1849,20 @@ class CompiledModel:
         np.add.at(M, (self._lr, self._lc), vals)
         return M
 
-    def _solver_L(self, t, p, w):
-        """A function ``b → L⁻¹ b`` for the current ``L``, factorised once when constant."""
+    @property
+    def L_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns (int32) of the nonzero entries of ``L``, in the order of the
+        values the generated code returns."""
+        return self._lr, self._lc
+
+    @property
+    def jacobian_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns (int32) of the nonzero entries of ``∂r/∂x``."""
+        return self._jr, self._jc
+
+    def factor_L(self, t: float, p, w=()):
+        """``L(t)`` factorised (diagonal, sparse or dense LU), for :meth:`solve`; computed
+        once and kept when ``L`` is constant."""
         if self.L_const and self._L_cache is not None and self._L_cache[0] is p \
                 and np.array_equal(self._L_cache[1], p):
             return self._L_cache[2]
@@ -1787,8 +1891,10 @@ class CompiledModel:
         return solve
 
     @staticmethod
-    def _apply(solve, b):
-        kind, obj = solve
+    def solve(factor, b):
+        """``M⁻¹ b`` for a factorisation ``factor`` of :meth:`factor_L` (or of a Newton
+        matrix in the same form); ``b`` a vector, a dense or a sparse matrix."""
+        kind, obj = factor
         if kind == "diag":
             if b.ndim == 1:
                 return obj * b
@@ -1807,7 +1913,7 @@ class CompiledModel:
     def rhs(self, t: float, x, u, p, w=()) -> np.ndarray:
         """``ẋ = L(t)⁻¹ (A x + B u + n)``."""
         r = self._rhs_py(t, x, u, p, w)
-        return self._apply(self._solver_L(t, p, w), r)
+        return self.solve(self.factor_L(t, p, w), r)
 
     def jacobian_residual(self, t: float, x, u, p, w=()):
         """``∂r/∂x`` (dense, or CSC for large models)."""
@@ -1821,7 +1927,7 @@ class CompiledModel:
 
     def jacobian(self, t: float, x, u, p, w=()):
         """Exact ``∂ẋ/∂x = L⁻¹ ∂r/∂x`` (``L`` does not depend on ``x``)."""
-        return self._apply(self._solver_L(t, p, w), self.jacobian_residual(t, x, u, p, w))
+        return self.solve(self.factor_L(t, p, w), self.jacobian_residual(t, x, u, p, w))
 
     def events(self, t: float, x, u, p, w=()) -> np.ndarray:
         """Values of the control blocks' zero-crossing functions."""
@@ -1840,12 +1946,12 @@ class CompiledModel:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             return self._py["powers_v"](t, x, u, p, w)
 
-    def _eval_many(self, which: int, t, x, u, p, w) -> np.ndarray | None:
+    def eval_many(self, which: int, t, x, u, p, w) -> np.ndarray | None:
         """Outputs (0), powers (1) or energies (2) at the samples ``t`` (N,) in the compiled
         library (``x`` (n, N), ``u`` (m, N), ``w`` (nw, N)); ``None`` without it."""
-        lib = self._lib
-        if lib is None or not hasattr(lib, "pog_eval_many"):
+        if self.kernel is None:
             return None
+        lib = self.kernel.lib
         k = (len(self.output_names), len(self.power_names), len(self.energy_names))[which]
         N = len(t)
         dp = ctypes.POINTER(ctypes.c_double)

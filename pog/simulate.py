@@ -435,11 +435,10 @@ def simulate(model, t_span: tuple[float, float], x0=None, *, inputs=None,
         if not isinstance(e, (ZeroCrossing, Scheduled)):
             raise ModelError(f"events take pog.simulate.ZeroCrossing or Scheduled, got {e!r}",
                              where="events")
-    internal = cm.extra.get("discrete_events", []) if isinstance(cm.extra, dict) else []
-    internal_sched = cm.extra.get("scheduled", []) if isinstance(cm.extra, dict) else []
-    if "discrete_init" in cm.extra:
-        for k, v in cm.extra["discrete_init"].items():
-            w_state["w"][int(k)] = v
+    internal = list(cm.discrete_events)
+    internal_sched = list(cm.schedules)
+    for k, v in cm.discrete_init.items():
+        w_state["w"][k] = v
 
     npw = len(cm.power_names) if energy else 0
     requested = method
@@ -538,7 +537,8 @@ def _schedule(user_events, internal_sched, t0: float, t1: float) -> list[tuple[f
                 if t0 < float(tt) < t1:
                     sched.append((float(tt), 0, e))
     for sc in internal_sched:
-        for tt, act in zip(sc["times"], sc["actions"]):
+        for tt, act in zip(sc.times, sc.sets):
+            act = (sc.name, act)
             if t0 < float(tt) < t1:
                 sched.append((float(tt), 1, act))
     sched.sort(key=lambda a: (a[0], a[1]))
@@ -607,9 +607,12 @@ def _apply_reset(reset, t, x, sindex, name):
     return arr
 
 
-def _apply_internal(act: Mapping, w_state) -> None:
-    for k, v in act.get("set", {}).items():
-        w_state["w"][int(k)] = v
+def _apply_internal(act, w_state) -> None:
+    """Assign the discrete values of a block event (a :class:`DiscreteEvent`) or of a
+    scheduled action (``(name, {index: value})``)."""
+    values = act.set if hasattr(act, "set") else act[1]
+    for k, v in values.items():
+        w_state["w"][k] = v
 
 
 def _offending(cm, t, x, u, p, w) -> dict[str, float]:
@@ -897,10 +900,10 @@ def _run_variable_impl(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, 
             for k, d in enumerate(internal):
                 def g(tt, zz, k=k, d=d):
                     w = w_of(tt)
-                    if "when" in d and any(w[int(i)] != v for i, v in d["when"].items()):
+                    if not d.active(w):
                         return 1.0
-                    return cm.events(tt, zz[:n], u_of(tt), p, w)[d["event"]]
-                g.direction = d.get("direction", 0)
+                    return cm.events(tt, zz[:n], u_of(tt), p, w)[d.function]
+                g.direction = d.direction
                 g.terminal = True
                 ev_list.append(g)
             seg_eval = None
@@ -983,7 +986,7 @@ def _run_variable_impl(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, 
                     ze[:n] = _apply_reset(e.reset, te, ze[:n], sindex, e.name)
                 else:
                     d = internal[fired - len(zc)]
-                    records.append(EventRecord(d.get("name", "block event"), te,
+                    records.append(EventRecord(d.name, te,
                                                _Named(ze[:n], sindex).as_dict()))
                     _apply_internal(d, w_state)
                 if grid is None:
@@ -1006,7 +1009,7 @@ def _run_variable_impl(cm, method, t0, t1, x_init, u_of, w_of, w_state, p, npw, 
                         X_parts.append(z[:, None])
                         W_parts.append(w_state["w"][:, None].copy())
                 else:
-                    records.append(EventRecord(obj.get("name", "scheduled"), tt,
+                    records.append(EventRecord(obj[0], tt,
                                                _Named(z[:n], sindex).as_dict()))
                     _apply_internal(obj, w_state)
                 si += 1
@@ -1053,10 +1056,10 @@ def _run_fixed(cm, t0, t1, dt, x_init, u_of, u_const, w_of, w_state, p, npw, use
                 if 0 < k <= nsteps:
                     sched.append((k, 0, e))
     for s in internal_sched:
-        for tt, act in zip(s["times"], s["actions"]):
+        for tt, act in zip(s.times, s.sets):
             k = int(math.ceil((float(tt) - t0) / dt - 1e-9))
             if 0 < k <= nsteps:
-                sched.append((k, 1, act))
+                sched.append((k, 1, (s.name, act)))
     sched.sort(key=lambda a: (a[0], a[1]))
     zc = [e for e in user_events if isinstance(e, ZeroCrossing)]
     zc_fns = [_event_function(e, cm, sindex) for e in zc]
@@ -1065,7 +1068,7 @@ def _run_fixed(cm, t0, t1, dt, x_init, u_of, u_const, w_of, w_state, p, npw, use
     Q = np.zeros((npw, nsteps + 1))
     X[:, 0] = x_init
     records: list[EventRecord] = []
-    use_c = cm.backend == "c" and cm._lib is not None and not zc
+    use_c = cm.kernel is not None and not zc
     wall0 = _time.perf_counter()
     stats = dict(nsteps=nsteps, nfev=0, njev=0)
 
@@ -1076,10 +1079,10 @@ def _run_fixed(cm, t0, t1, dt, x_init, u_of, u_const, w_of, w_state, p, npw, use
             w = w_of(t)
             ev = cm.events(t, x, u_of(t), p, w)
             for d in internal:
-                if "when" in d and any(w[int(i)] != v for i, v in d["when"].items()):
+                if not d.active(w):
                     vals.append(1.0)
                 else:
-                    vals.append(ev[d["event"]])
+                    vals.append(ev[d.function])
         return np.array(vals, dtype=float)
 
     def crossed(g0, g1, direction):
@@ -1089,7 +1092,7 @@ def _run_fixed(cm, t0, t1, dt, x_init, u_of, u_const, w_of, w_state, p, npw, use
             return g0 > 0 >= g1
         return (g0 < 0 <= g1) or (g0 > 0 >= g1)
 
-    dirs = [e.direction for e in zc] + [d.get("direction", 0) for d in internal]
+    dirs = [e.direction for e in zc] + [d.direction for d in internal]
     k = 0
     g_prev = g_all(0, X[:, 0]) if dirs else None
     si = 0
@@ -1167,7 +1170,7 @@ def _run_fixed(cm, t0, t1, dt, x_init, u_of, u_const, w_of, w_state, p, npw, use
                                 stop = True
                         else:
                             d_ = internal[j - len(zc)]
-                            records.append(EventRecord(d_.get("name", "block event"),
+                            records.append(EventRecord(d_.name,
                                                        float(T[k]), _Named(x, sindex).as_dict()))
                             _apply_internal(d_, w_state)
                         _check_storm(records, max_events, cm, float(T[k]), X[:, k], u_of, p,
@@ -1183,7 +1186,7 @@ def _run_fixed(cm, t0, t1, dt, x_init, u_of, u_const, w_of, w_state, p, npw, use
                                                                               sindex).as_dict()))
                     X[:, k] = _apply_reset(obj.reset, T[k], X[:, k], sindex, obj.name)
                 else:
-                    records.append(EventRecord(obj.get("name", "scheduled"), float(T[k]),
+                    records.append(EventRecord(obj[0], float(T[k]),
                                                _Named(X[:, k], sindex).as_dict()))
                     _apply_internal(obj, w_state)
                 si += 1
@@ -1230,7 +1233,7 @@ class _TrapPy:
         for it in range(20):
             r1 = cm.residual(tb, x1, ub, p, wb)
             res = 0.5 * h * (r0 + r1) - L @ (x1 - xa)
-            dx = cm._apply(self.fact, res)
+            dx = cm.solve(self.fact, res)
             x1 = x1 + dx
             if not np.all(np.isfinite(x1)):
                 return None
@@ -1243,7 +1246,7 @@ def _trap_c(cm, T, X, Q, k0, k1, u_of, w_of, p, npw, stats, with_events, has_tv)
     """Run the compiled trapezoidal kernel from step ``k0`` to ``k1`` (or to a step where an
     event function changed sign); returns the step index reached."""
     import ctypes
-    lib = cm._lib
+    kernel = cm.kernel
     n = cm.n
     m = len(cm.input_names)
     nw = len(cm.runtime_names)
@@ -1263,10 +1266,10 @@ def _trap_c(cm, T, X, Q, k0, k1, u_of, w_of, p, npw, stats, with_events, has_tv)
     ip = ctypes.POINTER(ctypes.c_int)
     flags = (1 if (cm.jac_const and cm.L_const) else 0) | (2 if cm.jac_const else 0) | \
         (4 if with_events else 0)
-    ret = lib.pog_trap(float(T[k0]), float(T[1] - T[0]), ksteps, x0.ctypes.data_as(dp),
+    ret = kernel.trap(float(T[k0]), float(T[1] - T[0]), ksteps, x0.ctypes.data_as(dp),
                        U.ctypes.data_as(dp), m if m else 1, W.ctypes.data_as(dp),
                        nw if nw else 1, pv.ctypes.data_as(dp), Xo.ctypes.data_as(dp),
-                       cm._lr.ctypes.data_as(ip), cm._lc.ctypes.data_as(ip),
+                       kernel.L_rows.ctypes.data_as(ip), kernel.L_cols.ctypes.data_as(ip),
                        bandv.ctypes.data_as(ip), band["iperm"].ctypes.data_as(ip),
                        band["jpos"].ctypes.data_as(ip), band["lpos"].ctypes.data_as(ip),
                        20, 1e-12, flags, info.ctypes.data_as(ip))
@@ -1299,11 +1302,10 @@ def _trap_c(cm, T, X, Q, k0, k1, u_of, w_of, p, npw, stats, with_events, has_tv)
 
 def _choose_rodas(cm, internal, method: str) -> str:
     """``"rodas"`` when the compiled kernel can run this model, else ``"Radau"``."""
-    lib = getattr(cm, "_lib", None)
-    if cm.backend != "c" or lib is None or not hasattr(lib, "pog_rodas"):
+    if cm.kernel is None:
         return "Radau"
     # one zero-crossing function per block event (what the kernel's event masks assume)
-    if len({d["event"] for d in internal}) != len(internal):
+    if len({d.function for d in internal}) != len(internal):
         return "Radau"
     if method == "auto" and cm.band_structure()["flops"] > _RODAS_MAX_FLOPS:
         return "Radau"
@@ -1369,7 +1371,7 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
 
     from .compile import RODAS_CALLBACK
 
-    lib = cm._lib
+    kernel = cm.kernel
     n = cm.n
     N = n + npw
     m = len(cm.input_names)
@@ -1418,7 +1420,7 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
 
     ev_cb = RODAS_CALLBACK(ev) if zc else ctypes.cast(None, RODAS_CALLBACK)
     nint = len(cm.event_names) if internal else 0
-    by_fn = {int(d["event"]): d for d in internal}
+    by_fn = {d.function: d for d in internal}
     nev = nint + len(zc)
     evdir = np.zeros(max(nev, 1))
     evact = np.zeros(max(nev, 1), dtype=np.int32)
@@ -1433,9 +1435,8 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
             if d is None:
                 evact[k] = 0
                 continue
-            evdir[k] = d.get("direction", 0)
-            evact[k] = int(not ("when" in d and any(w[int(i)] != v
-                                                    for i, v in d["when"].items())))
+            evdir[k] = d.direction
+            evact[k] = int(d.active(w))
 
     sched = _schedule(user_events, internal_sched, t0, t1)
 
@@ -1510,7 +1511,8 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
     # the buffers live through the run: their pointers are taken once
     args_tail = (P(tio), P(z), P(ub), P(wb), uw_cb, ev_cb, P(xbuf), P(gbuf),
                  len(zc), P(pv), P(iopt, ip), P(dopt), P(band["iperm"], ip),
-                 P(band["jpos"], ip), P(band["lpos"], ip), P(cm._lr, ip), P(cm._lc, ip),
+                 P(band["jpos"], ip), P(band["lpos"], ip), P(kernel.L_rows, ip),
+                 P(kernel.L_cols, ip),
                  P(evdir), P(evact, ip), P(grid_c), len(grid_c),
                  P(gidx, ip), P(Tout), P(Zout), cap, P(count, ip), P(stats_v), P(evout),
                  P(band["L_iperm"], ip), P(band["L_lpos"], ip), P(band["sparse"], ip))
@@ -1537,7 +1539,7 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
                         ub[:m] = u_of(t)
                     if nw:
                         wb[:nw] = w_state["w"]
-                status = lib.pog_rodas(float(t_next), *args_tail)
+                status = kernel.rodas(float(t_next), *args_tail)
                 t = float(tio[0])
                 if status < 0:
                     flush()
@@ -1561,7 +1563,7 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
                 k = int(evout[1])
                 if k < nint:
                     d = by_fn[k]
-                    records.append(EventRecord(d.get("name", "block event"), t,
+                    records.append(EventRecord(d.name, t,
                                                _Named(z[:n], sindex).as_dict()))
                     _apply_internal(d, w_state)
                 else:
@@ -1588,7 +1590,7 @@ def _run_rodas(cm, t0, t1, x_init, u_of, u_const, w_of, w_state, p, npw, rtol, a
                     records.append(EventRecord(obj.name, tt, _Named(z[:n], sindex).as_dict()))
                     z[:n] = _apply_reset(obj.reset, tt, z[:n].copy(), sindex, obj.name)
                 else:
-                    records.append(EventRecord(obj.get("name", "scheduled"), tt,
+                    records.append(EventRecord(obj[0], tt,
                                                _Named(z[:n], sindex).as_dict()))
                     _apply_internal(obj, w_state)
                 if grid is None:
@@ -1641,7 +1643,7 @@ def _make_result(cm, T, X, Q, u_of, w_of, w_state, p, npw, records, stats, energ
         channels.setdefault(name, U[i])
     # the compiled library evaluates the samples one by one, faster than the vectorised
     # Python of a model full of Piecewise tables (numpy.select over every branch)
-    fast = getattr(cm, "_eval_many", None) if cm.backend == "c" else None
+    fast = cm.eval_many if cm.kernel is not None else None
     if fast is not None:  # contiguous once, not per call
         Tc, Xc, Uc, Wc = (np.ascontiguousarray(a, dtype=float) for a in (T, X, U, W))
 

@@ -124,7 +124,7 @@ def test_c_and_numpy_backends_agree(tmp_path):
     w = np.array([3.0, 0.1])
     out = np.empty(4)
     dp = ctypes.POINTER(ctypes.c_double)
-    b._lib.pog_rhs(0.0, x.ctypes.data_as(dp), u.ctypes.data_as(dp), p.ctypes.data_as(dp),
+    b.kernel.lib.pog_rhs(0.0, x.ctypes.data_as(dp), u.ctypes.data_as(dp), p.ctypes.data_as(dp),
                    w.ctypes.data_as(dp), out.ctypes.data_as(dp))
     np.testing.assert_allclose(out, a.residual(0.0, x, u, p, w), rtol=1e-14)
 
