@@ -39,7 +39,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
 import pog  # noqa: E402
 from pog.blocks import PI, ClosedLoop, Constant  # noqa: E402
 from pog.compile import compile_model  # noqa: E402
-from pog.simulate import simulate  # noqa: E402
+from pog.simulation import simulate  # noqa: E402
 
 RUNS = 5
 RTOL, ATOL = 1e-6, 1e-8

@@ -18,10 +18,8 @@ from .reduce import (ReducedModel, ReductionReport, congruence, local_modes, red
 from .gears import GearSet
 from .compile import CompiledModel, compile_model
 from .blocks import ClosedLoop
-# the function shadows its module's name on the package; `pog.simulate` is the function,
-# `from pog.simulate import Result` still reaches the module
-from .simulate import EnergyBalance, Result, Scheduled, ZeroCrossing, simulate
-from .batch import BatchResult, simulate_batch
+from .simulation import (BatchResult, EnergyBalance, Problem, Result, Scheduled, SolverOptions,
+                         ZeroCrossing, simulate, simulate_batch)
 from . import study
 from .study import ModelCase, Study
 
@@ -38,7 +36,7 @@ __all__ = [
     "ReducedModel", "ReductionReport", "GearSet",
     "compile_model", "CompiledModel", "ClosedLoop",
     "simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled",
-    "simulate_batch", "BatchResult",
+    "simulate_batch", "BatchResult", "Problem", "SolverOptions",
     "study", "Study", "ModelCase",
     "parse_expression", "TIME", "__version__",
     *_errors_all,

@@ -406,7 +406,7 @@ class TimeTable(Block):
     restarts, so kinks are hit exactly); ``"previous"`` holds each value until the next
     breakpoint (a discrete variable changed at scheduled events). Before the first
     breakpoint the first value holds, after the last the last. Also callable as ``f(t)``
-    (with :meth:`derivative`), to feed :func:`pog.simulate.simulate` inputs directly.
+    (with :meth:`derivative`), to feed :func:`pog.simulate` inputs directly.
     """
 
     feedthrough = False

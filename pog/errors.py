@@ -178,7 +178,7 @@ class BatchError(ModelError):
 class SimulationInterruptedError(SolverError):
     """A simulation was interrupted (Ctrl-C, :class:`KeyboardInterrupt`) before its end.
 
-    ``time`` is the last time reached (s) and ``partial`` a :class:`pog.simulate.Result` of
+    ``time`` is the last time reached (s) and ``partial`` a :class:`pog.Result` of
     the samples computed up to there (``partial.stats["interrupted"]`` is True), or None
     when none could be kept.
     """

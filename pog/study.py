@@ -345,7 +345,7 @@ class ModelCase:
         self.x0 = dict(x0 or {})
         self.options = simulate_options
         if batch is not None:
-            from .batch import check_batchable
+            from .simulation import check_batchable
 
             if isinstance(batch, bool) or not isinstance(batch, (int, np.integer)) or \
                     batch < 1:
@@ -380,7 +380,7 @@ class ModelCase:
         return out
 
     def __call__(self, params: Mapping[str, Any]) -> dict[str, float]:
-        from .simulate import simulate
+        from .simulation import simulate
 
         x0, over = self._split(params)
         p = self.compiled.parameter_vector(over)
@@ -391,8 +391,7 @@ class ModelCase:
     def run_batch(self, cases: Sequence[Mapping[str, Any]]) -> list[dict | Exception]:
         """The metrics of each case (or the exception that ended it), the cases run in one
         :func:`pog.simulate_batch`: the same values as :meth:`__call__` case by case."""
-        from .batch import simulate_batch
-        from .simulate import _initial_state
+        from .simulation import initial_state, simulate_batch
 
         cm = self.compiled
         sindex = {name: i for i, name in enumerate(cm.state_names)}
@@ -402,7 +401,7 @@ class ModelCase:
             try:
                 x0, over = self._split(params)
                 ps.append(cm.parameter_vector(over))
-                xs.append(_initial_state(cm, x0 or None, sindex))
+                xs.append(initial_state(cm, x0 or None))
                 where.append(j)
             except Exception as exc:  # this case only: as __call__ would raise it
                 out[j] = exc

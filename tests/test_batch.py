@@ -16,7 +16,7 @@ import pytest
 
 import pog
 from pog.blocks import ClosedLoop, Constant, Hysteresis, PI
-from pog.simulate import ZeroCrossing
+from pog.simulation import ZeroCrossing
 from pog.study import ModelCase, Study, grid
 
 import canned

@@ -14,7 +14,7 @@ from pog.blocks import (PI, ClosedLoop, Constant, FirstOrderLag, Gain, Hysteresi
                         TimeTable)
 from pog.compile import compile_model
 from pog.errors import AlgebraicLoopError, SignalError
-from pog.simulate import simulate
+from pog.simulation import simulate
 
 J, B = 0.5, 2.0
 

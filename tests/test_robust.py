@@ -17,7 +17,7 @@ import pog
 from canned import msd_graph as _msd
 from pog.compile import _find_cc, compile_model
 from pog.errors import SimulationInterruptedError, SolverError
-from pog.simulate import Result, ZeroCrossing, simulate
+from pog.simulation import Result, ZeroCrossing, simulate
 
 M, K, B = 2.0, 50.0, 0.3
 HAVE_CC = _find_cc() is not None

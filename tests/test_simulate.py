@@ -12,7 +12,7 @@ import pog
 from canned import msd_graph, rc_graph
 from pog.compile import compile_model
 from pog.errors import ModelError, ParameterError, SignalError, SolverError
-from pog.simulate import Scheduled, ZeroCrossing, simulate
+from pog.simulation import Scheduled, ZeroCrossing, simulate
 
 VARIABLE = ["Radau", "BDF", "LSODA", "RK45"]
 

@@ -14,7 +14,7 @@ from canned import chain_graph, msd_graph, rc_graph, rotor_graph
 from pog.blocks import PI, ClosedLoop, Constant, Gain, Hysteresis, Sum
 from pog.compile import _find_cc, compile_model
 from pog.errors import SignalError, SolverError
-from pog.simulate import Scheduled, ZeroCrossing, simulate
+from pog.simulation import Scheduled, ZeroCrossing, simulate
 
 pytestmark = pytest.mark.skipif(_find_cc() is None, reason="needs a C compiler")
 

@@ -27,14 +27,15 @@ during the run (each refused with :class:`~pog.errors.BatchError`; run those cas
 
 from __future__ import annotations
 
+import ctypes
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .errors import BatchError, ModelError, ParameterError, SignalError, SolverError
-from .simulate import (_BUDGET_HINT, _RODAS_MAX_FLOPS, Result, _initial_state, _make_result,
-                       _offending, _output_grid, _rodas_error, _rodas_options,
-                       _time_span)
+from ..errors import BatchError, ParameterError, SignalError, SolverError
+from . import rodas
+from .problem import Problem, Signals, initial_state
+from .result import Result, make_result
 
 __all__ = ["simulate_batch", "BatchResult", "BATCH_OPTIONS", "check_batchable"]
 
@@ -50,7 +51,7 @@ def check_batchable(cm, *, method: str = "auto", inputs: Any = None,
     """Raise :class:`~pog.errors.BatchError` naming what keeps ``cm`` (with these
     :func:`pog.simulate` options) out of a batch; return None if it can be batched. Given
     ``options``, they must name a common output grid (``t_eval`` or ``dt_out``)."""
-    from .compile import CompiledModel
+    from ..compile import CompiledModel
 
     if not isinstance(cm, CompiledModel):
         raise BatchError(f"a batch takes a pog.CompiledModel, got {type(cm).__name__}",
@@ -97,7 +98,7 @@ def check_batchable(cm, *, method: str = "auto", inputs: Any = None,
         tv = ", ".join(cm.time_varying)
         raise BatchError(f"model {name!r} has time-varying parameters ({tv}), given as Python "
                          "functions of t", where=tv, hint=_USE_SIMULATE)
-    if method == "auto" and cm.band_structure()["flops"] > _RODAS_MAX_FLOPS:
+    if method == "auto" and cm.band_structure()["flops"] > rodas.MAX_FLOPS:
         raise BatchError(f"model {name!r}: its band LU is too wide for method='auto' to "
                          "choose the compiled kernel (pog.simulate would run Radau)",
                          where="method", hint="pass method='rodas' to batch it anyway, or " +
@@ -139,7 +140,10 @@ class BatchResult:
     samples of a failed case after its failure are NaN. ``batch[name]`` is a (K, nt) array
     of a state, input or output; :meth:`case` the full :class:`pog.Result` of one case."""
 
-    def __init__(self, cm, t, Z, Y, U, P, w, npw, energy, status, errors, stats):
+    def __init__(self, problem: Problem, t, Z, Y, U, P, status, errors, stats):
+        cm = problem.compiled
+        #: the run all cases share (time span, grid, options); the cases differ in x0, p, u
+        self.problem = problem
         self.compiled = cm
         self.t = t
         n = cm.n
@@ -149,8 +153,7 @@ class BatchResult:
         self.y = Y.transpose(0, 2, 1)
         self.u = U
         self.p = P
-        self.w = w
-        self._npw, self._energy = npw, energy
+        self.w = problem.w0
         self.status = status
         self.errors = errors
         self.stats = stats
@@ -211,14 +214,12 @@ class BatchResult:
         equal to that of :func:`pog.simulate`; a failed case raises its error."""
         if self.errors[k] is not None:
             raise self.errors[k]
-        cm = self.compiled
-        n = cm.n
-        u, w = self.u[k].copy(), self.w
-        w_state = {"w": w.copy()}
-        return _make_result(cm, self.t, self._Z[k, :, :n].T, self._Z[k, :, n:].T,
-                            lambda t: u, lambda t: w_state["w"], w_state, self.p[k],
-                            self._npw, [], dict(self.stats[k]), self._energy, u_const=True,
-                            w_static=True)
+        n = self.compiled.n
+        u = self.u[k].copy()
+        problem = self.problem.replace(x0=self._Z[k, 0, :n].copy(), p=self.p[k],
+                                       signals=Signals(lambda t: u, True, ()))
+        return make_result(problem, self.t, self._Z[k, :, :n].T, self._Z[k, :, n:].T, None,
+                           [], dict(self.stats[k]))
 
     def __repr__(self) -> str:
         return (f"<BatchResult {len(self)} cases of {self.compiled.meta.get('name', '?')!r}, "
@@ -263,7 +264,6 @@ def simulate_batch(model, t_span: tuple[float, float],
     is recorded in ``status`` / ``errors`` with the time and the offending states, and the
     other cases go on. What cannot be batched raises :class:`~pog.errors.BatchError`.
     """
-    del max_events  # no events in a batch
     check_batchable(model, method=method, inputs=inputs,
                     options={"t_eval": t_eval, "dt_out": dt_out})
     cm = model
@@ -271,38 +271,58 @@ def simulate_batch(model, t_span: tuple[float, float],
         raise BatchError("events (ZeroCrossing / Scheduled) cannot run in a batch: they are "
                          "Python functions called during the run", where="events",
                          hint=_USE_SIMULATE)
-    t0, t1 = _time_span(t_span)
-    grid = _output_grid(t0, t1, t_eval, dt_out)  # not None: check_batchable saw to it
-    if np.any(np.diff(grid) < 0):
-        raise ModelError("t_eval must be increasing", where="t_eval")
-    n, m, npar = cm.n, len(cm.input_names), len(cm.parameter_names)
-    sindex = {name: i for i, name in enumerate(cm.state_names)}
-
-    # the number of cases, from the per-case arguments
-    K = None
-    P = None
-    if params is not None:
-        if isinstance(params, np.ndarray) or (len(params) and not isinstance(params[0],
-                                                                             Mapping)):
-            P = np.array(params, dtype=float)
-            if P.ndim != 2 or P.shape[1] != npar:
-                raise ParameterError(f"parameter vectors have shape {P.shape}, expected "
-                                     f"(K, {npar})", where="params",
-                                     hint="one row per case in the order of parameter_names, "
-                                          "or a list of override mappings")
-            K = P.shape[0]
-        else:
-            K = len(params)
-            P = np.array([cm.parameter_vector(o) for o in params], dtype=float)
-    x0_cases = None
-    if x0 is not None and not isinstance(x0, Mapping):
-        if isinstance(x0, (list, tuple)) and x0 and isinstance(x0[0], Mapping):
-            x0_cases = list(x0)
-        else:
-            arr = np.asarray(x0, dtype=float)
-            if arr.ndim == 2:
-                x0_cases = list(arr)
+    K, P = _parameter_cases(cm, params)
+    x0_cases = _state_cases(x0)
     K = _per_case(x0_cases, K, "x0")
+    K, U = _input_cases(cm, inputs, K)
+    # what every case shares, validated as for pog.simulate (one case's values stand in)
+    problem = Problem.build(cm, t_span, None, inputs=dict(zip(cm.input_names, U[0])),
+                            t_eval=t_eval, dt_out=dt_out, energy=energy, method=method,
+                            rtol=rtol, atol=atol, max_step=max_step, first_step=first_step,
+                            max_steps=max_steps, max_events=max_events)
+    if P is None:
+        P = np.repeat(problem.p[None, :], K, axis=0)
+    if U.shape[0] != K:
+        U = np.repeat(U[:1], K, axis=0)
+    Z0 = np.zeros((K, problem.n + problem.npw))
+    if x0_cases is not None:
+        for k, xk in enumerate(x0_cases):
+            Z0[k, :problem.n] = initial_state(cm, xk)
+    else:
+        Z0[:, :problem.n] = initial_state(cm, x0)[None, :]
+    return _run_batch(problem, Z0, U, P)
+
+
+def _parameter_cases(cm, params) -> tuple[int | None, np.ndarray | None]:
+    """The number of cases implied by ``params`` and their parameter vectors (K, n_p)."""
+    if params is None:
+        return None, None
+    npar = len(cm.parameter_names)
+    if isinstance(params, np.ndarray) or (len(params) and not isinstance(params[0], Mapping)):
+        P = np.array(params, dtype=float)
+        if P.ndim != 2 or P.shape[1] != npar:
+            raise ParameterError(f"parameter vectors have shape {P.shape}, expected "
+                                 f"(K, {npar})", where="params",
+                                 hint="one row per case in the order of parameter_names, "
+                                      "or a list of override mappings")
+        return P.shape[0], P
+    return len(params), np.array([cm.parameter_vector(o) for o in params], dtype=float)
+
+
+def _state_cases(x0) -> list | None:
+    """One initial state per case, when ``x0`` gives several (a list of mappings or a
+    (K, n) array); None when one ``x0`` serves every case."""
+    if x0 is None or isinstance(x0, Mapping):
+        return None
+    if isinstance(x0, (list, tuple)) and x0 and isinstance(x0[0], Mapping):
+        return list(x0)
+    arr = np.asarray(x0, dtype=float)
+    return list(arr) if arr.ndim == 2 else None
+
+
+def _input_cases(cm, inputs, K: int | None) -> tuple[int, np.ndarray]:
+    """The number of cases and the constant inputs of each (K, m), or of all (1, m)."""
+    m = len(cm.input_names)
     u_cases: dict[str, np.ndarray] = {}
     if inputs is not None:
         if not isinstance(inputs, Mapping):
@@ -327,58 +347,38 @@ def simulate_batch(model, t_span: tuple[float, float],
     K = 1 if K is None else K
     if K < 1:
         raise BatchError("a batch needs at least one case", where="params")
-    if P is None:
-        P = np.repeat(cm.parameter_vector()[None, :], K, axis=0)
     U = np.empty((K, m))
     for i, k in enumerate(cm.input_names):
         U[:, i] = u_cases[k]
     if not np.isfinite(U).all():
         bad = [k for i, k in enumerate(cm.input_names) if not np.isfinite(U[:, i]).all()]
         raise SignalError(f"input(s) {', '.join(bad)} not finite", where=", ".join(bad))
-    npw = len(cm.power_names) if energy else 0
-    N = n + npw
-    Z0 = np.zeros((K, N))
-    if x0_cases is not None:
-        for k, xk in enumerate(x0_cases):
-            Z0[k, :n] = _initial_state(cm, xk, sindex)
-    else:
-        Z0[:, :n] = _initial_state(cm, x0, sindex)[None, :]
-    w = cm.runtime_vector()
-    for k, v in cm.discrete_init.items():
-        w[k] = v
-
-    return _run_batch(cm, t0, t1, grid, Z0, U, P, w, npw, energy, rtol, atol, max_step,
-                      first_step, max_steps)
+    return K, U
 
 
-def _run_batch(cm, t0, t1, grid, Z0, U, P, w, npw, energy, rtol, atol, max_step, first_step,
-               max_steps) -> BatchResult:
-    import ctypes
-
+def _run_batch(problem: Problem, Z0: np.ndarray, U: np.ndarray, P: np.ndarray) -> BatchResult:
+    """All cases in one call of ``pog_rodas_batch``; a failed case gets its located error."""
+    cm, grid, t0, t1 = problem.compiled, problem.grid, problem.t0, problem.t1
     K, N = Z0.shape
-    n = cm.n
-    ny = len(cm.output_names)
+    n, ny = cm.n, len(cm.output_names)
     band = cm.band_structure()
     at0 = int(bool(np.any(grid == t0)))
     grid_c = np.ascontiguousarray(grid[(grid > t0) & (grid <= t1)])
     tg = np.ascontiguousarray(np.concatenate([[t0], grid_c]) if at0 else grid_c)
     nt = len(tg)
-    iopt, dopt = _rodas_options(cm, band, npw, False, True, 0, rtol, atol, max_step,
-                                max_steps, t0, t1)
+    iopt, dopt = rodas.kernel_options(cm, band, problem.npw, False, True, 0, problem.options,
+                                      t0, t1)
     Zout = np.full((K, nt, N), np.nan)
     Yout = np.full((K, nt, max(ny, 1)), np.nan)
-    status = np.zeros(K, dtype=np.int32)
-    count = np.zeros(K, dtype=np.int32)
-    tend = np.zeros(K)
-    zend = np.zeros((K, N))
-    stats_v = np.zeros((K, 6))
+    status, count = np.zeros(K, dtype=np.int32), np.zeros(K, dtype=np.int32)
+    tend, zend, stats_v = np.zeros(K), np.zeros((K, N)), np.zeros((K, 6))
     Z0c = np.ascontiguousarray(Z0, dtype=float)
     Uc = np.ascontiguousarray(U if U.shape[1] else np.zeros((K, 1)))
     Pc = np.ascontiguousarray(P if P.shape[1] else np.zeros((K, 1)))
+    w = problem.w0
     wc = np.ascontiguousarray(w if len(w) else np.zeros(1))
     gc = grid_c if len(grid_c) else np.zeros(1)
-    dp = ctypes.POINTER(ctypes.c_double)
-    ip = ctypes.POINTER(ctypes.c_int)
+    dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
 
     def D(a):
         return a.ctypes.data_as(dp)
@@ -387,6 +387,7 @@ def _run_batch(cm, t0, t1, grid, Z0, U, P, w, npw, energy, rtol, atol, max_step,
         return a.ctypes.data_as(ip)
 
     kernel = cm.kernel
+    first_step = problem.options.first_step
     ret = kernel.rodas_batch(
         K, t0, t1, float(first_step) if first_step else 0.0, D(Z0c), D(Uc), D(wc), D(Pc),
         P.shape[1], I(iopt), D(dopt), I(band["iperm"]), I(band["jpos"]), I(band["lpos"]),
@@ -409,22 +410,9 @@ def _run_batch(cm, t0, t1, grid, Z0, U, P, w, npw, energy, rtol, atol, max_step,
             errors.append(None)
             st_list.append("ok")
             continue
-        t, zz = float(tend[k]), zend[k, :n].copy()
         u_k = U[k].copy()
-        p_k = P[k]
-
-        def u_of(tt, u_k=u_k):
-            return u_k
-
-        def w_of(tt):
-            return w
-        if s == -3:
-            err = SolverError(f"simulation stopped: more than {max_steps} right-hand-side "
-                              "evaluations", time=t,
-                              states=_offending(cm, t, zz, u_k, p_k, w), hint=_BUDGET_HINT)
-        else:
-            err = _rodas_error(cm, s, t, zz, u_of, p_k, w_of)
-        errors.append(err)
+        errors.append(rodas.failure(cm, s, float(tend[k]), zend[k, :n].copy(),
+                                    lambda tt, u_k=u_k: u_k, P[k], lambda tt: w,
+                                    max_steps=problem.options.max_steps))
         st_list.append("error")
-    Y = Yout[:, :, :ny]
-    return BatchResult(cm, tg.copy(), Zout, Y, U, P, w, npw, energy, st_list, errors, stats)
+    return BatchResult(problem, tg.copy(), Zout, Yout[:, :, :ny], U, P, st_list, errors, stats)

@@ -1,0 +1,285 @@
+"""Results of a run: named channels, the energy balance, and the trajectory a solver fills.
+
+A solver appends what it computes to a :class:`Trajectory` (sample times, states with the
+running power integrals ``∫P dt`` beside them, and the discrete values during each sample);
+:func:`make_result` turns it into a :class:`Result`: every state, input, output, power
+``P_<element>`` (W), its integral ``W_<element>`` (J), stored energy ``E_<store>`` (J) and
+the balance ``∫P_in dt + ∫P_exch dt = ΔE + ∫P_diss dt`` of the run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from ..errors import ModelError, SignalError
+from ..names import suggest
+from .events import EventRecord
+from .problem import time_derivative
+
+__all__ = ["Result", "EnergyBalance", "Trajectory", "make_result", "resample"]
+
+
+@dataclasses.dataclass(frozen=True)
+class EnergyBalance:
+    """``∫P_in dt + ∫P_exch dt = ΔE + ∫P_diss dt`` over a run (J), with its closure error.
+
+    ``supplied`` (by the sources), ``dissipated`` and ``exchanged`` (taken in through
+    time-varying energy coefficients ``L(t)``, :meth:`pog.Model.power_balance`) are per
+    element (J); ``stored_change`` is ``E(t_end) − E(t_0)`` per store (J). ``error`` is
+    ``Σ supplied + Σ exchanged − ΔE − Σ dissipated`` and ``relative_error`` divides it by
+    the largest of the terms.
+    """
+
+    supplied: Mapping[str, float]
+    dissipated: Mapping[str, float]
+    exchanged: Mapping[str, float]
+    stored_change: Mapping[str, float]
+    error: float
+    relative_error: float
+
+    def __str__(self) -> str:
+        rows = [f"  supplied   {k:>20s}: {v: .9g} J" for k, v in self.supplied.items()]
+        rows += [f"  dissipated {k:>20s}: {v: .9g} J" for k, v in self.dissipated.items()]
+        rows += [f"  exchanged  {k:>20s}: {v: .9g} J" for k, v in self.exchanged.items()]
+        rows += [f"  ΔE         {k:>20s}: {v: .9g} J" for k, v in self.stored_change.items()]
+        rows.append(f"  closure error: {self.error:.3g} J (relative {self.relative_error:.3g})")
+        return "energy balance\n" + "\n".join(rows)
+
+
+class Result:
+    """Named channels of a run, all sampled at :attr:`t` (s).
+
+    Channels: states by display name, inputs, outputs, the power of every source and
+    dissipative element (``P_<element>``, W), its running integral (``W_<element>``, J),
+    the stored energy of every store (``E_<store>``, J) and ``E_total``. ``result[name]``
+    gives one channel; :attr:`energy_balance` the balance of the whole run.
+    """
+
+    def __init__(self, t: np.ndarray, channels: dict[str, np.ndarray], *, units=None,
+                 energy_balance: EnergyBalance | None = None,
+                 events: Sequence[EventRecord] = (), stats: Mapping[str, Any] | None = None,
+                 state_names: Sequence[str] = ()):
+        self.t = t
+        self.channels = channels
+        self.energy_balance = energy_balance
+        self.events = list(events)
+        self.stats = dict(stats or {})
+        self.state_names = list(state_names)
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.channels)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The states as an ``(n, N)`` array."""
+        return np.array([self.channels[k] for k in self.state_names])
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "t":
+            return self.t
+        try:
+            return self.channels[name]
+        except KeyError:
+            raise SignalError(f"no channel {name!r} in the result", where=name,
+                              hint=suggest(name, self.names, what="channels",
+                                           shown=20)) from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.channels or name == "t"
+
+    def __repr__(self) -> str:
+        return (f"Result({len(self.t)} samples, t = {self.t[0]:g}…{self.t[-1]:g} s, "
+                f"{len(self.channels)} channels)")
+
+    @staticmethod
+    def _target(path, overwrite: bool) -> pathlib.Path:
+        p = pathlib.Path(path)
+        if p.exists() and not overwrite:
+            raise ModelError(f"file {str(p)!r} exists already", where=str(p),
+                             hint="pass overwrite=True to replace it, or choose another name")
+        return p
+
+    def to_csv(self, path, *, overwrite: bool = False,
+               channels: Sequence[str] | None = None) -> pathlib.Path:
+        """Write ``t`` and the channels as CSV (header line of names); never replaces an
+        existing file unless ``overwrite``."""
+        from ..io import atomic_path
+
+        p = self._target(path, overwrite)
+        names = list(channels or self.names)
+        data = np.column_stack([self.t] + [self[k] for k in names])
+        with atomic_path(p, suffix=".csv") as tmp:
+            np.savetxt(tmp, data, delimiter=",", header=",".join(["t"] + names), comments="",
+                       fmt="%.17g")
+        return p
+
+    def to_npz(self, path, *, overwrite: bool = False) -> pathlib.Path:
+        """Write ``t`` and every channel to a NumPy ``.npz`` archive (names as keys)."""
+        from ..io import atomic_path
+
+        p = self._target(path, overwrite)
+        if p.suffix != ".npz":
+            raise ModelError(f"{str(p)!r}: an npz archive needs the suffix .npz",
+                             where=str(p), hint="e.g. run.npz")
+        with atomic_path(p, suffix=".npz") as tmp:
+            with open(tmp, "wb") as f:
+                np.savez(f, t=self.t, **self.channels)
+        return p
+
+    def to_pandas(self):
+        """The channels as a ``pandas.DataFrame`` indexed by ``t`` (needs pandas)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ModelError("to_pandas needs pandas", hint="pip install pandas, or use "
+                                                            "to_csv / to_npz") from None
+        return pd.DataFrame(self.channels, index=pd.Index(self.t, name="t"))
+
+
+class Trajectory:
+    """The samples a solver has computed: times ``t`` (s), the states with the power
+    integrals beside them (``z``: ``n + npw`` rows), and the discrete run-time values that
+    held during each sample. Filled piece by piece; an interrupted run keeps what it has."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self._t: list[np.ndarray] = []
+        self._z: list[np.ndarray] = []
+        self._w: list[np.ndarray] = []
+
+    def __len__(self) -> int:
+        return sum(len(t) for t in self._t)
+
+    def add(self, t: np.ndarray, z: np.ndarray, w: np.ndarray) -> None:
+        """Samples at the times ``t`` (k,), states ``z`` (N, k), all with the discrete
+        values ``w`` (nw,) or one column of them per sample (nw, k)."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        k = len(t)
+        if k == 0:
+            return
+        z = np.asarray(z, dtype=float).reshape(-1, k)
+        w = np.asarray(w, dtype=float)
+        self._t.append(t.copy())
+        self._z.append(z.copy())
+        self._w.append(np.repeat(w.reshape(-1, 1), k, axis=1) if w.ndim == 1 else w.copy())
+
+    def add_point(self, t: float, z: np.ndarray, w: np.ndarray) -> None:
+        self.add(np.array([t]), np.asarray(z, dtype=float).reshape(-1, 1), w)
+
+    @property
+    def last_time(self) -> float | None:
+        return float(self._t[-1][-1]) if self._t else None
+
+    def arrays(self, t0: float, z0: np.ndarray, w0: np.ndarray):
+        """``(T, X, Q, W)``: times, states (n, N), power integrals (npw, N) and discrete
+        values (nw, N); the initial point alone when nothing was computed."""
+        if not self._t:
+            T, Z, W = np.array([t0]), np.asarray(z0, dtype=float)[:, None], w0[:, None]
+        else:
+            T = np.concatenate(self._t)
+            Z = np.concatenate(self._z, axis=1)
+            W = np.concatenate(self._w, axis=1)
+        return T, Z[:self.n], Z[self.n:], W
+
+
+def resample(T: np.ndarray, X: np.ndarray, Q: np.ndarray, W: np.ndarray,
+             grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """States and power integrals interpolated linearly at ``grid``; the discrete values
+    held from the last sample at or before each grid time."""
+    Xi = np.array([np.interp(grid, T, row) for row in X]).reshape(len(X), len(grid))
+    Qi = np.array([np.interp(grid, T, row) for row in Q]).reshape(len(Q), len(grid))
+    idx = np.clip(np.searchsorted(T, grid, side="right") - 1, 0, len(T) - 1)
+    return grid, Xi, Qi, W[:, idx]
+
+
+def _sampled(f: Callable[[float], np.ndarray], T: np.ndarray, rows: int,
+             constant: bool) -> np.ndarray:
+    """``f`` at every time of ``T`` as a (rows, N) array (one call when it is constant)."""
+    N = len(T)
+    if not rows:
+        return np.zeros((0, N))
+    if constant:
+        return np.repeat(np.asarray(f(T[0]), dtype=float).reshape(rows, 1), N, axis=1)
+    return np.array([f(t) for t in T]).T.reshape(rows, N)
+
+
+def make_result(problem: Any, T: np.ndarray, X: np.ndarray, Q: np.ndarray,
+                history: np.ndarray | None, records: Sequence[EventRecord],
+                stats: Mapping[str, Any]) -> Result:
+    """The :class:`Result` of ``problem`` from its samples: ``T`` (N,) s, states ``X``
+    (n, N), power integrals ``Q`` (npw, N) from ``t0``, and ``history`` the discrete
+    run-time values during each sample (nw, N)."""
+    cm = problem.compiled
+    sig = problem.signals
+    p = problem.p
+    N = len(T)
+    U = _sampled(sig.u_of, T, len(cm.input_names), sig.u_constant)
+    nw = len(cm.runtime_names)
+    W = np.repeat(np.asarray(problem.w0, dtype=float).reshape(nw, 1), N, axis=1) if nw \
+        else np.zeros((0, N))
+    if nw and history is not None and history.shape == (nw, N):
+        W = np.array(history, dtype=float)
+    for iv, idv, f in sig.time_varying:
+        W[iv] = [f(t) for t in T]
+        W[idv] = [time_derivative(f, t) for t in T]
+    channels: dict[str, np.ndarray] = {}
+    for i, name in enumerate(cm.state_names):
+        channels[name] = X[i]
+    for i, name in enumerate(cm.input_names):
+        channels.setdefault(name, U[i])
+    # the compiled library evaluates the samples one by one, faster than the vectorised
+    # Python of a model full of Piecewise tables (numpy.select over every branch)
+    fast = cm.kernel is not None
+    if fast:  # contiguous once, not per call
+        Tc, Xc, Uc, Wc = (np.ascontiguousarray(a, dtype=float) for a in (T, X, U, W))
+
+    def many(which: int, vectorised):
+        out = cm.eval_many(which, Tc, Xc, Uc, p, Wc) if fast else None
+        return vectorised(T, X, U, p, W) if out is None else out
+
+    Y = many(0, cm.outputs)
+    for i, name in enumerate(cm.output_names):
+        channels.setdefault(name, np.broadcast_to(Y[i], (N,)).astype(float))
+    for k, name in enumerate(cm.runtime_names):
+        if not name.startswith("d") or "/dt" not in name:
+            channels.setdefault(name, W[k])
+    P = np.broadcast_to(many(1, cm.powers), (len(cm.power_names), N))
+    for i, name in enumerate(cm.power_names):
+        channels[name] = np.array(P[i], dtype=float)
+    E = np.broadcast_to(many(2, cm.energies), (len(cm.energy_names), N))
+    for i, name in enumerate(cm.energy_names):
+        channels[name] = np.array(E[i], dtype=float)
+    if len(cm.energy_names):
+        channels["E_total"] = np.sum(E, axis=0)
+    balance = _balance(cm, Q, E, channels) if problem.energy else None
+    return Result(np.asarray(T, dtype=float), channels, energy_balance=balance,
+                  events=records, stats=stats, state_names=cm.state_names)
+
+
+def _balance(cm: Any, Q: np.ndarray, E: np.ndarray,
+             channels: dict[str, np.ndarray]) -> EnergyBalance | None:
+    """The energy balance over the samples, and the running integrals ``W_*`` (J)."""
+    dE = {name[2:]: float(E[i, -1] - E[i, 0]) for i, name in enumerate(cm.energy_names)}
+    if len(Q):
+        for i, name in enumerate(cm.power_names):
+            channels["W" + name[1:]] = Q[i] - Q[i, 0]
+        terms: dict[str, dict[str, float]] = {"supply": {}, "dissipation": {},
+                                              "exchanged": {}}
+        for i, (name, kind) in enumerate(zip(cm.power_names, cm.power_kinds)):
+            terms[kind][name[2:]] = float(Q[i, -1] - Q[i, 0])
+        sup, dis, exc = terms["supply"], terms["dissipation"], terms["exchanged"]
+        err = sum(sup.values()) + sum(exc.values()) - sum(dE.values()) - sum(dis.values())
+        scale = max([abs(v) for v in (*sup.values(), *dis.values(), *exc.values(),
+                                      *dE.values())] + [abs(sum(dE.values()))] +
+                    [float(np.max(np.abs(channels.get("E_total", np.zeros(1)))))] + [1e-300])
+        return EnergyBalance(sup, dis, exc, dE, float(err), float(abs(err) / scale))
+    if len(cm.energy_names):
+        scale = max([abs(v) for v in dE.values()] + [1e-300])
+        return EnergyBalance({}, {}, {}, dE, float(-sum(dE.values())),
+                             float(abs(sum(dE.values())) / scale))
+    return None

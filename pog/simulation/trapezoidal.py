@@ -1,0 +1,248 @@
+"""The fixed-step trapezoidal rule: ``L(t₁)(x₁ − x₀) = dt/2 (r(t₀, x₀) + r(t₁, x₁))``,
+solved by Newton's method with the exact Jacobian, the same steps every run (real-time and
+hardware-in-the-loop use). With the C backend whole chunks of steps run in the compiled
+kernel (``pog_trap``); events take effect at the end of the step in which they occur, so
+the step sequence never depends on the solution."""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from ..errors import SolverError
+from .diagnostics import nonfinite, offending
+from .events import EventHandler
+from .result import Trajectory
+
+__all__ = ["run"]
+
+#: steps per call of the compiled kernel, so that Ctrl-C loses at most one chunk
+CHUNK = 1000
+
+_TRAP_FAILURES = {1: "the Newton matrix L − dt/2 J is singular", 2: "the state is not finite",
+                  3: "Newton's method did not converge", 4: "out of memory"}
+
+
+class _PythonStep:
+    """One trapezoidal step in Python by Newton's method with the exact Jacobian; a
+    constant linear model is factorised once (until :meth:`invalidate`)."""
+
+    def __init__(self, cm: Any, p: np.ndarray, dt: float):
+        self.cm, self.p, self.dt = cm, p, dt
+        self.fact: Any = None
+        self.reuse = cm.jac_const and cm.L_const
+
+    def invalidate(self) -> None:
+        self.fact = None
+
+    def step(self, ta: float, xa: np.ndarray, h: EventHandler) -> np.ndarray | None:
+        cm, p, dt = self.cm, self.p, self.dt
+        tb = ta + dt
+        ub, wb = h.u_of(tb), h.w_of(tb)
+        r0 = cm.residual(ta, xa, h.u_of(ta), p, h.w_of(ta))
+        L = cm.L(tb, p, wb)
+        x1 = np.array(xa, dtype=float)
+        if self.fact is None or not self.reuse:
+            M = L - 0.5 * dt * cm.jacobian_residual(tb, x1, ub, p, wb)
+            if cm.sparse:
+                import scipy.sparse.linalg as spl
+                self.fact = ("splu", spl.splu(M.tocsc()))
+            else:
+                import scipy.linalg as sla
+                self.fact = ("lu", sla.lu_factor(M))
+        for _ in range(20):
+            res = 0.5 * dt * (r0 + cm.residual(tb, x1, ub, p, wb)) - L @ (x1 - xa)
+            dx = cm.solve(self.fact, res)
+            x1 = x1 + dx
+            if not np.all(np.isfinite(x1)):
+                return None
+            if cm.jac_const or np.max(np.abs(dx)) <= 1e-12 * (1.0 + np.max(np.abs(x1))):
+                return x1
+        return None
+
+
+class _Grid:
+    """The fixed grid ``T`` with the states ``X`` (n, N), power integrals ``Q`` and the
+    discrete values ``W`` at every step, filled as the run goes."""
+
+    def __init__(self, problem: Any, handler: EventHandler):
+        opts = problem.options
+        self.dt = float(opts.dt)
+        self.nsteps = int(round((problem.t1 - problem.t0) / self.dt))
+        if self.nsteps > opts.max_steps:
+            raise SolverError(f"{self.nsteps} fixed steps exceed max_steps = "
+                              f"{opts.max_steps}", time=problem.t0, hint="raise max_steps or dt")
+        self.T = problem.t0 + self.dt * np.arange(self.nsteps + 1)
+        self.X = np.empty((problem.n, self.nsteps + 1))
+        self.X[:, 0] = problem.x0
+        self.Q = np.zeros((problem.npw, self.nsteps + 1))
+        self.W = np.repeat(handler.w[:, None], self.nsteps + 1, axis=1)
+        self.reached = 0  # the last step whose state (and energy) is computed
+
+    def step_of(self, t: float) -> int:
+        """The step at whose end an event at ``t`` takes effect."""
+        return int(math.ceil((t - self.T[0]) / self.dt - 1e-9))
+
+    def keep(self, out: Trajectory, k: int) -> None:
+        out.add(self.T[:k + 1], np.vstack([self.X[:, :k + 1], self.Q[:, :k + 1]]),
+                self.W[:, :k + 1])
+
+
+def _python_steps(problem: Any, h: EventHandler, g: _Grid, solver: _PythonStep, k: int,
+                  k_stop: int, g_prev: np.ndarray | None, wall0: float, progress: Any) -> int:
+    """Steps from ``k`` towards ``k_stop`` in Python; stops early at the step in which a
+    crossing function changes sign. Returns the step reached."""
+    cm, p, npw = problem.compiled, problem.p, problem.npw
+    T, X, Q = g.T, g.X, g.Q
+    max_wall = problem.options.max_wall_time
+    while k < k_stop:
+        try:
+            x1 = solver.step(T[k], X[:, k], h)
+        except (ValueError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError):
+            x1 = None  # a non-finite Newton matrix: diagnosed below
+        if x1 is None:
+            raise nonfinite(cm, T[k], X[:, k], h.u_of, p, h.w_of) or \
+                nonfinite(cm, T[k + 1], X[:, k], h.u_of, p, h.w_of) or \
+                SolverError("Newton iteration of the trapezoidal rule did not converge",
+                            time=float(T[k]), states=offending(cm, T[k], X[:, k], h.u_of(T[k]),
+                                                               p, h.w_of(T[k])),
+                            hint="reduce dt")
+        X[:, k + 1] = x1
+        if npw:
+            ta, tb = T[k], T[k + 1]
+            Pa = cm.power_point(ta, X[:, k], h.u_of(ta), p, h.w_of(ta))
+            Pb = cm.power_point(tb, x1, h.u_of(tb), p, h.w_of(tb))
+            Q[:, k + 1] = Q[:, k] + 0.5 * g.dt * (Pa + Pb)
+        k += 1
+        g.reached = k
+        if g_prev is not None:
+            g1 = h.g(T[k], x1)
+            if any(h.crossed(a, b, c.direction)
+                   for a, b, c in zip(g_prev, g1, h.crossings)):
+                break
+            g_prev = g1
+        if max_wall is not None and k % 1000 == 0 and time.perf_counter() - wall0 > max_wall:
+            raise SolverError(f"wall time above {max_wall} s", time=float(T[k]),
+                              hint="raise max_wall_time or dt")
+        if k % 2000 == 0:
+            progress.update(T[k])
+    return k
+
+
+def _c_steps(problem: Any, h: EventHandler, g: _Grid, k0: int, k1: int, stats: dict) -> int:
+    """Steps ``k0`` → ``k1`` in the compiled kernel (or to a step where a block event
+    function changed sign); returns the step reached."""
+    cm, p, npw = problem.compiled, problem.p, problem.npw
+    kernel = cm.kernel
+    n, m, nw = cm.n, len(cm.input_names), len(cm.runtime_names)
+    ksteps = k1 - k0
+    Tg = g.T[k0:k1 + 1]
+    U = np.ascontiguousarray(np.array([h.u_of(t) for t in Tg]).reshape(ksteps + 1, m)
+                             if m else np.zeros((ksteps + 1, 1)))
+    W = np.ascontiguousarray(np.array([h.w_of(t) for t in Tg]).reshape(ksteps + 1, nw)
+                             if nw else np.zeros((ksteps + 1, 1)))
+    Xo = np.empty((ksteps + 1, n))
+    x0 = np.ascontiguousarray(g.X[:, k0])
+    pv = np.ascontiguousarray(p if len(p) else np.zeros(1))
+    info = np.zeros(1, dtype=np.int32)
+    band = cm.band_structure()
+    bandv = np.array([band["kl"], band["ku"]], dtype=np.int32)
+    dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+    flags = (1 if (cm.jac_const and cm.L_const) else 0) | (2 if cm.jac_const else 0) | \
+        (4 if h.crossings else 0)
+    ret = kernel.trap(float(Tg[0]), g.dt, ksteps, x0.ctypes.data_as(dp),
+                      U.ctypes.data_as(dp), m if m else 1, W.ctypes.data_as(dp),
+                      nw if nw else 1, pv.ctypes.data_as(dp), Xo.ctypes.data_as(dp),
+                      kernel.L_rows.ctypes.data_as(ip), kernel.L_cols.ctypes.data_as(ip),
+                      bandv.ctypes.data_as(ip), band["iperm"].ctypes.data_as(ip),
+                      band["jpos"].ctypes.data_as(ip), band["lpos"].ctypes.data_as(ip),
+                      20, 1e-12, flags, info.ctypes.data_as(ip))
+    if ret < 0:
+        s = -ret - 1
+        raise SolverError("trapezoidal step failed: " +
+                          _TRAP_FAILURES.get(int(info[0]), "error"), time=float(Tg[s]),
+                          states=offending(cm, Tg[s], Xo[s], h.u_of(Tg[s]), p, h.w_of(Tg[s])),
+                          hint="reduce dt, or check the parameter values")
+    done = int(ret)
+    g.X[:, k0:k0 + done + 1] = Xo[:done + 1].T
+    if npw:
+        # powers at the grid points (vectorised), integrated by the same trapezoidal rule
+        tt = Tg[:done + 1]
+        Pw = cm.powers(tt, Xo[:done + 1].T, U[:done + 1].T[:m] if m else np.zeros((0, done + 1)),
+                       p, W[:done + 1].T[:nw] if nw else np.zeros((0, done + 1)))
+        Pw = np.broadcast_to(Pw, (npw, done + 1))
+        inc = 0.5 * (tt[1:] - tt[:-1]) * (Pw[:, 1:] + Pw[:, :-1])
+        g.Q[:, k0 + 1:k0 + done + 1] = g.Q[:, k0:k0 + 1] + np.cumsum(inc, axis=1)
+    stats["nfev"] += done
+    g.reached = k0 + done
+    return k0 + done
+
+
+def _check_finite(problem: Any, h: EventHandler, g: _Grid, k: int, k_done: int) -> None:
+    block = g.X[:, k:k_done + 1]
+    if np.isfinite(block).all():
+        return
+    cm, p = problem.compiled, problem.p
+    j = k + int(np.argmin(np.isfinite(block).all(axis=0)))
+    raise nonfinite(cm, g.T[j], g.X[:, j], h.u_of, p, h.w_of) or \
+        nonfinite(cm, g.T[j - 1], g.X[:, j - 1], h.u_of, p, h.w_of) or \
+        SolverError("non-finite state", time=float(g.T[j]), hint="reduce dt")
+
+
+def _fire_crossings(h: EventHandler, g: _Grid, k: int, g_prev: np.ndarray) -> bool:
+    """Fire every crossing whose function changed sign during step ``k``; True if a
+    terminal one ends the run."""
+    g1 = h.g(g.T[k], g.X[:, k])
+    stop = False
+    for j, (a, b, c) in enumerate(zip(g_prev, g1, h.crossings)):
+        if h.crossed(a, b, c.direction):
+            x, ends = h.fire(j, float(g.T[k]), g.X[:, k].copy())
+            g.X[:, k] = x
+            stop = stop or ends
+    return stop
+
+
+def run(problem: Any, handler: EventHandler, out: Trajectory, progress: Any) -> dict:
+    """Integrate ``problem`` with the fixed-step trapezoidal rule (step ``options.dt``),
+    firing events at the ends of steps through ``handler``; the samples go to ``out``."""
+    h = handler
+    g = _Grid(problem, h)
+    queue = [(g.step_of(e.time), e) for e in h.schedule if 0 < g.step_of(e.time) <= g.nsteps]
+    use_c = problem.compiled.kernel is not None and h.n_user == 0
+    stats = dict(nsteps=g.nsteps, nfev=0, njev=0)
+    solver = None if use_c else _PythonStep(problem.compiled, problem.p, g.dt)
+    g_prev = h.g(g.T[0], g.X[:, 0]) if h.crossings else None
+    wall0 = time.perf_counter()
+    k = 0
+    try:
+        while k < g.nsteps:
+            k_stop = queue[0][0] if queue else g.nsteps
+            if use_c:
+                k_done = _c_steps(problem, h, g, k, min(k_stop, k + CHUNK), stats)
+            else:
+                k_done = _python_steps(problem, h, g, solver, k, k_stop, g_prev, wall0,
+                                       progress)
+            g.W[:, k + 1:k_done + 1] = h.w[:, None]
+            _check_finite(problem, h, g, k, k_done)
+            k = g.reached = k_done
+            if g_prev is not None:
+                if _fire_crossings(h, g, k, g_prev):
+                    g.keep(out, k)
+                    return stats
+                g_prev = h.g(g.T[k], g.X[:, k])
+            while queue and queue[0][0] <= k:
+                g.X[:, k] = h.fire_scheduled(queue.pop(0)[1], g.X[:, k].copy(), at=g.T[k])
+                if solver is not None:
+                    solver.invalidate()
+                if g_prev is not None:
+                    g_prev = h.g(g.T[k], g.X[:, k])
+    except KeyboardInterrupt:
+        g.W[:, k + 1:g.reached + 1] = h.w[:, None]
+        g.keep(out, g.reached)
+        raise
+    g.keep(out, g.nsteps)
+    return stats
