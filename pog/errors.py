@@ -7,6 +7,8 @@ position) and, where one exists, what would be valid. The catalogue is ``docs/er
 
 from __future__ import annotations
 
+from typing import Mapping
+
 __all__ = [
     "ModelError",
     "DuplicateNameError",
@@ -141,7 +143,7 @@ class SolverError(ModelError):
     """
 
     def __init__(self, message: str, *, time: float | None = None,
-                 states: dict | None = None, hint: str | None = None):
+                 states: Mapping[str, float] | None = None, hint: str | None = None):
         self.time = time
         self.states = dict(states or {})
         where = f"t = {time:.9g} s" if time is not None else None

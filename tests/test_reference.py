@@ -63,6 +63,35 @@ def test_dc_motor_example_step_response_stays_in_its_tubes():
     _check(_read("dc_motor_step.csv"), _dc_motor_run(), DC_TUBES)
 
 
+def _dc_motor_closed_form(t: np.ndarray, V: float = 1.0) -> dict[str, np.ndarray]:
+    """The step response of ``L_a İ = V − R_a I − K_t ω``, ``J_m ω̇ = K_t I − b_m ω`` from
+    rest, by hand: the poles ``σ ± jω_d`` solve ``s² + (R_a/L_a + b_m/J_m) s +
+    (R_a b_m + K_t²)/(L_a J_m) = 0`` (complex for this motor); each state is its steady value
+    plus ``e^(σt) (c₁ cos ω_d t + c₂ sin ω_d t)`` with ``c₁ = −x_ss`` (rest at t = 0) and
+    ``c₂ = (ẋ(0) − σ c₁)/ω_d``, ``İ(0) = V/L_a``, ``ω̇(0) = 0``. Values: the example file."""
+    R, L, K, J, b = 0.5, 1.2e-3, 0.05, 2.5e-5, 1e-5
+    trace, det = R / L + b / J, (R * b + K * K) / (L * J)
+    sigma, wd = -trace / 2, np.sqrt(det - trace ** 2 / 4)
+    out = {}
+    for name, x_ss, slope0 in (("I_a", V * b / (R * b + K * K), V / L),
+                               ("omega", V * K / (R * b + K * K), 0.0)):
+        c1 = -x_ss
+        c2 = (slope0 - sigma * c1) / wd
+        out[name] = x_ss + np.exp(sigma * t) * (c1 * np.cos(wd * t) + c2 * np.sin(wd * t))
+    return out
+
+
+def test_dc_motor_reference_matches_the_closed_form():
+    """The committed reference (written by the simulator) and a fresh run both stay inside
+    the tubes around the solution by hand: the reference is not only self-consistent."""
+    ref = _read("dc_motor_step.csv")
+    exact = {"t": ref["t"], **_dc_motor_closed_form(ref["t"])}
+    _check(exact, ref, DC_TUBES)
+    _check(exact, _dc_motor_run(), DC_TUBES)
+    # the tube is narrow against the motion it checks (amplitude ~ 20 rad/s, ~ 0.5 A)
+    assert np.ptp(exact["omega"]) > 1e6 * DC_TUBES["omega"]
+
+
 def _write(name: str, data: dict[str, np.ndarray], keep, note: str) -> None:
     cols = list(data)
     with open(REF / name, "w") as f:

@@ -305,3 +305,30 @@ def test_sparse_chain_radau(cache):
     r = simulate(cm, (0, 0.1), x0, inputs={"T_in": 0.0}, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(r["w69"], 2.0, rtol=1e-9)
     assert r.energy_balance.relative_error < 1e-6
+
+
+@pytest.mark.parametrize("backend,method", [("numpy", "Radau"), ("numpy", "fixed-trapezoidal"),
+                                            ("c", "rodas"), ("c", "fixed-trapezoidal")])
+def test_energy_balance_covers_the_whole_run_when_the_output_starts_late(backend, method, cache):
+    """RC discharge v = 2 e^(−t) (R = 2, C = 0.5): E = ½ C v² = e^(−2t), so over [0, 2] the
+    resistor dissipates 1 − e^(−4) whatever the output times. A grid starting at 0.5 s must
+    not shrink the balance to [0.5, 2] (the supplied, dissipated and stored terms all
+    started at the first sample before)."""
+    if backend == "c" and not _has_cc():
+        pytest.skip("no C compiler")
+    cm = compile_model(pog.derive(rc_graph()), backend=backend, cache_dir=cache)
+    opts = dict(rtol=1e-10, atol=1e-12) if method != "fixed-trapezoidal" else dict(dt=1e-3)
+    r = simulate(cm, (0, 2), {"v": 2.0}, method=method, t_eval=np.linspace(0.5, 2.0, 31),
+                 **opts)
+    exact = 1.0 - math.exp(-4.0)
+    tol = 1e-7 if method != "fixed-trapezoidal" else 1e-6
+    assert r.energy_balance.dissipated["r"] == pytest.approx(exact, rel=tol)
+    assert r.energy_balance.stored_change["c"] == pytest.approx(-exact, rel=tol)
+    assert r.energy_balance.relative_error < 1e-6
+    # the running integral is ∫ from t0 too: at the first sample it is 1 − e^(−1) already
+    assert r["W_r"][0] == pytest.approx(1.0 - math.exp(-1.0), rel=tol)
+
+
+def _has_cc() -> bool:
+    from pog.compile import find_c_compiler
+    return find_c_compiler() is not None

@@ -24,9 +24,10 @@ from .batch import BATCH_OPTIONS, BatchResult, check_batchable, simulate_batch
 from .events import EventHandler, EventRecord, Scheduled, ZeroCrossing
 from .problem import METHODS, OPTIONS, Problem, SolverOptions, check_options, initial_state
 from .result import EnergyBalance, Result
-from .run import SOLVERS, run, simulate
+from .registry import SOLVERS, register_solver
+from .run import run, simulate
 
-__all__ = ["simulate", "run", "Problem", "SolverOptions", "METHODS", "OPTIONS", "SOLVERS",
+__all__ = ["simulate", "run", "register_solver", "Problem", "SolverOptions", "METHODS", "OPTIONS", "SOLVERS",
            "check_options", "initial_state", "Result", "EnergyBalance", "ZeroCrossing",
            "Scheduled", "EventRecord", "EventHandler", "simulate_batch", "BatchResult",
            "BATCH_OPTIONS", "check_batchable"]

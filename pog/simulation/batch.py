@@ -34,6 +34,7 @@ import numpy as np
 
 from ..errors import BatchError, ParameterError, SignalError, SolverError
 from . import rodas
+from .diagnostics import Probe
 from .problem import Problem, Signals, initial_state
 from .result import Result, make_result
 
@@ -140,7 +141,7 @@ class BatchResult:
     samples of a failed case after its failure are NaN. ``batch[name]`` is a (K, nt) array
     of a state, input or output; :meth:`case` the full :class:`pog.Result` of one case."""
 
-    def __init__(self, problem: Problem, t, Z, Y, U, P, status, errors, stats):
+    def __init__(self, problem: Problem, t, Z, Y, U, P, *, x0, status, errors, stats):
         cm = problem.compiled
         #: the run all cases share (time span, grid, options); the cases differ in x0, p, u
         self.problem = problem
@@ -154,10 +155,12 @@ class BatchResult:
         self.u = U
         self.p = P
         self.w = problem.w0
+        #: the initial state of each case (K, n), at t0
+        self.x0 = x0
         self.status = status
         self.errors = errors
         self.stats = stats
-        self._index = {}
+        self._index: dict[str, tuple[str, int]] = {}
         for i, name in enumerate(cm.state_names):
             self._index.setdefault(name, ("x", i))
         for i, name in enumerate(cm.input_names):
@@ -216,7 +219,7 @@ class BatchResult:
             raise self.errors[k]
         n = self.compiled.n
         u = self.u[k].copy()
-        problem = self.problem.replace(x0=self._Z[k, 0, :n].copy(), p=self.p[k],
+        problem = self.problem.replace(x0=self.x0[k], p=self.p[k],
                                        signals=Signals(lambda t: u, True, ()))
         return make_result(problem, self.t, self._Z[k, :, :n].T, self._Z[k, :, n:].T, None,
                            [], dict(self.stats[k]))
@@ -356,9 +359,15 @@ def _input_cases(cm, inputs, K: int | None) -> tuple[int, np.ndarray]:
     return K, U
 
 
+def _constant(value: np.ndarray):
+    """A signal that is ``value`` at every time."""
+    return lambda t: value
+
+
 def _run_batch(problem: Problem, Z0: np.ndarray, U: np.ndarray, P: np.ndarray) -> BatchResult:
     """All cases in one call of ``pog_rodas_batch``; a failed case gets its located error."""
     cm, grid, t0, t1 = problem.compiled, problem.grid, problem.t0, problem.t1
+    assert grid is not None  # check_batchable saw to it
     K, N = Z0.shape
     n, ny = cm.n, len(cm.output_names)
     band = cm.band_structure()
@@ -366,8 +375,7 @@ def _run_batch(problem: Problem, Z0: np.ndarray, U: np.ndarray, P: np.ndarray) -
     grid_c = np.ascontiguousarray(grid[(grid > t0) & (grid <= t1)])
     tg = np.ascontiguousarray(np.concatenate([[t0], grid_c]) if at0 else grid_c)
     nt = len(tg)
-    iopt, dopt = rodas.kernel_options(cm, band, problem.npw, False, True, 0, problem.options,
-                                      t0, t1)
+    iopt, dopt = rodas.kernel_options(problem, band, False, 0)
     Zout = np.full((K, nt, N), np.nan)
     Yout = np.full((K, nt, max(ny, 1)), np.nan)
     status, count = np.zeros(K, dtype=np.int32), np.zeros(K, dtype=np.int32)
@@ -411,8 +419,9 @@ def _run_batch(problem: Problem, Z0: np.ndarray, U: np.ndarray, P: np.ndarray) -
             st_list.append("ok")
             continue
         u_k = U[k].copy()
-        errors.append(rodas.failure(cm, s, float(tend[k]), zend[k, :n].copy(),
-                                    lambda tt, u_k=u_k: u_k, P[k], lambda tt: w,
+        probe = Probe(cm, P[k], _constant(u_k), _constant(w))
+        errors.append(rodas.failure(probe, s, float(tend[k]), zend[k, :n].copy(),
                                     max_steps=problem.options.max_steps))
         st_list.append("error")
-    return BatchResult(problem, tg.copy(), Zout, Yout[:, :, :ny], U, P, st_list, errors, stats)
+    return BatchResult(problem, tg.copy(), Zout, Yout[:, :, :ny], U, P, x0=Z0[:, :n].copy(),
+                       status=st_list, errors=errors, stats=stats)

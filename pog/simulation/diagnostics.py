@@ -3,6 +3,7 @@ spent budgets, and the progress bar of a long run."""
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from typing import Any, Callable
@@ -11,7 +12,7 @@ import numpy as np
 
 from ..errors import SolverError
 
-__all__ = ["nonfinite", "offending", "Progress", "BUDGET_HINT", "Budget"]
+__all__ = ["nonfinite", "offending", "Probe", "Progress", "BUDGET_HINT", "Budget"]
 
 BUDGET_HINT = "raise max_steps / max_wall_time, or check for a chattering event"
 
@@ -79,6 +80,25 @@ def nonfinite(compiled: Any, t: float, x: Any, u_of: Callable[[float], np.ndarra
         return None
     return SolverError("non-finite values (NaN or inf): " + "; ".join(parts), time=t,
                        states=states, hint=NONFINITE_HINT)
+
+
+@dataclasses.dataclass(frozen=True)
+class Probe:
+    """The model with the run's parameters and signals, evaluated at a point ``(t, x)`` to
+    say what went wrong there."""
+
+    compiled: Any
+    p: np.ndarray
+    u_of: Callable[[float], np.ndarray]
+    w_of: Callable[[float], np.ndarray]
+
+    def offending(self, t: float, x: np.ndarray) -> dict[str, float]:
+        """:func:`offending` at ``(t, x)``."""
+        return offending(self.compiled, t, x, self.u_of(t), self.p, self.w_of(t))
+
+    def nonfinite(self, t: float, x: Any) -> SolverError | None:
+        """:func:`nonfinite` at ``(t, x)``."""
+        return nonfinite(self.compiled, t, x, self.u_of, self.p, self.w_of)
 
 
 class Progress:

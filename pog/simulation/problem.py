@@ -21,11 +21,13 @@ import numpy as np
 from ..errors import ModelError, ParameterError, SignalError
 from ..names import suggest
 from .events import Scheduled, ZeroCrossing
+from .registry import methods
 
 __all__ = ["Problem", "SolverOptions", "Signals", "METHODS", "OPTIONS", "initial_state",
            "output_grid", "time_span", "check_options", "time_derivative"]
 
-#: the integration methods of :func:`pog.simulate`
+#: the built-in integration methods of :func:`pog.simulate` (:func:`methods` adds the
+#: registered ones)
 METHODS = ("auto", "rodas", "Radau", "BDF", "LSODA", "RK45", "fixed-trapezoidal")
 
 
@@ -47,9 +49,10 @@ class SolverOptions:
     max_events: int = 10_000
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
+        known = methods()
+        if self.method not in known:
             raise ModelError(f"unknown method {self.method!r}", where="method",
-                             hint="use one of " + ", ".join(METHODS))
+                             hint="use one of " + ", ".join(known))
         _positive("rtol", self.rtol)
         _positive("atol", self.atol, zero=True)
         _positive("max_step", self.max_step, infinite=True)
@@ -182,7 +185,7 @@ def _scalar_signal(value: Any, where: str) -> Callable[[float], float]:
                                             "pog.blocks.TimeTable") from None
     if not math.isfinite(v):
         raise SignalError(f"{where}: value {value!r} is not finite", where=where)
-    return lambda t, v=v: v
+    return lambda t: v
 
 
 def time_derivative(f: Callable[[float], float], t: float) -> float:
@@ -370,7 +373,8 @@ class Problem:
 
 
 def _check_fixed_step(t0: float, t1: float, options: SolverOptions) -> None:
-    dt = float(options.dt)  # type: ignore[arg-type] - SolverOptions saw that it is set
+    assert options.dt is not None  # SolverOptions saw to it
+    dt = float(options.dt)
     nsteps = int(round((t1 - t0) / dt))
     if nsteps < 1 or abs(t0 + nsteps * dt - t1) > 1e-9 * max(1.0, abs(t1)):
         raise ModelError(f"the span {t1 - t0:g} s is not a whole number of steps dt = {dt:g} s",

@@ -128,7 +128,7 @@ class Result:
                              where=str(p), hint="e.g. run.npz")
         with atomic_path(p, suffix=".npz") as tmp:
             with open(tmp, "wb") as f:
-                np.savez(f, t=self.t, **self.channels)
+                np.savez(f, t=self.t, **self.channels)  # type: ignore[arg-type]
         return p
 
     def to_pandas(self):
@@ -232,15 +232,11 @@ def make_result(problem: Any, T: np.ndarray, X: np.ndarray, Q: np.ndarray,
         channels[name] = X[i]
     for i, name in enumerate(cm.input_names):
         channels.setdefault(name, U[i])
-    # the compiled library evaluates the samples one by one, faster than the vectorised
-    # Python of a model full of Piecewise tables (numpy.select over every branch)
-    fast = cm.kernel is not None
-    if fast:  # contiguous once, not per call
-        Tc, Xc, Uc, Wc = (np.ascontiguousarray(a, dtype=float) for a in (T, X, U, W))
+    # contiguous once, not per call
+    Tc, Xc, Uc, Wc = (np.ascontiguousarray(a, dtype=float) for a in (T, X, U, W))
 
     def many(which: int, vectorised):
-        out = cm.eval_many(which, Tc, Xc, Uc, p, Wc) if fast else None
-        return vectorised(T, X, U, p, W) if out is None else out
+        return _evaluate(cm, which, vectorised, Tc, Xc, Uc, p, Wc)
 
     Y = many(0, cm.outputs)
     for i, name in enumerate(cm.output_names):
@@ -256,22 +252,42 @@ def make_result(problem: Any, T: np.ndarray, X: np.ndarray, Q: np.ndarray,
         channels[name] = np.array(E[i], dtype=float)
     if len(cm.energy_names):
         channels["E_total"] = np.sum(E, axis=0)
-    balance = _balance(cm, Q, E, channels) if problem.energy else None
+    if not len(cm.energy_names):
+        E0 = np.zeros(0)
+    elif T[0] > problem.t0:  # the grid starts late: the balance still covers [t0, t_end]
+        t0 = np.array([problem.t0])
+        x0, u0 = problem.x0.reshape(-1, 1), sig.u_of(problem.t0).reshape(-1, 1)
+        w0 = sig.w_of(np.asarray(problem.w0, dtype=float), problem.t0).reshape(-1, 1)
+        E0 = np.broadcast_to(_evaluate(cm, 2, cm.energies, t0, x0, u0, p, w0),
+                             (len(cm.energy_names), 1))[:, 0]
+    else:
+        E0 = E[:, 0]
+    balance = _balance(cm, Q, E, E0, channels) if problem.energy else None
     return Result(np.asarray(T, dtype=float), channels, energy_balance=balance,
                   events=records, stats=stats, state_names=cm.state_names)
 
 
-def _balance(cm: Any, Q: np.ndarray, E: np.ndarray,
+def _evaluate(cm: Any, which: int, vectorised, T, X, U, p, W) -> np.ndarray:
+    """Outputs (0), powers (1) or energies (2) at the samples: in the compiled library when
+    there is one (one by one, faster than the vectorised Python of a model full of
+    Piecewise tables, which numpy.select evaluates branch by branch), else vectorised."""
+    out = cm.eval_many(which, T, X, U, p, W) if cm.kernel is not None else None
+    return vectorised(T, X, U, p, W) if out is None else out
+
+
+def _balance(cm: Any, Q: np.ndarray, E: np.ndarray, E0: np.ndarray,
              channels: dict[str, np.ndarray]) -> EnergyBalance | None:
-    """The energy balance over the samples, and the running integrals ``W_*`` (J)."""
-    dE = {name[2:]: float(E[i, -1] - E[i, 0]) for i, name in enumerate(cm.energy_names)}
+    """The energy balance of the whole run, ``[t0, t_end]``, and the running integrals
+    ``W_*`` (J) from ``t0``: the power integrals ``Q`` start at 0 at ``t0`` (whatever the
+    first output time), and ``E0`` are the stored energies at ``t0``."""
+    dE = {name[2:]: float(E[i, -1] - E0[i]) for i, name in enumerate(cm.energy_names)}
     if len(Q):
         for i, name in enumerate(cm.power_names):
-            channels["W" + name[1:]] = Q[i] - Q[i, 0]
+            channels["W" + name[1:]] = np.array(Q[i], dtype=float)
         terms: dict[str, dict[str, float]] = {"supply": {}, "dissipation": {},
                                               "exchanged": {}}
         for i, (name, kind) in enumerate(zip(cm.power_names, cm.power_kinds)):
-            terms[kind][name[2:]] = float(Q[i, -1] - Q[i, 0])
+            terms[kind][name[2:]] = float(Q[i, -1])
         sup, dis, exc = terms["supply"], terms["dissipation"], terms["exchanged"]
         err = sum(sup.values()) + sum(exc.values()) - sum(dE.values()) - sum(dis.values())
         scale = max([abs(v) for v in (*sup.values(), *dis.values(), *exc.values(),

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ModelError, SolverError
-from .diagnostics import BUDGET_HINT, nonfinite, offending
+from .diagnostics import BUDGET_HINT, Probe
 from .events import EventHandler
 from .result import Trajectory
 
@@ -48,10 +48,12 @@ def choose(compiled: Any, method: str) -> str:
     return "rodas"
 
 
-def kernel_options(compiled: Any, band: dict, npw: int, need_cb: bool, grid_mode: bool,
-                   nint: int, options: Any, t0: float, t1: float):
-    """The integer and real options (``iopt``, ``dopt``) of ``pog_rodas`` for this model
-    and these :class:`~pog.simulation.problem.SolverOptions`."""
+def kernel_options(problem: Any, band: dict, need_cb: bool, nint: int):
+    """The integer and real options (``iopt``, ``dopt``) of ``pog_rodas`` for ``problem``
+    (with the band structure ``band`` of its model, Python callbacks or not, ``nint``
+    block event functions)."""
+    compiled, options, t0, t1 = problem.compiled, problem.options, problem.t0, problem.t1
+    grid_mode, npw = problem.grid is not None, problem.npw
     max_step = options.max_step
     hmax = float(max_step) if np.isfinite(max_step) else 10.0 * (t1 - t0)
     # L that reads no time and only discrete run-time values is constant within each kernel
@@ -73,24 +75,23 @@ def kernel_options(compiled: Any, band: dict, npw: int, need_cb: bool, grid_mode
     return iopt, dopt
 
 
-def failure(compiled: Any, status: int, t: float, x: np.ndarray, u_of, p: np.ndarray, w_of,
-            *, max_steps: int, first_bad: float | None = None) -> SolverError:
+def failure(probe: Probe, status: int, t: float, x: np.ndarray, *, max_steps: int,
+            first_bad: float | None = None) -> SolverError:
     """The located :class:`~pog.errors.SolverError` of a failed kernel call (status −1,
     −2, −3 the spent budget of ``max_steps`` evaluations, −4): what is not finite at
-    ``(t, x)`` if anything, else the solver's reason and the states changing fastest."""
+    ``(t, x)`` if anything (or at ``first_bad``, the first time an input was not), else
+    the solver's reason and the states changing fastest."""
     if status == -3:
         return SolverError(f"simulation stopped: more than {max_steps} right-hand-side "
-                           "evaluations", time=t,
-                           states=offending(compiled, t, x, u_of(t), p, w_of(t)),
+                           "evaluations", time=t, states=probe.offending(t, x),
                            hint=BUDGET_HINT)
-    err = nonfinite(compiled, t, x, u_of, p, w_of)
+    err = probe.nonfinite(t, x)
     if err is None and first_bad is not None:
-        err = nonfinite(compiled, first_bad, x, u_of, p, w_of)
+        err = probe.nonfinite(first_bad, x)
     if err is not None:
         return err
     what, hint = _FAILURES.get(status, ("failed", "try method='Radau'"))
-    return SolverError(f"solver rodas: {what}", time=t,
-                       states=offending(compiled, t, x, u_of(t), p, w_of(t)), hint=hint)
+    return SolverError(f"solver rodas: {what}", time=t, states=probe.offending(t, x), hint=hint)
 
 
 class _Kernel:
@@ -109,11 +110,11 @@ class _Kernel:
         self.failures: list[BaseException] = []
         self.first_bad: list[float] = []  # the first time an input or run-time value was not finite
         self.need_cb = (not problem.signals.u_constant) or bool(problem.signals.time_varying)
-        self.uw_cb = RODAS_CALLBACK(self._uw) if self.need_cb else \
-            ctypes.cast(None, RODAS_CALLBACK)
+        no_callback = ctypes.cast(None, RODAS_CALLBACK)  # type: ignore[arg-type]  # NULL
+        self.uw_cb = RODAS_CALLBACK(self._uw) if self.need_cb else no_callback
         self.nuser = h.n_user
         self.xbuf, self.gbuf = np.zeros(n), np.zeros(max(self.nuser, 1))
-        self.ev_cb = RODAS_CALLBACK(self._ev) if self.nuser else ctypes.cast(None, RODAS_CALLBACK)
+        self.ev_cb = RODAS_CALLBACK(self._ev) if self.nuser else no_callback
         self.nint = len(cm.event_names) if cm.discrete_events else 0
         # kernel event index → handler crossing index
         self.block_at = {d.function: h.n_user + i for i, d in enumerate(cm.discrete_events)}
@@ -132,9 +133,7 @@ class _Kernel:
         opts = problem.options
         self.tio = np.array([problem.t0, float(opts.first_step) if opts.first_step else 0.0])
         self.z = np.ascontiguousarray(np.concatenate([problem.x0, np.zeros(problem.npw)]))
-        self.iopt, self.dopt = kernel_options(cm, band, problem.npw, self.need_cb,
-                                              grid is not None, self.nint, opts,
-                                              problem.t0, problem.t1)
+        self.iopt, self.dopt = kernel_options(problem, band, self.need_cb, self.nint)
         self.pv = np.ascontiguousarray(problem.p if len(problem.p) else np.zeros(1))
         self.args = self._arguments()
 
@@ -210,7 +209,7 @@ class _Kernel:
                               hint="check the functions of t given in inputs / params / events")
             err.__cause__ = exc
             return err
-        return failure(self.cm, status, t, x, self.h.u_of, self.pb.p, self.h.w_of,
+        return failure(Probe(self.cm, self.pb.p, self.h.u_of, self.h.w_of), status, t, x,
                        max_steps=self.pb.options.max_steps,
                        first_bad=self.first_bad[0] if self.first_bad else None)
 
@@ -254,8 +253,7 @@ def _segment(k: _Kernel, o: _Output, t: float, t_next: float, wall0: float,
             progress.update(t)
             if max_wall is not None and time.perf_counter() - wall0 > max_wall:
                 raise SolverError(f"simulation stopped: wall time above {max_wall} s", time=t,
-                                  states=offending(k.cm, t, k.z[:n], h.u_of(t), pb.p,
-                                                   h.w_of(t)),
+                                  states=h.diagnose(t, k.z[:n]),
                                   hint="raise max_wall_time, or check for a chattering event")
             continue
         if status == 0:

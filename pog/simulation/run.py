@@ -7,7 +7,8 @@ A solver is a function ``run(problem, handler, out, progress) -> stats`` that in
 ``handler.fire`` / ``handler.passing`` / ``handler.fire_scheduled`` for them, appends its
 samples to the :class:`~pog.simulation.result.Trajectory` ``out`` (keeping what it has when
 interrupted by Ctrl-C, which it lets through) and returns its statistics. :data:`SOLVERS`
-maps each method to one; a new solver family is one more module and one more entry.
+(:mod:`pog.simulation.registry`) maps each method to one; a new solver family is one more
+module and one :func:`~pog.simulation.registry.register_solver` call.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 
@@ -24,16 +25,14 @@ from . import rodas, scipy_ivp, trapezoidal
 from .diagnostics import Progress, offending
 from .events import EventHandler, Scheduled, ZeroCrossing
 from .problem import Problem, SolverOptions
+from .registry import SOLVERS, register_solver
 from .result import Result, Trajectory, make_result, resample
 
-__all__ = ["simulate", "run", "SOLVERS", "Solver"]
+__all__ = ["simulate", "run"]
 
-#: the solver interface (see the module docstring)
-Solver = Callable[[Problem, EventHandler, Trajectory, Progress], dict]
-
-#: integration method → solver
-SOLVERS: dict[str, Solver] = {"rodas": rodas.run, "fixed-trapezoidal": trapezoidal.run,
-                              **{m: scipy_ivp.run for m in scipy_ivp.METHODS}}
+for _name, _solver in (("rodas", rodas.run), ("fixed-trapezoidal", trapezoidal.run),
+                       *((m, scipy_ivp.run) for m in scipy_ivp.METHODS)):
+    register_solver(_name, _solver, replace=True)
 
 
 def simulate(model: Any, t_span: tuple[float, float], x0: Any = None, *, inputs: Any = None,

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ModelError, SolverError
-from .diagnostics import Budget, nonfinite, offending
+from .diagnostics import Budget, Probe
 from .events import EventHandler
 from .result import Trajectory
 
@@ -28,9 +28,9 @@ def _recording_method(name: str, log: list):
     (so that an interrupted segment keeps what it computed)."""
     import scipy.integrate as si
 
-    base = getattr(si, name)
+    base: Any = getattr(si, name)
 
-    class Recording(base):
+    class Recording(base):  # type: ignore[valid-type,misc]  # a class chosen at run time
         def step(self):
             msg = super().step()
             if self.status != "failed":
@@ -92,10 +92,10 @@ class _Functions:
         return out
 
     def nonfinite_error(self, t: float, z: np.ndarray) -> SolverError | None:
-        h = self.h
-        err = nonfinite(self.cm, t, z[:self.n], h.u_of, self.p, h.w_of)
+        probe = Probe(self.cm, self.p, self.h.u_of, self.h.w_of)
+        err = probe.nonfinite(t, z[:self.n])
         if err is None and self.bad is not None:
-            err = nonfinite(self.cm, self.bad[0], self.bad[1], h.u_of, self.p, h.w_of)
+            err = probe.nonfinite(*self.bad)
         return err
 
 
@@ -106,8 +106,8 @@ def _event_functions(handler: EventHandler, n: int) -> list:
     for k, c in enumerate(handler.crossings):
         def g(t, z, k=k):
             return handler.g_one(k, t, z[:n])
-        g.direction = c.direction
-        g.terminal = c.stops
+        g.direction = c.direction  # type: ignore[attr-defined]  # solve_ivp reads these
+        g.terminal = c.stops  # type: ignore[attr-defined]
         out.append(g)
     return out
 
@@ -118,10 +118,8 @@ def _failure(fns: _Functions, method: str, t: float, z: np.ndarray, steps: list,
     err = fns.nonfinite_error(tf, zf)
     if err is not None:
         return err
-    h = fns.h
     return SolverError(f"solver {method} {message}", time=tf,
-                       states=offending(fns.cm, tf, zf[:fns.n], h.u_of(tf), fns.p, h.w_of(tf)),
-                       hint=hint)
+                       states=fns.h.diagnose(tf, zf[:fns.n]), hint=hint)
 
 
 class _Run:
@@ -160,10 +158,8 @@ class _Run:
                             events=self.events or None, t_eval=seg_eval, dense_output=False,
                             **self.kw)
         except Budget as exc:
-            h = self.h
             raise SolverError(f"simulation stopped: {exc}", time=t,
-                              states=offending(self.pb.compiled, t, z[:self.n], h.u_of(t),
-                                               self.pb.p, h.w_of(t)), hint=_STIFF_HINT) from None
+                              states=self.h.diagnose(t, z[:self.n]), hint=_STIFF_HINT) from None
         except ModelError:
             raise
         except (ValueError, FloatingPointError, ZeroDivisionError, OverflowError,

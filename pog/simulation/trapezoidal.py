@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SolverError
-from .diagnostics import nonfinite, offending
+from .diagnostics import Probe
 from .events import EventHandler
 from .result import Trajectory
 
@@ -92,157 +92,166 @@ class _Grid:
                 self.W[:, :k + 1])
 
 
-def _python_steps(problem: Any, h: EventHandler, g: _Grid, solver: _PythonStep, k: int,
-                  k_stop: int, g_prev: np.ndarray | None, wall0: float, progress: Any) -> int:
-    """Steps from ``k`` towards ``k_stop`` in Python; stops early at the step in which a
-    crossing function changes sign. Returns the step reached."""
-    cm, p, npw = problem.compiled, problem.p, problem.npw
-    T, X, Q = g.T, g.X, g.Q
-    max_wall = problem.options.max_wall_time
-    while k < k_stop:
-        try:
-            x1 = solver.step(T[k], X[:, k], h)
-        except (ValueError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError):
-            x1 = None  # a non-finite Newton matrix: diagnosed below
-        if x1 is None:
-            raise nonfinite(cm, T[k], X[:, k], h.u_of, p, h.w_of) or \
-                nonfinite(cm, T[k + 1], X[:, k], h.u_of, p, h.w_of) or \
-                SolverError("Newton iteration of the trapezoidal rule did not converge",
-                            time=float(T[k]), states=offending(cm, T[k], X[:, k], h.u_of(T[k]),
-                                                               p, h.w_of(T[k])),
-                            hint="reduce dt")
-        X[:, k + 1] = x1
+class _FixedRun:
+    """One fixed-step run: the grid, the step (Python or compiled) and the events."""
+
+    def __init__(self, problem: Any, handler: EventHandler, progress: Any):
+        self.pb, self.h, self.progress = problem, handler, progress
+        self.cm, self.p = problem.compiled, problem.p
+        self.g = _Grid(problem, handler)
+        self.probe = Probe(self.cm, self.p, handler.u_of, handler.w_of)
+        self.use_c = self.cm.kernel is not None and handler.n_user == 0
+        self.solver = None if self.use_c else _PythonStep(self.cm, self.p, self.g.dt)
+        self.stats = dict(nsteps=self.g.nsteps, nfev=0, njev=0)
+        self.wall0 = time.perf_counter()
+
+    def python_steps(self, k: int, k_stop: int, g_prev: np.ndarray | None) -> int:
+        """Steps from ``k`` towards ``k_stop`` in Python; stops early at the step in which a
+        crossing function changes sign. Returns the step reached."""
+        h, g, npw = self.h, self.g, self.pb.npw
+        T, X, Q = g.T, g.X, g.Q
+        assert self.solver is not None  # the Python step runs when the kernel does not
+        max_wall = self.pb.options.max_wall_time
+        while k < k_stop:
+            try:
+                x1 = self.solver.step(T[k], X[:, k], h)
+            except (ValueError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError):
+                x1 = None  # a non-finite Newton matrix: diagnosed below
+            if x1 is None:
+                raise self.probe.nonfinite(T[k], X[:, k]) or \
+                    self.probe.nonfinite(T[k + 1], X[:, k]) or \
+                    SolverError("Newton iteration of the trapezoidal rule did not converge",
+                                time=float(T[k]), states=self.probe.offending(T[k], X[:, k]),
+                                hint="reduce dt")
+            X[:, k + 1] = x1
+            if npw:
+                Q[:, k + 1] = Q[:, k] + 0.5 * g.dt * (self._power(T[k], X[:, k]) +
+                                                      self._power(T[k + 1], x1))
+            k += 1
+            g.reached = k
+            if g_prev is not None:
+                g1 = h.g(T[k], x1)
+                if any(h.crossed(a, b, c.direction)
+                       for a, b, c in zip(g_prev, g1, h.crossings)):
+                    break
+                g_prev = g1
+            if max_wall is not None and k % 1000 == 0 and \
+                    time.perf_counter() - self.wall0 > max_wall:
+                raise SolverError(f"wall time above {max_wall} s", time=float(T[k]),
+                                  hint="raise max_wall_time or dt")
+            if k % 2000 == 0:
+                self.progress.update(T[k])
+        return k
+
+    def _power(self, t: float, x: np.ndarray) -> np.ndarray:
+        return self.cm.power_point(t, x, self.h.u_of(t), self.p, self.h.w_of(t))
+
+    def c_steps(self, k0: int, k1: int) -> int:
+        """Steps ``k0`` → ``k1`` in the compiled kernel (or to a step where a block event
+        function changed sign); returns the step reached."""
+        cm, p, npw, h, g = self.cm, self.p, self.pb.npw, self.h, self.g
+        kernel = cm.kernel
+        n, m, nw = cm.n, len(cm.input_names), len(cm.runtime_names)
+        ksteps = k1 - k0
+        Tg = g.T[k0:k1 + 1]
+        U = np.ascontiguousarray(np.array([h.u_of(t) for t in Tg]).reshape(ksteps + 1, m)
+                                 if m else np.zeros((ksteps + 1, 1)))
+        W = np.ascontiguousarray(np.array([h.w_of(t) for t in Tg]).reshape(ksteps + 1, nw)
+                                 if nw else np.zeros((ksteps + 1, 1)))
+        Xo = np.empty((ksteps + 1, n))
+        x0 = np.ascontiguousarray(g.X[:, k0])
+        pv = np.ascontiguousarray(p if len(p) else np.zeros(1))
+        info = np.zeros(1, dtype=np.int32)
+        band = cm.band_structure()
+        bandv = np.array([band["kl"], band["ku"]], dtype=np.int32)
+        dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+        flags = (1 if (cm.jac_const and cm.L_const) else 0) | (2 if cm.jac_const else 0) | \
+            (4 if h.crossings else 0)
+        ret = kernel.trap(float(Tg[0]), g.dt, ksteps, x0.ctypes.data_as(dp),
+                          U.ctypes.data_as(dp), m if m else 1, W.ctypes.data_as(dp),
+                          nw if nw else 1, pv.ctypes.data_as(dp), Xo.ctypes.data_as(dp),
+                          kernel.L_rows.ctypes.data_as(ip), kernel.L_cols.ctypes.data_as(ip),
+                          bandv.ctypes.data_as(ip), band["iperm"].ctypes.data_as(ip),
+                          band["jpos"].ctypes.data_as(ip), band["lpos"].ctypes.data_as(ip),
+                          20, 1e-12, flags, info.ctypes.data_as(ip))
+        if ret < 0:
+            s = -ret - 1
+            raise SolverError("trapezoidal step failed: " +
+                              _TRAP_FAILURES.get(int(info[0]), "error"), time=float(Tg[s]),
+                              states=self.probe.offending(Tg[s], Xo[s]),
+                              hint="reduce dt, or check the parameter values")
+        done = int(ret)
+        g.X[:, k0:k0 + done + 1] = Xo[:done + 1].T
         if npw:
-            ta, tb = T[k], T[k + 1]
-            Pa = cm.power_point(ta, X[:, k], h.u_of(ta), p, h.w_of(ta))
-            Pb = cm.power_point(tb, x1, h.u_of(tb), p, h.w_of(tb))
-            Q[:, k + 1] = Q[:, k] + 0.5 * g.dt * (Pa + Pb)
-        k += 1
-        g.reached = k
-        if g_prev is not None:
-            g1 = h.g(T[k], x1)
-            if any(h.crossed(a, b, c.direction)
-                   for a, b, c in zip(g_prev, g1, h.crossings)):
-                break
-            g_prev = g1
-        if max_wall is not None and k % 1000 == 0 and time.perf_counter() - wall0 > max_wall:
-            raise SolverError(f"wall time above {max_wall} s", time=float(T[k]),
-                              hint="raise max_wall_time or dt")
-        if k % 2000 == 0:
-            progress.update(T[k])
-    return k
+            # powers at the grid points (vectorised), integrated by the same trapezoidal rule
+            tt = Tg[:done + 1]
+            Pw = cm.powers(tt, Xo[:done + 1].T,
+                           U[:done + 1].T[:m] if m else np.zeros((0, done + 1)), p,
+                           W[:done + 1].T[:nw] if nw else np.zeros((0, done + 1)))
+            Pw = np.broadcast_to(Pw, (npw, done + 1))
+            inc = 0.5 * (tt[1:] - tt[:-1]) * (Pw[:, 1:] + Pw[:, :-1])
+            g.Q[:, k0 + 1:k0 + done + 1] = g.Q[:, k0:k0 + 1] + np.cumsum(inc, axis=1)
+        self.stats["nfev"] += done
+        g.reached = k0 + done
+        return k0 + done
 
+    def check_finite(self, k: int, k_done: int) -> None:
+        g = self.g
+        block = g.X[:, k:k_done + 1]
+        if np.isfinite(block).all():
+            return
+        j = k + int(np.argmin(np.isfinite(block).all(axis=0)))
+        raise self.probe.nonfinite(g.T[j], g.X[:, j]) or \
+            self.probe.nonfinite(g.T[j - 1], g.X[:, j - 1]) or \
+            SolverError("non-finite state", time=float(g.T[j]), hint="reduce dt")
 
-def _c_steps(problem: Any, h: EventHandler, g: _Grid, k0: int, k1: int, stats: dict) -> int:
-    """Steps ``k0`` → ``k1`` in the compiled kernel (or to a step where a block event
-    function changed sign); returns the step reached."""
-    cm, p, npw = problem.compiled, problem.p, problem.npw
-    kernel = cm.kernel
-    n, m, nw = cm.n, len(cm.input_names), len(cm.runtime_names)
-    ksteps = k1 - k0
-    Tg = g.T[k0:k1 + 1]
-    U = np.ascontiguousarray(np.array([h.u_of(t) for t in Tg]).reshape(ksteps + 1, m)
-                             if m else np.zeros((ksteps + 1, 1)))
-    W = np.ascontiguousarray(np.array([h.w_of(t) for t in Tg]).reshape(ksteps + 1, nw)
-                             if nw else np.zeros((ksteps + 1, 1)))
-    Xo = np.empty((ksteps + 1, n))
-    x0 = np.ascontiguousarray(g.X[:, k0])
-    pv = np.ascontiguousarray(p if len(p) else np.zeros(1))
-    info = np.zeros(1, dtype=np.int32)
-    band = cm.band_structure()
-    bandv = np.array([band["kl"], band["ku"]], dtype=np.int32)
-    dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
-    flags = (1 if (cm.jac_const and cm.L_const) else 0) | (2 if cm.jac_const else 0) | \
-        (4 if h.crossings else 0)
-    ret = kernel.trap(float(Tg[0]), g.dt, ksteps, x0.ctypes.data_as(dp),
-                      U.ctypes.data_as(dp), m if m else 1, W.ctypes.data_as(dp),
-                      nw if nw else 1, pv.ctypes.data_as(dp), Xo.ctypes.data_as(dp),
-                      kernel.L_rows.ctypes.data_as(ip), kernel.L_cols.ctypes.data_as(ip),
-                      bandv.ctypes.data_as(ip), band["iperm"].ctypes.data_as(ip),
-                      band["jpos"].ctypes.data_as(ip), band["lpos"].ctypes.data_as(ip),
-                      20, 1e-12, flags, info.ctypes.data_as(ip))
-    if ret < 0:
-        s = -ret - 1
-        raise SolverError("trapezoidal step failed: " +
-                          _TRAP_FAILURES.get(int(info[0]), "error"), time=float(Tg[s]),
-                          states=offending(cm, Tg[s], Xo[s], h.u_of(Tg[s]), p, h.w_of(Tg[s])),
-                          hint="reduce dt, or check the parameter values")
-    done = int(ret)
-    g.X[:, k0:k0 + done + 1] = Xo[:done + 1].T
-    if npw:
-        # powers at the grid points (vectorised), integrated by the same trapezoidal rule
-        tt = Tg[:done + 1]
-        Pw = cm.powers(tt, Xo[:done + 1].T, U[:done + 1].T[:m] if m else np.zeros((0, done + 1)),
-                       p, W[:done + 1].T[:nw] if nw else np.zeros((0, done + 1)))
-        Pw = np.broadcast_to(Pw, (npw, done + 1))
-        inc = 0.5 * (tt[1:] - tt[:-1]) * (Pw[:, 1:] + Pw[:, :-1])
-        g.Q[:, k0 + 1:k0 + done + 1] = g.Q[:, k0:k0 + 1] + np.cumsum(inc, axis=1)
-    stats["nfev"] += done
-    g.reached = k0 + done
-    return k0 + done
+    def fire_crossings(self, k: int, g_prev: np.ndarray) -> bool:
+        """Fire every crossing whose function changed sign during step ``k``; True if a
+        terminal one ends the run."""
+        h, g = self.h, self.g
+        g1 = h.g(g.T[k], g.X[:, k])
+        stop = False
+        for j, (a, b, c) in enumerate(zip(g_prev, g1, h.crossings)):
+            if h.crossed(a, b, c.direction):
+                x, ends = h.fire(j, float(g.T[k]), g.X[:, k].copy())
+                g.X[:, k] = x
+                stop = stop or ends
+        return stop
 
-
-def _check_finite(problem: Any, h: EventHandler, g: _Grid, k: int, k_done: int) -> None:
-    block = g.X[:, k:k_done + 1]
-    if np.isfinite(block).all():
-        return
-    cm, p = problem.compiled, problem.p
-    j = k + int(np.argmin(np.isfinite(block).all(axis=0)))
-    raise nonfinite(cm, g.T[j], g.X[:, j], h.u_of, p, h.w_of) or \
-        nonfinite(cm, g.T[j - 1], g.X[:, j - 1], h.u_of, p, h.w_of) or \
-        SolverError("non-finite state", time=float(g.T[j]), hint="reduce dt")
-
-
-def _fire_crossings(h: EventHandler, g: _Grid, k: int, g_prev: np.ndarray) -> bool:
-    """Fire every crossing whose function changed sign during step ``k``; True if a
-    terminal one ends the run."""
-    g1 = h.g(g.T[k], g.X[:, k])
-    stop = False
-    for j, (a, b, c) in enumerate(zip(g_prev, g1, h.crossings)):
-        if h.crossed(a, b, c.direction):
-            x, ends = h.fire(j, float(g.T[k]), g.X[:, k].copy())
-            g.X[:, k] = x
-            stop = stop or ends
-    return stop
+    def run(self, out: Trajectory) -> dict:
+        h, g = self.h, self.g
+        queue = [(g.step_of(e.time), e) for e in h.schedule
+                 if 0 < g.step_of(e.time) <= g.nsteps]
+        g_prev = h.g(g.T[0], g.X[:, 0]) if h.crossings else None
+        k = 0
+        try:
+            while k < g.nsteps:
+                k_stop = queue[0][0] if queue else g.nsteps
+                k_done = self.c_steps(k, min(k_stop, k + CHUNK)) if self.use_c else \
+                    self.python_steps(k, k_stop, g_prev)
+                g.W[:, k + 1:k_done + 1] = h.w[:, None]
+                self.check_finite(k, k_done)
+                k = g.reached = k_done
+                if g_prev is not None:
+                    if self.fire_crossings(k, g_prev):
+                        g.keep(out, k)
+                        return self.stats
+                    g_prev = h.g(g.T[k], g.X[:, k])
+                while queue and queue[0][0] <= k:
+                    g.X[:, k] = h.fire_scheduled(queue.pop(0)[1], g.X[:, k].copy(), at=g.T[k])
+                    if self.solver is not None:
+                        self.solver.invalidate()
+                    if g_prev is not None:
+                        g_prev = h.g(g.T[k], g.X[:, k])
+        except KeyboardInterrupt:
+            g.W[:, k + 1:g.reached + 1] = h.w[:, None]
+            g.keep(out, g.reached)
+            raise
+        g.keep(out, g.nsteps)
+        return self.stats
 
 
 def run(problem: Any, handler: EventHandler, out: Trajectory, progress: Any) -> dict:
     """Integrate ``problem`` with the fixed-step trapezoidal rule (step ``options.dt``),
     firing events at the ends of steps through ``handler``; the samples go to ``out``."""
-    h = handler
-    g = _Grid(problem, h)
-    queue = [(g.step_of(e.time), e) for e in h.schedule if 0 < g.step_of(e.time) <= g.nsteps]
-    use_c = problem.compiled.kernel is not None and h.n_user == 0
-    stats = dict(nsteps=g.nsteps, nfev=0, njev=0)
-    solver = None if use_c else _PythonStep(problem.compiled, problem.p, g.dt)
-    g_prev = h.g(g.T[0], g.X[:, 0]) if h.crossings else None
-    wall0 = time.perf_counter()
-    k = 0
-    try:
-        while k < g.nsteps:
-            k_stop = queue[0][0] if queue else g.nsteps
-            if use_c:
-                k_done = _c_steps(problem, h, g, k, min(k_stop, k + CHUNK), stats)
-            else:
-                k_done = _python_steps(problem, h, g, solver, k, k_stop, g_prev, wall0,
-                                       progress)
-            g.W[:, k + 1:k_done + 1] = h.w[:, None]
-            _check_finite(problem, h, g, k, k_done)
-            k = g.reached = k_done
-            if g_prev is not None:
-                if _fire_crossings(h, g, k, g_prev):
-                    g.keep(out, k)
-                    return stats
-                g_prev = h.g(g.T[k], g.X[:, k])
-            while queue and queue[0][0] <= k:
-                g.X[:, k] = h.fire_scheduled(queue.pop(0)[1], g.X[:, k].copy(), at=g.T[k])
-                if solver is not None:
-                    solver.invalidate()
-                if g_prev is not None:
-                    g_prev = h.g(g.T[k], g.X[:, k])
-    except KeyboardInterrupt:
-        g.W[:, k + 1:g.reached + 1] = h.w[:, None]
-        g.keep(out, g.reached)
-        raise
-    g.keep(out, g.nsteps)
-    return stats
+    return _FixedRun(problem, handler, progress).run(out)
