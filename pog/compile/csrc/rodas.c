@@ -1,0 +1,425 @@
+/* rodas.c - Rodas4: the adaptive Rosenbrock method for L(t) x' = r(t, x, u, p, w), with
+   events and dense output.
+
+   Method: Hairer & Wanner, Solving ODEs II, §IV.7 (coefficients of their code RODAS,
+   order 4 with an embedded order-3 solution): L-stable, stiffly accurate, exact Jacobian,
+   one LU of E = L/(h γ) − ∂r/∂x per step. With the stage increments k_i (all at (t0, x0)):
+       E k_i = L̂ F(t0 + α_i h, x0 + Σ_j a_ij k_j) + L0 Σ_j (c_ij / h) k_j + γ_i h L0 ∂F/∂t,
+   where F = L(t)⁻¹ r and L̂ F = r when L is constant. x1 = x0 + Σ a_6j k_j + k_6 and the
+   error estimate is k_6 (weighted RMS norm, atol + rtol max(|x0|, |x1|)); the step size
+   follows Gustafsson's predictive controller. Quadratures q' = P(t, x) (powers, for the
+   energy balance) follow each accepted step by Simpson's rule on the dense output
+   (quad_at): they need no stages and take no part in the step size control.
+   Dense output: x(t0 + θh) = (1−θ) x0 + θ (x1 + (1−θ)(d2 + θ d3)).
+   Events: sign changes of the active event functions between accepted steps, located by
+   the Illinois method on the dense output; the run stops just past the zero.
+   Linear algebra: E as a band in the ordering iperm (band_lu.h), or the sparse LU of the
+   plan spl (sparse_lu.h) with a fallback to the band LU; a full L(t) at the stage times
+   in its own, narrower band ordering iperm_L.
+
+   The signature of pog_rodas and the meaning of each argument: rodas.h. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include "pog_model.h"
+#include "band_lu.h"
+#include "sparse_lu.h"
+#include "linear.h"
+#include "rodas.h"
+
+/* what the stage evaluations share */
+typedef struct {
+    double *u, *w;
+    pog_cb uwcb;
+    const double *p;
+    int L_const, L_diag;
+    const int *lr, *lc;
+    const double *lv0;   /* L at the step start t0 */
+    double *lvt;         /* L at the time t_L (values, and its LU in SL) */
+    pog_lin *SL;         /* for L(t) solves when L is not constant: L's own band ordering */
+    const int *lposL;    /* band positions of the L nonzeros in SL */
+    double *nfev;
+    int failed;
+    int L_ok;            /* lvt / SL hold L(t_L) */
+    double t_L, t0;
+} pog_ctx;
+
+static void uw_at(pog_ctx *c, double t) {
+    if (c->uwcb && c->uwcb(t)) c->failed = 1;
+}
+
+/* L(t) (values, and the band LU of a full L in its own, usually much narrower, ordering),
+   kept while t repeats: t + h is the time of the last two stages and the start of the next
+   step. Run-time values are functions of t within one kernel call. Returns 1 if singular. */
+static int L_at(pog_ctx *c, double t) {
+    if (c->L_ok && c->t_L == t) return 0;
+    pog_L(t, 0, 0, c->p, c->w, c->lvt);
+    c->L_ok = 0;
+    if (!c->L_diag) {
+        pog_lin *S = c->SL;
+        memset(S->ab, 0, sizeof(double) * (size_t)S->ld * S->n);
+        for (int k = 0; k < POG_NL; k++) S->ab[c->lposL[k]] += c->lvt[k];
+        if (band_factor(S->ab, S->piv, S->n, S->kl, S->ku)) { c->failed = 2; return 1; }
+    }
+    c->L_ok = 1; c->t_L = t;
+    return 0;
+}
+
+/* b ← L(t_L)⁻¹ b */
+static void L_solve(pog_ctx *c, double *b) {
+    if (c->L_diag) { for (int k = 0; k < POG_NL; k++) b[c->lr[k]] /= c->lvt[k]; }
+    else lin_solve(c->SL, b);
+}
+
+/* out = L̂ F(t, x): r when L is constant or t = t0, else L0 L(t)⁻¹ r; q = P(t, x) */
+static void eval_F(pog_ctx *c, double t, const double *x, double *out, double *q, int npw,
+                   double *tmp) {
+    uw_at(c, t);
+    pog_rhs(t, x, c->u, c->p, c->w, out);
+    if (npw) pog_pow(t, x, c->u, c->p, c->w, q);
+    c->nfev[0] += 1;
+    if (c->L_const || t == c->t0) return;
+    const int n = POG_N;
+    if (L_at(c, t)) return;
+    L_solve(c, out);
+    memset(tmp, 0, sizeof(double) * n);
+    L_mul_add(c->lv0, c->lr, c->lc, out, tmp);
+    memcpy(out, tmp, sizeof(double) * n);
+}
+
+static double pog_max(double a, double b) { return a > b ? a : b; }
+static double pog_min(double a, double b) { return a < b ? a : b; }
+
+static int crossed(double g0, double g1, double dir) {
+    if (dir > 0) return g0 < 0 && g1 >= 0;
+    if (dir < 0) return g0 > 0 && g1 <= 0;
+    return (g0 < 0 && g1 >= 0) || (g0 > 0 && g1 <= 0);
+}
+
+/* Q(t0 + θh) for the quadratures (out[n..n+npw)): Q0 + h ∫₀^θ of the parabola through
+   (0, P0), (1/2, Pm), (1, P1); θ = 1 is Simpson's rule */
+static void quad_at(double th, double h, int n, int npw, const double *y0, const double *p0,
+                    const double *pm, const double *p1, double *out) {
+    const double t2 = th * th, t3 = t2 * th;
+    const double w0 = h * (2.0 / 3.0 * t3 - 1.5 * t2 + th);
+    const double wm = h * (-4.0 / 3.0 * t3 + 2.0 * t2);
+    const double w1 = h * (2.0 / 3.0 * t3 - 0.5 * t2);
+    for (int i = 0; i < npw; i++) out[n + i] = y0[n + i] + w0 * p0[i] + wm * pm[i] + w1 * p1[i];
+}
+
+/* dense output of the last step at θ into out (N values) */
+static void dense_at(double th, int N, const double *y0, const double *y1, const double *d2,
+                     const double *d3, double *out) {
+    for (int i = 0; i < N; i++)
+        out[i] = (1 - th) * y0[i] + th * (y1[i] + (1 - th) * (d2[i] + th * d3[i]));
+}
+
+/* all event functions (internal ones, then the user's through evcb) at (t, x) */
+static void eval_g(pog_ctx *c, double t, const double *x, pog_cb evcb, double *xbuf,
+                   const double *gbuf, int nint, int nuev, double *g) {
+    uw_at(c, t);
+    if (nint) pog_events(t, x, c->u, c->p, c->w, g);
+    if (nuev) {
+        memcpy(xbuf, x, sizeof(double) * POG_N);
+        if (evcb(t)) c->failed = 1;
+        for (int k = 0; k < nuev; k++) g[nint + k] = gbuf[k];
+    }
+}
+
+int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb uwcb,
+              pog_cb evcb, double *xbuf, double *gbuf, int nuev, const double *p,
+              const int *iopt, const double *dopt, const int *iperm, const int *jpos,
+              const int *lpos, const int *lr, const int *lc,
+              const double *evdir, const int *evact, const double *grid, int ngrid,
+              int *gidx, double *Tout, double *Zout, int cap, int *count, double *stats,
+              double *evout, const int *iperm_L, const int *lpos_L, const int *spl) {
+    static const double
+        A21 = 1.544, A31 = 0.9466785280815826, A32 = 0.2557011698983284,
+        A41 = 3.314825187068521, A42 = 2.896124015972201, A43 = 0.9986419139977817,
+        A51 = 1.221224509226641, A52 = 6.019134481288629, A53 = 12.53708332932087,
+        A54 = -0.687886036105895,
+        C21 = -5.6688, C31 = -2.430093356833875, C32 = -0.2063599157091915,
+        C41 = -0.1073529058151375, C42 = -9.594562251023355, C43 = -20.47028614809616,
+        C51 = 7.496443313967647, C52 = -10.24680431464352, C53 = -33.99990352819905,
+        C54 = 11.70890893206160, C61 = 8.083246795921522, C62 = -7.981132988064893,
+        C63 = -31.52159432874371, C64 = 16.31930543123136, C65 = -6.058818238834054,
+        GAMMA = 0.25, AL2 = 0.386, AL3 = 0.21, AL4 = 0.63,
+        GM1 = 0.25, GM2 = -0.1043, GM3 = 0.1035, GM4 = -0.3620000000000023e-01,
+        D21 = 10.12623508344586, D22 = -7.487995877610167, D23 = -34.80091861555747,
+        D24 = -7.992771707568823, D25 = 1.025137723295662,
+        D31 = -0.6762803392801253, D32 = 6.087714651680015, D33 = 16.43084320892478,
+        D34 = 24.76722511418386, D35 = -6.594389125716872;
+    const double SAFE = 0.9, FACMIN = 0.2, FACMAX = 6.0, EPS = 2.220446049250313e-16;
+    const int n = POG_N, kl = iopt[0], ku = iopt[1], npw = iopt[2], nonauto = iopt[3];
+    const int jac_const = iopt[4], L_const = iopt[5], L_diag = iopt[6], max_acc = iopt[7];
+    const int grid_mode = iopt[8], nint = iopt[9], klL = iopt[10], kuL = iopt[11];
+    const int N = n + npw, ld = 2 * kl + ku + 1, nev = nint + nuev, ldL = 2 * klL + kuL + 1;
+    const double rtol = dopt[0], atol = dopt[1], hmax = dopt[3];
+    const double budget = dopt[4];
+    int status = 0;
+    size_t nd = (size_t)ld * n + (L_const || L_diag ? 0 : (size_t)ldL * n) + 22 * (size_t)N
+        + 2 * (size_t)n + 2 * (size_t)POG_NL + POG_NNZ + POG_NDT
+        + 3 * (size_t)nev + (size_t)spl[0] + 3 * (size_t)npw + 16;
+    double *mem = (double *)calloc(nd, sizeof(double));
+    int *piv = (int *)malloc(sizeof(int) * 2 * (size_t)(n + 1));
+    if (!mem || !piv) { free(mem); free(piv); return -4; }
+    double *q = mem;
+    pog_lin S = {n, kl, ku, ld, iperm, q, NULL, piv}; q += (size_t)ld * n;
+    pog_lin SLt = {n, klL, kuL, ldL, iperm_L, NULL, NULL, piv + n + 1};
+    if (!(L_const || L_diag)) { SLt.ab = q; q += (size_t)ldL * n; }
+    S.tmp = q; q += n; SLt.tmp = q; q += n;
+    double *y0 = q; q += N; double *y1 = q; q += N; double *ys = q; q += N;
+    double *dy1 = q; q += N; double *dy = q; q += N; double *fx = q; q += N;
+    double *k1 = q; q += N; double *k2 = q; q += N; double *k3 = q; q += N;
+    double *k4 = q; q += N; double *k5 = q; q += N; double *k6 = q; q += N;
+    double *cs = q; q += N; double *rb = q; q += N; double *d2 = q; q += N;
+    double *d3 = q; q += N; double *zi = q; q += N; double *tmpn = q; q += N;
+    double *ftmp = q; q += N; double *g0 = q; q += nev + 1; double *g1 = q; q += nev + 1;
+    double *gt = q; q += nev + 1;
+    double *lv0 = q; q += POG_NL; double *lvt = q; q += POG_NL;
+    double *jv = q; q += POG_NNZ;
+    double *dtv = q; q += POG_NDT;
+    double *pq0 = q; q += npw; double *pqm = q; q += npw; double *pq1 = q; q += npw;
+    int p0_ok = 0;  /* pq0 = P(t, y0) */
+    const int spon = spl[0] > 0;
+    if (spon) { S.sp = spl; S.spv = q; q += spl[0]; }
+    (void)zi; (void)q;
+    pog_ctx c = {u, w, uwcb, p, L_const, L_diag, lr, lc, lv0, lvt, &SLt, lpos_L, &stats[0], 0,
+                 0, 0.0, 0.0};
+    double t = tio[0], h = tio[1];
+    const double span = fabs(t_end - t);
+    memcpy(y0, z, sizeof(double) * N);
+    if (!(h > 0)) h = 1e-6 * pog_max(span, 1e-300);
+    h = pog_min(h, hmax);
+    int have_jac = 0, have_lu = 0, reject = 0, nacc_call = 0, nsing = 0, last = 0;
+    double h_lu = -1.0, hacc = 0.0, erracc = 1.0;
+    double hopt = h;
+    uw_at(&c, t);
+    pog_L(t, 0, 0, p, w, lv0);
+    c.t0 = t;
+    if (nev) eval_g(&c, t, y0, evcb, xbuf, gbuf, nint, nuev, g0);
+    if (c.failed) { status = -5; goto out; }
+    while (1) {
+        if (t >= t_end) { status = 0; break; }
+        if (!grid_mode && *count + 2 > cap) { status = 2; break; }
+        if (nacc_call >= max_acc) { status = 3; break; }
+        if (stats[0] > budget) { status = -3; break; }
+        double hmin = 10.0 * EPS * pog_max(fabs(t), fabs(t_end));
+        if (h <= hmin) { status = -1; break; }
+        last = 0;
+        hopt = h;
+        if (t + 1.0001 * h >= t_end) { h = t_end - t; last = 1; }
+        if (!reject) {
+            /* Jacobian, L and the powers P at the step start; ∂F/∂t */
+            uw_at(&c, t);
+            if (!jac_const || !have_jac) {
+                pog_jac(t, y0, u, p, w, jv);
+                stats[1] += 1;
+                have_jac = 1;
+                have_lu = 0;
+            }
+            if (!L_const) { pog_L(t, 0, 0, p, w, lv0); have_lu = 0; }
+            c.t0 = t;
+            eval_F(&c, t, y0, dy1, NULL, 0, ftmp);
+            if (npw && !p0_ok) { pog_pow(t, y0, u, p, w, pq0); p0_ok = 1; }
+            if (nonauto == 2) {
+                /* L0 ∂F/∂t = ∂r/∂t − L̇ L0⁻¹ r at (t0, x0); dy1 = r there */
+                pog_dt(t, y0, u, p, w, dtv);
+                memcpy(fx, dtv, sizeof(double) * n);
+                if (!L_const && !L_at(&c, t)) {
+                    memcpy(ftmp, dy1, sizeof(double) * n);
+                    L_solve(&c, ftmp);
+                    for (int k = 0; k < POG_NL; k++) fx[lr[k]] -= dtv[n + k] * ftmp[lc[k]];
+                }
+            } else if (nonauto) {
+                /* one-sided (a restart sits on a kink of the inputs), second order, with
+                   a step tied to h: inputs given as Python functions carry rounding noise
+                   (~1e-11 relative, from their own differences) that a sqrt(eps) step
+                   would amplify into the stages */
+                double delt = pog_max(1e-3 * h, sqrt(EPS) * pog_max(1e-5, fabs(t)));
+                eval_F(&c, t + delt, y0, fx, NULL, 0, ftmp);
+                eval_F(&c, t + 2 * delt, y0, k1, NULL, 0, ftmp);
+                for (int i = 0; i < n; i++) fx[i] = (4 * fx[i] - 3 * dy1[i] - k1[i]) / (2 * delt);
+            }
+            if (c.failed) { status = c.failed == 2 ? -2 : -5; break; }
+        }
+        const double fac = 1.0 / (h * GAMMA);
+        if (!have_lu || h != h_lu) {
+            stats[4] += 1;
+            S.sparse = 0;
+            if (spon) {
+                const int *sj = spl + spl[9], *sl = spl + spl[10];
+                memset(S.spv, 0, sizeof(double) * (size_t)spl[0]);
+                for (int k = 0; k < POG_NL; k++) S.spv[sl[k]] += fac * lv0[k];
+                for (int k = 0; k < POG_NNZ; k++) S.spv[sj[k]] -= jv[k];
+                S.sparse = !sp_factor(spl, S.spv, n, S.tmp);
+                if (!S.sparse) stats[5] += 1;
+            }
+            if (!S.sparse) {
+                memset(S.ab, 0, sizeof(double) * (size_t)ld * n);
+                for (int k = 0; k < POG_NL; k++) S.ab[lpos[k]] += fac * lv0[k];
+                for (int k = 0; k < POG_NNZ; k++) S.ab[jpos[k]] -= jv[k];
+            }
+            if (!S.sparse && band_factor(S.ab, S.piv, n, kl, ku)) {
+                have_lu = 0;
+                if (++nsing >= 6) { status = -2; break; }
+                h *= 0.5; reject = 1; continue;
+            }
+            have_lu = 1; h_lu = h;
+        }
+        /* stage solve: k = E⁻¹ (F_i + hd fx + L0 cs/h...) with cs the Σ c_ij k_j (scaled) */
+#define STAGE(K, F, HD, WITHC)                                                          \
+        do {                                                                            \
+            for (int i = 0; i < n; i++) rb[i] = (F)[i] + ((HD) != 0.0 ? (HD) * fx[i] : 0.0); \
+            if (WITHC) L_mul_add(lv0, lr, lc, cs, rb);                                  \
+            memcpy(K, rb, sizeof(double) * n);                                          \
+            lin_solve(&S, K);                                                           \
+        } while (0)
+        const double hd1 = nonauto ? h * GM1 : 0.0, hd2 = nonauto ? h * GM2 : 0.0;
+        const double hd3 = nonauto ? h * GM3 : 0.0, hd4 = nonauto ? h * GM4 : 0.0;
+        STAGE(k1, dy1, hd1, 0);
+        for (int i = 0; i < n; i++) ys[i] = y0[i] + A21 * k1[i];
+        eval_F(&c, t + AL2 * h, ys, dy, NULL, 0, ftmp);
+        for (int i = 0; i < n; i++) cs[i] = (C21 / h) * k1[i];
+        STAGE(k2, dy, hd2, 1);
+        for (int i = 0; i < n; i++) ys[i] = y0[i] + A31 * k1[i] + A32 * k2[i];
+        eval_F(&c, t + AL3 * h, ys, dy, NULL, 0, ftmp);
+        for (int i = 0; i < n; i++) cs[i] = (C31 * k1[i] + C32 * k2[i]) / h;
+        STAGE(k3, dy, hd3, 1);
+        for (int i = 0; i < n; i++) ys[i] = y0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
+        eval_F(&c, t + AL4 * h, ys, dy, NULL, 0, ftmp);
+        for (int i = 0; i < n; i++) cs[i] = (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]) / h;
+        STAGE(k4, dy, hd4, 1);
+        for (int i = 0; i < n; i++)
+            ys[i] = y0[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i];
+        eval_F(&c, t + h, ys, dy, NULL, 0, ftmp);
+        for (int i = 0; i < n; i++)
+            cs[i] = (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]) / h;
+        STAGE(k5, dy, 0.0, 1);
+        for (int i = 0; i < n; i++) ys[i] += k5[i];        /* embedded solution */
+        eval_F(&c, t + h, ys, dy, NULL, 0, ftmp);
+        for (int i = 0; i < n; i++)
+            cs[i] = (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]) / h;
+        STAGE(k6, dy, 0.0, 1);
+#undef STAGE
+        if (c.failed) { status = c.failed == 2 ? -2 : -5; break; }
+        double err = 0.0;
+        for (int i = 0; i < n; i++) {
+            y1[i] = ys[i] + k6[i];
+            double sk = atol + rtol * pog_max(fabs(y0[i]), fabs(y1[i]));
+            double e = k6[i] / sk;
+            err += e * e;
+        }
+        err = sqrt(err / n);
+        if (!isfinite(err)) err = 1e10;
+        double f = pog_max(1.0 / FACMAX, pog_min(1.0 / FACMIN, pow(err, 0.25) / SAFE));
+        double hnew = h / f;
+        if (err <= 1.0) {
+            /* accepted; predictive controller of Gustafsson */
+            if (hacc > 0) {
+                double fg = (hacc / h) * pow(err * err / erracc, 0.25) / SAFE;
+                fg = pog_max(1.0 / FACMAX, pog_min(1.0 / FACMIN, fg));
+                f = pog_max(f, fg);
+                hnew = h / f;
+            }
+            hacc = h; erracc = pog_max(1e-2, err);
+            for (int i = 0; i < n; i++) {
+                d2[i] = D21 * k1[i] + D22 * k2[i] + D23 * k3[i] + D24 * k4[i] + D25 * k5[i];
+                d3[i] = D31 * k1[i] + D32 * k2[i] + D33 * k3[i] + D34 * k4[i] + D35 * k5[i];
+            }
+            double t1 = last ? t_end : t + h;
+            if (npw) {
+                /* the quadratures Q' = P: Simpson's rule on the dense output over the step,
+                   and within it the integral of the parabola through P(t0), P(t0 + h/2),
+                   P(t1) (grid points, events) */
+                dense_at(0.5, n, y0, y1, d2, d3, tmpn);
+                uw_at(&c, t + 0.5 * h);
+                pog_pow(t + 0.5 * h, tmpn, u, p, w, pqm);
+                uw_at(&c, t1);
+                pog_pow(t1, y1, u, p, w, pq1);
+                quad_at(1.0, h, n, npw, y0, pq0, pqm, pq1, y1);
+            }
+            double th_stop = 1.0;
+            int fired = -1;
+            if (nev) {
+                eval_g(&c, t1, y1, evcb, xbuf, gbuf, nint, nuev, g1);
+                for (int k = 0; k < nev; k++) {
+                    if (!evact[k] || !crossed(g0[k], g1[k], evdir[k])) continue;
+                    /* Illinois on θ ∈ [lo, hi], g(lo) of the old sign, g(hi) of the new */
+                    double lo = 0.0, hi = 1.0, glo = g0[k], ghi = g1[k];
+                    int side = 0;
+                    for (int it = 0; it < 100 && (hi - lo) * h > 4 * EPS * pog_max(1.0, fabs(t1)); it++) {
+                        double th = (ghi != glo) ? (lo * ghi - hi * glo) / (ghi - glo) : 0.5 * (lo + hi);
+                        if (!(th > lo && th < hi)) th = 0.5 * (lo + hi);
+                        dense_at(th, n, y0, y1, d2, d3, tmpn);
+                        eval_g(&c, t + th * h, tmpn, evcb, xbuf, gbuf, nint, nuev, gt);
+                        double gm = gt[k];
+                        if (crossed(glo, gm, evdir[k]) || gm == 0.0) {
+                            hi = th; ghi = gm;
+                            if (side == 1) glo *= 0.5;
+                            side = 1;
+                        } else {
+                            lo = th; glo = gm;
+                            if (side == -1) ghi *= 0.5;
+                            side = -1;
+                        }
+                    }
+                    if (hi < th_stop) { th_stop = hi; fired = k; }
+                    else if (fired < 0) { fired = k; }
+                }
+                if (c.failed) { status = -5; break; }
+            }
+            double tlim = fired >= 0 ? (th_stop >= 1.0 ? t1 : t + th_stop * h) : t1;
+            if (fired >= 0 && th_stop < 1.0) {
+                dense_at(th_stop, n, y0, y1, d2, d3, ys);
+                quad_at(th_stop, h, n, npw, y0, pq0, pqm, pq1, ys);
+            } else memcpy(ys, y1, sizeof(double) * N);
+            /* output */
+            if (grid_mode) {
+                while (*gidx < ngrid && grid[*gidx] <= tlim) {
+                    double tg = grid[*gidx];
+                    double *dst = Zout + (size_t)(*count) * N;
+                    if (tg == tlim) memcpy(dst, ys, sizeof(double) * N);
+                    else {
+                        double th = (tg - t) / h;
+                        dense_at(th, n, y0, y1, d2, d3, dst);
+                        quad_at(th, h, n, npw, y0, pq0, pqm, pq1, dst);
+                    }
+                    Tout[*count] = tg;
+                    (*count)++; (*gidx)++;
+                }
+            } else {
+                Tout[*count] = tlim;
+                memcpy(Zout + (size_t)(*count) * N, ys, sizeof(double) * N);
+                (*count)++;
+            }
+            stats[2] += 1;
+            nacc_call++;
+            memcpy(y0, ys, sizeof(double) * N);
+            /* P at the new step start is P(t1, y1) unless an event cut the step */
+            p0_ok = npw && tlim == t1 && !(fired >= 0 && th_stop < 1.0);
+            if (p0_ok) memcpy(pq0, pq1, sizeof(double) * npw);
+            t = tlim;
+            if (hnew > hmax) hnew = hmax;
+            if (reject && hnew > h) hnew = h;
+            reject = 0; nsing = 0;
+            h = hnew;
+            if (fired >= 0) {
+                evout[0] = tlim; evout[1] = fired;
+                status = 1;
+                break;
+            }
+            if (nev) memcpy(g0, g1, sizeof(double) * nev);
+            if (last) { t = t_end; h = pog_max(h, hopt); }
+        } else {
+            reject = 1;
+            stats[3] += 1;
+            h = hnew;
+        }
+    }
+out:
+    tio[0] = t; tio[1] = h;
+    memcpy(z, y0, sizeof(double) * N);
+    free(mem); free(piv);
+    return status;
+}
