@@ -15,12 +15,12 @@ import pytest
 
 import pog
 from canned import msd_graph as _msd
-from pog.compile import _find_cc, compile_model
+from pog.compile import compile_model, find_c_compiler
 from pog.errors import SimulationInterruptedError, SolverError
 from pog.simulate import Result, ZeroCrossing, simulate
 
 M, K, B = 2.0, 50.0, 0.3
-HAVE_CC = _find_cc() is not None
+HAVE_CC = find_c_compiler() is not None
 needs_cc = pytest.mark.skipif(not HAVE_CC, reason="needs a C compiler")
 
 #: (method, backend, extra keywords): the scipy path, the compiled Rodas4 and the

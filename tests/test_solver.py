@@ -12,11 +12,11 @@ import pytest
 import pog
 from canned import chain_graph, msd_graph, rc_graph, rotor_graph
 from pog.blocks import PI, ClosedLoop, Constant, Gain, Hysteresis, Sum
-from pog.compile import _find_cc, compile_model
+from pog.compile import compile_model, find_c_compiler
 from pog.errors import SignalError, SolverError
 from pog.simulate import Scheduled, ZeroCrossing, simulate
 
-pytestmark = pytest.mark.skipif(_find_cc() is None, reason="needs a C compiler")
+pytestmark = pytest.mark.skipif(find_c_compiler() is None, reason="needs a C compiler")
 
 
 @pytest.fixture(scope="module")

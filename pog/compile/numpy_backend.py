@@ -1,0 +1,31 @@
+"""The numpy backend: the generated Python functions of a model, executed once.
+
+The generated source (:mod:`pog.compile.codegen`) defines scalar functions of
+``(t, x, u, p, w)`` for the solvers (``rhs``, ``jac``, ``Lvals``, ``events``, ``powers``) and
+vectorised ones over samples for the post-processing of a run (``outputs_v``,
+``powers_v``, ``energies_v``, ``Lvals_v``: ``x`` is ``(n, N)``, ``t`` ``(N,)``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+
+__all__ = ["load_python", "vectorised"]
+
+
+def load_python(source: str, name: str) -> dict[str, Any]:
+    """The namespace of the generated Python ``source`` of the model ``name``."""
+    ns: dict[str, Any] = {}
+    exec(compile(source, f"<pog compiled {name}>", "exec"), ns)
+    return ns
+
+
+def vectorised(f: Callable[..., np.ndarray], t, x, u, p, w) -> np.ndarray:
+    """``f(t, x, u, p, w)`` of a vectorised generated function over all samples. A
+    Piecewise is evaluated branch by branch over all samples (``numpy.select``); the
+    branches not selected may divide by zero there, which is no error of the selected
+    values."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return f(t, x, u, p, w)
