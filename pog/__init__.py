@@ -12,7 +12,7 @@ from .graph import (EFFORT, FLOW, Capacitor, Connection, CoulombFriction, Damper
                     EffortSource, FlowSource, Graph, Gyrator, Inductor, Inertia, Mass,
                     NonlinearStatic, Node, Parameter, Port, QuadraticDrag, Resistor, Section,
                     Source, Spring, Static, Storage, Transformer, symbol_for)
-from .symbolic import Block, Model, PassivityReport, PowerBalance, derive
+from .symbolic import Model, PassivityReport, PowerBalance, StateSlot, derive
 from .reduce import (ReducedModel, ReductionReport, congruence, local_modes, reduce_massless,
                      reduce_rigid, switch_reset)
 from .gears import GearSet
@@ -33,7 +33,7 @@ __all__ = [
     "Static", "Damper", "Resistor", "NonlinearStatic", "CoulombFriction", "QuadraticDrag",
     "Connection", "Transformer", "Gyrator",
     "Source", "EffortSource", "FlowSource", "Port", "FLOW", "EFFORT", "symbol_for",
-    "derive", "Model", "Block", "PowerBalance", "PassivityReport",
+    "derive", "Model", "StateSlot", "PowerBalance", "PassivityReport",
     "congruence", "reduce_rigid", "reduce_massless", "local_modes", "switch_reset",
     "ReducedModel", "ReductionReport", "GearSet",
     "compile_model", "CompiledModel", "ClosedLoop",

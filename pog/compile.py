@@ -270,7 +270,7 @@ def spec_from_model(model) -> SystemSpec:
         parameter_symbols=psyms, runtime_names=runtime_names, runtime_symbols=runtime_symbols,
         runtime_defaults=[0.0] * len(runtime_names), time_varying=tv_index, powers=powers,
         energies=energies,
-        block_states={b.name: (b.start, b.stop) for b in model.blocks})
+        block_states={b.name: (b.start, b.stop) for b in model.slots})
 
 
 # ----------------------------------------------------------------------------------------

@@ -43,7 +43,7 @@ from .errors import ReductionError
 from .expr import TIME
 from .graph import EFFORT, FLOW
 from .graph import Parameter
-from .symbolic import Block, Model, PowerBalance, _linear_split
+from .symbolic import Model, PowerBalance, StateSlot, linear_split
 
 __all__ = ["ReducedModel", "ReductionReport", "congruence", "reduce_rigid",
            "reduce_massless", "switch_reset", "local_modes"]
@@ -189,7 +189,7 @@ class ReducedModel(Model):
             return pb
         sub = dict(self.reconstruction)
         exchanged = sp.Integer(0)
-        for b in self.parent.blocks:
+        for b in self.parent.slots:
             Lb = sp.Matrix(b.coefficient)
             dLb = Lb.diff(TIME)
             if dLb.is_zero_matrix:
@@ -210,7 +210,7 @@ class ReducedModel(Model):
             return Model.stored_energy(self)
         sub = dict(self.reconstruction)
         out = {}
-        for b in self.parent.blocks:
+        for b in self.parent.slots:
             xs = self.parent.states[b.start:b.stop]
             if not all(s in sub for s in xs):
                 out[b.name] = sp.Integer(0)
@@ -620,7 +620,7 @@ def _apply(model: Model, T1rows: Rows, new_syms: list[sp.Symbol], *, removed: se
         Drows = _rows(Dm)
         for i, r in C_removed.items():
             extra = sp.Add(*[v * fvals[model.states[j]] for j, v in r.items()])
-            crow, drow, rest_ = _linear_split(sp.expand(extra), x1, model.inputs)
+            crow, drow, rest_ = linear_split(sp.expand(extra), x1, model.inputs)
             for j, v in crow.items():
                 C1.setdefault(i, {})[j] = C1.get(i, {}).get(j, 0) + v
             for j, v in drow.items():
@@ -641,7 +641,7 @@ def _apply(model: Model, T1rows: Rows, new_syms: list[sp.Symbol], *, removed: se
         sub.update(fv)
         return {k: (a.xreplace(sub), b.xreplace(sub)) for k, (a, b) in sv.items()}
 
-    blocks = _reduced_blocks(model, T1rows, T1T, new_syms, L1, removed)
+    slots = _reduced_slots(model, T1rows, T1T, new_syms, L1, removed)
     forces_map: Mapping[sp.Basic, sp.Expr]
     if forces is not None and removed_syms:
         forces_map = _Lazy(removed_syms, force_values)
@@ -654,7 +654,7 @@ def _apply(model: Model, T1rows: Rows, new_syms: list[sp.Symbol], *, removed: se
         C=_sparse(C1, model.C.rows, n1), D=Dm,
         nonlinear=sp.ImmutableMatrix(n1, 1, n1_vec),
         output_nonlinear=sp.ImmutableMatrix(len(ny), 1, ny),
-        parameters=dict(model.parameters), blocks=blocks, dissipation=dissipation,
+        parameters=dict(model.parameters), slots=slots, dissipation=dissipation,
         supply=supply, section_variables=_Lazy(list(sv), sections),
         descriptions=dict(model.descriptions), history=model.history + (history,),
         parent=model, T1=report.T1 if report.T1.shape == (n, n1) else _sparse(T1rows, n, n1),
@@ -662,14 +662,14 @@ def _apply(model: Model, T1rows: Rows, new_syms: list[sp.Symbol], *, removed: se
         constraint_forces=forces_map, report=report)
 
 
-def _reduced_blocks(model: Model, T1rows: Rows, T1T: Rows, x1: list[sp.Symbol], L1: Rows,
-                    removed: set[int]) -> tuple[Block, ...]:
-    """Where the new states sit: a parent block all of whose states pass through unchanged
+def _reduced_slots(model: Model, T1rows: Rows, T1T: Rows, x1: list[sp.Symbol], L1: Rows,
+                   removed: set[int]) -> tuple[StateSlot, ...]:
+    """Where the new states sit: a parent slot all of whose states pass through unchanged
     (unit rows and columns of ``T1``) keeps its name, kind and stiffness; the other new states
-    form ``reduced_<k>`` blocks, one per run of consecutive states (``L1`` may couple runs)."""
+    form ``reduced_<k>`` slots, one per run of consecutive states (``L1`` may couple runs)."""
     n1 = len(x1)
     owner: dict[int, str] = {}
-    for b in model.blocks:
+    for b in model.slots:
         rows = list(b.indices)
         cols = []
         ok = True
@@ -686,10 +686,10 @@ def _reduced_blocks(model: Model, T1rows: Rows, T1T: Rows, x1: list[sp.Symbol], 
         if ok and cols == list(range(cols[0], cols[0] + len(cols))):
             for j in cols:
                 owner[j] = b.name
-    out: list[Block] = []
+    out: list[StateSlot] = []
     kinds = {}
     reading = {}
-    for b in model.blocks:
+    for b in model.slots:
         tv_block = b.coefficient.has(TIME)
         for i in b.indices:
             kinds[i] = b.kind
@@ -697,7 +697,7 @@ def _reduced_blocks(model: Model, T1rows: Rows, T1T: Rows, x1: list[sp.Symbol], 
                 reading[i] = b.time_varying
     j = 0
     k = 0
-    by_name = {b.name: b for b in model.blocks}
+    by_name = {b.name: b for b in model.slots}
     while j < n1:
         if j in owner:
             b = by_name[owner[j]]
@@ -722,8 +722,8 @@ def _reduced_blocks(model: Model, T1rows: Rows, T1T: Rows, x1: list[sp.Symbol], 
             tv = parents.pop()
         else:
             tv = "energy" if coeff.has(TIME) else "state"
-        out.append(Block(f"reduced_{k}", "reduced", "reduced energy coefficient", kind, start, j,
-                         coeff, None, tv))
+        out.append(StateSlot(f"reduced_{k}", "reduced", "reduced energy coefficient", kind,
+                             start, j, coeff, None, tv))
     return tuple(out)
 
 
@@ -734,20 +734,20 @@ def _reduced_blocks(model: Model, T1rows: Rows, T1T: Rows, x1: list[sp.Symbol], 
 
 def _kinds(model: Model) -> list[str]:
     kinds = [""] * model.n_states
-    for b in model.blocks:
+    for b in model.slots:
         for i in b.indices:
             kinds[i] = b.kind
     return kinds
 
 
-def _is_elastic(b: Block) -> bool:
+def _is_elastic(b: StateSlot) -> bool:
     return b.stiffness is not None or b.type_name == "spring"
 
 
-def _resolve_elements(model: Model, elements: Sequence[str] | str, rigid: bool) -> list[Block]:
+def _resolve_elements(model: Model, elements: Sequence[str] | str, rigid: bool) -> list[StateSlot]:
     if isinstance(elements, str):
         elements = [elements]
-    by_name = {b.name: b for b in model.blocks}
+    by_name = {b.name: b for b in model.slots}
     out = []
     for e in elements:
         if not isinstance(e, str) or e not in by_name:
@@ -760,7 +760,7 @@ def _resolve_elements(model: Model, elements: Sequence[str] | str, rigid: bool) 
                 f"element {e!r} is a {b.type_name} ({b.quantity}, a {what}), not an elastic "
                 "element: only springs can be made rigid", where=e,
                 hint="for an inertia → 0 use pog.reduce_massless; elastic elements here: "
-                     + (", ".join(x.name for x in model.blocks if _is_elastic(x)) or "none"))
+                     + (", ".join(x.name for x in model.slots if _is_elastic(x)) or "none"))
         if not rigid and b.kind != FLOW:
             raise ReductionError(
                 f"element {e!r} is a {b.type_name} (an effort store), not an inertia", where=e,
@@ -789,7 +789,7 @@ def local_modes(model: Model, values: Mapping[str, float] | None = None, *,
     vals = _numeric_values(model, values)
     Ar, Lr = _rows(model.A), _rows(model.L)
     out: dict[str, float] = {}
-    for b in model.blocks:
+    for b in model.slots:
         if not _is_elastic(b):
             continue
         best = math.inf
@@ -843,7 +843,7 @@ def reduce_rigid(model: Model, elements: Sequence[str] | str | None = None, *,
     ``L1 = Q1ᵀ J Q1``, ``A1 = Q1ᵀ A_ww Q1 − Q1ᵀ J Q̇1`` (``= −Q1ᵀ B_J Q1`` for constant gears),
     ``B1 = Q1ᵀ B_w``. Degrees of freedom = tied states − rank ``R``.
 
-    Choose the elements by name (``elements``: Spring blocks of ``model.blocks``), or every
+    Choose the elements by name (``elements``: the springs' names in ``model.slots``), or every
     elastic element whose local mode (see :func:`local_modes`) lies above ``above`` rad/s.
     ``keep`` names the independent states (``["omega_c", "omega_r"]``); otherwise they are
     picked, in each group of tied states, greedily by priority: states driven by an input
@@ -857,7 +857,7 @@ def reduce_rigid(model: Model, elements: Sequence[str] | str | None = None, *,
     if (elements is None) == (above is None):
         raise ReductionError("reduce_rigid: give either elements=[names] or above=<rad/s>",
                              hint="elastic elements of this model: " +
-                             (", ".join(b.name for b in model.blocks if _is_elastic(b)) or "none"))
+                             (", ".join(b.name for b in model.slots if _is_elastic(b)) or "none"))
     modes: dict[str, float] = {}
     notes: list[str] = []
     if above is not None:
@@ -867,7 +867,7 @@ def reduce_rigid(model: Model, elements: Sequence[str] | str | None = None, *,
         modes = local_modes(model, values)
         chosen = []
         Br, Ar = _rows(model.B), _rows(model.A)
-        for b in model.blocks:
+        for b in model.slots:
             if b.name not in modes or not modes[b.name] > above:
                 continue
             idx = set(b.indices)
@@ -905,7 +905,7 @@ def reduce_massless(model: Model, elements: Sequence[str] | str, *,
                       simplify=simplify, modes={}, notes=[])
 
 
-def _constrain(model: Model, chosen: list[Block], *, kind: str, keep, values, name, simplify,
+def _constrain(model: Model, chosen: list[StateSlot], *, kind: str, keep, values, name, simplify,
                modes, notes) -> ReducedModel:
     n = model.n_states
     simp = (n <= SIMPLIFY_LIMIT) if simplify is None else bool(simplify)

@@ -359,7 +359,7 @@ chain = ["F", "m"]
     assert sp.Matrix(m.L) == sp.Matrix([[Mt]])
     assert sp.simplify(m.A[0, 0] - factor * sp.diff(Mt, pog.TIME)) == 0
     assert m.is_time_varying
-    assert m.blocks[0].time_varying == reading
+    assert m.slots[0].time_varying == reading
 
 
 def test_nonlinear_node_with_a_named_input():

@@ -201,7 +201,7 @@ def test_time_varying_ratio_by_hand():
     assert sp.simplify(red.A[0, 0] - (-J2 * r * r.diff(t) - b1 - b2 * r**2)) == 0
     assert zero(sp.Matrix(red.B) - sp.Matrix([[1, r]]))
     assert red.is_time_varying
-    assert red.blocks[0].time_varying == "energy"  # T1(t) exchanges no energy
+    assert red.slots[0].time_varying == "energy"  # T1(t) exchanges no energy
     # the symmetric part of −T1ᵀ L Ṫ1 is −½ L̇1: no dissipation
     assert sp.simplify(-J2 * r * r.diff(t) + sp.Rational(1, 2) * red.L[0, 0].diff(t)) == 0
 

@@ -86,8 +86,8 @@ def test_planetary_elastic_is_eq_2():
     assert same(m.B, sp.Matrix.vstack(sp.eye(6), sp.zeros(4, 6)))
     # y = w: the conjugate outputs of the torque inputs are the body speeds
     assert same(m.C, sp.Matrix.hstack(sp.eye(6), sp.zeros(6, 4)))
-    assert [b.name for b in m.blocks] == ["J", "K"]
-    assert m.blocks[1].stiffness is not None
+    assert [b.name for b in m.slots] == ["J", "K"]
+    assert m.slots[1].stiffness is not None
 
 
 def test_pmsm_gyrator_terms_and_nonlinear_losses():

@@ -175,7 +175,7 @@ def _output_name(name: str, model: Model) -> str:
 def _cuts(model: Model) -> set[int]:
     """Indices of x before which a rule is drawn: around every store with several states."""
     cuts: set[int] = set()
-    for b in model.blocks:
+    for b in model.slots:
         if b.stop - b.start > 1:
             cuts.update((b.start, b.stop))
     return {c for c in cuts if 0 < c < model.n_states}
@@ -347,7 +347,7 @@ def _table(model: Model, names: Mapping[sp.Symbol, str], pr: _Printer,
            values: Mapping[str, float]) -> str:
     # a parameter that is a store's coefficient (or a spring's stiffness) is named by it
     quantity_of: dict[sp.Basic, str] = {}
-    for b in model.blocks:
+    for b in model.slots:
         for e in b.coefficient:
             if isinstance(e, (sp.Symbol, AppliedUndef)):
                 quantity_of.setdefault(e, f"{b.quantity} of {b.name}")
@@ -356,7 +356,7 @@ def _table(model: Model, names: Mapping[sp.Symbol, str], pr: _Printer,
                 quantity_of.setdefault(e, f"stiffness of {b.name}")
     # otherwise, the stores and static blocks whose coefficients hold it
     users: dict[sp.Basic, list[str]] = {}
-    for b in model.blocks:
+    for b in model.slots:
         for e in set().union(*(c.free_symbols | c.atoms(AppliedUndef) for c in b.coefficient)):
             users.setdefault(e, []).append(b.name)
     for bname, power in model.dissipation.items():
@@ -366,7 +366,7 @@ def _table(model: Model, names: Mapping[sp.Symbol, str], pr: _Printer,
         quantity_of.setdefault(e, "in " + ", ".join(dict.fromkeys(where)))
     rows = []
     display = model.symbols
-    owner = {i: b for b in model.blocks for i in b.indices}
+    owner = {i: b for b in model.slots for i in b.indices}
     for i, s in enumerate(model.states):
         b = owner.get(i)
         meaning = model.descriptions.get(b.name, "") if b else ""

@@ -74,7 +74,7 @@ def to_text(model: Model) -> str:
     if ys:
         out.append("  y = C x + D u" + (" + n_y" if has_ny else ""))
     out.append("")
-    owner = {i: b for b in model.blocks for i in b.indices}
+    owner = {i: b for b in model.slots for i in b.indices}
     out.append("States x:")
     pad = max((len(x) for x in xs), default=0)
     for i, x in enumerate(xs):

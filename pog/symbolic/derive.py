@@ -12,350 +12,24 @@ them. The stored energy is ``E = ½ xᵀ L x``.
 The derivation reads each store's input off the graph as a sparse linear combination of the
 states and inputs it receives (through connection blocks and static blocks), so its cost
 grows with the number of sections, not with the square of the number of states; sympy
-work is one product per block, and nothing is simplified or inverted.
+work is one product per block, and nothing is simplified or inverted. Before any algebra the
+energy coefficients are checked (symmetric, positive) and the linear static blocks (they
+must dissipate).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import functools
-from typing import Any, Iterable, Mapping
+from typing import Iterable, Mapping, Sequence
 
 import sympy as sp
 
-from .errors import CoefficientError, ModelError, ParameterError
-from .expr import TIME
-from .graph import Graph, Node, Parameter, Section, symbol_for
+from ..errors import CoefficientError, ModelError
+from ..expr import TIME
+from ..graph import Graph, Node, Parameter, Section, symbol_for
+from .model import Model, StateSlot
 
-__all__ = ["Model", "Block", "PowerBalance", "PassivityReport", "derive"]
+__all__ = ["derive", "linear_split"]
 
-
-@dataclasses.dataclass(frozen=True)
-class Block:
-    """Where an energy store's states sit in ``x``: ``x[start:stop]``."""
-
-    name: str
-    type_name: str
-    quantity: str
-    kind: str
-    start: int
-    stop: int
-    coefficient: sp.ImmutableMatrix
-    stiffness: sp.ImmutableMatrix | None = None
-    time_varying: str = "state"
-
-    @property
-    def indices(self) -> range:
-        return range(self.start, self.stop)
-
-
-@dataclasses.dataclass(frozen=True)
-class PowerBalance:
-    """Power balance of a model: ``Σ supplied + exchanged = dE/dt + Σ dissipated``.
-
-    All entries are sympy expressions in the states, inputs and parameters (W).
-    ``exchanged`` is the power brought in by time-varying energy coefficients (zero unless
-    ``L`` varies: ``+½ xᵀL̇x`` when the state is kept continuous, ``−½ xᵀL̇x`` when momentum
-    is, ``0`` for the energy-conserving reading); ``skew_work`` is ``xᵀ A_w x`` and is
-    identically zero for a valid model.
-    """
-
-    supplied: dict[str, sp.Expr]
-    dissipated: dict[str, sp.Expr]
-    stored_rate: sp.Expr
-    exchanged: sp.Expr
-    skew_work: sp.Expr
-
-    def residual(self) -> sp.Expr:
-        """``Σ supplied + exchanged − dE/dt − Σ dissipated``, simplified (0 for a valid model)."""
-        r = (sum(self.supplied.values(), sp.Integer(0)) + self.exchanged - self.stored_rate
-             - sum(self.dissipated.values(), sp.Integer(0)))
-        return sp.simplify(sp.expand(r))
-
-
-@dataclasses.dataclass(frozen=True)
-class PassivityReport:
-    """Result of :meth:`Model.check_passivity`: ``L ≻ 0`` and ``A_s = ½(A + Aᵀ) ≼ 0``.
-
-    ``L_positive`` and ``A_s_negative`` are ``True``/``False``, or ``None`` where the answer
-    depends on parameters without values. ``detail`` says which entry or eigenvalue decided.
-    """
-
-    L_positive: bool | None
-    A_s_negative: bool | None
-    detail: str
-
-    @property
-    def passive(self) -> bool | None:
-        if self.L_positive is False or self.A_s_negative is False:
-            return False
-        if self.L_positive and self.A_s_negative:
-            return True
-        return None
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Model:
-    """A POG state-space model (symbolic layer).
-
-    ``L ẋ = A x + B u + n``, ``y = C x + D u + n_y``. Matrices are immutable sympy sparse
-    matrices; ``states``, ``inputs`` are sympy symbols, ``outputs`` names. ``parameters``
-    maps each parameter name to its :class:`~pog.graph.Parameter` (value in SI or ``None``).
-    ``blocks`` lists where every energy store's states are in ``x``. ``symbols`` maps each
-    symbol to its display name (``em2__I_q`` → ``em2.I_q``).
-    """
-
-    name: str
-    states: tuple[sp.Symbol, ...]
-    inputs: tuple[sp.Symbol, ...]
-    outputs: tuple[str, ...]
-    L: sp.ImmutableSparseMatrix
-    A: sp.ImmutableSparseMatrix
-    B: sp.ImmutableSparseMatrix
-    C: sp.ImmutableSparseMatrix
-    D: sp.ImmutableSparseMatrix
-    nonlinear: sp.ImmutableMatrix
-    output_nonlinear: sp.ImmutableMatrix
-    parameters: Mapping[str, Parameter]
-    blocks: tuple[Block, ...] = ()
-    dissipation: Mapping[str, sp.Expr] = dataclasses.field(default_factory=dict)
-    supply: Mapping[str, sp.Expr] = dataclasses.field(default_factory=dict)
-    section_variables: Mapping[str, tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]] = \
-        dataclasses.field(default_factory=dict)
-    descriptions: Mapping[str, str] = dataclasses.field(default_factory=dict)
-    history: tuple[str, ...] = ()
-
-    time = TIME
-
-    # -- basic views ------------------------------------------------------------------
-    @property
-    def n_states(self) -> int:
-        return len(self.states)
-
-    @property
-    def x(self) -> sp.Matrix:
-        """The state vector as a column."""
-        return sp.Matrix(len(self.states), 1, list(self.states))
-
-    @property
-    def u(self) -> sp.Matrix:
-        """The input vector as a column."""
-        return sp.Matrix(len(self.inputs), 1, list(self.inputs))
-
-    @property
-    def A_s(self) -> sp.Matrix:
-        """Symmetric (dissipative) part ``½(A + Aᵀ)`` of ``A``."""
-        return (sp.Matrix(self.A) + sp.Matrix(self.A).T) / 2
-
-    @property
-    def A_w(self) -> sp.Matrix:
-        """Skew-symmetric (power-conserving) part ``½(A − Aᵀ)`` of ``A``."""
-        return (sp.Matrix(self.A) - sp.Matrix(self.A).T) / 2
-
-    @property
-    def energy(self) -> sp.Expr:
-        """Stored energy ``E = ½ xᵀ L x`` (J)."""
-        total = sp.Integer(0)
-        for (i, j), v in self.L.todok().items():
-            total += v * self.states[i] * self.states[j]
-        return total / 2
-
-    def stored_energy(self) -> dict[str, sp.Expr]:
-        """Energy of each store, ``½ x_iᵀ L_i x_i`` (J), by block name."""
-        out = {}
-        for b in self.blocks:
-            xb = sp.Matrix(self.states[b.start:b.stop])
-            out[b.name] = sp.expand((xb.T * sp.Matrix(b.coefficient) * xb)[0, 0] / 2)
-        return out
-
-    @property
-    def symbols(self) -> dict[sp.Symbol, str]:
-        """Display name of every state, input and parameter symbol."""
-        names = {s: s.name.replace("__", ".") for s in (*self.states, *self.inputs)}
-        for p in self.parameters.values():
-            names[p.symbol] = p.name
-        return names
-
-    @property
-    def parameter_symbols(self) -> dict[str, sp.Basic]:
-        return {name: p.symbol for name, p in self.parameters.items()}
-
-    @functools.cached_property
-    def free_symbols(self) -> set[sp.Basic]:
-        """Every symbol (and time-varying quantity ``f(t)``) the matrices depend on."""
-        out: set[sp.Basic] = set()
-        for M in (self.L, self.A, self.B, self.C, self.D, self.nonlinear, self.output_nonlinear):
-            out |= M.free_symbols
-            out |= M.atoms(sp.core.function.AppliedUndef)
-        return out
-
-    @property
-    def is_time_varying(self) -> bool:
-        """True when ``L``, ``A``, ``B``, ``C`` or ``D`` depends on ``t``."""
-        return any(TIME in M.free_symbols for M in (self.L, self.A, self.B, self.C, self.D,
-                                                     self.nonlinear))
-
-    @property
-    def is_linear(self) -> bool:
-        """True when there are no nonlinear terms and no state-modulated gains."""
-        xs = set(self.states) | set(self.inputs)
-        if any(not e.is_zero for e in self.nonlinear) or any(not e.is_zero
-                                                             for e in self.output_nonlinear):
-            return False
-        return not any(M.free_symbols & xs for M in (self.L, self.A, self.B, self.C, self.D))
-
-    def values(self, overrides: Mapping[str, float] | None = None, *,
-               strict: bool = True) -> dict[sp.Basic, float]:
-        """Numeric values of the parameters as a ``{symbol: value}`` map.
-
-        ``overrides`` replaces values by parameter name. With ``strict``, a parameter the
-        matrices need but has no value raises :class:`~pog.errors.ParameterError`.
-        """
-        overrides = dict(overrides or {})
-        for k in overrides:
-            if k not in self.parameters:
-                import difflib
-                near = difflib.get_close_matches(k, list(self.parameters), n=3)
-                raise ParameterError(f"unknown parameter {k!r} for model {self.name!r}",
-                                     where=k, hint=("did you mean " + " or ".join(near) + "?")
-                                     if near else "see Model.parameters")
-        out: dict[sp.Basic, float] = {}
-        missing = []
-        for name, p in self.parameters.items():
-            v = overrides.get(name, p.value)
-            if v is None:
-                if p.symbol in self.free_symbols and not p.time_varying:
-                    missing.append(name)
-                continue
-            out[p.symbol] = float(v)
-        if strict and missing:
-            raise ParameterError(f"model {self.name!r}: parameters without a value: "
-                                 f"{', '.join(missing)}", where=", ".join(missing),
-                                 hint="give them values (Graph.parameter or --set NAME=VALUE)")
-        return out
-
-    def subs(self, values: Mapping[Any, Any]) -> "Model":
-        """A copy with some parameters replaced by numbers or expressions (by name or symbol)."""
-        sub = {}
-        for k, v in values.items():
-            if isinstance(k, str) and k not in self.parameters:
-                import difflib
-                near = difflib.get_close_matches(k, list(self.parameters), n=3)
-                raise ParameterError(f"unknown parameter {k!r} for model {self.name!r}",
-                                     where=k, hint=("did you mean " + " or ".join(near) + "?")
-                                     if near else "see Model.parameters")
-            sym = self.parameters[k].symbol if isinstance(k, str) else k
-            sub[sym] = sp.sympify(v) if not isinstance(v, sp.Basic) else v
-
-        def f(M):
-            return M.xreplace(sub)
-
-        return dataclasses.replace(
-            self, L=f(self.L), A=f(self.A), B=f(self.B), C=f(self.C), D=f(self.D),
-            nonlinear=f(self.nonlinear), output_nonlinear=f(self.output_nonlinear),
-            dissipation={k: v.xreplace(sub) for k, v in self.dissipation.items()},
-            supply={k: v.xreplace(sub) for k, v in self.supply.items()},
-            section_variables={k: (a.xreplace(sub), b.xreplace(sub))
-                               for k, (a, b) in self.section_variables.items()},
-            blocks=tuple(dataclasses.replace(b, coefficient=b.coefficient.xreplace(sub))
-                         for b in self.blocks),
-            history=self.history + (f"substituted {len(sub)} parameter(s)",))
-
-    # -- energy -----------------------------------------------------------------------
-    def power_balance(self) -> PowerBalance:
-        """Power balance ``Σ uᵀy + P_exchanged = dE/dt + Σ P_diss``.
-
-        ``dE/dt = xᵀ L ẋ + ½ xᵀ L̇ x`` with ``L ẋ = A x + B u + n``, so
-        ``dE/dt = xᵀ A_s x + xᵀ B u + xᵀ n + ½ xᵀ L̇ x`` (the skew part does no work).
-        """
-        x = self.x
-        L = sp.Matrix(self.L)
-        rhs = sp.Matrix(self.A) * x + sp.Matrix(self.B) * self.u + sp.Matrix(self.nonlinear)
-        Ldot = L.diff(TIME)
-        stored = (x.T * rhs)[0, 0] + (x.T * Ldot * x)[0, 0] / 2
-        skew = (x.T * self.A_w * x)[0, 0]
-        # what the time-varying readings add to A (−L̇ for momentum, −½L̇ for energy) and
-        # the ½ xᵀ L̇ x of dE/dt together are the power exchanged through L(t)
-        exchanged = sp.Integer(0)
-        for b in self.blocks:
-            Lb = sp.Matrix(b.coefficient)
-            dLb = Lb.diff(TIME)
-            if dLb.is_zero_matrix:
-                continue
-            xb = sp.Matrix(self.states[b.start:b.stop])
-            factor = {"state": sp.Rational(1, 2), "momentum": -sp.Rational(1, 2),
-                      "energy": sp.Integer(0)}[b.time_varying]
-            exchanged += factor * (xb.T * dLb * xb)[0, 0]
-        return PowerBalance(dict(self.supply), dict(self.dissipation), sp.expand(stored),
-                            sp.expand(exchanged), sp.expand(skew))
-
-    def check_passivity(self, values: Mapping[str, float] | None = None, *,
-                        tol: float = 1e-9) -> PassivityReport:
-        """Check ``L ≻ 0`` and ``A_s ≼ 0``.
-
-        With numbers for every parameter (the model's own values, overridden by ``values``)
-        the check is numeric (eigenvalues, relative tolerance ``tol``); state-modulated and
-        time-varying entries are evaluated at ``x = 0``, ``t = 0`` only for ``L``, and ``A_s``
-        must not depend on them. Otherwise the result is ``None`` for what cannot be decided.
-        """
-        import numpy as np
-
-        vals = self.values(values, strict=False)
-        subs = dict(vals)
-        L = sp.Matrix(self.L).xreplace(subs)
-        As = self.A_s.xreplace(subs)
-        detail = []
-        Lpos: bool | None
-        Aneg: bool | None
-        if L.free_symbols or L.atoms(sp.core.function.AppliedUndef):
-            Lpos = None
-            detail.append("L depends on " + ", ".join(sorted(map(str, L.free_symbols))))
-        else:
-            ev = np.linalg.eigvalsh(np.array(L.evalf(), dtype=float)) if L.rows else np.array([1.0])
-            Lpos = bool(ev.min() > tol * max(1.0, abs(ev).max()))
-            detail.append(f"min eig(L) = {ev.min():.6g}")
-        if As.free_symbols or As.atoms(sp.core.function.AppliedUndef):
-            Aneg = None
-            detail.append("A_s depends on " + ", ".join(sorted(map(str, As.free_symbols))))
-        else:
-            ev = np.linalg.eigvalsh(np.array(As.evalf(), dtype=float)) if As.rows else np.array([0.0])
-            scale = max(1.0, abs(ev).max())
-            Aneg = bool(ev.max() <= tol * scale)
-            detail.append(f"max eig(A_s) = {ev.max():.6g}")
-        return PassivityReport(Lpos, Aneg, "; ".join(detail))
-
-    # -- export (the export layer does the work) -------------------------------------------
-    def to_latex(self, **options: Any) -> str:
-        """LaTeX of the model in block-matrix form with a symbol table; see
-        :func:`pog.export.latex.to_latex`."""
-        from .export.latex import to_latex
-        return to_latex(self, **options)
-
-    def to_json(self, **options: Any) -> dict:
-        """The model as JSON-ready data; see :func:`pog.export.jsonfmt.to_json`."""
-        from .export.jsonfmt import to_json
-        return to_json(self, **options)
-
-    def to_text(self, **options: Any) -> str:
-        """A plain-text listing of the model; see :func:`pog.export.text.to_text`."""
-        from .export.text import to_text
-        return to_text(self, **options)
-
-    def to_scipy(self, values: Mapping[str, float] | None = None, *, t: float = 0.0,
-                 **options: Any):
-        """Numeric LTI ``ẋ = L⁻¹A x + L⁻¹B u`` as ``scipy.signal.StateSpace``; see
-        :func:`pog.export.lti.to_scipy`."""
-        from .export.lti import to_scipy
-        return to_scipy(self, values, t=t, **options)
-
-    def __repr__(self) -> str:
-        return (f"Model({self.name!r}, {self.n_states} states, {len(self.inputs)} inputs, "
-                f"{len(self.outputs)} outputs)")
-
-
-# ----------------------------------------------------------------------------------------
-# Derivation
-# ----------------------------------------------------------------------------------------
 
 class _Signal:
     """A vector signal as a sparse linear combination of store states and source inputs plus
@@ -445,17 +119,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
             return M
         return M.xreplace({sp.Symbol(k): v for k, v in tv_params.items()})
 
-    xsym: dict[str, sp.Matrix] = {}
-    states: list[sp.Symbol] = []
-    layout: list[Block] = []
-    for b in stores:
-        syms = [symbol_for(s) for s in b.states]
-        xsym[b.name] = sp.Matrix(syms)
-        layout.append(Block(b.name, b.type_name, b.quantity, b.kind, len(states),
-                            len(states) + len(syms), sp.ImmutableMatrix(resolve(b.coefficient)),
-                            None if getattr(b, "stiffness", None) is None
-                            else sp.ImmutableMatrix(resolve(b.stiffness)), b.time_varying))
-        states.extend(syms)
+    xsym, states, layout = _state_slots(stores, resolve)
     usym: dict[str, sp.Matrix] = {}
     inputs: list[sp.Symbol] = []
     for b in sources:
@@ -520,31 +184,22 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     Bdok: dict[tuple[int, int], sp.Expr] = {}
     nl = [sp.Integer(0)] * n
 
-    def scatter(dok, r0, c0, M):
-        for (i, j), v in sp.SparseMatrix(M).todok().items():
-            key = (r0 + i, c0 + j)
-            val = dok.get(key, 0) + v
-            if val == 0:
-                dok.pop(key, None)
-            else:
-                dok[key] = val
-
     for b, lay in zip(stores, layout):
         r0 = lay.start
         Lb = resolve(b.coefficient)
-        scatter(Ldok, r0, r0, Lb)
+        _scatter(Ldok, r0, r0, Lb)
         sig = received(b.name)
         for key, M in sig.x.items():
-            scatter(Adok, r0, xindex[key], M)
+            _scatter(Adok, r0, xindex[key], M)
         for key, M in sig.u.items():
-            scatter(Bdok, r0, uindex[key], M)
+            _scatter(Bdok, r0, uindex[key], M)
         if sig.n is not None:
             for i in range(b.dim):
                 nl[r0 + i] += sig.n[i, 0]
         dL = Lb.diff(TIME)
         if not dL.is_zero_matrix and b.time_varying != "state":
             factor = -1 if b.time_varying == "momentum" else -sp.Rational(1, 2)
-            scatter(Adok, r0, r0, factor * dL)
+            _scatter(Adok, r0, r0, factor * dL)
 
     # outputs: each source's conjugate (power delivered = uᵀ y), then the graph's own
     out_names: list[str] = []
@@ -557,21 +212,11 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
             sig = received(b.name)
             y = -sig.expression(xsym, usym)
             supply[b.name] = sp.expand((usym[b.name].T * y)[0, 0])
-            neg = sig.scaled(-sp.eye(b.dim))
-            for i in range(b.dim):
-                crow: dict[int, sp.Expr] = {}
-                drow: dict[int, sp.Expr] = {}
-                for key, M in neg.x.items():
-                    for j in range(M.cols):
-                        if M[i, j] != 0:
-                            crow[xindex[key] + j] = crow.get(xindex[key] + j, 0) + M[i, j]
-                for key, M in neg.u.items():
-                    for j in range(M.cols):
-                        if M[i, j] != 0:
-                            drow[uindex[key] + j] = drow.get(uindex[key] + j, 0) + M[i, j]
+            for i, (crow, drow, n_i) in enumerate(_rows_of(sig.scaled(-sp.eye(b.dim)),
+                                                          xindex, uindex)):
                 Crows.append(crow)
                 Drows.append(drow)
-                ny.append(neg.n[i, 0] if neg.n is not None else sp.Integer(0))
+                ny.append(n_i)
                 out_names.append(_conjugate_name(b.inputs[i]))
     else:
         for b in sources:
@@ -582,7 +227,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     for oname, expr in graph.outputs.items():
         expr = resolve(sp.Matrix([[expr]]))[0, 0]
         expr = expr.xreplace({sp.Symbol(k): v for k, v in known.items()})
-        crow, drow, rest = _linear_split(expr, states, inputs)
+        crow, drow, rest = linear_split(expr, states, inputs)
         Crows.append(crow)
         Drows.append(drow)
         ny.append(rest)
@@ -617,11 +262,61 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         L=sparse(n, n, Ldok), A=sparse(n, n, Adok), B=sparse(n, m, Bdok),
         C=sparse(p, n, Cdok), D=sparse(p, m, Ddok),
         nonlinear=sp.ImmutableMatrix(n, 1, nl), output_nonlinear=sp.ImmutableMatrix(p, 1, ny),
-        parameters=params, blocks=tuple(layout), dissipation=dissipation, supply=supply,
+        parameters=params, slots=tuple(layout), dissipation=dissipation, supply=supply,
         section_variables=section_vars, descriptions=descriptions,
         history=(f"derived from graph {graph.name!r}: {len(blocks)} blocks, "
                  f"{len(graph.sections)} sections",),
     )
+
+
+def _state_slots(stores: Iterable[Node], resolve
+                 ) -> tuple[dict[str, sp.Matrix], list[sp.Symbol], list[StateSlot]]:
+    """The state symbols of every store (by store name), the state vector ``x`` in the
+    stores' order, and where each store's states sit in it."""
+    xsym: dict[str, sp.Matrix] = {}
+    states: list[sp.Symbol] = []
+    layout: list[StateSlot] = []
+    for b in stores:
+        syms = [symbol_for(s) for s in b.states]
+        xsym[b.name] = sp.Matrix(syms)
+        K = getattr(b, "stiffness", None)
+        layout.append(StateSlot(b.name, b.type_name, b.quantity, b.kind, len(states),
+                                len(states) + len(syms),
+                                sp.ImmutableMatrix(resolve(b.coefficient)),
+                                None if K is None else sp.ImmutableMatrix(resolve(K)),
+                                b.time_varying))
+        states.extend(syms)
+    return xsym, states, layout
+
+
+def _scatter(dok: dict[tuple[int, int], sp.Expr], r0: int, c0: int, M: sp.Matrix) -> None:
+    """Add ``M`` into the dictionary of keys ``dok`` at row ``r0``, column ``c0``."""
+    for (i, j), v in sp.SparseMatrix(M).todok().items():
+        key = (r0 + i, c0 + j)
+        val = dok.get(key, 0) + v
+        if val == 0:
+            dok.pop(key, None)
+        else:
+            dok[key] = val
+
+
+def _rows_of(sig: _Signal, xindex: Mapping[str, int], uindex: Mapping[str, int]
+             ) -> list[tuple[dict[int, sp.Expr], dict[int, sp.Expr], sp.Expr]]:
+    """The rows ``(C row, D row, n)`` of the signal ``sig = C x + D u + n``, one per entry."""
+    rows = []
+    for i in range(sig.dim):
+        crow: dict[int, sp.Expr] = {}
+        drow: dict[int, sp.Expr] = {}
+        for key, M in sig.x.items():
+            for j in range(M.cols):
+                if M[i, j] != 0:
+                    crow[xindex[key] + j] = crow.get(xindex[key] + j, 0) + M[i, j]
+        for key, M in sig.u.items():
+            for j in range(M.cols):
+                if M[i, j] != 0:
+                    drow[uindex[key] + j] = drow.get(uindex[key] + j, 0) + M[i, j]
+        rows.append((crow, drow, sig.n[i, 0] if sig.n is not None else sp.Integer(0)))
+    return rows
 
 
 def _conjugate_name(input_name: str) -> str:
@@ -637,8 +332,15 @@ def _static_output(graph, b, sig, xsym, usym, resolve) -> sp.Matrix:
     return resolve(sp.Matrix([[b.output(v)]]))
 
 
-def _linear_split(expr: sp.Expr, states, inputs):
-    """Split ``expr`` into ``C x + D u + rest`` where ``C``, ``D`` do not depend on x, u."""
+def linear_split(expr: sp.Expr, states: Sequence[sp.Symbol], inputs: Sequence[sp.Symbol]
+                 ) -> tuple[dict[int, sp.Expr], dict[int, sp.Expr], sp.Expr]:
+    """Split ``expr`` into ``Σ_i c_i x_i + Σ_k d_k u_k + rest``, the ``c_i``, ``d_k`` free of
+    the states and inputs (the output row of ``C x + D u + n_y``).
+
+    Returns ``(crow, drow, rest)``: ``crow`` maps the position ``i`` of a state in ``states``
+    to its coefficient ``c_i``, ``drow`` the position ``k`` of an input in ``inputs`` to
+    ``d_k`` (only nonzero ones), and ``rest`` is the expanded remainder (terms nonlinear in
+    the states or inputs, and terms free of them)."""
     xs = list(states) + list(inputs)
     xset = set(xs)
     expr = sp.expand(expr)
