@@ -13,9 +13,8 @@ from .graph import (EFFORT, FLOW, Capacitor, Connection, CoulombFriction, Damper
                     NonlinearStatic, Node, Parameter, Port, QuadraticDrag, Resistor, Section,
                     Source, Spring, Static, Storage, Transformer, symbol_for)
 from .symbolic import Model, PassivityReport, PowerBalance, StateSlot, derive
-from .reduce import (ReducedModel, ReductionReport, congruence, local_modes, reduce_massless,
-                     reduce_rigid, switch_reset)
-from .gears import GearSet
+from .reduce import (GearSet, ReducedModel, ReductionReport, congruence, local_modes,
+                     reduce_massless, reduce_rigid, switch_reset)
 from .compile import CompiledModel, compile_model
 from .blocks import ClosedLoop
 # the function shadows its module's name on the package; `pog.simulate` is the function,

@@ -1,4 +1,4 @@
-"""Gear sets from the radius matrix (pog.gears): the paper's set, simple, double-planet,
+"""Gear sets from the radius matrix (pog.reduce.gears): the paper's set, simple, double-planet,
 stepped-planet and Ravigneaux sets, geometry checks, and the K → ∞ limit."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 
 import pog
-from pog.gears import GearSet, GeometryWarning
+from pog.reduce import GearSet, GeometryWarning
 
 S = sp.symbols
 rc, rp, rs, rr1, rr2, ra1, ra2, rm = S("r_c r_p r_s r_r1 r_r2 r_a1 r_a2 r_m")

@@ -4,7 +4,7 @@ Six bodies: carrier ``c`` (the ICE), planet ``p``, sun ``s`` (EM2), ring ``r`` (
 ``r_r1`` on the planet, outer teeth ``r_r2`` on gear ``a``; the transmission), gear ``a``
 (``r_a1`` on the ring, ``r_a2`` on gear ``m``) and gear ``m`` (EM1). Four meshes: sun–planet
 ``ps``, planet–ring ``pr`` (internal), ring–gear a ``ra`` and gear a–gear m ``am``. The
-planet's axis distance is the paper's ``r_c``, so that :meth:`pog.gears.GearSet.radius_matrix`
+planet's axis distance is the paper's ``r_c``, so that :meth:`pog.reduce.GearSet.radius_matrix`
 is the printed ``R``::
 
     R = [[r_c, −r_p, −r_s,  0,     0,     0  ],
@@ -27,7 +27,7 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 import pog
-from pog.gears import GearSet
+from pog.reduce import GearSet
 
 __all__ = ["planetary_gear_set", "planetary_model", "planetary_values", "BODIES", "MESHES",
            "KEEP", "UNLOADED"]
@@ -71,7 +71,7 @@ def planetary_values() -> dict[str, tuple[float, str, str]]:
 
 def planetary_gear_set(values: Mapping[str, Any] | None = None, *,
                        check_geometry: bool | str = True) -> GearSet:
-    """The paper's planetary gear set as a :class:`pog.gears.GearSet`.
+    """The paper's planetary gear set as a :class:`pog.reduce.GearSet`.
 
     ``values`` overrides parameters by name (SI numbers, or text with a unit such as
     ``"7.5 cm"``); the scoped names of :mod:`hewl.params` (``pg.r_c``) are accepted too.

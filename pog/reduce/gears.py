@@ -32,18 +32,19 @@ must be a solution on every carrier mesh (``R 1 = 0``). A violation raises
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import re
 import warnings
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import sympy as sp
 
-from .errors import GeometryError, ModelError, ParameterError, ReductionError
-from .expr import parse_expression
-from .graph import Damper, EffortSource, Graph, Inertia, Parameter, Spring, Transformer
-from .reduce import ReducedModel, reduce_rigid
-from .symbolic import Model, derive
+from ..errors import GeometryError, ModelError, ParameterError, ReductionError
+from ..expr import parse_expression
+from ..graph import Damper, EffortSource, Graph, Inertia, Parameter, Spring, Transformer
+from ..names import suggest
+from ..symbolic import Model, derive
+from .congruence import ReducedModel
+from .rigid import reduce_rigid
 
 __all__ = ["GearSet", "GearBody", "Mesh", "GeometryRelation", "GeometryWarning"]
 
@@ -133,7 +134,7 @@ def _txt(e: sp.Basic) -> str:
 def _fmt_val(v: float | None, unit: str) -> str:
     if v is None:
         return "?"
-    from .units import unit_factor
+    from ..units import unit_factor
     try:
         f = unit_factor(unit) if unit and unit != "m" else 1.0
     except ModelError:
@@ -148,12 +149,9 @@ def _check(name: Any, what: str) -> None:
                               "underscores, e.g. ps or p2r")
 
 
-def _closest(name: str, candidates) -> str:
-    cands = list(candidates)
-    near = difflib.get_close_matches(name, cands, n=3)
-    if near:
-        return "did you mean " + " or ".join(repr(n) for n in near) + "?"
-    return "known: " + (", ".join(cands) if cands else "none yet")
+def _near(name: str, candidates: Iterable[str]) -> str:
+    """The "did you mean" hint for a name of this gear set."""
+    return suggest(name, candidates, empty="known: none yet")
 
 
 class GearSet:
@@ -203,7 +201,7 @@ class GearSet:
         """Change a declared parameter's value (SI, or text with a unit)."""
         if name not in self.parameters:
             raise ParameterError(f"unknown parameter {name!r} of gear set {self.name!r}",
-                                 where=name, hint=_closest(name, self.parameters))
+                                 where=name, hint=_near(name, self.parameters))
         scratch = Graph("scratch")
         scratch.parameters[name] = self.parameters[name]
         scratch.set_value(name, value)
@@ -253,7 +251,7 @@ class GearSet:
                                  hint="name the carrier that holds its axis")
             if carrier not in self.bodies or self.bodies[carrier].role != "carrier":
                 raise ModelError(f"{where}: carrier {carrier!r} is not a carrier of this set",
-                                 where=name, hint=_closest(carrier, [k for k, v in
+                                 where=name, hint=_near(carrier, [k for k, v in
                                                                      self.bodies.items()
                                                                      if v.role == "carrier"]))
         elif carrier is not None or arm is not None:
@@ -301,7 +299,7 @@ class GearSet:
         for b in (first, second):
             if b not in self.bodies:
                 raise ModelError(f"{where}: no body {b!r}", where=name,
-                                 hint=_closest(b, self.bodies))
+                                 hint=_near(b, self.bodies))
         if first == second:
             raise ModelError(f"{where}: a body cannot mesh with itself", where=name)
         if sign not in (1, -1):
@@ -397,7 +395,7 @@ class GearSet:
         for c in carriers:
             if c not in bodies:
                 raise ModelError(f"carrier {c!r} is not one of the bodies", where=c,
-                                 hint=_closest(c, bodies))
+                                 hint=_near(c, bodies))
         for p, v in (parameters or {}).items():
             gs.parameter(p, v)
         for b in bodies:
@@ -677,7 +675,7 @@ class GearSet:
         for u in unloaded:
             if u not in self.bodies:
                 raise ModelError(f"steady_state: no body {u!r}", where=u,
-                                 hint=_closest(u, self.bodies))
+                                 hint=_near(u, self.bodies))
         Q = self.Q1(keep, reduced=reduced)
         T = sp.Matrix([0 if (b in unloaded or not self.bodies[b].input)
                        else sp.Symbol(f"T_{b}") for b in self.bodies])
@@ -690,7 +688,7 @@ class GearSet:
         for b in (output, input, fixed):
             if b not in self.bodies:
                 raise ModelError(f"speed_ratio: no body {b!r}", where=b,
-                                 hint=_closest(b, self.bodies))
+                                 hint=_near(b, self.bodies))
         dof = self.degrees_of_freedom()
         if dof != 2:
             raise ReductionError(f"speed_ratio: gear set {self.name!r} has {dof} degree(s) of "
