@@ -2,8 +2,8 @@
 
 For any valid graph: ``A_s ≼ 0`` and ``L ≻ 0`` with positive parameters; the skew part of
 ``A`` does no work and ``−xᵀ A_s x`` is exactly the dissipation read off the static blocks;
-the generalized eigenvalues of ``(A, L)`` do not depend on the names or on the order in
-which blocks and sections were added.
+the generalized eigenvalues of ``(A, L)`` do not depend on the names, on the order in
+which blocks and sections were added, or on the state basis (:func:`pog.congruence`).
 """
 
 from __future__ import annotations
@@ -147,12 +147,22 @@ def test_eigenvalues_invariant_under_renaming_and_reordering(spec, rnd: random.R
 @SETTINGS
 @given(tree_specs(), st.integers(0, 2**31))
 def test_eigenvalues_invariant_under_change_of_basis(spec, seed):
-    """Congruence x = T z with T invertible keeps the generalized eigenvalues of (A, L)."""
+    """pog.congruence with an invertible constant T1 (x = T1 x1) keeps the generalized
+    eigenvalues of (A, L) and passivity: L1 = T1ᵀ L T1 ≻ 0, A1 = T1ᵀ A T1 with A1_s ≼ 0."""
     m = pog.derive(build(spec))
-    L, A = numeric(m.L), numeric(m.A)
-    n = L.shape[0]
+    n = m.n_states
     rng = np.random.default_rng(seed)
-    T = rng.normal(size=(n, n)) + 3 * np.eye(n)
-    e1 = scipy.linalg.eigvals(A, L)
-    e2 = scipy.linalg.eigvals(T.T @ A @ T, T.T @ L @ T)
+    # an exact T1, invertible by strict diagonal dominance (diagonal entries of either sign)
+    T = rng.integers(-2, 3, size=(n, n))
+    np.fill_diagonal(T, rng.choice([-1, 1], size=n) * (2 * n - 1))
+    T1 = sp.Matrix(n, n, lambda i, j: sp.Rational(int(T[i, j]), 2))
+    red = pog.congruence(m, T1)
+    assert red.n_states == n
+    L1, A1 = numeric(red.L), numeric(red.A)
+    e1 = scipy.linalg.eigvals(numeric(m.A), numeric(m.L))
+    e2 = scipy.linalg.eigvals(A1, L1)
     assert same_spectrum(e1, e2, rtol=1e-6)
+    assert red.check_passivity().passive is True
+    assert np.linalg.eigvalsh(L1).min() > 0
+    A1s = (A1 + A1.T) / 2
+    assert np.linalg.eigvalsh(A1s).max() <= 1e-9 * max(1.0, np.abs(A1s).max())
