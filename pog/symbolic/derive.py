@@ -361,11 +361,8 @@ def linear_split(expr: sp.Expr, states: Sequence[sp.Symbol], inputs: Sequence[sp
 def _check_coefficients(graph: Graph, stores: Iterable[Node]) -> None:
     """Energy coefficients must be symmetric and positive; those with numeric values are
     checked numerically, symbolic ones by their sign where sympy can tell."""
-    import numpy as np
-
     state_syms = {symbol_for(s) for b in stores for s in b.states}
-    values = {p.symbol: p.value for p in graph.parameters.values()
-              if p.value is not None and not p.time_varying}
+    values = _given_values(graph)
     for b in stores:
         L = b.coefficient
         where = f"node {b.name!r}"
@@ -389,18 +386,13 @@ def _check_coefficients(graph: Graph, stores: Iterable[Node]) -> None:
                 raise CoefficientError(f"{where}: energy coefficient {L[i, i]} is not positive",
                                        where=b.name, hint="inertias, masses, inductances, "
                                                           "capacitances and compliances are > 0")
-        num = L.xreplace(values)
-        if not num.free_symbols and not num.atoms(sp.core.function.AppliedUndef):
-            try:
-                ev = np.linalg.eigvalsh(np.array(num.evalf(), dtype=float))
-            except (TypeError, ValueError):
-                continue
-            if ev.min() <= 0:
-                bad = [s.name for s in L.free_symbols]
-                raise CoefficientError(
-                    f"{where}: energy coefficient is not positive with the given values "
-                    f"(smallest eigenvalue {ev.min():.6g}; parameters {', '.join(bad) or '-'})",
-                    where=b.name, hint="check the parameter values and their signs")
+        ev = _eigenvalues_with(L, values)
+        if ev is not None and ev.min() <= 0:
+            bad = [s.name for s in L.free_symbols]
+            raise CoefficientError(
+                f"{where}: energy coefficient is not positive with the given values "
+                f"(smallest eigenvalue {ev.min():.6g}; parameters {', '.join(bad) or '-'})",
+                where=b.name, hint="check the parameter values and their signs")
 
 
 def _check_dissipation(graph: Graph, statics: Iterable[Node]) -> None:
@@ -409,8 +401,7 @@ def _check_dissipation(graph: Graph, statics: Iterable[Node]) -> None:
     that ``-b_m`` or a value ``R_a = -1`` is an error rather than a silently active model."""
     import numpy as np
 
-    values = {p.symbol: p.value for p in graph.parameters.values()
-              if p.value is not None and not p.time_varying}
+    values = _given_values(graph)
     hint = ("a static block takes power out (friction, damping, resistance >= 0); "
             "a source of power is a source block")
     for b in statics:
@@ -425,18 +416,33 @@ def _check_dissipation(graph: Graph, statics: Iterable[Node]) -> None:
             if d.is_negative:
                 raise CoefficientError(f"{where}: dissipation coefficient {beta[i, i]} is "
                                        "negative", where=b.name, hint=hint)
-        num = beta.xreplace(values)
-        if not num.free_symbols and not num.atoms(sp.core.function.AppliedUndef):
-            try:
-                ev = np.linalg.eigvalsh(np.array(num.evalf(), dtype=float))
-            except (TypeError, ValueError):
-                continue
-            if ev.min() < -1e-12 * max(1.0, float(np.abs(ev).max())):
-                bad = sorted(s.name for s in beta.free_symbols)
-                raise CoefficientError(
-                    f"{where}: dissipation coefficient is negative with the given values "
-                    f"(smallest eigenvalue {ev.min():.6g}; parameters {', '.join(bad) or '-'})",
-                    where=b.name, hint=hint)
+        ev = _eigenvalues_with(beta, values)
+        if ev is not None and ev.min() < -1e-12 * max(1.0, float(np.abs(ev).max())):
+            bad = sorted(s.name for s in beta.free_symbols)
+            raise CoefficientError(
+                f"{where}: dissipation coefficient is negative with the given values "
+                f"(smallest eigenvalue {ev.min():.6g}; parameters {', '.join(bad) or '-'})",
+                where=b.name, hint=hint)
+
+
+def _given_values(graph: Graph) -> dict[sp.Basic, float]:
+    """The values of the graph's constant parameters that have one, by symbol."""
+    return {p.symbol: p.value for p in graph.parameters.values()
+            if p.value is not None and not p.time_varying}
+
+
+def _eigenvalues_with(M: sp.Matrix, values: Mapping[sp.Basic, float]):
+    """The eigenvalues of the symmetric ``M`` with ``values`` put in (a numpy array), or
+    ``None`` when ``M`` still holds a symbol or cannot be evaluated."""
+    import numpy as np
+
+    num = M.xreplace(values)
+    if num.free_symbols or num.atoms(sp.core.function.AppliedUndef):
+        return None
+    try:
+        return np.linalg.eigvalsh(np.array(num.evalf(), dtype=float))
+    except (TypeError, ValueError):
+        return None
 
 
 def _collect_parameters(graph: Graph, doks, exprs, states, inputs) -> dict[str, Parameter]:
