@@ -1,0 +1,470 @@
+"""Symbolic derivation: a power-oriented graph → its POG state-space model.
+
+The model is ::
+
+    L ẋ = A x + B u + n(x, u, t),      y = C x + D u + n_y(x, u, t)
+
+with ``L`` block diagonal (one block per energy store), ``A`` the power matrix, ``B`` the
+input matrix and ``n`` the explicit nonlinear terms of nonlinear static blocks. Gains that
+depend on time or on a state stay inside ``A`` (the PMSM's ``p² w_m L_se``), as POG writes
+them. The stored energy is ``E = ½ xᵀ L x``.
+
+The derivation reads each store's input off the graph as a sparse linear combination of the
+states and inputs it receives (through connection blocks and static blocks), so its cost
+grows with the number of sections, not with the square of the number of states; sympy
+work is one product per block, and nothing is simplified or inverted. Before any algebra the
+energy coefficients are checked (symmetric, positive) and the linear static blocks (they
+must dissipate).
+"""
+
+from __future__ import annotations
+
+from typing import Iterable, Mapping, Sequence
+
+import sympy as sp
+
+from ..errors import CoefficientError, ModelError
+from ..expr import TIME
+from ..graph import Graph, Node, Parameter, Section, symbol_for
+from .model import Model, StateSlot
+
+__all__ = ["derive", "linear_split"]
+
+
+class _Signal:
+    """A vector signal as a sparse linear combination of store states and source inputs plus
+    an explicit nonlinear part: ``Σ C_j x_j + Σ D_k u_k + n``."""
+
+    __slots__ = ("dim", "x", "u", "n")
+
+    def __init__(self, dim: int):
+        self.dim = dim
+        self.x: dict[str, sp.Matrix] = {}
+        self.u: dict[str, sp.Matrix] = {}
+        self.n: sp.Matrix | None = None
+
+    @classmethod
+    def of(cls, key: str, dim: int, which: str) -> "_Signal":
+        s = cls(dim)
+        getattr(s, which)[key] = sp.eye(dim)
+        return s
+
+    def scaled(self, G: sp.Matrix) -> "_Signal":
+        out = _Signal(G.rows)
+        out.x = {k: _mul(G, v) for k, v in self.x.items()}
+        out.u = {k: _mul(G, v) for k, v in self.u.items()}
+        out.n = None if self.n is None else _mul(G, self.n)
+        return out
+
+    def add(self, other: "_Signal", sign: int = 1) -> None:
+        for mine, theirs in ((self.x, other.x), (self.u, other.u)):
+            for k, v in theirs.items():
+                v = v if sign == 1 else -v
+                mine[k] = mine[k] + v if k in mine else v
+        if other.n is not None:
+            n = other.n if sign == 1 else -other.n
+            self.n = n if self.n is None else self.n + n
+
+    def expression(self, xsym: Mapping[str, sp.Matrix], usym: Mapping[str, sp.Matrix]) -> sp.Matrix:
+        e = sp.zeros(self.dim, 1)
+        for k, v in self.x.items():
+            e += v * xsym[k]
+        for k, v in self.u.items():
+            e += v * usym[k]
+        if self.n is not None:
+            e += self.n
+        return e
+
+
+def _mul(G: sp.Matrix, M: sp.Matrix) -> sp.Matrix:
+    if G.shape == (1, 1):
+        g = G[0, 0]
+        if g == 1:
+            return M
+        if M.shape == (1, 1):  # scalar chains: skip sympy's matrix product machinery
+            return sp.Matrix([[g * M[0, 0]]])
+        return -M if g == -1 else M * g
+    return G * M
+
+
+def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
+    """Derive the POG state-space model of ``graph``.
+
+    Each energy store ``i`` contributes ``L_i ẋ_i = Σ_s σ_s v_s`` where ``v_s`` is what the
+    block at the other end of section ``s`` sends (a store sends its state, a source its
+    input, a static block ``β`` times what it receives, a connection block ``K`` or ``Kᵀ``
+    times what reaches its other port) and ``σ_s = +1`` on sections oriented into the block,
+    ``−1`` on sections leaving it. A source's conjugate output is minus what it receives, so
+    that ``uᵀ y`` is the power it delivers. A connection block of gain ``K`` from store ``j``
+    to store ``i`` thus gives ``A[i, j] = K``, ``A[j, i] = −Kᵀ``; a static block ``β`` on
+    ``v = gᵀ x`` gives ``−β g gᵀ``.
+
+    ``conjugate_outputs`` adds every source's conjugate output ``y`` (named ``y_<input>``,
+    ``em2.y_<input>`` in a scope) before the graph's own outputs.
+    """
+    graph.validate()
+    blocks = graph.blocks
+    stores = [b for b in blocks if b.role == "storage"]
+    sources = [b for b in blocks if b.role == "source"]
+    _check_coefficients(graph, stores)
+    _check_dissipation(graph, [b for b in blocks if b.role == "static"
+                               and hasattr(b, "coefficient")])
+
+    tv_params = {p.name.replace(".", "__"): p.symbol for p in graph.parameters.values()
+                 if p.time_varying}
+
+    def resolve(M: sp.Matrix) -> sp.Matrix:
+        # a parameter declared time-varying appears as name(t) even where written as name
+        if not tv_params:
+            return M
+        return M.xreplace({sp.Symbol(k): v for k, v in tv_params.items()})
+
+    xsym, states, layout = _state_slots(stores, resolve)
+    usym: dict[str, sp.Matrix] = {}
+    inputs: list[sp.Symbol] = []
+    for b in sources:
+        syms = [symbol_for(s) for s in b.inputs]
+        usym[b.name] = sp.Matrix(syms)
+        inputs.extend(syms)
+
+    received_cache: dict[str, _Signal] = {}
+    sent_cache: dict[tuple[str, str], _Signal] = {}
+
+    def sent(section: Section, toward: str) -> _Signal:
+        """What the block at the far end of ``section`` sends toward ``toward``."""
+        other = section.src if section.dst == toward else section.dst
+        ob = graph.block(other)
+        if ob.role == "storage":
+            return _Signal.of(other, ob.dim, "x")
+        if ob.role == "source":
+            return _Signal.of(other, ob.dim, "u")
+        if ob.role == "static":
+            r = received(other)
+            if hasattr(ob, "coefficient"):
+                return r.scaled(resolve(ob.coefficient))
+            v = r.expression(xsym, usym)[0, 0]
+            out = _Signal(1)
+            out.n = sp.Matrix([[resolve(sp.Matrix([[ob.output(v)]]))[0, 0]]])
+            return out
+        if ob.role == "connection":
+            # leaving through the out-port means it came in at the in-port, and back
+            out_port = section.src == other
+            key = (other, "out" if out_port else "in")
+            if key not in sent_cache:
+                far = graph.nx.in_edges(other, data=True) if out_port else \
+                    graph.nx.out_edges(other, data=True)
+                total = _Signal(ob.dim_in if out_port else ob.dim_out)
+                for _, _, d in far:
+                    total.add(sent(d["section"], other))
+                G = resolve(ob.gain)
+                sent_cache[key] = total.scaled(G if out_port else G.T)
+            return sent_cache[key]
+        raise ModelError(f"cannot derive through {ob.role} {other!r}", where=other)
+
+    def received(name: str) -> _Signal:
+        if name not in received_cache:
+            b = graph.block(name)
+            total = _Signal(b.dim_in)
+            for s in graph.sections_of(name):
+                total.add(sent(s, name), 1 if s.dst == name else -1)
+            received_cache[name] = total
+        return received_cache[name]
+
+    n = len(states)
+    m = len(inputs)
+    xindex = {b.name: lay.start for b, lay in zip(stores, layout)}
+    uindex: dict[str, int] = {}
+    k = 0
+    for b in sources:
+        uindex[b.name] = k
+        k += b.dim
+
+    Ldok: dict[tuple[int, int], sp.Expr] = {}
+    Adok: dict[tuple[int, int], sp.Expr] = {}
+    Bdok: dict[tuple[int, int], sp.Expr] = {}
+    nl = [sp.Integer(0)] * n
+
+    for b, lay in zip(stores, layout):
+        r0 = lay.start
+        Lb = resolve(b.coefficient)
+        _scatter(Ldok, r0, r0, Lb)
+        sig = received(b.name)
+        for key, M in sig.x.items():
+            _scatter(Adok, r0, xindex[key], M)
+        for key, M in sig.u.items():
+            _scatter(Bdok, r0, uindex[key], M)
+        if sig.n is not None:
+            for i in range(b.dim):
+                nl[r0 + i] += sig.n[i, 0]
+        dL = Lb.diff(TIME)
+        if not dL.is_zero_matrix and b.time_varying != "state":
+            factor = -1 if b.time_varying == "momentum" else -sp.Rational(1, 2)
+            _scatter(Adok, r0, r0, factor * dL)
+
+    # outputs: each source's conjugate (power delivered = uᵀ y), then the graph's own
+    out_names: list[str] = []
+    Crows: list[dict[int, sp.Expr]] = []
+    Drows: list[dict[int, sp.Expr]] = []
+    ny: list[sp.Expr] = []
+    supply: dict[str, sp.Expr] = {}
+    if conjugate_outputs:
+        for b in sources:
+            sig = received(b.name)
+            y = -sig.expression(xsym, usym)
+            supply[b.name] = sp.expand((usym[b.name].T * y)[0, 0])
+            for i, (crow, drow, n_i) in enumerate(_rows_of(sig.scaled(-sp.eye(b.dim)),
+                                                          xindex, uindex)):
+                Crows.append(crow)
+                Drows.append(drow)
+                ny.append(n_i)
+                out_names.append(_conjugate_name(b.inputs[i]))
+    else:
+        for b in sources:
+            y = -received(b.name).expression(xsym, usym)
+            supply[b.name] = sp.expand((usym[b.name].T * y)[0, 0])
+
+    known = {s.name: s for s in (*states, *inputs)}
+    for oname, expr in graph.outputs.items():
+        expr = resolve(sp.Matrix([[expr]]))[0, 0]
+        expr = expr.xreplace({sp.Symbol(k): v for k, v in known.items()})
+        crow, drow, rest = linear_split(expr, states, inputs)
+        Crows.append(crow)
+        Drows.append(drow)
+        ny.append(rest)
+        out_names.append(oname)
+
+    dissipation: dict[str, sp.Expr] = {}
+    for b in blocks:
+        if b.role == "static":
+            v = received(b.name).expression(xsym, usym)
+            f = _static_output(graph, b, received(b.name), xsym, usym, resolve)
+            dissipation[b.name] = sp.expand((v.T * f)[0, 0])
+
+    section_vars: dict[str, tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]] = {}
+    for s in graph.sections:
+        fwd = sent(s, s.dst).expression(xsym, usym)
+        bwd = sent(s, s.src).expression(xsym, usym)
+        section_vars[s.name] = (sp.ImmutableMatrix(fwd), sp.ImmutableMatrix(bwd))
+
+    def sparse(rows, cols, dok):
+        return sp.ImmutableSparseMatrix(rows, cols, dok)
+
+    p = len(out_names)
+    Cdok = {(i, j): v for i, row in enumerate(Crows) for j, v in row.items() if v != 0}
+    Ddok = {(i, j): v for i, row in enumerate(Drows) for j, v in row.items() if v != 0}
+    descriptions = {b.name: b.description for b in blocks if b.description}
+    descriptions.update({name: par.description for name, par in graph.parameters.items()
+                         if par.description})
+    params = _collect_parameters(graph, [Ldok, Adok, Bdok, Cdok, Ddok], nl + ny, states, inputs)
+    return Model(
+        name=graph.name,
+        states=tuple(states), inputs=tuple(inputs), outputs=tuple(out_names),
+        L=sparse(n, n, Ldok), A=sparse(n, n, Adok), B=sparse(n, m, Bdok),
+        C=sparse(p, n, Cdok), D=sparse(p, m, Ddok),
+        nonlinear=sp.ImmutableMatrix(n, 1, nl), output_nonlinear=sp.ImmutableMatrix(p, 1, ny),
+        parameters=params, slots=tuple(layout), dissipation=dissipation, supply=supply,
+        section_variables=section_vars, descriptions=descriptions,
+        history=(f"derived from graph {graph.name!r}: {len(blocks)} blocks, "
+                 f"{len(graph.sections)} sections",),
+    )
+
+
+def _state_slots(stores: Iterable[Node], resolve
+                 ) -> tuple[dict[str, sp.Matrix], list[sp.Symbol], list[StateSlot]]:
+    """The state symbols of every store (by store name), the state vector ``x`` in the
+    stores' order, and where each store's states sit in it."""
+    xsym: dict[str, sp.Matrix] = {}
+    states: list[sp.Symbol] = []
+    layout: list[StateSlot] = []
+    for b in stores:
+        syms = [symbol_for(s) for s in b.states]
+        xsym[b.name] = sp.Matrix(syms)
+        K = getattr(b, "stiffness", None)
+        layout.append(StateSlot(b.name, b.type_name, b.quantity, b.kind, len(states),
+                                len(states) + len(syms),
+                                sp.ImmutableMatrix(resolve(b.coefficient)),
+                                None if K is None else sp.ImmutableMatrix(resolve(K)),
+                                b.time_varying))
+        states.extend(syms)
+    return xsym, states, layout
+
+
+def _scatter(dok: dict[tuple[int, int], sp.Expr], r0: int, c0: int, M: sp.Matrix) -> None:
+    """Add ``M`` into the dictionary of keys ``dok`` at row ``r0``, column ``c0``."""
+    for (i, j), v in sp.SparseMatrix(M).todok().items():
+        key = (r0 + i, c0 + j)
+        val = dok.get(key, 0) + v
+        if val == 0:
+            dok.pop(key, None)
+        else:
+            dok[key] = val
+
+
+def _rows_of(sig: _Signal, xindex: Mapping[str, int], uindex: Mapping[str, int]
+             ) -> list[tuple[dict[int, sp.Expr], dict[int, sp.Expr], sp.Expr]]:
+    """The rows ``(C row, D row, n)`` of the signal ``sig = C x + D u + n``, one per entry."""
+    rows = []
+    for i in range(sig.dim):
+        crow: dict[int, sp.Expr] = {}
+        drow: dict[int, sp.Expr] = {}
+        for key, M in sig.x.items():
+            for j in range(M.cols):
+                if M[i, j] != 0:
+                    crow[xindex[key] + j] = crow.get(xindex[key] + j, 0) + M[i, j]
+        for key, M in sig.u.items():
+            for j in range(M.cols):
+                if M[i, j] != 0:
+                    drow[uindex[key] + j] = drow.get(uindex[key] + j, 0) + M[i, j]
+        rows.append((crow, drow, sig.n[i, 0] if sig.n is not None else sp.Integer(0)))
+    return rows
+
+
+def _conjugate_name(input_name: str) -> str:
+    """Name of a source's conjugate output: ``y_V_a``, or ``em2.y_V_q`` for a scoped input."""
+    scope, _, local = input_name.rpartition(".")
+    return f"{scope}.y_{local}" if scope else f"y_{local}"
+
+
+def _static_output(graph, b, sig, xsym, usym, resolve) -> sp.Matrix:
+    if hasattr(b, "coefficient"):
+        return sig.scaled(resolve(b.coefficient)).expression(xsym, usym)
+    v = sig.expression(xsym, usym)[0, 0]
+    return resolve(sp.Matrix([[b.output(v)]]))
+
+
+def linear_split(expr: sp.Expr, states: Sequence[sp.Symbol], inputs: Sequence[sp.Symbol]
+                 ) -> tuple[dict[int, sp.Expr], dict[int, sp.Expr], sp.Expr]:
+    """Split ``expr`` into ``Σ_i c_i x_i + Σ_k d_k u_k + rest``, the ``c_i``, ``d_k`` free of
+    the states and inputs (the output row of ``C x + D u + n_y``).
+
+    Returns ``(crow, drow, rest)``: ``crow`` maps the position ``i`` of a state in ``states``
+    to its coefficient ``c_i``, ``drow`` the position ``k`` of an input in ``inputs`` to
+    ``d_k`` (only nonzero ones), and ``rest`` is the expanded remainder (terms nonlinear in
+    the states or inputs, and terms free of them)."""
+    xs = list(states) + list(inputs)
+    xset = set(xs)
+    expr = sp.expand(expr)
+    crow, drow = {}, {}
+    rest = expr
+    for i, s in enumerate(xs):
+        c = sp.diff(expr, s)
+        if c == 0 or c.free_symbols & xset:
+            continue
+        if i < len(states):
+            crow[i] = c
+        else:
+            drow[i - len(states)] = c
+        rest = rest - c * s
+    return crow, drow, sp.expand(rest)
+
+
+def _check_coefficients(graph: Graph, stores: Iterable[Node]) -> None:
+    """Energy coefficients must be symmetric and positive; those with numeric values are
+    checked numerically, symbolic ones by their sign where sympy can tell."""
+    state_syms = {symbol_for(s) for b in stores for s in b.states}
+    values = _given_values(graph)
+    for b in stores:
+        L = b.coefficient
+        where = f"node {b.name!r}"
+        if not L.is_symmetric():
+            raise CoefficientError(f"{where}: energy coefficient is not symmetric: {L.tolist()}",
+                                   where=b.name, hint="L must be symmetric positive definite")
+        if L.free_symbols & state_syms:
+            raise CoefficientError(f"{where}: energy coefficient depends on a state",
+                                   where=b.name,
+                                   hint="pog supports L(t), not L(x); model the dependence "
+                                        "through a state-modulated connection block")
+        for i in range(L.rows):
+            # physical parameters are positive: judge the sign of the diagonal under that
+            # assumption, so that "-J_1" is caught while "J_1" is accepted
+            d = L[i, i].xreplace({s: sp.Dummy(s.name, positive=True) for s in L[i, i].free_symbols})
+            if d.is_zero:
+                raise CoefficientError(f"{where}: energy coefficient is zero", where=b.name,
+                                       hint="a store needs L > 0; for K → ∞ or J → 0 use a "
+                                            "rigid reduction (pog.reduce_rigid)")
+            if d.is_negative or d.is_nonpositive:
+                raise CoefficientError(f"{where}: energy coefficient {L[i, i]} is not positive",
+                                       where=b.name, hint="inertias, masses, inductances, "
+                                                          "capacitances and compliances are > 0")
+        ev = _eigenvalues_with(L, values)
+        if ev is not None and ev.min() <= 0:
+            bad = [s.name for s in L.free_symbols]
+            raise CoefficientError(
+                f"{where}: energy coefficient is not positive with the given values "
+                f"(smallest eigenvalue {ev.min():.6g}; parameters {', '.join(bad) or '-'})",
+                where=b.name, hint="check the parameter values and their signs")
+
+
+def _check_dissipation(graph: Graph, statics: Iterable[Node]) -> None:
+    """Linear static blocks must dissipate: ``β`` symmetric positive semidefinite. Judged
+    numerically with the given values, else by sign with parameters taken as positive, so
+    that ``-b_m`` or a value ``R_a = -1`` is an error rather than a silently active model."""
+    import numpy as np
+
+    values = _given_values(graph)
+    hint = ("a static block takes power out (friction, damping, resistance >= 0); "
+            "a source of power is a source block")
+    for b in statics:
+        beta = b.coefficient
+        where = f"node {b.name!r}"
+        if not beta.is_symmetric():
+            raise CoefficientError(f"{where}: dissipation coefficient is not symmetric",
+                                   where=b.name, hint=hint)
+        for i in range(beta.rows):
+            d = beta[i, i].xreplace({s: sp.Dummy(s.name, positive=True)
+                                     for s in beta[i, i].free_symbols})
+            if d.is_negative:
+                raise CoefficientError(f"{where}: dissipation coefficient {beta[i, i]} is "
+                                       "negative", where=b.name, hint=hint)
+        ev = _eigenvalues_with(beta, values)
+        if ev is not None and ev.min() < -1e-12 * max(1.0, float(np.abs(ev).max())):
+            bad = sorted(s.name for s in beta.free_symbols)
+            raise CoefficientError(
+                f"{where}: dissipation coefficient is negative with the given values "
+                f"(smallest eigenvalue {ev.min():.6g}; parameters {', '.join(bad) or '-'})",
+                where=b.name, hint=hint)
+
+
+def _given_values(graph: Graph) -> dict[sp.Basic, float]:
+    """The values of the graph's constant parameters that have one, by symbol."""
+    return {p.symbol: p.value for p in graph.parameters.values()
+            if p.value is not None and not p.time_varying}
+
+
+def _eigenvalues_with(M: sp.Matrix, values: Mapping[sp.Basic, float]):
+    """The eigenvalues of the symmetric ``M`` with ``values`` put in (a numpy array), or
+    ``None`` when ``M`` still holds a symbol or cannot be evaluated."""
+    import numpy as np
+
+    num = M.xreplace(values)
+    if num.free_symbols or num.atoms(sp.core.function.AppliedUndef):
+        return None
+    try:
+        return np.linalg.eigvalsh(np.array(num.evalf(), dtype=float))
+    except (TypeError, ValueError):
+        return None
+
+
+def _collect_parameters(graph: Graph, doks, exprs, states, inputs) -> dict[str, Parameter]:
+    """The declared parameters plus every other symbol the model uses (as symbolic ones)."""
+    used: set[sp.Basic] = set()
+    for dok in doks:
+        for v in dok.values():
+            used |= v.free_symbols
+            used |= v.atoms(sp.core.function.AppliedUndef)
+    for e in exprs:
+        used |= e.free_symbols
+        used |= e.atoms(sp.core.function.AppliedUndef)
+    params = dict(graph.parameters)
+    declared = {p.symbol for p in params.values()} | {symbol_for(p.name) for p in params.values()}
+    skip = set(states) | set(inputs) | {TIME}
+    for s in sorted(used, key=str):
+        if s in skip or s in declared:
+            continue
+        if isinstance(s, sp.core.function.AppliedUndef):
+            name = s.func.__name__.replace("__", ".")
+            params[name] = Parameter(name, None, "", "", True)
+        elif isinstance(s, sp.Symbol):
+            name = s.name.replace("__", ".")
+            params[name] = Parameter(name)
+    return params
