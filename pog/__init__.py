@@ -23,7 +23,7 @@ from .blocks import ClosedLoop
 from .simulate import EnergyBalance, Result, Scheduled, ZeroCrossing, simulate
 from .batch import BatchResult, simulate_batch
 from . import study
-from .study import ModelCase, Study
+from .study import ModelCase, Study, grid, samples
 
 __version__ = "0.1.0"
 
@@ -39,7 +39,7 @@ __all__ = [
     "compile_model", "CompiledModel", "ClosedLoop",
     "simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled",
     "simulate_batch", "BatchResult",
-    "study", "Study", "ModelCase",
+    "study", "Study", "ModelCase", "grid", "samples",
     "parse_expression", "TIME", "__version__",
     *_errors_all,
 ]
