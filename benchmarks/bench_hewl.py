@@ -9,7 +9,7 @@ closed by :func:`hewl.control.closed_loop`):
 * cached compile: the same call again (a cache hit: the closed loop's assembly and hashing);
 * compiled engine: ``pog.simulate(..., method="rodas")`` (Rodas4 in generated C) with the
   results every 10 ms (8901 samples), median of ``RUNS`` runs; and the same plus the
-  post-processing of :mod:`hewl.simulation` (result columns, fuel from the BSFC map);
+  post-processing of :mod:`hewl.postprocess` (result columns, fuel from the BSFC map);
 * numpy fallback: the model compiled with ``backend="numpy"`` and integrated by scipy's
   Radau on the generated numpy code, same tolerances; one run when it takes longer than
   ``SLOW_S`` (said in the table), else ``RUNS``.
@@ -39,6 +39,8 @@ sys.path.insert(0, str(ROOT / "models"))
 
 import pog  # noqa: E402
 from hewl import simulation as hs  # noqa: E402
+from hewl.control import runtime_parameters  # noqa: E402
+from hewl.postprocess import result_columns  # noqa: E402
 from hewl.cycle import load_cycle  # noqa: E402
 
 RUNS = 5
@@ -71,7 +73,7 @@ def bench_kind(kind: str, runs: int) -> dict:
     t_plant, plant = _timed(lambda: hs.plant_model(kind, values))
     loop = hs.closed_loop(plant, cyc, values, strategy)
     x0 = hs.initial_state(values, strategy)
-    params = hs._runtime(values)
+    params = runtime_parameters(values)
     out = {"kind": kind, "cycle": cyc.name, "duration": cyc.duration, "plant_s": t_plant}
     with tempfile.TemporaryDirectory(prefix="pog_bench_hewl_") as cache:
         out["cold_compile_s"], cm = _timed(
@@ -85,7 +87,7 @@ def bench_kind(kind: str, runs: int) -> dict:
                                 atol=ATOL, dt_out=hs.DT_OUT, params=params)
 
         def post(res):
-            return hs._columns(res, cyc, values, strategy.engine)
+            return result_columns(res, cyc, values, strategy.engine)
 
         run(cm, "rodas")  # warm-up: load the library, first-touch the buffers
         sim, tot = [], []

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from hewl.cli import main
-from hewl.simulation import COLUMNS, simulate_hewl
+from hewl.postprocess import COLUMNS
+from hewl.simulation import simulate_hewl
 
 
 @pytest.fixture(scope="module")

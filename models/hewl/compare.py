@@ -46,11 +46,13 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 from scipy.integrate import cumulative_trapezoid, trapezoid
 
+from pog.io import atomic_write
+
 from .conventional import simulate_conventional
 from .cycle import Cycle, load_cycle
 from .engine import RPM, EngineMaps
 from .params import defaults
-from .simulation import _atomic_write, simulate_hewl
+from .simulation import simulate_hewl
 from .strategy import MODES
 
 __all__ = ["compare", "machine_metrics", "charge_correction", "write_comparison",
@@ -401,32 +403,12 @@ def write_sensitivity(rows: list[Mapping[str, Any]], out: str | os.PathLike, *,
         lines.append(",".join("" if r[c] is None else (str(r[c]) if isinstance(r[c], (str, bool))
                                                        else repr(float(r[c])))
                               for c in SENSITIVITY_COLUMNS))
-    files = [_atomic_write(out / "sensitivity.csv", "\n".join(lines) + "\n"),
-             _atomic_write(out / "sensitivity.md", sensitivity_md(rows))]
+    files = [atomic_write(out / "sensitivity.csv", "\n".join(lines) + "\n"),
+             atomic_write(out / "sensitivity.md", sensitivity_md(rows))]
     if figures:
-        files.append(_atomic_figure(_fig_sensitivity(rows), out / "sensitivity.png"))
+        from .figures import save_figure
+        files.append(save_figure(_fig_sensitivity(rows), out / "sensitivity.png"))
     return files
-
-
-def _atomic_figure(fig, path: pathlib.Path) -> pathlib.Path:
-    """Save ``fig`` to ``path`` through a temporary file and a rename, so that a broken
-    run never leaves a truncated image under the final name."""
-    import tempfile
-
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial.png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        try:
-            import matplotlib.pyplot as plt
-            plt.close(fig)
-        except Exception:  # noqa: BLE001 - closing is housekeeping only
-            pass
-    return path
 
 
 def table_md(result: Mapping[str, Any]) -> str:
@@ -590,12 +572,13 @@ def write_comparison(result: Mapping[str, Any], runs, out: str | os.PathLike, *,
     """``comparison.json``, ``comparison.md`` and the figures into ``out``."""
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    files = [_atomic_write(out / "comparison.json", json.dumps(result, indent=2) + "\n"),
-             _atomic_write(out / "comparison.md", table_md(result))]
+    files = [atomic_write(out / "comparison.json", json.dumps(result, indent=2) + "\n"),
+             atomic_write(out / "comparison.md", table_md(result))]
     if figures:
+        from .figures import save_figure
         eng = EngineMaps()
         for name, fig in (("operating_points.png", _fig_bsfc(runs, eng)),
                           ("cumulative_fuel.png", _fig_fuel(runs, result)),
                           ("energy_flow.png", _fig_energy(result))):
-            files.append(_atomic_figure(fig, out / name))
+            files.append(save_figure(fig, out / name))
     return files

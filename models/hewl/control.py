@@ -22,6 +22,8 @@ below is a plant state or output (display names) or a block output.
 
 from __future__ import annotations
 
+from typing import Mapping
+
 import numpy as np
 
 import pog
@@ -32,7 +34,8 @@ from .cycle import Cycle
 from .engine import RPM
 from .strategy import MODES, Strategy
 
-__all__ = ["closed_loop", "add_cycle_signals", "gear_ratio_table", "GRAVITY"]
+__all__ = ["closed_loop", "runtime_parameters", "add_cycle_signals", "gear_ratio_table",
+           "GRAVITY"]
 
 GRAVITY = 9.81
 
@@ -175,3 +178,18 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
                                 "eps": "v_eps"}, "Fd + k*M*tanh(vv/eps)"))
     loop.drive("tr.F_l", "F_l")
     return loop
+
+
+def runtime_parameters(values: Mapping[str, float]) -> dict[str, float]:
+    """The run-time parameters of :func:`closed_loop`'s own blocks (controller gains and
+    constants) from the HEWL parameter ``values``: the overrides that give a compiled loop
+    new ``values`` without compiling it again (``pog.simulate(..., params=...)``)."""
+    names = {"ice_pi.K_P": "K_P_ice", "ice_pi.K_I": "K_I_ice", "T_em2_des.K_P": "K_P2",
+             "T_em2_des.K_I": "K_I2", "T_em1_des.K_P": "K_P1", "T_em1_des.K_I": "K_I1",
+             "tau_s.value": "tau_s", "v_eps.value": "v_eps", "V_dc_ref.value": "V_dc_ref",
+             "I_dc.K_I": "T_dc", "w_ice_des.rising": "ice_rate",
+             "w_ice_des.falling": "ice_rate"}
+    out = {k: values[v] for k, v in names.items()}
+    out["C_rr_g.value"] = values["C_rr"] * GRAVITY
+    out["I_dc.K_P"] = values["st.C_dc"] * values["w_dc"]
+    return out

@@ -10,13 +10,34 @@
 
 from __future__ import annotations
 
+import os
+import pathlib
+import sys
+
 import numpy as np
 from matplotlib.figure import Figure
+
+from pog.io import atomic_path
 
 from .engine import RPM
 from .strategy import MODES
 
-__all__ = ["fig7", "fig8", "fig9"]
+__all__ = ["fig7", "fig8", "fig9", "save_figure"]
+
+
+def save_figure(fig: Figure, path: str | os.PathLike, *, dpi: int = 110) -> pathlib.Path:
+    """Save ``fig`` as the PNG ``path`` through a temporary file renamed over it (a broken
+    run never leaves a truncated image under the final name), then release it from pyplot
+    if pyplot made it. Returns the path."""
+    path = pathlib.Path(path)
+    try:
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=dpi)
+    finally:
+        plt = sys.modules.get("matplotlib.pyplot")
+        if plt is not None:  # a figure of pyplot stays open until closed
+            plt.close(fig)
+    return path
 
 
 def _axes(rows: int, height: float = 2.6, sharex: bool = True):

@@ -11,6 +11,8 @@ import os
 import pathlib
 import shutil
 
+from pog.io import atomic_write
+
 from .params import table
 from .subsystems import subsystem_model
 
@@ -79,9 +81,5 @@ def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = 
                 md.append(f"![{fig}]({fig})")
     tex.append(r"\end{document}")
     for name, lines in (("report.tex", tex), ("report.md", md)):
-        path = out / name
-        tmp = out / f".{name}.partial"
-        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
-        os.replace(tmp, path)
-        written.append(path)
+        written.append(atomic_write(out / name, "\n".join(lines) + "\n"))
     return written

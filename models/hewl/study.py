@@ -34,13 +34,14 @@ import sympy as sp
 
 import pog
 from pog.blocks import Block
+from pog.io import atomic_write
 
-from .control import closed_loop
+from .control import closed_loop, runtime_parameters
 from .cycle import load_cycle
 from .params import check_value, defaults
 from .plant import KINDS, plant_model
-from .simulation import (DT_OUT, _atomic_write, _columns, _runtime, _summary, initial_state,
-                         strategy_from)
+from .postprocess import result_columns, run_summary
+from .simulation import DT_OUT, initial_state, strategy_from
 from .strategy import MODES
 
 __all__ = ["HewlCase", "METRICS", "FAST", "ModeTable", "run_case", "run_sweep", "parse_axis",
@@ -50,7 +51,7 @@ __all__ = ["HewlCase", "METRICS", "FAST", "ModeTable", "run_case", "run_sweep", 
 METRICS = ("fuel_g", "speed_rms_error", "speed_max_error", "vs_min", "vs_max",
            "vdc_max_deviation", "energy_balance_error", "n_mode_switches")
 
-#: parameters that _runtime() maps to the closed loop's run-time parameters
+#: parameters that runtime_parameters() maps to the closed loop's run-time parameters
 _RUNTIME_FROM = ("K_P_ice", "K_I_ice", "K_P2", "K_I2", "K_P1", "K_I1", "tau_s", "v_eps",
                  "V_dc_ref", "T_dc", "ice_rate", "C_rr", "st.C_dc", "w_dc")
 #: parameters read only by the strategy's set points, or by the initial state
@@ -152,15 +153,15 @@ def run_case(values: Mapping[str, float], *, cycle: str = "paper", kind: str = "
     strategy = strategy_from(values, exact=exact_qreq)
     cm = entry.compiled
     over = {k: values[k] for k in entry.plant_names}
-    over.update(_runtime(values))
+    over.update(runtime_parameters(values))
     over.update({f"{_TABLE}.y{i}": w for i, w in enumerate(_set_points(strategy))})
     p = cm.parameter_vector(over)
     res = pog.simulate(cm, (0.0, entry.cycle.duration), initial_state(values, strategy),
                        method=method, rtol=rtol, atol=atol, dt_out=DT_OUT, progress=False,
                        p=p)
-    columns = _columns(res, entry.cycle, values, strategy.engine)
-    return _summary(columns, res, entry.cycle, strategy, entry.plant, kind,
-                    time.perf_counter() - wall0)
+    columns = result_columns(res, entry.cycle, values, strategy.engine)
+    return run_summary(columns, res, entry.cycle, strategy, entry.plant, kind,
+                       time.perf_counter() - wall0)
 
 
 class HewlCase:
@@ -306,7 +307,7 @@ def run_sweep(params: list[str], *, out, samples: int | None = None, seed: int =
                             for r in res.failed]}
     # best.json marks a finished study (hewl sweep will not write into its folder again):
     # it must never look complete before it is
-    files.append(_atomic_write(out / "best.json", json.dumps(summary, indent=2) + "\n"))
+    files.append(atomic_write(out / "best.json", json.dumps(summary, indent=2) + "\n"))
     lines = [f"# HEWL sweep: {kind} model, cycle {cycle!r}", "",
              f"{len(res)} cases ({space.kind}), {len(res.failed)} failed.", "",
              "| metric | best | value | " + " | ".join(space.names) + " |",
@@ -314,7 +315,7 @@ def run_sweep(params: list[str], *, out, samples: int | None = None, seed: int =
     for m, b in best.items():
         lines.append(f"| {m} | {b['best']} | {b['value']:.6g} | " +
                      " | ".join(f"{b['params'][n]:.6g}" for n in space.names) + " |")
-    files.append(_atomic_write(out / "best.md", "\n".join(lines) + "\n"))
+    files.append(atomic_write(out / "best.md", "\n".join(lines) + "\n"))
     if figures and res.ok:
         files += _plots(res, space, out, grid_axes=samples is None)
     return files
@@ -325,6 +326,8 @@ def _plots(res, space, out, *, grid_axes: bool):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+
+    from .figures import save_figure
 
     files = []
     fuel, err = res["fuel_g"], res["speed_rms_error"]
@@ -343,9 +346,7 @@ def _plots(res, space, out, *, grid_axes: bool):
     ax.set_ylabel("fuel (g)")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "fuel_vs_tracking.png", dpi=110)
-    plt.close(fig)
-    files.append(out / "fuel_vs_tracking.png")
+    files.append(save_figure(fig, out / "fuel_vs_tracking.png"))
     if grid_axes and len(space.names) == 2:
         a, b = space.names
         xa = sorted({p[a] for p in space.points})
@@ -359,9 +360,7 @@ def _plots(res, space, out, *, grid_axes: bool):
         ax.set_xlabel(a)
         ax.set_ylabel(b)
         fig.tight_layout()
-        fig.savefig(out / "heatmap_fuel_g.png", dpi=110)
-        plt.close(fig)
-        files.append(out / "heatmap_fuel_g.png")
+        files.append(save_figure(fig, out / "heatmap_fuel_g.png"))
     return files
 
 

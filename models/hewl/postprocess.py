@@ -1,0 +1,154 @@
+"""The post-processing of one HEWL run: the result columns, the fuel and the summary.
+
+:func:`result_columns` turns a :class:`pog.Result` of the closed loop into the columns of
+``results.csv`` (:data:`COLUMNS`, SI units; the machines' torques ``T = K_q I_q`` (N m);
+the fuel rate (g/s) read from the BSFC map at the engine's operating points).
+:func:`run_summary` reduces them to the figures of ``summary.json``: fuel burnt
+``m_f = ∫ ṁ_f dt`` (g), speed tracking errors (m/s), the ``V_dc`` deviation (V), the range
+of ``V_s`` (V), the mode sequence, the ICE's distance from the minimum-consumption path at
+steady state (N m) and the vehicle's energy balance (:func:`vehicle_balance`, J).
+:func:`results_csv` writes the columns as the text of ``results.csv``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+from scipy.integrate import trapezoid
+
+import pog
+
+from .cycle import Cycle
+from .engine import RPM, EngineMaps
+from .strategy import MODES, Strategy
+
+__all__ = ["COLUMNS", "V_DC_NOMINAL", "STEADY_AFTER_S", "result_columns", "run_summary",
+           "vehicle_balance", "mode_sequence", "results_csv"]
+
+#: columns of results.csv, in order (SI units; mode as OPT/REQ/MAX/MIN, fuel_rate in g/s)
+COLUMNS = ("t", "v_des", "v", "gear", "M_v", "F_l", "P_pp", "w_ice_des", "w_ice", "T_ice_des",
+           "T_ice", "w_em1_des", "w_em1", "T_em1_des", "T_em1", "w_em2", "T_em2_des", "T_em2",
+           "w_r", "T_r", "V_s", "V_dc", "mode", "fuel_rate")
+#: the DC bus's nominal voltage (V; the paper's ``V_dc_ref``), from which the summary's
+#: ``V_dc`` deviation is measured
+V_DC_NOMINAL = 750.0
+#: how long a mode must have held for the ICE to count as at steady state (s)
+STEADY_AFTER_S = 2.0
+
+
+def result_columns(res: pog.Result, cyc: Cycle, values: Mapping[str, float],
+                   eng: EngineMaps) -> dict[str, np.ndarray]:
+    """The columns :data:`COLUMNS` of a run ``res`` of the HEWL closed loop on ``cyc``
+    (name → array on the run's output grid, SI; ``mode`` as the integer index of
+    :data:`hewl.strategy.MODES`)."""
+    t = res.t
+    mode_idx = np.rint(res["mode"]).astype(int)
+    Kq1, Kq2 = values["em1.K_q"], values["em2.K_q"]
+    cols = {
+        "t": t, "v_des": res["v_des"], "v": res["tr.v"],
+        "gear": np.asarray(cyc.value("gear", t), dtype=float), "M_v": res["M_v"],
+        "F_l": res["F_l"], "P_pp": res["P_pp"],
+        "w_ice_des": res["w_ice_des"], "w_ice": res["w_ice"],
+        "T_ice_des": res["T_ice_des"], "T_ice": res["T_ice"],
+        "w_em1_des": res["w_em1_des"], "w_em1": res["w_em1"],
+        "T_em1_des": res["T_em1_des"], "T_em1": Kq1 * res["em1.I_q"],
+        "w_em2": res["w_em2"], "T_em2_des": res["T_em2_des"], "T_em2": Kq2 * res["em2.I_q"],
+        "w_r": res["w_r"], "T_r": res["T_r"], "V_s": res["st.V_s"], "V_dc": res["st.V_dc"],
+        "mode": mode_idx,
+    }
+    cols["fuel_rate"] = eng.fuel_rate_v(cols["w_ice"], cols["T_ice"])
+    return cols
+
+
+def mode_sequence(t: np.ndarray, mode: np.ndarray) -> list[list]:
+    """``[[time (s), mode name], ...]``: each mode of the run from the time it is entered."""
+    modes, last = [], None
+    for ti, m in zip(t, mode):
+        if m != last:
+            modes.append([round(float(ti), 4), MODES[m]])
+            last = m
+    return modes
+
+
+def _steady(t: np.ndarray, mode: np.ndarray) -> np.ndarray:
+    """The samples where the mode has held for :data:`STEADY_AFTER_S` seconds."""
+    since = np.zeros_like(t)
+    start = t[0]
+    for i in range(len(t)):
+        if i and mode[i] != mode[i - 1]:
+            start = t[i]
+        since[i] = t[i] - start
+    return since >= STEADY_AFTER_S
+
+
+def run_summary(c: Mapping[str, np.ndarray], res: pog.Result, cyc: Cycle,
+                strategy: Strategy, plant: pog.Model, kind: str,
+                wall: float) -> dict[str, Any]:
+    """The figures of ``summary.json`` from the columns ``c`` of the run ``res`` of the
+    ``kind`` plant ``plant`` on ``cyc`` (module docstring); ``wall`` is the run's wall
+    time (s)."""
+    t = c["t"]
+    err = c["v"] - c["v_des"]
+    fuel_g = float(trapezoid(c["fuel_rate"], t))
+    # ICE on the path at steady state
+    steady = _steady(t, c["mode"])
+    dev = c["T_ice"] - strategy.engine.path_torque(c["w_ice"])
+    lhv = strategy.engine.lhv_J_per_g
+    balance = vehicle_balance(res.energy_balance, fuel_g * lhv)
+    vdc_dev = float(np.max(np.abs(c["V_dc"] - V_DC_NOMINAL)))
+    return {
+        "cycle": cyc.name, "model": kind, "duration_s": float(t[-1] - t[0]),
+        "fuel_g": fuel_g, "fuel_L": fuel_g / strategy.engine.fuel_density_g_per_L,
+        "fuel_energy_J": fuel_g * lhv,
+        "energy_balance_error": balance["relative_error"],
+        "energy_balance": balance,
+        "speed_rms_error": float(np.sqrt(np.mean(err**2))),
+        "speed_max_error": float(np.max(np.abs(err))),
+        "vdc_max_deviation": vdc_dev,
+        "vdc_max_deviation_pct": vdc_dev / V_DC_NOMINAL * 100,
+        "vs_min": float(np.min(c["V_s"])), "vs_max": float(np.max(c["V_s"])),
+        "vs_final": float(c["V_s"][-1]),
+        "modes": mode_sequence(t, c["mode"]),
+        "ice_path_rms_deviation": float(np.sqrt(np.mean(dev[steady]**2))) if steady.any()
+        else None,
+        "ice_path_max_relative_deviation": float(np.max(np.abs(dev[steady]) /
+                                                        strategy.engine.path_torque(
+                                                            c["w_ice"][steady])))
+        if steady.any() else None,
+        "Q_req": {"w_rpm": strategy.Q_req()[0].w / RPM, "T_Nm": strategy.Q_req()[0].T},
+        "wall_time_s": wall,
+        "states": [plant.symbols.get(s, s.name) for s in plant.states],
+    }
+
+
+def vehicle_balance(eb: pog.EnergyBalance, fuel_J: float) -> dict[str, float]:
+    """Energy of the whole vehicle over the run (J): fuel in; engine losses (fuel − shaft
+    work: the engine is a map), stored, dissipated, load and pump energy out. Its closure is
+    the plant's own (``eb``, the POG power balance integrated along the run)."""
+    shaft = float(eb.supplied.get("ice", 0.0))
+    pumps = -float(eb.supplied.get("st.pumps", 0.0))
+    load = -float(eb.supplied.get("tr.load", 0.0))
+    stored = float(sum(eb.stored_change.values()))
+    dissipated = float(sum(eb.dissipated.values()))
+    exchanged = float(sum(eb.exchanged.values()))
+    engine_losses = fuel_J - shaft
+    out = engine_losses + stored + dissipated + pumps + load - exchanged
+    return {"fuel_J": fuel_J, "engine_shaft_J": shaft, "engine_losses_J": engine_losses,
+            "stored_change_J": stored, "dissipated_J": dissipated, "pumps_J": pumps,
+            "load_J": load, "exchanged_J": exchanged, "closure_J": fuel_J - out,
+            "relative_error": (fuel_J - out) / fuel_J if fuel_J else float(eb.relative_error),
+            "plant_relative_error": float(eb.relative_error)}
+
+
+def results_csv(c: Mapping[str, np.ndarray]) -> str:
+    """The text of ``results.csv``: a header of :data:`COLUMNS`, then one line per sample
+    (9 significant digits; ``mode`` by name)."""
+    rows = [",".join(COLUMNS)]
+    for i in range(len(c["t"])):
+        cells = []
+        for k in COLUMNS:
+            v = c[k][i]
+            cells.append(MODES[int(v)] if k == "mode" else f"{float(v):.9g}")
+        rows.append(",".join(cells))
+    return "\n".join(rows) + "\n"
