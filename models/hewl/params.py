@@ -14,6 +14,8 @@ import dataclasses
 import math
 from typing import Iterator, Mapping
 
+from pog.names import suggest
+
 __all__ = ["Param", "PARAMETERS", "defaults", "check_value"]
 
 
@@ -188,10 +190,8 @@ def check_value(name: str, value: float) -> float:
     """``value`` if ``name`` is a parameter and ``value`` lies in its bounds; else ValueError
     naming the parameter, the value and what is valid."""
     if name not in PARAMETERS:
-        import difflib
-        near = difflib.get_close_matches(name, list(PARAMETERS), n=3)
-        raise KeyError(f"unknown parameter {name!r}" +
-                       (f"; did you mean {', '.join(near)}?" if near else ""))
+        raise KeyError(f"unknown parameter {name!r}; " +
+                       suggest(name, PARAMETERS, what="parameters"))
     lo, hi = PARAMETERS[name].bounds
     if not (math.isfinite(value) and lo < value < hi):
         unit = PARAMETERS[name].unit

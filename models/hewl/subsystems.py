@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Mapping, Sequence
 
 import pog
+from pog.names import suggest
 
 from .params import defaults
 
@@ -45,12 +46,9 @@ def _overrides(model_parameters: Mapping[str, pog.Parameter],
     out = {}
     for k, v in items:
         if k not in model_parameters:
-            import difflib
-            near = difflib.get_close_matches(k, list(model_parameters), n=3)
             raise pog.ParameterError(f"--set: unknown parameter {k!r} of this subsystem",
-                                     where=k, hint=("did you mean " + ", ".join(near) + "?")
-                                     if near else "parameters: " +
-                                     ", ".join(sorted(model_parameters)[:20]))
+                                     where=k, hint=suggest(k, model_parameters,
+                                                           what="parameters", shown=20))
         out[k] = to_si(v, where=f"--set {k}") if isinstance(v, str) else float(v)
     return out
 
