@@ -20,7 +20,7 @@ from .blocks import ClosedLoop
 from .simulation import (BatchResult, EnergyBalance, Problem, Result, Scheduled, SolverOptions,
                          ZeroCrossing, simulate, simulate_batch)
 from . import study
-from .study import ModelCase, Study
+from .study import ModelCase, Study, grid, samples
 
 __version__ = "0.1.0"
 
@@ -36,7 +36,7 @@ __all__ = [
     "compile_model", "CompiledModel", "ClosedLoop",
     "simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled",
     "simulate_batch", "BatchResult", "Problem", "SolverOptions",
-    "study", "Study", "ModelCase",
+    "study", "Study", "ModelCase", "grid", "samples",
     "parse_expression", "TIME", "__version__",
     *_errors_all,
 ]

@@ -31,7 +31,7 @@ __all__ = ["CODEGEN_VERSION", "Generated", "generate", "jacobian_entries", "time
 
 #: Bumped whenever the generated code or the cache entry's layout changes, so that old cache
 #: entries are not reused.
-CODEGEN_VERSION = "11"
+CODEGEN_VERSION = "12"
 
 
 def _symbol_map(spec: SystemSpec) -> tuple[dict[sp.Basic, sp.Symbol], dict[str, str]]:
@@ -173,6 +173,12 @@ class _CPrinter:
         from sympy.printing.c import C99CodePrinter
 
         class P(C99CodePrinter):
+            def _print_NumberSymbol(self, e):
+                # pi, E, EulerGamma, ... as literals: the M_PI macros are not C99 (-std=c99
+                # hides them), and sympy's own fallback prints a declaration into the
+                # expression
+                return f"{float(e):.17g}"
+
             def _print_sign(self, e):
                 return f"pog_sign({self._print(e.args[0])})"
 
@@ -193,7 +199,8 @@ class _CPrinter:
                     return f"({s})" if x > 0 else f"(1.0/({s}))"
                 return super()._print_Pow(e)
 
-        self.printer = P()
+        # no math macros (M_SQRT2, M_LN2, ...): plain C99 calls and literals
+        self.printer = P({"math_macros": {}})
 
     def doprint(self, e) -> str:
         return self.printer.doprint(e)
