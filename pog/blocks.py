@@ -26,7 +26,8 @@ import sympy as sp
 
 from .errors import AlgebraicLoopError, SignalError
 from .expr import TIME
-from .graph import _check_name, symbol_for
+from .graph import symbol_for
+from .names import check_name
 
 __all__ = ["ClosedLoop", "Block", "Gain", "Sum", "Saturation", "PI", "FirstOrderLag",
            "RateLimiter", "Lookup1D", "Lookup2D", "TimeTable", "Hysteresis", "StateMachine",
@@ -78,7 +79,7 @@ class Block:
     feedthrough = True
 
     def __init__(self, name: str, inputs: Sequence[str] = (), outputs: Sequence[str] | None = None):
-        self.name = _check_name(name, "block")
+        self.name = check_name(name, "block")
         self.inputs = [inputs] if isinstance(inputs, str) else list(inputs)
         self.outputs = list(outputs) if outputs is not None else [name]
 
@@ -142,7 +143,7 @@ class Expression(Block):
         else:
             local = {}
             for s in inputs:
-                _check_name(s.replace(".", "_"), "formula input")
+                check_name(s.replace(".", "_"), "formula input")
                 local[s.replace(".", "_")] = s
         super().__init__(name, list(local.values()))
         self.local = list(local)
