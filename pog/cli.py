@@ -26,6 +26,8 @@ import traceback
 from typing import Sequence, TextIO
 
 from .errors import ModelError, ModelFileError, ParameterError
+from .io.files import atomic_path, atomic_write
+from .names import suggest
 
 __all__ = ["main", "build_parser"]
 
@@ -90,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def resolve_model(arg: str) -> pathlib.Path:
     """The model file named by ``arg``: an existing path, else a shipped example's name."""
-    from .modelfile import examples, example_path
+    from .io import example_path, examples
     p = pathlib.Path(arg)
     try:
         is_file, exists = p.is_file(), p.exists()
@@ -104,16 +106,14 @@ def resolve_model(arg: str) -> pathlib.Path:
     stem = arg[:-5] if arg.endswith(".toml") else arg
     if "/" not in arg and "\\" not in arg and stem in examples():
         return example_path(stem)
-    from .modelfile import _closest
     raise ModelFileError("no such model file, and no shipped example of that name", file=arg,
-                         hint=_closest(stem, examples(), "examples"))
+                         hint=suggest(stem, examples(), what="examples", shown=15))
 
 
 def load(arg: str, sets: Sequence[str] = ()):
     """Load the model file named by ``arg`` and apply ``--set NAME=VALUE`` overrides."""
-    from .modelfile import load_model
+    from .io import load_model
     from .units import to_si
-    from .modelfile import _closest
     graph = load_model(resolve_model(arg))
     for item in sets:
         name, eq, value = item.partition("=")
@@ -124,8 +124,8 @@ def load(arg: str, sets: Sequence[str] = ()):
                                                                            "--set 'L_a=2 mH'")
         if name not in graph.parameters:
             raise ParameterError(f"--set: unknown parameter {name!r} of model {graph.name!r}",
-                                 where=name, hint=_closest(name, graph.parameters,
-                                                           "parameters"))
+                                 where=name, hint=suggest(name, graph.parameters,
+                                                          what="parameters", shown=15))
         graph.set_value(name, to_si(value, where=f"--set {name}"))
     return graph
 
@@ -140,7 +140,7 @@ def _write(text: str, out: str | None, force: bool, stdout: TextIO) -> None:
     if p.exists() and not force:
         raise _UsageError(f"{out}: the file exists; pass --force to overwrite it")
     try:
-        p.write_text(text, encoding="utf-8")
+        atomic_write(p, text)
     except OSError as exc:
         raise _UsageError(f"{out}: cannot write: {exc.strerror or exc}") from None
 
@@ -151,7 +151,7 @@ def _derive(args, stdout: TextIO) -> int:
         raise _UsageError("--standalone applies to --format latex only")
     if args.out and pathlib.Path(args.out).exists() and not args.force:
         raise _UsageError(f"{args.out}: the file exists; pass --force to overwrite it")
-    from .modelfile import locate_error
+    from .io import locate_error
     path = resolve_model(args.model)
     graph = load(str(path), args.sets)
     try:
@@ -169,7 +169,7 @@ def _derive(args, stdout: TextIO) -> int:
 
 
 def _examples(args, stdout: TextIO) -> int:
-    from .modelfile import examples
+    from .io import examples
     listing = examples()
     width = max((len(n) for n in listing), default=0)
     for name, desc in listing.items():
@@ -187,7 +187,8 @@ def _draw(args, stdout: TextIO) -> int:
     graph = load(args.model, args.sets)
     from .export.draw import draw
     try:
-        draw(graph, args.out, layout=args.layout, show_values=args.show_values)
+        with atomic_path(args.out, suffix=suffix) as tmp:
+            draw(graph, tmp, layout=args.layout, show_values=args.show_values)
     except OSError as exc:
         raise _UsageError(f"{args.out}: cannot write: {exc.strerror or exc}") from None
     stdout.write(f"wrote {args.out}\n")

@@ -15,7 +15,7 @@ import sympy as sp
 import pog
 from pog.cli import main
 from pog.export.draw import draw, layered_layout, to_dot
-from pog.modelfile import example_path, examples, load_model
+from pog.io import example_path, examples, load_model
 
 EXAMPLES = sorted(examples())
 ROOT = pathlib.Path(__file__).resolve().parent.parent

@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 
 import pog
 from pog.cli import main as pog_main
-from pog.modelfile import EXAMPLES_DIR, NODE_TYPES, loads_model
+from pog.io import EXAMPLES_DIR, NODE_TYPES, loads_model
 
 hewl_cli = pytest.importorskip("hewl.cli")
 from hewl.cycle import loads_cycle  # noqa: E402

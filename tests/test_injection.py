@@ -18,7 +18,7 @@ import pytest
 
 import pog
 from pog.cli import main as pog_main
-from pog.modelfile import EXAMPLES_DIR, loads_model
+from pog.io import EXAMPLES_DIR, loads_model
 
 hewl_cli = pytest.importorskip("hewl.cli")
 from hewl.cycle import loads_cycle  # noqa: E402

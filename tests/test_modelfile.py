@@ -1,4 +1,4 @@
-"""Model files (pog.modelfile): the shipped examples against hand derivations, the format's
+"""Model files (pog.io): the shipped examples against hand derivations, the format's
 features (vectors, time-varying readings, composition) and every error kind with its
 position in the file."""
 
@@ -14,7 +14,7 @@ import sympy as sp
 from hypothesis import HealthCheck, given, settings
 
 import pog
-from pog.modelfile import NODE_TYPES, example_path, examples, load_model, loads_model
+from pog.io import NODE_TYPES, example_path, examples, load_model, loads_model
 
 S = sp.Symbol
 EXAMPLES = sorted(examples())
@@ -617,7 +617,7 @@ def test_missing_model_file_is_a_model_file_error(tmp_path):
 
 
 def test_derive_errors_can_be_located_in_the_file(tmp_path):
-    from pog.modelfile import locate_error
+    from pog.io import locate_error
     text = '[nodes.T]\ntype = "effort_source"\n[nodes.J1]\ntype = "inertia"\nJ = 1\n' \
            '[nodes.J2]\ntype = "inertia"\nJ = 2\n[[sections]]\nchain = ["T", "J1", "J2"]\n'
     f = _write(tmp_path / "rigid.toml", text)

@@ -35,7 +35,7 @@ def _hewl_run(cache_dir=None):
 
 def _dc_motor_run():
     import pog
-    from pog.modelfile import example_path, load_model
+    from pog.io import example_path, load_model
 
     m = pog.derive(load_model(example_path("dc_motor")))
     res = pog.simulate(m, (0.0, 0.5), {}, inputs={u: (1.0 if i == 0 else 0.0)

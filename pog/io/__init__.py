@@ -1,6 +1,15 @@
 """Files in and out: model files, source locations in them, the shipped examples, and the
-one atomic file writer that every output of pog and hewl goes through."""
+one atomic file writer that every output of pog and hewl goes through.
+
+:mod:`pog.io.files` (the atomic writer) imports nothing of pog but the standard library, so
+every layer may use it; :mod:`pog.io.modelfile` builds graphs (:mod:`pog.graph`), which in
+turn never import :mod:`pog.io`.
+"""
 
 from .files import atomic_write, atomic_path
+from .modelfile import NODE_TYPES, load_model, loads_model
+from .locations import locate_error
+from .examples import EXAMPLES_DIR, example_path, examples
 
-__all__ = ["atomic_write", "atomic_path"]
+__all__ = ["atomic_write", "atomic_path", "load_model", "loads_model", "locate_error",
+           "NODE_TYPES", "EXAMPLES_DIR", "examples", "example_path"]

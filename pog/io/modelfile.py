@@ -26,8 +26,9 @@ the power sections between them, outputs, and other model files to include::
     [outputs]
     omega_rpm = "omega*30/pi"
 
-Nodes are created in the order they are written, so the state vector ``x`` lists the
-stores' states in file order. Expressions (coefficients, gains, nonlinear functions,
+The node types and the keys each takes are declared by the block classes themselves
+(``model_file``, collected in :data:`pog.graph.NODE_TYPES`). Nodes are created in the order
+they are written, so the state vector ``x`` lists the stores' states in file order. Expressions (coefficients, gains, nonlinear functions,
 outputs) are parsed by :func:`pog.parse_expression` with only the declared names allowed:
 the parameters (a time-varying one as ``name(t)``), every state and input declared by any
 node of the file or of an included file, and the time ``t``. Nothing is ever evaluated.
@@ -40,27 +41,29 @@ joins two open ports into one section.
 Every mistake raises a :class:`pog.ModelFileError` whose message starts with
 ``file:line:column`` (where known) and says what would be valid. Errors that the graph
 layer detects while the file is read keep their class too (a section to a missing node is
-both a ``ModelFileError`` and a ``DanglingSectionError``). The full format is described in
-``docs/model-files.md``.
+both a ``ModelFileError`` and a ``DanglingSectionError``; positions come from
+:mod:`pog.io.locations`). The full format is described in ``docs/model-files.md``.
 """
 
 from __future__ import annotations
 
-import difflib
 import math
 import pathlib
 import re
 import sys
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import sympy as sp
 
-from .errors import (DanglingSectionError, ExpressionError, ModelError, ModelFileError,
-                     UnknownNodeTypeError)
-from .expr import TIME, parse_expression
-from .graph import (Capacitor, Connection, CoulombFriction, Damper, EffortSource, FlowSource,
-                    Graph, Gyrator, Inductor, Inertia, Mass, Node, NonlinearStatic, Port,
-                    QuadraticDrag, Resistor, Spring, Static, Storage, Transformer, symbol_for)
+from ..errors import (DanglingSectionError, ExpressionError, ModelError, ModelFileError,
+                      UnknownNodeTypeError)
+from ..expr import TIME, parse_expression
+from ..graph import (NODE_TYPES, Connection, CoulombFriction, EffortSource, FlowSource, Graph,
+                     Node, NodeFileType, NonlinearStatic, Port, QuadraticDrag, Spring, Static,
+                     Storage, symbol_for)
+from ..names import suggest
+from ..units import to_si
+from .locations import Locator, located_class
 
 try:  # Python >= 3.11
     import tomllib as _toml
@@ -70,11 +73,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     except ModuleNotFoundError:
         _toml = None  # type: ignore[assignment]
 
-__all__ = ["load_model", "loads_model", "locate_error", "NODE_TYPES", "EXAMPLES_DIR",
-           "examples", "example_path"]
-
-#: Folder of the example model files shipped with pog.
-EXAMPLES_DIR = pathlib.Path(__file__).resolve().parent / "examples"
+__all__ = ["load_model", "loads_model", "toml_parser", "NODE_TYPES"]
 
 _TOP_KEYS = ("model", "parameters", "include", "nodes", "sections", "joins", "outputs")
 _MODEL_KEYS = ("name", "description")
@@ -83,6 +82,8 @@ _INCLUDE_KEYS = ("file", "shared", "set")
 _SECTION_KEYS = ("from", "to", "name", "chain")
 _JOIN_KEYS = ("a", "b", "name")
 _READINGS = ("state", "momentum", "energy")
+#: names listed at most in a hint ("valid keys: ...")
+_SHOWN = 15
 
 # A text that starts like a number followed by a unit ("1.2 mH", "5mm"): a quantity, not an
 # expression, when it does not parse as one.
@@ -91,259 +92,12 @@ _QUANTITY = re.compile(r"^\s*[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?\s*[^\
 
 
 # ----------------------------------------------------------------------------------------
-# Node types: which keys each takes
-# ----------------------------------------------------------------------------------------
-
-class _Type:
-    """What a node type accepts: its coefficient key and aliases, and its other keys."""
-
-    def __init__(self, cls: type, coefficient: Sequence[str] = (), keys: Sequence[str] = (),
-                 required: Sequence[str] = (), doc: str = ""):
-        self.cls = cls
-        self.coefficient = tuple(coefficient)  # canonical name first, then aliases
-        self.keys = tuple(keys)
-        self.required = tuple(required)
-        self.doc = doc
-
-    @property
-    def valid_keys(self) -> tuple[str, ...]:
-        return ("type", "description", *self.coefficient, *self.keys)
-
-    def build(self, name: str, coefficient: Any, options: Mapping[str, Any]) -> Node:
-        if coefficient is None:
-            return self.cls(name, **options)
-        return self.cls(name, coefficient, **options)
-
-
-#: Every node type a model file may name, with the keys it accepts.
-NODE_TYPES: dict[str, _Type] = {
-    "storage": _Type(Storage, ("coefficient",),
-                     ("kind", "state", "time_varying"), ("coefficient", "kind"),
-                     "energy store of either kind: coefficient L, kind = 'flow' | 'effort'"),
-    "inertia": _Type(Inertia, ("coefficient", "J"), ("state", "time_varying"),
-                     ("coefficient",), "rotational inertia J (kg m^2), state: angular velocity"),
-    "mass": _Type(Mass, ("coefficient", "M"), ("state", "time_varying"),
-                  ("coefficient",), "mass M (kg), state: velocity"),
-    "inductor": _Type(Inductor, ("coefficient", "L"),
-                      ("state", "time_varying"), ("coefficient",),
-                      "inductance L (H), state: current"),
-    "capacitor": _Type(Capacitor, ("coefficient", "C"),
-                       ("state", "time_varying"), ("coefficient",),
-                       "capacitance C (F), state: voltage"),
-    "spring": _Type(Spring, (), ("stiffness", "K", "compliance", "state",
-                                          "time_varying"), (),
-                    "elastic element: stiffness K (or compliance 1/K), state: force/torque"),
-    "static": _Type(Static, ("coefficient",), ("dim",), ("coefficient",),
-                    "linear static (dissipative) block beta"),
-    "damper": _Type(Damper, ("coefficient", "b"), ("dim",), ("coefficient",),
-                    "linear damper / viscous friction b"),
-    "resistor": _Type(Resistor, ("coefficient", "R"), ("dim",),
-                      ("coefficient",), "resistance (or conductance) R"),
-    "nonlinear": _Type(NonlinearStatic, (), ("function", "input"),
-                       ("function",), "nonlinear static map f(v), v named by input"),
-    "coulomb": _Type(CoulombFriction, ("coefficient", "b"), (),
-                     ("coefficient",), "Coulomb friction b sgn(v)"),
-    "quadratic": _Type(QuadraticDrag, ("coefficient", "b"), (),
-                       ("coefficient",), "quadratic drag b sgn(v) v^2"),
-    "connection": _Type(Connection, ("gain", "K"), ("gyrator",),
-                        ("gain",), "connection block: gain K (out x in), gyrator = true|false"),
-    "transformer": _Type(Transformer, ("gain", "K"), (), ("gain",),
-                         "transformer (gear ratio): keeps the variables' kind"),
-    "gyrator": _Type(Gyrator, ("gain", "K"), (), ("gain",),
-                     "gyrator (motor constant): swaps flow and effort"),
-    "effort_source": _Type(EffortSource, (), ("input", "dim"), (),
-                           "effort source (force, torque, voltage) input"),
-    "flow_source": _Type(FlowSource, (), ("input", "dim"), (),
-                         "flow source (velocity, current) input"),
-    "port": _Type(Port, (), ("dim",), (),
-                  "open section, joined to another graph's port by [[joins]]"),
-}
-
-
-def _closest(name: str, candidates: Iterable[str], what: str = "known") -> str:
-    cands = sorted({str(c) for c in candidates})
-    near = difflib.get_close_matches(str(name), cands, n=3, cutoff=0.6)
-    if near:
-        return "did you mean " + " or ".join(repr(n) for n in near) + "?"
-    if not cands:
-        return f"none is {what}" if what != "known" else "nothing is declared"
-    shown = ", ".join(cands[:15]) + (", ..." if len(cands) > 15 else "")
-    return f"{what}: {shown}"
-
-
-# ----------------------------------------------------------------------------------------
-# Positions in the text (tomllib gives none for valid documents)
-# ----------------------------------------------------------------------------------------
-
-_HEADER = re.compile(r"^\s*(\[\[?)\s*(.+?)\s*(\]\]?)\s*(?:#.*)?$")
-_BARE_KEY = r"[A-Za-z0-9_-]+"
-_KEY_PATH = re.compile(rf"^\s*(?:{_BARE_KEY}|\"[^\"]*\"|'[^']*')"
-                       rf"(?:\s*\.\s*(?:{_BARE_KEY}|\"[^\"]*\"|'[^']*'))*\s*$")
-
-
-def _split_key(text: str) -> tuple[str, ...]:
-    parts, cur, quote = [], "", None
-    for ch in text:
-        if quote:
-            if ch == quote:
-                quote = None
-            else:
-                cur += ch
-        elif ch in "\"'":
-            quote = ch
-        elif ch == ".":
-            parts.append(cur.strip())
-            cur = ""
-        else:
-            cur += ch
-    parts.append(cur.strip())
-    return tuple(parts)
-
-
-class _Locator:
-    """Finds the line (and column) of a table header, a key or a value by scanning the text.
-
-    Only lines outside multi-line arrays and strings are read as headers or keys.
-    """
-
-    def __init__(self, text: str):
-        self.lines = text.splitlines()
-        self.toplevel: list[bool] = []  # line starts outside any bracket / multi-line string
-        self.headers: list[tuple[int, tuple[str, ...], bool]] = []  # (index, path, is_array)
-        depth, in_ml = 0, None
-        for i, line in enumerate(self.lines):
-            top = depth == 0 and in_ml is None
-            self.toplevel.append(top)
-            if top:
-                m = _HEADER.match(line)
-                if m and _KEY_PATH.match(m.group(2)) and len(m.group(1)) == len(m.group(3)):
-                    self.headers.append((i, _split_key(m.group(2)), m.group(1) == "[["))
-                    continue
-            depth, in_ml = self._scan(line, depth, in_ml)
-
-    @staticmethod
-    def _scan(line: str, depth: int, in_ml: str | None) -> tuple[int, str | None]:
-        i, n = 0, len(line)
-        while i < n:
-            if in_ml:
-                j = line.find(in_ml, i)
-                if j < 0:
-                    return depth, in_ml
-                i, in_ml = j + 3, None
-                continue
-            ch = line[i]
-            if ch == "#":
-                break
-            if line.startswith('"""', i) or line.startswith("'''", i):
-                in_ml = line[i:i + 3]
-                i += 3
-                continue
-            if ch in "\"'":
-                j = i + 1
-                while j < n and line[j] != ch:
-                    j += 2 if (ch == '"' and line[j] == "\\") else 1
-                i = j + 1
-                continue
-            if ch in "[{":
-                depth += 1
-            elif ch in "]}":
-                depth = max(0, depth - 1)
-            i += 1
-        return depth, in_ml
-
-    def _region(self, path: tuple[str, ...], index: int | None) -> tuple[int, int] | None:
-        """(first line after the header, end) of table ``path`` (its index-th if an array)."""
-        found = [k for k, (_, p, _) in enumerate(self.headers) if p == path]
-        if not path:
-            end = self.headers[0][0] if self.headers else len(self.lines)
-            return (0, end)
-        if not found:
-            return None
-        k = found[index if index is not None and index < len(found) else 0]
-        start = self.headers[k][0]
-        end = self.headers[k + 1][0] if k + 1 < len(self.headers) else len(self.lines)
-        return (start, end)
-
-    def _key_in(self, lo: int, hi: int, key: str) -> tuple[int, int] | None:
-        pat = re.compile(rf"^(\s*)(?:{re.escape(key)}|\"{re.escape(key)}\"|'{re.escape(key)}')"
-                         r"\s*[=.]")
-        for i in range(lo, hi):
-            if self.toplevel[i]:
-                m = pat.match(self.lines[i])
-                if m:
-                    return i, len(m.group(1))
-        return None
-
-    def locate(self, path: tuple[str, ...], key: str | None = None,
-               index: int | None = None) -> tuple[int | None, int | None]:
-        """1-based (line, column) of ``key`` in table ``path``, or of the table itself."""
-        region = self._region(path, index)
-        if region is not None:
-            lo, hi = region
-            if key is None:
-                if not path:
-                    return None, None
-                return lo + 1, len(self.lines[lo]) - len(self.lines[lo].lstrip()) + 1
-            start = lo + 1 if path else lo
-            hit = self._key_in(start, hi, key)
-            if hit:
-                return hit[0] + 1, hit[1] + 1
-            # a sub-table written as its own header: [path.key] or [path.key.more]
-            n = len(path) + 1
-            sub = [i for i, p, _ in self.headers if p[:n] == (*path, key)]
-            if sub:
-                return sub[0] + 1, 1
-            if path:
-                return lo + 1, 1
-            return None, None
-        if not path:
-            return None, None
-        # the table may be written inline (``La = {type = ...}``) or with dotted keys
-        line, col = self.locate(path[:-1], path[-1])
-        if line is None or key is None:
-            return line, col
-        m = re.search(rf"(?<![A-Za-z0-9_\"']){re.escape(key)}\s*=", self.lines[line - 1])
-        return (line, m.start() + 1) if m else (line, col)
-
-    def find_literal(self, text: str, line: int | None) -> tuple[int, int] | None:
-        """1-based (line, column of the first character inside the quotes) of the string
-        literal ``text``, searched from ``line`` over the next lines of the same statement."""
-        if line is None:
-            return None
-        for quote in ('"', "'"):
-            lit = quote + text + quote
-            for i in range(line - 1, min(len(self.lines), line + 40)):
-                if i > line - 1 and self.toplevel[i] and _HEADER.match(self.lines[i]):
-                    break
-                j = self.lines[i].find(lit)
-                if j >= 0:
-                    return i + 1, j + 2
-        return None
-
-
-# ----------------------------------------------------------------------------------------
-# Errors
-# ----------------------------------------------------------------------------------------
-
-_LOCATED: dict[type, type] = {}
-
-
-def _located_class(cls: type) -> type:
-    """A class that is both a ModelFileError and ``cls`` (e.g. a DanglingSectionError)."""
-    if issubclass(cls, ModelFileError) or not issubclass(cls, ModelError) or cls is ModelError:
-        return ModelFileError
-    if cls not in _LOCATED:
-        _LOCATED[cls] = type(f"ModelFile{cls.__name__}", (ModelFileError, cls),
-                             {"__module__": __name__,
-                              "__doc__": f"A {cls.__name__} found while reading a model file."})
-    return _LOCATED[cls]
-
-
-# ----------------------------------------------------------------------------------------
 # The loader
 # ----------------------------------------------------------------------------------------
 
-def _toml_module():
+def toml_parser():
+    """The TOML parser (``tomllib``, or ``tomli`` on Python 3.10), or a
+    :class:`~pog.errors.ModelFileError` saying how to get one."""
     if _toml is None:  # pragma: no cover - Python 3.10 without tomli
         raise ModelFileError("reading model files needs the TOML parser of Python 3.11+ or the "
                              "'tomli' package on Python 3.10", hint="pip install tomli")
@@ -356,7 +110,7 @@ class _Loader:
         self.source = source
         self.base = base
         self.stack = stack
-        self.loc = _Locator(text)
+        self.loc = Locator(text)
         self.symbols: dict[str, sp.Basic] = {"t": TIME}
 
     # -- errors -----------------------------------------------------------------------
@@ -365,7 +119,7 @@ class _Loader:
               line: int | None = None, column: int | None = None) -> ModelFileError:
         if line is None:
             line, column = self.loc.locate(path, key, index)
-        return _located_class(cls)(message, file=self.source, line=line, column=column,
+        return located_class(cls)(message, file=self.source, line=line, column=column,
                                    hint=hint)
 
     def rewrap(self, exc: ModelError, path: tuple[str, ...] = (), key: str | None = None,
@@ -376,7 +130,7 @@ class _Loader:
 
     # -- entry ------------------------------------------------------------------------
     def load(self) -> Graph:
-        toml = _toml_module()
+        toml = toml_parser()
         try:
             data = toml.loads(self.text)
         except toml.TOMLDecodeError as exc:
@@ -453,7 +207,7 @@ class _Loader:
                    path: tuple[str, ...], what: str, index: int | None = None) -> None:
         for key in table:
             if key not in valid:
-                hint = _closest(key, valid, "valid keys")
+                hint = suggest(key, valid, what="valid keys", shown=_SHOWN)
                 if not hint.startswith("valid"):
                     hint += "; valid keys: " + ", ".join(valid)
                 raise self.error(f"unknown key {key!r} in {what}", path, key, index=index,
@@ -545,7 +299,8 @@ class _Loader:
                 if s not in subgraph.parameters:
                     raise self.error(f"include {prefix!r}: shared parameter {s!r} is not "
                                      f"declared in {rel!r}", path, "shared",
-                                     hint=_closest(s, subgraph.parameters, "its parameters"))
+                                     hint=suggest(s, subgraph.parameters,
+                                                  what="its parameters", shown=_SHOWN))
                 mine = g.parameters.get(s)
                 if mine is not None and mine.value is not None:
                     subgraph.set_value(s, mine.value)
@@ -557,8 +312,8 @@ class _Loader:
                 if pname not in subgraph.parameters:
                     raise self.error(f"include {prefix!r}: set names unknown parameter "
                                      f"{pname!r} of {rel!r}", path, "set",
-                                     hint=_closest(pname, subgraph.parameters,
-                                                   "its parameters"))
+                                     hint=suggest(pname, subgraph.parameters,
+                                                  what="its parameters", shown=_SHOWN))
                 try:
                     subgraph.set_value(pname, value)
                 except ModelError as exc:
@@ -571,7 +326,7 @@ class _Loader:
     # -- nodes ------------------------------------------------------------------------
     def first_pass(self, g: Graph, nodes: Mapping[str, Any]) -> dict:
         """Check every node's type and keys and collect the state and input names."""
-        specs: dict[str, tuple[_Type, dict, list[str]]] = {}
+        specs: dict[str, tuple[NodeFileType, dict, list[str]]] = {}
         owner: dict[str, str] = {}
         for name, table in nodes.items():
             path = ("nodes", name)
@@ -583,7 +338,7 @@ class _Loader:
                                  hint="valid types: " + ", ".join(NODE_TYPES))
             tname = table["type"]
             if not isinstance(tname, str) or tname not in NODE_TYPES:
-                hint = _closest(str(tname), NODE_TYPES, "valid types")
+                hint = suggest(str(tname), NODE_TYPES, what="valid types", shown=_SHOWN)
                 if not hint.startswith("valid"):
                     hint += "; valid types: " + ", ".join(NODE_TYPES)
                 raise self.error(f"node {name!r}: unknown node type {tname!r}", path, "type",
@@ -647,7 +402,7 @@ class _Loader:
                              "dim")
         return d
 
-    def build_node(self, name: str, typ: _Type, table: dict, variables: list[str]) -> Node:
+    def build_node(self, name: str, typ: NodeFileType, table: dict, variables: list[str]) -> Node:
         path = ("nodes", name)
         opts: dict[str, Any] = {}
         desc = table.get("description", "")
@@ -769,7 +524,6 @@ class _Loader:
                 if isinstance(s, sp.core.function.AppliedUndef)}
 
     def quantity(self, value: str, path, key, what, index) -> float:
-        from .units import to_si
         try:
             return to_si(value, where=what)
         except ModelError as exc:
@@ -794,7 +548,7 @@ class _Loader:
         if unknown:
             bad = unknown.group(1)
             cands = [k for k in symbols if k != "t"]
-            near = _closest(bad, cands, "known names")
+            near = suggest(bad, cands, what="known names", shown=_SHOWN)
             hint = (near + " Or declare it under [parameters]" if near.startswith("did")
                     else "declare it under [parameters]; " + near)
             return self.error(f"{what}: unknown name {bad!r} in {value!r}", hint=hint,
@@ -866,7 +620,7 @@ class _Loader:
                         if hit:
                             line, col = hit[0], hit[1] - 1
                         raise self.error(f"section {i + 1} names unknown node {end!r}",
-                                         hint=_closest(end, g.nx.nodes, "nodes"),
+                                         hint=suggest(end, g.nx.nodes, what="nodes", shown=_SHOWN),
                                          cls=DanglingSectionError, line=line, column=col)
                 try:
                     g.connect(a, b, name=name)
@@ -887,7 +641,7 @@ class _Loader:
                 if end not in g:
                     ports = [blk.name for blk in g.blocks if blk.role == "port"]
                     raise self.error(f"join {i + 1} names unknown port {end!r}", path, k,
-                                     index=i, hint=_closest(end, ports, "ports"),
+                                     index=i, hint=suggest(end, ports, what="ports", shown=_SHOWN),
                                      cls=DanglingSectionError)
             name = entry.get("name")
             if name is not None:
@@ -898,7 +652,7 @@ class _Loader:
                 raise self.rewrap(exc, path, None, index=i) from exc
 
 
-def _var_key(typ: _Type) -> str:
+def _var_key(typ: NodeFileType) -> str:
     return "state" if issubclass(typ.cls, Storage) else "input"
 
 
@@ -952,56 +706,3 @@ def load_model(path: str | pathlib.Path) -> Graph:
         raise ModelFileError(f"cannot read the model file: "
                              f"{getattr(exc, 'strerror', None) or exc}", file=str(path)) from None
     return loads_model(text, source=str(path))
-
-
-def examples() -> dict[str, str]:
-    """The example models shipped with pog: ``{name: one-line description}``."""
-    out = {}
-    for f in sorted(EXAMPLES_DIR.glob("*.toml")):
-        try:
-            data = _toml_module().loads(f.read_text(encoding="utf-8"))
-            desc = str(data.get("model", {}).get("description", ""))
-        except Exception as exc:  # a broken example must not break the listing
-            desc = f"(unreadable: {exc})"
-        out[f.stem] = desc.strip().splitlines()[0] if desc.strip() else ""
-    return out
-
-
-def example_path(name: str) -> pathlib.Path:
-    """The path of the shipped example ``name`` (with or without ``.toml``)."""
-    stem = name[:-5] if name.endswith(".toml") else name
-    p = EXAMPLES_DIR / f"{stem}.toml"
-    if "/" in stem or "\\" in stem or not p.is_file():
-        raise ModelFileError(f"no shipped example named {name!r}", file=name,
-                             hint=_closest(stem, examples(), "examples"))
-    return p
-
-
-def locate_error(exc: ModelError, path: str | pathlib.Path) -> ModelError:
-    """``exc`` (raised later, e.g. by :func:`pog.derive` on a graph read from ``path``) with
-    the model file's position of the node it names, when that node is written in the file.
-
-    The result is a :class:`ModelFileError` that is also of ``exc``'s class; ``exc`` itself is
-    returned when it is already located or names no node of the file.
-    """
-    if isinstance(exc, ModelFileError) or not exc.where:
-        return exc
-    try:
-        text = pathlib.Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
-        return exc
-    loc = _Locator(text)
-    for name in (w.strip() for w in str(exc.where).split(",")):
-        if not name:
-            continue
-        line = None
-        if loc._region(("nodes", name), None) is not None:
-            line = loc.locate(("nodes", name))[0]
-        else:
-            region = loc._region(("nodes",), None)
-            hit = loc._key_in(region[0] + 1, region[1], name) if region else None
-            line = hit[0] + 1 if hit else None
-        if line is not None:
-            return _located_class(type(exc))(exc.message, file=str(path), line=line,
-                                             hint=exc.hint)
-    return _located_class(type(exc))(exc.message, file=str(path), hint=exc.hint)
