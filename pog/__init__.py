@@ -12,6 +12,7 @@ from .graph import (EFFORT, FLOW, Capacitor, Connection, CoulombFriction, Damper
                     EffortSource, FlowSource, Graph, Gyrator, Inductor, Inertia, Mass,
                     NonlinearStatic, Node, Parameter, Port, QuadraticDrag, Resistor, Section,
                     Source, Spring, Static, Storage, Transformer, symbol_for)
+from .io import example_path, examples, load_model, loads_model
 from .symbolic import Block, Model, PassivityReport, PowerBalance, derive
 from .reduce import (ReducedModel, ReductionReport, congruence, local_modes, reduce_massless,
                      reduce_rigid, switch_reset)
@@ -33,6 +34,7 @@ __all__ = [
     "Static", "Damper", "Resistor", "NonlinearStatic", "CoulombFriction", "QuadraticDrag",
     "Connection", "Transformer", "Gyrator",
     "Source", "EffortSource", "FlowSource", "Port", "FLOW", "EFFORT", "symbol_for",
+    "load_model", "loads_model", "examples", "example_path",
     "derive", "Model", "Block", "PowerBalance", "PassivityReport",
     "congruence", "reduce_rigid", "reduce_massless", "local_modes", "switch_reset",
     "ReducedModel", "ReductionReport", "GearSet",

@@ -229,7 +229,7 @@ def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = 
     """
     if not isinstance(graph, Graph):
         raise ModelError(f"draw() takes a pog.Graph, not {type(graph).__name__}",
-                         hint="pog.modelfile.load_model(path) gives one")
+                         hint="pog.load_model(path) gives one")
     suffix = None
     if path is not None:
         suffix = pathlib.Path(path).suffix.lower()
