@@ -639,6 +639,36 @@ def test_docs_list_every_node_type_and_key():
                 assert f"`{key}`" in rows[name], (name, key)
 
 
+def test_a_block_class_declares_its_model_file_type_once():
+    """A new block class is in model files by declaring ``model_file``, nowhere else; a
+    subclass that declares none is not, and a type name cannot be taken twice."""
+    from pog.graph import NodeFileType, registry
+    try:
+        class Flywheel(pog.Inertia):
+            type_name = "flywheel"
+            model_file = NodeFileType(coefficient=("coefficient", "J_f"), keys=("state",),
+                                      required=("coefficient",), doc="a flywheel J_f")
+
+        class Unlisted(pog.Inertia):
+            type_name = "unlisted"
+
+        assert NODE_TYPES["flywheel"].cls is Flywheel and Flywheel.model_file.name == "flywheel"
+        assert "unlisted" not in NODE_TYPES and Unlisted.model_file is None
+        with pytest.raises(TypeError, match="already declared by Inertia"):
+            class Again(pog.Inertia):
+                type_name = "inertia"
+                model_file = NodeFileType(coefficient=("J",))
+        g = loads_model('[nodes.T]\ntype = "effort_source"\n[nodes.F]\ntype = "flywheel"\n'
+                        'J_f = 2\nstate = "w"\n[[sections]]\nfrom = "T"\nto = "F"\n')
+        assert isinstance(g.block("F"), Flywheel)
+        assert [str(s) for s in pog.derive(g).states] == ["w"]
+        with pytest.raises(pog.ModelFileError, match="unknown key 'time_varying'"):
+            loads_model('[nodes.F]\ntype = "flywheel"\nJ_f = 2\ntime_varying = "energy"\n')
+    finally:
+        registry._REGISTRY.pop("flywheel", None)
+    assert "flywheel" not in NODE_TYPES
+
+
 # ----------------------------------------------------------------------------------------
 # Robustness: whatever the text, the only exception is a ModelError
 # ----------------------------------------------------------------------------------------

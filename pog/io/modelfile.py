@@ -356,7 +356,7 @@ class _Loader:
                              if req in typ.coefficient and len(typ.coefficient) > 1 else "")
                     raise self.error(f"node {name!r} (type {tname!r}) needs the key "
                                      f"{req!r}{alias}", path, hint=typ.doc)
-            if tname == "spring":
+            if issubclass(typ.cls, Spring):
                 given = [k for k in ("stiffness", "K", "compliance") if k in table]
                 if len(given) != 1:
                     raise self.error(f"node {name!r} (spring) needs exactly one of stiffness "
@@ -378,7 +378,7 @@ class _Loader:
 
     def variable_names(self, name, tname, typ, table, coef_keys) -> list[str]:
         path = ("nodes", name)
-        if typ.cls is Port or issubclass(typ.cls, (Static, NonlinearStatic, Connection)):
+        if issubclass(typ.cls, (Port, Static, NonlinearStatic, Connection)):
             return []
         if issubclass(typ.cls, Storage):
             if "state" in table:
@@ -423,10 +423,10 @@ class _Loader:
                                           "a coefficient vary, declare its parameter with "
                                           "time_varying = true")
                 opts["time_varying"] = tv
-            if cls is Storage:
+            if "kind" in typ.keys:
                 opts["kind"] = self.text_value(table["kind"], path, "kind",
                                                f"node {name!r} kind")
-            if cls is Spring:
+            if issubclass(cls, Spring):
                 if "compliance" in table:
                     opts["compliance"] = self.matrix(table["compliance"], path, "compliance",
                                                      f"node {name!r} compliance", diagonal=True)
@@ -443,7 +443,7 @@ class _Loader:
             d = self.dim(table, path, name)
             if d is not None:
                 opts["dim"] = d
-        elif cls in (CoulombFriction, QuadraticDrag):
+        elif issubclass(cls, (CoulombFriction, QuadraticDrag)):
             coef = self.expression(table[coef_key], path, coef_key,
                                    f"node {name!r} coefficient")
             if sp.Symbol("v") in coef.free_symbols:
@@ -451,7 +451,7 @@ class _Loader:
                 raise self.error(f"node {name!r}: its coefficient may not use a name 'v'",
                                  path, coef_key, hint="rename it, or write the block as "
                                                       "type = \"nonlinear\" with input = ...")
-        elif cls is NonlinearStatic:
+        elif issubclass(cls, NonlinearStatic):
             var = table.get("input", "v")
             var = self.text_value(var, path, "input", f"node {name!r} input")
             if var in self.symbols:
@@ -470,15 +470,15 @@ class _Loader:
         elif issubclass(cls, Connection):
             coef = self.matrix(table[coef_key], path, coef_key, f"node {name!r} gain",
                                diagonal=False)
-            if cls is Connection and "gyrator" in table:
+            if "gyrator" in typ.keys and "gyrator" in table:
                 gy = table["gyrator"]
                 if not isinstance(gy, bool):
                     raise self.error(f"node {name!r}: gyrator must be true or false, not {gy!r}",
                                      path, "gyrator")
                 opts["gyrator"] = gy
-        elif cls in (EffortSource, FlowSource):
+        elif issubclass(cls, (EffortSource, FlowSource)):
             opts["input"] = variables
-        elif cls is Port:
+        elif issubclass(cls, Port):
             d = self.dim(table, path, name)
             if d is not None:
                 opts["dim"] = d
