@@ -1,4 +1,4 @@
-"""Model files (pog.modelfile): the shipped examples against hand derivations, the format's
+"""Model files (pog.io): the shipped examples against hand derivations, the format's
 features (vectors, time-varying readings, composition) and every error kind with its
 position in the file."""
 
@@ -14,7 +14,7 @@ import sympy as sp
 from hypothesis import HealthCheck, given, settings
 
 import pog
-from pog.modelfile import NODE_TYPES, example_path, examples, load_model, loads_model
+from pog.io import NODE_TYPES, example_path, examples, load_model, loads_model
 
 S = sp.Symbol
 EXAMPLES = sorted(examples())
@@ -617,7 +617,7 @@ def test_missing_model_file_is_a_model_file_error(tmp_path):
 
 
 def test_derive_errors_can_be_located_in_the_file(tmp_path):
-    from pog.modelfile import locate_error
+    from pog.io import locate_error
     text = '[nodes.T]\ntype = "effort_source"\n[nodes.J1]\ntype = "inertia"\nJ = 1\n' \
            '[nodes.J2]\ntype = "inertia"\nJ = 2\n[[sections]]\nchain = ["T", "J1", "J2"]\n'
     f = _write(tmp_path / "rigid.toml", text)
@@ -637,6 +637,36 @@ def test_docs_list_every_node_type_and_key():
         for key in typ.valid_keys:
             if key not in ("type", "description"):
                 assert f"`{key}`" in rows[name], (name, key)
+
+
+def test_a_block_class_declares_its_model_file_type_once():
+    """A new block class is in model files by declaring ``model_file``, nowhere else; a
+    subclass that declares none is not, and a type name cannot be taken twice."""
+    from pog.graph import NodeFileType, registry
+    try:
+        class Flywheel(pog.Inertia):
+            type_name = "flywheel"
+            model_file = NodeFileType(coefficient=("coefficient", "J_f"), keys=("state",),
+                                      required=("coefficient",), doc="a flywheel J_f")
+
+        class Unlisted(pog.Inertia):
+            type_name = "unlisted"
+
+        assert NODE_TYPES["flywheel"].cls is Flywheel and Flywheel.model_file.name == "flywheel"
+        assert "unlisted" not in NODE_TYPES and Unlisted.model_file is None
+        with pytest.raises(TypeError, match="already declared by Inertia"):
+            class Again(pog.Inertia):
+                type_name = "inertia"
+                model_file = NodeFileType(coefficient=("J",))
+        g = loads_model('[nodes.T]\ntype = "effort_source"\n[nodes.F]\ntype = "flywheel"\n'
+                        'J_f = 2\nstate = "w"\n[[sections]]\nfrom = "T"\nto = "F"\n')
+        assert isinstance(g.block("F"), Flywheel)
+        assert [str(s) for s in pog.derive(g).states] == ["w"]
+        with pytest.raises(pog.ModelFileError, match="unknown key 'time_varying'"):
+            loads_model('[nodes.F]\ntype = "flywheel"\nJ_f = 2\ntime_varying = "energy"\n')
+    finally:
+        registry._REGISTRY.pop("flywheel", None)
+    assert "flywheel" not in NODE_TYPES
 
 
 # ----------------------------------------------------------------------------------------
