@@ -134,7 +134,8 @@ def test_simulation_core_functions_are_small():
             total = len(positional) + len(f.args.kwonlyargs)
             if length > 80:
                 bad.append(f"{path.name}:{f.lineno} {f.name}: {length} lines")
-            if len(positional) > 8 or (f.name.startswith("_") and total > 8):
+            private = f.name.startswith("_") and not f.name.startswith("__")
+            if len(positional) > 8 or ((private or f.name == "__init__") and total > 8):
                 bad.append(f"{path.name}:{f.lineno} {f.name}: {total} parameters")
     assert not bad, "\n".join(bad)
 
@@ -159,7 +160,7 @@ def _public_callables():
         if inspect.isclass(obj):
             if issubclass(obj, BaseException):
                 continue
-            yield name, obj.__init__
+            yield f"{name}.__init__", obj.__init__
             for attr, member in vars(obj).items():
                 if not attr.startswith("_") and inspect.isfunction(member):
                     yield f"{name}.{attr}", member
@@ -200,13 +201,13 @@ def _calls():
         "Model.to_json": lambda: model.to_json(indentation=2),
         "Model.to_text": lambda: model.to_text(widht=80),
         "Model.to_scipy": lambda: model.to_scipy(discrete=True),
-        "GearSet.carrier": lambda: gs.carrier("c", 1.0, radius=0.1),
-        "GearSet.sun": lambda: gs.sun("s", 1.0, radius=0.1),
-        "GearSet.ring": lambda: gs.ring("r", 1.0, radius=0.1),
-        "GearSet.planet": lambda: gs.planet("p", 1.0, carrier="c", radius=0.1),
-        "GearSet.gear": lambda: gs.gear("g", 1.0, radius=0.1),
+        "GearSet.carrier": lambda: gs.carrier("c", 1.0, radious=0.1),
+        "GearSet.sun": lambda: gs.sun("s", 1.0, radious=0.1),
+        "GearSet.ring": lambda: gs.ring("r", 1.0, radious=0.1),
+        "GearSet.planet": lambda: gs.planet("p", 1.0, carrier="c", radious=0.1),
+        "GearSet.gear": lambda: gs.gear("g", 1.0, radious=0.1),
         "GearSet.reduced": lambda: gs.reduced(simplfy=True),
-        "ClosedLoop.compile": lambda: pog.ClosedLoop("cl", model).compile(backendd="c"),
+        "ClosedLoop.compile": lambda: pog.ClosedLoop(model).compile(backendd="c"),
         "Problem.replace": lambda: pog.Problem.build(_compiled(), (0, 1))
         .replace(rtoll=1e-3),
         "ModelCase.__init__": lambda: pog.ModelCase(_compiled(), (0, 1), {"v": "final:v"},
@@ -221,12 +222,19 @@ def test_every_option_taking_function_refuses_an_unknown_keyword():
     missing = [name for name, f in _public_callables()
                if _takes_any_keyword(f) and name not in calls and name not in KEYWORDS_ARE_DATA]
     assert not missing, f"public callables taking **options with no check here: {missing}"
+    accepted, unnamed = [], []
     for name, call in calls.items():
-        with pytest.raises((TypeError, pog.ModelError)) as info:
+        try:
             call()
-        # the error names the unknown keyword
-        assert re.search(r"typo|indentation|widht|discrete|colour_scheme|radius|simplfy|"
-                         r"backendd|rtoll", str(info.value)), (name, str(info.value))
+        except (TypeError, pog.ModelError) as exc:
+            # the error names the unknown keyword
+            if not re.search(r"typo|indentation|widht|discrete|colour_scheme|radious|simplfy|"
+                             r"backendd|rtoll", str(exc)):
+                unnamed.append(f"{name}: {exc}")
+        else:
+            accepted.append(name)
+    assert not accepted, f"accept an unknown keyword silently: {accepted}"
+    assert not unnamed, "refuse an unknown keyword without naming it:\n" + "\n".join(unnamed)
 
 
 def test_explicit_keywords_are_checked_by_python():

@@ -24,8 +24,11 @@ def cache(tmp_path_factory):
 def _run(model, backend, cache, inputs):
     cm = compile_model(model, backend=backend, cache_dir=cache)
     assert cm.backend == backend and (cm.kernel is not None) == (backend == "c")
-    return pog.simulate(cm, (0.0, 0.01), {}, inputs=inputs, method="Radau", rtol=1e-10,
-                        atol=1e-12, t_eval=np.linspace(0.0, 0.01, 5))
+    # an example may leave a parameter for the user to give (a friction): a small value
+    unset = {k: 1e-3 for k, v in zip(cm.parameter_names, cm.meta["parameter_defaults"])
+             if v is None}
+    return pog.simulate(cm, (0.0, 0.01), {}, inputs=inputs, params=unset, method="Radau",
+                        rtol=1e-10, atol=1e-12, t_eval=np.linspace(0.0, 0.01, 5))
 
 
 @pytest.mark.parametrize("name", pog.examples())

@@ -649,11 +649,14 @@ class GearSet:
                 out.append(k)
         return out
 
-    def reduced(self, keep: Sequence[str] | None = None, **options: Any) -> ReducedModel:
+    def reduced(self, keep: Sequence[str] | None = None, *,
+                values: Mapping[str, float] | None = None, name: str | None = None,
+                simplify: bool | None = None) -> ReducedModel:
         """The rigid model ``K → ∞`` (eq. (4)) keeping the bodies (or states) ``keep`` as
-        independent speeds; see :func:`pog.reduce.reduce_rigid`."""
+        independent speeds; ``values``, ``name`` and ``simplify`` as in
+        :func:`pog.reduce.reduce_rigid`."""
         return reduce_rigid(self.model(), list(self.meshes), keep=self._keep_states(keep),
-                            **options)
+                            values=values, name=name, simplify=simplify)
 
     def degrees_of_freedom(self) -> int:
         """Bodies − rank ``R`` (generic values)."""

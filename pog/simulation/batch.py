@@ -28,6 +28,7 @@ during the run (each refused with :class:`~pog.errors.BatchError`; run those cas
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -131,6 +132,20 @@ class _CaseView:
         return self._b._channel(self._k, name)
 
 
+@dataclasses.dataclass(frozen=True)
+class BatchCases:
+    """What differs from case to case of a batch: the initial states ``x0`` (K, n), the
+    constant inputs ``u`` (K, m) and parameter vectors ``p`` (K, n_p), and how each run
+    ended (``status``, ``errors``, solver ``stats``)."""
+
+    x0: np.ndarray
+    u: np.ndarray
+    p: np.ndarray
+    status: list[str]
+    errors: list[SolverError | None]
+    stats: list[dict]
+
+
 class BatchResult:
     """The ``K`` runs of :func:`simulate_batch` on the common output times :attr:`t` (s).
 
@@ -141,8 +156,11 @@ class BatchResult:
     samples of a failed case after its failure are NaN. ``batch[name]`` is a (K, nt) array
     of a state, input or output; :meth:`case` the full :class:`pog.Result` of one case."""
 
-    def __init__(self, problem: Problem, t, Z, Y, U, P, *, x0, status, errors, stats):
+    def __init__(self, problem: Problem, t: np.ndarray, Z: np.ndarray, Y: np.ndarray,
+                 cases: "BatchCases"):
         cm = problem.compiled
+        U, P, x0 = cases.u, cases.p, cases.x0
+        status, errors, stats = cases.status, cases.errors, cases.stats
         #: the run all cases share (time span, grid, options); the cases differ in x0, p, u
         self.problem = problem
         self.compiled = cm
@@ -423,5 +441,5 @@ def _run_batch(problem: Problem, Z0: np.ndarray, U: np.ndarray, P: np.ndarray) -
         errors.append(rodas.failure(probe, s, float(tend[k]), zend[k, :n].copy(),
                                     max_steps=problem.options.max_steps))
         st_list.append("error")
-    return BatchResult(problem, tg.copy(), Zout, Yout[:, :, :ny], U, P, x0=Z0[:, :n].copy(),
-                       status=st_list, errors=errors, stats=stats)
+    return BatchResult(problem, tg.copy(), Zout, Yout[:, :, :ny],
+                       BatchCases(Z0[:, :n].copy(), U, P, st_list, errors, stats))
