@@ -19,6 +19,8 @@ reset of a piecewise-constant ``T1`` (a gear shift), and :class:`GearSet`
 matrix.
 """
 
+# the function shadows its module's name on the package: `pog.reduce.congruence` is the
+# function, `from pog.reduce.congruence import ReducedModel` still reaches the module
 from .congruence import ReducedModel, ReductionReport, congruence
 from .gears import GearBody, GearSet, GeometryRelation, GeometryWarning, Mesh
 from .massless import reduce_massless

@@ -14,7 +14,7 @@ from ..errors import ReductionError
 __all__ = ["switch_reset"]
 
 
-def switch_reset(T1_minus: Any, T1_plus: Any, L: Any, x1_minus: Any):
+def switch_reset(T1_minus: Any, T1_plus: Any, L: Any, x1_minus: Any) -> tuple[Any, Any]:
     """State reset at a switch of ``T1`` (a gear shift of a rigid driveline).
 
     The impulsive constraint force acts in ``ker T1⁺ᵀ``, so the generalized momentum
