@@ -268,3 +268,19 @@ def test_model_case_refuses_an_unknown_option_naming_the_closest():
     with pytest.raises(pog.ModelError) as info:
         pog.ModelCase(_compiled(), (0, 1), {"v": "final:v"}, rtoll=1e-3)
     assert info.value.where == "rtoll" and "rtol" in str(info.value)
+
+
+def test_no_name_is_both_a_module_and_what_its_package_exports():
+    """``pog.simulate`` is a function, ``pog.simulation`` the package; no package exports a
+    function or class under the name of one of its own modules (where ``import pog.x.y as m``
+    would give the function, not the module)."""
+    clashes = []
+    for init in sorted(POG.rglob("__init__.py")):
+        package = _module_name(init, POG, "pog")
+        mod = importlib.import_module(package)
+        children = {p.stem for p in init.parent.glob("*.py") if p.stem != "__init__"} | \
+            {p.parent.name for p in init.parent.glob("*/__init__.py")}
+        for name in set(getattr(mod, "__all__", [])) & children:
+            if not inspect.ismodule(getattr(mod, name)):
+                clashes.append(f"{package}.{name}")
+    assert not clashes, clashes

@@ -2,7 +2,7 @@
 
 Each pass is a function ``Model → ReducedModel`` with a report:
 
-* :func:`congruence` (:mod:`~pog.reduce.congruence`) — a ``T1`` of the user's choice:
+* :func:`congruence` (:mod:`~pog.reduce.transform`) — a ``T1`` of the user's choice:
   ``L1 = T1ᵀ L T1``, ``A1 = T1ᵀ A T1 − T1ᵀ L Ṫ1``, ``B1 = T1ᵀ B``;
 * :func:`reduce_rigid` (:mod:`~pog.reduce.rigid`) — stiffness ``K → ∞`` of chosen elastic
   elements (or of every one whose :func:`local_modes` lies above a frequency): the spring rows
@@ -19,9 +19,7 @@ reset of a piecewise-constant ``T1`` (a gear shift), and :class:`GearSet`
 matrix.
 """
 
-# the function shadows its module's name on the package: `pog.reduce.congruence` is the
-# function, `from pog.reduce.congruence import ReducedModel` still reaches the module
-from .congruence import ReducedModel, ReductionReport, congruence
+from .transform import ReducedModel, ReductionReport, congruence
 from .gears import GearBody, GearSet, GeometryRelation, GeometryWarning, Mesh
 from .massless import reduce_massless
 from .rigid import local_modes, reduce_rigid

@@ -7,7 +7,7 @@ states they tie); in each, the independent states ``w_I`` are chosen (a greedy c
 by priority, or the user's ``keep``, with rank checks that name what is dependent), the
 others are solved for exactly, ``w_D = −R_D⁻¹ R_I w_I``, by sparse Gauss–Jordan elimination,
 and ``R Q1 = 0`` is verified. The result ``x = T1 x1``, ``T1 = [Q1; 0]``, goes through the
-congruence (:mod:`pog.reduce.congruence`); the constraint forces of the removed elements
+congruence (:mod:`pog.reduce.transform`); the constraint forces of the removed elements
 are computed on first use from the dependent rows of the body equations.
 """
 
@@ -23,7 +23,7 @@ from ..expr import TIME
 from ..graph import EFFORT, FLOW
 from ..names import suggest
 from ..symbolic import Model, StateSlot
-from .congruence import (SIMPLIFY_LIMIT, ReducedModel, ReductionReport, Rows, _apply, _display,
+from .transform import (SIMPLIFY_LIMIT, ReducedModel, ReductionReport, Rows, _apply, _display,
                          _Point, _rows, _sparse, _state_index, _tidy_ratio, _times)
 
 __all__: list[str] = []

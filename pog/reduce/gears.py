@@ -43,7 +43,7 @@ from ..expr import parse_expression
 from ..graph import Damper, EffortSource, Graph, Inertia, Parameter, Spring, Transformer
 from ..names import suggest
 from ..symbolic import Model, derive
-from .congruence import ReducedModel
+from .transform import ReducedModel
 from .rigid import reduce_rigid
 
 __all__ = ["GearSet", "GearBody", "Mesh", "GeometryRelation", "GeometryWarning"]

@@ -12,7 +12,7 @@ from typing import Mapping, Sequence
 import sympy as sp
 
 from ..symbolic import Model
-from .congruence import ReducedModel
+from .transform import ReducedModel
 from .engine import _constrain, _resolve_elements
 
 __all__ = ["reduce_massless"]

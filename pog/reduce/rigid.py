@@ -16,7 +16,7 @@ import sympy as sp
 from ..errors import ReductionError
 from ..expr import TIME
 from ..symbolic import Model
-from .congruence import ReducedModel, _display, _rows, _undefs
+from .transform import ReducedModel, _display, _rows, _undefs
 from .engine import _constrain, _is_elastic, _numeric_values, _resolve_elements
 
 __all__ = ["reduce_rigid", "local_modes"]

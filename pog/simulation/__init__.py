@@ -9,7 +9,7 @@ The pieces, each in its own module:
 * :mod:`~pog.simulation.events`: :class:`ZeroCrossing`, :class:`Scheduled` and the one
   :class:`EventHandler` that implements resets, terminal events, the control blocks'
   discrete updates, the schedule and storm detection for every solver;
-* the solvers, one module per family behind one interface (:mod:`~pog.simulation.run`):
+* the solvers, one module per family behind one interface (:mod:`~pog.simulation.driver`):
   :mod:`~pog.simulation.rodas` (compiled Rodas4), :mod:`~pog.simulation.scipy_ivp`
   (scipy's Radau, BDF, LSODA, RK45), :mod:`~pog.simulation.trapezoidal` (fixed step);
 * :mod:`~pog.simulation.result`: :class:`Result`, :class:`EnergyBalance`;
@@ -25,7 +25,7 @@ from .events import EventHandler, EventRecord, Scheduled, ZeroCrossing
 from .problem import METHODS, OPTIONS, Problem, SolverOptions, check_options, initial_state
 from .result import EnergyBalance, Result
 from .registry import SOLVERS, register_solver
-from .run import run, simulate
+from .driver import run, simulate
 
 __all__ = ["simulate", "run", "register_solver", "Problem", "SolverOptions", "METHODS", "OPTIONS", "SOLVERS",
            "check_options", "initial_state", "Result", "EnergyBalance", "ZeroCrossing",

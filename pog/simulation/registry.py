@@ -1,7 +1,7 @@
 """The solver registry: integration method name → solver function.
 
 A solver is a function ``run(problem, handler, out, progress) -> stats`` (see
-:mod:`pog.simulation.run`). The built-in ones are registered when :mod:`pog.simulation` is
+:mod:`pog.simulation.driver`). The built-in ones are registered when :mod:`pog.simulation` is
 imported; :func:`register_solver` adds another, which ``method=`` then accepts everywhere.
 """
 
