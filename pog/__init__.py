@@ -17,7 +17,11 @@ from .symbolic import Model, PassivityReport, PowerBalance, StateSlot, derive
 from .reduce import (GearSet, ReducedModel, ReductionReport, congruence, local_modes,
                      reduce_massless, reduce_rigid, switch_reset)
 from .compile import CompiledModel, compile_model
-from .blocks import ClosedLoop
+from .blocks import (PI, ClosedLoop, Constant, Expression, FirstOrderLag, Gain, Hysteresis,
+                     Lookup1D, Lookup2D, RateLimiter, Saturation, ScheduledSwitch, StateMachine,
+                     Sum, TimeTable)
+from .export import model_from_json, to_control, to_json, to_latex, to_scipy, to_text
+from .units import parse_quantity, to_si, unit_factor
 from .simulation import (BatchResult, EnergyBalance, Problem, Result, Scheduled, SolverOptions,
                          ZeroCrossing, simulate, simulate_batch)
 from . import study
@@ -35,7 +39,12 @@ __all__ = [
     "derive", "Model", "StateSlot", "PowerBalance", "PassivityReport",
     "congruence", "reduce_rigid", "reduce_massless", "local_modes", "switch_reset",
     "ReducedModel", "ReductionReport", "GearSet",
-    "compile_model", "CompiledModel", "ClosedLoop",
+    "compile_model", "CompiledModel",
+    "ClosedLoop", "Gain", "Sum", "Saturation", "PI", "FirstOrderLag", "RateLimiter",
+    "Lookup1D", "Lookup2D", "TimeTable", "Hysteresis", "StateMachine", "ScheduledSwitch",
+    "Constant", "Expression",
+    "to_latex", "to_json", "to_text", "to_scipy", "to_control", "model_from_json",
+    "parse_quantity", "to_si", "unit_factor",
     "simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled",
     "simulate_batch", "BatchResult", "Problem", "SolverOptions",
     "study", "Study", "ModelCase", "grid", "samples",
