@@ -16,7 +16,7 @@ import pytest
 import pog
 from canned import msd_graph as _msd
 from pog.compile import compile_model, find_c_compiler
-from pog.errors import SimulationInterruptedError, SolverError
+from pog.errors import ParameterError, SimulationInterruptedError, SolverError
 from pog.simulation import Result, ZeroCrossing, simulate
 
 M, K, B = 2.0, 50.0, 0.3
@@ -222,3 +222,37 @@ def test_sweep_folder_resumes_unfinished_and_keeps_finished_studies(tmp_path, ca
     assert other.name == "sw-2" and not other.exists()
     assert "--force" in capsys.readouterr().err
     assert hewl_cli.sweep_folder(str(target), force=True) == target
+
+
+# -- new values given at run time meet the checks derive made (issue: M = −2 ran) ---------------
+
+@pytest.mark.parametrize("backend", ["numpy", "c"])
+@pytest.mark.parametrize("bad,element", [({"M": -2.0}, "m"), ({"M": 0.0}, "m"),
+                                         ({"b": -0.3}, "d")])
+def test_run_time_values_that_break_the_physics_are_refused(bad, element, backend, tmp_path):
+    """A zero or negative mass and a negative damper are refused by derive; given as
+    overrides at run time (params or a parameter vector) they are refused too, naming the
+    element, on every solver and in a batch."""
+    from canned import msd_graph
+    if backend == "c" and find_c_compiler() is None:
+        pytest.skip("no C compiler")
+    cm = compile_model(pog.derive(msd_graph()), backend=backend, cache_dir=tmp_path)
+    inputs = {k: 0.0 for k in cm.input_names}
+    for method in ("auto", "Radau", "fixed-trapezoidal"):
+        with pytest.raises(ParameterError) as info:
+            simulate(cm, (0, 1), {"v": 1.0}, inputs=inputs, params=bad, method=method, dt=1e-3)
+        assert info.value.where == element
+    with pytest.raises(ParameterError) as info:
+        simulate(cm, (0, 1), {"v": 1.0}, inputs=inputs, p=cm.parameter_vector(bad))
+    assert info.value.where == element
+    if backend == "c":
+        with pytest.raises(ParameterError, match="case 1"):
+            pog.simulate_batch(cm, (0, 1), [{}, bad], inputs=inputs, dt_out=0.1)
+
+
+def test_valid_run_time_values_still_run(tmp_path):
+    from canned import msd_graph
+    cm = compile_model(pog.derive(msd_graph()), backend="numpy", cache_dir=tmp_path)
+    r = simulate(cm, (0, 1), {"v": 1.0}, inputs={k: 0.0 for k in cm.input_names},
+                 params={"M": 3.0, "b": 0.0})
+    assert r.energy_balance.relative_error < 1e-6

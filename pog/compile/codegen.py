@@ -31,7 +31,7 @@ __all__ = ["CODEGEN_VERSION", "Generated", "generate", "jacobian_entries", "time
 
 #: Bumped whenever the generated code or the cache entry's layout changes, so that old cache
 #: entries are not reused.
-CODEGEN_VERSION = "12"
+CODEGEN_VERSION = "13"
 
 
 def _symbol_map(spec: SystemSpec) -> tuple[dict[sp.Basic, sp.Symbol], dict[str, str]]:
@@ -382,6 +382,24 @@ def _structure(spec: SystemSpec, g: _Groups, mapping, Lr, Lc) -> dict:
         L_runtime=[i for i, s in enumerate(spec.runtime_symbols) if mapping[s] in L_syms])
 
 
+def _quadratic_dissipation(spec: SystemSpec) -> list[bool]:
+    """For each power: whether it is a dissipation that is a quadratic form ``zᵀ R z`` of the
+    states and inputs ``z`` (a linear static element). Such a power must be ≥ 0 for every
+    ``z``, which the run-time check of new parameter values probes."""
+    z = [*spec.states, *spec.inputs]
+    out = []
+    for kind, e in spec.powers.values():
+        quadratic = False
+        if kind == "dissipation" and sp.count_ops(e) <= 400:  # a linear element's is small
+            try:
+                poly = sp.Poly(sp.expand(e), *z)
+                quadratic = poly.is_homogeneous and poly.total_degree() == 2
+            except (sp.PolynomialError, sp.GeneratorsNeeded, ValueError):
+                quadratic = False
+        out.append(bool(quadratic))
+    return out
+
+
 def generate(spec: SystemSpec, key: str, want_c: bool) -> Generated:
     """The generated Python source (always), the C source (when ``want_c``) and the
     metadata of ``spec``, whose structure key is ``key``."""
@@ -422,6 +440,7 @@ def generate(spec: SystemSpec, key: str, want_c: bool) -> Generated:
         energy_names=list(spec.energies), event_names=list(spec.events),
         jac_rows=jr, jac_cols=jc, L_rows=Lr, L_cols=Lc,
         block_states={k: list(v) for k, v in spec.block_states.items()},
-        discrete=spec.discrete_json(), dt_symbolic=dt_exprs is not None, **flags)
+        discrete=spec.discrete_json(), dt_symbolic=dt_exprs is not None,
+        quadratic_dissipation=_quadratic_dissipation(spec), **flags)
     _CSE_MEMO.clear()
     return Generated(key, meta, py_source, c_source)

@@ -36,7 +36,7 @@ import numpy as np
 from ..errors import BatchError, ParameterError, SignalError, SolverError
 from . import rodas
 from .diagnostics import Probe
-from .problem import Problem, Signals, initial_state
+from .problem import Problem, Signals, check_physics, initial_state
 from .result import Result, make_result
 
 __all__ = ["simulate_batch", "BatchResult", "BATCH_OPTIONS", "check_batchable"]
@@ -303,6 +303,14 @@ def simulate_batch(model, t_span: tuple[float, float],
                             max_steps=max_steps, max_events=max_events)
     if P is None:
         P = np.repeat(problem.p[None, :], K, axis=0)
+    else:  # new values: the physical checks of derive, case by case
+        w0 = problem.signals.w_of(problem.w0, problem.t0)
+        for k, pk in enumerate(P):
+            try:
+                check_physics(cm, pk, w0, problem.t0, U[min(k, len(U) - 1)])
+            except ParameterError as exc:
+                raise ParameterError(f"case {k}: {exc.message}", where=exc.where,
+                                     hint=exc.hint) from None
     if U.shape[0] != K:
         U = np.repeat(U[:1], K, axis=0)
     Z0 = np.zeros((K, problem.n + problem.npw))

@@ -24,7 +24,7 @@ from .events import Scheduled, ZeroCrossing
 from .registry import methods
 
 __all__ = ["Problem", "SolverOptions", "Signals", "METHODS", "OPTIONS", "initial_state",
-           "output_grid", "time_span", "check_options", "time_derivative"]
+           "output_grid", "time_span", "check_options", "time_derivative", "check_physics"]
 
 #: the built-in integration methods of :func:`pog.simulate` (:func:`methods` adds the
 #: registered ones)
@@ -360,6 +360,8 @@ class Problem:
             w0[k] = v
         signals = Signals(u_of, u_const, tuple((*compiled.time_varying[k], f)
                                                for k, f in tv.items()))
+        if p is not None or const or tv:  # derive checked the model's own values
+            check_physics(compiled, pv, signals.w_of(w0, t0), t0, signals.u_of(t0))
         grid = output_grid(t0, t1, t_eval, dt_out)
         if options.method == "fixed-trapezoidal":
             _check_fixed_step(t0, t1, options)
@@ -370,6 +372,52 @@ class Problem:
     def replace(self, **changes: Any) -> "Problem":
         """A copy with some fields changed (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)
+
+
+def check_physics(compiled: Any, p: np.ndarray, w: np.ndarray, t: float,
+                  u: np.ndarray, samples: int = 16) -> None:
+    """The checks ``derive`` makes of a model's values, for new values given at run time:
+    every energy store's block of ``L(t)`` is symmetric positive definite (no zero or
+    negative mass, inertia, inductance, capacitance or compliance), and every linear
+    dissipative element dissipates, ``P = zᵀ R z ≥ 0``, probed at ``samples`` random states
+    and inputs ``z``. Raises :class:`~pog.errors.ParameterError` naming the element."""
+    L = compiled.L(t, p, w)
+    if hasattr(L, "toarray"):
+        L = L.tocsr()
+    for name, (a, b) in compiled.block_states.items():
+        block = L[a:b, a:b]
+        block = np.asarray(block.toarray() if hasattr(block, "toarray") else block, dtype=float)
+        sym = 0.5 * (block + block.T)
+        finite = bool(np.isfinite(sym).all())
+        smallest = float(np.linalg.eigvalsh(sym).min()) if finite and sym.size else 1.0
+        if not finite or smallest <= 0.0:
+            shown = np.array2string(block, precision=6, separator=", ")
+            raise ParameterError(f"element {name!r}: its energy coefficient is "
+                                 f"{shown} at t = {t:g} s, not positive", where=name,
+                                 hint="masses, inertias, inductances, capacitances and "
+                                      "compliances must be > 0; check the values given in "
+                                      "params or p")
+    quadratic = compiled.meta.get("quadratic_dissipation") or []
+    which = [i for i, q in enumerate(quadratic) if q]
+    if not which:
+        return
+    rng = np.random.default_rng(0)
+    n, m = compiled.n, len(compiled.input_names)
+    X = rng.standard_normal((n, samples))
+    U = np.asarray(u, dtype=float).reshape(m, 1) + rng.standard_normal((m, samples))
+    W = np.repeat(np.asarray(w, dtype=float).reshape(-1, 1), samples, axis=1)
+    with np.errstate(all="ignore"):
+        P = np.broadcast_to(compiled.powers(np.full(samples, t), X, U, p, W),
+                            (len(compiled.power_names), samples))
+    for i in which:
+        worst = float(np.min(P[i]))
+        if worst < -1e-9 * max(1.0, float(np.max(np.abs(P[i])))):
+            name = compiled.power_names[i][2:]
+            raise ParameterError(f"element {name!r} is not dissipative with these values: "
+                                 f"its power is {worst:.6g} W at a state", where=name,
+                                 hint="a damping, resistance or friction coefficient must be "
+                                      "≥ 0, a negative one is a source in disguise; check "
+                                      "the values given in params or p")
 
 
 def _check_fixed_step(t0: float, t1: float, options: SolverOptions) -> None:
