@@ -332,3 +332,37 @@ def test_energy_balance_covers_the_whole_run_when_the_output_starts_late(backend
 def _has_cc() -> bool:
     from pog.compile import find_c_compiler
     return find_c_compiler() is not None
+
+
+def test_energy_an_event_adds_is_booked(cache):
+    """A state reset adds stored energy with no power flowing: the kick v → v + 1 of the RC
+    circuit at t = 1 s adds ½ C ((v + 1)² − v²); the balance books it under the event's
+    name and closes."""
+    cm = compile_model(pog.derive(rc_graph()), backend="numpy", cache_dir=cache)
+    kick = Scheduled("kick", [1.0], reset=lambda t, x: {"v": x["v"] + 1.0})
+    r = simulate(cm, (0, 2), {"v": 2.0}, events=[kick], rtol=1e-10, atol=1e-12)
+    v = 2.0 * math.exp(-1.0)  # just before the kick
+    assert r.energy_balance.at_events["kick"] == pytest.approx(0.25 * ((v + 1) ** 2 - v ** 2),
+                                                               rel=1e-7)
+    assert r.energy_balance.relative_error < 1e-7
+
+
+@pytest.mark.parametrize("backend", ["numpy", "c"])
+def test_a_mass_step_is_booked_as_energy_at_the_event(backend, cache):
+    """A vehicle of mass M_v(t) switched from 1 t to 5 t at t = 1 s (the 'state' reading:
+    v is continuous) coasting at 2 m/s: the stored energy jumps by ½ ΔM v² = 8 kJ with no
+    power flowing. Before, that was the balance's closure error; now it is its own term."""
+    if backend == "c" and not _has_cc():
+        pytest.skip("no C compiler")
+    g = pog.Graph("vehicle")
+    g.parameter("M_v", time_varying=True)
+    g.add(pog.EffortSource("F", input="F_t"), pog.Mass("M", "M_v", state="v"))
+    g.chain("F", "M")
+    loop = pog.ClosedLoop(pog.derive(g))
+    loop.add(pog.ScheduledSwitch("mass", [1.0], [5000.0], initial=1000.0))
+    loop.drive("M_v", "mass")
+    cm = compile_model(loop, backend=backend, cache_dir=cache)
+    r = simulate(cm, (0, 2), {"v": 2.0}, inputs={"F_t": 0.0}, rtol=1e-10, atol=1e-12)
+    assert r["v"][-1] == pytest.approx(2.0, rel=1e-12)
+    assert r.energy_balance.at_events["mass"] == pytest.approx(0.5 * 4000.0 * 4.0, rel=1e-9)
+    assert r.energy_balance.relative_error < 1e-9

@@ -118,7 +118,7 @@ def _result(problem: Problem, handler: EventHandler, out: Trajectory, stats: dic
                             handler.w)
     if problem.options.method == "fixed-trapezoidal" and problem.grid is not None:
         T, X, Q, W = resample(T, X, Q, W, problem.grid)
-    return make_result(problem, T, X, Q, W, handler.records, stats)
+    return make_result(problem, T, X, Q, W, handler.records, stats, handler.jumps)
 
 
 def _interrupted(problem: Problem, handler: EventHandler, out: Trajectory,

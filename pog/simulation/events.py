@@ -165,6 +165,10 @@ class EventHandler:
                            for d in cm.discrete_events]
         self.n_user = len(user)
         self.schedule = self._schedule(problem)
+        #: the stored energy an event added (J) by event name: a reset of the state or a
+        #: discrete change of a coefficient (a mass step) moves E with no power flowing
+        self.jumps: dict[str, float] = {}
+        self._book = bool(problem.energy) and len(cm.energy_names) > 0
         self.diagnose: Callable[[float, np.ndarray], Mapping[str, float]] = \
             lambda t, x: {}
 
@@ -223,6 +227,26 @@ class EventHandler:
             return g0 > 0 >= g1
         return (g0 < 0 <= g1) or (g0 > 0 >= g1)
 
+    def stored_energy(self, t: float, x: np.ndarray) -> float:
+        """``E(t, x)``, the energy in every store with the current discrete values (J)."""
+        cm, m = self.compiled, len(self.compiled.input_names)
+        E = cm.energies(np.array([t]), np.asarray(x, dtype=float).reshape(-1, 1),
+                        np.asarray(self.u_of(t), dtype=float).reshape(m, 1), self.problem.p,
+                        np.asarray(self.w_of(t), dtype=float).reshape(-1, 1))
+        return float(np.sum(E))
+
+    def _booked(self, name: str, t: float, x: np.ndarray, act: Callable[[], np.ndarray]
+                ) -> np.ndarray:
+        """Do ``act`` (returns the new state) and book the change of stored energy it made."""
+        if not self._book:
+            return act()
+        before = self.stored_energy(t, x)
+        x_new = act()
+        jump = self.stored_energy(t, x_new) - before
+        if jump != 0.0:
+            self.jumps[name] = self.jumps.get(name, 0.0) + jump
+        return x_new
+
     def record(self, name: str, t: float, x: np.ndarray) -> None:
         self.records.append(EventRecord(name, float(t), NamedStates(x, self.index).as_dict()))
 
@@ -238,14 +262,20 @@ class EventHandler:
         c = self.crossings[k]
         self.record(c.name, t, x)
         if c.user is not None:
-            if c.user.reset is not None:
-                x = self.reset(c.user, t, x)
-            elif c.user.terminal:  # terminal, no reset: the run ends here
+            user = c.user
+            if user.reset is not None:
+                x = self._booked(c.name, t, x, lambda: self.reset(user, t, x))
+            elif user.terminal:  # terminal, no reset: the run ends here
                 return x, True
         else:
-            self.assign(c.block.set)
+            block = c.block
+            x = self._booked(c.name, t, x, lambda: self._assigned(block.set, x))
         self.check_storm(t, x)
         return x, False
+
+    def _assigned(self, values: Mapping[int, float], x: np.ndarray) -> np.ndarray:
+        self.assign(values)
+        return x
 
     # -- scheduled times ---------------------------------------------------------------------
     def fire_scheduled(self, entry: ScheduleEntry, x: np.ndarray,
@@ -255,10 +285,10 @@ class EventHandler:
         returns the state to go on from."""
         t = entry.time if at is None else float(at)
         self.record(entry.name, t, x)
-        if entry.user is not None:
-            return self.reset(entry.user, t, x)
-        self.assign(entry.sets or {})
-        return x
+        user = entry.user
+        if user is not None:
+            return self._booked(entry.name, t, x, lambda: self.reset(user, t, x))
+        return self._booked(entry.name, t, x, lambda: self._assigned(entry.sets or {}, x))
 
     # -- what events do ----------------------------------------------------------------------
     def assign(self, values: Mapping[int, float]) -> None:

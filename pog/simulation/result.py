@@ -30,8 +30,10 @@ class EnergyBalance:
     ``supplied`` (by the sources), ``dissipated`` and ``exchanged`` (taken in through
     time-varying energy coefficients ``L(t)``, :meth:`pog.Model.power_balance`) are per
     element (J); ``stored_change`` is ``E(t_end) − E(t_0)`` per store (J). ``error`` is
-    ``Σ supplied + Σ exchanged − ΔE − Σ dissipated`` and ``relative_error`` divides it by
-    the largest of the terms.
+    ``Σ supplied + Σ exchanged + Σ at_events − ΔE − Σ dissipated`` and ``relative_error``
+    divides it by the largest of the terms. ``at_events`` is the stored energy events added,
+    by event name (J): a state reset, or a coefficient switched at an event (a mass step:
+    ``½ ΔM v²`` with no power flowing).
     """
 
     supplied: Mapping[str, float]
@@ -40,11 +42,13 @@ class EnergyBalance:
     stored_change: Mapping[str, float]
     error: float
     relative_error: float
+    at_events: Mapping[str, float] = dataclasses.field(default_factory=dict)
 
     def __str__(self) -> str:
         rows = [f"  supplied   {k:>20s}: {v: .9g} J" for k, v in self.supplied.items()]
         rows += [f"  dissipated {k:>20s}: {v: .9g} J" for k, v in self.dissipated.items()]
         rows += [f"  exchanged  {k:>20s}: {v: .9g} J" for k, v in self.exchanged.items()]
+        rows += [f"  at events  {k:>20s}: {v: .9g} J" for k, v in self.at_events.items()]
         rows += [f"  ΔE         {k:>20s}: {v: .9g} J" for k, v in self.stored_change.items()]
         rows.append(f"  closure error: {self.error:.3g} J (relative {self.relative_error:.3g})")
         return "energy balance\n" + "\n".join(rows)
@@ -210,10 +214,10 @@ def _sampled(f: Callable[[float], np.ndarray], T: np.ndarray, rows: int,
 
 def make_result(problem: Any, T: np.ndarray, X: np.ndarray, Q: np.ndarray,
                 history: np.ndarray | None, records: Sequence[EventRecord],
-                stats: Mapping[str, Any]) -> Result:
+                stats: Mapping[str, Any], jumps: Mapping[str, float] | None = None) -> Result:
     """The :class:`Result` of ``problem`` from its samples: ``T`` (N,) s, states ``X``
-    (n, N), power integrals ``Q`` (npw, N) from ``t0``, and ``history`` the discrete
-    run-time values during each sample (nw, N)."""
+    (n, N), power integrals ``Q`` (npw, N) from ``t0``, ``history`` the discrete run-time
+    values during each sample (nw, N), and ``jumps`` the stored energy added at events (J)."""
     cm = problem.compiled
     sig = problem.signals
     p = problem.p
@@ -262,7 +266,7 @@ def make_result(problem: Any, T: np.ndarray, X: np.ndarray, Q: np.ndarray,
                              (len(cm.energy_names), 1))[:, 0]
     else:
         E0 = E[:, 0]
-    balance = _balance(cm, Q, E, E0, channels) if problem.energy else None
+    balance = _balance(cm, Q, E, E0, channels, dict(jumps or {})) if problem.energy else None
     return Result(np.asarray(T, dtype=float), channels, energy_balance=balance,
                   events=records, stats=stats, state_names=cm.state_names)
 
@@ -276,7 +280,7 @@ def _evaluate(cm: Any, which: int, vectorised, T, X, U, p, W) -> np.ndarray:
 
 
 def _balance(cm: Any, Q: np.ndarray, E: np.ndarray, E0: np.ndarray,
-             channels: dict[str, np.ndarray]) -> EnergyBalance | None:
+             channels: dict[str, np.ndarray], jumps: dict[str, float]) -> EnergyBalance | None:
     """The energy balance of the whole run, ``[t0, t_end]``, and the running integrals
     ``W_*`` (J) from ``t0``: the power integrals ``Q`` start at 0 at ``t0`` (whatever the
     first output time), and ``E0`` are the stored energies at ``t0``."""
@@ -289,13 +293,15 @@ def _balance(cm: Any, Q: np.ndarray, E: np.ndarray, E0: np.ndarray,
         for i, (name, kind) in enumerate(zip(cm.power_names, cm.power_kinds)):
             terms[kind][name[2:]] = float(Q[i, -1])
         sup, dis, exc = terms["supply"], terms["dissipation"], terms["exchanged"]
-        err = sum(sup.values()) + sum(exc.values()) - sum(dE.values()) - sum(dis.values())
+        err = sum(sup.values()) + sum(exc.values()) + sum(jumps.values()) - \
+            sum(dE.values()) - sum(dis.values())
         scale = max([abs(v) for v in (*sup.values(), *dis.values(), *exc.values(),
-                                      *dE.values())] + [abs(sum(dE.values()))] +
+                                      *dE.values(), *jumps.values())] +
+                    [abs(sum(dE.values()))] +
                     [float(np.max(np.abs(channels.get("E_total", np.zeros(1)))))] + [1e-300])
-        return EnergyBalance(sup, dis, exc, dE, float(err), float(abs(err) / scale))
+        return EnergyBalance(sup, dis, exc, dE, float(err), float(abs(err) / scale), jumps)
     if len(cm.energy_names):
-        scale = max([abs(v) for v in dE.values()] + [1e-300])
-        return EnergyBalance({}, {}, {}, dE, float(-sum(dE.values())),
-                             float(abs(sum(dE.values())) / scale))
+        err = sum(jumps.values()) - sum(dE.values())
+        scale = max([abs(v) for v in (*dE.values(), *jumps.values())] + [1e-300])
+        return EnergyBalance({}, {}, {}, dE, float(err), float(abs(err) / scale), jumps)
     return None
