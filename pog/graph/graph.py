@@ -17,7 +17,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Iterator, Mapping, cast
 
 import networkx as nx
 import sympy as sp
@@ -28,7 +28,7 @@ from ..errors import (AlgebraicLoopError, DanglingSectionError, DependentStatesE
 from ..expr import TIME, parse_expression
 from ..names import SCOPE, check_name, suggest
 from ..units import parse_quantity, unit_factor
-from .nodes import EFFORT, FLOW, Node
+from .nodes import EFFORT, FLOW, Connection, Node, Source, Storage
 
 __all__ = ["Graph", "Section", "Parameter", "symbol_for"]
 
@@ -375,18 +375,19 @@ class Graph:
     def neighbours(self, name: str) -> list[tuple[Section, str, bool]]:
         """The elaboration blocks, sources and ports reached from ``name`` through connection
         blocks: ``(section at name, reached block, kind flipped on the way)``."""
-        result = []
+        result: list[tuple[Section, str, bool]] = []
         for s in self.sections_of(name):
             other = s.dst if s.src == name else s.src
             result.extend((s, end, flip) for end, flip in self._walk(other, s, False, {name}))
         return result
 
-    def _walk(self, node: str, via: Section, flip: bool, seen: set[str]):
+    def _walk(self, node: str, via: Section, flip: bool, seen: set[str]
+              ) -> Iterator[tuple[str, bool]]:
         block = self.block(node)
         if block.role != "connection":
             yield node, flip
             return
-        flip ^= block.gyrator
+        flip ^= cast(Connection, block).gyrator
         entering = via.dst == node  # arrived at the in-port: continue out of the out-port
         nxt = self.nx.out_edges(node, data=True) if entering else self.nx.in_edges(node, data=True)
         for u, v, d in nxt:
@@ -417,7 +418,7 @@ class Graph:
                     continue
                 if flip:
                     k = EFFORT if k == FLOW else FLOW
-                if block.role in ("storage", "source") and k == block.kind:
+                if block.role in ("storage", "source") and k == cast("Storage | Source", block).kind:
                     what = "source" if ob.role == "source" or block.role == "source" else "store"
                     raise DependentStatesError(
                         f"{block.role} {block.name!r} and {ob.role} {other!r} both impose the "

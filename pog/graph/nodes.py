@@ -481,11 +481,11 @@ class Connection(Node):
         self.gyrator = bool(gyrator)
 
     @property
-    def dim_in(self) -> int:  # type: ignore[override]
+    def dim_in(self) -> int:
         return self.gain.cols
 
     @property
-    def dim_out(self) -> int:  # type: ignore[override]
+    def dim_out(self) -> int:
         return self.gain.rows
 
     def expressions(self):

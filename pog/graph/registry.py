@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import types
-from typing import Any, Mapping
+from typing import Any, Mapping, cast
 
 __all__ = ["NodeFileType", "NODE_TYPES", "register_node_type"]
 
@@ -77,7 +77,7 @@ def register_node_type(cls: type) -> None:
         raise TypeError(f"{cls.__name__} declares model_file but no type_name")
     if name in _REGISTRY:
         raise TypeError(f"node type {name!r} of {cls.__name__} is already declared by "
-                        f"{_REGISTRY[name].cls.__name__}")
+                        f"{cast(type, _REGISTRY[name].cls).__name__}")
     bound = dataclasses.replace(spec, name=name, cls=cls)
     cls.model_file = bound  # type: ignore[attr-defined]
     _REGISTRY[name] = bound

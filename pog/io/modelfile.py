@@ -65,13 +65,13 @@ from ..names import suggest
 from ..units import to_si
 from .locations import Locator, located_class
 
-try:  # Python >= 3.11
+if sys.version_info >= (3, 11):
     import tomllib as _toml
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+else:  # pragma: no cover - Python 3.10
     try:
-        import tomli as _toml  # type: ignore[no-redef]
+        import tomli as _toml
     except ModuleNotFoundError:
-        _toml = None  # type: ignore[assignment]
+        _toml = None
 
 __all__ = ["load_model", "loads_model", "toml_parser", "NODE_TYPES"]
 
@@ -232,6 +232,7 @@ class _Loader:
         for name, spec in params.items():
             what = f"parameter {name!r}"
             options: dict[str, Any] = {}
+            path: tuple[str, ...]
             if isinstance(spec, dict):
                 # a table, inline (R_a = {value = ...}) or not ([parameters.R_a])
                 path, vkey = ("parameters", name), "value"
@@ -356,6 +357,7 @@ class _Loader:
                              if req in typ.coefficient and len(typ.coefficient) > 1 else "")
                     raise self.error(f"node {name!r} (type {tname!r}) needs the key "
                                      f"{req!r}{alias}", path, hint=typ.doc)
+            assert typ.cls is not None, "NODE_TYPES holds registered types only"
             if issubclass(typ.cls, Spring):
                 given = [k for k in ("stiffness", "K", "compliance") if k in table]
                 if len(given) != 1:
@@ -411,6 +413,7 @@ class _Loader:
         coef = None
         coef_key = next((k for k in typ.coefficient if k in table), None)
         cls = typ.cls
+        assert cls is not None, "NODE_TYPES holds registered types only"
         if issubclass(cls, Storage):
             opts["state"] = variables
             if "time_varying" in table:
@@ -488,7 +491,7 @@ class _Loader:
             raise self.rewrap(exc, path, coef_key) from exc
 
     # -- expressions ------------------------------------------------------------------
-    def expression(self, value: Any, path: tuple[str, ...], key: str, what: str, *,
+    def expression(self, value: Any, path: tuple[str, ...], key: str | None, what: str, *,
                    extra: Mapping[str, sp.Basic] | None = None, index=None) -> sp.Basic:
         if isinstance(value, bool) or not isinstance(value, (str, int, float)):
             raise self.error(f"{what}: expected a number or an expression text, not "
@@ -590,6 +593,7 @@ class _Loader:
         for i, entry in enumerate(self.entries(value, "sections")):
             path = ("sections",)
             self.check_keys(entry, _SECTION_KEYS, path, f"section {i + 1}", index=i)
+            pairs: list[tuple[str, str, str | None, str, str]]
             if "chain" in entry:
                 if {"from", "to", "name"} & set(entry):
                     raise self.error(f"section {i + 1}: chain replaces from/to and takes no "
@@ -653,6 +657,7 @@ class _Loader:
 
 
 def _var_key(typ: NodeFileType) -> str:
+    assert typ.cls is not None, "NODE_TYPES holds registered types only"
     return "state" if issubclass(typ.cls, Storage) else "input"
 
 

@@ -19,13 +19,14 @@ must dissipate).
 
 from __future__ import annotations
 
-from typing import Iterable, Mapping, Sequence
+from typing import Iterable, Mapping, Sequence, cast
 
 import sympy as sp
 
 from ..errors import CoefficientError, ModelError
 from ..expr import TIME
-from ..graph import Graph, Node, Parameter, Section, symbol_for
+from ..graph import (Connection, Graph, NonlinearStatic, Parameter, Section, Source, Static,
+                     Storage, symbol_for)
 from .model import Model, StateSlot
 
 __all__ = ["derive", "linear_split"]
@@ -104,11 +105,11 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     """
     graph.validate()
     blocks = graph.blocks
-    stores = [b for b in blocks if b.role == "storage"]
-    sources = [b for b in blocks if b.role == "source"]
+    stores = cast("list[Storage]", [b for b in blocks if b.role == "storage"])
+    sources = cast("list[Source]", [b for b in blocks if b.role == "source"])
     _check_coefficients(graph, stores)
-    _check_dissipation(graph, [b for b in blocks if b.role == "static"
-                               and hasattr(b, "coefficient")])
+    _check_dissipation(graph, cast("list[Static]", [b for b in blocks if b.role == "static"
+                                                    and hasattr(b, "coefficient")]))
 
     tv_params = {p.name.replace(".", "__"): p.symbol for p in graph.parameters.values()
                  if p.time_varying}
@@ -144,7 +145,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
                 return r.scaled(resolve(ob.coefficient))
             v = r.expression(xsym, usym)[0, 0]
             out = _Signal(1)
-            out.n = sp.Matrix([[resolve(sp.Matrix([[ob.output(v)]]))[0, 0]]])
+            out.n = sp.Matrix([[resolve(sp.Matrix([[cast(NonlinearStatic, ob).output(v)]]))[0, 0]]])
             return out
         if ob.role == "connection":
             # leaving through the out-port means it came in at the in-port, and back
@@ -156,7 +157,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
                 total = _Signal(ob.dim_in if out_port else ob.dim_out)
                 for _, _, d in far:
                     total.add(sent(d["section"], other))
-                G = resolve(ob.gain)
+                G = resolve(cast(Connection, ob).gain)
                 sent_cache[key] = total.scaled(G if out_port else G.T)
             return sent_cache[key]
         raise ModelError(f"cannot derive through {ob.role} {other!r}", where=other)
@@ -184,21 +185,21 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     Bdok: dict[tuple[int, int], sp.Expr] = {}
     nl = [sp.Integer(0)] * n
 
-    for b, lay in zip(stores, layout):
+    for store, lay in zip(stores, layout):
         r0 = lay.start
-        Lb = resolve(b.coefficient)
+        Lb = resolve(store.coefficient)
         _scatter(Ldok, r0, r0, Lb)
-        sig = received(b.name)
+        sig = received(store.name)
         for key, M in sig.x.items():
             _scatter(Adok, r0, xindex[key], M)
         for key, M in sig.u.items():
             _scatter(Bdok, r0, uindex[key], M)
         if sig.n is not None:
-            for i in range(b.dim):
+            for i in range(store.dim):
                 nl[r0 + i] += sig.n[i, 0]
         dL = Lb.diff(TIME)
-        if not dL.is_zero_matrix and b.time_varying != "state":
-            factor = -1 if b.time_varying == "momentum" else -sp.Rational(1, 2)
+        if not dL.is_zero_matrix and store.time_varying != "state":
+            factor = -1 if store.time_varying == "momentum" else -sp.Rational(1, 2)
             _scatter(Adok, r0, r0, factor * dL)
 
     # outputs: each source's conjugate (power delivered = uᵀ y), then the graph's own
@@ -234,11 +235,11 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         out_names.append(oname)
 
     dissipation: dict[str, sp.Expr] = {}
-    for b in blocks:
-        if b.role == "static":
-            v = received(b.name).expression(xsym, usym)
-            f = _static_output(graph, b, received(b.name), xsym, usym, resolve)
-            dissipation[b.name] = sp.expand((v.T * f)[0, 0])
+    for block in blocks:
+        if block.role == "static":
+            v = received(block.name).expression(xsym, usym)
+            f = _static_output(graph, block, received(block.name), xsym, usym, resolve)
+            dissipation[block.name] = sp.expand((v.T * f)[0, 0])
 
     section_vars: dict[str, tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]] = {}
     for s in graph.sections:
@@ -269,7 +270,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     )
 
 
-def _state_slots(stores: Iterable[Node], resolve
+def _state_slots(stores: Iterable[Storage], resolve
                  ) -> tuple[dict[str, sp.Matrix], list[sp.Symbol], list[StateSlot]]:
     """The state symbols of every store (by store name), the state vector ``x`` in the
     stores' order, and where each store's states sit in it."""
@@ -358,7 +359,7 @@ def linear_split(expr: sp.Expr, states: Sequence[sp.Symbol], inputs: Sequence[sp
     return crow, drow, sp.expand(rest)
 
 
-def _check_coefficients(graph: Graph, stores: Iterable[Node]) -> None:
+def _check_coefficients(graph: Graph, stores: Iterable[Storage]) -> None:
     """Energy coefficients must be symmetric and positive; those with numeric values are
     checked numerically, symbolic ones by their sign where sympy can tell."""
     state_syms = {symbol_for(s) for b in stores for s in b.states}
@@ -395,7 +396,7 @@ def _check_coefficients(graph: Graph, stores: Iterable[Node]) -> None:
                 where=b.name, hint="check the parameter values and their signs")
 
 
-def _check_dissipation(graph: Graph, statics: Iterable[Node]) -> None:
+def _check_dissipation(graph: Graph, statics: Iterable[Static]) -> None:
     """Linear static blocks must dissipate: ``β`` symmetric positive semidefinite. Judged
     numerically with the given values, else by sign with parameters taken as positive, so
     that ``-b_m`` or a value ``R_a = -1`` is an error rather than a silently active model."""
