@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--traceback", action="store_true",
                         help="show the Python traceback of an internal error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    tb = argparse.ArgumentParser(add_help=False)
+    tb = _Parser(add_help=False)  # a parent: only its arguments are copied
     tb.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS,
                     help="show the Python traceback of an internal error")
 

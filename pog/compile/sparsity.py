@@ -45,7 +45,7 @@ SPARSE_LU_MAX_N = 400  # the elimination plan is built in Python: O(n²) sets
 
 def min_degree_order(n: int, rows: np.ndarray, cols: np.ndarray) -> list[int]:
     """A minimum-degree elimination order of the symmetric pattern of (rows, cols)."""
-    adj = [set() for _ in range(n)]
+    adj: list[set[int]] = [set() for _ in range(n)]
     for i, j in zip(rows.tolist(), cols.tolist()):
         if i != j:
             adj[i].add(j)
@@ -79,12 +79,12 @@ def sparse_lu_plan(n: int, rows: np.ndarray, cols: np.ndarray, kl: int, ku: int,
     order = min_degree_order(n, rows, cols)
     iperm = np.empty(n, dtype=np.int64)
     iperm[order] = np.arange(n)
-    pat = [set() for _ in range(n)]  # row i of the permuted matrix: its column indices
+    pat: list[set[int]] = [set() for _ in range(n)]  # row i of the permuted matrix: its column indices
     for i, j in zip(iperm[rows].tolist(), iperm[cols].tolist()):
         pat[i].add(j)
     for i in range(n):
         pat[i].add(i)
-    colpat = [set() for _ in range(n)]
+    colpat: list[set[int]] = [set() for _ in range(n)]
     for i in range(n):
         for j in pat[i]:
             colpat[j].add(i)

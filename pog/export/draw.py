@@ -27,13 +27,13 @@ from __future__ import annotations
 
 import math
 import pathlib
-from typing import Any, Mapping
+from typing import Any, Mapping, cast
 
 import networkx as nx
 import sympy as sp
 
 from ..errors import ModelError
-from ..graph import Graph, Node
+from ..graph import Connection, Graph, Node, NonlinearStatic, Source, Storage
 
 __all__ = ["draw", "to_dot", "layered_layout", "ROLE_STYLE"]
 
@@ -106,11 +106,12 @@ def _spring_layout(graph: Graph) -> dict[str, tuple[float, float]]:
 def _coefficient(block: Node) -> sp.Basic | sp.MatrixBase | None:
     if block.role == "storage":
         k = getattr(block, "stiffness", None)
-        return k if k is not None else block.coefficient
+        return k if k is not None else cast(Storage, block).coefficient
     if block.role == "static":
-        return block.coefficient if hasattr(block, "coefficient") else block.function
+        return (block.coefficient if hasattr(block, "coefficient")
+                else cast(NonlinearStatic, block).function)
     if block.role == "connection":
-        return block.gain
+        return cast(Connection, block).gain
     return None
 
 
@@ -146,11 +147,12 @@ def _coefficient_text(block: Node, values: Mapping[sp.Basic, float],
     coef = _coefficient(block)
     if coef is None:
         if block.role == "source":
-            if len(block.inputs) > 3:
-                return f"{len(block.inputs)} inputs"
-            syms = [sp.Symbol(u.replace(".", "__")) for u in block.inputs]
+            inputs = cast(Source, block).inputs
+            if len(inputs) > 3:
+                return f"{len(inputs)} inputs"
+            syms = [sp.Symbol(u.replace(".", "__")) for u in inputs]
             tex = ", ".join(sp.latex(u, symbol_names=_display_names(u)) for u in syms)
-            return f"${tex}$" if _mathtext_ok(f"${tex}$") else ", ".join(block.inputs)
+            return f"${tex}$" if _mathtext_ok(f"${tex}$") else ", ".join(inputs)
         return None
     scalar = _scalar(coef)
     if scalar is None:
@@ -230,7 +232,7 @@ def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = 
     if not isinstance(graph, Graph):
         raise ModelError(f"draw() takes a pog.Graph, not {type(graph).__name__}",
                          hint="pog.load_model(path) gives one")
-    suffix = None
+    suffix = ""
     if path is not None:
         suffix = pathlib.Path(path).suffix.lower()
         if suffix not in (".png", ".svg"):
@@ -329,7 +331,7 @@ def to_dot(graph: Graph) -> str:
         elif coef is not None:
             label += f"\n{coef.shape[0]}x{coef.shape[1]}"
         elif block.role == "source":
-            label += "\n" + ", ".join(block.inputs)
+            label += "\n" + ", ".join(cast(Source, block).inputs)
         face = _GYRATOR_FACE if getattr(block, "gyrator", False) else style["face"]
         extra = ', style="rounded,filled"' if style["shape"] == "round" else ""
         lines.append(f"  {_dot_quote(block.name)} [shape={_DOT_SHAPES[style['shape']]}, "

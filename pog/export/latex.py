@@ -368,9 +368,9 @@ def _table(model: Model, names: Mapping[sp.Symbol, str], pr: _Printer,
     display = model.symbols
     owner = {i: b for b in model.slots for i in b.indices}
     for i, s in enumerate(model.states):
-        b = owner.get(i)
-        meaning = model.descriptions.get(b.name, "") if b else ""
-        meaning = meaning or (f"state of {b.name} ({b.quantity})" if b else "state")
+        slot = owner.get(i)
+        meaning = model.descriptions.get(slot.name, "") if slot else ""
+        meaning = meaning or (f"state of {slot.name} ({slot.quantity})" if slot else "state")
         rows.append((f"${names[s]}$", _text(meaning), "state"))
     for s in model.inputs:
         rows.append((f"${names[s]}$", _text(f"input {display.get(s, s.name)}"), "input"))

@@ -233,8 +233,9 @@ class BatchResult:
     def case(self, k: int) -> Result:
         """The :class:`pog.Result` of case ``k`` (channels, powers, energies, energy balance),
         equal to that of :func:`pog.simulate`; a failed case raises its error."""
-        if self.errors[k] is not None:
-            raise self.errors[k]
+        error = self.errors[k]
+        if error is not None:
+            raise error
         n = self.compiled.n
         u = self.u[k].copy()
         problem = self.problem.replace(x0=self.x0[k], p=self.p[k],

@@ -30,7 +30,7 @@ def _recording_method(name: str, log: list):
 
     base: Any = getattr(si, name)
 
-    class Recording(base):  # type: ignore[valid-type,misc]  # a class chosen at run time
+    class Recording(base):  # a class chosen at run time
         def step(self):
             msg = super().step()
             if self.status != "failed":

@@ -14,7 +14,7 @@ Kept channels (``channels={name: dt}``) are decimated to the uniform grid
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, Sequence, cast
 
 import numpy as np
 
@@ -160,7 +160,8 @@ class ModelCase:
         self.channels: dict[str, float] = _check_channels(channels, names,
                                                           compiled.meta['name'])
         self.compiled = compiled
-        self.t_span = tuple(float(v) for v in t_span)
+        # the length is checked by Problem.build below
+        self.t_span = cast("tuple[float, float]", tuple(float(v) for v in t_span))
         self.x0 = dict(x0 or {})
         self.options = simulate_options
         # every option is checked here, once, by the constructor each run goes through

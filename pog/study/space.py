@@ -143,7 +143,7 @@ def samples(bounds: Mapping[str, tuple[float, float]], n: int, *, seed: int,
     else:
         unit = np.random.default_rng(seed).random((n, d))
     x = np.asarray(lo) + unit * (np.asarray(hi) - np.asarray(lo))
-    pts = []
+    pts: list[dict[str, Value]] = []
     for row in x:
         pts.append({k: float(10 ** v if k in log else v) for k, v in zip(names, row)})
     return Space(names, tuple(pts), method)

@@ -130,6 +130,7 @@ class _Store:
         return row
 
     def _write_row(self, cid, index, params, outcome, lines: list[str]) -> dict[str, Any]:
+        assert self.header is not None, "the header is written before any row"
         row = self._row(cid, index, params, outcome)
         lines.append(",".join(_quote(_cell(row[h])) for h in self.header) + "\n")
         self.done[cid] = row
@@ -156,7 +157,7 @@ def _write_channels(folder: pathlib.Path, cid: str, channels: Mapping[str, tuple
     renamed over the final name)."""
     folder.mkdir(parents=True, exist_ok=True)
     names = list(channels)
-    arrays: dict[str, np.ndarray] = {"names": np.array(names, dtype=str)}
+    arrays: dict[str, Any] = {"names": np.array(names, dtype=str)}  # np.savez's keywords
     for j, k in enumerate(names):
         arrays[f"t{j}"], arrays[f"y{j}"] = channels[k]
     with atomic_path(folder / f"{cid}.npz", suffix=".npz", fsync=True) as tmp:
@@ -218,7 +219,7 @@ def _read_csv(path: pathlib.Path, *, repair: bool = False) -> tuple[list[str], l
         if len(line) != len(header):
             continue
         r = dict(zip(header, line))
-        out = {}
+        out: dict[str, Any] = {}
         for k, v in r.items():
             if k in ("case_id", "status", "error"):
                 out[k] = v
