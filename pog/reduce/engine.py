@@ -14,7 +14,7 @@ are computed on first use from the dependent rows of the body equations.
 from __future__ import annotations
 
 import heapq
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence, TypeVar
 
 import sympy as sp
 
@@ -358,8 +358,8 @@ def _greedy_basis(num: Mapping[int, Mapping[int, float]], rows: Sequence[int],
     generic point): greedy column basis. Returns the columns and the pivot rows used."""
     colv: dict[int, dict[int, float]] = {}
     for s in rows:
-        for j, v in num[s].items():
-            colv.setdefault(j, {})[s] = v
+        for j, x in num[s].items():
+            colv.setdefault(j, {})[s] = x
     basis: dict[int, dict[int, float]] = {}
     created: dict[int, int] = {}
     chosen: list[int] = []
@@ -426,8 +426,12 @@ def _relation_among(num, rows_g, cols_g, I_g) -> list[int]:
     return [I_g[a] for a in range(len(I_g)) if abs(c[a]) > 1e-6]
 
 
-def _solve(Rrows: Mapping[int, Mapping[int, sp.Expr]], num, rows: Sequence[int],
-           D: Sequence[int], I: Sequence[int]) -> dict[int, dict[int, sp.Expr]]:
+#: the column keys of a sparse elimination: state indices, or tuples naming pseudo-columns
+_Col = TypeVar("_Col", int, tuple)
+
+
+def _solve(Rrows: Mapping[int, Mapping[_Col, sp.Expr]], num, rows: Sequence[int],
+           D: Sequence[_Col], I: Sequence[_Col]) -> dict[_Col, dict[_Col, sp.Expr]]:
     """Exact ``w_D = −R_D⁻¹ R_I w_I`` by sparse Gauss–Jordan elimination.
 
     Pivots are chosen on the generic numeric point (fewest entries first, then the largest
@@ -436,12 +440,12 @@ def _solve(Rrows: Mapping[int, Mapping[int, sp.Expr]], num, rows: Sequence[int],
     Dset = set(D)
     sym = {s: dict(Rrows[s]) for s in rows}
     nm = {s: dict(num[s]) for s in rows}
-    colrows: dict[int, set[int]] = {}
+    colrows: dict[_Col, set[int]] = {}
     for s in rows:
         for j in sym[s]:
             colrows.setdefault(j, set()).add(s)
     active = set(rows)
-    pivot_of: dict[int, int] = {}
+    pivot_of: dict[_Col, int] = {}
     while active:
         # the active row with the fewest dependent entries
         s = min(active, key=lambda r: (sum(1 for j in nm[r] if j in Dset and j not in pivot_of),
@@ -483,7 +487,7 @@ def _solve(Rrows: Mapping[int, Mapping[int, sp.Expr]], num, rows: Sequence[int],
             del sym[r][c]
             del nm[r][c]
             colrows[c].discard(r)
-    out: dict[int, dict[int, sp.Expr]] = {}
+    out: dict[_Col, dict[_Col, sp.Expr]] = {}
     for d in D:
         s = pivot_of[d]
         p = sym[s][d]
@@ -580,9 +584,10 @@ def _forces_factory(model: Model, S, groups, Rrows, Ar, Br, Lr, point: _Point, s
                     Jw.append(Ldj * sp.Add(*wd))
                 g_rhs[d] = f - sp.Add(*Jw)
             # R_Dᵀ λ = g_D, solved sparsely: unknowns λ_s, one pseudo-column for g
-            eq_sym = {d: {("lam", s): Rrows[s][d] for s in rows_g if d in Rrows[s]}
-                      for d in D_of[g]}
-            eq_num = {d: {k: point.value(v) for k, v in r.items()} for d, r in eq_sym.items()}
+            eq_sym: dict[int, dict[tuple, sp.Expr]] = {
+                d: {("lam", s): Rrows[s][d] for s in rows_g if d in Rrows[s]} for d in D_of[g]}
+            eq_num: dict[int, dict[tuple, float]] = {
+                d: {k: point.value(v) for k, v in r.items()} for d, r in eq_sym.items()}
             for d in D_of[g]:
                 if g_rhs[d] != 0:
                     eq_sym[d][("g",)] = -g_rhs[d]

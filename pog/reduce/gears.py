@@ -350,7 +350,7 @@ class GearSet:
         carriers = {bb.carrier for bb in (bi, bj) if bb.role == "planet"}
         if len(carriers) > 1:
             raise ModelError(f"{where}: planets {bi.name!r} and {bj.name!r} sit on different "
-                             f"carriers {sorted(carriers)}", where=name)
+                             f"carriers {sorted(carriers, key=str)}", where=name)
         carrier = carriers.pop() if carriers else None
         if carrier is not None:
             other = bj if bi.role == "planet" else bi
@@ -546,6 +546,7 @@ class GearSet:
 
     def _locked_motion_relations(self, vals, units) -> list[GeometryRelation]:
         R = self._explicit_R
+        assert R is not None, "called for an explicit R only"
         cols = list(self.bodies)
         rels = []
         per_carrier: dict[str, list[tuple[int, sp.Expr, sp.Expr]]] = {}
@@ -752,7 +753,7 @@ def _equality(eq: sp.Eq, meaning: str, vals, units) -> GeometryRelation:
 def _triangle(a1, a2, d, meaning, vals, units) -> GeometryRelation:
     rel = sp.And(sp.Le(sp.Abs(a1 - a2), d), sp.Le(d, a1 + a2))
     v1, v2, vd = _eval(a1, vals), _eval(a2, vals), _eval(d, vals)
-    if None in (v1, v2, vd):
+    if v1 is None or v2 is None or vd is None:
         return GeometryRelation(rel, meaning, None, None, None, _unit_of(d, units))
     tol = 1e-9 * max(abs(v1), abs(v2), abs(vd))
     holds = abs(v1 - v2) <= vd + tol and vd <= v1 + v2 + tol

@@ -126,6 +126,7 @@ def reduce_rigid(model: Model, elements: Sequence[str] | str | None = None, *,
             notes.append(f"no elastic element has a local mode above {above:g} rad/s"
                          + (f" (highest: {low[0]} at {low[1]:.4g} rad/s)" if low else ""))
     else:
+        assert elements is not None  # checked above: exactly one of elements and above
         chosen = _resolve_elements(model, elements, rigid=True)
     return _constrain(model, chosen, kind="rigid", keep=keep, values=values, name=name,
                       simplify=simplify, modes=modes, notes=notes)

@@ -460,15 +460,15 @@ def congruence(model: Model, T1: Any, *, states: Sequence[str | sp.Symbol] | Non
 def _new_state_symbols(model: Model, T: sp.Matrix, states) -> list[sp.Symbol]:
     n1 = T.cols
     if states is not None:
-        syms = [s if isinstance(s, sp.Symbol) else sp.Symbol(str(s).replace(".", "__"))
-                for s in states]
+        syms: list[sp.Symbol] = [s if isinstance(s, sp.Symbol)
+                                 else sp.Symbol(str(s).replace(".", "__")) for s in states]
         if len(syms) != n1:
             raise ReductionError(f"congruence: {len(syms)} state names for {n1} columns of T1",
                                  where="states")
         if len(set(syms)) != n1:
             raise ReductionError("congruence: repeated new state names", where="states")
         return syms
-    syms: list[sp.Symbol] = []
+    syms = []
     taken = {s.name for s in model.states} | {p.symbol.name for p in model.parameters.values()
                                               if isinstance(p.symbol, sp.Symbol)}
     unit_row: dict[int, int] = {}

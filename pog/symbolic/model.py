@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Any, Mapping
+from typing import Any, Mapping, TypeVar
 
 import sympy as sp
 
@@ -21,6 +21,9 @@ from ..graph import Parameter
 from ..names import suggest
 
 __all__ = ["Model", "StateSlot", "PowerBalance", "PassivityReport"]
+
+#: a model class, so that a copying method returns the class it was called on
+_ModelT = TypeVar("_ModelT", bound="Model")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -232,7 +235,7 @@ class Model:
                                  hint="give them values (Graph.parameter or --set NAME=VALUE)")
         return out
 
-    def subs(self, values: Mapping[Any, Any]) -> "Model":
+    def subs(self: _ModelT, values: Mapping[Any, Any]) -> _ModelT:
         """A copy with some parameters replaced by numbers or expressions (by name or symbol)."""
         sub = {}
         for k, v in values.items():
