@@ -19,7 +19,7 @@ between) are reported by name (:class:`~pog.errors.AlgebraicLoopError`).
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import sympy as sp
@@ -29,13 +29,20 @@ from .expr import TIME
 from .graph import symbol_for
 from .names import check_name
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+    from .compile import CompiledModel, SystemSpec
+    from .symbolic import Model
+
 __all__ = ["ClosedLoop", "Block", "Gain", "Sum", "Saturation", "PI", "FirstOrderLag",
            "RateLimiter", "Lookup1D", "Lookup2D", "TimeTable", "Hysteresis", "StateMachine",
            "ScheduledSwitch", "Constant", "Expression"]
 
 
 class _Ctx:
-    """What a block's equations can ask for: parameters, states and discrete variables."""
+    """What a block's equations can ask for: parameters (:meth:`param`), states ``<block>.<local>``
+    (``state``, ``state_symbol``) and discrete variables (``discrete``) that zero crossings
+    (``event``) or given times (``schedule``) change."""
 
     def __init__(self, loop: "ClosedLoop", block: "Block"):
         self.loop, self.block = loop, block
@@ -62,10 +69,21 @@ class _Ctx:
         self.loop._params[name] = v
         return symbol_for(name)
 
-    def state(self, local: str, derivative: sp.Expr) -> sp.Symbol:
-        raise NotImplementedError  # replaced per block in ClosedLoop.to_spec
+    # the rest is given per block by ClosedLoop.to_spec
+    def state_symbol(self, local: str) -> sp.Symbol:
+        raise NotImplementedError
+
+    def state(self, local: str, derivative: sp.Expr) -> None:
+        raise NotImplementedError
 
     def discrete(self, local: str, initial: float) -> sp.Symbol:
+        raise NotImplementedError
+
+    def event(self, name: str, expr: sp.Expr, direction: int, *, when: Mapping[str, float],
+              set: Mapping[str, float]) -> None:
+        raise NotImplementedError
+
+    def schedule(self, times: Iterable[float], actions: Sequence[Mapping[str, float]]) -> None:
         raise NotImplementedError
 
 
@@ -83,7 +101,7 @@ class Block:
         self.inputs = [inputs] if isinstance(inputs, str) else list(inputs)
         self.outputs = list(outputs) if outputs is not None else [name]
 
-    def equations(self, ins: list[sp.Expr], ctx) -> list[sp.Expr]:  # pragma: no cover
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:  # pragma: no cover
         raise NotImplementedError
 
     def __repr__(self) -> str:
@@ -97,7 +115,7 @@ class Constant(Block):
         super().__init__(name, ())
         self.value = value
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         return [ctx.param("value", self.value)]
 
 
@@ -108,7 +126,7 @@ class Gain(Block):
         super().__init__(name, [input])
         self.k = k
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         return [ctx.param("k", self.k) * ins[0]]
 
 
@@ -123,7 +141,7 @@ class Sum(Block):
                               where=name)
         self.signs = signs
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         return [sum(((1 if s == "+" else -1) * u for s, u in zip(self.signs, ins)),
                     sp.Integer(0))]
 
@@ -152,7 +170,7 @@ class Expression(Block):
         self.formula = parse_expression(formula, symbols=self._placeholders,
                                         where=f"block {name!r} formula")
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         params = {s for s in self.formula.free_symbols if s not in self._placeholders.values()}
         for s in params:
             ctx.param(s.name, s.name.replace("__", "."))
@@ -179,7 +197,7 @@ class Saturation(Block):
                               where=name)
         self.lower, self.upper = lower, upper
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         lo = None if self.lower is None else ctx.param("lower", self.lower)
         hi = None if self.upper is None else ctx.param("upper", self.upper)
         return [_clip(ins[0], lo, hi)]
@@ -215,7 +233,7 @@ class PI(Block):
         self.K_P, self.K_I, self.u_min, self.u_max, self.T_t = K_P, K_I, u_min, u_max, T_t
         self.u_min_signal, self.u_max_signal = u_min_signal, u_max_signal
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         lim = dict(zip(self._limit_signals, ins[self._n_err:]))
         ins = ins[:self._n_err]
         e = ins[0] - ins[1] if len(ins) == 2 else ins[0]
@@ -244,7 +262,7 @@ class FirstOrderLag(Block):
         super().__init__(name, [input])
         self.tau, self.k = tau, k
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         tau = ctx.param("tau", self.tau)
         k = ctx.param("k", self.k)
         y = ctx.state_symbol("y")
@@ -269,7 +287,7 @@ class RateLimiter(Block):
         self.falling = rising if falling is None else falling
         self.tau = tau
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         y = ctx.state_symbol("y")
         r = ctx.param("rising", self.rising)
         f = ctx.param("falling", self.falling)
@@ -326,7 +344,7 @@ class Lookup1D(Block):
                               hint="use 'clamp' or 'linear'")
         self.extrapolation = extrapolation
 
-    def __call__(self, v):
+    def __call__(self, v: ArrayLike) -> np.ndarray | float:
         """The table evaluated numerically (same rule as the compiled code)."""
         v = np.asarray(v, dtype=float)
         out = np.interp(v, self.x, self.y)
@@ -337,7 +355,7 @@ class Lookup1D(Block):
             out = np.where(v > self.x[-1], self.y[-1] + s1 * (v - self.x[-1]), out)
         return out
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         return [_piecewise_linear(ins[0], self.x, self.y, self.extrapolation)]
 
 
@@ -348,8 +366,8 @@ class Lookup2D(Block):
     clamped to its edges (``extrapolation="clamp"``, the only rule: a map is not extended).
     """
 
-    def __init__(self, name: str, inputs: Sequence[str], x, y, table, *,
-                 extrapolation: str = "clamp"):
+    def __init__(self, name: str, inputs: Sequence[str], x: Sequence[float], y: Sequence[float],
+                 table: ArrayLike, *, extrapolation: str = "clamp"):
         super().__init__(name, inputs)
         if len(self.inputs) != 2:
             raise SignalError(f"table {name!r}: a 2-D table takes two inputs", where=name)
@@ -363,14 +381,14 @@ class Lookup2D(Block):
             raise SignalError(f"table {name!r}: 2-D tables clamp", where=name)
         self.extrapolation = extrapolation
 
-    def __call__(self, a, b):
+    def __call__(self, a: ArrayLike, b: ArrayLike) -> np.ndarray:
         from scipy.interpolate import RegularGridInterpolator
         f = RegularGridInterpolator((self.x, self.y), self.table)
         a = np.clip(a, self.x[0], self.x[-1])
         b = np.clip(b, self.y[0], self.y[-1])
         return f(np.stack(np.broadcast_arrays(a, b), axis=-1))
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         # bilinear interpolation as Σ z_ij h_i(a) h_j(b) with piecewise-linear hat functions
         # (min/max only: no nested conditions, continuous, cheap to differentiate)
         a = _clip(ins[0], sp.Float(self.x[0]), sp.Float(self.x[-1]))
@@ -425,7 +443,7 @@ class TimeTable(Block):
                               hint="use 'linear' or 'previous'")
         self.interpolation = interpolation
 
-    def __call__(self, t):
+    def __call__(self, t: ArrayLike) -> np.ndarray | float:
         t = np.asarray(t, dtype=float)
         if self.interpolation == "linear":
             out = np.interp(t, self.times, self.values)
@@ -434,7 +452,7 @@ class TimeTable(Block):
             out = self.values[np.clip(k, 0, len(self.values) - 1)]
         return float(out) if out.ndim == 0 else out
 
-    def derivative(self, t):
+    def derivative(self, t: float) -> float:
         if self.interpolation == "previous":
             return 0.0
         k = int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0,
@@ -443,7 +461,7 @@ class TimeTable(Block):
             return 0.0
         return float((self.values[k + 1] - self.values[k]) / (self.times[k + 1] - self.times[k]))
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         if self.interpolation == "linear":
             ctx.schedule(self.times, [{} for _ in self.times])
             return [_piecewise_linear(TIME, self.times, self.values, "clamp")]
@@ -469,7 +487,7 @@ class ScheduledSwitch(Block):
                               where=name)
         self.initial = float(self.values[0] if initial is None else initial)
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         d = ctx.discrete("value", self.initial)
         ctx.schedule(self.times, [{"value": float(v)} for v in self.values])
         return [d]
@@ -502,7 +520,7 @@ class StateMachine(Block):
         self.transitions = list(transitions)
         self.initial = initial or self.modes[0]
 
-    def equations(self, ins, ctx):
+    def equations(self, ins: list[sp.Expr], ctx: _Ctx) -> list[sp.Expr]:
         d = ctx.discrete("mode", float(self.modes.index(self.initial)))
         for k, (fr, to, thr, direction) in enumerate(self.transitions):
             ctx.event(f"{self.name}: {fr} → {to}", ins[0] - ctx.param(f"threshold{k}", thr),
@@ -536,7 +554,7 @@ class ClosedLoop:
     >>> loop.drive("T_in", "pi")                                  # doctest: +SKIP
     """
 
-    def __init__(self, plant, *, name: str | None = None):
+    def __init__(self, plant: Model, *, name: str | None = None):
         self.plant = plant
         self.name = name or f"{plant.name}_loop"
         self.blocks: list[Block] = []
@@ -575,7 +593,7 @@ class ClosedLoop:
         return self
 
     # -- assembly ---------------------------------------------------------------------
-    def to_spec(self):
+    def to_spec(self) -> SystemSpec:
         from .compile import spec_from_model
 
         spec = spec_from_model(self.plant)
@@ -776,6 +794,6 @@ class ClosedLoop:
             hint="break it with a state (FirstOrderLag) or measure a plant state instead of "
                  "a feed-through output")
 
-    def compile(self, **options):
+    def compile(self, **options: Any) -> CompiledModel:
         from .compile import compile_model
         return compile_model(self, **options)

@@ -7,7 +7,7 @@ position) and, where one exists, what would be valid. The catalogue is ``docs/er
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Any, Mapping
 
 __all__ = [
     "ModelError",
@@ -185,7 +185,7 @@ class SimulationInterruptedError(SolverError):
     when none could be kept.
     """
 
-    def __init__(self, message: str, *, time: float | None = None, partial=None,
+    def __init__(self, message: str, *, time: float | None = None, partial: Any = None,
                  hint: str | None = None):
         self.partial = partial
         super().__init__(message, time=time, hint=hint)

@@ -11,7 +11,7 @@ the ordering and band of the kernels' linear algebra (:mod:`pog.compile.sparsity
 from __future__ import annotations
 
 import ctypes
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
@@ -22,6 +22,10 @@ from .cache import library_path
 from .numpy_backend import load_python, vectorised
 from .sparsity import band_structure
 from .spec import DiscreteEvent, DiscreteSchedule, SystemSpec
+
+if TYPE_CHECKING:
+    import scipy.sparse
+    from numpy.typing import ArrayLike
 
 __all__ = ["CompiledModel", "SPARSE_FROM"]
 
@@ -167,11 +171,12 @@ class CompiledModel:
         return np.asarray(self.meta["runtime_defaults"], dtype=float)
 
     # -- numeric functions ----------------------------------------------------------------
-    def residual(self, t: float, x, u, p, w=()) -> np.ndarray:
+    def residual(self, t: float, x: ArrayLike, u: ArrayLike, p: ArrayLike,
+                 w: ArrayLike = ()) -> np.ndarray:
         """``r = A x + B u + n`` (the right-hand side before the solve with ``L``)."""
         return self._rhs_py(t, x, u, p, w)
 
-    def L(self, t: float, p, w=()):
+    def L(self, t: float, p: ArrayLike, w: ArrayLike = ()) -> np.ndarray | scipy.sparse.csc_matrix:
         """``L(t)`` as a dense array (sparse CSC for large models)."""
         vals = self._L_py(t, None, None, p, w)
         if self.sparse:
@@ -192,7 +197,7 @@ class CompiledModel:
         """Rows and columns (int32) of the nonzero entries of ``∂r/∂x``."""
         return self._jr, self._jc
 
-    def factor_L(self, t: float, p, w=()):
+    def factor_L(self, t: float, p: ArrayLike, w: ArrayLike = ()) -> tuple[str, Any]:
         """``L(t)`` factorised (diagonal, sparse or dense LU), for :meth:`solve`; computed
         once and kept when ``L`` is constant."""
         if self.L_const and self._L_cache is not None and self._L_cache[0] is p \
@@ -223,7 +228,8 @@ class CompiledModel:
         return solve
 
     @staticmethod
-    def solve(factor, b):
+    def solve(factor: tuple[str, Any], b: np.ndarray | scipy.sparse.spmatrix
+              ) -> np.ndarray | scipy.sparse.spmatrix:
         """``M⁻¹ b`` for a factorisation ``factor`` of :meth:`factor_L` (or of a Newton
         matrix in the same form); ``b`` a vector, a dense or a sparse matrix."""
         kind, obj = factor
@@ -242,12 +248,14 @@ class CompiledModel:
         import scipy.linalg as sla
         return sla.lu_solve(obj, b)
 
-    def rhs(self, t: float, x, u, p, w=()) -> np.ndarray:
+    def rhs(self, t: float, x: ArrayLike, u: ArrayLike, p: ArrayLike,
+            w: ArrayLike = ()) -> np.ndarray:
         """``ẋ = L(t)⁻¹ (A x + B u + n)``."""
         r = self._rhs_py(t, x, u, p, w)
         return self.solve(self.factor_L(t, p, w), r)
 
-    def jacobian_residual(self, t: float, x, u, p, w=()):
+    def jacobian_residual(self, t: float, x: ArrayLike, u: ArrayLike, p: ArrayLike,
+                          w: ArrayLike = ()) -> np.ndarray | scipy.sparse.csc_matrix:
         """``∂r/∂x`` (dense, or CSC for large models)."""
         vals = self._jac_py(t, x, u, p, w)
         if self.sparse:
@@ -257,24 +265,29 @@ class CompiledModel:
         np.add.at(J, (self._jr, self._jc), vals)
         return J
 
-    def jacobian(self, t: float, x, u, p, w=()):
+    def jacobian(self, t: float, x: ArrayLike, u: ArrayLike, p: ArrayLike,
+                 w: ArrayLike = ()) -> np.ndarray | scipy.sparse.spmatrix:
         """Exact ``∂ẋ/∂x = L⁻¹ ∂r/∂x`` (``L`` does not depend on ``x``)."""
         return self.solve(self.factor_L(t, p, w), self.jacobian_residual(t, x, u, p, w))
 
-    def events(self, t: float, x, u, p, w=()) -> np.ndarray:
+    def events(self, t: float, x: ArrayLike, u: ArrayLike, p: ArrayLike,
+               w: ArrayLike = ()) -> np.ndarray:
         """Values of the control blocks' zero-crossing functions."""
         return self._events_py(t, x, u, p, w)
 
     # vectorised post-processing: x is (n, N), u (m, N), w (nw, N), t (N,)
-    def outputs(self, t, x, u, p, w=()) -> np.ndarray:
+    def outputs(self, t: ArrayLike, x: ArrayLike, u: ArrayLike, p: ArrayLike,
+                w: ArrayLike = ()) -> np.ndarray:
         """``y = C x + D u + n_y`` (vectorised over columns of ``x``)."""
         return vectorised(self._py["outputs_v"], t, x, u, p, w)
 
-    def powers(self, t, x, u, p, w=()) -> np.ndarray:
+    def powers(self, t: ArrayLike, x: ArrayLike, u: ArrayLike, p: ArrayLike,
+               w: ArrayLike = ()) -> np.ndarray:
         """Power of every source, dissipative element and time-varying coefficient (W)."""
         return vectorised(self._py["powers_v"], t, x, u, p, w)
 
-    def eval_many(self, which: int, t, x, u, p, w) -> np.ndarray | None:
+    def eval_many(self, which: int, t: np.ndarray, x: np.ndarray, u: np.ndarray, p: np.ndarray,
+                  w: np.ndarray) -> np.ndarray | None:
         """Outputs (0), powers (1) or energies (2) at the samples ``t`` (N,) in the compiled
         library (``x`` (n, N), ``u`` (m, N), ``w`` (nw, N)); ``None`` without it."""
         if self.kernel is None:
@@ -296,10 +309,12 @@ class CompiledModel:
                               pv.ctypes.data_as(dp), out.ctypes.data_as(dp))
         return out
 
-    def power_point(self, t, x, u, p, w=()) -> np.ndarray:
+    def power_point(self, t: float, x: ArrayLike, u: ArrayLike, p: ArrayLike,
+                    w: ArrayLike = ()) -> np.ndarray:
         return self._py["powers"](t, x, u, p, w)
 
-    def energies(self, t, x, u, p, w=()) -> np.ndarray:
+    def energies(self, t: ArrayLike, x: ArrayLike, u: ArrayLike, p: ArrayLike,
+                 w: ArrayLike = ()) -> np.ndarray:
         """Stored energy of every store (J)."""
         return vectorised(self._py["energies_v"], t, x, u, p, w)
 

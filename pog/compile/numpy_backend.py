@@ -8,9 +8,12 @@ vectorised ones over samples for the post-processing of a run (``outputs_v``,
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = ["load_python", "vectorised"]
 
@@ -22,7 +25,8 @@ def load_python(source: str, name: str) -> dict[str, Any]:
     return ns
 
 
-def vectorised(f: Callable[..., np.ndarray], t, x, u, p, w) -> np.ndarray:
+def vectorised(f: Callable[..., np.ndarray], t: ArrayLike, x: ArrayLike, u: ArrayLike,
+               p: ArrayLike, w: ArrayLike) -> np.ndarray:
     """``f(t, x, u, p, w)`` of a vectorised generated function over all samples. A
     Piecewise is evaluated branch by branch over all samples (``numpy.select``); the
     branches not selected may divide by zero there, which is no error of the selected

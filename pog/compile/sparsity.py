@@ -10,6 +10,8 @@ these functions compute: the band storage of LAPACK's ``dgbtrf`` (entry ``(i, j)
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 __all__ = ["band_order", "min_degree_order", "sparse_lu_plan", "band_structure",
@@ -66,7 +68,8 @@ def min_degree_order(n: int, rows: np.ndarray, cols: np.ndarray) -> list[int]:
 
 
 def sparse_lu_plan(n: int, rows: np.ndarray, cols: np.ndarray, kl: int, ku: int,
-                    jr: np.ndarray, jc: np.ndarray, lr: np.ndarray, lc: np.ndarray):
+                    jr: np.ndarray, jc: np.ndarray, lr: np.ndarray, lc: np.ndarray
+                    ) -> dict[str, Any] | None:
     """The elimination plan of a sparse LU with diagonal pivots in a minimum-degree order
     (the kernels check each pivot against its column and fall back to the band LU with
     partial pivoting when it is small), packed into one int32 array; ``None`` when it would

@@ -27,13 +27,16 @@ from __future__ import annotations
 
 import math
 import pathlib
-from typing import Any, Mapping, cast
+from typing import TYPE_CHECKING, Any, Mapping, cast
 
 import networkx as nx
 import sympy as sp
 
 from ..errors import ModelError
 from ..graph import Connection, Graph, Node, NonlinearStatic, Source, Storage
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["draw", "to_dot", "layered_layout", "ROLE_STYLE"]
 
@@ -207,7 +210,7 @@ def _patch(shape: str, xy: tuple[float, float], face: str, edge: str):
 
 
 def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = "layered",
-         show_values: bool = False):
+         show_values: bool = False) -> Figure:
     """Draw ``graph``: typed blocks, sections as arrows in the positive power direction.
 
     Parameters

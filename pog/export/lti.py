@@ -10,7 +10,7 @@ unless ``nonlinear="drop"``; a time-varying model is frozen at time ``t``.
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 import sympy as sp
@@ -19,6 +19,10 @@ from sympy.core.function import AppliedUndef
 from ..errors import CoefficientError, LinearityError, ModelError, ParameterError
 from ..expr import TIME
 from ..symbolic import Model
+
+if TYPE_CHECKING:
+    import control
+    import scipy.signal
 
 __all__ = ["to_scipy", "to_control", "numeric_matrices", "OptionalDependencyError"]
 
@@ -98,7 +102,7 @@ def _to_array(M: sp.MatrixBase, subs: Mapping[sp.Basic, Any], label: str,
 
 
 def numeric_matrices(model: Model, values: Mapping[str, float] | None = None, *,
-                     t: float = 0.0, nonlinear: str = "error"):
+                     t: float = 0.0, nonlinear: str = "error") -> tuple[np.ndarray, ...]:
     """``(L, A, B, C, D)`` as numpy arrays with numeric parameter values, at time ``t``.
 
     Time-varying parameters ``f(t)`` take their value from ``values`` (by name) and are
@@ -129,7 +133,7 @@ def numeric_matrices(model: Model, values: Mapping[str, float] | None = None, *,
 
 
 def to_scipy(model: Model, values: Mapping[str, float] | None = None, *, t: float = 0.0,
-             nonlinear: str = "error"):
+             nonlinear: str = "error") -> scipy.signal.StateSpace:
     """The model as ``scipy.signal.StateSpace(L⁻¹A, L⁻¹B, C, D)``.
 
     Parameters
@@ -169,7 +173,7 @@ def to_scipy(model: Model, values: Mapping[str, float] | None = None, *, t: floa
 
 
 def to_control(model: Model, values: Mapping[str, float] | None = None, *, t: float = 0.0,
-               nonlinear: str = "error"):
+               nonlinear: str = "error") -> control.StateSpace:
     """The model as a python-control ``StateSpace`` (same matrices as :func:`to_scipy`).
 
     Raises

@@ -17,7 +17,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from typing import Any, Iterable, Iterator, Mapping, cast
+from typing import TYPE_CHECKING, Any, Iterable, Iterator, Mapping, cast
 
 import networkx as nx
 import sympy as sp
@@ -29,6 +29,9 @@ from ..expr import TIME, parse_expression
 from ..names import SCOPE, check_name, suggest
 from ..units import parse_quantity, unit_factor
 from .nodes import EFFORT, FLOW, Connection, Node, Source, Storage
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["Graph", "Section", "Parameter", "symbol_for"]
 
@@ -441,7 +444,7 @@ class Graph:
                          "neighbours must send the same kind")
 
     # -- convenience ------------------------------------------------------------------
-    def draw(self, path: str | None = None, **options: Any):
+    def draw(self, path: str | None = None, **options: Any) -> Figure:
         """Draw the graph (blocks typed and labelled, sections as arrows in the positive power
         direction) to a PNG or SVG file, or return the figure; see :func:`pog.export.draw`."""
         from ..export.draw import draw

@@ -195,10 +195,10 @@ class Storage(Node):
     def dim(self) -> int:  # type: ignore[override]
         return len(self.states)
 
-    def expressions(self):
+    def expressions(self) -> Iterator[sp.Basic]:
         yield from self.coefficient
 
-    def variable_names(self):
+    def variable_names(self) -> list[str]:
         return list(self.states)
 
     def _rename(self, prefix, mapping):
@@ -217,8 +217,8 @@ class Inertia(Storage):
                               doc="rotational inertia J (kg m^2), state: angular velocity")
     quantity = "inertia"
 
-    def __init__(self, name: str, J: Any, *, state=None, time_varying: str = "state",
-                 description: str = ""):
+    def __init__(self, name: str, J: Any, *, state: str | Sequence[str] | None = None,
+                 time_varying: str = "state", description: str = ""):
         super().__init__(name, J, state=state, kind=FLOW, time_varying=time_varying,
                          description=description)
 
@@ -231,8 +231,8 @@ class Mass(Storage):
                               required=("coefficient",), doc="mass M (kg), state: velocity")
     quantity = "mass"
 
-    def __init__(self, name: str, M: Any, *, state=None, time_varying: str = "state",
-                 description: str = ""):
+    def __init__(self, name: str, M: Any, *, state: str | Sequence[str] | None = None,
+                 time_varying: str = "state", description: str = ""):
         super().__init__(name, M, state=state, kind=FLOW, time_varying=time_varying,
                          description=description)
 
@@ -245,8 +245,8 @@ class Inductor(Storage):
                               required=("coefficient",), doc="inductance L (H), state: current")
     quantity = "inductance"
 
-    def __init__(self, name: str, L: Any, *, state=None, time_varying: str = "state",
-                 description: str = ""):
+    def __init__(self, name: str, L: Any, *, state: str | Sequence[str] | None = None,
+                 time_varying: str = "state", description: str = ""):
         super().__init__(name, L, state=state, kind=FLOW, time_varying=time_varying,
                          description=description)
 
@@ -260,8 +260,8 @@ class Capacitor(Storage):
                               doc="capacitance C (F), state: voltage")
     quantity = "capacitance"
 
-    def __init__(self, name: str, C: Any, *, state=None, time_varying: str = "state",
-                 description: str = ""):
+    def __init__(self, name: str, C: Any, *, state: str | Sequence[str] | None = None,
+                 time_varying: str = "state", description: str = ""):
         super().__init__(name, C, state=state, kind=EFFORT, time_varying=time_varying,
                          description=description)
 
@@ -299,8 +299,9 @@ class Spring(Storage):
                                   "state: force/torque")
     quantity = "compliance"
 
-    def __init__(self, name: str, stiffness: Any = None, *, compliance: Any = None, state=None,
-                 time_varying: str = "state", description: str = ""):
+    def __init__(self, name: str, stiffness: Any = None, *, compliance: Any = None,
+                 state: str | Sequence[str] | None = None, time_varying: str = "state",
+                 description: str = ""):
         if (stiffness is None) == (compliance is None):
             raise CoefficientError(f"node {name!r}: give exactly one of stiffness or compliance",
                                    where=name)
@@ -355,7 +356,7 @@ class Static(Node):
     def dim(self) -> int:  # type: ignore[override]
         return self.coefficient.rows
 
-    def expressions(self):
+    def expressions(self) -> Iterator[sp.Basic]:
         yield from self.coefficient
 
     def _rename(self, prefix, mapping):
@@ -412,7 +413,7 @@ class NonlinearStatic(Node):
         """``f(v)`` for an input expression ``v``."""
         return self.function.xreplace({self._v: v})
 
-    def expressions(self):
+    def expressions(self) -> Iterator[sp.Basic]:
         # the input symbol is a placeholder, not a parameter
         yield self.function.xreplace({self._v: sp.Dummy()})
 
@@ -488,7 +489,7 @@ class Connection(Node):
     def dim_out(self) -> int:
         return self.gain.rows
 
-    def expressions(self):
+    def expressions(self) -> Iterator[sp.Basic]:
         yield from self.gain
 
     def _rename(self, prefix, mapping):
@@ -542,7 +543,7 @@ class Source(Node):
     def dim(self) -> int:  # type: ignore[override]
         return len(self.inputs)
 
-    def variable_names(self):
+    def variable_names(self) -> list[str]:
         return list(self.inputs)
 
     def _rename(self, prefix, mapping):
@@ -558,7 +559,8 @@ class EffortSource(Source):
     model_file = NodeFileType(keys=("input", "dim"),
                               doc="effort source (force, torque, voltage) input")
 
-    def __init__(self, name: str, *, input=None, dim=None, description: str = ""):
+    def __init__(self, name: str, *, input: str | Sequence[str] | None = None,
+                 dim: int | None = None, description: str = ""):
         super().__init__(name, kind=EFFORT, input=input, dim=dim, description=description)
 
 
@@ -569,7 +571,8 @@ class FlowSource(Source):
     model_file = NodeFileType(keys=("input", "dim"),
                               doc="flow source (velocity, current) input")
 
-    def __init__(self, name: str, *, input=None, dim=None, description: str = ""):
+    def __init__(self, name: str, *, input: str | Sequence[str] | None = None,
+                 dim: int | None = None, description: str = ""):
         super().__init__(name, kind=FLOW, input=input, dim=dim, description=description)
 
 

@@ -51,6 +51,7 @@ import math
 import pathlib
 import re
 import sys
+import types
 from typing import Any, Mapping, Sequence
 
 import sympy as sp
@@ -95,7 +96,7 @@ _QUANTITY = re.compile(r"^\s*[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?\s*[^\
 # The loader
 # ----------------------------------------------------------------------------------------
 
-def toml_parser():
+def toml_parser() -> types.ModuleType:
     """The TOML parser (``tomllib``, or ``tomli`` on Python 3.10), or a
     :class:`~pog.errors.ModelFileError` saying how to get one."""
     if _toml is None:  # pragma: no cover - Python 3.10 without tomli

@@ -262,23 +262,23 @@ class GearSet:
         self.bodies[name] = body
         return body
 
-    def carrier(self, name: str, J: Any = None, **kw) -> GearBody:
+    def carrier(self, name: str, J: Any = None, **kw: Any) -> GearBody:
         """A carrier (holds planet axes, no teeth)."""
         return self.body(name, "carrier", J, **kw)
 
-    def sun(self, name: str, J: Any = None, **kw) -> GearBody:
+    def sun(self, name: str, J: Any = None, **kw: Any) -> GearBody:
         """A sun gear (external teeth, on the central axis)."""
         return self.body(name, "sun", J, **kw)
 
-    def ring(self, name: str, J: Any = None, **kw) -> GearBody:
+    def ring(self, name: str, J: Any = None, **kw: Any) -> GearBody:
         """A ring gear (internal teeth on the central axis; outer teeth as a second radius)."""
         return self.body(name, "ring", J, **kw)
 
-    def planet(self, name: str, J: Any = None, *, carrier: str, **kw) -> GearBody:
+    def planet(self, name: str, J: Any = None, *, carrier: str, **kw: Any) -> GearBody:
         """A planet (its axis on ``carrier``; ``arm=`` its distance from the central axis)."""
         return self.body(name, "planet", J, carrier=carrier, **kw)
 
-    def gear(self, name: str, J: Any = None, **kw) -> GearBody:
+    def gear(self, name: str, J: Any = None, **kw: Any) -> GearBody:
         """A gear on a fixed axis."""
         return self.body(name, "gear", J, **kw)
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
@@ -38,6 +38,11 @@ from . import rodas
 from .diagnostics import Probe
 from .problem import Problem, Signals, check_physics, initial_state
 from .result import Result, make_result
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..compile import CompiledModel
 
 __all__ = ["simulate_batch", "BatchResult", "BATCH_OPTIONS", "check_batchable"]
 
@@ -48,7 +53,7 @@ BATCH_OPTIONS = ("inputs", "method", "rtol", "atol", "max_step", "first_step", "
 _USE_SIMULATE = "run these cases with pog.simulate, one call per case"
 
 
-def check_batchable(cm, *, method: str = "auto", inputs: Any = None,
+def check_batchable(cm: CompiledModel, *, method: str = "auto", inputs: Any = None,
                     options: Mapping[str, Any] | None = None) -> None:
     """Raise :class:`~pog.errors.BatchError` naming what keeps ``cm`` (with these
     :func:`pog.simulate` options) out of a batch; return None if it can be batched. Given
@@ -259,12 +264,13 @@ def _per_case(value, K: int | None, what: str) -> int | None:
     return k
 
 
-def simulate_batch(model, t_span: tuple[float, float],
+def simulate_batch(model: CompiledModel, t_span: tuple[float, float],
                    params: Sequence[Mapping[str, float]] | np.ndarray | None = None,
                    x0: Any = None, *, inputs: Mapping[str, Any] | None = None,
                    method: str = "auto", rtol: float = 1e-6, atol: float = 1e-9,
-                   max_step: float = np.inf, first_step: float | None = None, t_eval=None,
-                   dt_out: float | None = None, energy: bool = True,
+                   max_step: float = np.inf, first_step: float | None = None,
+                   t_eval: ArrayLike | None = None, dt_out: float | None = None,
+                   energy: bool = True,
                    max_steps: int = 2_000_000, max_events: int = 10_000,
                    events: Sequence[Any] = ()) -> BatchResult:
     """Integrate ``K`` cases of one compiled model over ``t_span = (t0, t1)`` (s) in one call

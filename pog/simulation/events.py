@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, KeysView, Mapping, Sequence
 
 import numpy as np
 
@@ -41,7 +41,7 @@ class NamedStates:
     def __contains__(self, name: object) -> bool:
         return name in self._idx
 
-    def keys(self):
+    def keys(self) -> KeysView[str]:
         return self._idx.keys()
 
     def as_dict(self) -> dict[str, float]:

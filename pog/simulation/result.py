@@ -10,8 +10,9 @@ the balance ``∫P_in dt + ∫P_exch dt = ΔE + ∫P_diss dt`` of the run.
 from __future__ import annotations
 
 import dataclasses
+import os
 import pathlib
-from typing import Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -19,6 +20,9 @@ from ..errors import ModelError, SignalError
 from ..names import suggest
 from .events import EventRecord
 from .problem import time_derivative
+
+if TYPE_CHECKING:
+    import pandas
 
 __all__ = ["Result", "EnergyBalance", "Trajectory", "make_result", "resample"]
 
@@ -63,7 +67,8 @@ class Result:
     gives one channel; :attr:`energy_balance` the balance of the whole run.
     """
 
-    def __init__(self, t: np.ndarray, channels: dict[str, np.ndarray], *, units=None,
+    def __init__(self, t: np.ndarray, channels: dict[str, np.ndarray], *,
+                 units: Mapping[str, str] | None = None,
                  energy_balance: EnergyBalance | None = None,
                  events: Sequence[EventRecord] = (), stats: Mapping[str, Any] | None = None,
                  state_names: Sequence[str] = ()):
@@ -108,7 +113,7 @@ class Result:
                              hint="pass overwrite=True to replace it, or choose another name")
         return p
 
-    def to_csv(self, path, *, overwrite: bool = False,
+    def to_csv(self, path: str | os.PathLike, *, overwrite: bool = False,
                channels: Sequence[str] | None = None) -> pathlib.Path:
         """Write ``t`` and the channels as CSV (header line of names); never replaces an
         existing file unless ``overwrite``."""
@@ -122,7 +127,7 @@ class Result:
                        fmt="%.17g")
         return p
 
-    def to_npz(self, path, *, overwrite: bool = False) -> pathlib.Path:
+    def to_npz(self, path: str | os.PathLike, *, overwrite: bool = False) -> pathlib.Path:
         """Write ``t`` and every channel to a NumPy ``.npz`` archive (names as keys)."""
         from ..io import atomic_path
 
@@ -135,7 +140,7 @@ class Result:
                 np.savez(f, t=self.t, **self.channels)  # type: ignore[arg-type]
         return p
 
-    def to_pandas(self):
+    def to_pandas(self) -> pandas.DataFrame:
         """The channels as a ``pandas.DataFrame`` indexed by ``t`` (needs pandas)."""
         try:
             import pandas as pd
@@ -179,7 +184,8 @@ class Trajectory:
     def last_time(self) -> float | None:
         return float(self._t[-1][-1]) if self._t else None
 
-    def arrays(self, t0: float, z0: np.ndarray, w0: np.ndarray):
+    def arrays(self, t0: float, z0: np.ndarray, w0: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(T, X, Q, W)``: times, states (n, N), power integrals (npw, N) and discrete
         values (nw, N); the initial point alone when nothing was computed."""
         if not self._t:

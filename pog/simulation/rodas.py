@@ -48,7 +48,8 @@ def choose(compiled: Any, method: str) -> str:
     return "rodas"
 
 
-def kernel_options(problem: Any, band: dict, need_cb: bool, nint: int):
+def kernel_options(problem: Any, band: dict, need_cb: bool, nint: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """The integer and real options (``iopt``, ``dopt``) of ``pog_rodas`` for ``problem``
     (with the band structure ``band`` of its model, Python callbacks or not, ``nint``
     block event functions)."""

@@ -14,12 +14,15 @@ Kept channels (``channels={name: dt}``) are decimated to the uniform grid
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence, cast
+from typing import TYPE_CHECKING, Any, Mapping, Sequence, cast
 
 import numpy as np
 
 from ..errors import StudyError
 from .space import _check_name
+
+if TYPE_CHECKING:
+    from ..compile import CompiledModel
 
 __all__ = ["ModelCase", "REDUCTIONS"]
 
@@ -124,9 +127,9 @@ class ModelCase:
     (:meth:`StudyResult.channels`).
     """
 
-    def __init__(self, compiled, t_span: tuple[float, float], metrics: Mapping[str, Any], *,
-                 x0: Mapping[str, float] | None = None, batch: int | None = None,
-                 channels: Mapping[str, float] | None = None,
+    def __init__(self, compiled: CompiledModel, t_span: tuple[float, float],
+                 metrics: Mapping[str, Any], *, x0: Mapping[str, float] | None = None,
+                 batch: int | None = None, channels: Mapping[str, float] | None = None,
                  **simulate_options: Any):
         from ..compile import CompiledModel
 

@@ -22,7 +22,8 @@ class StudyResult:
 
     ``computed`` is how many cases this run computed (the others came from the store)."""
 
-    def __init__(self, columns: Sequence[str], rows: list[dict], *, parameters, computed: int,
+    def __init__(self, columns: Sequence[str], rows: list[dict], *,
+                 parameters: Sequence[str] | None, computed: int,
                  path: pathlib.Path | None, n_fixed: int = len(FIXED_COLUMNS)):
         self.columns = list(columns)
         self.rows = rows

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Any, Mapping, TypeVar
+from typing import TYPE_CHECKING, Any, Mapping, TypeVar
 
 import sympy as sp
 
@@ -19,6 +19,9 @@ from ..errors import ParameterError
 from ..expr import TIME
 from ..graph import Parameter
 from ..names import suggest
+
+if TYPE_CHECKING:
+    import scipy.signal
 
 __all__ = ["Model", "StateSlot", "PowerBalance", "PassivityReport"]
 
@@ -339,7 +342,7 @@ class Model:
         return to_text(self, **options)
 
     def to_scipy(self, values: Mapping[str, float] | None = None, *, t: float = 0.0,
-                 **options: Any):
+                 **options: Any) -> scipy.signal.StateSpace:
         """Numeric LTI ``ẋ = L⁻¹A x + L⁻¹B u`` as ``scipy.signal.StateSpace``; see
         :func:`pog.export.lti.to_scipy`."""
         from ..export.lti import to_scipy
