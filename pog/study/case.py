@@ -218,7 +218,8 @@ class ModelCase:
     def run_batch(self, cases: Sequence[Mapping[str, Any]]) -> list[dict | Exception]:
         """The metrics of each case (or the exception that ended it), the cases run in one
         :func:`pog.simulate_batch`: the same values as :meth:`__call__` case by case."""
-        from ..simulation import Problem, check_physics, initial_state, simulate_batch
+        from ..simulation import Problem, initial_state, simulate_batch
+        from ..simulation.problem import check_physics
 
         cm = self.compiled
         base = Problem.build(cm, self.t_span, None, **self.options)
