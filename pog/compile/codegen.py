@@ -296,10 +296,10 @@ def time_derivatives(exprs: Sequence[sp.Expr], tsym: sp.Symbol) -> list[sp.Expr]
             out.append(sp.Integer(0))
             continue
         try:
-            _, _, d = jacobian_entries([e], [tsym])
+            _, _, entries = jacobian_entries([e], [tsym])
         except Exception:  # noqa: BLE001 - an expression sympy cannot differentiate
             return None
-        d = d[0] if d else sp.Integer(0)
+        d = entries[0] if entries else sp.Integer(0)
         if d.has(sp.Derivative, sp.Subs):
             return None
         out.append(d)

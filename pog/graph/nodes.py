@@ -86,7 +86,7 @@ def _as_matrix(value: Any, where: str, *, square: bool = False) -> sp.Matrix:
 def _names(value: str | Sequence[str] | None, default: str, dim: int | None,
            where: str) -> list[str]:
     if value is None:
-        if dim in (None, 1):
+        if dim is None or dim == 1:
             return [default]
         return [f"{default}_{i + 1}" for i in range(dim)]
     names = [value] if isinstance(value, str) else list(value)

@@ -394,7 +394,7 @@ class _Loader:
         if "input" in table:
             return self.names_value(table["input"], path, "input", f"node {name!r} input")
         dim = self.dim(table, path, name)
-        return [name] if dim in (None, 1) else [f"{name}_{i + 1}" for i in range(dim)]
+        return [name] if dim is None or dim == 1 else [f"{name}_{i + 1}" for i in range(dim)]
 
     def dim(self, table, path, name) -> int | None:
         if "dim" not in table:

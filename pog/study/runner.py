@@ -113,7 +113,7 @@ class Study:
                              where="workers")
         path = pathlib.Path(store)
         st = _Store(path, self.space.names, self.metrics)
-        keeps = list(getattr(self.case, "channels", None) or ()) \
+        keeps: list[str] = list(getattr(self.case, "channels", None) or ()) \
             if isinstance(self.case, ModelCase) else []
 
         def stored(cid: str) -> bool:
