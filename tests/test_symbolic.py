@@ -283,3 +283,22 @@ def test_derivation_scales_linearly_in_sections():
     m = pog.derive(g)
     assert m.n_states == 599
     assert len(m.A.todok()) == 300 + 4 * 299
+
+
+@pytest.mark.parametrize("function,ok", [("-2*vv", False), ("-b*vv**3", False),
+                                          ("b*sign(vv)", True), ("b*vv*abs(vv)", True),
+                                          ("b*tanh(vv/0.01)", True), ("vv - 2*vv", False)])
+def test_a_nonlinear_static_map_must_dissipate(function, ok):
+    """v·f(v) ≥ 0, as for a linear static: ``f = -2 v`` pumps energy in and is refused at
+    derivation, naming the node (it was accepted and the model was silently active)."""
+    g = pog.Graph("nl")
+    g.parameter("J", 1.0)
+    g.parameter("b", 0.3)
+    g.add(pog.Inertia("J1", "J", state="w"), pog.NonlinearStatic("f", function, input="vv"))
+    g.connect("J1", "f")
+    if ok:
+        pog.derive(g)
+        return
+    with pytest.raises(pog.CoefficientError) as info:
+        pog.derive(g)
+    assert info.value.where == "f" and "gives power out" in str(info.value)

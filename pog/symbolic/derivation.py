@@ -110,6 +110,8 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     _check_coefficients(graph, stores)
     _check_dissipation(graph, cast("list[Static]", [b for b in blocks if b.role == "static"
                                                     and hasattr(b, "coefficient")]))
+    _check_nonlinear_dissipation(graph, cast("list[NonlinearStatic]", [
+        b for b in blocks if isinstance(b, NonlinearStatic)]))
 
     tv_params = {p.name.replace(".", "__"): p.symbol for p in graph.parameters.values()
                  if p.time_varying}
@@ -424,6 +426,35 @@ def _check_dissipation(graph: Graph, statics: Iterable[Static]) -> None:
                 f"{where}: dissipation coefficient is negative with the given values "
                 f"(smallest eigenvalue {ev.min():.6g}; parameters {', '.join(bad) or '-'})",
                 where=b.name, hint=hint)
+
+
+#: where a nonlinear static map is probed: both signs, eight decades
+_PROBE = [sign * 10.0 ** k for k in range(-3, 5) for sign in (1.0, -1.0)]
+
+
+def _check_nonlinear_dissipation(graph: Graph, maps: Iterable[NonlinearStatic]) -> None:
+    """A nonlinear static map must dissipate too: ``v · f(v) ≥ 0``, probed at ``v = ±10^k``
+    (k = −3 … 4) with the given values (parameters without one taken as 1, as positive as
+    the linear check takes them), so that ``f = -2*v`` is an error, not a source."""
+    import numpy as np
+
+    values = _given_values(graph)
+    for b in maps:
+        for v in _PROBE:
+            f = sp.sympify(sp.sympify(b.output(sp.Float(v))).xreplace(values))
+            f = sp.sympify(f.xreplace({s: sp.Integer(1) for s in f.free_symbols}))
+            try:
+                power = complex(sp.N(f)) * v
+            except (TypeError, ValueError, ZeroDivisionError):
+                continue
+            if abs(power.imag) > 0 or not np.isfinite(power.real):
+                continue
+            if power.real < -1e-12 * max(1.0, abs(v)):
+                raise CoefficientError(
+                    f"node {b.name!r}: the map {b.function} gives power out: "
+                    f"v·f(v) = {power.real:.6g} at v = {v:g}", where=b.name,
+                    hint="a static block takes power out, v·f(v) ≥ 0 (friction, drag, a "
+                         "diode); a source of power is a source block")
 
 
 def _given_values(graph: Graph) -> dict[sp.Basic, float]:
