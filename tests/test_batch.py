@@ -94,30 +94,41 @@ def test_a_damping_sweep_gives_the_hand_derived_decay_and_final_force(msd):
 
 
 def test_a_failing_case_is_isolated_with_a_located_message(msd):
-    # b < 0: an active damper, v grows as e^{500 t} until it overflows
-    dampings = [0.3, -2000.0, 1.0]
     opts = dict(inputs={"F_in": 0.0}, dt_out=0.05, rtol=1e-8, atol=1e-10)
-    br = pog.simulate_batch(msd, (0.0, 2.0), [{"b": b} for b in dampings], {"v": 1.0}, **opts)
+    # a case the kernel cannot integrate (v0 = 1e307: K v overflows): its run fails inside
+    # the batch, located, and the other cases go on as if alone
+    x0s = [{"v": 1.0}, {"v": 1e307}, {"v": 2.0}]
+    br = pog.simulate_batch(msd, (0.0, 2.0), None, x0s, **opts)
     assert br.status == ["ok", "error", "ok"] and br.failed == [1]
     assert list(br.ok) == [True, False, True]
     with pytest.raises(pog.SolverError) as alone:
-        pog.simulate(msd, (0.0, 2.0), {"v": 1.0}, params={"b": -2000.0}, **opts)
+        pog.simulate(msd, (0.0, 2.0), x0s[1], **opts)
     assert isinstance(br.errors[1], pog.SolverError)
     assert str(br.errors[1]) == str(alone.value)
-    assert "step size too small at t = 0.7" in str(br.errors[1]) and "v = " in str(br.errors[1])
+    assert "non-finite values" in str(br.errors[1]) and "at t = 0 s" in str(br.errors[1])
     with pytest.raises(pog.SolverError):
         br.case(1)
-    assert np.isnan(br["v"][1][-1]) and np.isfinite(br["v"][1][:5]).all()
+    for k in (0, 2):
+        ref = pog.simulate(msd, (0.0, 2.0), x0s[k], **opts)
+        np.testing.assert_array_equal(br["v"][k], ref["v"])
+    # b < 0, an active damper, is refused before the run (as derive and simulate refuse it),
+    # as that case's error, named; the other cases run
+    dampings = [0.3, -2000.0, 1.0]
+    br = pog.simulate_batch(msd, (0.0, 2.0), [{"b": b} for b in dampings], {"v": 1.0}, **opts)
+    assert br.status == ["ok", "error", "ok"] and br.failed == [1]
+    with pytest.raises(pog.ParameterError) as alone:
+        pog.simulate(msd, (0.0, 2.0), {"v": 1.0}, params={"b": -2000.0}, **opts)
+    assert str(br.errors[1]) == str(alone.value) and br.errors[1].where == "d"
+    assert np.isnan(br["v"][1]).all()
     for k in (0, 2):
         ref = pog.simulate(msd, (0.0, 2.0), {"v": 1.0}, params={"b": dampings[k]}, **opts)
         np.testing.assert_array_equal(br["v"][k], ref["v"])
-    # a parameter vector given whole is not checked: a NaN mass fails its case, named
+    # a parameter vector given whole is checked too: a NaN mass fails its case, named
     P = np.array([msd.parameter_vector(), msd.parameter_vector()])
     P[0, msd.parameter_names.index("M")] = np.nan
     br = pog.simulate_batch(msd, (0.0, 2.0), P, {"v": 1.0}, **opts)
     assert br.status == ["error", "ok"]
-    assert "repeatedly singular at t = 0 s" in str(br.errors[0])
-    assert "check the parameter values" in str(br.errors[0])
+    assert br.errors[0].where == "m" and "not positive" in str(br.errors[0])
 
 
 def test_what_needs_python_during_the_run_is_refused(msd, cache):
@@ -165,14 +176,14 @@ def test_a_batched_study_gives_the_table_of_the_unbatched_one(msd, tmp_path):
     opts = dict(x0={"v": 1.0}, inputs={"F_in": 0.5}, dt_out=0.02, rtol=1e-8, atol=1e-10)
     plain = ModelCase(msd, (0.0, 2.0), metrics, **opts)
     batched = ModelCase(msd, (0.0, 2.0), metrics, batch=4, **opts)
-    # 9 cases, the 2 with an active damper (b < 0) failing
+    # 9 cases, the 2 with an active damper (b < 0) refused
     space = grid({"M": [2.0, 1.0], "b": [0.2, 0.4, 0.8, -2000.0]}) + \
         grid({"M": [1.0], "b": [0.3]})
     ref = Study(plain, space).run(tmp_path / "plain.csv", executor="serial")
     serial = Study(batched, space).run(tmp_path / "serial.csv", executor="serial")
     pool = Study(batched, space).run(tmp_path / "pool.csv", executor="processes", workers=2)
     assert len(ref) == 9 and len(ref.failed) == 2
-    assert all(r["error"].startswith("SolverError: solver rodas: step size too small")
+    assert all(r["error"].startswith("ParameterError: element 'd' is not dissipative")
                for r in ref.failed)
     assert all(r["balance"] < 1e-6 for r in ref.ok)
     assert serial.table() == ref.table()

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
-from ..errors import BatchError, ParameterError, SignalError, SolverError
+from ..errors import BatchError, ModelError, ParameterError, SignalError, SolverError
 from . import rodas
 from .diagnostics import Probe
 from .problem import Problem, Signals, check_physics, initial_state
@@ -147,7 +147,7 @@ class BatchCases:
     u: np.ndarray
     p: np.ndarray
     status: list[str]
-    errors: list[SolverError | None]
+    errors: list[ModelError | None]
     stats: list[dict]
 
 
@@ -308,25 +308,55 @@ def simulate_batch(model: CompiledModel, t_span: tuple[float, float],
                             t_eval=t_eval, dt_out=dt_out, energy=energy, method=method,
                             rtol=rtol, atol=atol, max_step=max_step, first_step=first_step,
                             max_steps=max_steps, max_events=max_events)
+    refused: dict[int, ParameterError] = {}
+    if U.shape[0] != K:
+        U = np.repeat(U[:1], K, axis=0)
     if P is None:
         P = np.repeat(problem.p[None, :], K, axis=0)
-    else:  # new values: the physical checks of derive, case by case
+    else:  # new values meet the physical checks of derive, case by case
         w0 = problem.signals.w_of(problem.w0, problem.t0)
         for k, pk in enumerate(P):
             try:
-                check_physics(cm, pk, w0, problem.t0, U[min(k, len(U) - 1)])
+                check_physics(cm, pk, w0, problem.t0, U[k])
             except ParameterError as exc:
-                raise ParameterError(f"case {k}: {exc.message}", where=exc.where,
-                                     hint=exc.hint) from None
-    if U.shape[0] != K:
-        U = np.repeat(U[:1], K, axis=0)
+                refused[k] = exc
     Z0 = np.zeros((K, problem.n + problem.npw))
     if x0_cases is not None:
         for k, xk in enumerate(x0_cases):
             Z0[k, :problem.n] = initial_state(cm, xk)
     else:
         Z0[:, :problem.n] = initial_state(cm, x0)[None, :]
-    return _run_batch(problem, Z0, U, P)
+    if not refused:
+        return _run_batch(problem, Z0, U, P)
+    run = [k for k in range(K) if k not in refused]
+    part = _run_batch(problem, Z0[run], U[run], P[run]) if run else None
+    return _with_refused(problem, part, run, refused, BatchCases(Z0[:, :problem.n], U, P,
+                                                                 [], [], []))
+
+
+def _with_refused(problem: Problem, part: BatchResult | None, run: list[int],
+                  refused: Mapping[int, ParameterError], cases: BatchCases) -> BatchResult:
+    """The whole batch from the cases that ran (``part``, in the order of ``run``) and the
+    cases refused before the run (their samples NaN, their error the refusal)."""
+    cm = problem.compiled
+    K = len(cases.p)
+    if part is not None:
+        t = part.t
+    else:  # the times the kernel would have written
+        grid = np.asarray(problem.grid, dtype=float)
+        t = grid[(grid >= problem.t0) & (grid <= problem.t1)]
+    Z = np.full((K, len(t), problem.n + problem.npw), np.nan)
+    Y = np.full((K, len(t), len(cm.output_names)), np.nan)
+    status = ["error"] * K
+    errors: list[ModelError | None] = [refused.get(k) for k in range(K)]
+    stats = [dict(method="rodas", backend=cm.backend, batch=True, refused=True)
+             for _ in range(K)]
+    if part is not None:
+        Z[run], Y[run] = part._Z, part.y.transpose(0, 2, 1)
+        for i, k in enumerate(run):
+            status[k], errors[k], stats[k] = part.status[i], part.errors[i], part.stats[i]
+    return BatchResult(problem, t, Z, Y, BatchCases(cases.x0, cases.u, cases.p, status,
+                                                    errors, stats))
 
 
 def _parameter_cases(cm, params) -> tuple[int | None, np.ndarray | None]:
@@ -438,7 +468,7 @@ def _run_batch(problem: Problem, Z0: np.ndarray, U: np.ndarray, P: np.ndarray) -
     if ret == -4:
         raise SolverError(f"out of memory for a batch of {K} cases", time=t0,
                           hint="run smaller batches")
-    errors: list[SolverError | None] = []
+    errors: list[ModelError | None] = []
     st_list, stats = [], []
     for k in range(K):
         s = int(status[k])

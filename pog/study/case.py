@@ -218,20 +218,15 @@ class ModelCase:
     def run_batch(self, cases: Sequence[Mapping[str, Any]]) -> list[dict | Exception]:
         """The metrics of each case (or the exception that ended it), the cases run in one
         :func:`pog.simulate_batch`: the same values as :meth:`__call__` case by case."""
-        from ..simulation import Problem, initial_state, simulate_batch
-        from ..simulation.problem import check_physics
+        from ..simulation import initial_state, simulate_batch
 
         cm = self.compiled
-        base = Problem.build(cm, self.t_span, None, **self.options)
-        w0, u0 = base.signals.w_of(base.w0, base.t0), base.signals.u_of(base.t0)
         out: list[Any] = [None] * len(cases)
         ps, xs, where = [], [], []
         for j, params in enumerate(cases):
             try:
                 x0, over = self._split(params)
-                pk = cm.parameter_vector(over)
-                check_physics(cm, pk, w0, self.t_span[0], u0)  # as __call__ would refuse it
-                ps.append(pk)
+                ps.append(cm.parameter_vector(over))
                 xs.append(initial_state(cm, x0 or None))
                 where.append(j)
             except Exception as exc:  # this case only: as __call__ would raise it
