@@ -233,14 +233,22 @@ def test_step_budget_raises_with_time_and_states(cache):
     assert "stiff" in str(err)
 
 
+def _runaway_loop(backend, cache):
+    """The mass-spring-damper under positive speed feedback ``F = 1e4 v``: an unstable
+    closed loop (a negative damper of 1e4 N s/m in effect), whose solution explodes. derive
+    and simulate refuse a negative damper in the plant; a controller may be active."""
+    loop = pog.ClosedLoop(pog.derive(msd_graph(b=1.0)))
+    loop.add(pog.Gain("feedback", "v", 1e4))
+    loop.drive("F_in", "feedback")
+    return compile_model(loop, backend=backend, cache_dir=cache)
+
+
 def test_blow_up_is_reported(cache):
-    """Negative damping of a huge size makes the solution explode; the solver stops with
-    a SolverError (RK45 step size collapses or the budget ends). derive refuses a negative
-    damper, so the value comes in at run time, past the model's checks."""
-    cm = compile_model(pog.derive(msd_graph(b=1.0)), backend="numpy", cache_dir=cache)
+    """The solution of an unstable loop explodes; the solver stops with a SolverError (the
+    step size collapses, the values overflow or the budget ends), never a hang."""
+    cm = _runaway_loop("numpy", cache)
     with pytest.raises(SolverError):
-        simulate(cm, (0, 100), {"v": 1.0}, inputs={"F_in": 0.0}, method="Radau",
-                 params={"b": -1e4}, max_steps=20000)
+        simulate(cm, (0, 100), {"v": 1.0}, method="Radau", max_steps=20000)
 
 
 def test_wall_time_budget(cache):

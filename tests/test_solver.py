@@ -385,13 +385,15 @@ def test_block_events_hysteresis(cache):
 # ----------------------------------------------------------------------------------------
 
 def test_blow_up_stops_with_solver_error(cache):
-    """Negative damping of a huge size: the solution explodes; the solver stops with the
-    time and the offending states, never a hang. (derive refuses a negative damper, so the
-    value comes in at run time.)"""
-    cm = compile_model(pog.derive(msd_graph(b=1.0)), backend="c", cache_dir=cache)
+    """Positive speed feedback F = 1e4 v (an unstable loop: derive and simulate refuse a
+    negative damper in the plant, a controller may be active): the solution explodes; the
+    solver stops with the time and the offending states, never a hang."""
+    loop = pog.ClosedLoop(pog.derive(msd_graph(b=1.0)))
+    loop.add(pog.Gain("feedback", "v", 1e4))
+    loop.drive("F_in", "feedback")
+    cm = compile_model(loop, backend="c", cache_dir=cache)
     with pytest.raises(SolverError) as info:
-        simulate(cm, (0, 100), {"v": 1.0}, inputs={"F_in": 0.0}, method="rodas",
-                 params={"b": -1e4}, max_steps=200_000)
+        simulate(cm, (0, 100), {"v": 1.0}, method="rodas", max_steps=200_000)
     err = info.value
     assert err.time is not None and 0 <= err.time < 100
     assert err.states
