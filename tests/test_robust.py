@@ -245,9 +245,9 @@ def test_run_time_values_that_break_the_physics_are_refused(bad, element, backen
     with pytest.raises(ParameterError) as info:
         simulate(cm, (0, 1), {"v": 1.0}, inputs=inputs, p=cm.parameter_vector(bad))
     assert info.value.where == element
-    if backend == "c":
-        with pytest.raises(ParameterError, match="case 1"):
-            pog.simulate_batch(cm, (0, 1), [{}, bad], inputs=inputs, dt_out=0.1)
+    if backend == "c":  # a batch refuses that case alone, naming the element
+        br = pog.simulate_batch(cm, (0, 1), [{}, bad], inputs=inputs, dt_out=0.1)
+        assert br.status == ["ok", "error"] and br.errors[1].where == element
 
 
 def test_valid_run_time_values_still_run(tmp_path):
