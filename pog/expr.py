@@ -3,13 +3,22 @@
 Text never reaches ``eval`` or ``sympy.sympify``: it is parsed by Python's :mod:`ast` and
 only an allow-list of nodes becomes sympy (numbers, names, ``+ - * / **``, unary minus and
 calls of a few named math functions). Attribute access, subscripts, lambdas, keywords,
-strings and huge exponents are rejected with the column where they stand.
+strings and ``#`` are rejected with the column where they stand.
+
+The work is bounded by the text's length: every constant is checked bottom-up, as it is
+built, to be a finite real double (``1/0``, ``atan2(0,0)``, ``acos(2)``, ``(-8)**(1/3)``,
+``exp(1000)`` and a literal such as ``1e-400`` that a double cannot hold are refused where
+they stand), exact numbers stay within double range, and an exponent is at most
+:data:`MAX_EXPONENT` in size and, when a fraction, has a denominator of at most
+:data:`MAX_EXPONENT` (sympy's exact evaluation of ``a**(1/q)`` grows with ``q``).
 """
 
 from __future__ import annotations
 
 import ast
-from typing import Callable, Iterable, Mapping
+import math
+import operator
+from typing import Any, Callable, Iterable, Mapping
 
 import sympy as sp
 
@@ -20,15 +29,31 @@ __all__ = ["parse_expression", "FUNCTIONS", "TIME", "MAX_EXPONENT", "MAX_LENGTH"
 #: The time symbol shared by every model.
 TIME = sp.Symbol("t")
 
-#: Largest absolute integer exponent accepted in ``a ** n`` (bounded so that ``9**9**9``
-#: cannot exhaust memory or time).
+#: Largest absolute exponent accepted in ``a ** n``, and largest denominator of a fractional
+#: exponent (bounded so that ``9**9**9`` or ``a**(1/4**18)`` cannot exhaust memory or time).
 MAX_EXPONENT = 64
 #: Longest expression text accepted, in characters.
 MAX_LENGTH = 10_000
 _MAX_DEPTH = 60
-_ARITHMETIC = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
-               ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b}
+_ARITHMETIC = {ast.Add: operator.add, ast.Sub: operator.sub,
+               ast.Mult: operator.mul, ast.Div: operator.truediv}
 _FLOAT_MAX = 1.7976931348623157e308
+#: smallest positive (subnormal) double: a number below it (``1e-400``) would become 0
+_FLOAT_TINY = 5e-324
+#: an exact integer or fraction whose numerator or denominator needs more bits is beyond
+#: double range (2**1024 > the largest double)
+_MAX_BITS = 1024
+#: ``|exponent * log10|base||`` above this: the power of two numbers is beyond double range
+_MAX_DECADES = 330
+_SPURIOUS_IMAG = 1e-12
+_NOT_FINITE = (sp.zoo, sp.oo, -sp.oo, sp.nan)
+#: what sympy's arithmetic may raise on numbers it cannot combine (mpmath's division of a
+#: float by zero, decimal's InvalidOperation, a NaN comparison)
+_MATH_ERRORS = (ArithmeticError, TypeError, ValueError, RecursionError)
+_HINT_FINITE = "look for a division by zero, log(0), atan2(0, 0) or an empty min/max"
+_HINT_REAL = ("look for the square root or log of a negative number, asin/acos beyond "
+              "[-1, 1], or a fractional power of a negative number (for a real cube root "
+              "write -(8**(1/3)))")
 
 #: Named functions an expression may call, by name.
 FUNCTIONS: Mapping[str, Callable[..., sp.Expr]] = {
@@ -73,8 +98,21 @@ def parse_expression(
     src = text.strip()
     if not src:
         raise ExpressionError(f"{_prefix(where)}empty expression")
+    if "#" in src:  # Python's parser would read the rest as a comment and drop it
+        raise ExpressionError(f"{_prefix(where)}'#' is not allowed in {src!r} at column "
+                              f"{src.index('#') + 1}",
+                              hint="an expression has no comments; in a model file, write a "
+                                   "comment after the closing quote")
+    tree = _parse(src, text, where)
+    conv = _Converter(src, symbols or {}, allow_unknown, where, set(functions))
+    expr = conv.visit(tree.body, 0)
+    _check_finite(expr, text, where)
+    return expr
+
+
+def _parse(src: str, text: str, where: str | None) -> ast.Expression:
     try:
-        tree = ast.parse(src, mode="eval")
+        return ast.parse(src, mode="eval")
     except SyntaxError as exc:
         col = (exc.offset or 1)
         raise ExpressionError(f"{_prefix(where)}cannot parse {text!r} at column {col}: {exc.msg}",
@@ -86,25 +124,38 @@ def parse_expression(
         # Python's own parser gives up on thousands of nested operators ("-----1", "1+1+...")
         raise ExpressionError(f"{_prefix(where)}expression nested too deeply to parse",
                               hint=f"at most {_MAX_DEPTH} levels of operators and calls") from None
-    conv = _Converter(src, symbols or {}, allow_unknown, where, set(functions))
-    expr = conv.visit(tree.body, 0)
-    _check_finite(expr, text, where)
-    return expr
 
 
 def _check_finite(expr: sp.Basic, text: str, where: str | None) -> None:
-    """Reject ``1/0``, ``log(0)``, an empty ``max()`` and numbers beyond double range: sympy
-    would carry them as ``zoo``/``oo`` and the model would be silently meaningless."""
-    if expr.has(sp.zoo, sp.oo, -sp.oo, sp.nan):
+    """Reject ``1/0``, ``log(0)``, an empty ``max()`` and numbers beyond double range in the
+    whole result: sympy would carry them as ``zoo``/``oo`` and the model would be silently
+    meaningless."""
+    if expr.has(*_NOT_FINITE):
         raise ExpressionError(f"{_prefix(where)}{text!r} is not finite ({expr})",
-                              hint="look for a division by zero, log(0) or an empty min/max")
+                              hint=_HINT_FINITE)
     if expr.has(sp.I):
         raise ExpressionError(f"{_prefix(where)}{text!r} is not real ({expr})",
                               hint="look for the square root or log of a negative number")
     for num in expr.atoms(sp.Number):
-        if abs(num) > _FLOAT_MAX:
+        if _number_problem(num):
             raise ExpressionError(f"{_prefix(where)}a number in {text!r} is beyond "
                                   "floating-point range", hint=f"|value| <= {_FLOAT_MAX:.4g}")
+
+
+def _number_problem(num: sp.Number) -> str | None:
+    """Why the sympy number ``num`` is no usable double, or ``None``: ``"not finite"``,
+    ``"too large"`` or ``"too small"`` (a float that a double would round to 0)."""
+    if num in _NOT_FINITE:
+        return "not finite"
+    if num.is_Rational:
+        if num.p.bit_length() > _MAX_BITS or num.q.bit_length() > _MAX_BITS:
+            return "too large"
+        return None
+    if abs(num) > _FLOAT_MAX:
+        return "too large"
+    if not num.is_zero and float(num) == 0.0:  # below the smallest (subnormal) double
+        return "too small"
+    return None
 
 
 def _prefix(where: str | None) -> str:
@@ -112,15 +163,35 @@ def _prefix(where: str | None) -> str:
 
 
 class _Converter:
+    """The walk from Python's syntax tree to sympy, bottom-up, with every constant checked
+    where it is built. ``approx`` holds the double value of each constant seen (so that a
+    long sum of constants is checked from its parts, not re-evaluated at every term)."""
+
     def __init__(self, src: str, symbols: Mapping[str, sp.Basic], allow_unknown: bool,
                  where: str | None, functions: set[str]):
         self.src, self.symbols, self.allow_unknown, self.where = src, symbols, allow_unknown, where
         self.functions = functions
+        self.approx: dict[sp.Basic, float] = {}
 
     def fail(self, node: ast.AST, what: str, hint: str | None = None) -> ExpressionError:
         col = getattr(node, "col_offset", 0) + 1
         return ExpressionError(f"{_prefix(self.where)}{what} in {self.src!r} at column {col}",
                                hint=hint)
+
+    def part(self, node: ast.AST) -> str:
+        """How a message names the sub-expression ``node``: its text, or "the expression"."""
+        seg = ast.get_source_segment(self.src, node)
+        if seg is None or seg.strip() == self.src:
+            return "the expression"
+        return repr(seg if len(seg) <= 60 else seg[:57] + "...")
+
+    def apply(self, node: ast.AST, fn: Callable[..., Any], *args: Any) -> sp.Basic:
+        """``fn(*args)``, sympy's own failures on the numbers (``2.5/0.0``) located at
+        ``node``."""
+        try:
+            return fn(*args)
+        except _MATH_ERRORS:
+            raise self.fail(node, f"{self.part(node)} is not finite", hint=_HINT_FINITE) from None
 
     def name(self, node: ast.AST, ident: str) -> sp.Basic:
         if ident in self.symbols:
@@ -128,7 +199,9 @@ class _Converter:
         if ident == "t":
             return TIME
         if ident in _CONSTANTS:
-            return _CONSTANTS[ident]
+            value = _CONSTANTS[ident]
+            self.approx[value] = float(value)
+            return value
         if ident.startswith("_"):
             raise self.fail(node, f"name {ident!r} is not allowed",
                             hint="names start with a letter")
@@ -169,38 +242,151 @@ class _Converter:
             var = self.visit(spec, depth)
         if var != TIME:
             raise self.fail(spec, "only derivatives with respect to t are allowed")
-        return sp.Derivative(expr, (TIME, order))
+        return self.apply(node, sp.Derivative, expr, (TIME, order))
 
-    def bounded(self, node: ast.AST, value: sp.Basic) -> sp.Basic:
-        """``value`` if it has symbols or is a finite double; a constant such as
-        ``exp(1000)`` is rejected here, bottom-up, before a larger one (``exp(exp(1000))``)
-        could make sympy's evaluation overflow or run for ever."""
-        if value.is_Number or value.free_symbols or not value.has(sp.Function, sp.Pow,
-                                                                   sp.NumberSymbol):
-            return value
-        try:
-            num = complex(value.evalf(15))
-        except (TypeError, ValueError, OverflowError, ZeroDivisionError):
-            raise self.fail(node, f"the constant {value} has no finite value") from None
-        if not abs(num) <= _FLOAT_MAX:  # also catches nan
-            raise self.fail(node, f"the constant {value} is beyond floating-point range",
-                            hint=f"|value| <= {_FLOAT_MAX:.4g}")
+    # -- the checks of every constant ---------------------------------------------------
+    def number(self, node: ast.AST, value: sp.Basic) -> sp.Basic:
+        """``value``, a sympy number, if it is a finite double; recorded in ``approx``."""
+        problem = _number_problem(value)
+        if problem == "not finite":
+            raise self.fail(node, f"{self.part(node)} is not finite", hint=_HINT_FINITE)
+        if problem is not None:
+            raise self.fail(node, f"{self.part(node)} is beyond floating-point range "
+                                  f"({problem} for a double)",
+                            hint=f"{_FLOAT_TINY:.4g} <= |value| <= {_FLOAT_MAX:.4g}, or 0")
+        self.approx[value] = float(value)
         return value
+
+    def bounded(self, node: ast.AST, value: sp.Basic, approx: complex | None = None) -> sp.Basic:
+        """``value`` if it has symbols or is a finite real double (``approx``, when given, is
+        its value from its parts). A constant such as ``exp(1000)`` or ``acos(2)`` is
+        rejected here, bottom-up, before a larger one (``exp(exp(1000))``) could make
+        sympy's evaluation overflow or run for ever."""
+        if value in _NOT_FINITE:
+            raise self.fail(node, f"{self.part(node)} is not finite", hint=_HINT_FINITE)
+        if value.is_Number:
+            return self.number(node, value)
+        if approx is None:
+            if value.free_symbols:
+                self.coefficient(node, value)
+                return value
+            if not value.has(sp.Function, sp.Pow, sp.NumberSymbol):
+                return value
+            try:
+                approx = complex(value.evalf(15))
+            except (_MATH_ERRORS + (OverflowError,)):
+                raise self.fail(node, f"{self.part(node)} has no finite value",
+                                hint=_HINT_FINITE) from None
+        if approx != approx or not abs(approx) <= _FLOAT_MAX:  # nan, or beyond range
+            raise self.fail(node, f"{self.part(node)} is beyond floating-point range",
+                            hint=f"|value| <= {_FLOAT_MAX:.4g}")
+        if abs(approx.imag) > _SPURIOUS_IMAG * max(1.0, abs(approx.real)):
+            raise self.fail(node, f"{self.part(node)} is not real (its value is "
+                                  f"{approx.real:.6g}{approx.imag:+.6g}i)", hint=_HINT_REAL)
+        self.approx[value] = approx.real
+        return value
+
+    def coefficient(self, node: ast.AST, value: sp.Basic) -> None:
+        """The numeric coefficient of a sum or product with symbols (``1e300*1e300*x``)
+        must be a double too, so that no exact number grows without bound."""
+        if (value.is_Add or value.is_Mul) and value.args and value.args[0].is_Number:
+            self.number(node, value.args[0])
+
+    # -- the walk -----------------------------------------------------------------------------
+    def constant(self, node: ast.Constant) -> sp.Basic:
+        if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
+            raise self.fail(node, f"constant {node.value!r} is not a number")
+        if isinstance(node.value, int):
+            if abs(node.value) > 10**30:
+                raise self.fail(node, "integer literal too large")
+            return self.number(node, sp.Integer(node.value))
+        literal = ast.get_source_segment(self.src, node) or repr(node.value)
+        if not math.isfinite(node.value):
+            raise self.fail(node, f"the number {literal} is beyond floating-point range",
+                            hint=f"|value| <= {_FLOAT_MAX:.4g}")
+        nonzero = any(c in "123456789" for c in literal.lower().split("e")[0])
+        if nonzero and node.value == 0.0:
+            raise self.fail(node, f"the number {literal} is too small for a double (it would "
+                                  "become 0)", hint=f"|value| >= {_FLOAT_TINY:.4g}, or 0")
+        return self.number(node, sp.Float(node.value))
+
+    def arithmetic(self, link: ast.BinOp, a: sp.Basic, b: sp.Basic) -> sp.Basic:
+        op = _ARITHMETIC[type(link.op)]
+        value = self.apply(link, op, a, b)
+        approx = None
+        if a in self.approx and b in self.approx and not value.is_Number:
+            try:
+                approx = complex(op(self.approx[a], self.approx[b]))
+            except ZeroDivisionError:
+                raise self.fail(link, f"{self.part(link)} is not finite",
+                                hint=_HINT_FINITE) from None
+            except OverflowError:
+                approx = complex(math.inf)
+        return self.bounded(link, value, approx)
+
+    def power(self, node: ast.BinOp, depth: int) -> sp.Basic:
+        left = self.visit(node.left, depth)
+        exp_node = node.right
+        right = self.visit(exp_node, depth)
+        if right.is_Number:
+            if abs(right) > MAX_EXPONENT:
+                raise self.fail(exp_node, f"exponent {right} is too large",
+                                hint=f"|exponent| <= {MAX_EXPONENT}")
+            if right.is_Rational and right.q > MAX_EXPONENT:
+                raise self.fail(exp_node, f"the fractional exponent {right} has a "
+                                          f"denominator above {MAX_EXPONENT}",
+                                hint="write the exponent as a decimal number, e.g. "
+                                     f"{float(right):.6g}")
+        elif right in self.approx and abs(self.approx[right]) > MAX_EXPONENT:
+            raise self.fail(exp_node, "exponent is too large",
+                            hint=f"|exponent| <= {MAX_EXPONENT}")
+        for num in left.atoms(sp.Rational):  # exact numbers in a base stay doubles
+            self.number(node.left, num)
+        if left in self.approx and right in self.approx:
+            b, e = self.approx[left], self.approx[right]
+            if b != 0 and abs(e * math.log10(abs(b))) > _MAX_DECADES:
+                raise self.fail(node, f"{self.part(node)} is beyond floating-point range", hint=f"|value| <= {_FLOAT_MAX:.4g}")
+            if b == 0 and e < 0:
+                raise self.fail(node, f"{self.part(node)} is not finite", hint=_HINT_FINITE)
+        return self.bounded(node, self.apply(node, operator.pow, left, right))
+
+    def call(self, node: ast.Call, depth: int) -> sp.Basic:
+        if node.keywords:
+            raise self.fail(node, "keyword arguments are not allowed")
+        fname = self.dotted(node.func)
+        if fname is None:
+            raise self.fail(node, "only named functions may be called")
+        if fname in ("Derivative", "diff"):
+            return self.derivative(node, depth)
+        args = [self.visit(a, depth) for a in node.args]
+        if fname in FUNCTIONS:
+            try:
+                value = FUNCTIONS[fname](*args)
+            except (TypeError, ValueError) as exc:
+                raise self.fail(node, f"bad call of {fname}: {exc}") from None
+            except _MATH_ERRORS:
+                raise self.fail(node, f"{self.part(node)} is not finite",
+                                hint=_HINT_FINITE) from None
+            return self.bounded(node, value)
+        if len(args) == 1 and args[0] == TIME and not fname.startswith("_"):
+            # a quantity that varies with time, such as R_q(t)
+            known = self.symbols.get(fname)
+            if isinstance(known, sp.core.function.AppliedUndef):
+                return known
+            if not self.allow_unknown and fname not in self.functions:
+                raise self.fail(node, f"unknown time-varying quantity {fname!r}",
+                                hint="declare it as a parameter with time_varying = true")
+            return sp.Function(fname.replace(".", "__"))(TIME)
+        raise self.fail(node, f"unknown function {fname!r}",
+                        hint="known: " + ", ".join(sorted(FUNCTIONS)) +
+                             "; or name(t) for a quantity varying in time")
 
     def visit(self, node: ast.AST, depth: int) -> sp.Basic:
         if depth > _MAX_DEPTH:
             raise self.fail(node, "expression nested too deeply")
         d = depth + 1
         if isinstance(node, ast.Constant):
-            if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
-                raise self.fail(node, f"constant {node.value!r} is not a number")
-            if isinstance(node.value, int):
-                if abs(node.value) > 10**30:
-                    raise self.fail(node, "integer literal too large")
-                return sp.Integer(node.value)
-            if node.value != node.value or node.value in (float("inf"), float("-inf")):
-                raise self.fail(node, "non-finite number")
-            return sp.Float(node.value)
+            return self.constant(node)
         if isinstance(node, ast.Name):
             return self.name(node, node.id)
         if isinstance(node, ast.Attribute):
@@ -212,7 +398,10 @@ class _Converter:
         if isinstance(node, ast.UnaryOp):
             operand = self.visit(node.operand, d)
             if isinstance(node.op, ast.USub):
-                return -operand
+                value = -operand
+                if operand in self.approx:
+                    self.approx[value] = -self.approx[operand]
+                return value
             if isinstance(node.op, ast.UAdd):
                 return operand
             raise self.fail(node, f"operator {type(node.op).__name__} is not allowed")
@@ -226,60 +415,14 @@ class _Converter:
                 cur = cur.left
             acc = self.visit(cur, d)
             for link in reversed(chain):
-                acc = self.bounded(link, _ARITHMETIC[type(link.op)](acc,
-                                                                    self.visit(link.right, d)))
+                acc = self.arithmetic(link, acc, self.visit(link.right, d))
             return acc
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+            return self.power(node, d)
         if isinstance(node, ast.BinOp):
-            left = self.visit(node.left, d)
-            if isinstance(node.op, ast.Pow):
-                exp_node = node.right
-                right = self.visit(exp_node, d)
-                if right.is_Number and abs(right) > MAX_EXPONENT:
-                    raise self.fail(exp_node, f"exponent {right} is too large",
-                                    hint=f"|exponent| <= {MAX_EXPONENT}")
-                if right.free_symbols == set() and not right.is_Number:
-                    val = complex(right.evalf(15))
-                    if abs(val) > MAX_EXPONENT:
-                        raise self.fail(exp_node, "exponent is too large",
-                                        hint=f"|exponent| <= {MAX_EXPONENT}")
-                if left.is_Number and right.is_Number and abs(left) > 1 and right > 0:
-                    if float(right) * float(sp.log(abs(left), 10)) > 300:
-                        raise self.fail(node, "power is too large")
-                return self.bounded(node, left ** right)
-            right = self.visit(node.right, d)
-            ops = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
-                   ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b}
-            op = ops.get(type(node.op))
-            if op is None:
-                raise self.fail(node, f"operator {type(node.op).__name__} is not allowed",
-                                hint="use + - * / **")
-            return self.bounded(node, op(left, right))
+            raise self.fail(node, f"operator {type(node.op).__name__} is not allowed",
+                            hint="use + - * / **")
         if isinstance(node, ast.Call):
-            if node.keywords:
-                raise self.fail(node, "keyword arguments are not allowed")
-            fname = self.dotted(node.func)
-            if fname is None:
-                raise self.fail(node, "only named functions may be called")
-            if fname in ("Derivative", "diff"):
-                return self.derivative(node, d)
-            args = [self.visit(a, d) for a in node.args]
-            if fname in FUNCTIONS:
-                try:
-                    value = FUNCTIONS[fname](*args)
-                except (TypeError, ValueError) as exc:
-                    raise self.fail(node, f"bad call of {fname}: {exc}") from None
-                return self.bounded(node, value)
-            if len(args) == 1 and args[0] == TIME and not fname.startswith("_"):
-                # a quantity that varies with time, such as R_q(t)
-                known = self.symbols.get(fname)
-                if isinstance(known, sp.core.function.AppliedUndef):
-                    return known
-                if not self.allow_unknown and fname not in self.functions:
-                    raise self.fail(node, f"unknown time-varying quantity {fname!r}",
-                                    hint="declare it as a parameter with time_varying = true")
-                return sp.Function(fname.replace(".", "__"))(TIME)
-            raise self.fail(node, f"unknown function {fname!r}",
-                            hint="known: " + ", ".join(sorted(FUNCTIONS)) +
-                                 "; or name(t) for a quantity varying in time")
+            return self.call(node, d)
         raise self.fail(node, f"{type(node).__name__} is not allowed",
                         hint="use numbers, names, + - * / ** and named functions")

@@ -49,7 +49,7 @@ from .rigid import reduce_rigid
 __all__ = ["GearSet", "GearBody", "Mesh", "GeometryRelation", "GeometryWarning"]
 
 _ROLES = ("carrier", "sun", "ring", "planet", "gear")
-_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*$")
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*")
 _AUTO: Any = object()
 
 
@@ -143,7 +143,7 @@ def _fmt_val(v: float | None, unit: str) -> str:
 
 
 def _check(name: Any, what: str) -> None:
-    if not isinstance(name, str) or not _NAME.match(name):
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
         raise ModelError(f"invalid {what} name {name!r}", where=str(name),
                          hint="a name starts with a letter and holds letters, digits and single "
                               "underscores, e.g. ps or p2r")
