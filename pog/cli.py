@@ -12,7 +12,9 @@
 example shipped with pog (``pog examples`` lists them). ``--set`` gives a parameter a value
 (with a unit if wanted: ``--set L_a="2 mH"``) before the model is derived. Every mistake in a
 model, a file or an argument is reported on one line as ``pog: error: ...`` with exit code 2;
-an existing output file is never overwritten without ``--force``.
+an existing output file is never overwritten without ``--force``. A reader that stops reading
+(``pog derive pmsm | head -1``) ends ``pog`` quietly with exit code 141
+(:data:`EXIT_BROKEN_PIPE`), as it ends any Unix tool.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import pathlib
 import sys
 import traceback
@@ -29,9 +32,11 @@ from .errors import ModelError, ModelFileError, ParameterError
 from .io.files import atomic_path, atomic_write
 from .names import suggest
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "silence_stdout", "EXIT_BROKEN_PIPE"]
 
 _FORMATS = ("text", "latex", "json")
+#: the exit code of a tool whose reader closed the pipe (128 + SIGPIPE)
+EXIT_BROKEN_PIPE = 141
 
 
 class _UsageError(Exception):
@@ -113,8 +118,12 @@ def resolve_model(arg: str) -> pathlib.Path:
 def load(arg: str, sets: Sequence[str] = ()):
     """Load the model file named by ``arg`` and apply ``--set NAME=VALUE`` overrides."""
     from .io import load_model
+    from .io.modelfile import NO_NODES_HINT
     from .units import to_si
     graph = load_model(resolve_model(arg))
+    if not graph.blocks:  # parameters only: nothing to derive or draw
+        raise ModelFileError("the model file defines no nodes: nothing to derive or draw",
+                             file=arg, hint=NO_NODES_HINT)
     for item in sets:
         name, eq, value = item.partition("=")
         name, value = name.strip(), value.strip()
@@ -223,9 +232,16 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
     except (ModelError, _UsageError) as exc:
         stderr.write(f"pog: error: {_one_line(str(exc))}\n")
         return 2
+    except BrokenPipeError:
+        silence_stdout()
+        return EXIT_BROKEN_PIPE
     except KeyboardInterrupt:
         stderr.write("pog: interrupted\n")
         return 130
+    except OSError as exc:  # the machine: a full disk, a folder without permission
+        where = f": {os.fsdecode(exc.filename)}" if exc.filename is not None else ""
+        stderr.write(f"pog: error: cannot write the output: {exc.strerror or exc}{where}\n")
+        return 2
     except Exception as exc:  # a bug in pog, not a mistake of the user
         if traceback_wanted:
             traceback.print_exc(file=stderr)
@@ -236,6 +252,16 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
 
 def _one_line(text: str) -> str:
     return " ".join(text.split())
+
+
+def silence_stdout() -> None:
+    """After the reader of stdout closed the pipe, point stdout at ``/dev/null`` so that
+    Python's own flush at exit does not report the broken pipe again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # stdout is no file (a test's capture)
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

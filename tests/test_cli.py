@@ -190,6 +190,42 @@ def test_python_dash_m_pog_runs_and_fails_cleanly(tmp_path):
     assert fail.stderr.startswith("pog: error:") and "bad.toml:3:" in fail.stderr
 
 
+def python_m_pog(*argv: str, cwd: pathlib.Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "pog", *argv], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_version_in_a_subprocess(tmp_path):
+    done = python_m_pog("--version", cwd=tmp_path)
+    assert done.returncode == 0 and done.stdout.strip() == f"pog {pog.__version__}"
+
+
+def test_an_empty_model_file_is_refused(tmp_path):
+    """It used to derive as a model of nothing, with exit status 0."""
+    (tmp_path / "empty.toml").write_text("")
+    done = python_m_pog("derive", "empty.toml", cwd=tmp_path)
+    assert done.returncode == 2 and done.stdout == ""
+    assert_one_line_error(done.returncode, done.stderr, "empty.toml:", "defines no nodes")
+    (tmp_path / "params.toml").write_text("[parameters]\nR = 1.0\n")
+    for command in ("derive", "draw"):
+        code, out, err = run(command, str(tmp_path / "params.toml"),
+                             *(["--out", str(tmp_path / "p.png")] if command == "draw" else []))
+        assert_one_line_error(code, err, "params.toml:", "no nodes: nothing to derive or draw")
+        assert out == ""
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path):
+    """``pog derive pmsm | head -1``: no traceback, no "internal error", exit 141."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-m", "pog", "derive", "pmsm", "--format", "json"],
+                            cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()  # the reader goes away before pog writes anything
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == 141 and err == "", err
+
+
 # ----------------------------------------------------------------------------------------
 # draw
 # ----------------------------------------------------------------------------------------

@@ -727,3 +727,12 @@ def test_a_spring_without_compliance_is_named(stiffness, message):
     with pytest.raises(pog.CoefficientError, match=message) as info:
         loads_model(text, source="mutated.toml")
     assert "'K'" in str(info.value)
+
+
+@pytest.mark.parametrize("text", ["", "\n\n", "# only a comment\n", '[model]\nname = "m"\n'])
+def test_a_model_file_that_defines_nothing_is_refused(text):
+    """An empty file used to load as a graph of nothing (and derive, exit 0)."""
+    with pytest.raises(pog.ModelFileError, match="defines no nodes and no parameters") as info:
+        loads_model(text, source="empty.toml")
+    assert str(info.value).startswith("empty.toml: ") and "[nodes." in str(info.value)
+    assert loads_model("[parameters]\nR = 1.0\n").parameters["R"].value == 1.0  # a part

@@ -74,7 +74,7 @@ else:  # pragma: no cover - Python 3.10
     except ModuleNotFoundError:
         _toml = None
 
-__all__ = ["load_model", "loads_model", "toml_parser", "NODE_TYPES"]
+__all__ = ["load_model", "loads_model", "toml_parser", "NODE_TYPES", "NO_NODES_HINT"]
 
 _TOP_KEYS = ("model", "parameters", "include", "nodes", "sections", "joins", "outputs")
 _MODEL_KEYS = ("name", "description")
@@ -673,6 +673,11 @@ def _display_path(target: pathlib.Path, including: str, rel: str) -> str:
 # Public API
 # ----------------------------------------------------------------------------------------
 
+#: how to write the first node of a model file (the hint of a file that has none)
+NO_NODES_HINT = ("add a [nodes.NAME] table with a type, e.g. [nodes.R] with type = "
+                 "\"resistor\"; docs/model-files.md has the format")
+
+
 def loads_model(text: str, *, source: str = "<string>") -> Graph:
     """Read a model from TOML ``text`` into a :class:`pog.Graph`.
 
@@ -684,7 +689,8 @@ def loads_model(text: str, *, source: str = "<string>") -> Graph:
     ------
     ModelFileError
         On any mistake in the text (syntax, unknown type or key, missing key, bad expression
-        or unit, unknown name or node), with the position where it was found.
+        or unit, unknown name or node), with the position where it was found; also when the
+        text defines nothing (an empty file, or one of comments or ``[model]`` only).
     """
     if not isinstance(text, str):
         raise ModelFileError(f"model text must be a str, not {type(text).__name__}",
@@ -692,7 +698,11 @@ def loads_model(text: str, *, source: str = "<string>") -> Graph:
     base = pathlib.Path.cwd() if source.startswith("<") else \
         pathlib.Path(source).resolve().parent
     stack = () if source.startswith("<") else (str(pathlib.Path(source).resolve()),)
-    return _Loader(text, source, base, stack).load()
+    graph = _Loader(text, source, base, stack).load()
+    if not (graph.blocks or graph.parameters or graph.outputs):  # empty, or comments only
+        raise ModelFileError("the model file defines no nodes and no parameters", file=source,
+                             hint=NO_NODES_HINT)
+    return graph
 
 
 def load_model(path: str | pathlib.Path) -> Graph:
