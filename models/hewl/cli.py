@@ -1,20 +1,29 @@
 """The ``hewl`` command: simulate the wheel loader, print its equations, write its report.
 
-Every user mistake (a bad cycle file, an unknown ``--set`` name, a value out of range)
-ends with one line ``hewl: error: …`` on stderr and exit code 2, never a traceback.
+Every user mistake (a bad cycle file, an unknown ``--set`` name, a value out of range, an
+``--out`` that is a file or cannot be written, a ``CC`` that is no compiler) and every
+failure of the machine (a full disk) ends with one line ``hewl: error: …`` on stderr and
+exit code 2, never a traceback; an output folder is checked before the run, not after it.
+A reader that stops reading (``hewl equations full | head -1``) ends ``hewl`` quietly with
+exit code 141, as it ends any Unix tool. Exit code 1 is a bug in hewl (``--traceback``
+shows where).
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import os
 import pathlib
 import sys
+import tempfile
+import traceback
 import warnings
 from typing import Sequence
 
 import pog
+from pog.cli import EXIT_BROKEN_PIPE, silence_stdout
 
 __all__ = ["main", "SUBSYSTEMS"]
 
@@ -22,6 +31,9 @@ from .subsystems import SUBSYSTEMS
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``hewl`` with ``argv`` (default ``sys.argv[1:]``); return the exit code: 0 on
+    success, 2 for a mistake of the user or a failure of the machine (one line on stderr),
+    141 when the reader of the output went away, 130 on Ctrl-C, 1 for a bug in hewl."""
     parser = _parser()
     args = parser.parse_args(argv)
     try:
@@ -29,11 +41,42 @@ def main(argv: Sequence[str] | None = None) -> int:
             warnings.showwarning = _show_warning
             return args.func(args)
     except pog.ModelError as exc:
-        print(f"hewl: error: {_one_line(str(exc))}", file=sys.stderr)
-        return 2
+        return _error(str(exc))
+    except BrokenPipeError:
+        silence_stdout()
+        return EXIT_BROKEN_PIPE
     except KeyboardInterrupt:
         print("hewl: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:
+        return _error(_os_error(exc))
+    except Exception as exc:  # a bug in hewl or pog, not a mistake of the user
+        if args.traceback:
+            traceback.print_exc()
+        print(f"hewl: internal error: {type(exc).__name__}: {_one_line(str(exc))} (please "
+              "report it; --traceback shows where)", file=sys.stderr)
+        return 1
+
+
+def _error(text: str) -> int:
+    print(f"hewl: error: {_one_line(text)}", file=sys.stderr)
+    return 2
+
+
+def _os_error(exc: OSError) -> str:
+    """One line for an error of the operating system: the C compiler of ``$CC`` that does
+    not run, or a file that cannot be written (a full disk, a folder without permission)."""
+    cc = os.environ.get("CC")
+    what = exc.strerror or str(exc)
+    if cc and exc.filename is not None and os.fsdecode(exc.filename) == cc:
+        return (f"the C compiler CC={cc!r} cannot be run: {what} (set CC to an installed C "
+                "compiler, e.g. CC=gcc, or unset it to use cc from the PATH)")
+    if exc.filename is None:
+        return f"cannot write the output: {what}"
+    where = os.fsdecode(exc.filename)
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return f"{what}: {where} (free disk space or choose another --out folder)"
+    return f"{what}: {where}"
 
 
 def _one_line(text: str) -> str:
@@ -55,6 +98,9 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hewl", description="The power-split hybrid electric "
                 "wheel loader (HEWL) of the reference paper, built with pog.")
+    p.add_argument("--version", action="version", version=f"hewl {pog.__version__}")
+    p.add_argument("--traceback", action="store_true",
+                   help="show the Python traceback of an internal error")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser("simulate", help="simulate a work cycle; write results, summary, figures")
@@ -141,8 +187,10 @@ def _parser() -> argparse.ArgumentParser:
 
 def output_folder(path: str, force: bool) -> pathlib.Path:
     """``path`` if it is new, empty or ``force``; otherwise the first free ``path-2``,
-    ``path-3``…, so that a previous run is never overwritten."""
+    ``path-3``…, so that a previous run is never overwritten. The folder is checked to be
+    writable first (:func:`check_writable`), so that a run never ends unable to save."""
     out = pathlib.Path(path)
+    check_writable(out)
     if force or not out.exists() or not any(out.iterdir()):
         return out
     k = 2
@@ -158,9 +206,36 @@ def sweep_folder(path: str, force: bool) -> pathlib.Path:
     study (``cases.csv`` without ``best.json``: it resumes) or ``force``; otherwise, a
     finished study being there, the first free ``path-2``, ``path-3``…"""
     out = pathlib.Path(path)
+    check_writable(out)
     if force or not (out / "best.json").exists():
         return out
     return output_folder(path, False)
+
+
+def check_writable(out: pathlib.Path) -> None:
+    """A :class:`pog.ParameterError` (``--out``) unless files can be written into the folder
+    ``out`` or, when it is new, into the folder it will be made in: ``out`` must not be a
+    file, and a probe file is created and removed there."""
+    try:
+        probe = out.absolute()
+        while not probe.exists():
+            probe = probe.parent
+        is_dir = probe.is_dir()
+    except (OSError, ValueError) as exc:  # a name too long for the file system, a NUL
+        raise pog.ParameterError(f"--out {str(out)[:80]!r} is not a usable folder name: "
+                                 f"{getattr(exc, 'strerror', None) or exc}",
+                                 where="--out") from None
+    if not is_dir:
+        what = "is a file" if probe == out.absolute() else f"is inside the file {str(probe)!r}"
+        raise pog.ParameterError(f"--out {str(out)!r} {what}, not a folder", where="--out",
+                                 hint="give the name of a new or existing folder")
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        raise pog.ParameterError(f"--out {str(out)!r}: cannot write into {str(probe)!r}: "
+                                 f"{exc.strerror or exc}", where="--out",
+                                 hint="choose a folder you may write to") from None
 
 
 def _simulate(args) -> int:

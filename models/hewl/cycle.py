@@ -43,7 +43,7 @@ GEARS = (-3, -2, -1, 0, 1, 2, 3, 4)
 #: longest cycle accepted (s): a day of work; beyond, a typo (a time in ms read as s) would
 #: ask for more samples than memory holds
 MAX_DURATION = 86_400.0
-_HEADER = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[([^\]]*)\])?\s*$")
+_HEADER = re.compile(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[([^\]]*)\])?\s*")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,21 +135,30 @@ def shipped_cycles() -> dict[str, pathlib.Path]:
 
 
 def load_cycle(path_or_name: str | pathlib.Path, *, empty_mass: float = 14.4e3) -> Cycle:
-    """Load a cycle from a CSV file, or a shipped cycle by name (see :func:`shipped_cycles`)."""
+    """Load a shipped cycle by name (see :func:`shipped_cycles`) or a cycle from a CSV file.
+
+    A shipped name wins over a file or folder of that name in the working folder
+    (``--out paper`` does not hide the cycle ``paper``); write ``./paper`` to read a local
+    file of that name."""
     shipped = shipped_cycles()
-    p = pathlib.Path(path_or_name)
-    try:
-        exists = p.exists()
-    except (OSError, ValueError) as exc:  # a name too long for the file system, a NUL
-        raise pog.ModelFileError(f"not a usable file name: "
-                                 f"{getattr(exc, 'strerror', None) or exc}",
-                                 file=str(path_or_name)[:80]) from None
-    if str(path_or_name) in shipped and not exists:
-        p, exists = shipped[str(path_or_name)], True
-    if not exists:
-        raise pog.ModelFileError(f"no cycle file or shipped cycle named {str(path_or_name)!r}",
-                                 file=str(path_or_name),
-                                 hint="shipped cycles: " + ", ".join(shipped))
+    if isinstance(path_or_name, str) and path_or_name in shipped:
+        p = shipped[path_or_name]
+    else:
+        p = pathlib.Path(path_or_name)
+        try:
+            is_file, exists = p.is_file(), p.exists()
+        except (OSError, ValueError) as exc:  # a name too long for the file system, a NUL
+            raise pog.ModelFileError(f"not a usable file name: "
+                                     f"{getattr(exc, 'strerror', None) or exc}",
+                                     file=str(path_or_name)[:80]) from None
+        if not exists:
+            raise pog.ModelFileError(f"no cycle file or shipped cycle named "
+                                     f"{str(path_or_name)!r}", file=str(path_or_name),
+                                     hint="shipped cycles: " + ", ".join(shipped))
+        if not is_file:
+            raise pog.ModelFileError("not a cycle file (a folder?)", file=str(path_or_name),
+                                     hint="give a CSV file or a shipped cycle: " +
+                                          ", ".join(shipped))
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -173,7 +182,7 @@ def loads_cycle(text: str, *, source: str = "<cycle>", name: str = "cycle",
     header = _cells(head, err, head_no)
     columns: list[tuple[str, float]] = []
     for j, cell in enumerate(header, 1):
-        m = _HEADER.match(cell)
+        m = _HEADER.fullmatch(cell)
         if not m:
             raise err(f"cannot read header cell {cell!r}", head_no, j,
                       hint="write NAME or NAME [unit], e.g. v [km/h]")

@@ -30,7 +30,7 @@ from .postprocess import result_columns, results_csv, run_summary
 from .strategy import Strategy
 
 __all__ = ["HewlRun", "simulate_hewl", "parse_overrides", "strategy_from", "initial_state",
-           "write_outputs", "summary_table", "DT_OUT"]
+           "write_outputs", "summary_table", "check_set_points", "DT_OUT", "SET_POINTS"]
 
 #: the output interval of a run (s): the rows of results.csv
 DT_OUT = 0.01
@@ -59,8 +59,28 @@ def parse_overrides(pairs: list[str] | None) -> dict[str, float]:
     return out
 
 
+#: the supercapacitor voltage set points of rule (7), in the order they must increase
+SET_POINTS = ("V_s_min", "V_s_low", "V_s_ref", "V_s_up")
+
+
+def check_set_points(values: Mapping[str, float]) -> None:
+    """Rule (7) needs ``V_s_min < V_s_low < V_s_ref < V_s_up``; else a
+    :class:`pog.ParameterError` naming the two set points out of order and their values."""
+    for lo, hi in zip(SET_POINTS, SET_POINTS[1:]):
+        if not values[lo] < values[hi]:
+            raise pog.ParameterError(
+                f"the supercapacitor set points must increase ({' < '.join(SET_POINTS)}): "
+                f"{lo} = {values[lo]:g} V is not below {hi} = {values[hi]:g} V",
+                where=f"{lo}, {hi}",
+                hint="the set points are " + ", ".join(f"{k} = {values[k]:g}"
+                                                       for k in SET_POINTS) +
+                     " V; change one of the two with --set")
+
+
 def strategy_from(values: Mapping[str, float], *, exact: bool = False) -> Strategy:
-    """The energy-management data from the parameter values."""
+    """The energy-management data from the parameter values (set points checked by
+    :func:`check_set_points`)."""
+    check_set_points(values)
     return Strategy(V_min=values["V_s_min"], V_low=values["V_s_low"], V_ref=values["V_s_ref"],
                     V_up=values["V_s_up"], Delta_T=values["Delta_T"], C_s=values["st.C_s"],
                     w_opt=values["w_opt"], w_min=values["w_min"], k1=values["k1"],
