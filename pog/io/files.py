@@ -15,11 +15,20 @@ import pathlib
 import tempfile
 from typing import Iterator
 
-__all__ = ["atomic_write", "atomic_path"]
+__all__ = ["atomic_write", "atomic_path", "current_umask"]
 
 
-def _umask() -> int:
-    # os.umask can only be read by setting it; set it straight back
+def current_umask() -> int:
+    """The process's umask: read from ``/proc/self/status`` where Linux gives it (no
+    change of the process's state, safe with threads), else by setting it and straight
+    back (``os.umask`` can only be read that way)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
@@ -41,7 +50,7 @@ def atomic_path(path: str | os.PathLike, *, suffix: str = "", fsync: bool = Fals
     tmp = pathlib.Path(tmp_name)
     try:
         yield tmp
-        os.chmod(tmp, mode & ~_umask())
+        os.chmod(tmp, mode & ~current_umask())
         if fsync:
             with open(tmp, "rb") as f:
                 os.fsync(f.fileno())
