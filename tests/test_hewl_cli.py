@@ -188,3 +188,12 @@ def test_a_C_compiler_that_does_not_exist_is_named(tmp_path):
         assert done.returncode == 0, done.stderr[-3000:]
         assert any(ln.startswith("hewl: warning:") and "/nonexistent" in ln
                    for ln in done.stderr.splitlines()), done.stderr
+
+
+def test_an_unreachable_scheduler_is_one_line(tmp_path):
+    """``--scheduler tcp://127.0.0.1:9`` used to end in an OSError traceback."""
+    pytest.importorskip("distributed")
+    env = dict(ENV, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="2s")
+    done = hewl("sweep", "--param", "Delta_T=15:25:2", "--scheduler", "tcp://127.0.0.1:9",
+                "--out", "sw", "--no-figures", cwd=tmp_path, env=env)
+    one_line_error(done, "cannot reach the Dask scheduler 'tcp://127.0.0.1:9'", "dask scheduler")

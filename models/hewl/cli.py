@@ -71,12 +71,12 @@ def _os_error(exc: OSError) -> str:
     if cc and exc.filename is not None and os.fsdecode(exc.filename) == cc:
         return (f"the C compiler CC={cc!r} cannot be run: {what} (set CC to an installed C "
                 "compiler, e.g. CC=gcc, or unset it to use cc from the PATH)")
+    full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
     if exc.filename is None:
-        return f"cannot write the output: {what}"
+        return f"cannot write the output: {what}" if full else what
     where = os.fsdecode(exc.filename)
-    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-        return f"{what}: {where} (free disk space or choose another --out folder)"
-    return f"{what}: {where}"
+    return f"{what}: {where}" + (" (free disk space or choose another --out folder)"
+                                 if full else "")
 
 
 def _one_line(text: str) -> str:

@@ -214,7 +214,13 @@ def run_dask(case: Any, todo: list[Item], st: _Store, bar: _Progress, token: str
                              where="scheduler",
                              hint="pass client=distributed.Client(...) or "
                                   "scheduler='tcp://host:8786'")
-        client = distributed.Client(scheduler)
+        try:
+            client = distributed.Client(scheduler)
+        except (OSError, ValueError, TypeError) as exc:  # nobody there, a malformed address
+            raise StudyError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}",
+                             where="scheduler",
+                             hint="is a scheduler running there? start one with 'dask "
+                                  "scheduler' and give its address, tcp://host:8786") from None
     try:
         # one copy of the case per worker, not one per task
         remote = client.scatter(case, broadcast=True, hash=False)
