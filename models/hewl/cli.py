@@ -197,6 +197,7 @@ def output_folder(path: str, force: bool) -> pathlib.Path:
     while pathlib.Path(f"{path}-{k}").exists():
         k += 1
     new = pathlib.Path(f"{path}-{k}")
+    check_writable(new)
     print(f"hewl: {out} exists; writing to {new} (use --force to overwrite)", file=sys.stderr)
     return new
 
