@@ -386,13 +386,16 @@ def _quadratic_dissipation(spec: SystemSpec) -> list[bool]:
     """For each power: whether it is a dissipation that is a quadratic form ``zᵀ R z`` of the
     states and inputs ``z`` (a linear static element). Such a power must be ≥ 0 for every
     ``z``, which the run-time check of new parameter values probes."""
-    z = [*spec.states, *spec.inputs]
+    z = {*spec.states, *spec.inputs}
     out = []
     for kind, e in spec.powers.values():
         quadratic = False
-        if kind == "dissipation" and sp.count_ops(e) <= 400:  # a linear element's is small
+        # the generators are the few states and inputs the element's power reads (a linear
+        # element's power is small): never every state of a large model
+        gens = sorted(e.free_symbols & z, key=str)
+        if kind == "dissipation" and gens and sp.count_ops(e) <= 400:
             try:
-                poly = sp.Poly(sp.expand(e), *z)
+                poly = sp.Poly(sp.expand(e), *gens)
                 quadratic = poly.is_homogeneous and poly.total_degree() == 2
             except (sp.PolynomialError, sp.GeneratorsNeeded, ValueError):
                 quadratic = False
