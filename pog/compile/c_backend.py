@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import ModelError
 from ..io import atomic_path, atomic_write
+from .sources import generated_length
 
 __all__ = ["find_c_compiler", "build_library", "load_kernel", "Kernel", "RODAS_CALLBACK",
            "MODEL_FUNCTIONS"]
@@ -51,9 +52,11 @@ def build_library(source: str, so_path: pathlib.Path) -> None:
                          hint="install a C compiler (cc) or use backend='numpy'")
     c_path = so_path.with_suffix(".c")
     atomic_write(c_path, source)
-    # -O1 for large generated sources: -O2 doubles the build time of straight-line code of
-    # a 1000-stage model for little run-time gain
-    opt = "-O2" if len(source) < 200_000 else "-O1"
+    # -O1 for large generated code: -O2 doubles the build time of straight-line code of a
+    # 1000-stage model for little run-time gain. Only the generated part counts: the kernels
+    # pasted into every source (with their comments) must not push a mid-sized model, whose
+    # run time they are, down to -O1 (the wheel loader ran 2x slower that way)
+    opt = "-O2" if generated_length(source) < 200_000 else "-O1"
     with atomic_path(so_path, suffix=".so", mode=0o777) as tmp:
         cmd = [cc, opt, "-shared", "-fPIC", "-std=c99", "-o", str(tmp), str(c_path), "-lm"]
         try:

@@ -23,7 +23,8 @@ import pathlib
 import re
 from typing import Sequence
 
-__all__ = ["CSRC", "KERNELS", "kernel_digest", "read_source", "c_model_source"]
+__all__ = ["CSRC", "KERNELS", "kernel_digest", "read_source", "c_model_source",
+           "generated_length"]
 
 #: the folder of the kernel sources
 CSRC = pathlib.Path(__file__).resolve().parent / "csrc"
@@ -82,3 +83,15 @@ def c_model_source(banner: str, sizes: str, functions: Sequence[str]) -> str:
     parts += list(functions)
     parts += [_paste(name, done) for name in KERNELS]
     return "\n".join(parts)
+
+
+@functools.lru_cache(maxsize=1)
+def _fixed_length() -> int:
+    return len(c_model_source("", "", []))
+
+
+def generated_length(source: str) -> int:
+    """How many characters of a model's C ``source`` are generated (its functions and
+    sizes), the kernels and headers pasted into it left out: what decides how hard the
+    compiler may optimise it in reasonable time."""
+    return max(0, len(source) - _fixed_length())

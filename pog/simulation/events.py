@@ -169,6 +169,8 @@ class EventHandler:
         #: discrete change of a coefficient (a mass step) moves E with no power flowing
         self.jumps: dict[str, float] = {}
         self._book = bool(problem.energy) and len(cm.energy_names) > 0
+        # the discrete values the stored energy reads (through L); None: unknown, book all
+        self._energy_reads = None if cm.L_runtime is None else set(cm.L_runtime)
         self.diagnose: Callable[[float, np.ndarray], Mapping[str, float]] = \
             lambda t, x: {}
 
@@ -230,10 +232,11 @@ class EventHandler:
     def stored_energy(self, t: float, x: np.ndarray) -> float:
         """``E(t, x)``, the energy in every store with the current discrete values (J)."""
         cm, m = self.compiled, len(self.compiled.input_names)
-        E = cm.energies(np.array([t]), np.asarray(x, dtype=float).reshape(-1, 1),
-                        np.asarray(self.u_of(t), dtype=float).reshape(m, 1), self.problem.p,
-                        np.asarray(self.w_of(t), dtype=float).reshape(-1, 1))
-        return float(np.sum(E))
+        args = (np.array([t]), np.asarray(x, dtype=float).reshape(-1, 1),
+                np.asarray(self.u_of(t), dtype=float).reshape(m, 1), self.problem.p,
+                np.asarray(self.w_of(t), dtype=float).reshape(-1, 1))
+        E = cm.eval_many(2, *args) if cm.kernel is not None else None
+        return float(np.sum(cm.energies(*args) if E is None else E))
 
     def _booked(self, name: str, t: float, x: np.ndarray, act: Callable[[], np.ndarray]
                 ) -> np.ndarray:
@@ -268,14 +271,21 @@ class EventHandler:
             elif user.terminal:  # terminal, no reset: the run ends here
                 return x, True
         else:
-            block = c.block
-            x = self._booked(c.name, t, x, lambda: self._assigned(block.set, x))
+            x = self._assign_booked(c.name, t, x, c.block.set)
         self.check_storm(t, x)
         return x, False
 
     def _assigned(self, values: Mapping[int, float], x: np.ndarray) -> np.ndarray:
         self.assign(values)
         return x
+
+    def _assign_booked(self, name: str, t: float, x: np.ndarray,
+                       values: Mapping[int, float]) -> np.ndarray:
+        """Assign discrete values, booking the energy jump only where the stored energy
+        reads one of them (a mass, a gear ratio in ``L``): a set point changes nothing."""
+        if self._energy_reads is not None and not (self._energy_reads & set(values)):
+            return self._assigned(values, x)
+        return self._booked(name, t, x, lambda: self._assigned(values, x))
 
     # -- scheduled times ---------------------------------------------------------------------
     def fire_scheduled(self, entry: ScheduleEntry, x: np.ndarray,
@@ -288,7 +298,7 @@ class EventHandler:
         user = entry.user
         if user is not None:
             return self._booked(entry.name, t, x, lambda: self.reset(user, t, x))
-        return self._booked(entry.name, t, x, lambda: self._assigned(entry.sets or {}, x))
+        return self._assign_booked(entry.name, t, x, entry.sets or {})
 
     # -- what events do ----------------------------------------------------------------------
     def assign(self, values: Mapping[int, float]) -> None:
