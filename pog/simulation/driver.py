@@ -79,19 +79,29 @@ def simulate(model: Any, t_span: tuple[float, float], x0: Any = None, *, inputs:
                             max_wall_time=max_wall_time, max_events=max_events)
     cm = model if isinstance(model, CompiledModel) else compile_model(
         model, backend=backend, cache_dir=cache_dir)
+    resolved = _resolve(cm, method)
+    if resolved != method:
+        options = dataclasses.replace(options, method=resolved)
     problem = Problem.build(cm, t_span, x0, inputs=inputs, params=params, p=p,
                             events=events, t_eval=t_eval, dt_out=dt_out, energy=energy,
-                            progress=progress, **dataclasses.asdict(options))
-    return run(problem)
+                            progress=progress, options=options)
+    return run(problem, requested=method)
 
 
-def run(problem: Problem) -> Result:
+def _resolve(compiled: Any, method: str) -> str:
+    """The solver that runs ``method`` for this model (``"auto"``/``"rodas"`` become
+    ``"rodas"`` when the compiled kernel can run it, else ``"Radau"``)."""
+    return rodas.choose(compiled, method) if method in ("auto", "rodas") else method
+
+
+def run(problem: Problem, *, requested: str | None = None) -> Result:
     """Integrate a :class:`~pog.simulation.problem.Problem` and return its
-    :class:`Result` (what :func:`simulate` does once the problem is built)."""
+    :class:`Result` (what :func:`simulate` does once the problem is built); ``requested``
+    is the method the user asked for, recorded in the stats when another one ran."""
     cm = problem.compiled
-    requested = problem.options.method
-    method = rodas.choose(cm, requested) if requested in ("auto", "rodas") else requested
-    if method != requested:
+    requested = requested or problem.options.method
+    method = _resolve(cm, problem.options.method)
+    if method != problem.options.method:
         problem = problem.replace(options=dataclasses.replace(problem.options, method=method))
     handler = EventHandler(problem)
     handler.diagnose = lambda t, x: offending(cm, t, x, handler.u_of(t), problem.p,

@@ -84,6 +84,8 @@ def _positive(name: str, value: Any, *, zero: bool = False, infinite: bool = Fal
                          where=name, hint=f"{name} {bound}" + (" (or inf)" if infinite else ""))
 
 
+_SOLVER_OPTIONS = tuple(f.name for f in dataclasses.fields(SolverOptions))
+
 #: the options of :meth:`Problem.build` besides the model, the span and ``x0``
 OPTIONS = ("inputs", "params", "p", "events", "t_eval", "dt_out", "energy", "progress",
            *[f.name for f in dataclasses.fields(SolverOptions)])
@@ -342,14 +344,18 @@ class Problem:
               params: Mapping[str, Any] | None = None, p: Any = None,
               events: Iterable[Any] = (), t_eval: Any = None, dt_out: float | None = None,
               energy: bool = True, progress: bool | None = None,
-              **solver_options: Any) -> "Problem":
+              options: SolverOptions | None = None, **solver_options: Any) -> "Problem":
         """Validate everything of a run of ``compiled`` (a :class:`~pog.CompiledModel`)
-        and freeze it. Options as in :func:`pog.simulate`; an unknown option name, a
-        non-positive tolerance, step or output interval, a non-finite value or a budget
-        below one is refused here with a located :class:`~pog.errors.ModelError`."""
-        check_options(solver_options, allowed=[f.name for f in
-                                               dataclasses.fields(SolverOptions)])
-        options = SolverOptions(**solver_options)
+        and freeze it. Options as in :func:`pog.simulate` (the solver's by name, or as one
+        ``options``); an unknown option name, a non-positive tolerance, step or output
+        interval, a non-finite value or a budget below one is refused here with a located
+        :class:`~pog.errors.ModelError`."""
+        if options is None:
+            check_options(solver_options, allowed=_SOLVER_OPTIONS)
+            options = SolverOptions(**solver_options)
+        elif solver_options:
+            raise ModelError("give the solver options either as options= or by name, not both",
+                             where=", ".join(solver_options))
         t0, t1 = time_span(t_span)
         x = initial_state(compiled, x0)
         const, tv = _split_params(compiled, params)

@@ -154,10 +154,7 @@ class _FixedRun:
         n, m, nw = cm.n, len(cm.input_names), len(cm.runtime_names)
         ksteps = k1 - k0
         Tg = g.T[k0:k1 + 1]
-        U = np.ascontiguousarray(np.array([h.u_of(t) for t in Tg]).reshape(ksteps + 1, m)
-                                 if m else np.zeros((ksteps + 1, 1)))
-        W = np.ascontiguousarray(np.array([h.w_of(t) for t in Tg]).reshape(ksteps + 1, nw)
-                                 if nw else np.zeros((ksteps + 1, 1)))
+        U, W = self._signals(Tg, m, nw)
         Xo = np.empty((ksteps + 1, n))
         x0 = np.ascontiguousarray(g.X[:, k0])
         pv = np.ascontiguousarray(p if len(p) else np.zeros(1))
@@ -194,6 +191,24 @@ class _FixedRun:
         self.stats["nfev"] += done
         g.reached = k0 + done
         return k0 + done
+
+    def _signals(self, Tg: np.ndarray, m: int, nw: int) -> tuple[np.ndarray, np.ndarray]:
+        """The inputs (N, m) and run-time values (N, nw) at the grid times ``Tg``: one row
+        repeated when they are constant (no Python call per step), else one call each."""
+        h, sig, N = self.h, self.pb.signals, len(Tg)
+        if not m:
+            U = np.zeros((N, 1))
+        elif sig.u_constant:
+            U = np.repeat(np.asarray(sig.u_value, dtype=float).reshape(1, m), N, axis=0)
+        else:
+            U = np.array([h.u_of(t) for t in Tg]).reshape(N, m)
+        if not nw:
+            W = np.zeros((N, 1))
+        elif not sig.time_varying:
+            W = np.repeat(h.w.reshape(1, nw), N, axis=0)
+        else:
+            W = np.array([h.w_of(t) for t in Tg]).reshape(N, nw)
+        return np.ascontiguousarray(U), np.ascontiguousarray(W)
 
     def check_finite(self, k: int, k_done: int) -> None:
         g = self.g
