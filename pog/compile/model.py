@@ -309,6 +309,17 @@ class CompiledModel:
                               pv.ctypes.data_as(dp), out.ctypes.data_as(dp))
         return out
 
+    def evaluate_many(self, which: int, t: np.ndarray, x: np.ndarray, u: np.ndarray,
+                      p: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Outputs (0), powers (1) or energies (2) at the samples ``t``: in the compiled
+        library when there is one (sample by sample, faster than the vectorised Python of a
+        model full of Piecewise tables, which numpy.select evaluates branch by branch), else
+        the vectorised Python."""
+        out = self.eval_many(which, t, x, u, p, w)
+        if out is not None:
+            return out
+        return (self.outputs, self.powers, self.energies)[which](t, x, u, p, w)
+
     def power_point(self, t: float, x: ArrayLike, u: ArrayLike, p: ArrayLike,
                     w: ArrayLike = ()) -> np.ndarray:
         return self._py["powers"](t, x, u, p, w)

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import SimulationInterruptedError
 from . import rodas, scipy_ivp, trapezoidal
-from .diagnostics import Progress, offending
+from .diagnostics import Probe, Progress
 from .events import EventHandler, Scheduled, ZeroCrossing
 from .problem import Problem, SolverOptions
 from .registry import SOLVERS, register_solver
@@ -104,8 +104,7 @@ def run(problem: Problem, *, requested: str | None = None) -> Result:
     if method != problem.options.method:
         problem = problem.replace(options=dataclasses.replace(problem.options, method=method))
     handler = EventHandler(problem)
-    handler.diagnose = lambda t, x: offending(cm, t, x, handler.u_of(t), problem.p,
-                                              handler.w_of(t))
+    handler.diagnose = Probe(cm, problem.p, handler.u_of, handler.w_of).offending
     out = Trajectory(problem.n)
     progress = Progress(problem.t0, problem.t1, problem.progress)
     wall0 = time.perf_counter()

@@ -235,8 +235,7 @@ class EventHandler:
         args = (np.array([t]), np.asarray(x, dtype=float).reshape(-1, 1),
                 np.asarray(self.u_of(t), dtype=float).reshape(m, 1), self.problem.p,
                 np.asarray(self.w_of(t), dtype=float).reshape(-1, 1))
-        E = cm.eval_many(2, *args) if cm.kernel is not None else None
-        return float(np.sum(cm.energies(*args) if E is None else E))
+        return float(np.sum(cm.evaluate_many(2, *args)))
 
     def _booked(self, name: str, t: float, x: np.ndarray, act: Callable[[], np.ndarray]
                 ) -> np.ndarray:

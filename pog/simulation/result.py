@@ -245,19 +245,19 @@ def make_result(problem: Any, T: np.ndarray, X: np.ndarray, Q: np.ndarray,
     # contiguous once, not per call
     Tc, Xc, Uc, Wc = (np.ascontiguousarray(a, dtype=float) for a in (T, X, U, W))
 
-    def many(which: int, vectorised):
-        return _evaluate(cm, which, vectorised, Tc, Xc, Uc, p, Wc)
+    def many(which: int) -> np.ndarray:
+        return cm.evaluate_many(which, Tc, Xc, Uc, p, Wc)
 
-    Y = many(0, cm.outputs)
+    Y = many(0)
     for i, name in enumerate(cm.output_names):
         channels.setdefault(name, np.broadcast_to(Y[i], (N,)).astype(float))
     for k, name in enumerate(cm.runtime_names):
         if not name.startswith("d") or "/dt" not in name:
             channels.setdefault(name, W[k])
-    P = np.broadcast_to(many(1, cm.powers), (len(cm.power_names), N))
+    P = np.broadcast_to(many(1), (len(cm.power_names), N))
     for i, name in enumerate(cm.power_names):
         channels[name] = np.array(P[i], dtype=float)
-    E = np.broadcast_to(many(2, cm.energies), (len(cm.energy_names), N))
+    E = np.broadcast_to(many(2), (len(cm.energy_names), N))
     for i, name in enumerate(cm.energy_names):
         channels[name] = np.array(E[i], dtype=float)
     if len(cm.energy_names):
@@ -268,21 +268,13 @@ def make_result(problem: Any, T: np.ndarray, X: np.ndarray, Q: np.ndarray,
         t0 = np.array([problem.t0])
         x0, u0 = problem.x0.reshape(-1, 1), sig.u_of(problem.t0).reshape(-1, 1)
         w0 = sig.w_of(np.asarray(problem.w0, dtype=float), problem.t0).reshape(-1, 1)
-        E0 = np.broadcast_to(_evaluate(cm, 2, cm.energies, t0, x0, u0, p, w0),
+        E0 = np.broadcast_to(cm.evaluate_many(2, t0, x0, u0, p, w0),
                              (len(cm.energy_names), 1))[:, 0]
     else:
         E0 = E[:, 0]
     balance = _balance(cm, Q, E, E0, channels, dict(jumps or {})) if problem.energy else None
     return Result(np.asarray(T, dtype=float), channels, energy_balance=balance,
                   events=records, stats=stats, state_names=cm.state_names)
-
-
-def _evaluate(cm: Any, which: int, vectorised, T, X, U, p, W) -> np.ndarray:
-    """Outputs (0), powers (1) or energies (2) at the samples: in the compiled library when
-    there is one (one by one, faster than the vectorised Python of a model full of
-    Piecewise tables, which numpy.select evaluates branch by branch), else vectorised."""
-    out = cm.eval_many(which, T, X, U, p, W) if cm.kernel is not None else None
-    return vectorised(T, X, U, p, W) if out is None else out
 
 
 def _balance(cm: Any, Q: np.ndarray, E: np.ndarray, E0: np.ndarray,

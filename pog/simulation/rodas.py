@@ -117,8 +117,9 @@ class _Kernel:
         self.xbuf, self.gbuf = np.zeros(n), np.zeros(max(self.nuser, 1))
         self.ev_cb = RODAS_CALLBACK(self._ev) if self.nuser else no_callback
         self.nint = len(cm.event_names) if cm.discrete_events else 0
-        # kernel event index → handler crossing index
+        # kernel event index → handler crossing index, and → the block event
         self.block_at = {d.function: h.n_user + i for i, d in enumerate(cm.discrete_events)}
+        self.block_event = {d.function: d for d in cm.discrete_events}
         nev = self.nint + self.nuser
         self.evdir = np.zeros(max(nev, 1))
         self.evact = np.zeros(max(nev, 1), dtype=np.int32)
@@ -179,9 +180,8 @@ class _Kernel:
 
     def refresh_masks(self) -> None:
         """The block events' directions and whether their guards hold now."""
-        by_fn = {d.function: d for d in self.cm.discrete_events}
         for k in range(self.nint):
-            d = by_fn.get(k)
+            d = self.block_event.get(k)
             if d is None:
                 self.evact[k] = 0
                 continue
