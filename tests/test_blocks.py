@@ -276,3 +276,45 @@ def test_expression_block_and_signal_limits_of_a_pi():
         PI("p", "a", "b", K_P=1, K_I=1, u_max=2.0, u_max_signal="c")
     with pytest.raises(pog.ExpressionError, match="column"):
         Expression("bad", ["x"], "x.__class__")
+
+
+def _table_loop(times, values, levels=(0.5, 2.0)):
+    loop = ClosedLoop(plant()).add(TimeTable("T_tab", times, values),
+                                   Lookup1D("gain", "w", [0.0, 10.0], list(levels)),
+                                   Sum("T", ["T_tab", "gain"]))
+    loop.drive("T_in", "T")
+    return loop
+
+
+def test_tables_and_lookup_values_are_run_time_data(cache):
+    """Another time table (other times, values and length) and other Lookup1D values give
+    the same compiled code: only the breakpoints of a Lookup1D are structure."""
+    a = _table_loop([0.0, 1.0, 2.0], [0.0, 3.0, 1.0]).to_spec().structure_key()
+    b = _table_loop([0.0, 0.5, 1.5, 2.5, 4.0], [2.0, -1.0, 0.0, 5.0, 5.0],
+                    levels=(1.0, -3.0)).to_spec().structure_key()
+    assert a == b
+    cm = compile_model(_table_loop([0.0, 1.0, 2.0], [0.0, 3.0, 1.0]), backend="numpy",
+                       cache_dir=cache)
+    again = compile_model(_table_loop([0.0, 2.0], [4.0, 4.0], levels=(0.0, 0.0)),
+                          backend="numpy", cache_dir=cache)
+    assert again.cache_hit
+    # the second model's own table and values, not the cached first one's: J ω' = −b ω + 4
+    r = simulate(again, (0, 2), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(r["w"], 4.0 / B * (1 - np.exp(-B / J * r.t)), atol=1e-7)
+    assert cm.cache_hit is False
+
+
+@pytest.mark.parametrize("method", ["rodas", "Radau"])
+def test_run_starting_inside_a_time_table(cache, method):
+    """A run from t0 = 1.5 s starts on the segment that holds there: T(t) = 2 + 2 (t − 1)
+    on [1, 3] s, so J ω' = −b ω + T from ω(1.5) = 0 has the closed form below."""
+    loop = ClosedLoop(plant()).add(TimeTable("T_tab", [0.0, 1.0, 3.0], [0.0, 2.0, 6.0]))
+    loop.drive("T_in", "T_tab")
+    cm = compile_model(loop, backend="numpy", cache_dir=cache)
+    r = simulate(cm, (1.5, 3.0), method=method, rtol=1e-10, atol=1e-12)
+    a, k = B / J, 2.0 / J          # ω' = −a ω + (3 + 2 (t − 1.5))/J
+    s = r.t - 1.5
+    c0, c1 = 3.0 / J, k
+    exact = (c0 / a - c1 / a**2) * (1 - np.exp(-a * s)) + c1 / a * s
+    np.testing.assert_allclose(r["T_tab"], 3.0 + 2.0 * s, atol=1e-9)
+    np.testing.assert_allclose(r["w"], exact, atol=1e-6)

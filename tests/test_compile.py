@@ -231,3 +231,23 @@ def test_large_model_uses_sparse_algebra(tmp_path):
     # linear model: the Jacobian times x is the state-dependent part of ẋ
     f0 = cm.rhs(0.0, np.zeros(cm.n), u, p)
     np.testing.assert_allclose(J @ x, cm.rhs(0.0, x, u, p) - f0, rtol=1e-10, atol=1e-8)
+
+
+def test_jacobian_of_abs_of_a_quotient_by_a_parameter():
+    """|a x / q|' = (x/q) sgn(a x/q) by a: sympy cannot prove a quotient by a parameter
+    real (q might be 0) and writes re()/im(), which no code printer knows; every quantity
+    of a model is real, so the derivative is the real one (a conventional loop's gearbox
+    loss |T_cl| with the clutch's engagement u/u_inch failed to compile)."""
+    import sympy as sp
+
+    from pog.compile.codegen import jacobian_entries
+
+    a, x, q = sp.symbols("a x q")
+    _, _, (d,) = jacobian_entries([sp.Abs(a * x / q) + sp.Max(0, a / q) ** 2], [a])
+    assert not d.has(sp.re, sp.im, sp.Derivative)
+    # at a = 0 too, where |f| = 0 (a clutch at rest): finite, the central difference
+    for av, xv, qv in ((0.7, -2.0, 3.0), (-1.5, 0.4, -0.2), (0.0, 1.0, 2.0)):
+        h = 1e-7
+        f = lambda aa: abs(aa * xv / qv) + max(0.0, aa / qv) ** 2  # noqa: E731
+        fd = (f(av + h) - f(av - h)) / (2 * h)
+        assert float(d.subs({a: av, x: xv, q: qv})) == pytest.approx(fd, rel=1e-6, abs=1e-6)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import pathlib
 import json
 
 import numpy as np
@@ -14,9 +15,13 @@ from hewl.simulation import simulate_hewl
 
 
 @pytest.fixture(scope="module")
-def elastic(tmp_path_factory):
-    return simulate_hewl("paper", kind="elastic",
-                         cache_dir=str(tmp_path_factory.mktemp("cache")))
+def elastic_cache(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("cache"))
+
+
+@pytest.fixture(scope="module")
+def elastic(elastic_cache):
+    return simulate_hewl("paper", kind="elastic", cache_dir=elastic_cache)
 
 
 @pytest.fixture(scope="module")
@@ -117,3 +122,47 @@ def test_cli_cycle_file_errors_name_file_line_column(tmp_path, capsys):
     bad.write_text("t [s],v [km/h]\n0,0\n1,abc\n")
     assert main(["simulate", "--cycle", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert f"{bad}:3:2" in capsys.readouterr().err
+
+
+def _entries(folder):
+    return {p.name: p.stat().st_mtime_ns for p in pathlib.Path(folder).iterdir()}
+
+
+SHORT_CYCLE = """t [s],v [km/h],gear,F_dig [kN],P_pp [kW],M [kg]
+0,0,+1,0,83,14400
+0.5,2,,,,
+1.5,4,,,95,
+2.5,4,+2,20,,15400
+4,0,,0,83,
+"""
+
+
+def test_numbers_and_cycles_are_run_time_data(elastic, elastic_cache, tmp_path):
+    """A new st.C_s and Delta_T (the strategy's set points move), new thresholds, a new
+    gear ratio and a cycle file never seen before run on the compiled code of the paper
+    run: no new object in the compile cache (only structure compiles)."""
+    from hewl.study import run_case
+    from hewl.params import defaults
+
+    before = _entries(elastic_cache)
+    cycle = tmp_path / "short.csv"
+    cycle.write_text(SHORT_CYCLE, encoding="utf-8")
+    run = simulate_hewl(str(cycle), kind="elastic", cache_dir=elastic_cache,
+                        overrides={"st.C_s": 70.0, "Delta_T": 20.0, "V_s_low": 660.0,
+                                   "r_1f": 5.0})
+    assert run.summary["duration_s"] == pytest.approx(4.0)
+    # the new cycle is followed: the speed of the table, the second gear's step of the mass
+    v = run.columns["v"]
+    assert np.max(v) == pytest.approx(4 / 3.6, abs=0.05)
+    # the 1 t step of the mass at 2.5 s, at about 4 km/h, adds ½ ΔM v² to the store with no
+    # power flowing: booked, so the whole-vehicle balance closes
+    v_step = float(np.interp(2.5, run.columns["t"], v))
+    booked = run.summary["energy_balance"]["at_events_J"]
+    assert booked == pytest.approx(0.5 * 1000.0 * v_step**2, rel=0.02)
+    assert abs(run.summary["energy_balance_error"]) < 1e-6
+    for C_s, dT in ((40.0, 30.0), (70.0, 15.0)):
+        values = defaults()
+        values.update({"st.C_s": C_s, "Delta_T": dT})
+        s = run_case(values, cycle=str(cycle), kind="elastic", cache_dir=elastic_cache)
+        assert np.isfinite(s["fuel_g"]) and s["fuel_g"] > 0
+    assert _entries(elastic_cache) == before

@@ -22,6 +22,7 @@ below is a plant state or output (display names) or a block output.
 
 from __future__ import annotations
 
+import warnings
 from typing import Mapping
 
 import numpy as np
@@ -32,10 +33,11 @@ from pog.blocks import (PI, ClosedLoop, Constant, Expression, Lookup1D, RateLimi
 
 from .cycle import Cycle
 from .engine import RPM
+from .plant import loss_coefficients
 from .strategy import MODES, Strategy
 
 __all__ = ["closed_loop", "runtime_parameters", "add_cycle_signals", "gear_ratio_table",
-           "GRAVITY"]
+           "GRAVITY", "RULE7"]
 
 GRAVITY = 9.81
 
@@ -100,12 +102,11 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
     loop = ClosedLoop(plant, name="hewl_loop")
     add_cycle_signals(loop, cycle, v)
 
-    # rule (7) and the ICE set point of each mode
+    # rule (7) and the ICE set point of each mode; the thresholds (``mode.threshold<k>``)
+    # and the set points (``w_ice_target.y<m>``) are run-time parameters
     s = strategy
     loop.add(StateMachine("mode", "st.V_s", MODES, [
-        ("OPT", "MAX", s.V_min, -1), ("OPT", "REQ", s.V_low, -1), ("REQ", "MAX", s.V_min, -1),
-        ("OPT", "MIN", s.V_up, +1),
-        ("REQ", "OPT", s.V_ref, +1), ("MAX", "OPT", s.V_ref, +1), ("MIN", "OPT", s.V_ref, -1)],
+        (fr, to, getattr(s, level), d) for fr, to, level, d in RULE7],
         initial=s.initial_mode(v["V_s0"])))
     # the set point glides along the path from one mode's point to the next (a rate limit on
     # the speed, the torque on eq. (6)): a step would ask EM2, through the gain of PI (9),
@@ -168,9 +169,8 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
     if "st.G_L" in plant.parameters:
         # the loss model's DC/DC losses R_L Î_L² with Î_L = g_L V_dc (hewl.storage); the
         # voltage PI's integral makes up for the current they draw from the bus
-        from .plant import loss_coefficients
-        R_L = loss_coefficients(v)["R_L"]
-        loop.add(Expression("G_L", {"g": "g_L"}, f"{R_L!r}*g**2"))
+        loop.add(Constant("R_L", loss_coefficients(v)["R_L"]),
+                 Expression("G_L", {"g": "g_L", "R": "R_L"}, "R*g**2"))
         loop.drive("st.G_L", "G_L")
 
     # load: digging force plus rolling resistance, whose sign follows the speed
@@ -180,10 +180,20 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
     return loop
 
 
-def runtime_parameters(values: Mapping[str, float]) -> dict[str, float]:
-    """The run-time parameters of :func:`closed_loop`'s own blocks (controller gains and
-    constants) from the HEWL parameter ``values``: the overrides that give a compiled loop
-    new ``values`` without compiling it again (``pog.simulate(..., params=...)``)."""
+#: rule (7)'s transitions: (from, to, the Strategy's voltage level, direction of crossing)
+RULE7 = (("OPT", "MAX", "V_min", -1), ("OPT", "REQ", "V_low", -1), ("REQ", "MAX", "V_min", -1),
+         ("OPT", "MIN", "V_up", +1), ("REQ", "OPT", "V_ref", +1), ("MAX", "OPT", "V_ref", +1),
+         ("MIN", "OPT", "V_ref", -1))
+
+
+def runtime_parameters(values: Mapping[str, float],
+                       strategy: Strategy | None = None) -> dict[str, float]:
+    """The run-time parameters of :func:`closed_loop`'s own blocks from the HEWL parameter
+    ``values``: the controller gains and constants, the DC/DC loss resistance and, with the
+    ``strategy``, rule (7)'s thresholds and each mode's ICE speed set point: the overrides
+    that give a compiled loop new ``values`` without compiling it again
+    (``pog.simulate(..., params=...)``). The cycle's tables are run-time data too (the
+    loop's schedules); the initial mode is chosen at run time from ``V_s0``."""
     names = {"ice_pi.K_P": "K_P_ice", "ice_pi.K_I": "K_I_ice", "T_em2_des.K_P": "K_P2",
              "T_em2_des.K_I": "K_I2", "T_em1_des.K_P": "K_P1", "T_em1_des.K_I": "K_I1",
              "tau_s.value": "tau_s", "v_eps.value": "v_eps", "V_dc_ref.value": "V_dc_ref",
@@ -192,4 +202,14 @@ def runtime_parameters(values: Mapping[str, float]) -> dict[str, float]:
     out = {k: values[v] for k, v in names.items()}
     out["C_rr_g.value"] = values["C_rr"] * GRAVITY
     out["I_dc.K_P"] = values["st.C_dc"] * values["w_dc"]
+    if values.get("loss_model", 0.0):
+        out["R_L.value"] = loss_coefficients(values)["R_L"]
+    if strategy is not None:
+        for k, (_, _, level, _) in enumerate(RULE7):
+            out[f"mode.threshold{k}"] = getattr(strategy, level)
+        with warnings.catch_warnings():
+            # closed_loop() has said it once if Q_req is clamped
+            warnings.simplefilter("ignore", UserWarning)
+            out.update({f"w_ice_target.y{i}": strategy.point_of(m).w
+                        for i, m in enumerate(MODES)})
     return out

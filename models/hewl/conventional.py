@@ -196,11 +196,13 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
                                  f"above cv.w_as_lo = {lo!r} rad/s", where="cv.w_as_hi",
                                  hint="e.g. --set cv.w_as_hi=125.7 --set cv.w_as_lo=104.7 "
                                       "(1200 and 1000 rpm)")
-    P_idle = v["cv.P_pp_idle"]
-    loop.add(Expression("as_cut", {"we": "w_e"},
-                        f"min(max((we - {lo!r})/({hi - lo!r}), 0), 1)"),
-             Expression("P_pumps", {"P": "P_pp", "s": "as_cut"},
-                        f"min(P, {P_idle!r}) + max(P - {P_idle!r}, 0)*s"),
+    # numbers as Constants: run-time parameters, so that a new value compiles nothing
+    loop.add(Constant("w_as_lo", lo), Constant("w_as_band", hi - lo),
+             Constant("P_pp_idle", v["cv.P_pp_idle"]), Constant("P_h", v["cv.P_h"]),
+             Expression("as_cut", {"we": "w_e", "lo": "w_as_lo", "band": "w_as_band"},
+                        "min(max((we - lo)/band, 0), 1)"),
+             Expression("P_pumps", {"P": "P_pp", "s": "as_cut", "Pi": "P_pp_idle"},
+                        "min(P, Pi) + max(P - Pi, 0)*s"),
              Expression("T_pumps", {"P": "P_pumps", "we": "w_e"}, "P*we/max(we**2, 900.0)"))
     loop.drive("T_pp", "T_pumps")
 
@@ -212,18 +214,20 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
              Constant("w_idle", eng.idle_rpm * RPM), Constant("w_hi", v["cv.w_hi"]),
              Constant("w_work", v["cv.w_work"]),
              Expression("w_set", {"u": "driver", "P": "P_pp", "wi": "w_idle", "wh": "w_hi",
-                                  "ww": "w_work"},
-                        f"max(wi + max(u, 0)*(wh - wi), wi + min(max((P - {v['cv.P_pp_idle']!r})"
-                        f"/({v['cv.P_h']!r} - {v['cv.P_pp_idle']!r}), 0), 1)*(ww - wi))"),
+                                  "ww": "w_work", "Pi": "P_pp_idle", "Ph": "P_h"},
+                        "max(wi + max(u, 0)*(wh - wi), "
+                        "wi + min(max((P - Pi)/(Ph - Pi), 0), 1)*(ww - wi))"),
              Constant("F_b_max", v["cv.F_b_max"]), Constant("v_eps_b", v["cv.v_eps_b"]),
+             Constant("u_inch", ui),
              Expression("F_brake", {"u": "driver", "F": "F_b_max", "vv": "tr.v",
-                                    "eps": "v_eps_b"},
-                        f"max(-u - {ui!r}, 0)/{1 - ui!r}*F*tanh(vv/eps)"))
+                                    "eps": "v_eps_b", "ui": "u_inch"},
+                        "max(-u - ui, 0)/(1 - ui)*F*tanh(vv/eps)"))
     loop.drive("F_b", "F_brake")
 
     # transmission clutch with inching: the brake pedal's first part opens it
     loop.add(Constant("T_cl_max", v["cv.T_cl_max"]), Constant("w_eps_cl", v["cv.w_eps_cl"]),
-             Expression("clutch", {"u": "driver"}, f"1 - min(max(-u, 0)/{ui!r}, 1)")
+             Expression("clutch", {"u": "driver", "ui": "u_inch"},
+                        "1 - min(max(-u, 0)/ui, 1)")
              if inching else Constant("clutch", 1.0),
              Expression("T_cl", {"c": "clutch", "T": "T_cl_max", "a": "w_tu", "b": "w_tb",
                                  "eps": "w_eps_cl"}, "c*T*tanh((a - b)/eps)"),
@@ -313,8 +317,9 @@ def simulate_conventional(cycle: str | Cycle = "realistic", *,
 def energy_flows(eb, fuel_J: float) -> dict[str, float]:
     """The run's energy flows (J) from the POG power balance ``eb``: fuel, engine losses
     (fuel − shaft work), converter loss ``−(W_tc_p + W_tc_t)``, gearbox loss, brake,
-    driveline friction (the transmission's dampers), pumps, load, stored change; and the
-    closure of ``Σ supplied = ΔE + Σ dissipated`` relative to the shaft work."""
+    driveline friction (the transmission's dampers), pumps, load, stored change, the energy
+    events added; and the closure of ``Σ supplied + Σ at events = ΔE + Σ dissipated``
+    relative to the shaft work."""
     s = eb.supplied
     shaft = float(s["ice"])
     out = {"fuel_J": fuel_J, "engine_shaft_J": shaft, "engine_losses_J": fuel_J - shaft,
@@ -324,8 +329,10 @@ def energy_flows(eb, fuel_J: float) -> dict[str, float]:
            "gearbox_loss_J": -float(s["gb_loss"]), "brake_J": -float(s["brake"]),
            "load_J": -float(s["tr.load"]),
            "driveline_friction_J": float(sum(eb.dissipated.values())),
-           "stored_change_J": float(sum(eb.stored_change.values()))}
-    closure = shaft - (out["pumps_J"] + out["converter_loss_J"] + out["clutch_loss_J"]
+           "stored_change_J": float(sum(eb.stored_change.values())),
+           # a step of the mass at speed adds ½ ΔM v² to the store with no power flowing
+           "at_events_J": float(sum(eb.at_events.values()))}
+    closure = shaft + out["at_events_J"] - (out["pumps_J"] + out["converter_loss_J"] + out["clutch_loss_J"]
                        + out["gearbox_loss_J"]
                        + out["brake_J"] + out["load_J"] + out["driveline_friction_J"]
                        + out["stored_change_J"])

@@ -123,20 +123,24 @@ def run_summary(c: Mapping[str, np.ndarray], res: pog.Result, cyc: Cycle,
 
 
 def vehicle_balance(eb: pog.EnergyBalance, fuel_J: float) -> dict[str, float]:
-    """Energy of the whole vehicle over the run (J): fuel in; engine losses (fuel − shaft
-    work: the engine is a map), stored, dissipated, load and pump energy out. Its closure is
-    the plant's own (``eb``, the POG power balance integrated along the run)."""
+    """Energy of the whole vehicle over the run (J): fuel in, and the stored energy events
+    added (a step of the vehicle mass at speed: ``½ ΔM v²`` with no power flowing); engine
+    losses (fuel − shaft work: the engine is a map), stored, dissipated, load and pump
+    energy out. Its closure is the plant's own (``eb``, the POG power balance integrated
+    along the run)."""
     shaft = float(eb.supplied.get("ice", 0.0))
     pumps = -float(eb.supplied.get("st.pumps", 0.0))
     load = -float(eb.supplied.get("tr.load", 0.0))
     stored = float(sum(eb.stored_change.values()))
     dissipated = float(sum(eb.dissipated.values()))
     exchanged = float(sum(eb.exchanged.values()))
+    events = float(sum(eb.at_events.values()))
     engine_losses = fuel_J - shaft
-    out = engine_losses + stored + dissipated + pumps + load - exchanged
+    out = engine_losses + stored + dissipated + pumps + load - exchanged - events
     return {"fuel_J": fuel_J, "engine_shaft_J": shaft, "engine_losses_J": engine_losses,
             "stored_change_J": stored, "dissipated_J": dissipated, "pumps_J": pumps,
-            "load_J": load, "exchanged_J": exchanged, "closure_J": fuel_J - out,
+            "load_J": load, "exchanged_J": exchanged, "at_events_J": events,
+            "closure_J": fuel_J - out,
             "relative_error": (fuel_J - out) / fuel_J if fuel_J else float(eb.relative_error),
             "plant_relative_error": float(eb.relative_error)}
 

@@ -123,7 +123,7 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     x0 = initial_state(values, strategy)
     res = pog.simulate(compiled, (0.0, cyc.duration), x0, method=method, rtol=rtol,
                        atol=atol, dt_out=DT_OUT, progress=progress,
-                       params=runtime_parameters(values))
+                       params=runtime_parameters(values, strategy))
     wall3 = time.perf_counter()
     wall = wall3 - wall0
     columns = result_columns(res, cyc, values, strategy.engine)

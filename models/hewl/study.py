@@ -13,14 +13,14 @@ Which parameters are cheap (a new parameter vector of the same compiled model):
   run-time parameters of the compiled model;
 * the controller gains and constants (``K_P_ice``, ``tau_s``, ``w_dc``, ``ice_rate``…);
 * the initial values ``V_s0``, ``V_dc0``;
-* the strategy's set points (``Delta_T``, ``st.C_s``, ``w_opt``, ``w_min``, ``k1``, ``k2``):
-  the ICE speed each mode asks for is read from a table whose entries are run-time
-  parameters here (``simulate_hewl`` bakes them into the code, so that each new value of
-  ``Delta_T`` or ``C_s`` there costs a C build).
+* rule (7)'s thresholds ``V_s_*`` and the strategy's set points (``Delta_T``, ``st.C_s``,
+  ``w_opt``, ``w_min``, ``k1``, ``k2``): run-time parameters of the loop
+  (:func:`hewl.control.runtime_parameters`).
 
-The others (the cycle, ``pump_offset``, the gear ratios ``r_*``, the thresholds ``V_s_*``)
-select a structure: the first case of each builds it (about a second, plus a C build the
-first time it is ever seen: the compiled code is cached on disk).
+The others (the cycle, ``pump_offset``, the gear ratios ``r_*``, the loss model) change the
+loop's tables or the plant's derived values: the first case of each rebuilds the symbolic
+loop (about a second) and finds its compiled code in the cache, since the tables of a cycle
+are run-time data, not code.
 """
 
 from __future__ import annotations
@@ -30,10 +30,8 @@ import time
 import warnings
 from typing import Any, Mapping
 
-import sympy as sp
 
 import pog
-from pog.blocks import Block
 from pog.io import atomic_write
 
 from .control import closed_loop, runtime_parameters
@@ -42,9 +40,8 @@ from .params import check_value, defaults
 from .plant import KINDS, plant_model
 from .postprocess import result_columns, run_summary
 from .simulation import DT_OUT, initial_state, strategy_from
-from .strategy import MODES
 
-__all__ = ["HewlCase", "METRICS", "FAST", "ModeTable", "run_case", "run_sweep", "parse_axis",
+__all__ = ["HewlCase", "METRICS", "FAST", "run_case", "run_sweep", "parse_axis",
            "BEST"]
 
 #: the summary scalars a case returns
@@ -54,32 +51,12 @@ METRICS = ("fuel_g", "speed_rms_error", "speed_max_error", "vs_min", "vs_max",
 #: parameters that runtime_parameters() maps to the closed loop's run-time parameters
 _RUNTIME_FROM = ("K_P_ice", "K_I_ice", "K_P2", "K_I2", "K_P1", "K_I1", "tau_s", "v_eps",
                  "V_dc_ref", "T_dc", "ice_rate", "C_rr", "st.C_dc", "w_dc")
-#: parameters read only by the strategy's set points, or by the initial state
-_POINTS_FROM = ("Delta_T", "st.C_s", "w_opt", "w_min", "k1", "k2", "V_s0", "V_dc0")
-#: the block of :func:`hewl.control.closed_loop` replaced by a :class:`ModeTable`
-_TABLE = "w_ice_target"
+#: parameters read only by rule (7)'s thresholds and set points, or by the initial state
+_POINTS_FROM = ("Delta_T", "st.C_s", "w_opt", "w_min", "k1", "k2", "V_s0", "V_dc0",
+                "V_s_min", "V_s_low", "V_s_ref", "V_s_up")
 
 #: (cycle, kind, exact, structural values, cache dir) → _Entry, in this process
 _LOOPS: dict[tuple, "_Entry"] = {}
-
-
-class ModeTable(Block):
-    """``y = y_m`` for the integer mode ``m`` (0 … k−1), the ``y_m`` being run-time
-    parameters ``<name>.y<m>`` (rad/s here: the ICE speed each mode asks for).
-
-    At the integer modes it equals the linear table :class:`pog.blocks.Lookup1D` over the
-    breakpoints ``0 … k−1`` that :func:`hewl.control.closed_loop` uses, whose values are
-    baked into the code."""
-
-    def __init__(self, name: str, input: str, values):
-        super().__init__(name, [input])
-        self.values = [float(v) for v in values]
-
-    def equations(self, ins, ctx):
-        ys = [ctx.param(f"y{i}", v) for i, v in enumerate(self.values)]
-        m = ins[0]
-        pieces = [(y, m < sp.Float(i + 0.5)) for i, y in enumerate(ys[:-1])]
-        return [sp.Piecewise(*pieces, (ys[-1], True))]
 
 
 class _Entry:
@@ -99,18 +76,11 @@ def _fast_names(plant) -> frozenset[str]:
     return FAST
 
 
-def _set_points(strategy) -> list[float]:
-    with warnings.catch_warnings():
-        # a clamped Q_req is part of the design space being swept, not news per case
-        warnings.simplefilter("ignore", UserWarning)
-        return [strategy.point_of(m).w for m in MODES]
-
-
 def _entry(cycle: str, kind: str, values: Mapping[str, float], exact: bool,
            cache_dir: str | None) -> _Entry:
     """The compiled closed loop of this structure, built once per process."""
     strategy = strategy_from(values, exact=exact)
-    # the latch's initial mode is compiled in; V_s0 (run-time otherwise) chooses it
+    # the latch's initial mode (chosen by V_s0) is the loop's start value: one loop per mode
     mode0 = strategy.initial_mode(values["V_s0"])
     structural = tuple(sorted((k, float(v)) for k, v in values.items()
                               if k not in FAST)) if FAST else None
@@ -130,13 +100,6 @@ def _entry(cycle: str, kind: str, values: Mapping[str, float], exact: bool,
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         loop = closed_loop(plant, cyc, dict(values), strategy)
-    where = [i for i, b in enumerate(loop.blocks) if b.name == _TABLE]
-    if len(where) != 1:
-        raise pog.ModelError(f"the HEWL closed loop has no block {_TABLE!r} to make "
-                             "run-time", where="hewl.study",
-                             hint="hewl.control.closed_loop changed; update hewl.study")
-    loop.blocks[where[0]] = ModeTable(_TABLE, loop.blocks[where[0]].inputs[0],
-                                      _set_points(strategy))
     compiled = pog.compile_model(loop, cache_dir=cache_dir)
     names = [k for k in compiled.parameter_names if k in values]
     _LOOPS[key] = entry = _Entry(compiled, plant, cyc, names)
@@ -153,8 +116,10 @@ def run_case(values: Mapping[str, float], *, cycle: str = "paper", kind: str = "
     strategy = strategy_from(values, exact=exact_qreq)
     cm = entry.compiled
     over = {k: values[k] for k in entry.plant_names}
-    over.update(runtime_parameters(values))
-    over.update({f"{_TABLE}.y{i}": w for i, w in enumerate(_set_points(strategy))})
+    with warnings.catch_warnings():
+        # a clamped Q_req is part of the design space being swept, not news per case
+        warnings.simplefilter("ignore", UserWarning)
+        over.update(runtime_parameters(values, strategy))
     p = cm.parameter_vector(over)
     res = pog.simulate(cm, (0.0, entry.cycle.duration), initial_state(values, strategy),
                        method=method, rtol=rtol, atol=atol, dt_out=DT_OUT, progress=False,

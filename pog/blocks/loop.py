@@ -213,7 +213,7 @@ class ClosedLoop:
 
             def discrete(self, local, initial):
                 idx = base_w + len(runtime_extra)
-                sym = sp.Symbol(f"_d{len(runtime_extra)}")
+                sym = sp.Symbol(f"_d{len(runtime_extra)}", real=True)
                 runtime_extra.append((f"{b.name}.{local}", sym, float(initial)))
                 local_discrete[local] = idx
                 return sym

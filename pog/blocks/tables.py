@@ -27,21 +27,35 @@ def _check_table(name, xs, what):
     return xs
 
 
-def _piecewise_linear(v, xs, ys, extrapolation: str):
-    """Linear interpolation through (xs, ys) as a sympy Piecewise; outside, ``"clamp"`` holds
-    the end values and ``"linear"`` extends the end segments."""
-    pieces = []
+def _check_values(name: str, values: ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
+    out = np.asarray(values, dtype=float)
+    if out.shape != shape:
+        what = (f"{shape[0]} breakpoints but {out.size} values" if len(shape) == 1 else
+                f"values have shape {out.shape}, expected {shape}")
+        raise SignalError(f"table {name!r}: {what}", where=name)
+    if not np.all(np.isfinite(out)):
+        raise SignalError(f"table {name!r}: values must be finite", where=name,
+                          hint=f"got {out.tolist()}")
+    return out
+
+
+def _piecewise_linear(v: sp.Expr, xs: np.ndarray, ys: Sequence[sp.Expr],
+                      extrapolation: str) -> sp.Expr:
+    """Linear interpolation through ``(xs, ys)`` as a sympy Piecewise: on ``[x_i, x_i+1]``,
+    ``y = y_i + (y_i+1 − y_i)(v − x_i)/(x_i+1 − x_i)``; outside, ``"clamp"`` holds the end
+    values and ``"linear"`` extends the end segments. ``ys`` may be symbols (run-time
+    parameters); the breakpoints ``xs`` are numbers (they place the conditions)."""
     k = len(xs)
-    for i in range(k - 1):
-        s = (ys[i + 1] - ys[i]) / (xs[i + 1] - xs[i])
-        seg = sp.Float(ys[i]) + sp.Float(s) * (v - sp.Float(xs[i]))
-        if i == 0:
-            pieces.append((sp.Float(ys[0]) if extrapolation == "clamp" else seg,
-                           v < sp.Float(xs[0])))
-        pieces.append((seg, v < sp.Float(xs[i + 1])) if i < k - 2 else (seg, v <= sp.Float(xs[-1])))
-    pieces.append((sp.Float(ys[-1]) if extrapolation == "clamp" else
-                   sp.Float(ys[-2]) + sp.Float((ys[-1] - ys[-2]) / (xs[-1] - xs[-2])) *
-                   (v - sp.Float(xs[-2])), True))
+
+    def segment(i: int) -> sp.Expr:
+        return ys[i] + (ys[i + 1] - ys[i]) * sp.Float(1.0 / (xs[i + 1] - xs[i])) * \
+            (v - sp.Float(xs[i]))
+
+    pieces = [(ys[0] if extrapolation == "clamp" else segment(0), v < sp.Float(xs[0]))]
+    for i in range(k - 2):
+        pieces.append((segment(i), v < sp.Float(xs[i + 1])))
+    pieces.append((segment(k - 2), v <= sp.Float(xs[-1])))
+    pieces.append((ys[-1] if extrapolation == "clamp" else segment(k - 2), True))
     return sp.Piecewise(*pieces)
 
 
@@ -49,17 +63,16 @@ class Lookup1D(Block):
     """1-D lookup table ``y = f(u)``, linear between breakpoints (engine full-load curve).
 
     ``extrapolation``: ``"clamp"`` (hold the end values; default) or ``"linear"`` (extend
-    the first and last segments). Values are baked into the compiled code.
+    the first and last segments). The values are run-time parameters ``<name>.y<i>``
+    (changed without compiling again, ``simulate(..., params={"T_max.y3": 410.0})``); the
+    breakpoints ``x`` are structure (they place the branches of the compiled code).
     """
 
     def __init__(self, name: str, input: str, x: Sequence[float], y: Sequence[float], *,
                  extrapolation: str = "clamp"):
         super().__init__(name, [input])
         self.x = _check_table(name, x, "x")
-        self.y = np.asarray(y, dtype=float)
-        if self.y.shape != self.x.shape:
-            raise SignalError(f"table {name!r}: {len(self.x)} breakpoints but {self.y.size} "
-                              "values", where=name)
+        self.y = _check_values(name, y, self.x.shape)
         if extrapolation not in ("clamp", "linear"):
             raise SignalError(f"table {name!r}: extrapolation {extrapolation!r}", where=name,
                               hint="use 'clamp' or 'linear'")
@@ -77,7 +90,8 @@ class Lookup1D(Block):
         return out
 
     def equations(self, ins: list[sp.Expr], ctx: BlockContext) -> list[sp.Expr]:
-        return [_piecewise_linear(ins[0], self.x, self.y, self.extrapolation)]
+        ys = [ctx.param(f"y{i}", v) for i, v in enumerate(self.y)]
+        return [_piecewise_linear(ins[0], self.x, ys, self.extrapolation)]
 
 
 class Lookup2D(Block):
@@ -85,6 +99,7 @@ class Lookup2D(Block):
 
     ``table[i, j]`` is the value at ``(x[i], y[j])``. Outside the grid the inputs are
     clamped to its edges (``extrapolation="clamp"``, the only rule: a map is not extended).
+    The values are run-time parameters ``<name>.z<i>_<j>``; the breakpoints are structure.
     """
 
     def __init__(self, name: str, inputs: Sequence[str], x: Sequence[float], y: Sequence[float],
@@ -94,10 +109,7 @@ class Lookup2D(Block):
             raise SignalError(f"table {name!r}: a 2-D table takes two inputs", where=name)
         self.x = _check_table(name, x, "x")
         self.y = _check_table(name, y, "y")
-        self.table = np.asarray(table, dtype=float)
-        if self.table.shape != (len(self.x), len(self.y)):
-            raise SignalError(f"table {name!r}: values have shape {self.table.shape}, "
-                              f"expected {(len(self.x), len(self.y))}", where=name)
+        self.table = _check_values(name, table, (len(self.x), len(self.y)))
         if extrapolation != "clamp":
             raise SignalError(f"table {name!r}: 2-D tables clamp", where=name)
         self.extrapolation = extrapolation
@@ -117,8 +129,8 @@ class Lookup2D(Block):
         ha, hb = _hats(a, self.x), _hats(b, self.y)
         total = sp.Integer(0)
         for i, hi in enumerate(ha):
-            row = sum((sp.Float(self.table[i, j]) * hj for j, hj in enumerate(hb)
-                       if self.table[i, j] != 0), sp.Integer(0))
+            row = sum((ctx.param(f"z{i}_{j}", self.table[i, j]) * hj
+                       for j, hj in enumerate(hb)), sp.Integer(0))
             total += hi * row
         return [total]
 
@@ -142,11 +154,17 @@ class TimeTable(Block):
     """A signal source from a time table (drive-cycle columns): breakpoints ``times`` (s)
     and ``values``.
 
-    ``interpolation="linear"`` interpolates (the breakpoints become scheduled solver
-    restarts, so kinks are hit exactly); ``"previous"`` holds each value until the next
-    breakpoint (a discrete variable changed at scheduled events). Before the first
-    breakpoint the first value holds, after the last the last. Also callable as ``f(t)``
-    (with :meth:`derivative`), to feed :func:`pog.simulate` inputs directly.
+    ``interpolation="linear"`` interpolates: on the segment ``[t_k, t_k+1)`` the output is
+    ``y = y_k + s_k (t − t_k)`` with ``s_k = (y_k+1 − y_k)/(t_k+1 − t_k)``, where ``y_k``,
+    ``s_k`` and ``t_k`` are discrete run-time values (``<name>.segment_value``,
+    ``<name>.segment_slope``, ``<name>.segment_start``) set at each breakpoint, a
+    scheduled solver restart (so kinks are hit exactly). ``"previous"`` holds each value
+    until the next breakpoint (``<name>.value``). Before the first breakpoint the first
+    value holds, after the last the last.
+
+    The breakpoints and values are run-time data, not code: a compiled model takes another
+    table of any length without compiling again. Also callable as ``f(t)`` (with
+    :meth:`derivative`), to feed :func:`pog.simulate` inputs directly.
     """
 
     feedthrough = False
@@ -159,6 +177,10 @@ class TimeTable(Block):
         if self.values.shape != self.times.shape:
             raise SignalError(f"table {name!r}: {len(self.times)} times but "
                               f"{self.values.size} values", where=name)
+        if not np.all(np.isfinite(self.values)):
+            k = int(np.flatnonzero(~np.isfinite(self.values))[0])
+            raise SignalError(f"table {name!r}: value {self.values[k]} at t = "
+                              f"{self.times[k]:g} s is not finite", where=name)
         if interpolation not in ("linear", "previous"):
             raise SignalError(f"table {name!r}: interpolation {interpolation!r}", where=name,
                               hint="use 'linear' or 'previous'")
@@ -182,11 +204,22 @@ class TimeTable(Block):
             return 0.0
         return float((self.values[k + 1] - self.values[k]) / (self.times[k + 1] - self.times[k]))
 
+    def segments(self) -> list[dict[str, float]]:
+        """The discrete values set at each breakpoint ``t_k``: the segment's start value
+        ``y_k``, slope ``s_k`` (units per second; 0 after the last breakpoint) and start
+        time ``t_k`` (s)."""
+        t, y = self.times, self.values
+        slopes = np.append(np.diff(y) / np.diff(t), 0.0)
+        return [{"segment_value": float(y[k]), "segment_slope": float(slopes[k]),
+                 "segment_start": float(t[k])} for k in range(len(t))]
+
     def equations(self, ins: list[sp.Expr], ctx: BlockContext) -> list[sp.Expr]:
         if self.interpolation == "linear":
-            ctx.schedule(self.times, [{} for _ in self.times])
-            return [_piecewise_linear(TIME, self.times, self.values, "clamp")]
+            y0 = ctx.discrete("segment_value", float(self.values[0]))
+            s = ctx.discrete("segment_slope", 0.0)
+            t0 = ctx.discrete("segment_start", float(self.times[0]))
+            ctx.schedule(self.times, self.segments())
+            return [y0 + s * (TIME - t0)]
         d = ctx.discrete("value", float(self.values[0]))
         ctx.schedule(self.times, [{"value": float(v)} for v in self.values])
         return [d]
-

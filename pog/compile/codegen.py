@@ -31,7 +31,7 @@ __all__ = ["CODEGEN_VERSION", "Generated", "generate", "jacobian_entries", "time
 
 #: Bumped whenever the generated code or the cache entry's layout changes, so that old cache
 #: entries are not reused.
-CODEGEN_VERSION = "13"
+CODEGEN_VERSION = "14"
 
 
 def _symbol_map(spec: SystemSpec) -> tuple[dict[sp.Basic, sp.Symbol], dict[str, str]]:
@@ -271,6 +271,11 @@ def jacobian_entries(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol]
         er = e.xreplace(fwd)
         for s in found:
             d = sp.diff(er, fwd.get(s, s))
+            if d.has(sp.re, sp.im):
+                # every quantity is real, but sympy cannot prove that of a quotient by a
+                # parameter (it might be zero), and writes |f/p|' with re() and im(): take
+                # |f| = f sgn f, whose derivative is sgn(f) f' almost everywhere
+                d = sp.diff(er.replace(sp.Abs, lambda a: a * sp.sign(a)), fwd.get(s, s))
             if d.has(sp.DiracDelta):
                 d = d.replace(sp.DiracDelta, lambda *a: sp.Integer(0))
             if d.has(sp.Derivative):

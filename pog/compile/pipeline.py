@@ -49,7 +49,10 @@ def compile_model(model: Any, *, backend: str = "auto",
     cache_hit = gen is not None
     if gen is not None:
         # values are not part of the structure: take them from this model, not the cache
+        # (parameters, the run-time defaults, the schedules' times and values: a cycle)
         gen.meta["parameter_defaults"] = [spec.parameters.get(k) for k in spec.parameter_symbols]
+        gen.meta["runtime_defaults"] = [float(v) for v in spec.runtime_defaults]
+        gen.meta["discrete"] = spec.discrete_json()
     else:
         gen = generate(spec, key, want_c=(backend == "c"))
         write_entry(root, gen)

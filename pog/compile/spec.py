@@ -130,9 +130,9 @@ class SystemSpec:
             h.update(sp.srepr(part).encode() if not isinstance(part, list) or not part
                      or isinstance(part[0], sp.Basic) else repr(part).encode())
             h.update(b"|")
-        # discrete schedules and initial modes are baked into the metadata: part of the key
-        h.update(json.dumps([self.runtime_defaults, self.discrete_json()], sort_keys=True,
-                            default=str).encode())
+        # which discrete values each event and schedule sets is structure; the times and
+        # values of schedules (a cycle's tables) and the initial values are run-time data
+        h.update(json.dumps(self.discrete_structure(), sort_keys=True).encode())
         for M in (sp.ImmutableSparseMatrix(self.L),):
             h.update(sp.srepr(sorted(M.todok().items(), key=lambda kv: kv[0])).encode())
         for group in (self.rhs, self.outputs, [e for _, e in self.powers.values()],
@@ -142,6 +142,15 @@ class SystemSpec:
                 h.update(b";")
             h.update(b"|")
         return h.hexdigest()[:32]
+
+    def discrete_structure(self) -> dict:
+        """What of the discrete side the generated code depends on: the block events (their
+        functions, directions and the modes they test and set) and, per schedule, which
+        discrete values it sets, but not its times or values."""
+        return dict(discrete_events=[e.to_json() for e in self.discrete_events],
+                    schedules=[[s.name, sorted({i for v in s.sets for i in v})]
+                               for s in self.schedules],
+                    discrete=sorted(self.discrete_init))
 
     def discrete_json(self) -> dict:
         """The discrete events, schedules and initial values as JSON-ready dicts (the

@@ -24,7 +24,7 @@ from .events import Scheduled, ZeroCrossing
 from .registry import methods
 
 __all__ = ["Problem", "SolverOptions", "Signals", "METHODS", "OPTIONS", "initial_state",
-           "output_grid", "time_span", "check_options", "time_derivative", "check_physics"]
+           "output_grid", "discrete_start", "time_span", "check_options", "time_derivative", "check_physics"]
 
 #: the built-in integration methods of :func:`pog.simulate` (:func:`methods` adds the
 #: registered ones)
@@ -110,6 +110,22 @@ def time_span(t_span: Any) -> tuple[float, float]:
     if not (math.isfinite(t0) and math.isfinite(t1)) or t1 <= t0:
         raise ModelError(f"t_span must have t0 < t1, got {t_span!r}", where="t_span")
     return t0, t1
+
+
+def discrete_start(compiled: Any, t0: float) -> np.ndarray:
+    """The run-time vector ``w`` at ``t0``: the defaults, the blocks' initial discrete values,
+    then every scheduled assignment at or before ``t0`` in time order (a run that starts
+    inside a time table starts on the segment that holds at ``t0``)."""
+    w0 = np.asarray(compiled.runtime_vector(), dtype=float).copy()
+    for k, v in compiled.discrete_init.items():
+        w0[k] = v
+    past = sorted(((float(t), j, k, sets) for j, s in enumerate(compiled.schedules)
+                   for k, (t, sets) in enumerate(zip(s.times, s.sets)) if float(t) <= t0),
+                  key=lambda e: e[:3])
+    for *_, sets in past:
+        for k, v in sets.items():
+            w0[k] = v
+    return w0
 
 
 def output_grid(t0: float, t1: float, t_eval: Any, dt_out: float | None) -> np.ndarray | None:
@@ -361,9 +377,7 @@ class Problem:
         const, tv = _split_params(compiled, params)
         pv = _parameter_vector(compiled, const, p)
         u_of, u_const = _input_function(compiled, inputs)
-        w0 = np.asarray(compiled.runtime_vector(), dtype=float).copy()
-        for k, v in compiled.discrete_init.items():
-            w0[k] = v
+        w0 = discrete_start(compiled, t0)
         signals = Signals(u_of, u_const, tuple((*compiled.time_varying[k], f)
                                                for k, f in tv.items()))
         if p is not None or const or tv:  # derive checked the model's own values
