@@ -10,7 +10,8 @@
 
 ``MODEL`` is the path of a TOML model file (``docs/model-files.md``) or the name of an
 example shipped with pog (``pog examples`` lists them). ``--set`` gives a parameter a value
-(with a unit if wanted: ``--set L_a="2 mH"``) before the model is derived. Every mistake in a
+(with a unit if wanted: ``--set L_a="2 mH"``, of the dimension the model file declares for
+it: ``docs/model-files.md``) before the model is derived. Every mistake in a
 model, a file or an argument is reported on one line as ``pog: error: ...`` with exit code 2;
 an existing output file is never overwritten without ``--force``. A reader that stops reading
 (``pog derive pmsm | head -1``) ends ``pog`` quietly with exit code 141
@@ -119,7 +120,6 @@ def load(arg: str, sets: Sequence[str] = ()):
     """Load the model file named by ``arg`` and apply ``--set NAME=VALUE`` overrides."""
     from .io import load_model
     from .io.modelfile import NO_NODES_HINT
-    from .units import to_si
     graph = load_model(resolve_model(arg))
     if not graph.blocks:  # parameters only: nothing to derive or draw
         raise ModelFileError("the model file defines no nodes: nothing to derive or draw",
@@ -135,7 +135,8 @@ def load(arg: str, sets: Sequence[str] = ()):
             raise ParameterError(f"--set: unknown parameter {name!r} of model {graph.name!r}",
                                  where=name, hint=suggest(name, graph.parameters,
                                                           what="parameters", shown=15))
-        graph.set_value(name, to_si(value, where=f"--set {name}"))
+        # checked against the dimension of the unit the model file declares
+        graph.set_value(name, value, where=f"--set {name}")
     return graph
 
 

@@ -106,7 +106,8 @@ class ExpressionError(ModelError):
 
 
 class UnitError(ModelError):
-    """A value carries a unit pog does not know, or its text is malformed."""
+    """A value carries a unit pog does not know or of another dimension than its
+    parameter's declared unit, or its text is malformed."""
 
 
 class ParameterError(ModelError):

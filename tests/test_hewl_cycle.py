@@ -41,7 +41,7 @@ def test_defaults_for_optional_columns():
     (HEAD + "0,0,1,0,8,14400\n1,abc,2,,,\n", 3, 2, "not a number"),
     (HEAD + "0,0,7,0,8,14400\n1,0,2,,,\n", 2, 3, "unknown gear"),
     ("t [s],v [furlong/s]\n0,0\n1,0\n", 1, 2, "furlong"),
-    ("t [s],v [kN]\n0,0\n1,0\n", 1, 2, "not a unit of m/s"),
+    ("t [s],v [kN]\n0,0\n1,0\n", 1, 2, "unit .kN. is a force .N., but v is a speed"),
     ("t [s],v\n0,0\n1,0\n", 1, 2, "needs a unit"),
     ("t [s],v [m/s],speed [m/s]\n0,0,0\n", 1, 3, "unknown column 'speed'"),
     (HEAD + "0,0,1,0,8\n", 2, None, "5 cells"),

@@ -3,7 +3,8 @@ over time, read from a CSV file.
 
 File format (``docs/hewl.md``): ``#`` starts a comment line; the first other line is the
 header ``t [s], v [km/h], gear, F_dig [kN], P_pp [kW], M [kg]`` (any order, units in
-brackets, converted to SI once at load); each further line is a time with breakpoints.
+brackets: any unit :mod:`pog.units` reads of the column's dimension, ``t [min]`` or
+``M [t]``, converted to SI once at load); each further line is a time with breakpoints.
 An empty cell means "no breakpoint of this column at this time". ``t`` and ``v`` are
 required; ``gear`` defaults to +1, ``F_dig`` and ``P_pp`` to 0, ``M`` to the empty mass.
 ``v``, ``F_dig`` and ``P_pp`` are linear between their breakpoints, ``gear`` and ``M`` are
@@ -24,7 +25,8 @@ from typing import Mapping
 import numpy as np
 
 import pog
-from pog.units import unit_factor
+from pog.io.locations import located_class
+from pog.units import check_unit, unit_factor
 
 __all__ = ["Cycle", "load_cycle", "loads_cycle", "shipped_cycles", "CHANNELS"]
 
@@ -202,11 +204,10 @@ def loads_cycle(text: str, *, source: str = "<cycle>", name: str = "cycle",
                 raise err(f"column {cname!r} needs a unit, e.g. {cname} [{si_unit}]", head_no, j)
             try:
                 factor = unit_factor(unit, where=f"column {cname!r}")
-            except pog.UnitError as exc:
-                raise err(str(exc), head_no, j) from None
-            if not _same_dimension(unit, si_unit):
-                raise err(f"column {cname!r}: unit {unit!r} is not a unit of {si_unit}",
-                          head_no, j)
+                check_unit(unit, si_unit, name=cname, where=f"column {cname!r}")
+            except pog.UnitError as exc:  # located, and still a UnitError
+                raise located_class(pog.UnitError)(exc.message, file=source, line=head_no,
+                                                   column=j, hint=exc.hint) from None
         columns.append((cname, factor))
     names = [c for c, _ in columns]
     for cname, (_, _, required) in CHANNELS.items():
@@ -291,15 +292,3 @@ def _cells(line: str, err, line_no: int) -> list[str]:
         raise err(f"cannot read the line as CSV: {exc}", line_no,
                   hint="cells are numbers separated by commas") from None
 
-
-def _same_dimension(unit: str, si_unit: str) -> bool:
-    """Whether ``unit`` measures the same quantity as ``si_unit`` (checked by the families
-    a cycle file can use; the factor alone cannot tell N from W)."""
-    families = {
-        "s": {"s", "ms", "min", "h"},
-        "m/s": {"m/s", "km/h", "mm/s"},
-        "N": {"N", "kN", "MN"},
-        "W": {"W", "kW", "MW"},
-        "kg": {"kg", "g", "t"},
-    }
-    return unit.replace(" ", "") in families.get(si_unit, {si_unit})

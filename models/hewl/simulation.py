@@ -39,8 +39,13 @@ DT_OUT = 0.01
 def parse_overrides(pairs: list[str] | None) -> dict[str, float]:
     """``NAME=VALUE`` texts (a value may carry a unit, ``"40 F"``) → checked SI values.
 
-    Raises :class:`pog.ParameterError` naming the parameter and what is valid."""
+    A unit must have the dimension of the parameter's unit in :data:`hewl.params.PARAMETERS`
+    (``""``: dimensionless, so ``"92 %"`` is 0.92; ``"1306 rpm"`` for a rad/s parameter).
+    Raises :class:`pog.ParameterError` naming the parameter and what is valid, or
+    :class:`pog.UnitError` naming both dimensions."""
     from pog.units import to_si
+
+    from .params import PARAMETERS
 
     out: dict[str, float] = {}
     for item in pairs or []:
@@ -49,7 +54,8 @@ def parse_overrides(pairs: list[str] | None) -> dict[str, float]:
                                      hint="e.g. --set st.C_s=40 or --set Delta_T='20 s'")
         name, text = (s.strip() for s in item.split("=", 1))
         try:
-            value = to_si(text, where=f"--set {name}")
+            declared = PARAMETERS[name].unit if name in PARAMETERS else None
+            value = to_si(text, where=f"--set {name}", expect=declared, name=name)
             out[name] = check_value(name, value)
         except KeyError as exc:
             raise pog.ParameterError(str(exc).strip('"'), where=name,

@@ -49,7 +49,9 @@ def _overrides(model_parameters: Mapping[str, pog.Parameter],
             raise pog.ParameterError(f"--set: unknown parameter {k!r} of this subsystem",
                                      where=k, hint=suggest(k, model_parameters,
                                                            what="parameters", shown=20))
-        out[k] = to_si(v, where=f"--set {k}") if isinstance(v, str) else float(v)
+        # a unit must have the dimension of the one the subsystem declares for k
+        out[k] = (to_si(v, where=f"--set {k}", expect=model_parameters[k].unit or None,
+                        name=k) if isinstance(v, str) else float(v))
     return out
 
 

@@ -112,27 +112,40 @@ class Graph:
 
         ``value`` is a number in SI, a text with a unit (``"32.68 uH"``, converted to SI
         here, once), or ``None`` to keep it symbolic. ``unit`` names the unit of a bare
-        numeric ``value``.
+        numeric ``value`` and declares the parameter's dimension (``"1"``: dimensionless);
+        a text with a unit must then have that dimension (``value="1306 rpm",
+        unit="rad/s"``). Without ``unit``, the unit of the text declares it. Later values
+        with a unit (:meth:`set_value`) are checked against it.
+
+        Raises :class:`~pog.errors.UnitError` if a unit is unknown or of another dimension.
         """
         check_name(name, "parameter")
         if name in self.parameters and not replace:
             raise DuplicateNameError(f"parameter {name!r} is declared twice", where=name,
                                      hint="pass replace=True to change its value")
         where = f"parameter {name!r}"
-        si, written = _parse_value(value, unit, where)
+        si, written = _parse_value(value, unit, where, name=name)
         p = Parameter(name, si, written, description, bool(time_varying))
         self.parameters[name] = p
         return p.symbol
 
-    def set_value(self, name: str, value: Any) -> None:
-        """Change the numeric value of a declared parameter (SI, or a text with a unit)."""
+    def set_value(self, name: str, value: Any, *, where: str | None = None) -> None:
+        """Change the numeric value of a declared parameter (SI, or a text with a unit).
+
+        A text's unit must have the dimension of the parameter's declared unit (a
+        parameter declared without a unit takes any): else a :class:`~pog.errors.UnitError`
+        naming both dimensions. ``where`` (default ``"parameter 'NAME'"``) says where the
+        value comes from in that error, e.g. ``"--set R_a"``."""
         if name not in self.parameters:
             raise ParameterError(f"unknown parameter {name!r}", where=name,
                                  hint=suggest(name, self.parameters, shown=10,
                                               empty="the graph is empty"))
-        si, written = _parse_value(value, None, f"parameter {name!r}")
+        declared = self.parameters[name].unit
+        si, written = _parse_value(value, None, where or f"parameter {name!r}",
+                                   declared=declared or None, name=name)
+        # the declared unit stays: it is the dimension later values are checked against
         self.parameters[name] = dataclasses.replace(self.parameters[name], value=si,
-                                                    unit=written or self.parameters[name].unit)
+                                                    unit=declared or written)
 
     # -- blocks and sections ----------------------------------------------------------
     def add(self, *nodes: Node) -> Node:
@@ -459,9 +472,11 @@ def _scoped_output(prefix: str, name: str) -> str:
     return f"{prefix}.{name}"
 
 
-def _parse_value(value: Any, unit: str | None, where: str) -> tuple[float | None, str]:
-    """``(value in SI or None, the unit it was written in)`` of a parameter's ``value``: a
-    number (in ``unit`` if given, else SI), a text with a unit, or ``None``."""
+def _parse_value(value: Any, unit: str | None, where: str, *, declared: str | None = None,
+                 name: str | None = None) -> tuple[float | None, str]:
+    """``(value in SI or None, its unit)`` of a parameter's ``value``: a number (in ``unit``
+    if given, else SI), a text with a unit (of the dimension of ``unit`` or ``declared``,
+    if given), or ``None``. The unit returned is ``unit`` if given, else the text's."""
     if value is None:
         return None, unit or ""
     if isinstance(value, bool):
@@ -477,12 +492,11 @@ def _parse_value(value: Any, unit: str | None, where: str) -> tuple[float | None
             raise ParameterError(f"{where}: value {value!r} is not finite", where=where)
         return v, unit or ""
     if isinstance(value, str):
-        v, written = parse_quantity(value, where=where)
-        if unit and written:
-            raise ParameterError(f"{where}: unit given twice ({value!r} and unit={unit!r})",
-                                 where=where)
         if unit:
+            unit_factor(unit, where=where)  # an unknown declared unit is named first
+        v, written = parse_quantity(value, where=where, expect=unit or declared, name=name)
+        if unit and not written:
             v *= unit_factor(unit, where=where)
-        return v, written or (unit or "")
+        return v, unit or written
     raise ParameterError(f"{where}: cannot use {value!r} as a value",
                          where=where, hint="a number, a text such as '7.5 cm', or None")

@@ -57,13 +57,13 @@ from typing import Any, Mapping, Sequence
 import sympy as sp
 
 from ..errors import (DanglingSectionError, ExpressionError, ModelError, ModelFileError,
-                      UnknownNodeTypeError)
+                      UnitError, UnknownNodeTypeError)
 from ..expr import TIME, parse_expression
 from ..graph import (NODE_TYPES, Connection, CoulombFriction, EffortSource, FlowSource, Graph,
                      Node, NodeFileType, NonlinearStatic, Port, QuadraticDrag, Spring, Static,
                      Storage, symbol_for)
 from ..names import suggest
-from ..units import to_si
+from ..units import dimension, same_dimension, to_si
 from .locations import Locator, located_class
 
 if sys.version_info >= (3, 11):
@@ -304,6 +304,14 @@ class _Loader:
                                      hint=suggest(s, subgraph.parameters,
                                                   what="its parameters", shown=_SHOWN))
                 mine = g.parameters.get(s)
+                theirs = subgraph.parameters[s].unit
+                if (mine is not None and mine.unit and theirs
+                        and not same_dimension(mine.unit, theirs)):
+                    raise self.error(f"include {prefix!r}: shared parameter {s!r} is "
+                                     f"{dimension(mine.unit)} here, but "
+                                     f"{dimension(theirs)} in {rel!r}", path, "shared",
+                                     cls=UnitError, hint="a shared parameter is one quantity: "
+                                                         "declare it in units of one dimension")
                 if mine is not None and mine.value is not None:
                     subgraph.set_value(s, mine.value)
             overrides = spec.get("set", {})
@@ -317,9 +325,9 @@ class _Loader:
                                      hint=suggest(pname, subgraph.parameters,
                                                   what="its parameters", shown=_SHOWN))
                 try:
-                    subgraph.set_value(pname, value)
+                    subgraph.set_value(pname, value, where=f"include {prefix!r} set {pname}")
                 except ModelError as exc:
-                    raise self.rewrap(exc, path, "set") from exc
+                    raise self.rewrap(exc, path + ("set",), pname) from exc
             try:
                 g.include(subgraph, prefix, shared=shared)
             except ModelError as exc:
