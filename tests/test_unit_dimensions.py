@@ -322,3 +322,16 @@ def test_cycle_columns_take_any_unit_of_their_dimension():
 def test_parse_quantity_returns_the_written_unit_when_checked():
     assert parse_quantity("1306 rpm", expect="rad/s") == (pytest.approx(136.764, rel=1e-5),
                                                           "rpm")
+
+
+def test_latex_symbol_table_with_the_new_units():
+    """"%" would comment out the rest of a LaTeX line; "Ah" is a charge, not a time."""
+    from pog.export.latex import to_latex
+
+    g = pog.Graph("m")
+    g.parameter("eta", "92 %")
+    g.parameter("q", "2 mAh")
+    g.add(pog.EffortSource("V", input="V_in"), pog.Inductor("L", "eta*q", state="I"))
+    g.connect("V", "L")
+    rows = [row for row in to_latex(pog.derive(g)).splitlines() if " & in L & " in row]
+    assert rows == [r"$\eta$ & in L & $92\,\mathrm{\%}$ \\", r"$q$ & in L & $7.2\,\mathrm{C}$ \\"]

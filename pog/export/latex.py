@@ -30,7 +30,7 @@ from sympy.printing.latex import LatexPrinter
 
 from ..errors import UnitError
 from ..symbolic import Model
-from ..units import unit_factor
+from ..units import same_dimension, unit_factor
 
 __all__ = ["to_latex", "latex_name", "DENSE_LIMIT"]
 
@@ -230,7 +230,7 @@ def _is_zero(M: sp.MatrixBase) -> bool:
 # -- the symbol table ---------------------------------------------------------------------
 
 _NON_SI = {"min": "s", "h": "s", "t": "kg", "L": "m^3", "l": "m^3", "bar": "Pa", "Wh": "J",
-           "rev": "rad", "rpm": "rad/s", "deg": "rad", "g": "kg"}
+           "rev": "rad", "rpm": "rad/s", "deg": "rad", "g": "kg", "Ah": "C"}
 _SEP = re.compile(r"\s*[*\u00b7]\s*|\s+")
 
 
@@ -251,7 +251,7 @@ def _si_token(name: str) -> str | None:
 def _si_unit(unit: str) -> str | None:
     """The SI unit of a unit as written (``"mH"`` → ``"H"``, ``"rpm"`` → ``"rad/s"``,
     ``"kg m^2"`` unchanged), or ``None`` when it cannot be told for sure. The result is
-    checked: its factor to SI must be 1."""
+    checked: its factor to SI must be 1 and its dimension that of ``unit``."""
     text = re.sub(r"\s*(\*\*|\^)\s*", "^", unit.strip())
     if not text:
         return ""
@@ -277,7 +277,9 @@ def _si_unit(unit: str) -> str | None:
     if result == "1":
         return ""
     try:
-        return result if math.isclose(unit_factor(result), 1.0) else None
+        # factor 1 and the same dimension: "Ah" is not "A" with the hour's SI unit
+        return (result if math.isclose(unit_factor(result), 1.0)
+                and same_dimension(result, unit) else None)
     except UnitError:
         return None
 
@@ -288,6 +290,7 @@ def _latex_unit(unit: str) -> str:
     tex = re.sub(r"\s*[*\u00b7]\s*|\s+", r"\\,", tex)
     tex = re.sub("Ohm|ohm|\u03a9|\u2126", r"\\Omega ", tex)
     tex = tex.replace("\u00b5", r"\mu ").replace("\u03bc", r"\mu ")
+    tex = tex.replace("%", r"\%")  # a bare % would comment out the rest of the line
     return rf"\mathrm{{{tex.strip()}}}"
 
 
