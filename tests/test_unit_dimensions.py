@@ -335,3 +335,14 @@ def test_latex_symbol_table_with_the_new_units():
     g.connect("V", "L")
     rows = [row for row in to_latex(pog.derive(g)).splitlines() if " & in L & " in row]
     assert rows == [r"$\eta$ & in L & $92\,\mathrm{\%}$ \\", r"$q$ & in L & $7.2\,\mathrm{C}$ \\"]
+
+
+def test_gear_set_parameters_are_checked_too():
+    from pog.reduce.gears import GearSet
+
+    gs = GearSet("pg")
+    gs.parameter("r_s", "4.2 cm")
+    gs.set_value("r_s", "50 mm")
+    assert gs.parameters["r_s"].value == pytest.approx(0.05)
+    with pytest.raises(pog.UnitError, match=r"is a time \(s\), but r_s is a length \(m\)"):
+        gs.set_value("r_s", "3 s")
