@@ -54,3 +54,15 @@ def test_full_load_clips_torque():
     w = 1800 * RPM
     assert E.full_load_torque(w) == pytest.approx(1088)
     assert E.fuel_rate(w, 5000) == pytest.approx(E.fuel_rate(w, 1088))
+
+
+def test_vectorised_map_equals_the_pointwise_one():
+    """The map over arrays (Fig. 9's grid, the run's samples) is the pointwise map: the
+    path speed by bisection against the root finder, to rounding."""
+    from hewl.engine import EngineMaps, RPM
+
+    e = EngineMaps()
+    W, T = np.meshgrid(np.linspace(700, 2250, 23) * RPM, np.linspace(150, 1250, 19))
+    np.testing.assert_allclose(e.bsfc_v(W, T), np.vectorize(e.bsfc)(W, T), rtol=1e-12)
+    np.testing.assert_allclose(e.fuel_rate_v(W, T - 200), np.vectorize(e.fuel_rate)(W, T - 200),
+                               rtol=1e-12)

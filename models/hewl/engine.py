@@ -17,6 +17,7 @@ at 150 N m. All functions take SI units (rad/s, N m, W) and return SI or g/s.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Sequence
 
 import numpy as np
@@ -91,8 +92,9 @@ class EngineMaps:
         """BSFC on the path at path speed ``w`` (g/kWh)."""
         return self._b_path(np.asarray(w, dtype=float) / RPM)
 
-    @property
+    @functools.cached_property
     def _b_path(self):
+        # built once per engine (a frozen dataclass: its fields never change)
         return PchipInterpolator(self.path_rpm, self.path_g_per_kWh, extrapolate=True)
 
     # -- the map --------------------------------------------------------------------------
@@ -102,6 +104,13 @@ class EngineMaps:
         ws = self.path_speed(P)
         d = (w - ws) / ws
         return float(self._b_path(ws / RPM) * (1 + 1.8 * d**2 / (1 + 18 * d**2)))
+
+    def bsfc_v(self, w, T) -> np.ndarray:
+        """:meth:`bsfc` over arrays of speeds (rad/s) and torques (N m), in g/kWh."""
+        w, T = np.broadcast_arrays(np.asarray(w, dtype=float), np.asarray(T, dtype=float))
+        ws = self.path_speed_v(w * T)
+        d = (w - ws) / ws
+        return self._b_path(ws / RPM) * (1 + 1.8 * d**2 / (1 + 18 * d**2))
 
     def fuel_rate(self, w: float, T: float) -> float:
         """Fuel mass flow at ``(w, T)`` (g/s); ``T`` is the brake torque, clipped to the
@@ -143,18 +152,14 @@ class EngineMaps:
         T0 = self.low_torque_Nm
         Tm = np.maximum(T, T0)  # the map's torque: T itself, or 150 N m below it
 
-        P = w * Tm
-        ws = self.path_speed_v(P)
-        d = (w - ws) / ws
-        b = self._b_path(ws / RPM) * (1 + 1.8 * d**2 / (1 + 18 * d**2))
-        mapped = b * w * Tm / 3.6e6
+        mapped = self.bsfc_v(w, Tm) * w * Tm / 3.6e6
         low = motoring + (mapped - motoring) * T / T0
         return np.where(T <= 0, motoring, np.where(T < T0, low, mapped))
 
     def fuel_rate_grid(self, w: np.ndarray, T: np.ndarray) -> np.ndarray:
         """:meth:`fuel_rate` on a grid (g/s); NaN above the full-load curve."""
         W, TT = np.meshgrid(w, T)
-        out = np.vectorize(self.fuel_rate)(W, TT)
+        out = self.fuel_rate_v(W, TT)
         out[TT > self.full_load_torque(W)] = np.nan
         return out
 

@@ -143,12 +143,9 @@ def fig9(run) -> Figure:
     w = np.linspace(700, 2250, 120) * RPM
     T = np.linspace(0, 1250, 120)
     W, TT = np.meshgrid(w, T)
-    bsfc = np.full(W.shape, np.nan)
     full = eng.full_load_torque(w)
-    for j, wj in enumerate(w):
-        for i, Ti in enumerate(T):
-            if eng.low_torque_Nm <= Ti <= full[j]:
-                bsfc[i, j] = eng.bsfc(wj, Ti)
+    inside = (TT >= eng.low_torque_Nm) & (TT <= eng.full_load_torque(W))
+    bsfc = np.where(inside, eng.bsfc_v(W, np.maximum(TT, eng.low_torque_Nm)), np.nan)
     levels = [192, 194, 197, 200, 205, 210, 220, 235, 250, 275, 300, 350]
     cs = ax.contour(W / RPM, TT, bsfc, levels=levels, cmap="viridis", linewidths=0.8)
     ax.clabel(cs, fmt="%d", fontsize=7)
