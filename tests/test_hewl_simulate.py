@@ -25,8 +25,9 @@ def elastic(elastic_cache):
 
 
 @pytest.fixture(scope="module")
-def rigid(tmp_path_factory):
-    return simulate_hewl("paper", kind="rigid", cache_dir=str(tmp_path_factory.mktemp("cache")))
+def rigid():
+    # the user's cache, shared with the other tests (the elastic run covers a cold build)
+    return simulate_hewl("paper", kind="rigid")
 
 
 def test_vehicle_follows_the_desired_speed(elastic):
