@@ -33,6 +33,7 @@ __all__ = [
     "StudyError",
     "SimulationInterruptedError",
     "BatchError",
+    "LockedError",
 ]
 
 
@@ -167,6 +168,12 @@ class GeometryError(ModelError):
 class StudyError(ModelError):
     """A study is malformed (its space, case, metrics, executor or result store), or its
     executor cannot run (a missing optional dependency, a dead worker)."""
+
+
+class LockedError(ModelError):
+    """Another process is writing the output folder or the study store (its lock file
+    names that process): a second writer is refused at once, before it writes anything.
+    A lock left by a process that died is taken over (:mod:`pog.io.lock`)."""
 
 
 class BatchError(ModelError):

@@ -53,6 +53,8 @@ class Counting:
         self.case, self.log = case, str(log)
         self.fail_on, self.exit_after, self.interrupt_after = fail_on, exit_after, interrupt_after
         self.calls = 0
+        # the same cases as the wrapped one: the same study
+        self.definition = getattr(case, "definition", None)
 
     def __call__(self, params):
         if self.exit_after is not None and self.calls >= self.exit_after:

@@ -94,6 +94,23 @@ def _decimate(channels: Mapping[str, float], t_span, res) -> dict[str, tuple]:
     return out
 
 
+def _plain(value: Any) -> Any:
+    """``value`` as JSON values: arrays as lists, functions by their qualified name."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if callable(value):
+        return f"{getattr(value, '__module__', '?')}.{getattr(value, '__qualname__', '?')}"
+    return repr(value)
+
+
 class _WithChannels(dict):
     """A case's metrics, carrying its decimated channels (``name → (t, values)``)."""
 
@@ -187,6 +204,22 @@ class ModelCase:
     @property
     def metric_names(self) -> list[str]:
         return list(self.metrics)
+
+    def definition(self) -> dict[str, Any]:
+        """What defines this case besides the swept values (the study's store records it,
+        :attr:`pog.study.Study.definition`): the model (name and a content hash of its
+        compiled structure and default parameter values), the time span, the initial
+        values, the metrics and the solver options (not the kept channels: a stored row
+        without them runs again)."""
+        from ..io.provenance import content_hash
+
+        meta = self.compiled.meta
+        model = {k: meta.get(k) for k in ("key", "parameter_defaults", "runtime_defaults")}
+        return {"model": meta.get("name"), "model_hash": content_hash(_plain(model)),
+                "t_span": list(self.t_span), "x0": _plain(self.x0),
+                "metrics": {k: ":".join(m) if isinstance(m, tuple) else _plain(m)
+                            for k, m in self.metrics.items()},
+                "options": _plain(self.options)}
 
     def _split(self, params: Mapping[str, Any]) -> tuple[dict, dict]:
         x0 = dict(self.x0)

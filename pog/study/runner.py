@@ -18,6 +18,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ..errors import StudyError
+from ..io.lock import writer_lock
+from ..io.provenance import provenance
 from .case import ModelCase
 from .result import StudyResult
 from .space import Space, case_id
@@ -66,7 +68,8 @@ class Study:
     """
 
     def __init__(self, case: Callable[[dict], Mapping[str, Any]], space: Space, *,
-                 metrics: Sequence[str] | None = None, name: str | None = None):
+                 metrics: Sequence[str] | None = None, name: str | None = None,
+                 definition: Mapping[str, Any] | None = None):
         if not callable(case):
             raise StudyError(f"a study's case must be callable, got {type(case).__name__}",
                              hint="pass a function params -> {metric: value}, or a "
@@ -80,6 +83,26 @@ class Study:
         self.metrics = list(metrics) if metrics is not None else \
             getattr(case, "metric_names", None)
         self.name = name or getattr(case, "__name__", type(case).__name__)
+        if definition is None:
+            got = getattr(case, "definition", None)
+            definition = got() if callable(got) else got
+        if definition is not None and not isinstance(definition, Mapping):
+            raise StudyError(f"a study's definition must be a mapping, got "
+                             f"{type(definition).__name__}", where="definition")
+        self._definition = dict(definition) if definition is not None else None
+
+    @property
+    def definition(self) -> dict[str, Any]:
+        """Everything besides the swept values that defines this study's cases: the pog
+        version, the metric names and the case's ``definition`` (``Study(definition=…)``,
+        else the case's own ``definition`` attribute or method: a :class:`ModelCase` gives
+        its model, time span, initial values and solver options). A store holds one study:
+        resuming it with another definition is refused."""
+        from .. import __version__
+
+        return {"pog": __version__,
+                "metrics": list(self.metrics) if self.metrics is not None else None,
+                **(self._definition or {})}
 
     def cases(self) -> list[tuple[str, int, dict]]:
         """``(case id, index, params)`` of every point; duplicates run once."""
@@ -112,7 +135,16 @@ class Study:
             raise StudyError(f"workers must be a positive integer, got {workers!r}",
                              where="workers")
         path = pathlib.Path(store)
-        st = _Store(path, self.space.names, self.metrics)
+        with writer_lock(path.with_name(path.name + ".lock"), f"result store {path}"):
+            return self._run(path, executor=executor, workers=workers, client=client,
+                             scheduler=scheduler, retry_failed=retry_failed,
+                             progress=progress, mp_context=mp_context)
+
+    def _run(self, path: pathlib.Path, *, executor: str, workers: int | None, client: Any,
+             scheduler: str | None, retry_failed: bool, progress: bool | Callable,
+             mp_context: Any) -> StudyResult:
+        st = _Store(path, self.space.names, self.metrics, self.definition,
+                    provenance(study=self.name, executor=executor))
         keeps: list[str] = list(getattr(self.case, "channels", None) or ()) \
             if isinstance(self.case, ModelCase) else []
 

@@ -6,6 +6,16 @@ killed at any moment leaves a table that a re-run resumes (a line cut by the kil
 dropped and its case runs again). ``<store>.json`` says which columns are parameters.
 ``<store>.channels/<case_id>.npz`` holds a case's kept channels (``names``, ``t<j>``,
 ``y<j>``), written atomically before the case's row. :func:`read_store` reads a store back.
+
+``<store>.json`` also records the *study*: everything besides the swept values that defines
+a case (the pog version, the case's own ``definition`` — a model, its fixed overrides, its
+cycle's content hash, its solver and tolerances), and the provenance of the run that began
+the store (:func:`pog.io.provenance`). A store is resumed only by the same study: another
+one is refused, naming what differs (:class:`~pog.errors.StudyError` with ``differences``).
+
+A damaged store: a row that cannot be read (cut, garbled, an unknown status) is skipped
+with a warning and its case runs again; a store whose ``.json`` is missing or unreadable
+cannot say which study it holds and is refused (one error, never a traceback).
 """
 
 from __future__ import annotations
@@ -16,6 +26,7 @@ import json
 import math
 import os
 import pathlib
+import warnings
 from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
@@ -26,7 +37,7 @@ from ..io.files import atomic_path, atomic_write
 if TYPE_CHECKING:
     from .result import StudyResult
 
-__all__ = ["FIXED_COLUMNS", "read_store"]
+__all__ = ["FIXED_COLUMNS", "read_store", "study_differences", "StudyWarning"]
 
 #: the columns of every result store, before the parameters and the metrics
 FIXED_COLUMNS = ("case_id", "index", "status", "error", "wall_s")
@@ -51,10 +62,15 @@ class _Store:
     """An append-only CSV file: a header line, then one line per finished case, each
     written whole, flushed and synced before the next case is taken."""
 
-    def __init__(self, path: pathlib.Path, params: Sequence[str], metrics: Sequence[str] | None):
+    def __init__(self, path: pathlib.Path, params: Sequence[str], metrics: Sequence[str] | None,
+                 study: Mapping[str, Any] | None = None,
+                 provenance: Mapping[str, Any] | None = None):
         self.path = path
         self.params = list(params)
         self.metrics = list(metrics) if metrics is not None else None
+        # JSON round trip: the definition compares as it is stored
+        self.study = json.loads(json.dumps(study, default=repr)) if study is not None else None
+        self.provenance = dict(provenance or {})
         self.header: list[str] | None = None
         self.done: dict[str, dict[str, Any]] = {}
         self._held: list[tuple[dict, dict]] = []
@@ -63,11 +79,22 @@ class _Store:
 
     def _load(self) -> None:
         header, rows = _read_csv(self.path, repair=True)
-        stored = _stored_parameters(self.path, header)
+        meta = _read_meta(self.path)
+        stored = _stored_parameters(self.path, header, meta)
         if header[:len(FIXED_COLUMNS)] != list(FIXED_COLUMNS) or stored != self.params:
             raise StudyError(f"result store {self.path.name} belongs to another study "
                              f"(its columns: {', '.join(header)})", where=str(self.path),
                              hint="use a new store, or the same parameters as before")
+        differences = study_differences(meta.get("study"), self.study)
+        if differences:
+            err = StudyError(f"result store {self.path.name} holds another study: " +
+                             "; ".join(f"{k}: stored {_short(a)}, now {_short(b)}"
+                                       for k, (a, b) in differences.items()),
+                             where=str(self.path),
+                             hint="start the new study in a new store, or resume this one "
+                                  "with the settings it was begun with")
+            err.differences = differences  # type: ignore[attr-defined]
+            raise err
         self.header = header
         self.metrics = header[len(FIXED_COLUMNS) + len(self.params):]
         for r in rows:
@@ -76,9 +103,12 @@ class _Store:
     def _write_header(self) -> None:
         self.header = list(FIXED_COLUMNS) + self.params + list(self.metrics or [])
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        # which columns are parameters: the CSV alone cannot say where they end
+        # which columns are parameters (the CSV alone cannot say where they end), which
+        # study the rows belong to, and what began the store
         atomic_write(_meta_path(self.path), json.dumps(
-            {"parameters": self.params, "metrics": list(self.metrics or [])}) + "\n")
+            {"parameters": self.params, "metrics": list(self.metrics or []),
+             "study": self.study, "provenance": self.provenance}, indent=1,
+            default=repr) + "\n")
         self._append(",".join(_quote(h) for h in self.header) + "\n", mode="w")
 
     def _append(self, text: str, mode: str = "a") -> None:
@@ -185,13 +215,51 @@ def _meta_path(path: pathlib.Path) -> pathlib.Path:
     return path.with_name(path.name + ".json")
 
 
-def _stored_parameters(path: pathlib.Path, header: list[str]) -> list[str] | None:
+def _read_meta(path: pathlib.Path) -> dict[str, Any]:
+    """The store's ``.json``; a :class:`StudyError` when it is missing or damaged (the
+    store then cannot say which study its rows belong to)."""
+    meta = _meta_path(path)
     try:
-        names = json.loads(_meta_path(path).read_text(encoding="utf-8"))["parameters"]
-    except (OSError, ValueError, KeyError, TypeError):
+        data = json.loads(meta.read_text(encoding="utf-8"))
+        if not isinstance(data, dict) or not isinstance(data.get("parameters"), list):
+            raise ValueError("no list of parameters")
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        why = "is missing" if isinstance(exc, FileNotFoundError) else \
+            f"is damaged ({getattr(exc, 'strerror', None) or exc})"
+        raise StudyError(f"result store {path.name}: its description {meta.name} {why}, so "
+                         "it cannot tell which study its rows belong to", where=str(meta),
+                         hint=f"start the study in a new store (or restore {meta.name})"
+                         ) from None
+    return data
+
+
+def _stored_parameters(path: pathlib.Path, header: list[str],
+                       meta: Mapping[str, Any] | None = None) -> list[str] | None:
+    try:
+        names = (meta if meta is not None else _read_meta(path))["parameters"]
+    except StudyError:
         return None
     n = len(FIXED_COLUMNS)
     return list(names) if header[n:n + len(names)] == list(names) else None
+
+
+def study_differences(stored: Any, now: Any) -> dict[str, tuple[Any, Any]]:
+    """What differs between two study definitions (dicts of JSON values): key → (stored,
+    now), a missing key as ``None``; an empty dict when they are the same study."""
+    if stored == now:
+        return {}
+    # a store begun before studies were recorded: every key of the definition differs
+    stored = {} if stored is None and isinstance(now, Mapping) else stored
+    if not isinstance(stored, Mapping) or not isinstance(now, Mapping):
+        return {"study": (stored, now)}
+    return {k: (stored.get(k), now.get(k)) for k in sorted(set(stored) | set(now), key=str)
+            if stored.get(k) != now.get(k)}
+
+
+def _short(value: Any, n: int = 60) -> str:
+    text = json.dumps(value, sort_keys=True, default=repr) if not isinstance(value, str) \
+        else repr(value)
+    return text if len(text) <= n else text[:n - 1] + "…"
 
 
 def _quote(text: str) -> str:
@@ -201,34 +269,64 @@ def _quote(text: str) -> str:
 
 
 def _read_csv(path: pathlib.Path, *, repair: bool = False) -> tuple[list[str], list[dict]]:
-    raw = path.read_text(encoding="utf-8")
-    if raw and not raw.endswith("\n"):
-        # a line cut by a kill in the middle of its write: drop it (its case runs again)
-        raw = raw[:raw.rfind("\n") + 1]
-        if repair:
-            with open(path, "r+", encoding="utf-8") as f:
-                f.truncate(len(raw.encode("utf-8")))
-    reader = csv.reader(io.StringIO(raw))
     try:
-        header = next(reader)
-    except StopIteration:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise StudyError(f"result store {path.name} cannot be read: {exc.strerror or exc}",
+                         where=str(path)) from None
+    if data and not data.endswith(b"\n"):
+        # a line cut by a kill in the middle of its write: drop it (its case runs again)
+        data = data[:data.rfind(b"\n") + 1]
+        if repair:
+            with open(path, "r+b") as f:
+                f.truncate(len(data))
+    lines = data.decode("utf-8", errors="replace").splitlines(keepends=True)
+    try:
+        header = next(csv.reader(lines[:1]))
+    except (StopIteration, csv.Error):
         raise StudyError(f"result store {path.name} has no header", where=str(path),
                          hint="delete the file and run the study again") from None
-    rows = []
-    for line in reader:
-        if len(line) != len(header):
-            continue
-        r = dict(zip(header, line))
+    rows, damaged = [], []
+    for number, text in enumerate(lines[1:], start=2):
+        row = _parse_row(header, text)
+        if row is None:
+            damaged.append(number)
+        else:
+            rows.append(row)
+    if damaged:
+        shown = ", ".join(map(str, damaged[:5])) + (", …" if len(damaged) > 5 else "")
+        warnings.warn(f"result store {path.name}: {len(damaged)} damaged line(s) skipped "
+                      f"(line {shown}); their cases run again", StudyWarning, stacklevel=3)
+    return header, rows
+
+
+class StudyWarning(UserWarning):
+    """A result store's rows were damaged and are skipped: their cases run again."""
+
+
+_STATUSES = ("ok", "error")
+
+
+def _parse_row(header: list[str], text: str) -> dict[str, Any] | None:
+    """One stored row, or ``None`` when it is damaged (not one CSV line of the header's
+    length, an index that is no integer, an unknown status, an empty case id)."""
+    try:
+        line = next(csv.reader([text]))
+        if len(line) != len(header) or "\ufffd" in text:
+            return None
         out: dict[str, Any] = {}
-        for k, v in r.items():
+        for k, v in zip(header, line):
             if k in ("case_id", "status", "error"):
                 out[k] = v
             elif k == "index":
                 out[k] = int(v)
             else:
                 out[k] = _parse(v)
-        rows.append(out)
-    return header, rows
+    except (StopIteration, csv.Error, ValueError):
+        return None
+    if not out.get("case_id") or out.get("status") not in _STATUSES:
+        return None
+    return out
 
 
 def read_store(path: str | os.PathLike) -> StudyResult:

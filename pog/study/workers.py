@@ -55,9 +55,56 @@ def _ready(token: str, case: Any) -> Any:
     return got
 
 
-def _init_worker(token: str, payload: bytes) -> None:
-    """Process-pool initializer: receive the case once, and set it up."""
+def _init_worker(token: str, payload: bytes, parent: int | None = None) -> None:
+    """Process-pool initializer: end with the study's process ``parent`` (if given,
+    :func:`exit_with_parent`), receive the case once, and set it up."""
+    if parent is not None:
+        exit_with_parent(parent)
     _ready(token, pickle.loads(payload))
+
+
+#: seconds between two looks of the watchdog at the parent process
+WATCH_INTERVAL = 0.5
+
+
+def exit_with_parent(parent: int) -> None:
+    """Make this worker process end when the process ``parent`` (the study's) ends, even
+    by ``kill -9``, which gives the pool no chance to stop its workers: on Linux the kernel
+    sends SIGKILL at the parent's death (``prctl(PR_SET_PDEATHSIG)``); everywhere a daemon
+    thread looks every :data:`WATCH_INTERVAL` s and ends the process when its parent
+    changed (it was re-parented: the parent died) or ``parent`` no longer runs."""
+    import signal
+    import sys
+    import threading
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            PR_SET_PDEATHSIG = 1
+            libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # no prctl here: the watchdog alone
+            pass
+    first = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(WATCH_INTERVAL)
+            if os.getppid() != first or not _alive(parent):
+                os._exit(1)
+
+    threading.Thread(target=watch, name="pog-parent-watchdog", daemon=True).start()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # it exists (another user's: PermissionError)
+        return True
+    return True
 
 
 def _scalar(k: str, v: Any) -> float | str:
@@ -181,7 +228,8 @@ def run_processes(case: Any, todo: list[Item], st: _Store, bar: _Progress, token
     units = _units(todo, case, n)
     n = min(n, len(units))
     pool = ProcessPoolExecutor(max_workers=n, initializer=_init_worker,
-                               initargs=(token, payload), mp_context=mp_context)
+                               initargs=(token, payload, os.getpid()),
+                               mp_context=mp_context)
     try:
         futures = {pool.submit(_run_task, token, [p for _, _, p in u]): u for u in units}
         for fut in as_completed(futures):
