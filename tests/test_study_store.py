@@ -24,7 +24,7 @@ import pytest
 
 import pog
 from pog.io import content_hash, provenance, writer_lock
-from pog.io.provenance import git_commit
+from pog.io.origin import git_commit
 from pog.study import ModelCase, Study, grid, read_store
 from pog.study.store import StudyWarning
 

@@ -12,6 +12,7 @@ shows where).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import json
 import os
@@ -191,7 +192,7 @@ def output_folder(path: str, force: bool) -> pathlib.Path:
     writable first (:func:`check_writable`), so that a run never ends unable to save."""
     out = pathlib.Path(path)
     check_writable(out)
-    if force or not out.exists() or not any(out.iterdir()):
+    if force or not out.exists() or not _has_outputs(out):
         return out
     k = 2
     while pathlib.Path(f"{path}-{k}").exists():
@@ -200,6 +201,14 @@ def output_folder(path: str, force: bool) -> pathlib.Path:
     check_writable(new)
     print(f"hewl: {out} exists; writing to {new} (use --force to overwrite)", file=sys.stderr)
     return new
+
+
+def _has_outputs(out: pathlib.Path) -> bool:
+    """Whether the folder ``out`` holds anything but the lock file of a hewl run (a run
+    writing there now is refused by the lock; one killed left only the lock behind)."""
+    from pog.io.lock import LOCK_NAME
+
+    return any(p.name != LOCK_NAME for p in out.iterdir())
 
 
 def sweep_folder(path: str, force: bool) -> pathlib.Path:
@@ -239,17 +248,90 @@ def check_writable(out: pathlib.Path) -> None:
                                  hint="choose a folder you may write to") from None
 
 
+@contextlib.contextmanager
+def locked(out: pathlib.Path):
+    """Hold the writer lock of the output folder ``out`` for the block: a second ``hewl``
+    writing into the same folder is refused with a :class:`pog.LockedError` naming the
+    process that holds it (:func:`pog.io.writer_lock`). A folder made for the lock is
+    removed again when the run ends having written nothing (a mistake found late)."""
+    from pog.io import writer_lock
+    from pog.io.lock import LOCK_NAME
+
+    new = not out.exists()
+    try:
+        with writer_lock(out / LOCK_NAME, f"the output folder {str(out)!r}"):
+            yield out
+    finally:
+        if new:
+            with contextlib.suppress(OSError):  # not empty: it holds the run's files
+                out.rmdir()
+
+
 def _simulate(args) -> int:
+    from .postprocess import default_solver, hewl_provenance
     from .simulation import parse_overrides, simulate_hewl, summary_table, write_outputs
 
     overrides = parse_overrides(args.set)
     out = output_folder(args.out, args.force)
-    run = simulate_hewl(args.cycle, kind=args.model, overrides=overrides,
-                        exact_qreq=args.exact_qreq)
-    files = write_outputs(run, out, figures=not args.no_figures)
+    with locked(out):
+        def record(**fields):
+            return hewl_provenance(cycle=args.cycle, model=args.model, overrides=overrides,
+                                   exact_qreq=args.exact_qreq, solver=default_solver(),
+                                   **fields)
+
+        try:
+            run = simulate_hewl(args.cycle, kind=args.model, overrides=overrides,
+                                exact_qreq=args.exact_qreq)
+        except pog.SimulationInterruptedError as exc:
+            return _keep_partial(exc, args, overrides, out, record)
+        run.summary["provenance"] = record(method_run=run.result.stats.get("method"))
+        files = write_outputs(run, out, figures=not args.no_figures)
     print(summary_table(run.summary))
     print(f"wrote {', '.join(f.name for f in files)} to {out}")
     return 0
+
+
+def _keep_partial(exc, args, overrides, out: pathlib.Path, record) -> int:
+    """Ctrl-C during the integration: write what was computed (results.csv and a
+    summary.json marked ``partial``, saying where the run stopped), say so in one line
+    and return 130. The post-processing is hewl simulate's own, on the partial
+    :class:`pog.Result` of :class:`pog.SimulationInterruptedError`."""
+    from .cycle import load_cycle
+    from .params import defaults
+    from .plant import plant_model
+    from .postprocess import result_columns, results_csv, run_summary
+    from .simulation import strategy_from
+
+    from pog.io import atomic_write
+
+    cyc = load_cycle(args.cycle, empty_mass=14.4e3)
+    values = defaults()
+    values.update(overrides)
+    if values["pump_offset"]:
+        cyc = cyc.with_pump_offset(values["pump_offset"])
+    t_stop = exc.time if exc.time is not None else 0.0
+    where = f"t = {t_stop:.2f} s of {cyc.duration:.2f} s"
+    res = exc.partial
+    if res is None or len(res.t) < 2:
+        print(f"hewl: interrupted at {where}; nothing computed to keep", file=sys.stderr)
+        return 130
+    strategy = strategy_from(values, exact=args.exact_qreq)
+    columns = result_columns(res, cyc, values, strategy.engine)
+    try:
+        summary = run_summary(columns, res, cyc, strategy, plant_model(args.model, values),
+                              args.model, float(res.stats.get("wall_time", float("nan"))))
+    except Exception:  # noqa: BLE001 - the columns are kept even if a figure needs the end
+        summary = {"cycle": cyc.name, "model": args.model}
+    summary["partial"] = {"interrupted": True, "stopped_at_s": float(res.t[-1]),
+                          "cycle_duration_s": cyc.duration,
+                          "note": f"interrupted (Ctrl-C) at {where}: the figures cover "
+                                  "the run up to there"}
+    summary["provenance"] = record(method_run=res.stats.get("method"))
+    files = [atomic_write(out / "results.csv", results_csv(columns)),
+             atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")]
+    print(f"hewl: interrupted at {where}; wrote the partial "
+          f"{', '.join(f.name for f in files)} to {out}", file=sys.stderr)
+    return 130
 
 
 def _equations(args) -> int:
@@ -274,7 +356,8 @@ def _report(args) -> int:
     from .report import write_report
 
     out = output_folder(args.out, args.force)
-    files = write_report(out, figures=args.figures)
+    with locked(out):
+        files = write_report(out, figures=args.figures)
     print(f"wrote {', '.join(f.name for f in files)} to {out}")
     return 0
 
@@ -288,10 +371,11 @@ def _sweep(args) -> int:
                              where="--param", hint="e.g. --param st.C_s=30:70:5")
     base = parse_overrides(args.set)
     out = sweep_folder(args.out, args.force)
-    files = run_sweep(args.param, out=out, samples=args.samples, seed=args.seed,
-                      cycle=args.cycle, kind=args.model, base=base,
-                      workers=args.workers, scheduler=args.scheduler,
-                      figures=not args.no_figures)
+    with locked(out):
+        files = run_sweep(args.param, out=out, samples=args.samples, seed=args.seed,
+                          cycle=args.cycle, kind=args.model, base=base,
+                          workers=args.workers, scheduler=args.scheduler,
+                          figures=not args.no_figures)
     print(f"wrote {', '.join(f.name for f in files)} to {out}")
     return 0
 
@@ -307,16 +391,17 @@ def _compare(args) -> int:
                                  where="--workers")
     out = output_folder(args.out, args.force)
     cycles = args.cycle or DEFAULT_CYCLES
-    result, runs = compare(cycles, overrides=overrides, losses=not args.no_losses)
-    files = write_comparison(result, runs, out, figures=not args.no_figures)
-    print(table_md(result))
-    if args.sensitivity:
-        from .compare import sensitivity_all, sensitivity_md, write_sensitivity
+    with locked(out):
+        result, runs = compare(cycles, overrides=overrides, losses=not args.no_losses)
+        files = write_comparison(result, runs, out, figures=not args.no_figures)
+        print(table_md(result))
+        if args.sensitivity:
+            from .compare import sensitivity_all, sensitivity_md, write_sensitivity
 
-        rows = sensitivity_all(cycles[0], overrides=overrides, losses=not args.no_losses,
-                               workers=workers)
-        files += write_sensitivity(rows, out, figures=not args.no_figures)
-        print(sensitivity_md(rows))
+            rows = sensitivity_all(cycles[0], overrides=overrides,
+                                   losses=not args.no_losses, workers=workers)
+            files += write_sensitivity(rows, out, figures=not args.no_figures)
+            print(sensitivity_md(rows))
     print(f"wrote {', '.join(f.name for f in files)} to {out}")
     return 0
 

@@ -194,6 +194,9 @@ def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, f
             losses: bool = True, repeated: bool = True
             ) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
     """``{"cycles": {name: entry}}`` and the runs by cycle name."""
+    from .postprocess import default_solver, hewl_provenance
+
+    cycles = list(cycles)
     out: dict[str, Any] = {"cycles": {}}
     runs = {}
     for name in cycles:
@@ -202,6 +205,9 @@ def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, f
         key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
         out["cycles"][key] = entry
         runs[key] = (hyb, conv)
+    out["provenance"] = hewl_provenance(cycles=cycles, model="elastic", overrides=overrides,
+                                        solver=default_solver(), losses=losses,
+                                        repeated=repeated)
     return out, runs
 
 
@@ -463,8 +469,11 @@ def table_md(result: Mapping[str, Any]) -> str:
                          (f"; four cycles in a row: {hl['repeated']['fuel_g']:.1f} g per "
                           f"cycle, savings {e['savings_losses_repeated_pct']:.1f} %."
                           if "repeated" in hl else "."))
+    from .postprocess import provenance_md
+
+    tail = "\n" + provenance_md(result["provenance"]) if "provenance" in result else ""
     return ("# Hybrid vs conventional wheel loader\n\n" + "\n".join(rows) + "\n\n"
-            + "\n".join(notes) + "\n")
+            + "\n".join(notes) + "\n" + tail)
 
 
 def _fig_bsfc(runs, eng: EngineMaps):

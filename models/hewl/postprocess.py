@@ -12,19 +12,22 @@ steady state (N m) and the vehicle's energy balance (:func:`vehicle_balance`, J)
 
 from __future__ import annotations
 
+import pathlib
 from typing import Any, Mapping
 
 import numpy as np
 from scipy.integrate import trapezoid
 
 import pog
+from pog.io import content_hash, provenance
 
 from .cycle import Cycle
 from .engine import RPM, EngineMaps
 from .strategy import MODES, Strategy
 
 __all__ = ["COLUMNS", "V_DC_NOMINAL", "STEADY_AFTER_S", "result_columns", "run_summary",
-           "vehicle_balance", "mode_sequence", "results_csv"]
+           "vehicle_balance", "mode_sequence", "results_csv", "cycle_record",
+           "hewl_provenance", "default_solver", "provenance_md"]
 
 #: columns of results.csv, in order (SI units; mode as OPT/REQ/MAX/MIN, fuel_rate in g/s)
 COLUMNS = ("t", "v_des", "v", "gear", "M_v", "F_l", "P_pp", "w_ice_des", "w_ice", "T_ice_des",
@@ -152,3 +155,59 @@ def results_csv(c: Mapping[str, np.ndarray]) -> str:
             cells.append(MODES[int(v)] if k == "mode" else f"{float(v):.9g}")
         rows.append(",".join(cells))
     return "\n".join(rows) + "\n"
+
+
+def cycle_record(cycle: str | Cycle) -> dict[str, Any]:
+    """``{"name", "source", "sha256"}`` of a cycle (a shipped name, a CSV path or a
+    :class:`Cycle`): the content hash of its file's bytes (what ``sha256sum`` prints), or,
+    for a cycle made in Python, of its breakpoints."""
+    from .cycle import load_cycle
+
+    cyc = cycle if isinstance(cycle, Cycle) else load_cycle(cycle)
+    src = pathlib.Path(cyc.source) if cyc.source else None
+    if src is not None and src.is_file():
+        digest = content_hash(src)
+    else:
+        digest = content_hash({k: [np.asarray(t).tolist(), np.asarray(v).tolist()]
+                               for k, (t, v) in cyc.breakpoints.items()})
+    return {"name": cyc.name, "source": cyc.source or None, "sha256": digest}
+
+
+def hewl_provenance(*, cycle: str | Cycle | None = None, cycles=None, model: str | None = None,
+                    overrides: Mapping[str, float] | None = None, exact_qreq: bool = False,
+                    solver: Mapping[str, Any] | None = None, **fields: Any) -> dict[str, Any]:
+    """The provenance record (:func:`pog.io.provenance`) of a hewl output: the versions,
+    commit and command line, and ``cycle`` (or ``cycles``: :func:`cycle_record` each),
+    ``model`` (the variant), every override (SI), ``exact_qreq`` and ``solver`` (method
+    and tolerances), plus ``fields``."""
+    rec: dict[str, Any] = {}
+    if cycle is not None:
+        rec["cycle"] = cycle_record(cycle)
+    if cycles is not None:
+        rec["cycles"] = [cycle_record(c) for c in cycles]
+    rec.update(model=model, overrides={k: float(v) for k, v in (overrides or {}).items()},
+               exact_qreq=bool(exact_qreq), solver=dict(solver or {}))
+    rec.update(fields)
+    return provenance(**rec)
+
+
+def default_solver() -> dict[str, Any]:
+    """The solver of :func:`hewl.simulation.simulate_hewl` when none is given: its
+    ``method``, ``rtol`` and ``atol`` defaults (read from its signature, so that they
+    stay right when they change)."""
+    import inspect
+
+    from .simulation import simulate_hewl
+
+    ps = inspect.signature(simulate_hewl).parameters
+    return {k: ps[k].default for k in ("method", "rtol", "atol") if k in ps}
+
+
+def provenance_md(rec: Mapping[str, Any]) -> str:
+    """A provenance record as a short Markdown paragraph for a report's end."""
+    v = rec.get("versions", {})
+    libs = ", ".join(f"{k} {x}" for k, x in v.items() if x)
+    commit = rec.get("git_commit") or "no git checkout"
+    cmd = " ".join(rec.get("command", []))
+    return (f"*Produced by pog {rec.get('pog')} ({commit}; {libs}) on "
+            f"{rec.get('created_utc')}: `{cmd}`.*\n")

@@ -7,13 +7,15 @@ It writes ``report.tex`` (a standard ``article``: compile with ``pdflatex report
 
 from __future__ import annotations
 
+import json
 import os
 import pathlib
 import shutil
 
-from pog.io import atomic_write
+from pog.io import atomic_write, provenance
 
 from .params import table
+from .postprocess import provenance_md
 from .subsystems import subsystem_model
 
 __all__ = ["write_report", "SECTIONS"]
@@ -40,7 +42,8 @@ def _tex_escape(text: str) -> str:
 
 def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = None
                  ) -> list[pathlib.Path]:
-    """Write ``report.tex`` and ``report.md`` (and copy ``fig7-9.png`` from ``figures``)."""
+    """Write ``report.tex`` and ``report.md`` (and copy ``fig7-9.png`` from ``figures``),
+    each ending with the provenance of the report (:func:`pog.io.provenance`)."""
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tex = [r"\documentclass{article}", r"\usepackage[margin=2cm,landscape]{geometry}",
@@ -79,6 +82,10 @@ def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = 
                 written.append(out / fig)
                 tex.append(rf"\includegraphics[width=0.9\linewidth]{{{fig}}}\par")
                 md.append(f"![{fig}]({fig})")
+    rec = provenance(figures=str(figures) if figures is not None else None)
+    md += ["", "## Provenance", "", provenance_md(rec)]
+    tex += [r"\section*{Provenance}", r"\begin{verbatim}",
+            json.dumps(rec, indent=1), r"\end{verbatim}"]
     tex.append(r"\end{document}")
     for name, lines in (("report.tex", tex), ("report.md", md)):
         written.append(atomic_write(out / name, "\n".join(lines) + "\n"))

@@ -47,9 +47,14 @@ from .strategy import MODES
 __all__ = ["HewlCase", "METRICS", "FAST", "ModeTable", "run_case", "run_sweep", "parse_axis",
            "BEST"]
 
-#: the summary scalars a case returns
-METRICS = ("fuel_g", "speed_rms_error", "speed_max_error", "vs_min", "vs_max",
-           "vdc_max_deviation", "energy_balance_error", "n_mode_switches")
+#: the summary scalars a case returns; ``fuel_corrected_g`` is the charge-sustaining fuel
+#: of ``hewl compare`` (:func:`hewl.compare.charge_correction`): the burnt ``fuel_g`` less
+#: ``charge_correction_g``, the fuel that the supercapacitor's net energy change stands for
+METRICS = ("fuel_g", "fuel_corrected_g", "charge_correction_g", "speed_rms_error",
+           "speed_max_error", "vs_min", "vs_max", "vs_final", "vdc_max_deviation",
+           "energy_balance_error", "n_mode_switches")
+#: the metric designs are ranked by (best.json's ``ranking``, the plots)
+RANK_BY = "fuel_corrected_g"
 
 #: parameters that runtime_parameters() maps to the closed loop's run-time parameters
 _RUNTIME_FROM = ("K_P_ice", "K_I_ice", "K_P2", "K_I2", "K_P1", "K_I1", "tau_s", "v_eps",
@@ -195,10 +200,28 @@ class HewlCase:
     def setup(self) -> None:
         _entry(self.cycle, self.kind, self.values({}), self.exact_qreq, self.cache_dir)
 
+    def definition(self) -> dict[str, Any]:
+        """What defines every case of this study besides its swept values (recorded in the
+        store, :attr:`pog.study.Study.definition`: a resume with another one is refused):
+        the cycle by name and content hash, the model variant, the fixed overrides, the
+        Q_req rule and the solver's tolerances."""
+        from .postprocess import cycle_record
+
+        return {"cycle": cycle_record(self.cycle), "model": self.kind,
+                "overrides": dict(sorted(self.base.items())), "exact_qreq": self.exact_qreq,
+                "solver": {"method": "auto", "rtol": self.rtol, "atol": self.atol}}
+
     def __call__(self, params: Mapping[str, Any]) -> dict[str, float]:
-        s = run_case(self.values(params), cycle=self.cycle, kind=self.kind,
+        from .compare import charge_correction
+
+        values = self.values(params)
+        s = run_case(values, cycle=self.cycle, kind=self.kind,
                      exact_qreq=self.exact_qreq, cache_dir=self.cache_dir, rtol=self.rtol,
                      atol=self.atol)
+        corr = charge_correction(values["st.C_s"], values["V_s0"], float(s["vs_final"]),
+                                 values["w_opt"])
+        s = {**s, "charge_correction_g": corr["delta_fuel_g"],
+             "fuel_corrected_g": s["fuel_g"] - corr["delta_fuel_g"]}
         out = {k: float(s[k]) for k in METRICS if k != "n_mode_switches"}
         out["n_mode_switches"] = float(len(s["modes"]) - 1)
         return out
@@ -223,9 +246,12 @@ def _checked(name: str, value: Any) -> float:
 # ----------------------------------------------------------------------------------------
 
 #: how "best" reads for each metric: the smallest, or the largest (vs_min: most headroom)
-BEST = {"fuel_g": "min", "speed_rms_error": "min", "speed_max_error": "min",
-        "vs_min": "max", "vs_max": "min", "vdc_max_deviation": "min",
-        "energy_balance_error": "absmin", "n_mode_switches": "min"}
+BEST = {"fuel_corrected_g": "min", "fuel_g": "min", "speed_rms_error": "min",
+        "speed_max_error": "min", "vs_min": "max", "vs_max": "min",
+        "vdc_max_deviation": "min", "energy_balance_error": "absmin",
+        "n_mode_switches": "min"}
+#: cases listed in best.md's ranking
+RANKED = 10
 
 
 def parse_axis(text: str) -> tuple[str, float, float, int]:
@@ -256,8 +282,11 @@ def run_sweep(params: list[str], *, out, samples: int | None = None, seed: int =
               cache_dir: str | None = None):
     """``hewl sweep``: run the study into ``out/cases.csv`` (resumable), then write
     ``table.csv`` (in the space's order), ``best.json`` / ``best.md`` (the best case per
-    metric, :data:`BEST`) and the plots ``heatmap_fuel_g.png`` (two swept grid
-    parameters) and ``fuel_vs_tracking.png``. Returns the files written."""
+    metric, :data:`BEST`, and the cases ranked by the charge-sustaining fuel
+    :data:`RANK_BY`, with the burnt fuel and the correction; best.json also records the
+    provenance) and the plots ``heatmap_fuel_g.png`` (two swept grid parameters) and
+    ``fuel_vs_tracking.png``, both of the charge-sustaining fuel. Returns the files
+    written."""
     import json
     import pathlib
 
@@ -287,8 +316,17 @@ def run_sweep(params: list[str], *, out, samples: int | None = None, seed: int =
         executor = "serial"
     else:
         executor = "processes"
-    res = Study(case, space).run(out / "cases.csv", executor=executor, workers=workers,
-                                 scheduler=scheduler, progress=progress)
+    try:
+        res = Study(case, space).run(out / "cases.csv", executor=executor, workers=workers,
+                                     scheduler=scheduler, progress=progress)
+    except pog.StudyError as exc:
+        if not getattr(exc, "differences", None):
+            raise
+        # the folder holds an unfinished study of other settings: never mix the two
+        raise pog.StudyError(exc.message, where=str(out),
+                             hint=f"start the new study in another folder (--out "
+                                  f"{out}-2), or resume this one with the --cycle, --model "
+                                  f"and --set it was begun with") from None
     files = [res.to_csv(out / "table.csv")]
     best = {}
     for m, how in BEST.items():
@@ -299,12 +337,15 @@ def run_sweep(params: list[str], *, out, samples: int | None = None, seed: int =
         r = (max if how == "max" else min)(ok, key=key)
         best[m] = {"best": how, "value": r[m], "case_id": r["case_id"],
                    "params": {n: r[n] for n in space.names}}
+    ranking = _ranking(res, space.names)
     summary = {"cycle": cycle, "model": kind, "cases": len(res), "failed": len(res.failed),
                "parameters": list(space.names), "space": space.kind,
                "seed": seed if samples is not None else None, "best": best,
+               "ranked_by": RANK_BY, "ranking": ranking,
                "failures": [{"case_id": r["case_id"], "error": r["error"],
                              "params": {n: r[n] for n in space.names}}
-                            for r in res.failed]}
+                            for r in res.failed],
+               "provenance": _provenance(case, params, samples, seed)}
     # best.json marks a finished study (hewl sweep will not write into its folder again):
     # it must never look complete before it is
     files.append(atomic_write(out / "best.json", json.dumps(summary, indent=2) + "\n"))
@@ -315,10 +356,46 @@ def run_sweep(params: list[str], *, out, samples: int | None = None, seed: int =
     for m, b in best.items():
         lines.append(f"| {m} | {b['best']} | {b['value']:.6g} | " +
                      " | ".join(f"{b['params'][n]:.6g}" for n in space.names) + " |")
+    lines += _ranking_md(ranking, space.names)
     files.append(atomic_write(out / "best.md", "\n".join(lines) + "\n"))
     if figures and res.ok:
         files += _plots(res, space, out, grid_axes=samples is None)
     return files
+
+
+def _ranking(res, names) -> list[dict[str, Any]]:
+    """The successful cases by charge-sustaining fuel (:data:`RANK_BY`), least first:
+    corrected fuel, burnt fuel and the correction (g), and the swept values."""
+    ok = [r for r in res.ok if math.isfinite(r[RANK_BY])]
+    return [{"rank": k + 1, "case_id": r["case_id"], "fuel_corrected_g": r[RANK_BY],
+             "fuel_g": r["fuel_g"], "charge_correction_g": r["charge_correction_g"],
+             "params": {n: r[n] for n in names}}
+            for k, r in enumerate(sorted(ok, key=lambda r: r[RANK_BY]))]
+
+
+def _ranking_md(ranking, names) -> list[str]:
+    if not ranking:
+        return []
+    out = ["", f"## Ranking by charge-sustaining fuel (the first {min(RANKED, len(ranking))})",
+           "", "fuel = burnt fuel − charge correction (the fuel the supercapacitor's net "
+           "energy change stands for, as in `hewl compare`).", "",
+           "| rank | fuel [g] | burnt [g] | charge correction [g] | " +
+           " | ".join(names) + " |", "|---|---|---|---|" + "---|" * len(names)]
+    for r in ranking[:RANKED]:
+        out.append(f"| {r['rank']} | {r['fuel_corrected_g']:.2f} | {r['fuel_g']:.2f} | "
+                   f"{r['charge_correction_g']:+.2f} | " +
+                   " | ".join(f"{r['params'][n]:.6g}" for n in names) + " |")
+    return out
+
+
+def _provenance(case: HewlCase, params: list[str], samples, seed) -> dict[str, Any]:
+    from .postprocess import hewl_provenance
+
+    d = case.definition()
+    return hewl_provenance(cycle=case.cycle, model=case.kind, overrides=case.base,
+                           exact_qreq=case.exact_qreq, solver=d["solver"],
+                           swept=list(params), samples=samples,
+                           seed=seed if samples is not None else None)
 
 
 def _plots(res, space, out, *, grid_axes: bool):
@@ -330,7 +407,7 @@ def _plots(res, space, out, *, grid_axes: bool):
     from .figures import save_figure
 
     files = []
-    fuel, err = res["fuel_g"], res["speed_rms_error"]
+    fuel, err = res[RANK_BY], res["speed_rms_error"]
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
     ok = np.isfinite(fuel) & np.isfinite(err)
     ax.scatter(err[ok], fuel[ok], s=18, color="tab:blue", label="cases")
@@ -343,7 +420,7 @@ def _plots(res, space, out, *, grid_axes: bool):
             front.append(i)
     ax.plot(err[ok][front], fuel[ok][front], "-o", color="tab:red", ms=4, label="Pareto front")
     ax.set_xlabel("speed tracking error, rms (m/s)")
-    ax.set_ylabel("fuel (g)")
+    ax.set_ylabel("fuel, charge-sustaining (g)")
     ax.legend()
     fig.tight_layout()
     files.append(save_figure(fig, out / "fuel_vs_tracking.png"))
@@ -353,10 +430,10 @@ def _plots(res, space, out, *, grid_axes: bool):
         xb = sorted({p[b] for p in space.points})
         Z = np.full((len(xb), len(xa)), np.nan)
         for r in res.rows:
-            Z[xb.index(r[b]), xa.index(r[a])] = r["fuel_g"]
+            Z[xb.index(r[b]), xa.index(r[a])] = r[RANK_BY]
         fig, ax = plt.subplots(figsize=(5.5, 4.2))
         im = ax.pcolormesh(_edges(xa), _edges(xb), Z, shading="flat", cmap="viridis")
-        fig.colorbar(im, ax=ax, label="fuel (g)")
+        fig.colorbar(im, ax=ax, label="fuel, charge-sustaining (g)")
         ax.set_xlabel(a)
         ax.set_ylabel(b)
         fig.tight_layout()

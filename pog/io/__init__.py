@@ -10,7 +10,7 @@ from .files import atomic_write, atomic_path
 from .modelfile import NODE_TYPES, load_model, loads_model
 from .locations import locate_error
 from .lock import writer_lock
-from .provenance import content_hash, provenance
+from .origin import content_hash, provenance
 from .shipped import EXAMPLES_DIR, example_path, examples
 
 __all__ = ["atomic_write", "atomic_path", "load_model", "loads_model", "locate_error",

@@ -64,8 +64,8 @@ def _refuse(path: pathlib.Path, what: str, pid: int | None) -> LockedError:
     who = f"process {pid}" if pid else "another process"
     return LockedError(f"{what} is being written by {who} (lock file {path.name})",
                        where=what,
-                       hint="wait for that run to end, or write to another folder; a lock "
-                            "left by a process that died is taken over by itself")
+                       hint="wait for that run to end, or write elsewhere; the lock of a "
+                            "process that died is taken over")
 
 
 @contextlib.contextmanager

@@ -12,7 +12,13 @@ arrives (flushed and synced), so that:
 * an interrupted study, run again on the same store, recomputes nothing already stored;
 * a failing case records its error text next to its parameters, and the study goes on;
 * the table read back is the same on every executor: rows in the order of the space,
-  each identified by its case id, a hash of its parameter values (:func:`case_id`).
+  each identified by its case id, a hash of its parameter values (:func:`case_id`);
+* a store holds one study: what defines a case besides its swept values
+  (:attr:`Study.definition`: the pog version, the model, the options) is recorded beside
+  it, and a resume with another definition is refused, naming what differs;
+* a store has one writer: :meth:`Study.run` holds its lock file (another run on it is
+  refused with :class:`~pog.errors.LockedError`), and the worker processes of a study end
+  when its process dies, even by ``kill -9``.
 
 The case is shipped to each worker once, not once per case: a process pool receives it in
 its initializer, a Dask cluster by one broadcast. A case with a ``setup()`` method has it
@@ -40,8 +46,9 @@ from .case import REDUCTIONS, ModelCase
 from .result import StudyResult
 from .runner import Study
 from .space import Space, case_id, case_seed, grid, points, samples
-from .store import FIXED_COLUMNS, read_store
+from .store import FIXED_COLUMNS, StudyWarning, read_store, study_differences
 from .workers import EXECUTORS
 
 __all__ = ["Study", "StudyResult", "Space", "ModelCase", "grid", "points", "samples",
-           "case_id", "case_seed", "read_store", "EXECUTORS", "FIXED_COLUMNS", "REDUCTIONS"]
+           "case_id", "case_seed", "read_store", "EXECUTORS", "FIXED_COLUMNS", "REDUCTIONS",
+           "StudyWarning", "study_differences"]

@@ -211,7 +211,7 @@ class ModelCase:
         compiled structure and default parameter values), the time span, the initial
         values, the metrics and the solver options (not the kept channels: a stored row
         without them runs again)."""
-        from ..io.provenance import content_hash
+        from ..io.origin import content_hash
 
         meta = self.compiled.meta
         model = {k: meta.get(k) for k in ("key", "parameter_defaults", "runtime_defaults")}

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import StudyError
 from ..io.lock import writer_lock
-from ..io.provenance import provenance
+from ..io.origin import provenance
 from .case import ModelCase
 from .result import StudyResult
 from .space import Space, case_id
