@@ -24,6 +24,8 @@ import textwrap
 import pytest
 
 import pog
+from test_hewl_cli import hewl, one_line_error
+from test_study_store import holder
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 ENV = dict(os.environ, PYTHONPATH=os.pathsep.join(
@@ -42,40 +44,10 @@ def sweep(*extra: str, cycle: str = "./mine.csv", model: str = "rigid") -> list[
     return argv + list(extra)
 
 
-def hewl(*argv: str, cwd: pathlib.Path, timeout: float = 600) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hewl", *argv], cwd=cwd, env=ENV,
-                          capture_output=True, text=True, timeout=timeout)
-
-
-def one_line_error(done: subprocess.CompletedProcess, *words: str) -> str:
-    assert done.returncode == 2, done.stderr[-3000:]
-    assert "Traceback" not in done.stderr, done.stderr[-3000:]
-    lines = [ln for ln in done.stderr.splitlines() if ln.startswith("hewl: error:")]
-    assert len(lines) == 1, done.stderr
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
-
-
 @pytest.fixture
 def here(tmp_path):
     (tmp_path / "mine.csv").write_text(CYCLE)
     return tmp_path
-
-
-def _holder(lock: pathlib.Path) -> subprocess.Popen:
-    """Another process holding the writer lock ``lock`` until killed."""
-    script = textwrap.dedent(f"""
-        import time
-        from pog.io import writer_lock
-        with writer_lock({str(lock)!r}):
-            print("held", flush=True)
-            time.sleep(300)
-    """)
-    proc = subprocess.Popen([sys.executable, "-c", script], env=ENV, stdout=subprocess.PIPE,
-                            text=True)
-    assert proc.stdout.readline().strip() == "held"
-    return proc
 
 
 # -- item 8 and 5: the sweep's ranking, one study per store ---------------------------------
@@ -154,7 +126,7 @@ def test_a_damaged_sweep_store_is_a_warning_or_one_line(here):
 
 def test_a_second_writer_is_refused_naming_the_folder_and_pid(here):
     (here / "o").mkdir()
-    proc = _holder(here / "o" / ".pog.lock")
+    proc = holder(here / "o" / ".pog.lock")
     try:
         done = hewl("simulate", *QUICK, "--cycle", "./mine.csv", "--out", "o", "--force",
                     cwd=here)
@@ -171,7 +143,7 @@ def test_a_second_writer_is_refused_naming_the_folder_and_pid(here):
 
 def test_two_sweeps_on_one_store_are_refused(here):
     (here / "sw").mkdir()
-    proc = _holder(here / "sw" / "cases.csv.lock")
+    proc = holder(here / "sw" / "cases.csv.lock")
     try:
         done = hewl(*SWEEP, "--out", "sw", cwd=here)
         one_line_error(done, "result store", "cases.csv", f"process {proc.pid}")

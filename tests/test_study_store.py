@@ -27,21 +27,13 @@ from pog.io import content_hash, provenance, writer_lock
 from pog.io.origin import git_commit
 from pog.study import ModelCase, Study, grid, read_store
 from pog.study.store import StudyWarning
+from test_study import rc_model
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 TESTS = pathlib.Path(__file__).resolve().parent
 ENV = dict(os.environ, PYTHONPATH=os.pathsep.join(
     [str(ROOT), str(TESTS), os.environ.get("PYTHONPATH", "")]))
 T_END = 1.0
-
-
-def rc_model():
-    g = pog.Graph("rc_store")
-    g.parameter("C", 0.5)
-    g.parameter("R", 2.0)
-    g.add(pog.Capacitor("c", "C", state="v"), pog.Resistor("r", "1/R"))
-    g.connect("c", "r")
-    return pog.derive(g)
 
 
 @pytest.fixture(scope="module")
@@ -60,6 +52,7 @@ SPACE = grid({"R": [1.0, 2.0, 4.0]})
 
 
 def exact(r):
+    """``v(T) = v0 exp(−T/(R C))`` with ``C = 0.5`` (the model's default)."""
     return math.exp(-T_END / (r["R"] * 0.5))
 
 
@@ -155,7 +148,7 @@ def test_a_missing_or_damaged_description_is_one_error(cm, tmp_path, damage):
 
 # -- item 12: one writer ------------------------------------------------------------------
 
-def _holder(lock: pathlib.Path) -> subprocess.Popen:
+def holder(lock: pathlib.Path) -> subprocess.Popen:
     """A process holding the writer lock ``lock`` until killed."""
     script = textwrap.dedent(f"""
         import sys, time
@@ -172,7 +165,7 @@ def _holder(lock: pathlib.Path) -> subprocess.Popen:
 
 def test_a_second_writer_of_a_store_is_refused_naming_the_holder(cm, tmp_path):
     store = tmp_path / "s.csv"
-    proc = _holder(tmp_path / "s.csv.lock")
+    proc = holder(tmp_path / "s.csv.lock")
     try:
         with pytest.raises(pog.LockedError, match=f"being written by process {proc.pid}"):
             Study(rc_case(cm), SPACE).run(store, executor="serial")

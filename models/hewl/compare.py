@@ -267,8 +267,13 @@ def _run_all(tasks: list[tuple], workers: int) -> list[Any]:
     import concurrent.futures as cf
     import multiprocessing as mp
 
+    from pog.study.workers import exit_with_parent
+
+    # the workers end with this process, even when it is killed (kill -9)
     with cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
-                                mp_context=mp.get_context("spawn")) as pool:
+                                mp_context=mp.get_context("spawn"),
+                                initializer=exit_with_parent,
+                                initargs=(os.getpid(),)) as pool:
         futures = [pool.submit(f, *args) for f, *args in tasks]
         return [fu.result() for fu in futures]
 

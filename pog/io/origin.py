@@ -19,7 +19,6 @@ import datetime
 import functools
 import hashlib
 import json
-import os
 import pathlib
 import platform
 import subprocess
@@ -50,9 +49,10 @@ def git_commit() -> str | None:
     """The commit (``git rev-parse HEAD``, with ``+dirty`` when tracked files differ from
     it) of the checkout pog is imported from, or ``None``: not a checkout, no ``git`` on
     the machine, or git not answering within 5 s. Never raises."""
-    here = pathlib.Path(__file__).resolve().parent
-    top = next((p for p in (here, *here.parents) if (p / ".git").exists()), None)
-    if top is None:
+    # the checkout's root holds the package folder pog/ (this file: pog/io/origin.py); a
+    # repository further up (an installed pog in a venv inside some project) is not ours
+    top = pathlib.Path(__file__).resolve().parent.parent.parent
+    if not (top / ".git").exists():
         return None
     try:
         head = subprocess.run(["git", "-C", str(top), "rev-parse", "HEAD"],

@@ -26,7 +26,8 @@ from .store import _channels_dir, _Store, _write_channels
 if TYPE_CHECKING:
     from .runner import _Progress
 
-__all__ = ["EXECUTORS", "RUNNERS", "run_serial", "run_processes", "run_dask"]
+__all__ = ["EXECUTORS", "RUNNERS", "run_serial", "run_processes", "run_dask",
+           "exit_with_parent"]
 
 #: the executors of :meth:`Study.run`
 EXECUTORS = ("serial", "processes", "dask")
