@@ -33,6 +33,7 @@ __all__ = [
     "StudyError",
     "SimulationInterruptedError",
     "BatchError",
+    "CompilerError",
 ]
 
 
@@ -176,6 +177,13 @@ class BatchError(ModelError):
     time-varying parameters given as functions, events, block events), or a solver other
     than the compiled Rosenbrock kernel. The message names it; run such cases with
     :func:`pog.simulate`, one call per case."""
+
+
+class CompilerError(ModelError):
+    """The C backend cannot build a model: no C compiler is found, ``$CC`` names one that
+    cannot be run, or the build fails (the message gives the compiler's first error line).
+    Raised by ``backend="c"``; ``backend="auto"`` warns instead and uses the numpy
+    backend."""
 
 
 class SimulationInterruptedError(SolverError):

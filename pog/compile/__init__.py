@@ -19,7 +19,9 @@ Two backends produce the same functions: ``"numpy"`` (generated Python, works ev
 and ``"c"`` (generated C built by the system ``cc`` into a shared library loaded with
 :mod:`ctypes`, with compiled integration kernels used by :mod:`pog.simulate`). Generated code
 is cached by a hash of the model's structure in :func:`cache_dir`, so that a second run in
-a new process skips the symbolic work and the C build.
+a new process skips the symbolic work and the C build; nothing from the cache is run
+unless it is the file pog wrote (SHA-256), and a cache folder others could write is not
+used (:mod:`~pog.compile.cache`).
 
 Modules, one step each: :mod:`~pog.compile.spec` (the system to compile, its structure
 key), :mod:`~pog.compile.codegen` (the generated Python and C), :mod:`~pog.compile.sources`
@@ -42,7 +44,7 @@ The structure key hashes the kernel files, so that an edited kernel is a new cac
 """
 
 from .c_backend import RODAS_CALLBACK, Kernel, find_c_compiler
-from .cache import cache_dir
+from .cache import CompileWarning, cache_dir
 from .codegen import CODEGEN_VERSION
 from .model import CompiledModel
 from .pipeline import compile_model
@@ -50,4 +52,4 @@ from .spec import DiscreteEvent, DiscreteSchedule, SystemSpec, spec_from_model
 
 __all__ = ["compile_model", "CompiledModel", "SystemSpec", "spec_from_model", "cache_dir",
            "CODEGEN_VERSION", "DiscreteEvent", "DiscreteSchedule", "Kernel", "RODAS_CALLBACK",
-           "find_c_compiler"]
+           "find_c_compiler", "CompileWarning"]

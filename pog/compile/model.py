@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import ModelError, ParameterError
 from ..names import suggest
 from .c_backend import Kernel, load_kernel
-from .cache import library_path
+from .cache import cache_dir, fall_back, library_path
 from .numpy_backend import load_python, vectorised
 from .sparsity import band_structure
 from .spec import DiscreteEvent, DiscreteSchedule, SystemSpec
@@ -114,9 +114,18 @@ class CompiledModel:
 
     def _load_c(self) -> None:
         """Load the C library from the cache, rebuilding it from :attr:`c_source` when it is
-        not there (a new cache directory, another Python)."""
-        self.kernel = load_kernel(library_path(self.root, self.meta["key"]), self.c_source,
-                                  self._lr, self._lc)
+        not there (a new cache directory, another Python) or not the one recorded; in a
+        private temporary cache when the cache folder cannot be used or written."""
+        root = cache_dir(self.root)  # checked again: a pickled model may load elsewhere
+        try:
+            self.kernel = load_kernel(library_path(root, self.meta["key"]), self.c_source,
+                                      self._lr, self._lc)
+        except OSError as exc:  # the folder is full or went read-only since
+            root = fall_back(root, f"cannot be written: {exc.strerror or exc}",
+                             "free disk space, or set POG_CACHE_DIR to a writable folder")
+            self.kernel = load_kernel(library_path(root, self.meta["key"]), self.c_source,
+                                      self._lr, self._lc)
+        self.root = str(root)
 
     # -- linear algebra of the compiled kernels ----------------------------------------------
     def band_structure(self) -> dict:

@@ -11,10 +11,10 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from ..errors import ModelError
-from .c_backend import find_c_compiler
+from ..errors import CompilerError, ModelError
+from .c_backend import c_compiler_command
 from .cache import cache_dir as _cache_root
-from .cache import read_entry, write_entry
+from .cache import fall_back, library_path, read_entry, warn_once, write_entry
 from .codegen import generate
 from .model import CompiledModel
 from .spec import as_spec
@@ -36,15 +36,23 @@ def compile_model(model: Any, *, backend: str = "auto",
     ``"rodas"`` and the fixed-step trapezoidal rule) or ``"auto"`` (C when a compiler is
     found and the model has at most a few thousand states, else numpy). Code is
     cached under :func:`cache_dir` by a hash of the model's structure, not of its values.
+
+    When the C build fails (``$CC`` cannot be run, a compile error), ``"c"`` raises
+    :class:`~pog.errors.CompilerError` and ``"auto"`` uses numpy with one
+    :class:`~pog.compile.CompileWarning` saying why. A corrupt cache entry is rebuilt (one
+    warning); an unusable cache folder is replaced by a private temporary one (one warning).
     """
     if backend not in ("auto", "numpy", "c"):
         raise ModelError(f"unknown backend {backend!r}", where="backend",
                          hint="use 'auto', 'numpy' or 'c'")
     spec = as_spec(model)
-    if backend == "auto":
-        backend = "c" if (find_c_compiler() and spec.n <= _C_BENEFIT_MAX_N) else "numpy"
+    auto = backend == "auto"
+    if auto:
+        backend = "c" if (spec.n <= _C_BENEFIT_MAX_N and _compiler_usable()) else "numpy"
     key = spec.structure_key()
     root = _cache_root(cache_dir)
+    if backend == "c" and not library_path(root, key).exists():
+        c_compiler_command()  # no compiler: say so before the symbolic work, not after
     gen = read_entry(root, key, need_c=(backend == "c"))
     cache_hit = gen is not None
     if gen is not None:
@@ -55,8 +63,67 @@ def compile_model(model: Any, *, backend: str = "auto",
         gen.meta["discrete"] = spec.discrete_json()
     else:
         gen = generate(spec, key, want_c=(backend == "c"))
-        write_entry(root, gen)
-    cm = CompiledModel(gen.meta, gen.py_source, gen.c_source, backend, str(root))
+        root = _store(root, gen)
+    cm = _load(gen, backend, root, auto, cached=cache_hit)
+    if cm is None:  # the cached metadata does not fit this pog: rebuilt
+        gen = generate(spec, key, want_c=(backend == "c"))
+        root = _store(root, gen)
+        cm = _load(gen, backend, root, auto, cached=False)
+        cache_hit = False
     cm.cache_hit = cache_hit
     cm.spec = spec
     return cm
+
+
+def _compiler_usable() -> bool:
+    """Whether ``backend="auto"`` may use C: a compiler is found (none at all is no
+    warning: numpy is what ``auto`` promises then; a ``$CC`` that cannot be run is)."""
+    try:
+        c_compiler_command()
+    except CompilerError as exc:
+        if exc.where == "CC":
+            _warn_numpy(exc)
+        return False
+    return True
+
+
+def _warn_numpy(exc: CompilerError) -> None:
+    hint = f" ({exc.hint})" if exc.where == "CC" else ""
+    warn_once("backend", f"the C backend cannot be used: {exc.message}{hint}; using the "
+                         "numpy backend (backend='numpy' chooses it without this warning)")
+
+
+def _store(root, gen):
+    """Write ``gen`` into the cache ``root``; into the private temporary cache when that
+    fails (a full disk, a folder gone read-only). Returns the folder written."""
+    try:
+        write_entry(root, gen)
+        return root
+    except OSError as exc:
+        private = fall_back(root, f"cannot be written: {exc.strerror or exc}",
+                            "free disk space, or set POG_CACHE_DIR to a writable folder")
+        if private == root:
+            raise
+        write_entry(private, gen)
+        return private
+
+
+def _load(gen, backend: str, root, auto: bool, *, cached: bool) -> CompiledModel | None:
+    """The :class:`CompiledModel` of ``gen``; with numpy (one warning) when the C build
+    fails under ``auto``; ``None`` when ``gen`` came from the cache and its metadata does
+    not fit this pog (a missing or malformed key: one warning, the caller rebuilds)."""
+    try:
+        try:
+            return CompiledModel(gen.meta, gen.py_source, gen.c_source, backend, str(root))
+        except CompilerError as exc:
+            if not auto:
+                raise
+            _warn_numpy(exc)
+            return CompiledModel(gen.meta, gen.py_source, gen.c_source, "numpy", str(root))
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        if not cached:
+            raise
+        warn_once(f"{root}/{gen.key}", f"compiled-model cache entry {gen.key[:16]} in {root} "
+                                       f"is corrupt (its metadata does not fit: "
+                                       f"{type(exc).__name__}: {exc}): rebuilding it")
+        return None
