@@ -142,11 +142,11 @@ def test_a_corrupt_entry_is_rebuilt_with_one_warning(cache, damage):
         meta.write_text(meta.read_text()[:40])
     elif damage == "missing meta key":
         data = json.loads(meta.read_text())
-        del data["meta"]["state_names"], data["meta"]["n"]
+        del data["state_names"], data["n"]
         meta.write_text(json.dumps(data))
     elif damage == "missing hashes":
         data = json.loads(meta.read_text())
-        del data["sha256"]
+        del data["cache_entry"]["sha256"]
         meta.write_text(json.dumps(data))
     else:
         py.unlink()
@@ -162,7 +162,9 @@ def test_an_entry_of_an_earlier_layout_is_rebuilt_silently(cache):
     """pog before integrity hashes wrote the bare metadata as ``<key>.json``."""
     compiled(cache)
     meta = entry(cache, ".json")
-    meta.write_text(json.dumps(json.loads(meta.read_text())["meta"]))
+    data = json.loads(meta.read_text())
+    del data["cache_entry"]
+    meta.write_text(json.dumps(data))
     cm, caught = compiled(cache)
     assert caught == [] and not cm.cache_hit
     assert compiled(cache)[0].cache_hit
@@ -317,7 +319,6 @@ def test_a_machine_without_compiler_uses_numpy_quietly(cache, monkeypatch):
 
 
 # -- hewl on a cache it cannot use ------------------------------------------------------------
-@pytest.mark.slow
 def test_hewl_simulate_runs_on_an_unusable_cache(tmp_path):
     (tmp_path / "file").write_text("")
     env = dict(ENV, POG_CACHE_DIR=str(tmp_path / "file" / "cache"))

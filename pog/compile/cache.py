@@ -1,6 +1,7 @@
 """The cache of compiled models: one entry per structure key in :func:`cache_dir`.
 
-An entry is ``<key>.json`` (the metadata and the SHA-256 of the entry's sources),
+An entry is ``<key>.json`` (the metadata and, under ``cache_entry``, the layout and the
+SHA-256 of the entry's sources),
 ``<key>.py`` (the generated Python) and, with the C backend, ``<key>.c`` (the complete C
 source) and the library built from it, ``<key>.<python tag>.so``, whose own SHA-256 and
 that of the C source it was built from are kept beside it in ``<key>.<python tag>.so.json``.
@@ -38,10 +39,14 @@ __all__ = ["cache_dir", "read_entry", "write_entry", "library_path", "sha256",
 
 #: the layout of ``<key>.json``; an entry of another layout is rebuilt without a warning
 ENTRY_FORMAT = 2
+# the entry's own record in ``<key>.json``, beside the metadata (which an earlier pog,
+# sharing the folder, reads as before: it ignores the key)
+_ENTRY_KEY = "cache_entry"
 
 _LOCK = threading.Lock()
 _WARNED: set[tuple[str, str]] = set()
 _PRIVATE: list[pathlib.Path] = []
+_PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
 
 
 class CompileWarning(UserWarning):
@@ -61,7 +66,11 @@ def warn_once(tag: str, message: str) -> None:
         if (tag, message) in _WARNED:
             return
         _WARNED.add((tag, message))
-    warnings.warn(message, CompileWarning, stacklevel=4)
+    # point at the caller's line, the first frame outside pog (its depth varies)
+    level, frame = 1, sys._getframe(0)
+    while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE):
+        frame, level = frame.f_back, level + 1
+    warnings.warn(message, CompileWarning, stacklevel=level)
 
 
 def _configured(path: str | os.PathLike | None) -> pathlib.Path:
@@ -90,11 +99,11 @@ def _problem(p: pathlib.Path) -> tuple[str, str] | None:
                 "set POG_CACHE_DIR to a folder you can write")
     if not stat.S_ISDIR(st.st_mode):
         return "is not a folder", "set POG_CACHE_DIR to a folder you can write"
-    uid = os.getuid() if hasattr(os, "getuid") else None
-    if uid is not None and st.st_uid not in (uid, 0):
+    posix = os.name == "posix"  # elsewhere the mode bits say nothing of other users
+    if posix and st.st_uid not in (os.getuid(), 0):
         return (f"is owned by another user (uid {st.st_uid})",
                 "set POG_CACHE_DIR to a folder of your own")
-    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+    if posix and st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
         return (f"is writable by others (mode {stat.S_IMODE(st.st_mode):04o}), so anyone could "
                 "plant code in it", f"run chmod go-w '{p}', or set POG_CACHE_DIR to a folder "
                 "only you can write")
@@ -168,12 +177,13 @@ def read_entry(root: pathlib.Path, key: str, *, need_c: bool) -> Generated | Non
     except ValueError as exc:
         _corrupt(root, key, f"{meta_path.name} is not JSON: {exc}")
         return None
-    if not isinstance(entry, dict) or entry.get("format") != ENTRY_FORMAT:
+    info = entry.pop(_ENTRY_KEY, None) if isinstance(entry, dict) else None
+    if not isinstance(info, dict) or info.get("format") != ENTRY_FORMAT:
         return None  # an entry of an earlier pog: simply rebuilt
-    meta, digests = entry.get("meta"), entry.get("sha256")
-    if not (isinstance(meta, dict) and isinstance(digests, dict) and meta.get("key") == key
+    meta, digests = entry, info.get("sha256")
+    if not (isinstance(digests, dict) and meta.get("key") == key
             and isinstance(digests.get("py"), str)):
-        _corrupt(root, key, f"{meta_path.name} lacks its metadata or hashes")
+        _corrupt(root, key, f"{meta_path.name} lacks its key or hashes")
         return None
     if need_c and not isinstance(digests.get("c"), str):
         return None  # generated for numpy only: generated again with C
@@ -203,8 +213,8 @@ def write_entry(root: pathlib.Path, gen: Generated) -> None:
         atomic_write(c_path, gen.c_source)
     digests = {"py": sha256(gen.py_source),
                "c": None if gen.c_source is None else sha256(gen.c_source)}
-    atomic_write(meta_path, json.dumps({"format": ENTRY_FORMAT, "sha256": digests,
-                                        "meta": gen.meta}))
+    atomic_write(meta_path, json.dumps({**gen.meta, _ENTRY_KEY: {"format": ENTRY_FORMAT,
+                                                                "sha256": digests}}))
 
 
 def library_path(root: str | os.PathLike, key: str) -> pathlib.Path:
