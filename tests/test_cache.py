@@ -320,8 +320,14 @@ def test_a_machine_without_compiler_uses_numpy_quietly(cache, monkeypatch):
 
 # -- hewl on a cache it cannot use ------------------------------------------------------------
 def test_hewl_simulate_runs_on_an_unusable_cache(tmp_path):
-    (tmp_path / "file").write_text("")
-    env = dict(ENV, POG_CACHE_DIR=str(tmp_path / "file" / "cache"))
+    """A read-only cache (as root, who writes anywhere: one that cannot be created)."""
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        (tmp_path / "file").write_text("")
+        cache = tmp_path / "file" / "cache"
+    else:
+        cache = tmp_path / "cache"
+        cache.mkdir(mode=0o500)
+    env = dict(ENV, POG_CACHE_DIR=str(cache))
     done = subprocess.run([sys.executable, "-m", "hewl", "simulate", "--model", "rigid",
                            "--no-figures", "--out", "o"], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=1200)
