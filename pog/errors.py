@@ -34,6 +34,7 @@ __all__ = [
     "SimulationInterruptedError",
     "BatchError",
     "LockedError",
+    "CompilerError",
 ]
 
 
@@ -183,6 +184,13 @@ class BatchError(ModelError):
     time-varying parameters given as functions, events, block events), or a solver other
     than the compiled Rosenbrock kernel. The message names it; run such cases with
     :func:`pog.simulate`, one call per case."""
+
+
+class CompilerError(ModelError):
+    """The C backend cannot build a model: no C compiler is found, ``$CC`` names one that
+    cannot be run, or the build fails (the message gives the compiler's first error line).
+    Raised by ``backend="c"``; ``backend="auto"`` warns instead and uses the numpy
+    backend."""
 
 
 class SimulationInterruptedError(SolverError):
