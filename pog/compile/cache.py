@@ -28,6 +28,7 @@ import shutil
 import stat
 import sys
 import tempfile
+import types
 import threading
 import warnings
 
@@ -67,7 +68,7 @@ def warn_once(tag: str, message: str) -> None:
             return
         _WARNED.add((tag, message))
     # point at the caller's line, the first frame outside pog (its depth varies)
-    level, frame = 1, sys._getframe(0)
+    level, frame = 1, sys._getframe(0)  # type: int, types.FrameType | None
     while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE):
         frame, level = frame.f_back, level + 1
     warnings.warn(message, CompileWarning, stacklevel=level)
@@ -125,7 +126,12 @@ def private_cache_dir() -> pathlib.Path:
             _PRIVATE[:] = [d]
             owner = os.getpid()
             # a forked worker inherits the handler: only the creator removes the folder
-            atexit.register(lambda: os.getpid() == owner and shutil.rmtree(d, True))
+
+            def remove() -> None:
+                if os.getpid() == owner:
+                    shutil.rmtree(d, True)
+
+            atexit.register(remove)
         return _PRIVATE[0]
 
 
@@ -187,21 +193,24 @@ def read_entry(root: pathlib.Path, key: str, *, need_c: bool) -> Generated | Non
         return None
     if need_c and not isinstance(digests.get("c"), str):
         return None  # generated for numpy only: generated again with C
-    sources = {}
+    sources: dict[str, str | None] = {}
     for kind, path in (("py", py_path), ("c", c_path)):
         if not isinstance(digests.get(kind), str):
             sources[kind] = None
             continue
         try:
-            sources[kind] = path.read_text(encoding="utf-8")
+            text = path.read_text(encoding="utf-8")
         except (OSError, ValueError) as exc:
             _corrupt(root, key, f"{path.name} cannot be read: "
                                 f"{getattr(exc, 'strerror', None) or exc}")
             return None
-        if sha256(sources[kind]) != digests[kind]:
+        if sha256(text) != digests[kind]:
             _corrupt(root, key, f"{path.name} is not the file pog wrote (its SHA-256 differs)")
             return None
-    return Generated(key, meta, sources["py"], sources["c"])
+        sources[kind] = text
+    py = sources["py"]
+    assert py is not None  # its digest was checked to be a text above
+    return Generated(key, meta, py, sources["c"])
 
 
 def write_entry(root: pathlib.Path, gen: Generated) -> None:

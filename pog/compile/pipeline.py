@@ -70,6 +70,9 @@ def compile_model(model: Any, *, backend: str = "auto",
         root = _store(root, gen)
         cm = _load(gen, backend, root, auto, cached=False)
         cache_hit = False
+        if cm is None:  # pragma: no cover - freshly generated metadata always fits
+            raise ModelError(f"the generated code of model {spec.name!r} does not load",
+                             where=spec.name, hint="report this as a pog bug")
     cm.cache_hit = cache_hit
     cm.spec = spec
     return cm
