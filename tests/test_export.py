@@ -387,8 +387,11 @@ def test_model_delegates(dc):
 
 # -- LaTeX ----------------------------------------------------------------------------------
 
-# base LaTeX only: what the snippet may use inside a plain article without any package
-ALLOWED = {
+# base LaTeX and amsmath/amssymb only: what the snippet may use with
+# \usepackage{amsmath,amssymb} (tikz for diagrams)
+AMS = {"tag", "tfrac", "top", "linewidth", "renewcommand", "arraystretch", "ell", "usepackage",
+       "section", "ddot", "tanh", "prime", "setlength", "arraycolsep", "raggedright"}
+ALLOWED = AMS | {
     "begin", "end", "left", "right", "mathbf", "dot", "frac", "cdot", "times", "operatorname",
     "providecommand", "mathop", "mathrm", "nolimits", "hline", "qquad", "quad", "noindent",
     "par", "medskip", "documentclass", "sqrt", "sin", "cos", "tan", "exp", "log", "max", "min",
@@ -423,7 +426,9 @@ def _check_structure(tex: str) -> None:
     assert lefts == rights
     assert len(re.findall(r"(?<!\\)\$", plain)) % 2 == 0, "unbalanced $"
     unknown = _commands(body) - ALLOWED
-    assert not unknown, f"commands outside base LaTeX: {sorted(unknown)}"
+    assert not unknown, f"commands outside amsmath: {sorted(unknown)}"
+    long = [line for line in tex.splitlines() if len(line) > 100]
+    assert not long, f"source lines over 100 characters: {long[:2]}"
 
 
 @pytest.mark.parametrize("key", ALL)
@@ -439,7 +444,12 @@ def test_latex_names():
     assert latex_name("em2.I_q") == r"I_{q}^{(\mathrm{em2})}"
     assert latex_name("r_r1") == "r_{r1}"
     assert latex_name("J1") == "J_{1}"
-    assert latex_name("V_s_ref") == "V_{s,ref}"
+    assert latex_name("V_s_ref") == r"V_{s,\mathrm{ref}}"
+    # as papers write them: w is an angular speed, Greek names, accents, overrides
+    assert latex_name("w_c") == r"\omega_{c}" and latex_name("w1") == r"\omega_{1}"
+    assert latex_name("tau_x") == r"\tau_{x}" and latex_name("J_m") == "J_{m}"
+    assert latex_name("w_c_dot") == r"\dot{\omega}_{c}" and latex_name("x_star") == "x^{*}"
+    assert latex_name("em2.w_m", {"em2.w_m": r"\Omega"}) == r"{\Omega}^{(\mathrm{em2})}"
 
 
 def test_latex_dc_motor(dc):
@@ -447,14 +457,16 @@ def test_latex_dc_motor(dc):
     assert r"\mathbf{L}\,\dot{\mathbf{x}} = \mathbf{A}\,\mathbf{x} + \mathbf{B}\,\mathbf{u}" in tex
     assert r"\mathbf{n}" not in tex, "no nonlinear vector for a linear model"
     assert r"- R_{a} & - K_{t} \\" in tex and r"K_{t} & - b_{m}" in tex
-    assert "|" not in "".join(re.findall(r"\\begin\{array\}\{([^}]*)\}", tex)), \
-        "scalar stores are not partitioned"
+    L = tex[tex.index(r"\mathbf{L} = "):]
+    assert re.match(r"\\mathbf\{L\} = \\left\[\\begin\{array\}\{c\|c\}", L), \
+        "partitioned by energy domain: electrical | mechanical"
     # symbol table: description, SI value (1.5 mH is 0.0015 H), and quantity of a store
-    assert r"armature inductance & $0.0015\,\mathrm{H}$" in tex
-    assert r"$\omega$ & state of J (inertia)" in tex
+    assert r"armature inductance & $\mathrm{H}$ & $0.0015$" in tex
+    assert r"$\omega$ & angular velocity of body J & $\mathrm{rad/s}$ & state" in tex
+    assert r"$I_{a}$ & current of La" in tex and r"& $\mathrm{A}$ & state" in tex
     assert r"$J_{m}$ & rotor inertia" in tex and r"y_{V_{a}}" in tex
     assert "tabular" not in to_latex(dc, symbol_table=False)
-    assert r"$R_{a}$ & armature resistance & $2\,\mathrm{\Omega}$" in to_latex(
+    assert r"$R_{a}$ & armature resistance & $\mathrm{\Omega}$ & $2$" in to_latex(
         dc, values={"R_a": 2.0})
 
 
@@ -467,43 +479,44 @@ def test_latex_escapes_text_and_units(tmp_path):
     tex = to_latex(pog.derive(g), standalone=True)
     _check_structure(tex)
     assert r"50\% \& \$5 \{x\}\_y \#1 $\Omega$ $\mu$ cafe" in tex
-    assert r"$500\,\mathrm{\Omega}$" in tex
-    assert r"$0.002\,\mathrm{kg\,m^{2}}$" in tex
+    assert r"$\mathrm{\Omega}$ & $500$" in tex
+    assert r"$\mathrm{kg\,m^{2}}$ & $0.002$" in tex
     # 3 mN m/rpm = 3e-3 N m / (2 pi / 60 rad/s)
-    assert rf"${3e-3 / (2 * np.pi / 60):.6g}\,\mathrm{{N\,m\,s/rad}}$" in tex
+    assert rf"$\mathrm{{N\,m\,s/rad}}$ & ${3e-3 / (2 * np.pi / 60):.6g}$" in tex
     if shutil.which("pdflatex"):
         _pdflatex(tmp_path, tex, "escapes")
 
 
 def test_latex_planetary_is_partitioned_like_eq_2(planetary):
+    """Eq. (2): L = diag(J, K⁻¹), A = [[-B_J - Rᵀ B_K R, -Rᵀ], [R, 0]] as named blocks."""
     tex = to_latex(planetary)
-    specs = re.findall(r"\\begin\{array\}\{([^}]*)\}", tex)
-    assert "cccccc|cccc" in specs, "L and A split between w (6) and F (4)"
-    block_a = tex[tex.index(r"\mathbf{A} = "):]
-    block_a = block_a[:block_a.index(r"\end{array}")]
-    rows = block_a.split(r"\\")
-    assert len(rows) == 10 and r"\hline" in rows[6] and sum(r"\hline" in r for r in rows) == 1
-    # the -R^T block: row w_c, column F_ps is -r_c
-    first = rows[0].split("&")
-    assert first[6].strip() == "- r_{c}"
+    flat = " ".join(tex.split())
+    assert (r"\mathbf{L} = \left[\begin{array}{cc} \mathbf{L}_{11} & \mathbf{0} \\ "
+            r"\mathbf{0} & \mathbf{L}_{22} \end{array}\right]") in flat
+    assert (r"\mathbf{A} = \left[\begin{array}{cc} \mathbf{A}_{11} & \mathbf{A}_{12} \\ "
+            r"\mathbf{A}_{21} & \mathbf{0} \end{array}\right]") in flat
+    block = flat[flat.index(r"\mathbf{A}_{12} = "):]
+    block = block[:block.index(r"\end{array}")]
+    rows = block.split(r"\\")
+    assert len(rows) == 6  # 6 bodies x 4 meshes: -R^T, row w_c, column F_ps is -r_c
+    assert rows[0].split("{cccc}")[1].split("&")[0].strip() == "- r_{c}"
     x = tex[tex.index(r"\mathbf{x} = "):]
     assert x[:x.index(r"\end{array}")].count(r"\hline") == 1
-    assert "symbolic" not in tex and r"$0.076\,\mathrm{m}$" in tex  # 7.6 cm in SI
+    assert "symbolic" not in tex and r"$\mathrm{m}$ & $0.076$" in tex  # 7.6 cm in SI
 
 
 def test_latex_pmsm_nonlinear(pmsm):
     tex = to_latex(pmsm)
     assert r"+ \mathbf{n}" in tex and r"\mathbf{n} = " in tex
     assert r"\operatorname{sgn}\left(I_{q}\right)" in tex
-    assert r"L_{se} p^{2} w_{m}" in tex
+    assert r"L_{se} \omega_{m} p^{2}" in tex or r"L_{se} p^{2} \omega_{m}" in tex
     assert r"\frac{3 L_{se} p}{2}" in tex
 
 
 def test_latex_scoped_and_time_varying(drive):
     tex = to_latex(drive)
     assert r"I_{q}^{(\mathrm{em2})}" in tex
-    assert r"R_{q}^{(\mathrm{em2})}\left(t\right)" in tex
-    assert r"\frac{d}{d t}" in tex
+    assert r"R_{q}^{(\mathrm{em2})}(t)" in tex
     assert "time-varying" in tex and "gear ratio, varies in time" in tex
     assert r"y_{V_{q}^{(\mathrm{em2})}}" in tex
 
@@ -540,9 +553,8 @@ def test_latex_compiles(models, key, tmp_path):
 @pytest.mark.skipif(shutil.which("pdflatex") is None, reason="pdflatex is not on PATH")
 def test_latex_snippet_compiles_in_documents(pmsm, tmp_path):
     snippet = to_latex(pmsm)
-    plain = "\\documentclass{article}\n\\begin{document}\n" + snippet + "\\end{document}\n"
-    _pdflatex(tmp_path, plain, "plain")
-    ams = plain.replace("\\begin{document}", "\\usepackage{amsmath}\n\\begin{document}")
+    ams = ("\\documentclass{article}\n\\usepackage{amsmath,amssymb}\n\\begin{document}\n"
+           + snippet + "\\end{document}\n")
     _pdflatex(tmp_path, ams, "ams")
     _pdflatex(tmp_path, to_latex(pog.derive(chain_graph(25)), standalone=True), "chain")
 

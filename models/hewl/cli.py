@@ -127,6 +127,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="override a parameter of the subsystem (SI, or with a unit)")
     e.add_argument("--no-check-geometry", action="store_true",
                    help="accept planetary radii that violate the set's geometry, knowingly")
+    e.add_argument("--standalone", action="store_true",
+                   help="with --format latex: a complete document, ready for pdflatex")
     e.set_defaults(func=_equations)
 
     r = sub.add_parser("report", help="write one document with every subsystem's equations, "
@@ -253,14 +255,21 @@ def _simulate(args) -> int:
 
 
 def _equations(args) -> int:
+    from .equations import subsystem_latex
     from .subsystems import subsystem_model
 
+    if args.standalone and args.format != "latex":
+        raise pog.ModelError("--standalone applies to --format latex only",
+                             where="--standalone", hint="add --format latex")
+    if args.format == "latex":
+        print(subsystem_latex(args.subsystem, reduced=args.reduced, overrides=args.set,
+                              check_geometry=not args.no_check_geometry,
+                              standalone=args.standalone), end="")
+        return 0
     model = subsystem_model(args.subsystem, reduced=args.reduced, overrides=args.set,
                             check_geometry=not args.no_check_geometry)
     if args.format == "json":
         print(json.dumps(model.to_json(), indent=2))
-    elif args.format == "latex":
-        print(model.to_latex())
     else:
         print(model.to_text())
         report = getattr(model, "report", None)

@@ -11,22 +11,34 @@ import os
 import pathlib
 import shutil
 
+from pog.export.latex import wrap
 from pog.io import atomic_write
 
+from .equations import TITLES, subsystem_latex
 from .params import table
 from .subsystems import subsystem_model
 
 __all__ = ["write_report", "SECTIONS"]
 
 #: (title, subsystem, reduced)
-SECTIONS = (
-    ("PMSM (EM1, EM2), Sec. II-A", "pmsm", False),
-    ("Supercapacitor, DC/DC converter and DC bus, eq. (1)", "storage", False),
-    ("Planetary gear set, elastic: eq. (2)", "planetary", False),
-    ("Planetary gear set, rigid: eqs. (3)-(4)", "planetary", True),
-    ("Transmission and vehicle, Fig. 5", "transmission", False),
-    ("Transmission with a rigid gearbox", "transmission", True),
-)
+SECTIONS = tuple((TITLES[(name, reduced)], name, reduced) for name, reduced in (
+    ("pmsm", False), ("storage", False), ("planetary", False), ("planetary", True),
+    ("transmission", False), ("transmission", True)))
+
+#: rows of one parameter table
+_TABLE_ROWS = 40
+
+#: what a verbatim block may not hold (pdflatex's default fonts have no such glyph)
+_ASCII = {"→": "->", "≥": ">=", "≤": "<=", "−": "-", "×": "x", "µ": "u", "ᵀ": "^T",
+          "∥": "||", "·": "*", "½": "1/2", "ω": "w", "θ": "theta", "≈": "~"}
+
+
+def _ascii(text: str) -> str:
+    """``text`` for a ``verbatim`` block: the report's arrows and signs in ASCII, and any
+    other character outside ASCII as ``?``."""
+    for a, b in _ASCII.items():
+        text = text.replace(a, b)
+    return text.encode("ascii", "replace").decode()
 
 
 def _tex_escape(text: str) -> str:
@@ -43,31 +55,33 @@ def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = 
     """Write ``report.tex`` and ``report.md`` (and copy ``fig7-9.png`` from ``figures``)."""
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tex = [r"\documentclass{article}", r"\usepackage[margin=2cm,landscape]{geometry}",
-           r"\usepackage{graphicx}", r"\begin{document}",
+    tex = [r"\documentclass{article}", r"\usepackage[margin=2cm]{geometry}",
+           r"\usepackage{amsmath,amssymb}", r"\usepackage{graphicx}", r"\begin{document}",
            r"\title{The power-split hybrid electric wheel loader: POG models}",
            r"\date{}", r"\maketitle"]
     md = ["# The power-split hybrid electric wheel loader: POG models", ""]
     for title, name, reduced in SECTIONS:
         model = subsystem_model(name, reduced=reduced)
-        body = model.to_latex()
+        body = subsystem_latex(name, reduced=reduced)
         tex += [rf"\section{{{_tex_escape(title)}}}", body]
         md += [f"## {title}", "", f"`hewl equations {name}{' --reduced' if reduced else ''}`",
                ""]
         report = getattr(model, "report", None)
         if report is not None:
-            tex += [r"\begin{verbatim}", str(report), r"\end{verbatim}"]
+            tex += [r"\begin{verbatim}", _ascii(str(report)), r"\end{verbatim}"]
             md += ["```", str(report), "```", ""]
         md += ["```latex", body.strip(), "```", ""]
     tex.append(r"\section{Parameters}")
-    tex.append(r"{\small\begin{tabular}{lllll}\hline")
-    tex.append(r"name & value & unit & source & meaning \\ \hline")
     md += ["## Parameters", "", "| name | value | unit | source | meaning |",
            "|---|---|---|---|---|"]
-    for row in table():
-        tex.append(" & ".join(_tex_escape(c) for c in row) + r" \\")
-        md.append("| " + " | ".join(row) + " |")
-    tex.append(r"\hline\end{tabular}}")
+    rows = table()
+    for start in range(0, len(rows), _TABLE_ROWS):  # a tabular does not break across pages
+        tex.append(r"{\small\begin{tabular}{lllp{0.16\linewidth}p{0.42\linewidth}}\hline")
+        tex.append(r"name & value & unit & source & meaning \\ \hline")
+        tex += [" & ".join(_tex_escape(c) for c in row) + r" \\"
+                for row in rows[start:start + _TABLE_ROWS]]
+        tex.append(r"\hline\end{tabular}}\par\medskip")
+    md += ["| " + " | ".join(row) + " |" for row in rows]
     written = []
     if figures is not None:
         src = pathlib.Path(figures)
@@ -80,6 +94,6 @@ def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = 
                 tex.append(rf"\includegraphics[width=0.9\linewidth]{{{fig}}}\par")
                 md.append(f"![{fig}]({fig})")
     tex.append(r"\end{document}")
-    for name, lines in (("report.tex", tex), ("report.md", md)):
+    for name, lines in (("report.tex", [wrap("\n".join(tex))]), ("report.md", md)):
         written.append(atomic_write(out / name, "\n".join(lines) + "\n"))
     return written

@@ -63,13 +63,22 @@ _MAX_TEX = 60  # the same, in LaTeX source (which is longer than what it shows)
 def layered_layout(graph: Graph) -> dict[str, tuple[float, float]]:
     """Column = distance from the nearest source (BFS), row = barycentre order; see the
     module docstring. Returns ``{block name: (x, y)}`` in drawing units."""
-    order = {n: i for i, n in enumerate(graph.nx.nodes)}
-    und = graph.nx.to_undirected(as_view=True)
     roots = [b.name for b in graph.blocks if b.role == "source"]
     if not roots:
         roots = [b.name for b in graph.blocks if b.role == "port"]
+    return layered(graph.nx, roots)
+
+
+def layered(g: nx.Graph, roots: list[str], dx: float = 2.4,
+            dy: float = 1.5) -> dict[str, tuple[float, float]]:
+    """The layered layout of any networkx graph ``g`` from the nodes ``roots``: column =
+    distance from the nearest root, row = barycentre order (nodes not reached start from
+    their first node in ``g``'s order)."""
+    order = {n: i for i, n in enumerate(g.nodes)}
+    und = g.to_undirected(as_view=True) if g.is_directed() else g
+    roots = list(roots)
     layer: dict[str, int] = {}
-    pending = sorted(graph.nx.nodes, key=order.__getitem__)
+    pending = sorted(g.nodes, key=order.__getitem__)
     while len(layer) < len(order):
         if not roots:
             roots = [next(n for n in pending if n not in layer)]
@@ -83,7 +92,6 @@ def layered_layout(graph: Graph) -> dict[str, tuple[float, float]]:
     for n in sorted(layer, key=lambda n: (layer[n], order[n])):
         columns.setdefault(layer[n], []).append(n)
     pos: dict[str, tuple[float, float]] = {}
-    dx, dy = 2.4, 1.5
     for k in sorted(columns):
         names = columns[k]
         if k > 0:
@@ -210,7 +218,8 @@ def _patch(shape: str, xy: tuple[float, float], face: str, edge: str):
 
 
 def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = "layered",
-         show_values: bool = False) -> Figure:
+         show_values: bool = False, depth: int | None = None,
+         subsystem: str | None = None) -> Figure:
     """Draw ``graph``: typed blocks, sections as arrows in the positive power direction.
 
     Parameters
@@ -221,10 +230,18 @@ def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = 
         Where to write the picture: a ``.png`` or ``.svg`` file (by extension); ``None``
         only returns the figure.
     layout:
-        ``"layered"`` (columns by distance from the sources, deterministic) or ``"spring"``
-        (networkx force layout with a fixed seed).
+        ``"layered"`` (columns by distance from the sources, deterministic; each included
+        subsystem laid out on its own and framed) or ``"spring"`` (networkx force layout
+        with a fixed seed).
     show_values:
         Append the numeric value of scalar coefficients whose parameters all have values.
+    depth:
+        ``1``: each included subsystem (``em2.*``) as one box listing its ports (the
+        blocks its sections to the rest join), the sections between subsystems as arrows;
+        ``None``: every block.
+    subsystem:
+        Draw only this subsystem's blocks in detail, with the blocks it joins outside it as
+        grey ports.
 
     Returns
     -------
@@ -232,6 +249,8 @@ def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = 
         Built without pyplot, so no GUI backend is ever chosen or needed (the PNG is
         rendered by Agg).
     """
+    from .drawgroups import grouped_layout, subsystem_view, summary_graph
+
     if not isinstance(graph, Graph):
         raise ModelError(f"draw() takes a pog.Graph, not {type(graph).__name__}",
                          hint="pog.load_model(path) gives one")
@@ -241,49 +260,104 @@ def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = 
         if suffix not in (".png", ".svg"):
             raise ModelError(f"draw: cannot write {str(path)!r}: use a .png or .svg file name",
                              where=str(path))
-    if layout == "layered":
-        pos = layered_layout(graph)
-    elif layout == "spring":
-        pos = _spring_layout(graph)
-    else:
+    if layout not in ("layered", "spring"):
         raise ModelError(f"draw: unknown layout {layout!r}", hint="use 'layered' or 'spring'")
+    if depth is not None and (isinstance(depth, bool) or not isinstance(depth, int)
+                              or depth < 1):
+        raise ModelError(f"draw: depth must be a positive integer, not {depth!r}",
+                         where="depth", hint="depth=1 draws each subsystem as one box")
+    if depth is not None and subsystem is not None:
+        raise ModelError("draw: give depth or subsystem, not both", where="subsystem")
+    if depth is not None:
+        nodes, sections, boxes = summary_graph(graph)
+        widest = max([1.5] + [b["width"] for b in boxes.values()])
+        pos = layered(nodes, [n for n in nodes if nodes.nodes[n]["block"] is not None
+                              and nodes.nodes[n]["block"].role == "source"],
+                      dx=widest + 1.8, dy=2.4)
+        fig = _render(graph.name + " (subsystems)", nodes, sections, pos, path, suffix,
+                      show_values=show_values, values={}, boxes=boxes)
+        return fig
+    blocks, sections, ports = (subsystem_view(graph, subsystem) if subsystem is not None
+                               else (list(graph.blocks), list(graph.sections), set()))
+    sub = nx.DiGraph()
+    for b in blocks:
+        sub.add_node(b.name, block=b)
+    for sec in sections:
+        sub.add_edge(sec.src, sec.dst, section=sec)
+    frames: list = []
+    if layout == "spring":
+        pos = _spring_layout(graph) if subsystem is None else {
+            n: xy for n, xy in _spring_layout(graph).items() if n in sub}
+    elif subsystem is None:
+        pos, frames = grouped_layout(graph, layered)
+    else:
+        roots = [b.name for b in blocks if b.role == "source" or b.name in ports]
+        pos = layered(sub, roots)
+    title = graph.name if subsystem is None else f"{graph.name}: subsystem {subsystem}"
+    fig = _render(title, sub, sections, pos, path, suffix, show_values=show_values,
+                  values=_values(graph) if show_values else {}, ports=ports, frames=frames,
+                  curved=layout == "layered")
+    return fig
 
+
+def _render(title: str, g: nx.DiGraph, sections, pos, path, suffix: str, *,
+            show_values: bool, values, ports=frozenset(), frames=(), boxes=None,
+            curved: bool = True) -> Figure:
+    """Blocks of ``g`` (node attribute ``block``; ``None`` for a subsystem box described in
+    ``boxes``) at ``pos``, ``sections`` as arrows, ``frames`` (name, x0, y0, x1, y1) behind."""
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
-    from matplotlib.patches import FancyArrowPatch
+    from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
-    xs = [p[0] for p in pos.values()] or [0.0]
-    ys = [p[1] for p in pos.values()] or [0.0]
-    width = max(xs) - min(xs) + 2.4
-    height = max(ys) - min(ys) + 2.2
+    boxes = boxes or {}
+    pad_x = max([1.2] + [b["width"] / 2 + 0.3 for b in boxes.values()])
+    pad_y = max([1.1] + [b["height"] / 2 + 0.3 for b in boxes.values()])
+    xs = [p[0] for p in pos.values()] + [f[1] for f in frames] + [f[3] for f in frames] or [0.0]
+    ys = [p[1] for p in pos.values()] + [f[2] for f in frames] + [f[4] for f in frames] or [0.0]
+    width = max(xs) - min(xs) + 2 * pad_x
+    height = max(ys) - min(ys) + 2 * pad_y
     scale = 1.25
     fig = Figure(figsize=(max(4.0, width * scale), max(3.0, height * scale)))
     ax = fig.add_subplot()
-    ax.set_xlim(min(xs) - 1.2, max(xs) + 1.2)
-    ax.set_ylim(min(ys) - 1.1, max(ys) + 1.1)
+    ax.set_xlim(min(xs) - pad_x, max(xs) + pad_x)
+    ax.set_ylim(min(ys) - pad_y, max(ys) + pad_y)
     ax.set_aspect("equal")
     ax.axis("off")
-    ax.set_title(graph.name)
+    ax.set_title(title)
+    for name, x0, y0, x1, y1 in frames:
+        ax.add_patch(FancyBboxPatch((x0, y0), x1 - x0, y1 - y0, boxstyle="round,pad=0.1",
+                                    fc="#f7f7f7", ec="#999999", lw=1.0, ls="--", zorder=1))
+        ax.text(x0 + 0.1, y1 - 0.05, name, ha="left", va="top", fontsize=9, weight="bold",
+                color="#555555", zorder=1)
 
-    values = _values(graph) if show_values else {}
     patches = {}
-    for block in graph.blocks:
-        style = ROLE_STYLE.get(block.role, ROLE_STYLE["port"])
+    used_roles = set()
+    for n in g.nodes:
+        block = g.nodes[n]["block"]
+        if block is None:  # a subsystem drawn as one box
+            box = boxes[n]
+            x, y = pos[n]
+            patch = FancyBboxPatch((x - box["width"] / 2, y - box["height"] / 2), box["width"],
+                                   box["height"], boxstyle="round,pad=0.05", fc="#fff2cc",
+                                   ec="#7f6000", lw=1.6, zorder=3)
+            ax.add_patch(patch)
+            patches[n] = patch
+            ax.text(x, y, box["label"], ha="center", va="center", fontsize=9, zorder=4)
+            continue
+        role = "port" if n in ports else block.role
+        used_roles.add(role)
+        style = ROLE_STYLE.get(role, ROLE_STYLE["port"])
         face = _GYRATOR_FACE if getattr(block, "gyrator", False) else style["face"]
-        patch = _patch(style["shape"], pos[block.name], face, style["edge"])
+        patch = _patch(style["shape"], pos[n], face, style["edge"])
         ax.add_patch(patch)
-        patches[block.name] = patch
-        coef = _coefficient_text(block, values, show_values)
-        label = block.name if coef is None else f"{block.name}\n{coef}"
-        ax.text(*pos[block.name], label, ha="center", va="center", fontsize=7.5, zorder=4)
+        patches[n] = patch
+        coef = None if n in ports else _coefficient_text(block, values, show_values)
+        label = n if coef is None else f"{n}\n{coef}"
+        ax.text(*pos[n], label, ha="center", va="center", fontsize=7.5, zorder=4)
 
-    same_layer = {}
-    for s in graph.sections:
+    for s in sections:
         a, b = pos[s.src], pos[s.dst]
-        same_layer[s.name] = abs(a[0] - b[0]) < 1e-9 and layout == "layered"
-    for s in graph.sections:
-        a, b = pos[s.src], pos[s.dst]
-        rad = 0.25 if same_layer[s.name] else 0.0
+        rad = 0.25 if curved and abs(a[0] - b[0]) < 1e-9 else 0.0
         arrow = FancyArrowPatch(a, b, patchA=patches[s.src], patchB=patches[s.dst],
                                 arrowstyle="-|>", mutation_scale=12, lw=1.2, color="#333333",
                                 connectionstyle=f"arc3,rad={rad}", zorder=2)
@@ -295,11 +369,14 @@ def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = 
         ax.text(mx, my + 0.12, s.name, ha="center", va="bottom", fontsize=6.5, color="#333333",
                 zorder=5, bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.8))
 
-    roles = [r for r in ROLE_STYLE if any(b.role == r for b in graph.blocks)]
+    roles = [r for r in ROLE_STYLE if r in used_roles]
     markers = {"box": "s", "round": "o", "diamond": "D", "circle": "o", "triangle": "^"}
     handles = [Line2D([], [], ls="", marker=markers[ROLE_STYLE[r]["shape"]], ms=8,
                       mfc=ROLE_STYLE[r]["face"], mec=ROLE_STYLE[r]["edge"],
                       label=ROLE_STYLE[r]["label"]) for r in roles]
+    if boxes:
+        handles.append(Line2D([], [], ls="", marker="s", ms=10, mfc="#fff2cc", mec="#7f6000",
+                              label="subsystem"))
     if handles:
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.02),
                   ncol=len(handles), fontsize=7, frameon=False)

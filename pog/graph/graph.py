@@ -55,13 +55,15 @@ def symbol_for(name: str) -> sp.Symbol:
 class Parameter:
     """A named model parameter: its symbol, SI value (or ``None`` to stay symbolic), the unit
     it was written in, and a description. A time-varying parameter appears in expressions as
-    ``name(t)``."""
+    ``name(t)``. ``latex`` is its own LaTeX (``""``: by the name mapping of
+    :mod:`pog.export.latexnames`)."""
 
     name: str
     value: float | None = None
     unit: str = ""
     description: str = ""
     time_varying: bool = False
+    latex: str = ""
 
     @property
     def symbol(self) -> sp.Basic:
@@ -107,12 +109,13 @@ class Graph:
     # -- parameters -------------------------------------------------------------------
     def parameter(self, name: str, value: Any = None, *, unit: str | None = None,
                   description: str = "", time_varying: bool = False,
-                  replace: bool = False) -> sp.Basic:
+                  replace: bool = False, latex: str = "") -> sp.Basic:
         """Declare a parameter and return its symbol.
 
         ``value`` is a number in SI, a text with a unit (``"32.68 uH"``, converted to SI
         here, once), or ``None`` to keep it symbolic. ``unit`` names the unit of a bare
-        numeric ``value``.
+        numeric ``value``. ``latex`` is how a paper writes it (``r"\\omega_c"``), in place
+        of the name mapping of :mod:`pog.export.latexnames`.
         """
         check_name(name, "parameter")
         if name in self.parameters and not replace:
@@ -120,7 +123,9 @@ class Graph:
                                      hint="pass replace=True to change its value")
         where = f"parameter {name!r}"
         si, written = _parse_value(value, unit, where)
-        p = Parameter(name, si, written, description, bool(time_varying))
+        if not isinstance(latex, str):
+            raise ParameterError(f"{where}: latex must be a text, not {latex!r}", where=name)
+        p = Parameter(name, si, written, description, bool(time_varying), latex)
         self.parameters[name] = p
         return p.symbol
 

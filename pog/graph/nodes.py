@@ -98,7 +98,7 @@ def _names(value: str | Sequence[str] | None, default: str, dim: int | None,
 
 
 #: the model-file keys of every energy store besides its coefficient
-_STORE_KEYS = ("state", "time_varying")
+_STORE_KEYS = ("state", "time_varying", "latex")
 
 
 class Node:
@@ -173,7 +173,8 @@ class Storage(Node):
     quantity = "energy store"
 
     def __init__(self, name: str, coefficient: Any, *, state: str | Sequence[str] | None = None,
-                 kind: str, time_varying: str = "state", description: str = ""):
+                 kind: str, time_varying: str = "state", description: str = "",
+                 latex: str | Sequence[str] | None = None):
         super().__init__(name, description=description)
         self.kind = _kind(kind, f"node {name!r}")
         where = f"node {name!r} coefficient"
@@ -190,6 +191,7 @@ class Storage(Node):
         self.coefficient = L
         self.states = states
         self.time_varying = time_varying
+        self.latex = _latex_names(latex, states, name)
 
     @property
     def dim(self) -> int:  # type: ignore[override]
@@ -208,6 +210,20 @@ class Storage(Node):
         return new
 
 
+def _latex_names(latex: str | Sequence[str] | None, states: Sequence[str],
+                 name: str) -> tuple[str, ...]:
+    """The LaTeX of each state of a store (``""``: by the name mapping of
+    :mod:`pog.export.latexnames`), from one text (one state) or one text per state."""
+    if latex is None or latex == "":
+        return ("",) * len(states)
+    texts = [latex] if isinstance(latex, str) else list(latex)
+    if len(texts) != len(states) or not all(isinstance(t, str) for t in texts):
+        raise ModelError(f"node {name!r}: latex needs one text per state ({len(states)}), "
+                         f"not {latex!r}", where=name,
+                         hint='e.g. latex = "\\omega_c" for a store of one state')
+    return tuple(texts)
+
+
 class Inertia(Storage):
     """Rotational inertia ``J`` (kg m²); state: angular velocity (rad/s)."""
 
@@ -218,9 +234,10 @@ class Inertia(Storage):
     quantity = "inertia"
 
     def __init__(self, name: str, J: Any, *, state: str | Sequence[str] | None = None,
-                 time_varying: str = "state", description: str = ""):
+                 time_varying: str = "state", description: str = "",
+                 latex: str | Sequence[str] | None = None):
         super().__init__(name, J, state=state, kind=FLOW, time_varying=time_varying,
-                         description=description)
+                         description=description, latex=latex)
 
 
 class Mass(Storage):
@@ -232,9 +249,10 @@ class Mass(Storage):
     quantity = "mass"
 
     def __init__(self, name: str, M: Any, *, state: str | Sequence[str] | None = None,
-                 time_varying: str = "state", description: str = ""):
+                 time_varying: str = "state", description: str = "",
+                 latex: str | Sequence[str] | None = None):
         super().__init__(name, M, state=state, kind=FLOW, time_varying=time_varying,
-                         description=description)
+                         description=description, latex=latex)
 
 
 class Inductor(Storage):
@@ -246,9 +264,10 @@ class Inductor(Storage):
     quantity = "inductance"
 
     def __init__(self, name: str, L: Any, *, state: str | Sequence[str] | None = None,
-                 time_varying: str = "state", description: str = ""):
+                 time_varying: str = "state", description: str = "",
+                 latex: str | Sequence[str] | None = None):
         super().__init__(name, L, state=state, kind=FLOW, time_varying=time_varying,
-                         description=description)
+                         description=description, latex=latex)
 
 
 class Capacitor(Storage):
@@ -261,9 +280,10 @@ class Capacitor(Storage):
     quantity = "capacitance"
 
     def __init__(self, name: str, C: Any, *, state: str | Sequence[str] | None = None,
-                 time_varying: str = "state", description: str = ""):
+                 time_varying: str = "state", description: str = "",
+                 latex: str | Sequence[str] | None = None):
         super().__init__(name, C, state=state, kind=EFFORT, time_varying=time_varying,
-                         description=description)
+                         description=description, latex=latex)
 
 
 def _compliance(K: sp.Matrix, name: str) -> sp.Matrix:
@@ -301,7 +321,7 @@ class Spring(Storage):
 
     def __init__(self, name: str, stiffness: Any = None, *, compliance: Any = None,
                  state: str | Sequence[str] | None = None, time_varying: str = "state",
-                 description: str = ""):
+                 description: str = "", latex: str | Sequence[str] | None = None):
         if (stiffness is None) == (compliance is None):
             raise CoefficientError(f"node {name!r}: give exactly one of stiffness or compliance",
                                    where=name)
@@ -315,7 +335,7 @@ class Spring(Storage):
             coefficient = compliance
             K = None
         super().__init__(name, coefficient, state=state, kind=EFFORT, time_varying=time_varying,
-                         description=description)
+                         description=description, latex=latex)
         if K is not None and K.rows == 1 and self.dim > 1:
             K = K[0, 0] * sp.eye(self.dim)
         self.stiffness = K

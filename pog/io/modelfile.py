@@ -78,7 +78,7 @@ __all__ = ["load_model", "loads_model", "toml_parser", "NODE_TYPES", "NO_NODES_H
 
 _TOP_KEYS = ("model", "parameters", "include", "nodes", "sections", "joins", "outputs")
 _MODEL_KEYS = ("name", "description")
-_PARAMETER_KEYS = ("value", "unit", "description", "time_varying")
+_PARAMETER_KEYS = ("value", "unit", "description", "time_varying", "latex")
 _INCLUDE_KEYS = ("file", "shared", "set")
 _SECTION_KEYS = ("from", "to", "name", "chain")
 _JOIN_KEYS = ("a", "b", "name")
@@ -249,6 +249,9 @@ class _Loader:
                     raise self.error(f"{what}: time_varying must be true or false, not {tv!r}",
                                      path, "time_varying")
                 options["time_varying"] = tv
+                if "latex" in spec:
+                    options["latex"] = self.text_value(spec["latex"], path, "latex",
+                                                       f"{what} latex")
             else:
                 path, vkey = ("parameters",), name
                 value = spec
@@ -427,6 +430,9 @@ class _Loader:
                                           "a coefficient vary, declare its parameter with "
                                           "time_varying = true")
                 opts["time_varying"] = tv
+            if "latex" in table:
+                opts["latex"] = self.names_value(table["latex"], path, "latex",
+                                                 f"node {name!r} latex")
             if "kind" in typ.keys:
                 opts["kind"] = self.text_value(table["kind"], path, "kind",
                                                f"node {name!r} kind")

@@ -609,6 +609,7 @@ def _apply(model: Model, T1rows: Rows, new_syms: list[sp.Symbol], *, removed: se
         parameters=dict(model.parameters), slots=slots, dissipation=dissipation,
         supply=supply, section_variables=_Lazy(list(sv), sections),
         descriptions=dict(model.descriptions), history=model.history + (history,),
+        latex_names=dict(model.latex_names),
         parent=model, T1=report.T1 if report.T1.shape == (n, n1) else _sparse(T1rows, n, n1),
         reconstruction=recon,
         constraint_forces=forces_map, report=report)

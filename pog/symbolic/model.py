@@ -104,7 +104,9 @@ class Model:
     matrices; ``states``, ``inputs`` are sympy symbols, ``outputs`` names. ``parameters``
     maps each parameter name to its :class:`~pog.graph.Parameter` (value in SI or ``None``).
     ``slots`` lists where every energy store's states are in ``x``. ``symbols`` maps each
-    symbol to its display name (``em2__I_q`` → ``em2.I_q``).
+    symbol to its display name (``em2__I_q`` → ``em2.I_q``). ``latex_names`` maps a state's
+    display name to its own LaTeX where the model gave one (``latex=`` of a store); a
+    parameter's is :attr:`Parameter.latex`.
     """
 
     name: str
@@ -126,6 +128,7 @@ class Model:
         dataclasses.field(default_factory=dict)
     descriptions: Mapping[str, str] = dataclasses.field(default_factory=dict)
     history: tuple[str, ...] = ()
+    latex_names: Mapping[str, str] = dataclasses.field(default_factory=dict)
 
     time = TIME
 
