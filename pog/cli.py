@@ -6,6 +6,7 @@
                      [--standalone] [--force]
     pog examples
     pog draw MODEL --out FILE.png|FILE.svg [--layout layered|spring] [--show-values]
+             [--depth 1 | --subsystem NAME]
              [--set NAME=VALUE ...] [--force]
 
 ``MODEL`` is the path of a TOML model file (``docs/model-files.md``) or the name of an
@@ -89,6 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="block placement (default: layered, from the sources)")
     w.add_argument("--show-values", action="store_true",
                    help="print parameter values in the block labels")
+    w.add_argument("--depth", type=int, default=None, metavar="N",
+                   help="1: each included subsystem as one box with its ports")
+    w.add_argument("--subsystem", default=None, metavar="NAME",
+                   help="draw only this included subsystem, in detail")
     w.add_argument("--set", metavar="NAME=VALUE", action="append", default=[], dest="sets",
                    help="give parameter NAME the value VALUE before drawing")
     w.add_argument("--force", action="store_true", help="overwrite an existing --out file")
@@ -197,7 +202,8 @@ def _draw(args, stdout: TextIO) -> int:
     from .export.draw import draw
     try:
         with atomic_path(args.out, suffix=suffix) as tmp:
-            draw(graph, tmp, layout=args.layout, show_values=args.show_values)
+            draw(graph, tmp, layout=args.layout, show_values=args.show_values,
+                 depth=args.depth, subsystem=args.subsystem)
     except OSError as exc:
         raise _UsageError(f"{args.out}: cannot write: {exc.strerror or exc}") from None
     stdout.write(f"wrote {args.out}\n")

@@ -218,3 +218,40 @@ def test_hewl_report_compiles(tmp_path):
     write_report(tmp_path)
     _compile(tmp_path, (tmp_path / "report.tex").read_text(encoding="utf-8"), "report")
     assert (tmp_path / "report.pdf").stat().st_size > 10_000
+
+
+def test_draw_the_plant_by_subsystem(tmp_path):
+    """The whole plant at subsystem depth: one box per subsystem, the sections between
+    them as arrows; one subsystem in detail with what it joins outside as ports."""
+    from hewl.plant import plant_graph
+    from pog.export.draw import draw
+    from pog.export.drawgroups import grouped_layout, summary_graph
+
+    g = plant_graph()
+    nodes, links, boxes = summary_graph(g)
+    assert set(boxes) == {"em1", "em2", "pg", "st", "tr"}
+    assert "ports: " in boxes["pg"]["label"] and "r" in boxes["pg"]["label"].split("ports: ")[1]
+    crossing = [s for s in g.sections if s.src.split(".")[0] != s.dst.split(".")[0]]
+    assert sum(len(ln.name.split(", ")) for ln in links) == len(crossing)
+    fig = draw(g, tmp_path / "plant.png", depth=1)
+    assert (tmp_path / "plant.png").stat().st_size > 10_000 and fig is not None
+    # every subsystem framed, and no two frames overlap
+    from pog.export.draw import layered
+
+    pos, frames = grouped_layout(g, layered)
+    assert {f[0] for f in frames} == set(boxes)
+    for a in frames:
+        for b in frames:
+            if a is not b:
+                apart = a[3] <= b[1] or b[3] <= a[1] or a[4] <= b[2] or b[4] <= a[2]
+                assert apart, (a[0], b[0])
+    for name, x0, y0, x1, y1 in frames:
+        for block, (x, y) in pos.items():
+            if block.startswith(name + "."):
+                assert x0 < x < x1 and y0 < y < y1
+    draw(g, tmp_path / "em2.svg", subsystem="em2")
+    assert (tmp_path / "em2.svg").exists()
+    with pytest.raises(pog.ModelError, match="no subsystem 'em3'"):
+        draw(g, subsystem="em3")
+    with pytest.raises(pog.ModelError, match="depth"):
+        draw(g, depth=0)

@@ -296,15 +296,17 @@ def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = 
     title = graph.name if subsystem is None else f"{graph.name}: subsystem {subsystem}"
     fig = _render(title, sub, sections, pos, path, suffix, show_values=show_values,
                   values=_values(graph) if show_values else {}, ports=ports, frames=frames,
-                  curved=layout == "layered")
+                  curved=layout == "layered", strip=f"{subsystem}." if subsystem else "")
     return fig
 
 
 def _render(title: str, g: nx.DiGraph, sections, pos, path, suffix: str, *,
             show_values: bool, values, ports=frozenset(), frames=(), boxes=None,
-            curved: bool = True) -> Figure:
+            curved: bool = True, strip: str = "") -> Figure:
     """Blocks of ``g`` (node attribute ``block``; ``None`` for a subsystem box described in
-    ``boxes``) at ``pos``, ``sections`` as arrows, ``frames`` (name, x0, y0, x1, y1) behind."""
+    ``boxes``) at ``pos``, ``sections`` as arrows, ``frames`` (name, x0, y0, x1, y1) behind.
+    With ``strip`` (a subsystem's ``"scope."``) its blocks are labelled by their local names
+    and only sections with a name of their own are labelled."""
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
@@ -352,11 +354,15 @@ def _render(title: str, g: nx.DiGraph, sections, pos, path, suffix: str, *,
         ax.add_patch(patch)
         patches[n] = patch
         coef = None if n in ports else _coefficient_text(block, values, show_values)
-        label = n if coef is None else f"{n}\n{coef}"
+        shown = n.split(".", 1)[1] if strip and n.startswith(strip) else n
+        label = shown if coef is None else f"{shown}\n{coef}"
         ax.text(*pos[n], label, ha="center", va="center", fontsize=7.5, zorder=4)
 
     for s in sections:
         a, b = pos[s.src], pos[s.dst]
+        local = [e.split(".", 1)[1] if strip and e.startswith(strip) else e for e in (s.src, s.dst)]
+        # a default name ("a->b", scoped "em2.a->b") says nothing the arrow does not
+        named = s.name not in (f"{s.src}->{s.dst}", f"{strip}{local[0]}->{local[1]}")
         rad = 0.25 if curved and abs(a[0] - b[0]) < 1e-9 else 0.0
         arrow = FancyArrowPatch(a, b, patchA=patches[s.src], patchB=patches[s.dst],
                                 arrowstyle="-|>", mutation_scale=12, lw=1.2, color="#333333",
@@ -366,8 +372,10 @@ def _render(title: str, g: nx.DiGraph, sections, pos, path, suffix: str, *,
         if rad:
             dxs, dys = b[0] - a[0], b[1] - a[1]
             mx, my = mx + rad * dys / 2, my - rad * dxs / 2
-        ax.text(mx, my + 0.12, s.name, ha="center", va="bottom", fontsize=6.5, color="#333333",
-                zorder=5, bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.8))
+        if named or not strip:
+            ax.text(mx, my + 0.12, s.name, ha="center", va="bottom", fontsize=6.5,
+                    color="#333333", zorder=5,
+                    bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.8))
 
     roles = [r for r in ROLE_STYLE if r in used_roles]
     markers = {"box": "s", "round": "o", "diamond": "D", "circle": "o", "triangle": "^"}

@@ -2,8 +2,8 @@
 
 A graph built with ``Graph.include`` names its blocks ``scope.block`` (``em2.J``): each
 scope is a subsystem. :func:`grouped_layout` lays out each subsystem on its own (the
-layered layout from its sources, or from the blocks that join it to the subsystems before
-it) and places the subsystems in columns of their own layered order, each in a frame, so
+layered layout from the blocks that join it to the subsystems before it, else from its
+sources) and places the subsystems in columns of their own layered order, each in a frame, so
 that a subsystem reads the same in the whole picture as alone. :func:`summary_graph`
 folds every subsystem into one box that lists its ports (the blocks its sections to the
 rest join); :func:`subsystem_view` keeps one subsystem and shows what it joins outside as
@@ -68,16 +68,19 @@ def grouped_layout(graph: Graph, layered: Layout
         return layered(graph.nx, roots), []
     q = _quotient(graph)
     sources = [g for g in groups if any(graph.block(n).role == "source" for n in groups[g])]
+    if "" in sources:  # the top level drives the subsystems (the engine of the plant)
+        sources = [""]
     order = layered(q, sources or [next(iter(groups))], dx=1.0, dy=1.0)
     column = {g: round(order[g][0]) for g in groups}
     local: dict[str, dict[str, tuple[float, float]]] = {}
     for g, members in groups.items():
         sub = graph.nx.subgraph(members)
         before = {h for h in groups if column[h] < column[g]}
-        roots = [n for n in members if graph.block(n).role == "source"]
+        # from where the power comes in: the blocks joined to the subsystems before it
+        roots = [n for n in members for m in graph.nx.to_undirected(as_view=True)
+                 .neighbors(n) if scope_of(m) in before]
         if not roots:
-            roots = [n for n in members for m in graph.nx.to_undirected(as_view=True)
-                     .neighbors(n) if scope_of(m) in before]
+            roots = [n for n in members if graph.block(n).role == "source"]
         if not roots:
             roots = [n for n in members for m in graph.nx.to_undirected(as_view=True)
                      .neighbors(n) if scope_of(m) != g]
