@@ -12,7 +12,7 @@ import pathlib
 import shutil
 
 from pog.export.latex import wrap
-from pog.io import atomic_write
+from pog.io import atomic_path, atomic_write
 
 from .equations import TITLES, subsystem_latex
 from .params import table
@@ -50,6 +50,29 @@ def _tex_escape(text: str) -> str:
     return text
 
 
+def _diagrams(out: pathlib.Path, tex: list[str], md: list[str]) -> list[pathlib.Path]:
+    """The plant's POG diagram at subsystem depth (``plant.png``) and the planetary set in
+    detail (``planetary.png``), added to both documents."""
+    from pog.export.draw import draw
+
+    from .plant import plant_graph
+
+    g = plant_graph()
+    files = []
+    tex.append(r"\section{POG diagrams}")
+    md += ["## POG diagrams", ""]
+    for name, options, caption in (
+            ("plant.png", {"depth": 1}, "the plant, one box per subsystem with its ports"),
+            ("planetary.png", {"subsystem": "pg"}, "the planetary gear set in detail")):
+        with atomic_path(out / name, suffix=".png") as tmp:
+            draw(g, tmp, **options)
+        files.append(out / name)
+        tex.append(rf"\begin{{center}}\includegraphics[width=\linewidth]{{{name}}}\\"
+                   rf"{_tex_escape(caption)}\end{{center}}")
+        md.append(f"![{caption}]({name})")
+    return files
+
+
 def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = None
                  ) -> list[pathlib.Path]:
     """Write ``report.tex`` and ``report.md`` (and copy ``fig7-9.png`` from ``figures``)."""
@@ -71,6 +94,7 @@ def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = 
             tex += [r"\begin{verbatim}", _ascii(str(report)), r"\end{verbatim}"]
             md += ["```", str(report), "```", ""]
         md += ["```latex", body.strip(), "```", ""]
+    written = [*_diagrams(out, tex, md)]
     tex.append(r"\section{Parameters}")
     md += ["## Parameters", "", "| name | value | unit | source | meaning |",
            "|---|---|---|---|---|"]
@@ -82,7 +106,6 @@ def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = 
                 for row in rows[start:start + _TABLE_ROWS]]
         tex.append(r"\hline\end{tabular}}\par\medskip")
     md += ["| " + " | ".join(row) + " |" for row in rows]
-    written = []
     if figures is not None:
         src = pathlib.Path(figures)
         tex.append(r"\section{Simulation}")

@@ -21,7 +21,7 @@ from sympy.core.function import AppliedUndef
 
 from ..errors import UnitError
 from ..symbolic import Model
-from ..units import unit_factor
+from ..units import same_dimension, unit_factor
 from .latexnames import GREEK as _GREEK
 
 __all__ = ["symbol_table", "state_info", "text", "ROWS"]
@@ -32,7 +32,7 @@ ROWS = 24
 # -- units and values ------------------------------------------------------------------
 
 _NON_SI = {"min": "s", "h": "s", "t": "kg", "L": "m^3", "l": "m^3", "bar": "Pa", "Wh": "J",
-           "rev": "rad", "rpm": "rad/s", "deg": "rad", "g": "kg"}
+           "rev": "rad", "rpm": "rad/s", "deg": "rad", "g": "kg", "Ah": "C"}
 _SEP = re.compile(r"\s*[*\u00b7]\s*|\s+")
 
 
@@ -53,7 +53,7 @@ def _si_token(name: str) -> str | None:
 def _si_unit(unit: str) -> str | None:
     """The SI unit of a unit as written (``"mH"`` → ``"H"``, ``"rpm"`` → ``"rad/s"``,
     ``"kg m^2"`` unchanged), or ``None`` when it cannot be told for sure. The result is
-    checked: its factor to SI must be 1."""
+    checked: its factor to SI must be 1 and its dimension that of ``unit``."""
     text = re.sub(r"\s*(\*\*|\^)\s*", "^", unit.strip())
     if not text:
         return ""
@@ -79,7 +79,9 @@ def _si_unit(unit: str) -> str | None:
     if result == "1":
         return ""
     try:
-        return result if math.isclose(unit_factor(result), 1.0) else None
+        # factor 1 and the same dimension: "Ah" is not "A" with the hour's SI unit
+        return (result if math.isclose(unit_factor(result), 1.0)
+                and same_dimension(result, unit) else None)
     except UnitError:
         return None
 
@@ -90,6 +92,7 @@ def _latex_unit(unit: str) -> str:
     tex = re.sub(r"\s*[*\u00b7]\s*|\s+", r"\\,", tex)
     tex = re.sub("Ohm|ohm|\u03a9|\u2126", r"\\Omega ", tex)
     tex = tex.replace("\u00b5", r"\mu ").replace("\u03bc", r"\mu ")
+    tex = tex.replace("%", r"\%")  # a bare % would comment out the rest of the line
     return rf"\mathrm{{{tex.strip()}}}"
 
 
@@ -266,8 +269,11 @@ def symbol_table(model: Model, state_tex: Sequence[str], input_tex: Sequence[str
     for tex, (meaning, unit) in zip(state_tex, state_info(model)):
         rows.append((f"${tex}$", text(meaning), _unit_tex(unit), "state"))
     display = model.symbols
+    # an input is described by its source: the source whose supplied power holds it
+    source_of = {u: name for name, power in model.supply.items() for u in power.free_symbols}
     for tex, s, unit in zip(input_tex, model.inputs, input_units(model)):
-        desc = model.descriptions.get(display.get(s, s.name), "")
+        desc = (model.descriptions.get(display.get(s, s.name), "")
+                or model.descriptions.get(source_of.get(s, ""), ""))
         rows.append((f"${tex}$", text(desc or "input"), _unit_tex(unit), "input"))
     quantity_of = _quantities(model)
     used = set(model.free_symbols)
