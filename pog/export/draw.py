@@ -269,12 +269,12 @@ def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = 
     if depth is not None and subsystem is not None:
         raise ModelError("draw: give depth or subsystem, not both", where="subsystem")
     if depth is not None:
-        nodes, sections, boxes = summary_graph(graph)
+        nodes, links, boxes = summary_graph(graph)
         widest = max([1.5] + [b["width"] for b in boxes.values()])
         pos = layered(nodes, [n for n in nodes if nodes.nodes[n]["block"] is not None
                               and nodes.nodes[n]["block"].role == "source"],
                       dx=widest + 1.8, dy=2.4)
-        fig = _render(graph.name + " (subsystems)", nodes, sections, pos, path, suffix,
+        fig = _render(graph.name + " (subsystems)", nodes, links, pos, path, suffix,
                       show_values=show_values, values={}, boxes=boxes)
         return fig
     blocks, sections, ports = (subsystem_view(graph, subsystem) if subsystem is not None
@@ -356,7 +356,7 @@ def _render(title: str, g: nx.DiGraph, sections, pos, path, suffix: str, *,
         coef = None if n in ports else _coefficient_text(block, values, show_values)
         shown = n.split(".", 1)[1] if strip and n.startswith(strip) else n
         label = shown if coef is None else f"{shown}\n{coef}"
-        ax.text(*pos[n], label, ha="center", va="center", fontsize=7.5, zorder=4)
+        ax.text(pos[n][0], pos[n][1], label, ha="center", va="center", fontsize=7.5, zorder=4)
 
     for s in sections:
         a, b = pos[s.src], pos[s.dst]

@@ -130,11 +130,11 @@ def summary_graph(graph: Graph) -> tuple[nx.DiGraph, list[_Link], dict[str, dict
     ports: dict[str, list[str]] = {g: [] for g in groups if g}
     names: dict[tuple[str, str], list[str]] = {}
     for s in graph.sections:
-        a, b = scope_of(s.src), scope_of(s.dst)
-        if a and a == b:
+        sa, sb = scope_of(s.src), scope_of(s.dst)
+        if sa and sa == sb:
             continue
-        src, dst = a or s.src, b or s.dst
-        for end, g in ((s.src, a), (s.dst, b)):
+        src, dst = sa or s.src, sb or s.dst
+        for end, g in ((s.src, sa), (s.dst, sb)):
             if g and end.split(".", 1)[1] not in ports[g]:
                 ports[g].append(end.split(".", 1)[1])
         names.setdefault((src, dst), []).append(s.name)

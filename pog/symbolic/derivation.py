@@ -267,7 +267,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         nonlinear=sp.ImmutableMatrix(n, 1, nl), output_nonlinear=sp.ImmutableMatrix(p, 1, ny),
         parameters=params, slots=tuple(layout), dissipation=dissipation, supply=supply,
         section_variables=section_vars, descriptions=descriptions,
-        latex_names={x: tex for b in blocks if b.role == "storage"
+        latex_names={x: tex for b in blocks if isinstance(b, Storage)
                      for x, tex in zip(b.states, b.latex) if tex},
         history=(f"derived from graph {graph.name!r}: {len(blocks)} blocks, "
                  f"{len(graph.sections)} sections",),
