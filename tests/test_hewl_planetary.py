@@ -141,4 +141,5 @@ def test_cli_latex():
     pytest.importorskip("pog.export.latex")
     code, out, _ = run("equations", "planetary", "--reduced", "--format", "latex")
     assert code == 0 and "\\begin{equation}" in out
-    assert "w_{c}" in out and "w_{r}" in out and "J_{c}" in out
+    # the paper's eq. (4) writes the kept speeds as omega_c, omega_r
+    assert r"\omega_{c}" in out and r"\omega_{r}" in out and "J_{c}" in out
