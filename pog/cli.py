@@ -8,6 +8,7 @@
     pog draw MODEL --out FILE.png|FILE.svg [--layout layered|spring] [--show-values]
              [--depth 1 | --subsystem NAME]
              [--set NAME=VALUE ...] [--force]
+    pog draw MODEL --format tikz [--standalone] [--out FILE.tex] [--depth 1 | --subsystem NAME]
 
 ``MODEL`` is the path of a TOML model file (``docs/model-files.md``) or the name of an
 example shipped with pog (``pog examples`` lists them). ``--set`` gives a parameter a value
@@ -85,8 +86,14 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Draw MODEL's graph: typed blocks, sections as arrows in "
                                    "the positive power direction.")
     w.add_argument("model", metavar="MODEL", help="model file (.toml) or example name")
-    w.add_argument("--out", "-o", metavar="FILE", required=True,
-                   help="output file, .png or .svg")
+    w.add_argument("--out", "-o", metavar="FILE",
+                   help="output file: .png or .svg; with --format tikz a .tex file "
+                        "(default: stdout)")
+    w.add_argument("--format", "-f", choices=("png", "svg", "tikz"), default=None,
+                   help="png or svg (default: by --out's extension), or tikz: the POG block "
+                        "diagram as a TikZ picture for LaTeX")
+    w.add_argument("--standalone", action="store_true",
+                   help="with --format tikz: a complete document, ready for pdflatex")
     w.add_argument("--layout", choices=("layered", "spring"), default="layered",
                    help="block placement (default: layered, from the sources)")
     w.add_argument("--show-values", action="store_true",
@@ -193,7 +200,15 @@ def _examples(args, stdout: TextIO) -> int:
 
 
 def _draw(args, stdout: TextIO) -> int:
+    if args.standalone and args.format != "tikz":
+        raise _UsageError("--standalone applies to --format tikz only")
+    if args.format == "tikz":
+        return _draw_tikz(args, stdout)
+    if args.out is None:
+        raise _UsageError("draw needs --out FILE.png or FILE.svg (or --format tikz)")
     suffix = pathlib.Path(args.out).suffix.lower()
+    if args.format is not None and suffix != "." + args.format:
+        raise _UsageError(f"{args.out}: --format {args.format} writes a .{args.format} file")
     if suffix not in (".png", ".svg"):
         what = repr(suffix) if suffix else "a file without extension"
         raise _UsageError(f"{args.out}: draw writes .png or .svg files, not {what}")
@@ -208,6 +223,20 @@ def _draw(args, stdout: TextIO) -> int:
     except OSError as exc:
         raise _UsageError(f"{args.out}: cannot write: {exc.strerror or exc}") from None
     stdout.write(f"wrote {args.out}\n")
+    return 0
+
+
+def _draw_tikz(args, stdout: TextIO) -> int:
+    """``pog draw --format tikz``: the picture (or with ``--standalone`` a document) as text."""
+    if args.out and pathlib.Path(args.out).exists() and not args.force:
+        raise _UsageError(f"{args.out}: the file exists; pass --force to overwrite it")
+    if args.show_values:
+        raise _UsageError("--show-values applies to png and svg pictures only")
+    graph = load(args.model, args.sets)
+    from .export.tikz import to_tikz
+    text = to_tikz(graph, depth=args.depth, subsystem=args.subsystem,
+                   standalone=args.standalone, layout=args.layout)
+    _write(text, args.out, args.force, stdout)
     return 0
 
 

@@ -5,6 +5,7 @@
 * :func:`to_json` / :func:`model_from_json` — JSON-ready data and back
   (:mod:`pog.export.jsonfmt`);
 * :func:`to_text` — a human-readable listing (:mod:`pog.export.text`);
+* :func:`to_tikz` — the POG block diagram as a TikZ picture (:mod:`pog.export.tikz`);
 * :func:`to_scipy` / :func:`to_control` — ``ẋ = L⁻¹A x + L⁻¹B u``, ``y = C x + D u`` with
   numbers, as ``scipy.signal.StateSpace`` or python-control (:mod:`pog.export.lti`).
 
@@ -15,6 +16,7 @@ from .jsonfmt import model_from_json, to_json
 from .latex import latex_expression, to_latex
 from .lti import OptionalDependencyError, to_control, to_scipy
 from .text import to_text
+from .tikz import to_tikz
 
-__all__ = ["to_latex", "latex_expression", "to_json", "to_text", "to_scipy", "to_control", "model_from_json",
+__all__ = ["to_latex", "latex_expression", "to_json", "to_text", "to_tikz", "to_scipy", "to_control", "model_from_json",
            "OptionalDependencyError"]

@@ -25,6 +25,7 @@ the same on every run.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pathlib
 from typing import TYPE_CHECKING, Any, Mapping, cast
@@ -38,7 +39,7 @@ from ..graph import Connection, Graph, Node, NonlinearStatic, Source, Storage
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["draw", "to_dot", "layered_layout", "ROLE_STYLE"]
+__all__ = ["draw", "to_dot", "layered_layout", "scene", "Scene", "ROLE_STYLE"]
 
 #: Face colour, edge colour and shape of each block role.
 ROLE_STYLE: dict[str, dict[str, str]] = {
@@ -249,34 +250,61 @@ def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = 
         Built without pyplot, so no GUI backend is ever chosen or needed (the PNG is
         rendered by Agg).
     """
-    from .drawgroups import grouped_layout, subsystem_view, summary_graph
-
-    if not isinstance(graph, Graph):
-        raise ModelError(f"draw() takes a pog.Graph, not {type(graph).__name__}",
-                         hint="pog.load_model(path) gives one")
     suffix = ""
     if path is not None:
         suffix = pathlib.Path(path).suffix.lower()
         if suffix not in (".png", ".svg"):
             raise ModelError(f"draw: cannot write {str(path)!r}: use a .png or .svg file name",
                              where=str(path))
+    sc = scene(graph, layout=layout, depth=depth, subsystem=subsystem)
+    return _render(sc.title, sc.g, sc.sections, sc.pos, path, suffix, show_values=show_values,
+                   values=_values(graph) if show_values and not sc.boxes else {},
+                   ports=sc.ports, frames=sc.frames, boxes=sc.boxes,
+                   curved=bool(sc.boxes) or layout == "layered", strip=sc.strip)
+
+
+@dataclasses.dataclass
+class Scene:
+    """What a picture of a graph shows, and where: the blocks (``g``, node attribute
+    ``block``; ``None`` for a subsystem folded into a box described in ``boxes``), the
+    sections or links between them, the positions ``pos`` in drawing units, the blocks drawn
+    as ports, the subsystems' frames ``(name, x0, y0, x1, y1)`` and the scope ``strip``
+    whose blocks are labelled by their local names. :func:`draw` renders it with
+    matplotlib, :func:`pog.export.tikz.to_tikz` as a TikZ picture."""
+    title: str
+    g: nx.DiGraph
+    sections: list
+    pos: dict[str, tuple[float, float]]
+    ports: set[str] = dataclasses.field(default_factory=set)
+    frames: list = dataclasses.field(default_factory=list)
+    boxes: dict = dataclasses.field(default_factory=dict)
+    strip: str = ""
+
+
+def scene(graph: Graph, *, layout: str = "layered", depth: int | None = None,
+          subsystem: str | None = None, what: str = "draw") -> Scene:
+    """The layout of ``graph`` for a picture, with :func:`draw`'s options (``what`` names
+    the caller in error messages)."""
+    from .drawgroups import grouped_layout, subsystem_view, summary_graph
+
+    if not isinstance(graph, Graph):
+        raise ModelError(f"{what}() takes a pog.Graph, not {type(graph).__name__}",
+                         hint="pog.load_model(path) gives one")
     if layout not in ("layered", "spring"):
-        raise ModelError(f"draw: unknown layout {layout!r}", hint="use 'layered' or 'spring'")
+        raise ModelError(f"{what}: unknown layout {layout!r}", hint="use 'layered' or 'spring'")
     if depth is not None and (isinstance(depth, bool) or not isinstance(depth, int)
                               or depth < 1):
-        raise ModelError(f"draw: depth must be a positive integer, not {depth!r}",
+        raise ModelError(f"{what}: depth must be a positive integer, not {depth!r}",
                          where="depth", hint="depth=1 draws each subsystem as one box")
     if depth is not None and subsystem is not None:
-        raise ModelError("draw: give depth or subsystem, not both", where="subsystem")
+        raise ModelError(f"{what}: give depth or subsystem, not both", where="subsystem")
     if depth is not None:
         nodes, links, boxes = summary_graph(graph)
         widest = max([1.5] + [b["width"] for b in boxes.values()])
         pos = layered(nodes, [n for n in nodes if nodes.nodes[n]["block"] is not None
                               and nodes.nodes[n]["block"].role == "source"],
                       dx=widest + 1.8, dy=2.4)
-        fig = _render(graph.name + " (subsystems)", nodes, links, pos, path, suffix,
-                      show_values=show_values, values={}, boxes=boxes)
-        return fig
+        return Scene(graph.name + " (subsystems)", nodes, links, pos, boxes=boxes)
     blocks, sections, ports = (subsystem_view(graph, subsystem) if subsystem is not None
                                else (list(graph.blocks), list(graph.sections), set()))
     sub = nx.DiGraph()
@@ -294,10 +322,8 @@ def draw(graph: Graph, path: str | pathlib.Path | None = None, *, layout: str = 
         roots = [b.name for b in blocks if b.role == "source" or b.name in ports]
         pos = layered(sub, roots)
     title = graph.name if subsystem is None else f"{graph.name}: subsystem {subsystem}"
-    fig = _render(title, sub, sections, pos, path, suffix, show_values=show_values,
-                  values=_values(graph) if show_values else {}, ports=ports, frames=frames,
-                  curved=layout == "layered", strip=f"{subsystem}." if subsystem else "")
-    return fig
+    return Scene(title, sub, sections, pos, ports=set(ports), frames=frames,
+                 strip=f"{subsystem}." if subsystem else "")
 
 
 def _render(title: str, g: nx.DiGraph, sections, pos, path, suffix: str, *,
