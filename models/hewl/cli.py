@@ -118,8 +118,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--no-figures", action="store_true", help="skip fig7-9")
     s.set_defaults(func=_simulate)
 
-    e = sub.add_parser("equations", help="print a subsystem's POG model")
-    e.add_argument("subsystem", choices=SUBSYSTEMS)
+    e = sub.add_parser("equations", help="print a subsystem's POG model, or (control) the "
+                                         "energy management and controllers, eqs. (7)-(11)")
+    e.add_argument("subsystem", choices=(*SUBSYSTEMS, "control"))
     e.add_argument("--reduced", action="store_true",
                    help="after the rigid reduction (planetary: eq. (4); full: the elastic "
                         "variant's 14 states; transmission: K_t rigid)")
@@ -343,6 +344,8 @@ def _equations(args) -> int:
     if args.standalone and args.format != "latex":
         raise pog.ModelError("--standalone applies to --format latex only",
                              where="--standalone", hint="add --format latex")
+    if args.subsystem == "control":
+        return _control_equations(args)
     if args.format == "latex":
         print(subsystem_latex(args.subsystem, reduced=args.reduced, overrides=args.set,
                               check_geometry=not args.no_check_geometry,
@@ -358,6 +361,23 @@ def _equations(args) -> int:
         if report is not None:
             print()
             print(report)
+    return 0
+
+
+def _control_equations(args) -> int:
+    """``hewl equations control``: rule (7) and the controllers (8)-(11) as LaTeX (their
+    only form; ``--format text`` prints the same LaTeX)."""
+    from .equations import controllers_latex
+
+    for flag, given in (("--reduced", args.reduced), ("--set", bool(args.set)),
+                        ("--no-check-geometry", args.no_check_geometry)):
+        if given:
+            raise pog.ModelError(f"{flag} does not apply to 'control'", where=flag,
+                                 hint="hewl equations control [--format latex --standalone]")
+    if args.format == "json":
+        raise pog.ModelError("'control' has no JSON form", where="--format",
+                             hint="use --format latex (or text: the same LaTeX)")
+    print(controllers_latex(standalone=args.standalone), end="")
     return 0
 
 

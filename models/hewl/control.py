@@ -36,7 +36,8 @@ from .engine import RPM
 from .plant import loss_coefficients
 from .strategy import MODES, Strategy
 
-__all__ = ["closed_loop", "runtime_parameters", "add_cycle_signals", "gear_ratio_table",
+__all__ = ["closed_loop", "runtime_parameters", "rule_seven", "ice_speed_pi", "em2_torque_pi",
+           "em1_speed_reference", "em1_speed_pi", "add_cycle_signals", "gear_ratio_table",
            "GRAVITY", "RULE7"]
 
 GRAVITY = 9.81
@@ -89,6 +90,41 @@ def add_cycle_signals(loop: ClosedLoop, cycle: Cycle, values: dict[str, float]) 
     loop.drive("tr.M_v", "M_v")
 
 
+def rule_seven(strategy: Strategy, V_s0: float) -> StateMachine:
+    """Rule (7): the latched state machine ``mode`` on ``st.V_s`` over :data:`MODES`, with
+    the Strategy's thresholds (:data:`RULE7`), starting in the mode of ``V_s0`` (V)."""
+    return StateMachine("mode", "st.V_s", MODES, [
+        (fr, to, getattr(strategy, level), d) for fr, to, level, d in RULE7],
+        initial=strategy.initial_mode(V_s0))
+
+
+def ice_speed_pi(v: Mapping[str, float]) -> PI:
+    """Eq. (8): the ICE torque ``ice_pi`` from the speed error ``w_ice_des − w_ice``,
+    limited to ``[0, T_ice_max]`` (the full-load torque at the engine's speed)."""
+    return PI("ice_pi", "w_ice_des", "w_ice", K_P=v["K_P_ice"], K_I=v["K_I_ice"], u_min=0.0,
+              u_max_signal="T_ice_max")
+
+
+def em2_torque_pi(v: Mapping[str, float]) -> PI:
+    """Eq. (9): the EM2 torque ``T_em2_des`` from the ICE torque error
+    ``T_ice − T_ice_des``."""
+    return PI("T_em2_des", "ice_pi", "T_ice_des", K_P=v["K_P2"], K_I=v["K_I2"])
+
+
+def em1_speed_reference() -> Expression:
+    """Eq. (10): ``w_em1_des = w_r,des (r_a2 r_r2)/(r_a1 r_m)`` with the desired ring speed
+    ``w_r,des = v_des R_d/(R_r R_q)``. 1/R_q exactly wherever |R_q| ≥ 0.05 (every gear:
+    |R_q| ≥ 0.3); a shuttle shift at standstill passes R_q through zero, where the
+    reference is taken linear in R_q."""
+    return Expression("w_em1_des", {"vd": "v_des", "Rq": "R_q"},
+                      "vd*tr.R_d/tr.R_r*Rq/max(Rq**2, 0.0025)*pg.r_a2*pg.r_r2/(pg.r_a1*pg.r_m)")
+
+
+def em1_speed_pi(v: Mapping[str, float]) -> PI:
+    """Eq. (11): the EM1 torque ``T_em1_des`` from the speed error ``w_em1_des − w_em1``."""
+    return PI("T_em1_des", "w_em1_des", "w_em1", K_P=v["K_P1"], K_I=v["K_I1"])
+
+
 def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
                 strategy: Strategy) -> ClosedLoop:
     """The plant with its controllers and the cycle's signals.
@@ -105,9 +141,7 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
     # rule (7) and the ICE set point of each mode; the thresholds (``mode.threshold<k>``)
     # and the set points (``w_ice_target.y<m>``) are run-time parameters
     s = strategy
-    loop.add(StateMachine("mode", "st.V_s", MODES, [
-        (fr, to, getattr(s, level), d) for fr, to, level, d in RULE7],
-        initial=s.initial_mode(v["V_s0"])))
+    loop.add(rule_seven(s, v["V_s0"]))
     # the set point glides along the path from one mode's point to the next (a rate limit on
     # the speed, the torque on eq. (6)): a step would ask EM2, through the gain of PI (9),
     # for tens of kN m for an instant
@@ -122,23 +156,18 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
     # ICE speed PI (8), limited to [0, full load at the engine's speed]
     wf = np.asarray(eng.full_load_rpm, dtype=float) * RPM
     loop.add(Lookup1D("T_ice_max", "w_ice", wf, eng.full_load_Nm),
-             PI("ice_pi", "w_ice_des", "w_ice", K_P=v["K_P_ice"], K_I=v["K_I_ice"], u_min=0.0,
-                u_max_signal="T_ice_max"))
+             ice_speed_pi(v))
     loop.drive("T_ice", "ice_pi")
 
     # EM2 torque PI (9): drives the ICE torque to its set point
-    loop.add(PI("T_em2_des", "ice_pi", "T_ice_des", K_P=v["K_P2"], K_I=v["K_I2"]))
+    loop.add(em2_torque_pi(v))
 
     # constants of the laws below, as run-time parameters (changed without recompiling)
     loop.add(Constant("tau_s", v["tau_s"]), Constant("C_rr_g", v["C_rr"] * GRAVITY),
              Constant("v_eps", v["v_eps"]))
 
     # EM1 speed reference (10) and PI (11)
-    # 1/R_q exactly wherever |R_q| ≥ 0.05 (every gear: |R_q| ≥ 0.3); a shuttle shift at
-    # standstill passes R_q through zero, where the reference is taken linear in R_q
-    loop.add(Expression("w_em1_des", {"vd": "v_des", "Rq": "R_q"},
-                        "vd*tr.R_d/tr.R_r*Rq/max(Rq**2, 0.0025)*pg.r_a2*pg.r_r2/(pg.r_a1*pg.r_m)"),
-             PI("T_em1_des", "w_em1_des", "w_em1", K_P=v["K_P1"], K_I=v["K_I1"]))
+    loop.add(em1_speed_reference(), em1_speed_pi(v))
 
     # vector control and inverters of both machines: the voltages that make the d-q model
     # track I_d → 0, I_q → T_des/K_q with time constant τ_s, applied as m = V/V_dc

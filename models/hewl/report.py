@@ -1,5 +1,5 @@
 """``hewl report``: one document with every subsystem's equations, the reductions, the
-parameter table (Table I and the notes' values) and, if given, the figures of a run.
+energy management and controllers (eqs. (7)-(11)), the parameter table (Table I and the notes' values) and, if given, the figures of a run.
 
 It writes ``report.tex`` (a standard ``article``: compile with ``pdflatex report.tex``) and
 ``report.md`` (Markdown with the same equations as LaTeX blocks).
@@ -15,7 +15,7 @@ import shutil
 from pog.export.latex import wrap
 from pog.io import atomic_path, atomic_write, provenance
 
-from .equations import TITLES, subsystem_latex
+from .equations import TITLES, controllers_latex, subsystem_latex
 from .params import table
 from .postprocess import provenance_md
 from .subsystems import subsystem_model
@@ -97,6 +97,11 @@ def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = 
             tex += [r"\begin{verbatim}", _ascii(str(report)), r"\end{verbatim}"]
             md += ["```", str(report), "```", ""]
         md += ["```latex", body.strip(), "```", ""]
+    title = TITLES[("control", False)]
+    body = controllers_latex()
+    tex += [rf"\section{{{_tex_escape(title)}}}", body]
+    md += [f"## {title}", "", "`hewl equations control`", "", "```latex", body.strip(), "```",
+           ""]
     written = [*_diagrams(out, tex, md)]
     tex.append(r"\section{Parameters}")
     md += ["## Parameters", "", "| name | value | unit | source | meaning |",

@@ -84,6 +84,12 @@ class Block:
     def equations(self, ins: list[sp.Expr], ctx: BlockContext) -> list[sp.Expr]:  # pragma: no cover
         raise NotImplementedError
 
+    def latex(self, names: Mapping[str, str] | None = None) -> list[tuple[str, str]]:
+        """The block's law as LaTeX lines ``(left, right)``, ``names`` mapping signals,
+        parameters and modes to a paper's symbols (:func:`pog.blocks.latex.block_latex`)."""
+        from .latex import block_latex
+        return block_latex(self, names)
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, inputs={self.inputs})"
 
