@@ -63,9 +63,9 @@ def test_every_block_at_the_drawings_place_and_every_section_two_lines(name):
     ids = {b.name: nid for (_, nid, _, _), b in zip(nodes, g.blocks)}
     for s in g.sections:
         a, b = ids[s.src], ids[s.dst]
-        assert re.search(rf"\({a}\.[-\d.]+\) -- \({b}\.", tex) or \
-            re.search(rf"\({a}\.[-\d.]+\) to\[bend left=\d+\] \({b}\.", tex)
-        assert re.search(rf"\({b}\.[-\d.]+\) (--|to\[bend left=\d+\]) \({a}\.", tex)
+        for one, other in ((a, b), (b, a)):
+            assert re.search(rf"\\draw\[pog line\] \({one}\.[-\d.]+\) "
+                             rf"(--|to\[bend left=\d+\])( node[^;]*)? \({other}\.", tex)
 
 
 def test_stores_are_integrators_and_connections_carry_their_gain_both_ways():

@@ -53,8 +53,10 @@ def _tex_escape(text: str) -> str:
 
 
 def _diagrams(out: pathlib.Path, tex: list[str], md: list[str]) -> list[pathlib.Path]:
-    """The plant's POG diagram at subsystem depth (``plant.png``) and the planetary set in
-    detail (``planetary.png``), added to both documents."""
+    """The plant's POG diagram at subsystem depth, the planetary set and the transmission
+    (Fig. 5) in detail: TikZ pictures in ``report.tex`` (:func:`pog.export.to_tikz`), PNG
+    files (``plant.png``, ``planetary.png``, ``transmission.png``) for ``report.md``."""
+    from pog.export import to_tikz
     from pog.export.draw import draw
 
     from .plant import plant_graph
@@ -65,12 +67,15 @@ def _diagrams(out: pathlib.Path, tex: list[str], md: list[str]) -> list[pathlib.
     md += ["## POG diagrams", ""]
     for name, options, caption in (
             ("plant.png", {"depth": 1}, "the plant, one box per subsystem with its ports"),
-            ("planetary.png", {"subsystem": "pg"}, "the planetary gear set in detail")):
+            ("planetary.png", {"subsystem": "pg"}, "the planetary gear set in detail"),
+            ("transmission.png", {"subsystem": "tr"},
+             "the transmission and vehicle in detail (Fig. 5)")):
         with atomic_path(out / name, suffix=".png") as tmp:
             draw(g, tmp, **options)
         files.append(out / name)
-        tex.append(rf"\begin{{center}}\includegraphics[width=\linewidth]{{{name}}}\\"
-                   rf"{_tex_escape(caption)}\end{{center}}")
+        tex.append(r"\begin{center}\resizebox{\linewidth}{!}{%")
+        tex.append(to_tikz(g, **options).rstrip() + "}\\")
+        tex.append(rf"{_tex_escape(caption)}\end{{center}}")
         md.append(f"![{caption}]({name})")
     return files
 
@@ -82,7 +87,8 @@ def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = 
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tex = [r"\documentclass{article}", r"\usepackage[margin=2cm]{geometry}",
-           r"\usepackage{amsmath,amssymb}", r"\usepackage{graphicx}", r"\begin{document}",
+           r"\usepackage{amsmath,amssymb}", r"\usepackage{graphicx}", r"\usepackage{tikz}",
+           r"\begin{document}",
            r"\title{The power-split hybrid electric wheel loader: POG models}",
            r"\date{}", r"\maketitle"]
     md = ["# The power-split hybrid electric wheel loader: POG models", ""]

@@ -242,14 +242,14 @@ def _section(s, sc: Scene, ids: dict[str, str], blocks: dict[str, Node | None]) 
     fwd = _state_tex(blocks.get(s.src), strip) if s.src not in sc.ports else None
     back = _state_tex(blocks.get(s.dst), strip) if s.dst not in sc.ports else None
     up = [f"${fwd}$"] if fwd else []
-    if not default or sc.boxes:
+    to_port = s.src in sc.ports or s.dst in sc.ports  # the port's box says what it joins
+    if sc.boxes or not (default or to_port):
         up.append(_text(s.name))
     d = _SPREAD
-    seg = bend or " -- "
-    out = [rf"\draw[pog line] ({ia}.{theta + d:.1f}){seg}({ib}.{theta + 180 - d:.1f})"
-           + (rf" node[pog label, midway, above, sloped] {{{'~'.join(up)}}}" if up else "")
-           + ";",
-           rf"\draw[pog line] ({ib}.{theta + 180 + d:.1f}){seg}({ia}.{theta - d:.1f})"
-           + (rf" node[pog label, midway, below, sloped] {{${back}$}}" if back else "")
-           + ";"]
+    seg = (bend or " -- ").rstrip()
+    # the label as a node of the path operation itself, so that it sits on a bent line too
+    top = rf" node[pog label, midway, above, sloped] {{{'~'.join(up)}}}" if up else ""
+    bottom = rf" node[pog label, midway, below, sloped] {{${back}$}}" if back else ""
+    out = [rf"\draw[pog line] ({ia}.{theta + d:.1f}){seg}{top} ({ib}.{theta + 180 - d:.1f});",
+           rf"\draw[pog line] ({ib}.{theta + 180 + d:.1f}){seg}{bottom} ({ia}.{theta - d:.1f});"]
     return out
