@@ -190,3 +190,28 @@ def test_the_controllers_compile(tmp_path):
     assert run.returncode == 0, run.stdout[-3000:]
     log = (tmp_path / "c.log").read_text(errors="replace")
     assert "Overfull \\hbox" not in log
+
+
+def test_hewl_equations_control_command(capsys):
+    from hewl.cli import main
+
+    assert main(["equations", "control", "--format", "latex", "--standalone"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(r"\documentclass") and out == controllers_latex(standalone=True)
+    for argv, message in ((["--format", "json"], "'control' has no JSON form"),
+                          (["--reduced"], "--reduced does not apply to 'control'"),
+                          (["--set", "K_P1=2"], "--set does not apply to 'control'")):
+        assert main(["equations", "control", *argv]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1
+
+
+def test_hewl_report_has_the_controllers(tmp_path):
+    from hewl.report import write_report
+
+    write_report(tmp_path)
+    tex = (tmp_path / "report.tex").read_text(encoding="utf-8")
+    assert controllers_latex().strip() in tex
+    assert tex.count(r"\begin{tikzpicture}") == 3
+    md = (tmp_path / "report.md").read_text(encoding="utf-8")
+    assert "`hewl equations control`" in md and (tmp_path / "transmission.png").exists()
