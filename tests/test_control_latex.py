@@ -5,11 +5,10 @@ HEWL's rule (7) and controllers (8)-(11), written from the closed loop's blocks,
 from __future__ import annotations
 
 import re
-import shutil
-import subprocess
 
 import pytest
 import sympy as sp
+from texcompile import compile_tex, needs_tex
 
 from pog.blocks import (PI, Constant, Expression, FirstOrderLag, Gain, Lookup1D, Saturation,
                         StateMachine, Sum)
@@ -181,14 +180,9 @@ def test_every_name_of_the_papers_symbols_is_used(tex):
         assert value in tex, key
 
 
-@pytest.mark.skipif(shutil.which("pdflatex") is None, reason="no TeX engine: pdflatex is not "
-                    "on PATH (Debian: apt-get install texlive-latex-base)")
+@needs_tex
 def test_the_controllers_compile(tmp_path):
-    (tmp_path / "c.tex").write_text(controllers_latex(standalone=True), encoding="utf-8")
-    run = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "c.tex"],
-                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stdout[-3000:]
-    log = (tmp_path / "c.log").read_text(errors="replace")
+    log = compile_tex(tmp_path, controllers_latex(standalone=True), "c")
     assert "Overfull \\hbox" not in log
 
 

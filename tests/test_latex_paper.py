@@ -8,11 +8,10 @@ as papers write them; every line fits a page; with a TeX engine the documents co
 from __future__ import annotations
 
 import re
-import shutil
-import subprocess
 
 import pytest
 import sympy as sp
+from texcompile import compile_tex, needs_tex
 
 import pog
 from pog.export import latex_expression
@@ -20,11 +19,6 @@ from pog.export import latex_expression
 hewl = pytest.importorskip("hewl")
 from hewl.equations import subsystem_latex  # noqa: E402
 from hewl.subsystems import SUBSYSTEMS, subsystem_model  # noqa: E402
-
-PDFLATEX = shutil.which("pdflatex")
-needs_tex = pytest.mark.skipif(PDFLATEX is None, reason="no TeX engine: pdflatex is not on "
-                               "PATH (Debian: apt-get install texlive-latex-base "
-                               "texlive-latex-recommended)")
 
 
 @pytest.fixture(scope="module")
@@ -192,15 +186,7 @@ def test_report_tex_has_no_unicode_in_verbatim(tmp_path):
 
 
 def _compile(tmp_path, tex: str, name: str) -> None:
-    (tmp_path / f"{name}.tex").write_text(tex, encoding="utf-8")
-    run = subprocess.run([PDFLATEX, "-interaction=nonstopmode", "-halt-on-error",
-                          f"{name}.tex"], cwd=tmp_path, capture_output=True, text=True,
-                         timeout=300)
-    assert run.returncode == 0, run.stdout[-3000:]
-    log = (tmp_path / f"{name}.log").read_text(encoding="latin-1")
-    # fits the page: nothing sticks out of the text width by more than a few points
-    over = [float(v) for v in re.findall(r"Overfull \\hbox \(([0-9.]+)pt too wide\)", log)]
-    assert max(over, default=0.0) < 10.0, re.findall(r"Overfull \\hbox.*", log)[:3]
+    compile_tex(tmp_path, tex, name)
 
 
 @needs_tex

@@ -6,10 +6,9 @@ from __future__ import annotations
 
 import io
 import re
-import shutil
-import subprocess
 
 import pytest
+from texcompile import compile_tex, needs_tex
 
 import pog
 from pog.cli import main
@@ -19,21 +18,7 @@ from pog.export.tikz import UNIT_CM
 from pog.io import example_path, examples
 
 EXAMPLES = sorted(examples())
-PDFLATEX = shutil.which("pdflatex")
-needs_tex = pytest.mark.skipif(PDFLATEX is None, reason="no TeX engine: pdflatex is not on "
-                               "PATH (Debian: apt-get install texlive-latex-base "
-                               "texlive-latex-recommended texlive-pictures)")
-
 _NODE = re.compile(r"\\node\[pog (\w+)\] \((n\d+)\) at \((-?[\d.]+),(-?[\d.]+)\)")
-
-
-def compile_tex(tmp_path, tex: str, name: str) -> None:
-    (tmp_path / f"{name}.tex").write_text(tex, encoding="utf-8")
-    run = subprocess.run([PDFLATEX, "-interaction=nonstopmode", "-halt-on-error",
-                          f"{name}.tex"], cwd=tmp_path, capture_output=True, text=True,
-                         timeout=180)
-    assert run.returncode == 0, run.stdout[-3000:]
-    assert (tmp_path / f"{name}.pdf").stat().st_size > 1000
 
 
 def cli(*argv: str) -> tuple[int, str, str]:
