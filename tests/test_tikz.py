@@ -44,13 +44,13 @@ def test_every_block_at_the_drawings_place_and_every_section_two_lines(name):
     for (_, _, x, y), b in zip(nodes, g.blocks):
         assert (float(x), float(y)) == pytest.approx(pos[b.name], abs=1e-3)
     # a power section is a pair of lines: one each way
-    assert tex.count(r"\draw[pog line]") == 2 * len(g.sections)
+    assert tex.count(r"\draw[pog line") == 2 * len(g.sections)
     ids = {b.name: nid for (_, nid, _, _), b in zip(nodes, g.blocks)}
     for s in g.sections:
         a, b = ids[s.src], ids[s.dst]
         for one, other in ((a, b), (b, a)):
-            assert re.search(rf"\\draw\[pog line\] \({one}\.[-\d.]+\) "
-                             rf"(--|to\[bend left=\d+\])( node[^;]*)? \({other}\.", tex)
+            assert re.search(rf"\\draw\[pog line[^]]*\] \({one}\) "
+                             rf"(--|to\[bend left=\d+\])( node[^;]*)? \({other}\);", tex)
 
 
 def test_stores_are_integrators_and_connections_carry_their_gain_both_ways():
@@ -79,7 +79,7 @@ def test_the_plant_by_subsystem_compiles(plant, tmp_path):
     tex = to_tikz(plant, depth=1, standalone=True)
     boxes = [n for n in _NODE.findall(tex)]
     assert len(boxes) < len(plant.blocks) / 4
-    assert tex.count(r"\node[pog box]") == 5  # em2, em1, st, pg, tr
+    assert tex.count(r"\node[pog box,") == 5  # em2, em1, st, pg, tr
     compile_tex(tmp_path, tex, "plant")
     detail = to_tikz(plant, subsystem="pg", standalone=True)
     # the subsystem's own symbols without their scope; what it joins outside as ports

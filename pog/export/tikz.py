@@ -38,11 +38,13 @@ __all__ = ["to_tikz", "UNIT_CM"]
 #: centimetres per drawing unit of the layout
 UNIT_CM = 1.05
 _MAX_TEX = 40  # longest coefficient LaTeX put in a block; longer ones get a name
-_SPREAD = 14  # degrees between a section's two lines, at the blocks' borders
+_GAP = 2.5  # points between each of a section's two lines and the line of centres
 
 _TEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
-                "_": r"\_", "{": r"\{", "}": r"\}", "^": r"\^{}", "~": r"\textasciitilde{}",
-                "<": r"\textless{}", ">": r"\textgreater{}", "→": r"$\to$", "−": "-", "×": r"$\times$"}
+                "_": r"\_", "{": r"\{", "}": r"\}", "^": r"\^{}",
+                "~": r"\textasciitilde{}",
+                "<": r"\textless{}", ">": r"\textgreater{}", "→": r"$\to$", "−": "-",
+                "×": r"$\times$"}
 
 
 def _text(s: str) -> str:
@@ -142,7 +144,8 @@ def _styles() -> list[str]:
                    "minimum width=1.2cm, minimum height=0.75cm, inner sep=2pt},")
     out += [r"  pog box/.style={draw={rgb,255:red,127;green,96;blue,0}, "
             r"fill={rgb,255:red,255;green,242;blue,204}, rectangle, rounded corners=2pt, thick, "
-            r"align=center, inner sep=3pt, font=\scriptsize},",
+            r"align=center, inner sep=3pt, font=\scriptsize, "
+            r"execute at begin node={\hyphenpenalty=10000}},",
             r"  pog line/.style={-latex, semithick},",
             r"  pog label/.style={font=\scriptsize, inner sep=1pt, fill=white, "
             r"fill opacity=0.85, text opacity=1},",
@@ -208,8 +211,11 @@ def _picture(sc: Scene) -> str:
             box = sc.boxes[n]
             label = r"\\".join(_text(line) for line in box["label"].split("\n"))
             first, _, rest = label.partition(r"\\")
-            lines.append(rf"\node[pog box] ({nid}) at ({x:.3f},{y:.3f}) "
-                         rf"{{\textbf{{{first}}}\\{rest}}};")
+            # narrower than the layout's box: its lines wrap, and the links between boxes
+            # keep room for their labels
+            width = 0.75 * box["width"] * UNIT_CM
+            lines.append(rf"\node[pog box, text width={width:.2f}cm] ({nid}) at "
+                         rf"({x:.3f},{y:.3f}) {{\textbf{{{first}}}\\{rest}}};")
             continue
         role = "port" if n in sc.ports else block.role
         if role == "port":
@@ -227,8 +233,8 @@ def _picture(sc: Scene) -> str:
 
 
 def _section(s, sc: Scene, ids: dict[str, str], blocks: dict[str, Node | None]) -> list[str]:
-    """A power section as its pair of lines: upper ``src → dst`` (positive power), lower
-    back, leaving and reaching each block's border at angles beside the line of centres."""
+    """A power section as its pair of lines: ``src → dst`` (positive power) and back, each
+    beside the line of centres on its own left, labelled outside the pair."""
     a, b = sc.pos[s.src], sc.pos[s.dst]
     ia, ib = ids[s.src], ids[s.dst]
     theta = math.degrees(math.atan2(b[1] - a[1], b[0] - a[0]))
@@ -245,11 +251,21 @@ def _section(s, sc: Scene, ids: dict[str, str], blocks: dict[str, Node | None]) 
     to_port = s.src in sc.ports or s.dst in sc.ports  # the port's box says what it joins
     if sc.boxes or not (default or to_port):
         up.append(_text(s.name))
-    d = _SPREAD
     seg = (bend or " -- ").rstrip()
-    # the label as a node of the path operation itself, so that it sits on a bent line too
-    top = rf" node[pog label, midway, above, sloped] {{{'~'.join(up)}}}" if up else ""
-    bottom = rf" node[pog label, midway, below, sloped] {{${back}$}}" if back else ""
-    out = [rf"\draw[pog line] ({ia}.{theta + d:.1f}){seg}{top} ({ib}.{theta + 180 - d:.1f});",
-           rf"\draw[pog line] ({ib}.{theta + 180 + d:.1f}){seg}{bottom} ({ia}.{theta - d:.1f});"]
+    out = []
+    for (i, j, angle), text in (((ia, ib, theta), "~".join(up)),
+                                ((ib, ia, theta + 180), f"${back}$" if back else "")):
+        # each line beside the line of centres, on its own left (a bent line bulges there)
+        left = (-math.sin(math.radians(angle)), math.cos(math.radians(angle)))
+        sx, sy = (round(v * _GAP, 2) + 0.0 for v in left)  # + 0.0: no "-0.00"
+        shift = "" if bend else rf", transform canvas={{shift={{({sx:.2f}pt,{sy:.2f}pt)}}}}"
+        label = ""
+        if text:
+            # the label outside the pair: above or below in the frame of the sloped text,
+            # which is turned upright (angle in (-90, 90])
+            up_angle = math.radians((angle + 90) % 180 - 90 + 90)
+            side = "above" if left[0] * math.cos(up_angle) + left[1] * math.sin(up_angle) > 0 \
+                else "below"
+            label = rf" node[pog label, midway, {side}, sloped] {{{text}}}"
+        out.append(rf"\draw[pog line{shift}] ({i}){seg}{label} ({j});")
     return out
