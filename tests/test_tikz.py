@@ -64,6 +64,14 @@ def test_stores_are_integrators_and_connections_carry_their_gain_both_ways():
     assert tex.count("$I_{a}$") >= 2
 
 
+def test_a_spring_is_its_stiffness_over_s():
+    """Regression: a spring's stiffness (a 1x1 matrix) was too long as a matrix and fell
+    back to a made-up name ``K_{shaft}``."""
+    tex = to_tikz(pog.load_model(example_path("two_inertia_shaft")))
+    assert r"{\displaystyle\frac{K_{s}}{s}}" in tex
+    assert r"\mathbf{K}" not in tex
+
+
 @needs_tex
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_every_example_compiles_with_only_tikz(tmp_path, name):

@@ -89,7 +89,9 @@ def _block_tex(block: Node, local: str) -> tuple[str, str | None]:
     if block.role == "storage":
         k = getattr(block, "stiffness", None)
         if k is not None:
-            ktex = _short(_math(k, local), f"K_{{{name}}}")
+            ks = _scalar(k)
+            ktex = _short(_math(ks, local), "") if ks is not None else ""
+            ktex = ktex or rf"\mathbf{{K}}_{{{name}}}"
             return rf"${{\displaystyle\frac{{{ktex}}}{{s}}}}$", None
         L = _scalar(cast(Storage, block).coefficient)
         ltex = _short(_math(L, local), "") if L is not None else ""
