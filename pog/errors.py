@@ -139,13 +139,17 @@ class SolverError(ModelError):
     """A simulation could not go on: the solver failed, or hit its step or time budget.
 
     ``time`` is where it stopped (s) and ``states`` the offending states by name (those
-    changing fastest, or not finite), with their values.
+    changing fastest, or not finite), with their values. ``partial`` is the
+    :class:`pog.Result` computed up to ``time`` when a budget (``max_steps``,
+    ``max_wall_time``) stopped the run (``partial.stats["stopped"]`` says which), else None.
     """
 
     def __init__(self, message: str, *, time: float | None = None,
-                 states: Mapping[str, float] | None = None, hint: str | None = None):
+                 states: Mapping[str, float] | None = None, hint: str | None = None,
+                 partial: Any = None):
         self.time = time
         self.states = dict(states or {})
+        self.partial = partial
         where = f"t = {time:.9g} s" if time is not None else None
         if self.states:
             listed = ", ".join(f"{k} = {v:.6g}" for k, v in list(self.states.items())[:6])
@@ -187,8 +191,7 @@ class SimulationInterruptedError(SolverError):
 
     def __init__(self, message: str, *, time: float | None = None, partial: Any = None,
                  hint: str | None = None):
-        self.partial = partial
-        super().__init__(message, time=time, hint=hint)
+        super().__init__(message, time=time, hint=hint, partial=partial)
 
 
 # the short name reads better in ``except`` clauses; the catalogue lists the long one

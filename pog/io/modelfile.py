@@ -65,6 +65,7 @@ from ..graph import (NODE_TYPES, Connection, CoulombFriction, EffortSource, Flow
 from ..names import suggest
 from ..units import to_si
 from .locations import Locator, located_class
+from .reading import ReadBudget, Refused, read_model_text
 
 if sys.version_info >= (3, 11):
     import tomllib as _toml
@@ -106,11 +107,15 @@ def toml_parser() -> types.ModuleType:
 
 
 class _Loader:
-    def __init__(self, text: str, source: str, base: pathlib.Path, stack: tuple[str, ...]):
+    def __init__(self, text: str, source: str, base: pathlib.Path, stack: tuple[str, ...],
+                 budget: ReadBudget | None = None, chain: tuple[str, ...] | None = None):
         self.text = text
         self.source = source
         self.base = base
         self.stack = stack
+        # the files read for this model so far, and the names from the top file down here
+        self.budget = budget if budget is not None else ReadBudget()
+        self.chain = chain if chain is not None else (source,)
         self.loc = Locator(text)
         self.symbols: dict[str, sp.Basic] = {"t": TIME}
 
@@ -285,14 +290,23 @@ class _Loader:
             if str(target) in self.stack:
                 raise self.error(f"include {prefix!r}: {rel!r} includes itself (a cycle of "
                                  "includes)", path, "file")
+            shown = _display_path(target, self.source, rel)
             try:
-                sub_text = target.read_text(encoding="utf-8")
+                self.budget.enter(self.chain + (shown,))
+            except Refused as exc:  # too deep, or too many files
+                raise self.error(f"include {prefix!r}: {exc.message}", path, "file",
+                                 hint=exc.hint) from None
+            try:
+                sub_text = read_model_text(target, self.budget)
+            except Refused as exc:  # not a regular file, or too large: refused unread
+                raise self.error(f"include {prefix!r}: {rel!r} {exc.message}", path, "file",
+                                 hint=exc.hint) from None
             except (OSError, UnicodeDecodeError) as exc:
                 raise self.error(f"include {prefix!r}: cannot read {rel!r}: "
                                  f"{getattr(exc, 'strerror', None) or exc}", path, "file",
                                  hint="the path is relative to the including file") from None
-            sub = _Loader(sub_text, _display_path(target, self.source, rel), target.parent,
-                          self.stack + (str(target),))
+            sub = _Loader(sub_text, shown, target.parent, self.stack + (str(target),),
+                          self.budget, self.chain + (shown,))
             subgraph = sub.load()
             raw_shared = spec.get("shared", [])
             shared = [] if raw_shared == [] else self.names_value(
@@ -713,7 +727,10 @@ def load_model(path: str | pathlib.Path) -> Graph:
     """
     p = pathlib.Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_model_text(p)
+    except Refused as exc:  # not a regular file, or too large: refused before reading
+        raise ModelFileError(f"the model file {exc.message}", file=str(path),
+                             hint=exc.hint) from None
     except FileNotFoundError:
         raise ModelFileError("no such model file", file=str(path),
                              hint="give the path of a .toml model file, or the name of a "

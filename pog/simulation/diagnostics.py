@@ -22,7 +22,15 @@ NONFINITE_HINT = ("an input or time-varying parameter function returns NaN/inf, 
 
 
 class Budget(Exception):
-    """A budget of the run (right-hand-side evaluations, wall time) is spent."""
+    """A budget of the run (right-hand-side evaluations, wall time) is spent.
+
+    A solver raises it with the located ``error`` once the samples computed so far are in
+    its trajectory; the driver then raises ``error`` with them as its ``partial`` result."""
+
+    def __init__(self, message: str, error: SolverError | None = None):
+        super().__init__(message)
+        self.error = error if error is not None else SolverError(
+            f"simulation stopped: {message}", hint=BUDGET_HINT)
 
 
 def offending(compiled: Any, t: float, x: np.ndarray, u: np.ndarray, p: np.ndarray,

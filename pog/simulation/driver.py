@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import SimulationInterruptedError
 from . import rodas, scipy_ivp, trapezoidal
-from .diagnostics import Probe, Progress
+from .diagnostics import Budget, Probe, Progress
 from .events import EventHandler, Scheduled, ZeroCrossing
 from .problem import Problem, SolverOptions
 from .registry import SOLVERS, register_solver
@@ -64,12 +64,14 @@ def simulate(model: Any, t_span: tuple[float, float], x0: Any = None, *, inputs:
     :class:`Scheduled`. ``energy``: integrate the powers and report
     :attr:`Result.energy_balance`. The run stops with a
     :class:`~pog.errors.SolverError` (time, offending states, hint) when the solver
-    fails or after ``max_steps`` right-hand-side evaluations or ``max_wall_time`` seconds,
-    when a state, input or derivative is not finite (NaN/inf: the message names them), and
+    fails or after ``max_steps`` right-hand-side evaluations or ``max_wall_time`` seconds
+    (on every solver; its ``partial`` is then the :class:`Result` up to there), when a state, input or derivative is not finite (NaN/inf: the message names them), and
     at an event storm (more than ``max_events`` events, or more than 100 within 1e-9 s:
     a chattering switch). Ctrl-C (:class:`KeyboardInterrupt`) stops the run with a
     :class:`~pog.errors.SimulationInterruptedError` whose ``partial`` is the
-    :class:`Result` computed so far (``partial.stats["interrupted"]`` is True).
+    :class:`Result` computed so far (``partial.stats["interrupted"]`` is True). An output
+    grid whose samples would take more memory than ``$POG_MAX_OUTPUT_MEMORY`` (default half
+    the available memory, :mod:`pog.limits`) is refused before the run.
     """
     from ..compile import CompiledModel, compile_model
 
@@ -114,6 +116,10 @@ def run(problem: Problem, *, requested: str | None = None) -> Result:
         stats = dict(interrupted=True, method=method, backend=cm.backend,
                      wall_time=time.perf_counter() - wall0)
         _interrupted(problem, handler, out, stats)
+    except Budget as spent:
+        stats = dict(stopped=str(spent), method=method, backend=cm.backend,
+                     wall_time=time.perf_counter() - wall0)
+        _stopped(problem, handler, out, stats, spent.error)
     finally:
         progress.close()
     stats.update(wall_time=time.perf_counter() - wall0, method=method, backend=cm.backend)
@@ -126,8 +132,23 @@ def _result(problem: Problem, handler: EventHandler, out: Trajectory, stats: dic
     T, X, Q, W = out.arrays(problem.t0, np.concatenate([problem.x0, np.zeros(problem.npw)]),
                             handler.w)
     if problem.options.method == "fixed-trapezoidal" and problem.grid is not None:
-        T, X, Q, W = resample(T, X, Q, W, problem.grid)
+        # only the grid times reached: a run stopped early (a terminal event, a budget,
+        # Ctrl-C) has no samples after where it stopped, not its last state held
+        reached = problem.grid[problem.grid <= T[-1] * (1 + 1e-12) + 1e-300]
+        if len(reached):
+            T, X, Q, W = resample(T, X, Q, W, reached)
     return make_result(problem, T, X, Q, W, handler.records, stats, handler.jumps)
+
+
+def _stopped(problem: Problem, handler: EventHandler, out: Trajectory, stats: dict,
+             error: Exception) -> None:
+    """Raise ``error`` (a spent budget) with the samples computed so far as its
+    ``partial`` :class:`Result` (``partial.stats["stopped"]`` says why)."""
+    try:
+        error.partial = _result(problem, handler, out, stats)  # type: ignore[attr-defined]
+    except Exception:  # noqa: BLE001 - the budget error stands even without samples
+        error.partial = None  # type: ignore[attr-defined]
+    raise error from None
 
 
 def _interrupted(problem: Problem, handler: EventHandler, out: Trajectory,

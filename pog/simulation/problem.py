@@ -19,12 +19,14 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..errors import ModelError, ParameterError, SignalError
+from ..limits import format_bytes, max_output_memory
 from ..names import suggest
 from .events import Scheduled, ZeroCrossing
 from .registry import methods
 
 __all__ = ["Problem", "SolverOptions", "Signals", "METHODS", "OPTIONS", "initial_state",
-           "output_grid", "time_span", "check_options", "time_derivative", "check_physics"]
+           "output_grid", "time_span", "check_options", "time_derivative", "check_physics",
+           "output_memory", "check_output_memory"]
 
 #: the built-in integration methods of :func:`pog.simulate` (:func:`methods` adds the
 #: registered ones)
@@ -112,9 +114,12 @@ def time_span(t_span: Any) -> tuple[float, float]:
     return t0, t1
 
 
-def output_grid(t0: float, t1: float, t_eval: Any, dt_out: float | None) -> np.ndarray | None:
+def output_grid(t0: float, t1: float, t_eval: Any, dt_out: float | None,
+                check: Callable[[int, str], None] | None = None) -> np.ndarray | None:
     """The output times (s): ``t_eval`` (finite, increasing, inside ``[t0, t1]``), or every
-    ``dt_out`` from ``t0`` with ``t1`` last, or ``None`` (every solver step)."""
+    ``dt_out`` from ``t0`` with ``t1`` last, or ``None`` (every solver step). ``check(k,
+    option)`` is called with the number of samples before a grid of ``dt_out`` is made (so
+    that ``dt_out = 1e-9`` over a day is refused, not allocated)."""
     if t_eval is not None:
         if dt_out is not None:
             raise ModelError("give either t_eval or dt_out, not both", where="t_eval")
@@ -126,15 +131,47 @@ def output_grid(t0: float, t1: float, t_eval: Any, dt_out: float | None) -> np.n
             raise ModelError("t_eval has values that are not finite", where="t_eval")
         if np.any(np.diff(grid) < 0):
             raise ModelError("t_eval must be increasing", where="t_eval")
+        if check is not None:
+            check(len(grid), "t_eval")
         return grid
     if dt_out is None:
         return None
     _positive("dt_out", dt_out)
-    k = int(math.floor((t1 - t0) / dt_out + 1e-9))
+    span = (t1 - t0) / float(dt_out)
+    if check is not None:
+        check(int(min(span, 2.0**62)) + 2, "dt_out")
+    k = int(math.floor(span + 1e-9))
     grid = t0 + dt_out * np.arange(k + 1)
     if grid[-1] < t1 - 1e-12 * max(1, abs(t1)):
         grid = np.append(grid, t1)
     return grid
+
+
+def output_memory(compiled: Any, samples: int, energy: bool = True) -> tuple[int, int]:
+    """``(bytes, channels)``: the memory the samples of a run take, ``8 · samples ·
+    channels`` bytes, counting each sample's states, power integrals and discrete values as
+    the solver keeps them and the channels of the :class:`~pog.Result` made of them (states,
+    inputs, outputs, run-time values, powers ``P_*``, work ``W_*``, energies ``E_*``)."""
+    n, m = int(compiled.n), len(compiled.input_names)
+    nw, npw = len(compiled.runtime_names), len(compiled.power_names)
+    ny, ne = len(compiled.output_names), len(compiled.energy_names)
+    channels = 2 * n + m + ny + 2 * nw + (3 if energy else 1) * npw + ne + 1
+    return 8 * int(samples) * channels, channels
+
+
+def check_output_memory(compiled: Any, samples: int, option: str, energy: bool = True) -> None:
+    """Refuse a run whose samples would take more memory than ``$POG_MAX_OUTPUT_MEMORY``
+    (default: half the available memory, :mod:`pog.limits`), with the estimate
+    :func:`output_memory` and how to reduce it; ``option`` names what sets the count."""
+    need, channels = output_memory(compiled, samples, energy)
+    cap = max_output_memory()
+    if need > cap:
+        raise ModelError(f"the output would take about {format_bytes(need)} ({samples:.4g} "
+                         f"samples × {channels} channels × 8 bytes), above the limit of "
+                         f"{format_bytes(cap)}", where=option,
+                         hint="use a coarser dt_out or fewer t_eval points, a shorter span, "
+                              "energy=False or a model with fewer outputs; or raise the "
+                              "limit with POG_MAX_OUTPUT_MEMORY (bytes, e.g. 16G)")
 
 
 def initial_state(compiled: Any, x0: Any) -> np.ndarray:
@@ -368,9 +405,13 @@ class Problem:
                                                for k, f in tv.items()))
         if p is not None or const or tv:  # derive checked the model's own values
             check_physics(compiled, pv, signals.w_of(w0, t0), t0, signals.u_of(t0))
-        grid = output_grid(t0, t1, t_eval, dt_out)
+        grid = output_grid(t0, t1, t_eval, dt_out, check=lambda k, option:
+                           check_output_memory(compiled, k, option, energy))
         if options.method == "fixed-trapezoidal":
             _check_fixed_step(t0, t1, options)
+            # the fixed rule keeps every step before it samples the output grid
+            check_output_memory(compiled, int(round((t1 - t0) / options.dt)) + 1, "dt",
+                                energy)
         return cls(compiled, t0, t1, _frozen(x), _frozen(pv), _frozen(w0), signals,
                    _check_events(events), None if grid is None else _frozen(grid),
                    bool(energy), options, progress)

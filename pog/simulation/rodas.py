@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ModelError, SolverError
-from .diagnostics import BUDGET_HINT, Probe
+from .diagnostics import BUDGET_HINT, Budget, Probe
 from .events import EventHandler
 from .result import Trajectory
 
@@ -248,14 +248,18 @@ def _segment(k: _Kernel, o: _Output, t: float, t_next: float, wall0: float,
         status = k.call(t, t_next)
         t = float(k.tio[0])
         o.flush()
+        if status == -3:  # the max_steps budget: the samples so far are kept (flushed)
+            raise Budget(f"more than {pb.options.max_steps} right-hand-side evaluations",
+                         k.fail(status))
         if status < 0:
             raise k.fail(status)
         if status in (2, 3):  # the output buffer is full / a time slice is over
             progress.update(t)
             if max_wall is not None and time.perf_counter() - wall0 > max_wall:
-                raise SolverError(f"simulation stopped: wall time above {max_wall} s", time=t,
-                                  states=h.diagnose(t, k.z[:n]),
-                                  hint="raise max_wall_time, or check for a chattering event")
+                raise Budget(f"wall time above {max_wall:g} s", SolverError(
+                    f"simulation stopped: wall time above {max_wall:g} s", time=t,
+                    states=h.diagnose(t, k.z[:n]),
+                    hint="raise max_wall_time, or check for a chattering event"))
             continue
         if status == 0:
             return t, False

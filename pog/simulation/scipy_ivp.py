@@ -59,10 +59,16 @@ class _Functions:
         self.nfev += 1
         if self.nfev > self.max_steps:
             raise Budget(f"more than {self.max_steps} right-hand-side evaluations")
+        self.check_wall()
         if self.nfev % 500 == 0:
             self.progress.update(t)
-            if self.max_wall is not None and time.perf_counter() - self.wall0 > self.max_wall:
-                raise Budget(f"wall time above {self.max_wall} s")
+
+    def check_wall(self) -> None:
+        """The wall-time budget, read at every evaluation of ``f`` or ``∂f/∂z`` (a clock
+        read costs far less than either; a Newton iteration of a large model may take
+        seconds, so a check every few hundred evaluations could overrun it by minutes)."""
+        if self.max_wall is not None and time.perf_counter() - self.wall0 > self.max_wall:
+            raise Budget(f"wall time above {self.max_wall:g} s")
 
     def fun(self, t: float, z: np.ndarray) -> np.ndarray:
         self._count(t)
@@ -80,6 +86,7 @@ class _Functions:
 
     def jac(self, t: float, z: np.ndarray):
         self.njev += 1
+        self.check_wall()
         J = self.cm.jacobian(t, z[:self.n], self.h.u_of(t), self.p, self.h.w_of(t))
         if not self.npw:
             return J
@@ -158,8 +165,11 @@ class _Run:
                             events=self.events or None, t_eval=seg_eval, dense_output=False,
                             **self.kw)
         except Budget as exc:
-            raise SolverError(f"simulation stopped: {exc}", time=t,
-                              states=self.h.diagnose(t, z[:self.n]), hint=_STIFF_HINT) from None
+            self.interrupted(t, z)  # the accepted steps go into the partial result
+            tf, zf = self.steps[-1] if self.steps else (t, z)
+            raise Budget(str(exc), SolverError(
+                f"simulation stopped: {exc}", time=tf, states=self.h.diagnose(tf, zf[:self.n]),
+                hint=_STIFF_HINT)) from None
         except ModelError:
             raise
         except (ValueError, FloatingPointError, ZeroDivisionError, OverflowError,

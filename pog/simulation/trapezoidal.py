@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SolverError
-from .diagnostics import Probe
+from .diagnostics import Budget, Probe
 from .events import EventHandler
 from .result import Trajectory
 
@@ -111,7 +111,6 @@ class _FixedRun:
         h, g, npw = self.h, self.g, self.pb.npw
         T, X, Q = g.T, g.X, g.Q
         assert self.solver is not None  # the Python step runs when the kernel does not
-        max_wall = self.pb.options.max_wall_time
         while k < k_stop:
             try:
                 x1 = self.solver.step(T[k], X[:, k], h)
@@ -135,13 +134,22 @@ class _FixedRun:
                        for a, b, c in zip(g_prev, g1, h.crossings)):
                     break
                 g_prev = g1
-            if max_wall is not None and k % 1000 == 0 and \
-                    time.perf_counter() - self.wall0 > max_wall:
-                raise SolverError(f"wall time above {max_wall} s", time=float(T[k]),
-                                  hint="raise max_wall_time or dt")
+            if k % 1000 == 0:
+                self.check_wall(k)
             if k % 2000 == 0:
                 self.progress.update(T[k])
         return k
+
+    def check_wall(self, k: int) -> None:
+        """Stop (a :class:`Budget`) once the run has taken more than ``max_wall_time``;
+        ``k`` is the step reached, whose samples are kept."""
+        max_wall = self.pb.options.max_wall_time
+        if max_wall is not None and time.perf_counter() - self.wall0 > max_wall:
+            t = float(self.g.T[k])
+            raise Budget(f"wall time above {max_wall:g} s", SolverError(
+                f"simulation stopped: wall time above {max_wall:g} s", time=t,
+                states=self.probe.offending(t, self.g.X[:, k]),
+                hint="raise max_wall_time or dt"))
 
     def _power(self, t: float, x: np.ndarray) -> np.ndarray:
         return self.cm.power_point(t, x, self.h.u_of(t), self.p, self.h.w_of(t))
@@ -247,6 +255,8 @@ class _FixedRun:
                 g.W[:, k + 1:k_done + 1] = h.w[:, None]
                 self.check_finite(k, k_done)
                 k = g.reached = k_done
+                if self.use_c:
+                    self.check_wall(k)
                 if g_prev is not None:
                     if self.fire_crossings(k, g_prev):
                         g.keep(out, k)
@@ -258,7 +268,7 @@ class _FixedRun:
                         self.solver.invalidate()
                     if g_prev is not None:
                         g_prev = h.g(g.T[k], g.X[:, k])
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, Budget):
             g.W[:, k + 1:g.reached + 1] = h.w[:, None]
             g.keep(out, g.reached)
             raise

@@ -19,9 +19,11 @@ from typing import Any, Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 from ..errors import ParameterError, StudyError
+from ..limits import limit
 from .store import FIXED_COLUMNS
 
-__all__ = ["Space", "Value", "grid", "points", "samples", "case_id", "case_seed"]
+__all__ = ["Space", "Value", "grid", "points", "samples", "case_id", "case_seed",
+           "check_case_count"]
 
 #: one parameter value of a point: an SI number or a text
 Value = float | int | str
@@ -72,6 +74,18 @@ def _check_name(name: Any) -> str:
     return name
 
 
+def check_case_count(count: int, what: str, fewer: str = "fewer values per axis (or "
+                     "samples instead of a full grid)") -> None:
+    """Refuse a space of more than ``$POG_MAX_CASES`` cases (default 10⁶,
+    :mod:`pog.limits`) before it is built, with the count, how to reduce it (``fewer``)
+    and how to raise the limit."""
+    most = limit("POG_MAX_CASES")
+    if count > most:
+        raise StudyError(f"{what} has {count:,} cases, more than the limit of {most:,}",
+                         where=what, hint=f"use {fewer}; or raise the limit with "
+                                          f"POG_MAX_CASES={count}")
+
+
 def grid(axes: Mapping[str, Sequence[Any]] | None = None, **more: Sequence[Any]) -> Space:
     """The full grid (Cartesian product) of the axes, the last axis varying fastest.
 
@@ -80,12 +94,14 @@ def grid(axes: Mapping[str, Sequence[Any]] | None = None, **more: Sequence[Any])
     if not axes:
         raise StudyError("a grid needs at least one axis", hint='e.g. grid({"R": [1, 2]})')
     names = tuple(_check_name(k) for k in axes)
-    values = []
-    for k in names:
-        vs = [_value(k, v) for v in np.atleast_1d(np.asarray(axes[k], dtype=object))]
-        if not vs:
+    raw = [np.atleast_1d(np.asarray(axes[k], dtype=object)).reshape(-1) for k in names]
+    for k, vs in zip(names, raw):
+        if not len(vs):
             raise StudyError(f"grid axis {k!r} has no values", where=k)
-        values.append(vs)
+    # the product is counted, not built, before it is refused
+    check_case_count(math.prod(len(vs) for vs in raw),
+                     "the grid " + " × ".join(f"{k} ({len(vs)})" for k, vs in zip(names, raw)))
+    values = [[_value(k, v) for v in vs] for k, vs in zip(names, raw)]
     pts = tuple(dict(zip(names, combo)) for combo in itertools.product(*values))
     return Space(names, pts, "grid")
 
@@ -115,6 +131,7 @@ def samples(bounds: Mapping[str, tuple[float, float]], n: int, *, seed: int,
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise StudyError(f"number of samples must be a positive integer, got {n!r}",
                          where="n")
+    check_case_count(int(n), "the sample", "fewer samples")
     names = tuple(_check_name(k) for k in bounds)
     if not names:
         raise StudyError("samples need at least one parameter range")
