@@ -9,3 +9,88 @@ matplotlib.use("Agg")
 # the canned models next to the tests are importable as `canned`
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+# -- which documented errors the tests actually raise -----------------------------------
+#
+# Every `pytest.raises` of the session records the pog error classes of the exception it
+# caught (its class and the documented classes it derives from). At the end of a run of the
+# whole suite, every class with an entry in docs/errors.md must have been raised by some
+# test, or the session fails: a documented error that no test provokes is either dead or
+# untested. (tests/test_error_catalogue.py also reads the sources for such tests, which a
+# run of one file can check.)
+
+import collections  # noqa: E402
+import re  # noqa: E402
+
+import pytest  # noqa: E402
+
+RAISED: collections.Counter = collections.Counter()
+_real_raises = pytest.raises
+
+
+def record_raised(exc: BaseException | None) -> None:
+    """Count ``exc``'s class and the classes of ``pog.errors`` it derives from."""
+    if exc is None:
+        return
+    for cls in type(exc).__mro__:
+        if cls.__module__ == "pog.errors":
+            RAISED[cls.__name__] += 1
+
+
+class _RecordingRaises:
+    def __init__(self, ctx):
+        self.ctx = ctx
+
+    def __enter__(self):
+        self.info = self.ctx.__enter__()
+        return self.info
+
+    def __exit__(self, *exc_info):
+        swallowed = self.ctx.__exit__(*exc_info)
+        if swallowed:
+            record_raised(exc_info[1])
+        return swallowed
+
+
+def _recording_raises(expected_exception, *args, **kwargs):
+    if args:  # the form pytest.raises(Error, func, *args)
+        info = _real_raises(expected_exception, *args, **kwargs)
+        record_raised(info.value)
+        return info
+    return _RecordingRaises(_real_raises(expected_exception, **kwargs))
+
+
+pytest.raises = _recording_raises
+
+
+def documented_errors() -> list[str]:
+    text = (pathlib.Path(__file__).resolve().parent.parent / "docs" / "errors.md") \
+        .read_text(encoding="utf-8")
+    return re.findall(r"^## `?([A-Za-z_][A-Za-z0-9_]*)`?\s*$", text, re.M)
+
+
+def never_raised(raised: collections.Counter) -> list[str]:
+    """The documented error classes that no test raised."""
+    return sorted(set(documented_errors()) - {k for k, v in raised.items() if v})
+
+
+def _whole_suite(session) -> bool:
+    tests = pathlib.Path(__file__).resolve().parent
+    args = [pathlib.Path(str(a).split("::")[0]).resolve() for a in session.config.args]
+    opt = session.config.option
+    return (not opt.keyword and not opt.collectonly and not getattr(opt, "deselect", None)
+            and not getattr(opt, "ignore", None) and not getattr(opt, "ignore_glob", None)
+            and not session.shouldstop and not session.shouldfail
+            and all(a in (tests, tests.parent) for a in args))
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if exitstatus != 0 or not _whole_suite(session):
+        return
+    missing = never_raised(RAISED)
+    if missing:
+        session.config.get_terminal_writer().line(
+            f"docs/errors.md documents errors no test raised (pytest.raises): {missing}",
+            red=True)
+        session.exitstatus = 1

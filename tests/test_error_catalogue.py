@@ -11,6 +11,8 @@ from __future__ import annotations
 import pathlib
 import re
 
+import pytest
+
 import pog
 import pog.errors
 
@@ -70,3 +72,27 @@ def _scan(text: str) -> set[str]:
                          r"((?:(?:pog(?:\.errors)?\.)?[A-Z][A-Za-z]*Error\s*,\s*)*"
                          r"(?:pog(?:\.errors)?\.)?[A-Z][A-Za-z]*Error)")
     return {n.rsplit(".", 1)[-1] for g in pattern.findall(text) for n in re.split(r"\s*,\s*", g)}
+
+
+def test_a_raised_error_is_recorded_for_the_session_check():
+    """The session check (conftest.py) counts what pytest.raises caught, by its documented
+    classes: a documented class nobody raised is reported, and fails a whole-suite run."""
+    import conftest
+
+    before = conftest.RAISED["GeometryError"]
+    with pytest.raises(pog.GeometryError):
+        raise pog.GeometryError("a planet's axis distance")
+    assert conftest.RAISED["GeometryError"] == before + 1
+    assert conftest.RAISED["ModelError"] >= 1  # its base class, documented too
+    assert "GeometryError" not in conftest.never_raised(conftest.RAISED)
+    assert conftest.never_raised({}) == sorted(set(documented()))
+
+
+def test_a_named_but_unraised_error_is_not_enough_for_the_session_check():
+    import conftest
+
+    before = dict(conftest.RAISED)
+    with pytest.raises(ValueError):
+        pog.StudyError("constructed, never raised")
+        raise ValueError("another error")
+    assert dict(conftest.RAISED) == before
