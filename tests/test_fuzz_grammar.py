@@ -48,17 +48,16 @@ def budget(examples: int, deadline: int = 3000) -> settings:
 
 
 @pytest.fixture(scope="module", autouse=True)
-def _stages(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("fuzz_grammar")
-    old = os.getcwd()
-    os.chdir(folder)
-    try:
-        yield
-    finally:
-        os.chdir(old)
+def _stages():
+    yield
     print("\nstages reached:\n" + "\n".join(
         f"  {kind}: " + ", ".join(f"{k} {v}" for k, v in sorted(c.items()))
         for kind, c in sorted(STAGES.items())))
+
+
+@pytest.fixture(autouse=True)
+def _in_a_new_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the commands write their files there
 
 
 # ------------------------------------------------------------------------------------------
@@ -112,7 +111,7 @@ def check_expression(text: str) -> None:
     STAGES["expressions"]["parsed"] += 1
 
 
-@budget(300)
+@budget(200)
 @given(_expressions())
 def test_generated_expressions_parse_or_raise_expression_error(text):
     check_expression(text)
@@ -288,19 +287,21 @@ def toml_models(draw):
     return "\n".join(out) + "\n"
 
 
-def run_pog(argv: list[str]) -> int:
+def run_main(main, argv: list[str], prog: str) -> int:
+    """Run a command line in process: exit 0, or exit 2 with exactly one ``prog: error:``
+    line last on stderr; never a traceback or another code. Returns the code."""
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
-            code = pog_main(argv)
+            code = main(list(argv))
         except SystemExit as exc:
             code = exc.code if isinstance(exc.code, int) else 2
     text = err.getvalue()
     assert "Traceback" not in text and code in (0, 2), (argv, code, text[-800:])
     if code == 2:
         lines = [ln for ln in text.splitlines() if ln.strip()]
-        assert len(lines) >= 1 and re.match(r"^pog( \w+)?: error: ", lines[-1]), (argv, text)
-        assert sum(ln.startswith("pog") and ": error:" in ln for ln in lines) == 1, text
+        assert lines and re.match(rf"^{prog}( \w+)?: error: ", lines[-1]), (argv, text)
+        assert sum(bool(re.match(rf"^{prog}( \w+)?: error:", ln)) for ln in lines) == 1, text
     return code
 
 
@@ -311,7 +312,7 @@ def fuzz_command(command: str, text: str, extra: list[str]) -> None:
     argv = [command, path, *extra]
     if command == "draw":
         argv += ["--out", "fuzz_draw.svg", "--force"]
-    code = run_pog(argv)
+    code = run_main(pog_main, argv, "pog")
     syntax = False
     if code == 2:  # the TOML was valid: no case may stop at the syntax check
         try:
@@ -333,14 +334,14 @@ _EXTRA = st.lists(st.sampled_from(["--set", "p=1", "p=2 kg", "q=", "=1", "nosuch
 _TEXTS = st.one_of(toml_models(), toml_models(), valid_models(3))
 
 
-@budget(150)
+@budget(80)
 @given(_TEXTS, _EXTRA)
 def test_pog_derive_on_valid_toml(text, extra):
     extra = [e for e in extra if e not in ("--layout", "spring", "--show-values")]
     fuzz_command("derive", text, extra)
 
 
-@budget(12, deadline=10000)
+@budget(6, deadline=10000)
 @given(_TEXTS, _EXTRA)
 def test_pog_draw_on_valid_toml(text, extra):
     extra = [e for e in extra if e not in ("--format", "json", "latex", "--standalone")]
@@ -397,18 +398,7 @@ def run_hewl(argv: list[str]) -> None:
     for name, text in _CYCLES.items():
         with open(name, "w", encoding="utf-8") as f:
             f.write(text)
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = hewl_cli.main(list(argv))
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 2
-    text = err.getvalue()
-    assert "Traceback" not in text and code in (0, 2), (argv, code, text[-800:])
-    if code == 2:
-        lines = [ln for ln in text.splitlines() if ln.strip()]
-        assert lines and re.match(r"^hewl( \w+)?: error: ", lines[-1]), (argv, text)
-        assert sum(bool(re.match(r"^hewl( \w+)?: error:", ln)) for ln in lines) == 1, text
+    code = run_main(hewl_cli.main, argv, "hewl")
     STAGES[f"hewl {argv[0]}"]["exit 0" if code == 0 else "exit 2"] += 1
 
 

@@ -24,6 +24,22 @@ from pog.study import grid, samples
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
+def load_in_subprocess(*paths: pathlib.Path, timeout: float = 60) -> str:
+    """What loading each model file prints in a fresh interpreter: its ModelFileError (a
+    hang or a crash fails the test)."""
+    done = python(f"""
+        import pog
+        from pog.io import load_model
+        for path in {[str(p) for p in paths]!r}:
+            try:
+                load_model(path)
+            except pog.ModelFileError as exc:
+                print(exc)
+        """, timeout=timeout)
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
 def python(code: str, *, timeout: float = 120, env: dict | None = None,
            cwd: pathlib.Path | None = None) -> subprocess.CompletedProcess:
     """Run ``code`` in a fresh interpreter (this checkout first on the path)."""
@@ -183,18 +199,9 @@ def test_includes_doubling_fifteen_deep_are_refused_naming_the_chain(tmp_path):
     for i in range(1, 16):
         (tmp_path / f"m{i}.toml").write_text(f'[include.a]\nfile = "m{i - 1}.toml"\n'
                                              f'[include.b]\nfile = "m{i - 1}.toml"\n')
-    done = python(f"""
-        import pog
-        from pog.io import load_model
-        try:
-            load_model({str(tmp_path / "m15.toml")!r})
-        except pog.ModelFileError as exc:
-            print(exc)
-        """, timeout=120)
-    assert done.returncode == 0, done.stderr
-    assert "more than 1000 included files" in done.stdout
-    assert "include chain " in done.stdout and "m15.toml → m14.toml" in done.stdout
-    assert "POG_MAX_INCLUDES" in done.stdout
+    out = load_in_subprocess(tmp_path / "m15.toml", timeout=120)
+    assert "more than 1000 included files" in out
+    assert "include chain m15.toml → m14.toml" in out and "POG_MAX_INCLUDES" in out
 
 
 def test_include_depth_is_limited(tmp_path, monkeypatch):
@@ -214,16 +221,8 @@ def test_an_include_of_a_device_is_refused_unread(tmp_path, device):
     if not os.path.exists(device):
         pytest.skip(f"no {device}")
     (tmp_path / "m.toml").write_text(f'[include.z]\nfile = "{device}"\n')
-    done = python(f"""
-        import pog
-        from pog.io import load_model
-        try:
-            load_model({str(tmp_path / "m.toml")!r})
-        except pog.ModelFileError as exc:
-            print(exc)
-        """, timeout=60)
-    assert done.returncode == 0, done.stderr
-    assert f"m.toml:2:1: include 'z': '{device}' is a device, not a regular file" in done.stdout
+    out = load_in_subprocess(tmp_path / "m.toml")
+    assert f"m.toml:2:1: include 'z': '{device}' is a device, not a regular file" in out
 
 
 def test_an_include_of_a_pipe_or_folder_is_refused(tmp_path):
@@ -232,18 +231,9 @@ def test_an_include_of_a_pipe_or_folder_is_refused(tmp_path):
     (tmp_path / "sub").mkdir()
     (tmp_path / "p.toml").write_text('[include.z]\nfile = "pipe"\n')
     (tmp_path / "d.toml").write_text('[include.z]\nfile = "sub"\n')
-    done = python(f"""
-        import pog
-        from pog.io import load_model
-        for f in ("p.toml", "d.toml"):
-            try:
-                load_model({str(tmp_path)!r} + "/" + f)
-            except pog.ModelFileError as exc:
-                print(exc)
-        """, timeout=60)
-    assert done.returncode == 0, done.stderr
-    assert "'pipe' is a pipe or socket, not a regular file" in done.stdout
-    assert "'sub' is a folder, not a regular file" in done.stdout
+    out = load_in_subprocess(tmp_path / "p.toml", tmp_path / "d.toml")
+    assert "'pipe' is a pipe or socket, not a regular file" in out
+    assert "'sub' is a folder, not a regular file" in out
 
 
 def test_model_files_over_the_size_limit_are_refused(tmp_path, monkeypatch):
