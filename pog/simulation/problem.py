@@ -424,6 +424,7 @@ class Problem:
         if options.method == "fixed-trapezoidal":
             _check_fixed_step(t0, t1, options)
             # the fixed rule keeps every step before it samples the output grid
+            assert options.dt is not None  # SolverOptions saw to it
             check_output_memory(compiled, int(round((t1 - t0) / options.dt)) + 1, "dt",
                                 energy)
         return cls(compiled, t0, t1, _frozen(x), _frozen(pv), _frozen(w0), signals,
