@@ -249,7 +249,7 @@ def test_report_ends_with_its_provenance(tmp_path):
     files = write_report(tmp_path / "rep")
     md = (tmp_path / "rep" / "report.md").read_text()
     tex = (tmp_path / "rep" / "report.tex").read_text()
-    assert {f.name for f in files} == {"report.tex", "report.md"}
+    assert {f.name for f in files} == {"report.tex", "report.md", "plant.png", "planetary.png"}
     tail = md.split("## Provenance", 1)[1]
     assert f"pog {pog.__version__}" in tail and "numpy" in tail
     rec = json.loads(tex.split(r"\section*{Provenance}", 1)[1]

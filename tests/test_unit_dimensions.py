@@ -334,7 +334,10 @@ def test_latex_symbol_table_with_the_new_units():
     g.add(pog.EffortSource("V", input="V_in"), pog.Inductor("L", "eta*q", state="I"))
     g.connect("V", "L")
     rows = [row for row in to_latex(pog.derive(g)).splitlines() if " & in L & " in row]
-    assert rows == [r"$\eta$ & in L & $92\,\mathrm{\%}$ \\", r"$q$ & in L & $7.2\,\mathrm{C}$ \\"]
+    # symbol & meaning & SI unit & value: a percentage is written as given, with \%; a charge
+    # in mAh is restated in coulombs
+    assert rows == [r"$\eta$ & in L & --- & $92\,\mathrm{\%}$ \\",
+                    r"$q$ & in L & $\mathrm{C}$ & $7.2$ \\"]
 
 
 def test_gear_set_parameters_are_checked_too():
