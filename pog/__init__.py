@@ -10,7 +10,7 @@ from .errors import __all__ as _errors_all
 from .expr import TIME, parse_expression
 from .graph import (EFFORT, FLOW, Capacitor, Connection, CoulombFriction, Damper,
                     EffortSource, FlowSource, Graph, Gyrator, Inductor, Inertia, Mass,
-                    NonlinearStatic, Node, Parameter, Port, QuadraticDrag, Resistor, Section,
+                    NonlinearStatic, Node, Parameter, Port, QuadraticDrag, Resistor, Conductor, Section,
                     Source, Spring, Static, Storage, Transformer, symbol_for)
 from .io import example_path, examples, load_model, loads_model
 from .symbolic import Model, PassivityReport, PowerBalance, StateSlot, derive
@@ -32,7 +32,7 @@ __version__ = "0.1.0"
 __all__ = [
     "Graph", "Node", "Section", "Parameter",
     "Storage", "Inertia", "Mass", "Inductor", "Capacitor", "Spring",
-    "Static", "Damper", "Resistor", "NonlinearStatic", "CoulombFriction", "QuadraticDrag",
+    "Static", "Damper", "Resistor", "Conductor", "NonlinearStatic", "CoulombFriction", "QuadraticDrag",
     "Connection", "Transformer", "Gyrator",
     "Source", "EffortSource", "FlowSource", "Port", "FLOW", "EFFORT", "symbol_for",
     "load_model", "loads_model", "examples", "example_path",

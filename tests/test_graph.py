@@ -59,12 +59,107 @@ def test_doubly_connected_section():
         g.connect("J", "J")
 
 
-def test_source_takes_one_section():
+def _matrices(m):
+    return [sp.Matrix(getattr(m, k)) for k in "LABCD"]
+
+
+def test_source_on_two_sections_is_a_unit_junction():
+    """A source may drive several sections: the model equals the one with a unit
+    transformer between the source and those sections (the idiom it replaces), and the
+    source's conjugate output is the sum of what both send back."""
+    def quarter_car(unit_branch: bool):
+        g = pog.Graph("tyre")
+        g.add(pog.FlowSource("road", input="v_r"), pog.Mass("mu", "m_u", state="v_u"),
+              pog.Spring("Kt", "k_t", state="F_t"), pog.Damper("ct", "c_t"))
+        if unit_branch:
+            g.add(pog.Transformer("one", 1))
+            g.connect("road", "one")
+            g.parallel("one", "mu", "Kt", "ct")
+        else:
+            g.parallel("road", "mu", "Kt", "ct")
+        return pog.derive(g)
+
+    direct, idiom = quarter_car(False), quarter_car(True)
+    assert _matrices(direct) == _matrices(idiom)
+    v_u, F_t, v_r, c_t = sp.symbols("v_u F_t v_r c_t")
+    y = sp.Matrix(direct.C) * sp.Matrix([v_u, F_t]) + sp.Matrix(direct.D) * sp.Matrix([v_r])
+    assert sp.expand(y[0] - (F_t + c_t * (v_r - v_u))) == 0   # tyre force: spring + damper
+    assert direct.power_balance().residual() == 0
+
+
+def test_effort_source_on_two_stores_supplies_both():
     g = pog.Graph()
-    g.add(pog.EffortSource("T"), pog.Inertia("J1", "J_1"), pog.Inertia("J2", "J_2"))
-    g.connect("T", "J1")
-    with pytest.raises(pog.DoubleConnectionError, match="source 'T' already has its section"):
-        g.connect("T", "J2")
+    g.add(pog.EffortSource("V", input="V_in"), pog.Inductor("L1", "L_1", state="I_1"),
+          pog.Inductor("L2", "L_2", state="I_2"))
+    g.connect("V", "L1")
+    g.connect("V", "L2")
+    m = pog.derive(g)
+    I_1, I_2, V_in = sp.symbols("I_1 I_2 V_in")
+    assert sp.Matrix(m.B) == sp.Matrix([[1], [1]])
+    assert m.supply["V"] == V_in * I_1 + V_in * I_2
+
+
+def test_flow_source_on_two_sections_still_checks_kinds():
+    g = pog.Graph()
+    g.add(pog.FlowSource("v", input="v_in"), pog.Spring("K", "k", state="F"),
+          pog.Mass("M", "m", state="w"))
+    g.connect("v", "K")
+    g.connect("v", "M")            # a velocity imposed on a mass: dependent
+    with pytest.raises(pog.DependentStatesError, match="'v' and storage 'M'"):
+        pog.derive(g)
+
+
+def test_port_takes_one_section():
+    g = pog.Graph()
+    g.add(pog.Port("p"), pog.Inertia("J1", "J_1"), pog.Inertia("J2", "J_2"))
+    g.connect("p", "J1")
+    with pytest.raises(pog.DoubleConnectionError, match="port 'p' already has its section"):
+        g.connect("p", "J2")
+
+
+def test_parallel_is_a_kelvin_voigt_element():
+    g = pog.Graph()
+    g.add(pog.EffortSource("F", input="F_in"), pog.Mass("M", "m", state="v"))
+    g.connect("F", "M")
+    g.add(pog.Mass("M2", "m_2", state="v_2"))
+    sections = g.parallel("M", "M2", pog.Spring("K", "k", state="F_K"), pog.Damper("d", "d"))
+    assert [(s.src, s.dst) for s in sections] == [("M", "K"), ("K", "M2"), ("M", "d"),
+                                                  ("d", "M2")]
+    m = pog.derive(g)
+    v, v_2, F_K, k, d = sp.symbols("v v_2 F_K k d")
+    assert m.states == (v, v_2, F_K)
+    assert sp.Matrix(m.L) == sp.diag(sp.Symbol("m"), sp.Symbol("m_2"), 1 / k)
+    # the spring's skew pair and the damper's −d g gᵀ on the relative velocity v − v_2
+    assert sp.Matrix(m.A) == sp.Matrix([[-d, d, -1], [d, -d, 1], [1, -1, 0]])
+    with pytest.raises(pog.ModelError, match="at least one block"):
+        g.parallel("M", "M2")
+
+
+def test_conductor_reads_as_a_conductance():
+    """Conductor(G) across a capacitor is the same model as Resistor("1/R") there."""
+    def rc(load):
+        g = pog.Graph("rc")
+        g.add(pog.EffortSource("I", input="I_in"), pog.Inductor("L", "L_s", state="I_L"),
+              pog.Capacitor("C", "C_1", state="V_C"), load)
+        g.chain("I", "L", "C", "load")
+        return pog.derive(g)
+
+    conductor = rc(pog.Conductor("load", "1/R_load"))
+    resistor = rc(pog.Resistor("load", "1/R_load"))
+    assert _matrices(conductor) == _matrices(resistor)
+    V_C, R_load = sp.symbols("V_C R_load")
+    assert conductor.dissipation["load"] == V_C**2 / R_load
+
+
+def test_conductor_between_currents_is_refused():
+    g = pog.Graph()
+    g.add(pog.EffortSource("V", input="V_in"), pog.Inductor("L", "L_s", state="I"),
+          pog.Conductor("G", "G_1"))
+    g.chain("V", "L", "G")
+    with pytest.raises(pog.CoefficientError,
+                       match="conductor 'G' receives a flow .*acts on an effort") as err:
+        pog.derive(g)
+    assert err.value.where == "G" and "Resistor(name, R)" in err.value.hint
 
 
 def test_open_port_at_derivation():

@@ -8,13 +8,13 @@ before any algebra, and :mod:`pog.graph.registry` the node types a model file ma
 from .registry import NODE_TYPES, NodeFileType
 from .nodes import (EFFORT, FLOW, Capacitor, Connection, CoulombFriction, Damper, EffortSource,
                     FlowSource, Gyrator, Inductor, Inertia, Mass, Node, NonlinearStatic, Port,
-                    QuadraticDrag, Resistor, Source, Spring, Static, Storage, Transformer)
+                    QuadraticDrag, Conductor, Resistor, Source, Spring, Static, Storage, Transformer)
 from .graph import Graph, Parameter, Section, symbol_for
 
 __all__ = [
     "Graph", "Node", "Section", "Parameter",
     "Storage", "Inertia", "Mass", "Inductor", "Capacitor", "Spring",
-    "Static", "Damper", "Resistor", "NonlinearStatic", "CoulombFriction", "QuadraticDrag",
+    "Static", "Damper", "Resistor", "Conductor", "NonlinearStatic", "CoulombFriction", "QuadraticDrag",
     "Connection", "Transformer", "Gyrator",
     "Source", "EffortSource", "FlowSource", "Port",
     "FLOW", "EFFORT", "symbol_for", "NODE_TYPES", "NodeFileType",

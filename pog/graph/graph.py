@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING, Any, Iterable, Iterator, Mapping, cast
 import networkx as nx
 import sympy as sp
 
-from ..errors import (AlgebraicLoopError, DanglingSectionError, DependentStatesError,
-                      DimensionError, DoubleConnectionError, DuplicateNameError, ModelError,
+from ..errors import (AlgebraicLoopError, CoefficientError, DanglingSectionError,
+                      DependentStatesError, DimensionError, DoubleConnectionError, DuplicateNameError, ModelError,
                       OpenPortError, OrientationError, ParameterError)
 from ..expr import TIME, parse_expression
 from ..names import SCOPE, check_name, suggest
@@ -198,7 +198,8 @@ class Graph:
                 raise DoubleConnectionError(
                     f"{block.role} {end!r} already has its section; it takes exactly "
                     f"{block.max_sections}", where=end,
-                    hint="a source or port drives one section; branch through a block")
+                    hint="a port is one open section, joined to one other port; "
+                         "branch inside the graph (several sections may leave a block)")
         section = Section(sname, a, b)
         self.nx.add_edge(a, b, section=section)
         self._section_names.add(sname)
@@ -207,6 +208,25 @@ class Graph:
     def chain(self, *names: str | Node) -> list[Section]:
         """Connect ``names[0] → names[1] → …`` (each pair a section)."""
         return [self.connect(a, b) for a, b in zip(names, names[1:])]
+
+    def parallel(self, a: str | Node, b: str | Node, *blocks: Node | str) -> list[Section]:
+        """Put ``blocks`` in parallel between ``a`` and ``b``: ``a → block → b`` for each
+        (blocks not yet in the graph are added). Each block then receives the relative
+        variable of ``a`` and ``b``, and ``a`` and ``b`` receive the sum of what the blocks
+        send: a spring and a damper so placed are a Kelvin–Voigt element, whose force is
+        ``F = F_K + d (v_a − v_b)`` with ``K⁻¹ Ḟ_K = v_a − v_b``.
+
+        ``a`` may be a source (a tyre between a road-velocity input and the wheel)."""
+        if len(blocks) < 1:
+            raise ModelError("parallel() needs at least one block between its two ends",
+                             hint="e.g. g.parallel('road', 'wheel', pog.Spring('K', 'k_t'), "
+                                  "pog.Damper('d', 'c_t'))")
+        sections: list[Section] = []
+        for block in blocks:
+            if isinstance(block, Node) and block.name not in self.nx:
+                self.add(block)
+            sections.extend(self.chain(a, block, b))
+        return sections
 
     def output(self, name: str, expression: Any) -> None:
         """Add an output ``y = expression`` (in states, inputs and parameters)."""
@@ -448,6 +468,19 @@ class Graph:
                              "other kind, or drive it through a static block")
                 if block.role == "static":
                     seen_kinds.setdefault(k, other)
+            receives = getattr(block, "receives", None)
+            if block.role == "static" and receives and len(seen_kinds) == 1 \
+                    and receives not in seen_kinds:
+                got = next(iter(seen_kinds))
+                article = {FLOW: "a flow", EFFORT: "an effort"}
+                raise CoefficientError(
+                    f"{type(block).__name__.lower()} {block.name!r} receives {article[got]} "
+                    f"(from {seen_kinds[got]!r}), but its coefficient acts on "
+                    f"{article[receives]}",
+                    where=block.name,
+                    hint="a Conductor (G, S) sits between voltages (across a capacitor); "
+                         "between currents (in series with an inductor) use "
+                         "Resistor(name, R)")
             if block.role == "static" and len(seen_kinds) > 1:
                 raise DependentStatesError(
                     f"static block {block.name!r} receives both a flow (from "

@@ -37,7 +37,7 @@ from .registry import NodeFileType, register_node_type
 __all__ = [
     "Node",
     "Storage", "Inertia", "Mass", "Inductor", "Capacitor", "Spring",
-    "Static", "Damper", "Resistor", "NonlinearStatic", "CoulombFriction", "QuadraticDrag",
+    "Static", "Damper", "Resistor", "Conductor", "NonlinearStatic", "CoulombFriction", "QuadraticDrag",
     "Connection", "Transformer", "Gyrator",
     "Source", "EffortSource", "FlowSource", "Port",
     "FLOW", "EFFORT",
@@ -375,11 +375,35 @@ class Damper(Static):
 
 
 class Resistor(Static):
-    """Electric resistance (Ω) next to a current state, or conductance (S) between voltages."""
+    """Electric resistance (Ω) next to a current state, or conductance (S) between voltages.
+
+    The coefficient is ``β`` as it acts: a resistance ``R`` (``v = R i``) where the block
+    receives currents, a conductance (``i = β v``) where it receives voltages. Across a
+    capacitor write a :class:`Conductor` instead, so that the coefficient reads as what it is.
+    """
 
     type_name = "resistor"
     model_file = NodeFileType(coefficient=("coefficient", "R"), keys=("dim",),
                               required=("coefficient",), doc="resistance (or conductance) R")
+
+
+class Conductor(Static):
+    """Electric conductance ``G`` (S) between voltages: it receives a voltage ``v`` (the
+    difference of the voltages on its sections, e.g. across a capacitor) and sends the
+    current ``i = G v``; dissipated power ``G v²`` (W). A resistance ``R`` across a capacitor
+    is ``Conductor(name, "1/R")``.
+
+    It is the same static block as ``Resistor(name, G)`` there; unlike a resistor it refuses
+    to sit between currents, where its coefficient would act as a resistance (the graph's
+    validation raises :class:`~pog.errors.CoefficientError`).
+    """
+
+    type_name = "conductor"
+    model_file = NodeFileType(coefficient=("coefficient", "G"), keys=("dim",),
+                              required=("coefficient",),
+                              doc="conductance G (S) between voltages: i = G v")
+    #: the kind of the power variables it must receive
+    receives = EFFORT
 
 
 class NonlinearStatic(Node):
@@ -521,15 +545,21 @@ class Gyrator(Connection):
 
 
 class Source(Node):
-    """Power source: an input ``u`` of the given ``kind`` on its one section.
+    """Power source: an input ``u`` of the given ``kind`` on its sections.
 
     Its power-conjugate output ``y`` is defined so that ``uᵀ y`` is the power the source
-    delivers into the graph (``y = Bᵀ x + D u``).
+    delivers into the graph (``y = Bᵀ x + D u``). A source on several sections imposes ``u``
+    on each of them (a flow source driving a spring and a damper in parallel, a voltage
+    source feeding two branches) and ``y`` is the signed sum of what they send back, so
+    ``uᵀ y`` is the total power through them: the model of a unit connection block between
+    the source and those sections.
     """
 
     role = "source"
     type_name = "source"
-    max_sections = 1
+    # a source may drive several sections: its variable is common to all of them and its
+    # conjugate output is their (signed) sum, as at a connection block's port
+    max_sections = None
 
     def __init__(self, name: str, *, kind: str, input: str | Sequence[str] | None = None,
                  dim: int | None = None, description: str = ""):
