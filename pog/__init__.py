@@ -20,7 +20,8 @@ from .compile import CompiledModel, compile_model
 from .blocks import (PI, ClosedLoop, Constant, Expression, FirstOrderLag, Gain, Hysteresis,
                      Lookup1D, Lookup2D, RateLimiter, Saturation, ScheduledSwitch, StateMachine,
                      Sum, TimeTable)
-from .export import model_from_json, to_control, to_json, to_latex, to_scipy, to_text
+from .export import (model_from_json, numeric_matrices, to_control, to_json, to_latex,
+                     to_scipy, to_text)
 from .units import parse_quantity, to_si, unit_factor
 from .simulation import (BatchResult, EnergyBalance, Problem, Result, Scheduled, SolverOptions,
                          ZeroCrossing, simulate, simulate_batch)
@@ -44,6 +45,7 @@ __all__ = [
     "Lookup1D", "Lookup2D", "TimeTable", "Hysteresis", "StateMachine", "ScheduledSwitch",
     "Constant", "Expression",
     "to_latex", "to_json", "to_text", "to_scipy", "to_control", "model_from_json",
+    "numeric_matrices",
     "parse_quantity", "to_si", "unit_factor",
     "simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled",
     "simulate_batch", "BatchResult", "Problem", "SolverOptions",

@@ -385,6 +385,28 @@ def test_model_delegates(dc):
     assert np.array_equal(dc.to_scipy().A, to_scipy(dc).A)
 
 
+def test_numeric_matrices_equal_the_lambdified_symbolic_ones(planetary):
+    """Model.numeric(values) is the symbolic L, A, B, C, D with the values put in: compared
+    with sympy.lambdify of the same matrices, entry by entry."""
+    values = {name: 0.1 + 0.05 * k for k, name in enumerate(sorted(planetary.parameters))
+              if not planetary.parameters[name].time_varying}
+    num = planetary.numeric(values)
+    assert isinstance(num, tuple) and len(num) == 5
+    L, A, B, C, D = num
+    syms = [sp.Symbol(k.replace(".", "__")) for k in values]
+    for name, got in zip("LABCD", num):
+        f = sp.lambdify(syms, sp.Matrix(getattr(planetary, name)), "numpy")
+        want = np.asarray(f(*values.values()), dtype=float)
+        assert got.shape == want.shape and np.allclose(got, want, rtol=1e-12, atol=0), name
+        assert np.array_equal(getattr(num, name), got)
+    assert np.array_equal(pog.numeric_matrices(planetary, values).A, A)
+    g = pog.Graph("symbolic")
+    g.add(pog.EffortSource("T", input="T_1"), pog.Inertia("J", "J_1", state="w"))
+    g.connect("T", "J")
+    with pytest.raises(pog.ParameterError, match="without a value: J_1"):
+        pog.derive(g).numeric()        # J_1 has no value
+
+
 # -- LaTeX ----------------------------------------------------------------------------------
 
 # base LaTeX only: what the snippet may use inside a plain article without any package

@@ -13,8 +13,9 @@ All of them read the symbolic layer (:class:`pog.Model`) only.
 
 from .jsonfmt import model_from_json, to_json
 from .latex import to_latex
-from .lti import OptionalDependencyError, to_control, to_scipy
+from .lti import NumericMatrices, OptionalDependencyError, numeric_matrices, to_control, to_scipy
 from .text import to_text
 
 __all__ = ["to_latex", "to_json", "to_text", "to_scipy", "to_control", "model_from_json",
+           "numeric_matrices", "NumericMatrices",
            "OptionalDependencyError"]

@@ -10,7 +10,7 @@ unless ``nonlinear="drop"``; a time-varying model is frozen at time ``t``.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping, NamedTuple
 
 import numpy as np
 import sympy as sp
@@ -24,7 +24,8 @@ if TYPE_CHECKING:
     import control
     import scipy.signal
 
-__all__ = ["to_scipy", "to_control", "numeric_matrices", "OptionalDependencyError"]
+__all__ = ["to_scipy", "to_control", "numeric_matrices", "NumericMatrices",
+           "OptionalDependencyError"]
 
 _MODES = ("error", "drop")
 
@@ -101,9 +102,21 @@ def _to_array(M: sp.MatrixBase, subs: Mapping[sp.Basic, Any], label: str,
     return out
 
 
+class NumericMatrices(NamedTuple):
+    """The numeric POG matrices of ``L ẋ = A x + B u``, ``y = C x + D u`` (float arrays,
+    SI): ``L`` (n×n), ``A`` (n×n), ``B`` (n×m), ``C`` (p×n), ``D`` (p×m)."""
+
+    L: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+
 def numeric_matrices(model: Model, values: Mapping[str, float] | None = None, *,
-                     t: float = 0.0, nonlinear: str = "error") -> tuple[np.ndarray, ...]:
-    """``(L, A, B, C, D)`` as numpy arrays with numeric parameter values, at time ``t``.
+                     t: float = 0.0, nonlinear: str = "error") -> NumericMatrices:
+    """``(L, A, B, C, D)`` as numpy arrays with numeric parameter values, at time ``t``
+    (:meth:`pog.Model.numeric`).
 
     Time-varying parameters ``f(t)`` take their value from ``values`` (by name) and are
     held there: their time derivatives count as zero. See :func:`to_scipy` for the rest.
@@ -127,9 +140,9 @@ def numeric_matrices(model: Model, values: Mapping[str, float] | None = None, *,
     # a time-varying parameter held at its value has no time derivative
     subs.update({d: sp.Integer(0) for d in derivatives if isinstance(d.expr, AppliedUndef)})
     subs[TIME] = sp.Float(float(t))
-    return tuple(_to_array(M, subs, label, model) for label, M in
-                 (("L", model.L), ("A", model.A), ("B", model.B), ("C", model.C),
-                  ("D", model.D)))
+    return NumericMatrices(*(_to_array(M, subs, label, model) for label, M in
+                             (("L", model.L), ("A", model.A), ("B", model.B),
+                              ("C", model.C), ("D", model.D))))
 
 
 def to_scipy(model: Model, values: Mapping[str, float] | None = None, *, t: float = 0.0,

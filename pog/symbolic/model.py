@@ -23,6 +23,8 @@ from ..names import suggest
 if TYPE_CHECKING:
     import scipy.signal
 
+    from ..export.lti import NumericMatrices
+
 __all__ = ["Model", "StateSlot", "PowerBalance", "PassivityReport"]
 
 #: a model class, so that a copying method returns the class it was called on
@@ -347,6 +349,15 @@ class Model:
         :func:`pog.export.lti.to_scipy`."""
         from ..export.lti import to_scipy
         return to_scipy(self, values, t=t, **options)
+
+    def numeric(self, values: Mapping[str, float] | None = None, *, t: float = 0.0,
+                nonlinear: str = "error") -> NumericMatrices:
+        """``(L, A, B, C, D)`` as numpy arrays with the parameter values (SI) of the model,
+        overridden by ``values``, at time ``t`` (a named tuple: ``num.A`` or ``L, A, B, C, D
+        = model.numeric()``); see :func:`pog.export.lti.numeric_matrices`. ``L`` is not
+        inverted: ``L ẋ = A x + B u``, ``y = C x + D u``."""
+        from ..export.lti import numeric_matrices
+        return numeric_matrices(self, values, t=t, nonlinear=nonlinear)
 
     def __repr__(self) -> str:
         return (f"Model({self.name!r}, {self.n_states} states, {len(self.inputs)} inputs, "
