@@ -227,3 +227,31 @@ def test_a_batched_study_on_dask_gives_the_same_table(msd, tmp_path):
         on_dask = Study(ModelCase(msd, (0.0, 2.0), {"v_end": "final:v"}, batch=4, **kw),
                         space).run(tmp_path / "dask.csv", client=client)
     assert len(on_dask.failed) == 1 and on_dask.table() == ref.table()
+
+
+def test_a_time_expression_compiled_in_makes_a_time_varying_model_batchable(cache):
+    """M(t) as a Python function needs Python during the run (refused); compiled in as an
+    expression of t the same model batches, and each case equals its simulate run."""
+    g = pog.Graph("tv_msd")
+    g.parameter("M", time_varying=True)
+    g.parameter("b", 0.4)
+    g.parameter("a", 0.5)
+    g.add(pog.EffortSource("F", input="F_in"), pog.Mass("m", "M", state="v"),
+          pog.Damper("d", "b"))
+    g.connect("F", "m")
+    g.connect("m", "d")
+    model = pog.derive(g)
+    plain = pog.compile_model(model, backend="c", cache_dir=cache)
+    if plain.backend != "c":
+        pytest.skip("no C compiler")
+    with pytest.raises(pog.BatchError, match="compile_time_functions"):
+        pog.simulate_batch(plain, (0.0, 1.0), [{"b": 0.3}], inputs={"F_in": 1.0}, dt_out=0.1)
+    from pog.compile import compile_time_functions
+    cm = compile_time_functions(plain, {"M": "2 + a*sin(3*t)"})
+    assert not cm.time_varying
+    cases = [{"a": 0.5}, {"a": 1.5}]
+    batch = pog.simulate_batch(cm, (0.0, 1.0), cases, inputs={"F_in": 1.0}, dt_out=0.1)
+    for k, case in enumerate(cases):
+        one = pog.simulate(plain, (0.0, 1.0), inputs={"F_in": 1.0}, dt_out=0.1,
+                           params={**case, "M": lambda t, a=case["a"]: 2 + a * np.sin(3 * t)})
+        np.testing.assert_allclose(batch["v"][k], one["v"], rtol=1e-5, atol=1e-8)

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+import sympy as sp
 
 import pog
 from canned import msd_graph, rc_graph
@@ -125,6 +126,47 @@ def test_energy_balance_with_time_varying_mass(cache, reading):
         assert not eb.exchanged
     else:
         assert abs(eb.exchanged["exchanged"]) > 1e-3
+
+
+def test_time_expression_parameter_matches_the_python_function(cache):
+    """M(t) given as an expression of t is compiled into the model (its exact derivative
+    too); the run matches the one with the same M(t) as a Python function with its
+    derivative, to the solver tolerance, and its value is still a channel of the result."""
+    # the momentum reading needs dM/dt in A: the derivative is compiled too
+    cm = compile_model(pog.derive(tv_mass_graph("momentum")), backend="numpy", cache_dir=cache)
+
+    class Mass:
+        def __call__(self, t):
+            return 10.0 + 2.0 * math.sin(3.0 * t)
+
+        def derivative(self, t):
+            return 6.0 * math.cos(3.0 * t)
+
+    opts = dict(inputs={"F_in": 3.0}, rtol=1e-9, atol=1e-12, t_eval=np.linspace(0, 2, 21))
+    by_function = simulate(cm, (0, 2), {"v": 1.0}, params={"M": Mass()}, **opts)
+    by_text = simulate(cm, (0, 2), {"v": 1.0}, params={"M": "10 + 2*sin(3*t)"}, **opts)
+    t = pog.TIME
+    by_sympy = simulate(cm, (0, 2), {"v": 1.0}, params={"M": 10 + 2 * sp.sin(3 * t)}, **opts)
+    np.testing.assert_allclose(by_text["v"], by_function["v"], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(by_sympy["v"], by_text["v"], rtol=1e-12)
+    np.testing.assert_allclose(by_text["M"], 10 + 2 * np.sin(3 * by_text.t), rtol=1e-12)
+    assert by_text.energy_balance.relative_error <= 1e-6
+    assert by_text.stats["backend"] == "numpy"      # compiled like the model it came from
+
+
+def test_time_expression_names_what_it_cannot_use(cache):
+    cm = compile_model(pog.derive(tv_mass_graph("energy")), backend="numpy", cache_dir=cache)
+    with pytest.raises(SignalError, match="unknown name 'w_x'") as err:
+        simulate(cm, (0, 1), inputs={"F_in": 1.0}, params={"M": "10 + sin(w_x*t)"})
+    assert err.value.where == "M" and "b" in err.value.hint
+    with pytest.raises(SignalError, match="no derivative the generated code can evaluate"):
+        simulate(cm, (0, 1), inputs={"F_in": 1.0}, params={"M": "10 + Heaviside(t - 0.5)"})
+    from pog.compile import with_time_functions
+    with pytest.raises(SignalError, match="'b' is not a time-varying parameter"):
+        with_time_functions(pog.derive(tv_mass_graph("energy")), {"b": "1 + t"})
+    # a constant parameter in the expression stays a run-time value: no recompilation
+    varying = simulate(cm, (0, 1), inputs={"F_in": 1.0}, params={"M": "10*b + t"})
+    assert varying["M"][-1] == pytest.approx(10 * 0.4 + 1.0)
 
 
 def test_momentum_reading_conserves_momentum(cache):

@@ -26,8 +26,9 @@ key), :mod:`~pog.compile.codegen` (the generated Python and C), :mod:`~pog.compi
 (the C kernels of ``csrc/`` and a model's complete C source), :mod:`~pog.compile.cache`,
 :mod:`~pog.compile.numpy_backend` and :mod:`~pog.compile.c_backend` (running the generated
 code), :mod:`~pog.compile.sparsity` (band and sparse LU orderings of the kernels),
-:mod:`~pog.compile.model` (:class:`CompiledModel`) and :mod:`~pog.compile.pipeline`
-(:func:`compile_model`).
+:mod:`~pog.compile.model` (:class:`CompiledModel`), :mod:`~pog.compile.pipeline`
+(:func:`compile_model`) and :mod:`~pog.compile.timefunc` (time-varying parameters given as
+expressions of ``t``, compiled into the model).
 
 The C kernels (band and sparse LU, the trapezoidal rule, Rodas4 with events and dense
 output, the batch driver, the post-processing) are real C files in ``csrc/``, shipped as
@@ -47,7 +48,8 @@ from .codegen import CODEGEN_VERSION
 from .model import CompiledModel
 from .pipeline import compile_model
 from .spec import DiscreteEvent, DiscreteSchedule, SystemSpec, spec_from_model
+from .timefunc import compile_time_functions, with_time_functions
 
 __all__ = ["compile_model", "CompiledModel", "SystemSpec", "spec_from_model", "cache_dir",
            "CODEGEN_VERSION", "DiscreteEvent", "DiscreteSchedule", "Kernel", "RODAS_CALLBACK",
-           "find_c_compiler"]
+           "find_c_compiler", "with_time_functions", "compile_time_functions"]

@@ -104,7 +104,9 @@ def check_batchable(cm: CompiledModel, *, method: str = "auto", inputs: Any = No
     if cm.time_varying:
         tv = ", ".join(cm.time_varying)
         raise BatchError(f"model {name!r} has time-varying parameters ({tv}), given as Python "
-                         "functions of t", where=tv, hint=_USE_SIMULATE)
+                         "functions of t", where=tv,
+                         hint="compile them in as expressions of t first "
+                              "(pog.compile.compile_time_functions), or " + _USE_SIMULATE)
     if method == "auto" and cm.band_structure()["flops"] > rodas.MAX_FLOPS:
         raise BatchError(f"model {name!r}: its band LU is too wide for method='auto' to "
                          "choose the compiled kernel (pog.simulate would run Radau)",

@@ -18,6 +18,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from ..compile.timefunc import compile_time_expressions
 from ..errors import ModelError, ParameterError, SignalError
 from ..names import suggest
 from .events import Scheduled, ZeroCrossing
@@ -295,8 +296,8 @@ def _split_params(compiled: Any, params: Mapping[str, Any] | None):
     if missing:
         raise ParameterError(f"no function of time for time-varying parameter(s) "
                              f"{', '.join(missing)}", where=", ".join(missing),
-                             hint="pass params={name: f} with f a function of t "
-                                  "(or a number)")
+                             hint="pass params={name: f} with f an expression of t "
+                                  "(compiled: fast), a function of t or a number")
     return const, tv
 
 
@@ -373,6 +374,7 @@ class Problem:
             raise ModelError("give the solver options either as options= or by name, not both",
                              where=", ".join(solver_options))
         t0, t1 = time_span(t_span)
+        compiled, params = compile_time_expressions(compiled, params)
         x = initial_state(compiled, x0)
         const, tv = _split_params(compiled, params)
         pv = _parameter_vector(compiled, const, p)
