@@ -43,6 +43,8 @@ from ..expr import parse_expression
 from ..graph import Damper, EffortSource, Graph, Inertia, Parameter, Spring, Transformer
 from ..names import suggest
 from ..symbolic import Model, derive
+from .gear_geometry import (GeometryRelation, GeometryWarning, equality, fmt_rel, solved,
+                            triangle, txt)
 from .transform import ReducedModel
 from .rigid import reduce_rigid
 
@@ -51,10 +53,6 @@ __all__ = ["GearSet", "GearBody", "Mesh", "GeometryRelation", "GeometryWarning"]
 _ROLES = ("carrier", "sun", "ring", "planet", "gear")
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*")
 _AUTO: Any = object()
-
-
-class GeometryWarning(UserWarning):
-    """A gear set's radii contradict each other, and the check was asked to warn only."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,55 +89,6 @@ class Mesh:
     stiffness: sp.Expr
     damping: sp.Expr | None
     sign: int = 1
-
-
-@dataclasses.dataclass(frozen=True)
-class GeometryRelation:
-    """One geometric condition of a gear set: ``relation`` (a sympy ``Eq``, or an inequality
-    for two meshing planets), what it means, the values of both sides (m, ``None`` without
-    values) and whether it holds (``None`` when it cannot be decided)."""
-
-    relation: sp.Basic
-    meaning: str
-    lhs_value: float | None
-    rhs_value: float | None
-    holds: bool | None
-    unit: str = "m"
-
-    def describe(self) -> str:
-        if self.holds is None:
-            return f"{self.meaning}: {_fmt_rel(self.relation)} (not checked: no values)"
-        state = "holds" if self.holds else "violated"
-        return (f"{self.meaning}: {_fmt_rel(self.relation)} {state}: "
-                f"{_fmt_side(self.relation, 0)} = {_fmt_val(self.lhs_value, self.unit)}, "
-                f"{_fmt_side(self.relation, 1)} = {_fmt_val(self.rhs_value, self.unit)}")
-
-
-def _fmt_rel(rel: sp.Basic) -> str:
-    if isinstance(rel, sp.Eq):
-        return f"{_txt(rel.lhs)} = {_txt(rel.rhs)}"
-    return _txt(rel)
-
-
-def _fmt_side(rel: sp.Basic, k: int) -> str:
-    if isinstance(rel, sp.Eq):
-        return _txt(rel.args[k])
-    return ["|a1 − a2|", "r_p1 + r_p2"][k]
-
-
-def _txt(e: sp.Basic) -> str:
-    return str(e).replace("__", ".").replace("**", "^")
-
-
-def _fmt_val(v: float | None, unit: str) -> str:
-    if v is None:
-        return "?"
-    from ..units import unit_factor
-    try:
-        f = unit_factor(unit) if unit and unit != "m" else 1.0
-    except ModelError:
-        f, unit = 1.0, "m"
-    return f"{v / f:.6g} {unit}"
 
 
 def _check(name: Any, what: str) -> None:
@@ -498,9 +447,9 @@ class GearSet:
             if planet is None or planet.arm is None:
                 continue
             implied = self._implied_arm(m, planet)
-            rels.append(_equality(sp.Eq(planet.arm, implied, evaluate=False),
+            rels.append(equality(sp.Eq(planet.arm, implied, evaluate=False),
                                   f"mesh {m.name}: the axis of planet {planet.name!r} lies at "
-                                  f"{_txt(implied)} from the central axis", vals, units))
+                                  f"{txt(implied)} from the central axis", vals, units))
         by_planet: dict[str, list[Mesh]] = {}
         for m in self.meshes.values():
             planet = self._radial_planet(m)
@@ -512,8 +461,8 @@ class GearSet:
                 e1, e2 = self._implied_arm(a, planet), self._implied_arm(b, planet)
                 if sp.expand(e1 - e2) == 0:
                     continue
-                eq = _solved(sp.Eq(e2, e1, evaluate=False), self._other_radius(b, planet))
-                rels.append(_equality(eq, f"meshes {a.name}, {b.name}: planet {pname!r} "
+                eq = solved(sp.Eq(e2, e1, evaluate=False), self._other_radius(b, planet))
+                rels.append(equality(eq, f"meshes {a.name}, {b.name}: planet {pname!r} "
                                           "meshes both at one axis distance", vals, units))
         for m in self.meshes.values():
             bi, bj = self.bodies[m.first], self.bodies[m.second]
@@ -522,7 +471,7 @@ class GearSet:
                 if a1 is None or a2 is None:
                     continue
                 d = m.radii[0] + m.radii[1]
-                rels.append(_triangle(a1, a2, d, f"mesh {m.name}: planets {bi.name!r} and "
+                rels.append(triangle(a1, a2, d, f"mesh {m.name}: planets {bi.name!r} and "
                                                   f"{bj.name!r} must fit between their axes",
                                       vals, units))
         return rels
@@ -563,7 +512,7 @@ class GearSet:
                 rhs = sp.expand(rhs)
                 if sp.expand(lhs - rhs) == 0:
                     continue
-                rels.append(_equality(sp.Eq(lhs, rhs, evaluate=False), f"mesh {mname}: locked motion on "
+                rels.append(equality(sp.Eq(lhs, rhs, evaluate=False), f"mesh {mname}: locked motion on "
                                       f"carrier {c!r} (R·1 = 0)", vals, units))
                 per_carrier.setdefault(c, []).append((k, lhs, rhs))
         for c, items in per_carrier.items():
@@ -573,10 +522,10 @@ class GearSet:
                 only = sorted(r2.free_symbols - r1.free_symbols, key=str)
                 if not only:
                     continue
-                eq = _solved(sp.Eq(r2, r1, evaluate=False), only[0])
+                eq = solved(sp.Eq(r2, r1, evaluate=False), only[0])
                 names = list(self.meshes)
-                rels.append(_equality(eq, f"meshes {names[k1]}, {names[k2]}: one axis "
-                                          f"distance {_txt(l1)} for both", vals, units))
+                rels.append(equality(eq, f"meshes {names[k1]}, {names[k2]}: one axis "
+                                          f"distance {txt(l1)} for both", vals, units))
         return rels
 
     def check_geometry(self) -> list[GeometryRelation]:
@@ -592,7 +541,7 @@ class GearSet:
             if self.check == "warn":
                 warnings.warn(f"{msg} ({hint})", GeometryWarning, stacklevel=3)
             else:
-                raise GeometryError(msg, where=", ".join(_fmt_rel(r.relation) for r in bad),
+                raise GeometryError(msg, where=", ".join(fmt_rel(r.relation) for r in bad),
                                     hint=hint)
         return rels
 
@@ -717,44 +666,3 @@ def _generic_rank(M: sp.Matrix) -> int:
         vals[s] = rng.uniform(0.7, 1.9)
     A = np.array(M.xreplace(vals).evalf(), dtype=float)
     return int(np.linalg.matrix_rank(A))
-
-
-def _solved(eq: sp.Eq, sym: sp.Expr) -> sp.Eq:
-    """``eq`` solved for ``sym`` when it enters linearly (``r_r1 = 2 r_p + r_s``)."""
-    expr = sp.expand(eq.lhs - eq.rhs)
-    c = expr.coeff(sym)
-    if c == 0 or (sp.expand(expr - c * sym)).has(sym):
-        return eq
-    return sp.Eq(sym, sp.expand(-(expr - c * sym) / c), evaluate=False)
-
-
-def _eval(e: sp.Expr, vals) -> float | None:
-    v = sp.sympify(e).xreplace({k: sp.Float(x) for k, x in vals.items()})
-    if v.free_symbols:
-        return None
-    return float(v)
-
-
-def _unit_of(e: sp.Basic, units) -> str:
-    us = {units.get(s, "") for s in e.free_symbols}
-    us.discard("")
-    return us.pop() if len(us) == 1 else "m"
-
-
-def _equality(eq: sp.Eq, meaning: str, vals, units) -> GeometryRelation:
-    lv, rv = _eval(eq.lhs, vals), _eval(eq.rhs, vals)
-    if lv is None or rv is None:
-        holds = None
-    else:
-        holds = abs(lv - rv) <= 1e-9 * max(abs(lv), abs(rv), 1e-12)
-    return GeometryRelation(eq, meaning, lv, rv, holds, _unit_of(eq, units))
-
-
-def _triangle(a1, a2, d, meaning, vals, units) -> GeometryRelation:
-    rel = sp.And(sp.Le(sp.Abs(a1 - a2), d), sp.Le(d, a1 + a2))
-    v1, v2, vd = _eval(a1, vals), _eval(a2, vals), _eval(d, vals)
-    if v1 is None or v2 is None or vd is None:
-        return GeometryRelation(rel, meaning, None, None, None, _unit_of(d, units))
-    tol = 1e-9 * max(abs(v1), abs(v2), abs(vd))
-    holds = abs(v1 - v2) <= vd + tol and vd <= v1 + v2 + tol
-    return GeometryRelation(rel, meaning, abs(v1 - v2), vd, holds, _unit_of(d, units))
