@@ -426,3 +426,160 @@ def test_invalid_names_are_refused_early():
         gs.mesh("12", "p", "s")
     with pytest.raises(pog.ModelError, match="invalid body name"):
         gs.gear("a b")
+
+
+# ----------------------------------------------------------------------------------------
+# Planet sets, ports, input selection, bulk parameters, the geometry opt-out
+# ----------------------------------------------------------------------------------------
+
+
+def simple_set(count: int) -> GearSet:
+    """Sun, ring, carrier and ``count`` planets added one by one (``count`` = 1 with
+    ``planets=1`` is the lumped set below when ``lumped`` is given)."""
+    gs = GearSet("by_hand")
+    gs.carrier("c"); gs.sun("s"); gs.ring("r")
+    for i in range(1, count + 1):
+        gs.planet(f"p{i}", "J_p", carrier="c", radius="r_p", b="b_p", input=False)
+    for i in range(1, count + 1):
+        gs.mesh(f"sp{i}", f"p{i}", "s", stiffness="K_sp", damping="b_sp")
+        gs.mesh(f"pr{i}", f"p{i}", "r", internal=True, stiffness="K_pr", damping="b_pr")
+    return gs
+
+
+def lumped_set(count: int) -> GearSet:
+    gs = GearSet("lumped")
+    gs.carrier("c"); gs.sun("s"); gs.ring("r")
+    gs.planet("p", "J_p", carrier="c", radius="r_p", b="b_p", input=False, count=count)
+    gs.mesh("sp1", "p", "s", stiffness="K_sp", damping="b_sp")
+    gs.mesh("pr1", "p", "r", internal=True, stiffness="K_pr", damping="b_pr")
+    return gs
+
+
+def test_a_planet_set_of_three_is_three_planets_turning_alike():
+    """count=3 is the congruence of three planets added by hand onto their common motion:
+    x_hand = T x_count with the three planets at one speed and each of the three contacts of
+    a mesh carrying a third of its force; L, A, B are Tᵀ L T, Tᵀ A T, Tᵀ B, and the rigid
+    models are the same."""
+    hand, lumped = pog.derive(simple_set(3).graph()), lumped_set(3).model()
+    # hand: w_c, w_s, w_r, w_p1..3, F_sp1, F_pr1, F_sp2, F_pr2, F_sp3, F_pr3
+    # lumped: w_c, w_s, w_r, w_p, F_sp1, F_pr1
+    T = sp.zeros(12, 6)
+    for i in range(3):
+        T[i, i] = 1
+        T[3 + i, 3] = 1
+        T[6 + 2 * i, 4] = sp.Rational(1, 3)
+        T[7 + 2 * i, 5] = sp.Rational(1, 3)
+    assert zero(sp.Matrix(lumped.L) - T.T * sp.Matrix(hand.L) * T)
+    assert zero(sp.Matrix(lumped.A) - T.T * sp.Matrix(hand.A) * T)
+    assert zero(sp.Matrix(lumped.B) - T.T * sp.Matrix(hand.B))
+    assert lumped.inputs == hand.inputs == tuple(S("T_c T_s T_r"))   # planets: input=False
+    # rigid: the lumped Q1 with the planet row repeated is an exact motion of the three
+    # planets (R Q1 = 0) and gives the same L1, A1; all six meshes of the three planets made
+    # rigid by hand are statically indeterminate (the load sharing), which count= avoids
+    rigid_lumped = lumped_set(3).reduced(keep=["c", "r"])
+    P = sp.Matrix([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0, 1],
+                   [0, 0, 0, 1]])
+    Q1 = P * rigid_lumped.Q1
+    by_hand = simple_set(3)
+    assert zero(by_hand.radius_matrix() * Q1)
+    assert zero(Q1.T * by_hand.J * Q1 - sp.Matrix(rigid_lumped.L))
+    assert zero(-Q1.T * by_hand.B_J * Q1 - sp.Matrix(rigid_lumped.A))
+    with pytest.raises(pog.ReductionError, match="statically indeterminate"):
+        by_hand.reduced(keep=["c", "r"])
+    J_p = S("J_p")
+    assert lumped_set(3).J[3, 3] == 3 * J_p and lumped_set(3).K[0, 0] == 3 * S("K_sp")
+
+
+def test_planet_count_mistakes():
+    gs = GearSet("bad")
+    gs.carrier("c"); gs.sun("s")
+    with pytest.raises(pog.ModelError, match="count must be a positive whole number"):
+        gs.planet("p", carrier="c", count=0)
+    with pytest.raises(pog.ModelError, match="only a planet set has count="):
+        gs.gear("g", count=2)
+    gs.planet("p1", carrier="c", count=3); gs.planet("p2", carrier="c", count=2)
+    with pytest.raises(pog.ModelError, match="differ in number"):
+        gs.mesh("pp", "p1", "p2")
+
+
+def _driveline(gs_graph: pog.Graph, by_ports: bool) -> pog.Model:
+    """An engine on the carrier through an elastic shaft, the ring driving a vehicle
+    inertia through another: once by the set's ports, once by blocks added at body names."""
+    top = pog.Graph("driveline")
+    if by_ports:
+        engine = pog.Graph("engine")
+        engine.add(pog.EffortSource("T", input="T_e"), pog.Inertia("J", "J_e", state="w_e"),
+                   pog.Spring("K", "K_e", state="T_sh"), pog.Port("out"))
+        engine.chain("T", "J", "K", "out")
+        vehicle = pog.Graph("vehicle")
+        vehicle.add(pog.Port("in"), pog.Spring("K", "K_v", state="T_ax"),
+                    pog.Inertia("J", "J_v", state="w_v"))
+        vehicle.chain("in", "K", "J")
+        top.include(engine, "eng", shared=["J_e", "K_e", "T_e"])
+        top.include(vehicle, "veh", shared=["K_v", "J_v"])
+        top.include(gs_graph, "pg", shared=list(gs_graph.parameters))
+        top.join("eng.out", "pg.c_shaft")
+        top.join("pg.r_shaft", "veh.in")
+    else:
+        top.include(gs_graph, "pg", shared=list(gs_graph.parameters))
+        top.add(pog.EffortSource("eng.T", input="eng.T_e"),
+                pog.Inertia("eng.J", "J_e", state="eng.w_e"),
+                pog.Spring("eng.K", "K_e", state="eng.T_sh"),
+                pog.Spring("veh.K", "K_v", state="veh.T_ax"),
+                pog.Inertia("veh.J", "J_v", state="veh.w_v"))
+        top.chain("eng.T", "eng.J", "eng.K", "pg.c")
+        top.chain("pg.r", "veh.K", "veh.J")
+    return pog.derive(top)
+
+
+def test_ports_join_a_driveline_to_the_set():
+    gs = lumped_set(3)
+    joined = _driveline(gs.graph(ports={"c": "in", "r": "out"}), by_ports=True)
+    by_hand = _driveline(lumped_set(3).graph(), by_ports=False)
+    # the ports replace the torque sources of c and r; the rest is the same model
+    assert set(by_hand.inputs) - set(joined.inputs) == set(S("pg__T_c pg__T_r"))
+    assert set(joined.states) == set(by_hand.states)
+    kept = [by_hand.inputs.index(u) for u in joined.inputs]
+    order = [by_hand.states.index(x) for x in joined.states]
+    for name in "LA":
+        assert zero(sp.Matrix(getattr(joined, name)) -
+                    sp.Matrix(getattr(by_hand, name)).extract(order, order))
+    assert zero(sp.Matrix(joined.B) - sp.Matrix(by_hand.B).extract(order, kept))
+    assert joined.power_balance().residual() == 0
+    with pytest.raises(pog.ModelError, match="'x' is not a body"):
+        gs.graph(ports=["x"])
+    with pytest.raises(pog.ModelError, match="oriented 'up'"):
+        gs.graph(ports={"c": "up"})
+
+
+def test_from_radius_matrix_selects_the_torque_inputs():
+    gs = GearSet.from_radius_matrix([["-r_p - r_s", "r_s", 0, "r_p"],
+                                     ["r_r - r_p", 0, "-r_r", "r_p"]],
+                                    ["c", "s", "r", "p"], ["sp", "pr"], carriers=["c"],
+                                    inputs=["c", "r"])
+    assert gs.model().inputs == tuple(S("T_c T_r"))
+    with pytest.raises(pog.ModelError, match="inputs: 'q' is not one of the bodies"):
+        GearSet.from_radius_matrix([[1, -1]], ["a", "b"], ["ab"], inputs=["q"])
+
+
+def test_declare_takes_many_parameters_in_one_call():
+    gs = GearSet("p", parameters=dict(r_s="4.2 cm"))
+    syms = gs.declare(J_c=0.047, J_p=0.63e-3, unit="kg m^2")
+    gs.declare({"r_p": "3.4 cm"})
+    assert syms == {"J_c": S("J_c"), "J_p": S("J_p")}
+    assert gs.parameters["J_c"].unit == "kg m^2" and gs.parameters["r_p"].value == 0.034
+    assert gs.parameters["r_s"].value == pytest.approx(0.042)
+    with pytest.raises(pog.ParameterError, match="declared twice"):
+        gs.declare(J_c=1.0)
+
+
+def test_printed_geometry_builds_on_request_and_reports_its_residual():
+    gs = paper_set("7.5 cm", check=False)
+    model = gs.model()
+    assert "geometry not consistent (built anyway)" in model.history[-1]
+    assert "residual -0.1 cm" in model.history[-1]
+    res = gs.residuals()
+    assert res["r_c = r_p + r_s"] == pytest.approx(-1e-3)
+    assert res["r_r1 = 2*r_p + r_s"] == 0.0
+    assert all(v == 0.0 for v in paper_set("7.6 cm").residuals().values())
+    assert not any("geometry" in h for h in paper_set("7.6 cm").model().history)

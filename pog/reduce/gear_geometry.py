@@ -31,13 +31,26 @@ class GeometryRelation:
     holds: bool | None
     unit: str = "m"
 
+    @property
+    def residual(self) -> float | None:
+        """``lhs − rhs`` of an equality (m): by how much it fails, 0 when it holds; ``None``
+        without values (and for a violated fit of two planets, an inequality)."""
+        if self.lhs_value is None or self.rhs_value is None:
+            return None
+        if self.holds:
+            return 0.0
+        return self.lhs_value - self.rhs_value if isinstance(self.relation, sp.Eq) else None
+
     def describe(self) -> str:
         if self.holds is None:
             return f"{self.meaning}: {fmt_rel(self.relation)} (not checked: no values)"
         state = "holds" if self.holds else "violated"
-        return (f"{self.meaning}: {fmt_rel(self.relation)} {state}: "
+        text = (f"{self.meaning}: {fmt_rel(self.relation)} {state}: "
                 f"{_fmt_side(self.relation, 0)} = {_fmt_val(self.lhs_value, self.unit)}, "
                 f"{_fmt_side(self.relation, 1)} = {_fmt_val(self.rhs_value, self.unit)}")
+        if not self.holds and isinstance(self.relation, sp.Eq):
+            text += f" (residual {_fmt_val(self.residual, self.unit)})"
+        return text
 
 
 def fmt_rel(rel: sp.Basic) -> str:

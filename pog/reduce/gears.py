@@ -40,7 +40,8 @@ import sympy as sp
 
 from ..errors import GeometryError, ModelError, ParameterError, ReductionError
 from ..expr import parse_expression
-from ..graph import Damper, EffortSource, Graph, Inertia, Parameter, Spring, Transformer
+from ..graph import (Damper, EffortSource, Graph, Inertia, Parameter, Port, Spring,
+                     Transformer)
 from ..names import suggest
 from ..symbolic import Model, derive
 from .gear_geometry import (GeometryRelation, GeometryWarning, equality, fmt_rel, solved,
@@ -60,7 +61,8 @@ class GearBody:
     """A rigid body of a gear set: inertia ``J`` (kg m²), bearing friction ``b``
     (N m s/rad, or ``None``), its radii (m; one per mesh for a compound body), the carrier
     holding its axis (planets) and, optionally, that axis's distance from the carrier's
-    axis (``arm``, m)."""
+    axis (``arm``, m). ``count`` identical planets on equally spaced axes share this one
+    column: they turn alike, so their inertia and friction are ``count`` times one planet's."""
 
     name: str
     role: str
@@ -72,13 +74,16 @@ class GearBody:
     input: bool = True
     state: str = ""
     description: str = ""
+    count: int = 1
 
 
 @dataclasses.dataclass(frozen=True)
 class Mesh:
     """A tooth contact between ``first`` and ``second`` with stiffness ``K`` (N/m) and damping
     ``b`` (N s/m, or ``None``); ``radii`` are the two bodies' radii at this mesh (m),
-    ``carrier`` the body holding both axes (``None``: fixed axes), ``sign`` the row sign."""
+    ``carrier`` the body holding both axes (``None``: fixed axes), ``sign`` the row sign.
+    A mesh of a planet set of ``count`` planets stands for ``count`` identical contacts in
+    parallel: stiffness and damping ``count`` times one contact's, force the sum of theirs."""
 
     name: str
     first: str
@@ -89,6 +94,7 @@ class Mesh:
     stiffness: sp.Expr
     damping: sp.Expr | None
     sign: int = 1
+    count: int = 1
 
 
 def _check(name: Any, what: str) -> None:
@@ -120,7 +126,7 @@ class GearSet:
     """
 
     def __init__(self, name: str = "gear_set", *, check_geometry: bool | str = True,
-                 description: str = ""):
+                 description: str = "", parameters: Mapping[str, Any] | None = None):
         if check_geometry not in (True, False, "warn"):
             raise ModelError(f"check_geometry={check_geometry!r}",
                              hint="True (raise), 'warn' or False")
@@ -132,6 +138,9 @@ class GearSet:
         self.parameters: dict[str, Parameter] = {}
         self._explicit_R: sp.Matrix | None = None
         self._carrier_cols: tuple[str, ...] = ()
+        self._violations: list[GeometryRelation] = []
+        if parameters:
+            self.declare(parameters)
 
     # -- parameters ---------------------------------------------------------------------
     def parameter(self, name: str, value: Any = None, *, unit: str | None = None,
@@ -145,6 +154,14 @@ class GearSet:
         sym = scratch.parameter(name, value, unit=unit, description=description)
         self.parameters[name] = scratch.parameters[name]
         return sym
+
+    def declare(self, values: Mapping[str, Any] | None = None, /, *, unit: str | None = None,
+                **more: Any) -> dict[str, sp.Symbol]:
+        """Declare several parameters at once, ``{name: value}`` and/or by keyword, all in
+        ``unit`` if given (``gs.declare(J_c=0.047, J_p=0.63e-3, unit="kg m^2")``,
+        ``gs.declare(r_p="3.4 cm", r_s="4.2 cm")``); returns their symbols by name."""
+        items = {**dict(values or {}), **more}
+        return {k: self.parameter(k, v, unit=unit) for k, v in items.items()}
 
     def set_value(self, name: str, value: Any) -> None:
         """Change a declared parameter's value (SI, or text with a unit)."""
@@ -160,12 +177,15 @@ class GearSet:
     def body(self, name: str, role: str, J: Any = None, *, radius: Any = None,
              radii: Sequence[Any] | None = None, b: Any = _AUTO, carrier: str | None = None,
              arm: Any = None, input: bool = True, state: str | None = None,
-             description: str = "") -> GearBody:
+             description: str = "", count: int = 1) -> GearBody:
         """Add a body. ``role`` is ``carrier``, ``sun``, ``ring``, ``planet`` (needs
         ``carrier=``) or ``gear`` (a fixed-axis gear). A compound body (the paper's ring with
         inner ``r_r1`` and outer ``r_r2`` teeth, a stepped planet) takes ``radii=[...]``;
         each mesh then says which radius it uses. ``b=None`` drops the bearing friction,
-        ``input=False`` the body's torque input."""
+        ``input=False`` the body's torque input (no source ``T_x``: a planet, an idler, a
+        body driven only through its meshes). ``count=n`` (planets only) makes the body a set
+        of ``n`` identical planets turning alike: inertia ``n J``, friction ``n b``, and each
+        of its meshes ``n`` contacts in parallel."""
         _check(name, "body")
         if role not in _ROLES:
             raise ModelError(f"body {name!r}: unknown role {role!r}", where=name,
@@ -205,9 +225,15 @@ class GearSet:
                                                                      if v.role == "carrier"]))
         elif carrier is not None or arm is not None:
             raise ModelError(f"{where}: only planets have carrier= and arm=", where=name)
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise ModelError(f"{where}: count must be a positive whole number, got {count!r}",
+                             where=name, hint="the number of identical planets, e.g. count=3")
+        if count != 1 and role != "planet":
+            raise ModelError(f"{where}: only a planet set has count=", where=name,
+                             hint="count=n is n identical planets on one carrier")
         body = GearBody(name, role, Jx, bx, rs, carrier,
                         parse_expression(arm, where=where) if arm is not None else None,
-                        bool(input), state or f"omega_{name}", description)
+                        bool(input), state or f"omega_{name}", description, count)
         self.bodies[name] = body
         return body
 
@@ -316,7 +342,14 @@ class GearSet:
         K = parse_expression(stiffness if stiffness is not None else f"K_{name}", where=where)
         d = None if damping is None or damping is False else parse_expression(
             f"b_{name}" if damping is _AUTO else damping, where=where)
-        m = Mesh(name, bi.name, bj.name, bool(internal), (rr[0], rr[1]), carrier, K, d, sign)
+        counts = {bb.count for bb in (bi, bj) if bb.role == "planet"}
+        if len(counts) > 1:
+            raise ModelError(f"{where}: planet sets {bi.name!r} (count={bi.count}) and "
+                             f"{bj.name!r} (count={bj.count}) mesh but differ in number",
+                             where=name, hint="meshing planets come in pairs: give both "
+                                              "the same count")
+        m = Mesh(name, bi.name, bj.name, bool(internal), (rr[0], rr[1]), carrier, K, d, sign,
+                 counts.pop() if counts else 1)
         self.meshes[name] = m
         return m
 
@@ -325,9 +358,11 @@ class GearSet:
     def from_radius_matrix(cls, R: Any, bodies: Sequence[str], meshes: Sequence[str], *,
                            carriers: Sequence[str] = (), name: str = "gear_set",
                            check_geometry: bool | str = True,
-                           parameters: Mapping[str, Any] | None = None) -> "GearSet":
+                           parameters: Mapping[str, Any] | None = None,
+                           inputs: Sequence[str] | None = None) -> "GearSet":
         """A gear set from a user-given radius matrix ``R`` (rows ``meshes``, columns
-        ``bodies``; entries numbers, symbols or text). ``carriers`` names the carrier columns:
+        ``bodies``; entries numbers, symbols or text). ``inputs`` names the bodies that get a
+        torque input ``T_x`` (default: all). ``carriers`` names the carrier columns:
         on their rows the locked motion must solve ``R 1 = 0`` (the paper's ``r_c = r_p + r_s``
         and ``r_c = r_r1 − r_p``, hence ``r_r1 = 2 r_p + r_s``). Body ``x`` gets ``J_x``,
         ``b_x``, ``omega_x``, ``T_x``; mesh ``k`` gets ``K_k``, ``b_k``, ``F_k``."""
@@ -353,10 +388,14 @@ class GearSet:
             _check(k, "mesh")
         if len(set(bodies)) != len(bodies) or len(set(meshes)) != len(meshes):
             raise ModelError("repeated body or mesh names", where="R")
+        for b in inputs or ():
+            if b not in bodies:
+                raise ModelError(f"inputs: {b!r} is not one of the bodies", where=str(b),
+                                 hint=_near(b, bodies))
         for b in bodies:
             role = "carrier" if b in carriers else "gear"
             gs.bodies[b] = GearBody(b, role, sp.Symbol(f"J_{b}"), sp.Symbol(f"b_{b}"), (),
-                                    None, None, True, f"omega_{b}")
+                                    None, None, inputs is None or b in inputs, f"omega_{b}")
         for k in meshes:
             gs.meshes[k] = Mesh(k, "", "", False, (sp.Integer(0), sp.Integer(0)), None,
                                 sp.Symbol(f"K_{k}"), sp.Symbol(f"b_{k}"), 1)
@@ -409,12 +448,12 @@ class GearSet:
 
     def _diag(self, attr: str, of: str) -> sp.Matrix:
         items = self.bodies.values() if of == "bodies" else self.meshes.values()
-        return sp.diag(*[getattr(x, attr) if getattr(x, attr) is not None else 0
+        return sp.diag(*[x.count * getattr(x, attr) if getattr(x, attr) is not None else 0
                          for x in items])
 
     @property
     def J(self) -> sp.Matrix:
-        """Inertia matrix ``diag(J_c, …)`` (kg m²)."""
+        """Inertia matrix ``diag(J_c, …)`` (kg m²; a planet set of ``n``: ``n J_p``)."""
         return self._diag("J", "bodies")
 
     @property
@@ -424,7 +463,7 @@ class GearSet:
 
     @property
     def K(self) -> sp.Matrix:
-        """Mesh stiffness ``diag(K_ps, …)`` (N/m)."""
+        """Mesh stiffness ``diag(K_ps, …)`` (N/m; ``n K`` on the meshes of a planet set)."""
         return self._diag("stiffness", "meshes")
 
     @property
@@ -536,8 +575,9 @@ class GearSet:
         if bad and self.check:
             text = "; ".join(r.describe() for r in bad)
             msg = f"gear set {self.name!r}: inconsistent geometry: {text}"
-            hint = ("fix the radii, or build with check_geometry=False to use them anyway "
-                    "(the locked motion is then not a solution of R w = 0)")
+            hint = ("fix the radii, or build with check_geometry=False (or 'warn') to use "
+                    "them anyway: the locked motion is then not a solution of R w = 0, and "
+                    "GearSet.residuals() and the model's history report the residuals")
             if self.check == "warn":
                 warnings.warn(f"{msg} ({hint})", GeometryWarning, stacklevel=3)
             else:
@@ -546,32 +586,49 @@ class GearSet:
         return rels
 
     # -- models -------------------------------------------------------------------------
-    def graph(self) -> Graph:
-        """The power-oriented graph of the elastic gear set (eq. (2)): per body an inertia,
-        its bearing damper and a torque source; per mesh a spring and a damper in parallel,
-        joined to the bodies by connection blocks of gain ``R[k, i]``."""
-        self.check_geometry()
+    def graph(self, *, ports: Sequence[str] | Mapping[str, str] | bool = ()) -> Graph:
+        """The power-oriented graph of the elastic gear set (eq. (2)): per body an inertia
+        (``count`` planets: ``count·J``), its bearing damper and a torque source; per mesh a
+        spring and a damper in parallel (``count`` contacts: ``count·K``, ``count·b``),
+        joined to the bodies by connection blocks of gain ``R[k, i]``.
+
+        ``ports`` names bodies whose shaft is left open as a :class:`~pog.graph.Port`
+        ``<body>_shaft`` (instead of their torque source), to join a driveline to them with
+        :meth:`Graph.include` and :meth:`Graph.join` (``True``: every body). Power enters the
+        set through such a port; ``{"r": "out"}`` orients it out of the set (``"in"``, the
+        default, into it). A port's section ends at the body's inertia, which imposes a
+        speed: the joined side must send a torque (an elastic shaft, a torque source)."""
+        check = self.check_geometry()
         R = self.radius_matrix()
+        shafts = self._ports(ports)
         g = Graph(self.name, description=self.description)
         for p in self.parameters.values():
             g.parameters[p.name] = p
         for b in self.bodies.values():
-            g.add(Inertia(b.name, b.J, state=b.state, description=b.description or
-                          f"{b.role} {b.name}"))
+            n = b.count
+            g.add(Inertia(b.name, n * b.J, state=b.state, description=b.description or
+                          f"{b.role} {b.name}" + (f" ({n} planets)" if n > 1 else "")))
             if b.b is not None and b.b != 0:
-                g.add(Damper(f"{b.name}_bearing", b.b, description=f"bearing friction of {b.name}"))
+                g.add(Damper(f"{b.name}_bearing", n * b.b,
+                             description=f"bearing friction of {b.name}"))
                 g.connect(b.name, f"{b.name}_bearing")
-            if b.input:
+            if b.name in shafts:
+                g.add(Port(f"{b.name}_shaft", description=f"shaft of {b.name}"))
+                ends = (f"{b.name}_shaft", b.name)
+                g.connect(*(ends if shafts[b.name] == "in" else ends[::-1]))
+            elif b.input:
                 g.add(EffortSource(f"T_{b.name}", input=f"T_{b.name}",
                                    description=f"torque on {b.name}"))
                 g.connect(f"T_{b.name}", b.name)
         cols = list(self.bodies)
         for k, m in enumerate(self.meshes.values()):
-            g.add(Spring(m.name, m.stiffness, state=f"F_{m.name}",
-                         description=f"mesh {m.name} stiffness"))
+            n = m.count
+            g.add(Spring(m.name, n * m.stiffness, state=f"F_{m.name}",
+                         description=f"mesh {m.name} stiffness" +
+                                     (f" ({n} contacts)" if n > 1 else "")))
             damper = None
             if m.damping is not None and m.damping != 0:
-                damper = g.add(Damper(f"{m.name}_damping", m.damping,
+                damper = g.add(Damper(f"{m.name}_damping", n * m.damping,
                                       description=f"mesh {m.name} damping")).name
             for j, bname in enumerate(cols):
                 if R[k, j] == 0:
@@ -582,11 +639,40 @@ class GearSet:
                 g.chain(bname, tname, m.name)
                 if damper:
                     g.connect(tname, damper)
+        self._violations = [r for r in check if r.holds is False]
         return g
 
+    def _ports(self, ports: Sequence[str] | Mapping[str, str] | bool) -> dict[str, str]:
+        if ports is True:
+            return {b: "in" for b in self.bodies}
+        if ports is False or ports is None:
+            return {}
+        out = dict(ports) if isinstance(ports, Mapping) else {b: "in" for b in ports}
+        for b, way in out.items():
+            if b not in self.bodies:
+                raise ModelError(f"ports: {b!r} is not a body of gear set {self.name!r}",
+                                 where=str(b), hint=_near(str(b), self.bodies))
+            if way not in ("in", "out"):
+                raise ModelError(f"ports: {b!r} is oriented {way!r}", where=str(b),
+                                 hint="'in' (power enters the set there) or 'out'")
+        return out
+
     def model(self) -> Model:
-        """The elastic model, eq. (2) (``pog.derive(self.graph())``)."""
-        return derive(self.graph())
+        """The elastic model, eq. (2) (``pog.derive(self.graph())``). Built with
+        ``check_geometry=False`` or ``"warn"`` from radii that contradict each other, its
+        ``history`` says which relations are violated and by how much (their residuals)."""
+        m = derive(self.graph())
+        if self._violations:
+            note = "geometry not consistent (built anyway): " + "; ".join(
+                r.describe() for r in self._violations)
+            m = dataclasses.replace(m, history=(*m.history, note))
+        return m
+
+    def residuals(self) -> dict[str, float | None]:
+        """Each geometric relation's residual ``lhs − rhs`` (m; 0 where it holds, ``None``
+        without values), by its text: what an opt-out (``check_geometry=False``) accepts,
+        e.g. ``{"r_c = r_p + r_s": -0.001}`` for the paper's printed ``r_c = 7.5 cm``."""
+        return {fmt_rel(r.relation): r.residual for r in self.geometry()}
 
     def _keep_states(self, keep) -> list[str] | None:
         if keep is None:
