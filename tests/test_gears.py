@@ -433,9 +433,8 @@ def test_invalid_names_are_refused_early():
 # ----------------------------------------------------------------------------------------
 
 
-def simple_set(count: int) -> GearSet:
-    """Sun, ring, carrier and ``count`` planets added one by one (``count`` = 1 with
-    ``planets=1`` is the lumped set below when ``lumped`` is given)."""
+def planets_by_hand(count: int) -> GearSet:
+    """Sun, ring, carrier and ``count`` identical planets added one by one."""
     gs = GearSet("by_hand")
     gs.carrier("c"); gs.sun("s"); gs.ring("r")
     for i in range(1, count + 1):
@@ -460,7 +459,7 @@ def test_a_planet_set_of_three_is_three_planets_turning_alike():
     x_hand = T x_count with the three planets at one speed and each of the three contacts of
     a mesh carrying a third of its force; L, A, B are Tᵀ L T, Tᵀ A T, Tᵀ B, and the rigid
     models are the same."""
-    hand, lumped = pog.derive(simple_set(3).graph()), lumped_set(3).model()
+    hand, lumped = pog.derive(planets_by_hand(3).graph()), lumped_set(3).model()
     # hand: w_c, w_s, w_r, w_p1..3, F_sp1, F_pr1, F_sp2, F_pr2, F_sp3, F_pr3
     # lumped: w_c, w_s, w_r, w_p, F_sp1, F_pr1
     T = sp.zeros(12, 6)
@@ -480,7 +479,7 @@ def test_a_planet_set_of_three_is_three_planets_turning_alike():
     P = sp.Matrix([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0, 1],
                    [0, 0, 0, 1]])
     Q1 = P * rigid_lumped.Q1
-    by_hand = simple_set(3)
+    by_hand = planets_by_hand(3)
     assert zero(by_hand.radius_matrix() * Q1)
     assert zero(Q1.T * by_hand.J * Q1 - sp.Matrix(rigid_lumped.L))
     assert zero(-Q1.T * by_hand.B_J * Q1 - sp.Matrix(rigid_lumped.A))
