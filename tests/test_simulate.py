@@ -416,3 +416,19 @@ def test_a_mass_step_is_booked_as_energy_at_the_event(backend, cache):
     assert r["v"][-1] == pytest.approx(2.0, rel=1e-12)
     assert r.energy_balance.at_events["mass"] == pytest.approx(0.5 * 4000.0 * 4.0, rel=1e-9)
     assert r.energy_balance.relative_error < 1e-9
+
+
+def test_time_expression_on_an_unpickled_compiled_model_says_what_to_do(cache):
+    import pickle
+    cm = compile_model(pog.derive(tv_mass_graph("state")), backend="numpy", cache_dir=cache)
+    again = pickle.loads(pickle.dumps(cm))          # a worker's copy: no symbolic system
+    with pytest.raises(SignalError, match="does not carry its system") as err:
+        simulate(again, (0, 1), inputs={"F_in": 1.0}, params={"M": "2 + t"})
+    assert "compile_time_functions" in err.value.hint
+    # compiled in beforehand, the copy runs without any function of time
+    from pog.compile import compile_time_functions
+    ready = pickle.loads(pickle.dumps(compile_time_functions(cm, {"M": "2 + t"})))
+    r = simulate(ready, (0, 1), inputs={"F_in": 1.0}, rtol=1e-9, atol=1e-12)
+    # state reading: (2 + t) v' = 1 − b v, v(0) = 0  →  v = (1 − (1 + t/2)^(−b)) / b
+    b = 0.4
+    assert r["v"][-1] == pytest.approx((1 - 1.5 ** -b) / b, rel=1e-6)

@@ -136,8 +136,10 @@ def compile_time_functions(model: Any, functions: Mapping[str, Any], *, backend:
             raise SignalError("this compiled model does not carry its system (it was "
                               "unpickled or loaded), so a time expression cannot be "
                               "compiled into it", where=", ".join(functions),
-                              hint="pass the pog.Model (or the closed loop) to pog.simulate, "
-                                   "or give the parameter as a function of t")
+                              hint="compile it in beforehand, pog.compile."
+                                   "compile_time_functions(model, {name: expression}), and "
+                                   "run that; or pass the pog.Model to pog.simulate; or give "
+                                   "the parameter as a function of t")
         backend = model.backend if backend == "auto" else backend
         cache_dir = model.root if cache_dir is None else cache_dir
         model = spec
