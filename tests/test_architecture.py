@@ -177,7 +177,8 @@ def _takes_any_keyword(f) -> bool:
 
 
 #: public callables whose ``**`` collects names that are data, not options
-KEYWORDS_ARE_DATA = {"grid"}  # grid(R=[1, 2], C=[...]): the axes of a study
+# grid(R=[1, 2], C=[...]): the axes of a study; GearSet.declare(J_c=0.047, ...): parameters
+KEYWORDS_ARE_DATA = {"grid", "GearSet.declare"}
 
 
 def _compiled():
