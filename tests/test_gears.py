@@ -545,6 +545,12 @@ def test_ports_join_a_driveline_to_the_set():
                     sp.Matrix(getattr(by_hand, name)).extract(order, order))
     assert zero(sp.Matrix(joined.B) - sp.Matrix(by_hand.B).extract(order, kept))
     assert joined.power_balance().residual() == 0
+    every = gs.graph(ports=True)
+    assert sorted(b.name for b in every.blocks if b.role == "port") == [
+        "c_shaft", "p_shaft", "r_shaft", "s_shaft"]
+    assert not [b for b in every.blocks if b.role == "source"]
+    with pytest.raises(pog.OpenPortError, match="'c_shaft' is still open"):
+        pog.derive(every)
     with pytest.raises(pog.ModelError, match="'x' is not a body"):
         gs.graph(ports=["x"])
     with pytest.raises(pog.ModelError, match="oriented 'up'"):

@@ -122,7 +122,9 @@ class GearSet:
 
     Names default from the body or mesh name ``x``: ``J_x``, ``b_x``, ``r_x``, state
     ``omega_x``, input ``T_x``; mesh ``k``: ``K_k``, ``b_k``, state ``F_k``. Parameter values
-    (SI, or text with a unit) are declared with :meth:`parameter`.
+    (SI, or text with a unit) are declared with :meth:`parameter`, many at once with
+    :meth:`declare` or ``parameters=``. ``planet(..., count=n)`` is a set of ``n`` identical
+    planets; ``graph(ports=[...])`` leaves body shafts open to join a driveline.
     """
 
     def __init__(self, name: str = "gear_set", *, check_geometry: bool | str = True,
