@@ -33,6 +33,8 @@ __all__ = [
     "StudyError",
     "SimulationInterruptedError",
     "BatchError",
+    "LockedError",
+    "CompilerError",
 ]
 
 
@@ -140,13 +142,17 @@ class SolverError(ModelError):
     """A simulation could not go on: the solver failed, or hit its step or time budget.
 
     ``time`` is where it stopped (s) and ``states`` the offending states by name (those
-    changing fastest, or not finite), with their values.
+    changing fastest, or not finite), with their values. ``partial`` is the
+    :class:`pog.Result` computed up to ``time`` when a budget (``max_steps``,
+    ``max_wall_time``) stopped the run (``partial.stats["stopped"]`` says which), else None.
     """
 
     def __init__(self, message: str, *, time: float | None = None,
-                 states: Mapping[str, float] | None = None, hint: str | None = None):
+                 states: Mapping[str, float] | None = None, hint: str | None = None,
+                 partial: Any = None):
         self.time = time
         self.states = dict(states or {})
+        self.partial = partial
         where = f"t = {time:.9g} s" if time is not None else None
         if self.states:
             listed = ", ".join(f"{k} = {v:.6g}" for k, v in list(self.states.items())[:6])
@@ -170,12 +176,25 @@ class StudyError(ModelError):
     executor cannot run (a missing optional dependency, a dead worker)."""
 
 
+class LockedError(ModelError):
+    """Another process is writing the output folder or the study store (its lock file
+    names that process): a second writer is refused at once, before it writes anything.
+    A lock left by a process that died is taken over (:mod:`pog.io.lock`)."""
+
+
 class BatchError(ModelError):
     """A model, an input or an option cannot run in a batch (:func:`pog.simulate_batch`, a
     batched :class:`pog.study.ModelCase`): it needs Python during the run (inputs or
     time-varying parameters given as functions, events, block events), or a solver other
     than the compiled Rosenbrock kernel. The message names it; run such cases with
     :func:`pog.simulate`, one call per case."""
+
+
+class CompilerError(ModelError):
+    """The C backend cannot build a model: no C compiler is found, ``$CC`` names one that
+    cannot be run, or the build fails (the message gives the compiler's first error line).
+    Raised by ``backend="c"``; ``backend="auto"`` warns instead and uses the numpy
+    backend."""
 
 
 class SimulationInterruptedError(SolverError):
@@ -188,8 +207,7 @@ class SimulationInterruptedError(SolverError):
 
     def __init__(self, message: str, *, time: float | None = None, partial: Any = None,
                  hint: str | None = None):
-        self.partial = partial
-        super().__init__(message, time=time, hint=hint)
+        super().__init__(message, time=time, hint=hint, partial=partial)
 
 
 # the short name reads better in ``except`` clauses; the catalogue lists the long one

@@ -55,13 +55,15 @@ def symbol_for(name: str) -> sp.Symbol:
 class Parameter:
     """A named model parameter: its symbol, SI value (or ``None`` to stay symbolic), the unit
     it was written in, and a description. A time-varying parameter appears in expressions as
-    ``name(t)``."""
+    ``name(t)``. ``latex`` is its own LaTeX (``""``: by the name mapping of
+    :mod:`pog.export.latexnames`)."""
 
     name: str
     value: float | None = None
     unit: str = ""
     description: str = ""
     time_varying: bool = False
+    latex: str = ""
 
     @property
     def symbol(self) -> sp.Basic:
@@ -107,7 +109,7 @@ class Graph:
     # -- parameters -------------------------------------------------------------------
     def parameter(self, name: str, value: Any = None, *, unit: str | None = None,
                   description: str = "", time_varying: bool = False,
-                  replace: bool = False) -> sp.Basic:
+                  replace: bool = False, latex: str = "") -> sp.Basic:
         """Declare a parameter and return its symbol.
 
         ``value`` is a number in SI, a text with a unit (``"32.68 uH"``, converted to SI
@@ -115,7 +117,9 @@ class Graph:
         numeric ``value`` and declares the parameter's dimension (``"1"``: dimensionless);
         a text with a unit must then have that dimension (``value="1306 rpm",
         unit="rad/s"``). Without ``unit``, the unit of the text declares it. Later values
-        with a unit (:meth:`set_value`) are checked against it.
+        with a unit (:meth:`set_value`) are checked against it. ``latex`` is how a paper
+        writes it (``r"\\omega_c"``), in place of the name mapping of
+        :mod:`pog.export.latexnames`.
 
         Raises :class:`~pog.errors.UnitError` if a unit is unknown or of another dimension.
         """
@@ -125,7 +129,9 @@ class Graph:
                                      hint="pass replace=True to change its value")
         where = f"parameter {name!r}"
         si, written = _parse_value(value, unit, where, name=name)
-        p = Parameter(name, si, written, description, bool(time_varying))
+        if not isinstance(latex, str):
+            raise ParameterError(f"{where}: latex must be a text, not {latex!r}", where=name)
+        p = Parameter(name, si, written, description, bool(time_varying), latex)
         self.parameters[name] = p
         return p.symbol
 
