@@ -10,7 +10,7 @@ from .errors import __all__ as _errors_all
 from .expr import TIME, parse_expression
 from .graph import (EFFORT, FLOW, Capacitor, Connection, CoulombFriction, Damper,
                     EffortSource, FlowSource, Graph, Gyrator, Inductor, Inertia, Mass,
-                    NonlinearStatic, Node, Parameter, Port, QuadraticDrag, Resistor, Section,
+                    NonlinearStatic, Node, Parameter, Port, QuadraticDrag, Resistor, Conductor, Section,
                     Source, Spring, Static, Storage, Transformer, symbol_for)
 from .io import example_path, examples, load_model, loads_model
 from .symbolic import Model, PassivityReport, PowerBalance, StateSlot, derive
@@ -20,7 +20,8 @@ from .compile import CompiledModel, compile_model
 from .blocks import (PI, ClosedLoop, Constant, Expression, FirstOrderLag, Gain, Hysteresis,
                      Lookup1D, Lookup2D, RateLimiter, Saturation, ScheduledSwitch, StateMachine,
                      Sum, TimeTable)
-from .export import model_from_json, to_control, to_json, to_latex, to_scipy, to_text
+from .export import (model_from_json, numeric_matrices, to_control, to_json, to_latex,
+                     to_scipy, to_text)
 from .units import parse_quantity, to_si, unit_factor
 from .simulation import (BatchResult, EnergyBalance, Problem, Result, Scheduled, SolverOptions,
                          ZeroCrossing, simulate, simulate_batch)
@@ -32,7 +33,7 @@ __version__ = "0.1.0"
 __all__ = [
     "Graph", "Node", "Section", "Parameter",
     "Storage", "Inertia", "Mass", "Inductor", "Capacitor", "Spring",
-    "Static", "Damper", "Resistor", "NonlinearStatic", "CoulombFriction", "QuadraticDrag",
+    "Static", "Damper", "Resistor", "Conductor", "NonlinearStatic", "CoulombFriction", "QuadraticDrag",
     "Connection", "Transformer", "Gyrator",
     "Source", "EffortSource", "FlowSource", "Port", "FLOW", "EFFORT", "symbol_for",
     "load_model", "loads_model", "examples", "example_path",
@@ -44,6 +45,7 @@ __all__ = [
     "Lookup1D", "Lookup2D", "TimeTable", "Hysteresis", "StateMachine", "ScheduledSwitch",
     "Constant", "Expression",
     "to_latex", "to_json", "to_text", "to_scipy", "to_control", "model_from_json",
+    "numeric_matrices",
     "parse_quantity", "to_si", "unit_factor",
     "simulate", "Result", "EnergyBalance", "ZeroCrossing", "Scheduled",
     "simulate_batch", "BatchResult", "Problem", "SolverOptions",
