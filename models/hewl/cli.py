@@ -286,7 +286,7 @@ def _simulate(args) -> int:
             run = simulate_hewl(args.cycle, kind=args.model, overrides=overrides,
                                 exact_qreq=args.exact_qreq)
         except pog.SimulationInterruptedError as exc:
-            return _keep_partial(exc, args, overrides, out, record)
+            return _keep_partial(exc, out, record)
         run.summary["provenance"] = record(method_run=run.result.stats.get("method"))
         files = write_outputs(run, out, figures=not args.no_figures)
     print(summary_table(run.summary))
@@ -294,44 +294,23 @@ def _simulate(args) -> int:
     return 0
 
 
-def _keep_partial(exc, args, overrides, out: pathlib.Path, record) -> int:
+def _keep_partial(exc, out: pathlib.Path, record) -> int:
     """Ctrl-C during the integration: write what was computed (results.csv and a
-    summary.json marked ``partial``, saying where the run stopped), say so in one line
-    and return 130. The post-processing is hewl simulate's own, on the partial
-    :class:`pog.Result` of :class:`pog.SimulationInterruptedError`."""
-    from .cycle import load_cycle
-    from .params import defaults
-    from .plant import plant_model
-    from .postprocess import result_columns, results_csv, run_summary
-    from .simulation import strategy_from
+    summary.json marked ``partial``, saying where the run stopped: ``exc.hewl_run`` of
+    :func:`hewl.simulation.simulate_hewl`), say so in one line and return 130."""
+    from .postprocess import results_csv
 
     from pog.io import atomic_write
 
-    cyc = load_cycle(args.cycle, empty_mass=14.4e3)
-    values = defaults()
-    values.update(overrides)
-    if values["pump_offset"]:
-        cyc = cyc.with_pump_offset(values["pump_offset"])
     t_stop = exc.time if exc.time is not None else 0.0
-    where = f"t = {t_stop:.2f} s of {cyc.duration:.2f} s"
-    res = exc.partial
-    if res is None or len(res.t) < 2:
+    where = f"t = {t_stop:.2f} s of {exc.hewl_cycle.duration:.2f} s"
+    run = exc.hewl_run
+    if run is None:
         print(f"hewl: interrupted at {where}; nothing computed to keep", file=sys.stderr)
         return 130
-    strategy = strategy_from(values, exact=args.exact_qreq)
-    columns = result_columns(res, cyc, values, strategy.engine)
-    try:
-        summary = run_summary(columns, res, cyc, strategy, plant_model(args.model, values),
-                              args.model, float(res.stats.get("wall_time", float("nan"))))
-    except Exception:  # noqa: BLE001 - the columns are kept even if a figure needs the end
-        summary = {"cycle": cyc.name, "model": args.model}
-    summary["partial"] = {"interrupted": True, "stopped_at_s": float(res.t[-1]),
-                          "cycle_duration_s": cyc.duration,
-                          "note": f"interrupted (Ctrl-C) at {where}: the figures cover "
-                                  "the run up to there"}
-    summary["provenance"] = record(method_run=res.stats.get("method"))
-    files = [atomic_write(out / "results.csv", results_csv(columns)),
-             atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")]
+    run.summary["provenance"] = record(method_run=run.result.stats.get("method"))
+    files = [atomic_write(out / "results.csv", results_csv(run.columns)),
+             atomic_write(out / "summary.json", json.dumps(run.summary, indent=2) + "\n")]
     print(f"hewl: interrupted at {where}; wrote the partial "
           f"{', '.join(f.name for f in files)} to {out}", file=sys.stderr)
     return 130

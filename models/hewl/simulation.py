@@ -110,7 +110,11 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
                   overrides: Mapping[str, float] | None = None, exact_qreq: bool = False,
                   progress: bool | None = None, cache_dir: str | None = None,
                   method: str = "auto", rtol: float = 1e-6, atol: float = 1e-6) -> HewlRun:
-    """Simulate the HEWL on ``cycle`` (a shipped name, a CSV path, or a :class:`Cycle`)."""
+    """Simulate the HEWL on ``cycle`` (a shipped name, a CSV path, or a :class:`Cycle`).
+
+    On Ctrl-C the :class:`pog.SimulationInterruptedError` propagates with ``hewl_run``, the
+    partial run post-processed (its summary marked ``partial``; ``None`` when nothing was
+    computed), and ``hewl_cycle``, the cycle."""
     if kind not in KINDS:
         raise pog.ModelError(f"unknown model variant {kind!r}", where="--model",
                              hint="use " + " or ".join(KINDS))
@@ -127,9 +131,15 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     compiled = pog.compile_model(loop, cache_dir=cache_dir)
     wall2 = time.perf_counter()
     x0 = initial_state(values, strategy)
-    res = pog.simulate(compiled, (0.0, cyc.duration), x0, method=method, rtol=rtol,
-                       atol=atol, dt_out=DT_OUT, progress=progress,
-                       params=runtime_parameters(values, strategy))
+    try:
+        res = pog.simulate(compiled, (0.0, cyc.duration), x0, method=method, rtol=rtol,
+                           atol=atol, dt_out=DT_OUT, progress=progress,
+                           params=runtime_parameters(values, strategy))
+    except pog.SimulationInterruptedError as exc:
+        # post-processed here, where the cycle, values and plant of the run are at hand
+        exc.hewl_cycle = cyc
+        exc.hewl_run = _partial_run(exc, cyc, values, strategy, plant, kind)
+        raise
     wall3 = time.perf_counter()
     wall = wall3 - wall0
     columns = result_columns(res, cyc, values, strategy.engine)
@@ -140,6 +150,27 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
                            "simulate": wall3 - wall2,
                            "postprocess": time.perf_counter() - wall3,
                            "method": res.stats.get("method", method)}
+    return HewlRun(columns, summary, res, cyc, strategy, values)
+
+
+def _partial_run(exc: pog.SimulationInterruptedError, cyc: Cycle, values: dict[str, float],
+                 strategy: Strategy, plant: pog.Model, kind: str) -> HewlRun | None:
+    """The run up to a Ctrl-C (``exc.partial``) post-processed like a whole one, its summary
+    marked ``partial`` with where it stopped; ``None`` when nothing was computed."""
+    res = exc.partial
+    if res is None or len(res.t) < 2:
+        return None
+    columns = result_columns(res, cyc, values, strategy.engine)
+    try:
+        summary = run_summary(columns, res, cyc, strategy, plant, kind,
+                              float(res.stats.get("wall_time", float("nan"))))
+    except Exception:  # noqa: BLE001 - the columns are kept even if a figure needs the end
+        summary = {"cycle": cyc.name, "model": kind}
+    where = f"t = {exc.time if exc.time is not None else 0.0:.2f} s of {cyc.duration:.2f} s"
+    summary["partial"] = {"interrupted": True, "stopped_at_s": float(res.t[-1]),
+                          "cycle_duration_s": cyc.duration,
+                          "note": f"interrupted (Ctrl-C) at {where}: the figures cover "
+                                  "the run up to there"}
     return HewlRun(columns, summary, res, cyc, strategy, values)
 
 
