@@ -15,8 +15,6 @@ The default run replays fixed examples (deterministic, as CI needs); set
 from __future__ import annotations
 
 import collections
-import contextlib
-import io
 import json
 import os
 import pathlib
@@ -33,6 +31,7 @@ from pog.io import EXAMPLES_DIR, NODE_TYPES, loads_model
 
 hewl_cli = pytest.importorskip("hewl.cli")
 from hewl.cycle import loads_cycle  # noqa: E402
+from clirun import call, check_exit  # noqa: E402
 
 COUNTS: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
 
@@ -244,19 +243,8 @@ def test_mutated_cycle_files(data):
 # ------------------------------------------------------------------------------------------
 
 def run_cli(main, argv, prog: str, kind: str) -> None:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(list(argv))
-        except SystemExit as exc:  # argparse usage errors, --help
-            code = exc.code if isinstance(exc.code, int) else 2
-    text = err.getvalue()
-    assert "Traceback" not in text and code in (0, 2), (argv, code, text[-500:])
-    if code == 2:
-        lines = [ln for ln in text.splitlines() if ln.strip()]
-        assert lines, (argv, "exit code 2 without a message")
-        assert re.match(rf"^{prog}( \w+)?: error: ", lines[-1]), (argv, lines[-1])
-        assert sum(bool(re.match(rf"^{prog}( \w+)?: error:", ln)) for ln in lines) == 1
+    code, _, err = call(main, argv)
+    check_exit(argv, code, err, prog)
     COUNTS[kind]["ok" if code == 0 else "exit 2"] += 1
 
 

@@ -19,11 +19,8 @@ cases that reach each stage is printed (``pytest -s``) and asserted to stay high
 from __future__ import annotations
 
 import collections
-import contextlib
-import io
 import math
 import os
-import re
 
 import numpy as np
 import pytest
@@ -34,6 +31,7 @@ from hypothesis import strategies as st
 import pog
 from pog.cli import main as pog_main
 from pog.expr import FUNCTIONS, parse_expression
+from clirun import call, check_exit
 
 STAGES: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
 
@@ -290,18 +288,8 @@ def toml_models(draw):
 def run_main(main, argv: list[str], prog: str) -> int:
     """Run a command line in process: exit 0, or exit 2 with exactly one ``prog: error:``
     line last on stderr; never a traceback or another code. Returns the code."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(list(argv))
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 2
-    text = err.getvalue()
-    assert "Traceback" not in text and code in (0, 2), (argv, code, text[-800:])
-    if code == 2:
-        lines = [ln for ln in text.splitlines() if ln.strip()]
-        assert lines and re.match(rf"^{prog}( \w+)?: error: ", lines[-1]), (argv, text)
-        assert sum(bool(re.match(rf"^{prog}( \w+)?: error:", ln)) for ln in lines) == 1, text
+    code, _, err = call(main, argv)
+    check_exit(argv, code, err, prog)
     return code
 
 

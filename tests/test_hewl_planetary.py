@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import pathlib
 import sys
@@ -21,6 +19,7 @@ except ImportError:  # not installed: use the source tree
 
 from hewl.cli import main
 from hewl.planetary import KEEP, UNLOADED, planetary_gear_set, planetary_model
+from clirun import call
 
 NOTES_L1 = {0.076: [[2.94037, -2.09617], [-2.09617, 4.06510]],
             0.075: [[2.86473, -2.06859], [-2.06859, 4.06510]]}
@@ -29,13 +28,7 @@ NOTES_L1 = {0.076: [[2.94037, -2.09617], [-2.09617, 4.06510]],
 def run(*argv: str) -> tuple[int, str, str]:
     """``hewl ARGV``: exit code, stdout, stderr (argparse's own errors exit through
     SystemExit, with code 2)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(list(argv))
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 2
-    return code, out.getvalue(), err.getvalue()
+    return call(main, argv)
 
 
 def num(M, vals) -> np.ndarray:

@@ -10,8 +10,6 @@ payloads try to create must never appear.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import time
 
 import pytest
@@ -23,6 +21,7 @@ from pog.io import EXAMPLES_DIR, loads_model
 hewl_cli = pytest.importorskip("hewl.cli")
 from hewl.cycle import loads_cycle  # noqa: E402
 from hewl.simulation import parse_overrides  # noqa: E402
+from clirun import call
 
 SENTINEL = "PWNED"
 LIMIT_S = 2.0
@@ -90,15 +89,10 @@ def rejected(fn, *args, error=pog.ModelError, **kwargs) -> pog.ModelError:
 
 def run_cli(main, argv) -> tuple[int, str, str]:
     """``main(argv)`` in process: exit code, stdout, stderr, and the time bound."""
-    out, err = io.StringIO(), io.StringIO()
     t0 = time.perf_counter()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(list(argv))
-        except SystemExit as exc:  # argparse's own usage errors
-            code = exc.code if isinstance(exc.code, int) else 2
+    got = call(main, argv)
     assert time.perf_counter() - t0 < LIMIT_S
-    return code, out.getvalue(), err.getvalue()
+    return got
 
 
 def assert_one_line_error(code: int, err: str, prog: str) -> str:
