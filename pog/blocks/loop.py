@@ -268,6 +268,17 @@ class ClosedLoop:
             hint="break it with a state (FirstOrderLag) or measure a plant state instead of "
                  "a feed-through output")
 
+    def to_scipy(self, values: Any = None) -> Any:
+        """The loop as ``scipy.signal.StateSpace`` when it is linear
+        (:func:`pog.blocks.lti.loop_matrices`; refused naming a nonlinear block)."""
+        from .lti import loop_to_scipy
+        return loop_to_scipy(self, values)
+
+    def to_control(self, values: Any = None) -> Any:
+        """The loop as a python-control ``StateSpace`` with its signal names, when linear."""
+        from .lti import loop_to_control
+        return loop_to_control(self, values)
+
     def compile(self, **options: Any) -> CompiledModel:
         from ..compile import compile_model
         return compile_model(self, **options)

@@ -24,7 +24,8 @@ if TYPE_CHECKING:
     import control
     import scipy.signal
 
-__all__ = ["to_scipy", "to_control", "numeric_matrices", "NumericMatrices",
+__all__ = ["to_scipy", "to_control", "numeric_matrices", "NumericMatrices", "signal_names",
+           "control_names",
            "OptionalDependencyError"]
 
 _MODES = ("error", "drop")
@@ -187,7 +188,8 @@ def to_scipy(model: Model, values: Mapping[str, float] | None = None, *, t: floa
 
 def to_control(model: Model, values: Mapping[str, float] | None = None, *, t: float = 0.0,
                nonlinear: str = "error") -> control.StateSpace:
-    """The model as a python-control ``StateSpace`` (same matrices as :func:`to_scipy`).
+    """The model as a python-control ``StateSpace`` (same matrices as :func:`to_scipy`),
+    its states, inputs and outputs named as in the model (``sys.state_labels``, …).
 
     Raises
     ------
@@ -201,4 +203,22 @@ def to_control(model: Model, values: Mapping[str, float] | None = None, *, t: fl
             "to_control needs the python-control package, which is not installed",
             hint="pip install pog[control]") from exc
     ss = to_scipy(model, values, t=t, nonlinear=nonlinear)
-    return control.ss(ss.A, ss.B, ss.C, ss.D)
+    return control.ss(ss.A, ss.B, ss.C, ss.D, **signal_names(model), name=model.name)
+
+
+def signal_names(model: Model) -> dict[str, list[str]]:
+    """``states=``, ``inputs=``, ``outputs=`` for python-control: the display names of the
+    model's states and inputs and its output names (:func:`control_names`)."""
+    names = model.symbols
+    return {"states": control_names([names.get(s, s.name) for s in model.states]),
+            "inputs": control_names([names.get(s, s.name) for s in model.inputs]),
+            "outputs": control_names(list(model.outputs))}
+
+
+def control_names(names: list[str]) -> list[str]:
+    """Signal names python-control accepts: it refuses a ``.``, so a scoped name
+    ``em2.I_q`` becomes ``em2_I_q`` (``em2__I_q`` where that would clash)."""
+    plain = [n.replace(".", "_") for n in names]
+    if len(set(plain)) == len(plain):
+        return plain
+    return [n.replace(".", "__") for n in names]

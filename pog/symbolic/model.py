@@ -353,6 +353,29 @@ class Model:
         from ..export.lti import to_scipy
         return to_scipy(self, values, t=t, **options)
 
+    def to_control(self, values: Mapping[str, float] | None = None, *, t: float = 0.0,
+                   nonlinear: str = "error") -> Any:
+        """python-control ``StateSpace`` with the state, input and output names; see
+        :func:`pog.export.lti.to_control`."""
+        from ..export.lti import to_control
+        return to_control(self, values, t=t, nonlinear=nonlinear)
+
+    def linearize(self, x0: Mapping[str, float] | None = None,
+                  u0: Mapping[str, float] | None = None, t0: float = 0.0) -> "Model":
+        """The tangent model ``L δẋ = A_lin δx + B_lin δu`` at ``(x0, u0, t0)`` in the
+        deviation variables; see :func:`pog.symbolic.linearize.linearize`."""
+        from .linearize import linearize
+        return linearize(self, x0, u0, t0)
+
+    def steady_state(self, u0: Mapping[str, float] | None = None, *,
+                     guess: Mapping[str, float] | None = None,
+                     values: Mapping[str, float] | None = None, t: float = 0.0,
+                     tol: float = 1e-10) -> dict[str, float]:
+        """A state with ``A x + B u0 + n = 0`` by name (SI); see
+        :func:`pog.symbolic.linearize.steady_state`."""
+        from .linearize import steady_state
+        return steady_state(self, u0, guess=guess, values=values, t=t, tol=tol)
+
     def numeric(self, values: Mapping[str, float] | None = None, *, t: float = 0.0,
                 nonlinear: str = "error") -> NumericMatrices:
         """``(L, A, B, C, D)`` as numpy arrays with the parameter values (SI) of the model,

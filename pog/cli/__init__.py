@@ -1,4 +1,5 @@
-"""The ``pog`` command: derive, list and draw models written as model files.
+"""The ``pog`` command: derive, list, draw, reduce, simulate, linearise and export models
+written as model files (the last four in :mod:`pog.cli.workflow`).
 
 ::
 
@@ -9,6 +10,7 @@
              [--depth 1 | --subsystem NAME]
              [--set NAME=VALUE ...] [--force]
     pog draw MODEL --format tikz [--standalone] [--out FILE.tex] [--depth 1 | --subsystem NAME]
+    pog reduce | simulate | linearize | export MODEL ...   (pog.cli.workflow)
 
 ``MODEL`` is the path of a TOML model file (``docs/model-files.md``) or the name of an
 example shipped with pog (``pog examples`` lists them). ``--set`` gives a parameter a value
@@ -31,9 +33,9 @@ import sys
 import traceback
 from typing import Sequence, TextIO
 
-from .errors import ModelError, ModelFileError, ParameterError
-from .io.files import atomic_path, atomic_write
-from .names import suggest
+from ..errors import ModelError, ModelFileError, ParameterError
+from ..io.files import atomic_path, atomic_write
+from ..names import suggest
 
 __all__ = ["main", "build_parser", "silence_stdout", "EXIT_BROKEN_PIPE"]
 
@@ -53,10 +55,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``pog`` (subcommands ``derive``, ``examples``, ``draw``)."""
+    """The argument parser of ``pog`` (subcommands ``derive``, ``examples``, ``draw``, and
+    the workflow commands of :mod:`pog.cli.workflow`)."""
     parser = _Parser(prog="pog", description="Power-Oriented Graphs: derive the POG state-space "
                                              "model L x' = A x + B u of a model file.")
-    from . import __version__
+    from .. import __version__
     parser.add_argument("--version", action="version", version=f"pog {__version__}")
     parser.add_argument("--traceback", action="store_true",
                         help="show the Python traceback of an internal error")
@@ -105,12 +108,14 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--set", metavar="NAME=VALUE", action="append", default=[], dest="sets",
                    help="give parameter NAME the value VALUE before drawing")
     w.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    from .workflow import add_parsers
+    add_parsers(sub, tb)
     return parser
 
 
 def resolve_model(arg: str) -> pathlib.Path:
     """The model file named by ``arg``: an existing path, else a shipped example's name."""
-    from .io import example_path, examples
+    from ..io import example_path, examples
     p = pathlib.Path(arg)
     try:
         is_file, exists = p.is_file(), p.exists()
@@ -130,8 +135,8 @@ def resolve_model(arg: str) -> pathlib.Path:
 
 def load(arg: str, sets: Sequence[str] = ()):
     """Load the model file named by ``arg`` and apply ``--set NAME=VALUE`` overrides."""
-    from .io import load_model
-    from .io.modelfile import NO_NODES_HINT
+    from ..io import load_model
+    from ..io.modelfile import NO_NODES_HINT
     graph = load_model(resolve_model(arg))
     if not graph.blocks:  # parameters only: nothing to derive or draw
         raise ModelFileError("the model file defines no nodes: nothing to derive or draw",
@@ -168,12 +173,12 @@ def _write(text: str, out: str | None, force: bool, stdout: TextIO) -> None:
 
 
 def _derive(args, stdout: TextIO) -> int:
-    from .symbolic import derive
+    from ..symbolic import derive
     if args.standalone and args.format != "latex":
         raise _UsageError("--standalone applies to --format latex only")
     if args.out and pathlib.Path(args.out).exists() and not args.force:
         raise _UsageError(f"{args.out}: the file exists; pass --force to overwrite it")
-    from .io import locate_error
+    from ..io import locate_error
     path = resolve_model(args.model)
     graph = load(str(path), args.sets)
     try:
@@ -191,7 +196,7 @@ def _derive(args, stdout: TextIO) -> int:
 
 
 def _examples(args, stdout: TextIO) -> int:
-    from .io import examples
+    from ..io import examples
     listing = examples()
     width = max((len(n) for n in listing), default=0)
     for name, desc in listing.items():
@@ -215,7 +220,7 @@ def _draw(args, stdout: TextIO) -> int:
     if pathlib.Path(args.out).exists() and not args.force:
         raise _UsageError(f"{args.out}: the file exists; pass --force to overwrite it")
     graph = load(args.model, args.sets)
-    from .export.draw import draw
+    from ..export.draw import draw
     try:
         with atomic_path(args.out, suffix=suffix) as tmp:
             draw(graph, tmp, layout=args.layout, show_values=args.show_values,
@@ -233,7 +238,7 @@ def _draw_tikz(args, stdout: TextIO) -> int:
     if args.show_values:
         raise _UsageError("--show-values applies to png and svg pictures only")
     graph = load(args.model, args.sets)
-    from .export.tikz import to_tikz
+    from ..export.tikz import to_tikz
     text = to_tikz(graph, depth=args.depth, subsystem=args.subsystem,
                    standalone=args.standalone, layout=args.layout)
     _write(text, args.out, args.force, stdout)
@@ -262,7 +267,8 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
     if args.command is None:
         parser.print_help(stderr)
         return 2
-    run = {"derive": _derive, "examples": _examples, "draw": _draw}[args.command]
+    from .workflow import COMMANDS
+    run = {"derive": _derive, "examples": _examples, "draw": _draw, **COMMANDS}[args.command]
     try:
         return run(args, stdout)
     except (ModelError, _UsageError) as exc:
