@@ -269,6 +269,7 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
         return 2
     from .workflow import COMMANDS
     run = {"derive": _derive, "examples": _examples, "draw": _draw, **COMMANDS}[args.command]
+    args.stderr = stderr  # for the notes of the workflow commands
     try:
         return run(args, stdout)
     except (ModelError, _UsageError) as exc:

@@ -311,7 +311,7 @@ def _simulate(args: Any, stdout: TextIO) -> int:
             raise _UsageError(f"--x0 {k}={v}: not a number (SI)") from None
     point(model, values, "state")  # names checked before the compilation
     if missing:
-        sys.stderr.write(f"pog: note: no --input for {', '.join(missing)}: held at 0\n")
+        getattr(args, "stderr", sys.stderr).write(f"pog: note: no --input for {', '.join(missing)}: held at 0\n")
     dt_out = args.dt_out or args.t_end / 500
     result = simulate(model, (0.0, args.t_end), values, inputs=inputs, method=args.solver,
                       dt_out=dt_out)

@@ -244,7 +244,8 @@ def steady_state(model: Model, u0: Mapping[str, float] | Sequence[float] | None 
         k = int(np.nanargmax(np.where(np.isfinite(rel), rel, np.inf)))
         raise SolverError(
             f"model {model.name!r}: no steady state found (the row of state {names[k]!r} "
-            f"keeps the residual {r[k]:.3g}, {rel[k]:.3g} of its terms; {sol.message.strip()})",
+            f"keeps the residual {r[k]:.3g}, {rel[k]:.3g} of its largest term; "
+            f"{' '.join(str(sol.message).split())})", time=float(t),
             states={names[k]: float(x[k])},
             hint="try another guess=, or check that the inputs admit a steady state "
                  "(a constant torque on an inertia without friction has none)")
