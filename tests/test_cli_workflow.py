@@ -107,7 +107,7 @@ def test_simulate_errors(tmp_path):
     base = ["simulate", "dc_motor", "--t-end", "0.1"]
     one_line_error(base + ["--input", "V_b=12"], "--input V_b", "no input 'V_b'", "V_a")
     one_line_error(base + ["--input", "V_a=12*x"], "--input V_a")
-    one_line_error(base + ["--input", "V_a=step(1)"], "step() takes two numbers")
+    one_line_error(base + ["--input", "V_a=step(1)"], "--input V_a: step() takes two numbers")
     one_line_error(base + ["--input", "V_a"], "--input 'V_a': expected NAME=VALUE")
     one_line_error(base + ["--x0", "omga=1"], "no state 'omga'", "omega")
     one_line_error(base + ["--input", "V_a=1", "--plot", "I_b"], "--plot", "I_a")

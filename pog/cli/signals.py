@@ -67,7 +67,11 @@ def expression_of_time(text: str, where: str) -> sp.Expr:
     except SyntaxError:
         tree = None  # parse_expression reports the column
     if tree is not None:
-        text = ast.unparse(ast.fix_missing_locations(_Shorthands().visit(tree)))
+        try:
+            tree = _Shorthands().visit(tree)
+        except ExpressionError as exc:
+            raise ExpressionError(f"{where}: {exc.message}", where=where) from None
+        text = ast.unparse(ast.fix_missing_locations(tree))
     try:
         return parse_expression(text, symbols={"t": TIME}, allow_unknown=False, where=where)
     except ExpressionError as exc:
