@@ -170,7 +170,8 @@ def channel_units(model: Any) -> dict[str, str]:
     as the conjugates of the states their sources' powers multiply, powers (W), energies
     (J). Channels of unknown unit are left out."""
     names = model.symbols
-    units: dict[str, str] = {}
+    parent = getattr(model, "parent", None)  # a reduced model keeps its states' names
+    units: dict[str, str] = channel_units(parent) if parent is not None else {}
     A = model.A.todok()
     for b in model.slots:
         for i in b.indices:

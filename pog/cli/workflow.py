@@ -298,6 +298,12 @@ def _simulate(args: Any, stdout: TextIO) -> int:
         if there and not args.force:
             raise _UsageError(f"{args.out}: {', '.join(there)} exist(s); pass --force to "
                               "overwrite")
+    if out is not None:
+        try:
+            import matplotlib  # noqa: F401  (before the run, not after it)
+        except ImportError:
+            raise _UsageError("--out writes a plot, which needs matplotlib (pip install "
+                              "matplotlib)") from None
     model = _model(args)
     given = pairs(args.inputs, "--input", "e.g. --input V_a=12 or --input 'T_L=step(1, 0.01)'")
     table = read_input_table(args.table) if args.table else {}
