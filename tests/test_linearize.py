@@ -134,6 +134,17 @@ def test_time_varying_terms_are_frozen_at_t0():
     lin = m.linearize({}, {}, t0=3.0)
     assert lin.to_scipy().A[0, 0] == pytest.approx(-5.0 / 2.0)
     assert not lin.is_time_varying
+    # a mass M(t) with quadratic drag ½ sgn(v) v²: A_lin = −|v0|, L = M(t) kept
+    g = pog.Graph("tvm")
+    g.parameter("M_t", None, time_varying=True)
+    g.add(pog.EffortSource("F", input="F_in"), pog.Mass("M", "M_t", state="v"),
+          pog.QuadraticDrag("d", 0.5))
+    g.connect("F", "M")
+    g.connect("M", "d")
+    m = pog.derive(g)
+    lin = m.linearize({"v": -2.0})
+    assert sp.Matrix(lin.L) == sp.Matrix(m.L) and float(lin.A[0, 0]) == -2.0
+    assert lin.to_scipy({"M_t": 4.0}).A[0, 0] == pytest.approx(-0.5)
 
 
 def test_names_are_carried_to_python_control():

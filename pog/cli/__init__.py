@@ -172,19 +172,25 @@ def _write(text: str, out: str | None, force: bool, stdout: TextIO) -> None:
         raise _UsageError(f"{out}: cannot write: {exc.strerror or exc}") from None
 
 
-def _derive(args, stdout: TextIO) -> int:
+def derive_model(arg: str, sets: Sequence[str] = ()):
+    """The model of the model file or example ``arg`` with the ``--set`` overrides, a
+    mistake in the file reported at its line (:func:`pog.io.locate_error`)."""
+    from ..io import locate_error
     from ..symbolic import derive
+    path = resolve_model(arg)
+    graph = load(str(path), sets)
+    try:
+        return derive(graph)
+    except ModelError as exc:
+        raise locate_error(exc, path) from exc
+
+
+def _derive(args, stdout: TextIO) -> int:
     if args.standalone and args.format != "latex":
         raise _UsageError("--standalone applies to --format latex only")
     if args.out and pathlib.Path(args.out).exists() and not args.force:
         raise _UsageError(f"{args.out}: the file exists; pass --force to overwrite it")
-    from ..io import locate_error
-    path = resolve_model(args.model)
-    graph = load(str(path), args.sets)
-    try:
-        model = derive(graph)
-    except ModelError as exc:
-        raise locate_error(exc, path) from exc
+    model = derive_model(args.model, args.sets)
     if args.format == "text":
         text = model.to_text()
     elif args.format == "latex":

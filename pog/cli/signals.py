@@ -154,8 +154,11 @@ def read_input_table(path: str) -> dict[str, Callable[[float], float]]:
     if np.any(np.diff(arr[:, 0]) < 0):
         raise ModelFileError("the times t must not decrease", file=str(path))
     t = arr[:, 0]
-    return {name: (lambda s, y=arr[:, j]: float(np.interp(s, t, y)))
-            for j, name in enumerate(head) if j}
+
+    def column(y: np.ndarray) -> Callable[[float], float]:
+        return lambda s: float(np.interp(s, t, y))
+
+    return {name: column(arr[:, j]) for j, name in enumerate(head) if j}
 
 
 #: the unit of a store's state by its type; a spring's from what it connects
@@ -177,7 +180,7 @@ def channel_units(model: Any) -> dict[str, str]:
         for i in b.indices:
             u = _STATE_UNITS.get(b.type_name)
             if u is None and b.type_name == "spring":
-                tied = [_STATE_UNITS.get(c.type_name) for c in model.slots for (r, j) in A
+                tied = [_STATE_UNITS[c.type_name] for c in model.slots for (r, j) in A
                         if r == i and j in c.indices and c.type_name in _STATE_UNITS]
                 u = _CONJUGATE.get(tied[0]) if tied else None
             if u:

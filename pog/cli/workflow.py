@@ -25,8 +25,8 @@ from typing import Any, Callable, TextIO
 
 import numpy as np
 
-from ..errors import LinearityError, ModelError
-from . import _FORMATS, _UsageError, _write, load, resolve_model
+from ..errors import LinearityError
+from . import _FORMATS, _UsageError, _write, derive_model
 from .signals import (channel_units, check_channels, input_signals, pairs, read_input_table)
 
 __all__ = ["add_parsers", "COMMANDS", "EXPORTERS", "Exporter"]
@@ -151,9 +151,7 @@ def add_parsers(sub: Any, parent: argparse.ArgumentParser) -> None:
 # -- the model a command works on ----------------------------------------------------------
 def _model(args: Any) -> Any:
     """Load, derive and (with ``--rigid``) reduce the model of the command line."""
-    from ..io import locate_error
     from ..reduce import reduce_rigid
-    from ..symbolic import derive
     if args.out and getattr(args, "command", "") != "simulate" and \
             pathlib.Path(args.out).exists() and not args.force:
         raise _UsageError(f"{args.out}: the file exists; pass --force to overwrite it")
@@ -161,12 +159,7 @@ def _model(args: Any) -> Any:
         raise _UsageError("--keep applies with --rigid or --above only")
     if args.rigid and args.above is not None:
         raise _UsageError("give the elements to make rigid by --rigid or by --above, not both")
-    path = resolve_model(args.model)
-    graph = load(str(path), args.sets)
-    try:
-        model = derive(graph)
-    except ModelError as exc:
-        raise locate_error(exc, path) from exc
+    model = derive_model(args.model, args.sets)
     if args.rigid or args.above is not None:
         elements = [e.strip() for e in args.rigid.split(",") if e.strip()] if args.rigid \
             else None

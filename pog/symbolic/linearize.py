@@ -81,13 +81,10 @@ def _protect(exprs: Sequence[sp.Basic]) -> tuple[dict, dict]:
     """Dummies for the time-varying quantities ``f(t)`` and their derivatives, so that
     ``t → t0`` leaves them alone (their values come from the numeric export)."""
     found: set[sp.Basic] = set()
-    for e in exprs:
+    for e in exprs:  # xreplace matches Derivative(f(t), t) whole before its f(t)
         found |= {d for d in e.atoms(sp.Derivative) if isinstance(d.expr, AppliedUndef)}
-    for e in exprs:
         found |= e.atoms(AppliedUndef)
-    # derivatives first: replacing f(t) inside Derivative(f(t), t) would break it
-    ordered = sorted(found, key=lambda a: -sp.count_ops(a) - isinstance(a, sp.Derivative))
-    fwd = {a: sp.Dummy(f"tv{i}", real=True) for i, a in enumerate(ordered)}
+    fwd = {a: sp.Dummy(f"tv{i}", real=True) for i, a in enumerate(sorted(found, key=str))}
     return fwd, {d: a for a, d in fwd.items()}
 
 
@@ -172,9 +169,12 @@ def linearize(model: Model, x0: Mapping[str, float] | Sequence[float] | None = N
     if residual:
         note += "; not a steady state (L ẋ0 ≠ 0 in the rows of " + ", ".join(residual) + ")"
     im = sp.ImmutableSparseMatrix
+
+    def at_point(M: sp.Matrix) -> sp.Matrix:
+        return M.xreplace(real).xreplace(fwd).applyfunc(lambda e: _at(e, sub).xreplace(back))
+
     slots = tuple(dataclasses.replace(b, coefficient=sp.ImmutableMatrix(
-        sp.Matrix(b.coefficient).xreplace(real).xreplace(fwd).applyfunc(lambda e: _at(e, sub).xreplace(back))))
-        for b in model.slots)
+        at_point(sp.Matrix(b.coefficient)))) for b in model.slots)
     return Model(
         name=f"{model.name}_lin", states=model.states, inputs=model.inputs,
         outputs=model.outputs, L=im(Ln), A=im(Alin), B=im(Blin), C=im(Clin), D=im(Dlin),
