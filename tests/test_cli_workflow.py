@@ -115,6 +115,8 @@ def test_simulate_errors(tmp_path):
     bad.write_text("t,V_a\n0,1\n0.1,x\n")
     one_line_error(base + ["--inputs", str(bad)], "bad.csv:3", "not a number")
     one_line_error(["simulate", "dc_motor", "--t-end", "-1"], "--t-end")
+    one_line_error(base + ["--dt-out", "0"], "--dt-out 0")
+    one_line_error(base + ["--x0", "omega=inf"], "--x0", "not finite")
 
 
 def test_linearize_pmsm_at_speed_has_the_coupling():
@@ -130,6 +132,9 @@ def test_linearize_pmsm_at_speed_has_the_coupling():
     assert code == 0 and f"omega = {omega_steady(12):.9g}" in out and "poles (1/s)" in out
     one_line_error(["linearize", "pmsm", "--at", "w=1"], "--at w", "w_m")
     one_line_error(["linearize", "pmsm", "--at", "w_m=fast"], "not a number")
+    one_line_error(["linearize", "pmsm", "--at", "w_m=nan"], "--at", "not finite")
+    one_line_error(["linearize", "two_inertia_shaft", "--at", "T_m=1", "--steady"],
+                   "no steady state found", "w_1")
 
 
 def test_export_formats():

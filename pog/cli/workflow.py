@@ -170,7 +170,6 @@ def _model(args: Any) -> Any:
 
 def _operating_point(model: Any, args: Any) -> tuple[dict, dict]:
     """``(x0, u0)`` by name from ``--at`` (and ``--steady``)."""
-    from ..symbolic.linearize import point
     at = pairs(args.at, "--at", "e.g. --at w_m=100 --at V_q=10")
     names = model.symbols
     states = [names.get(s, s.name) for s in model.states]
@@ -189,10 +188,24 @@ def _operating_point(model: Any, args: Any) -> tuple[dict, dict]:
             from ..names import suggest
             raise _UsageError(f"--at {k}: model {model.name!r} has no state or input {k!r} "
                               f"({suggest(k, states + inputs, what='states and inputs')})")
-    point(model, x0, "state"), point(model, u0, "input")  # checks values
+    _checked(model, x0, "state", "--at")
+    _checked(model, u0, "input", "--at")
+    if not np.isfinite(args.t0):
+        raise _UsageError(f"--t0 {args.t0:g}: the time of the operating point must be finite")
     if args.steady:
         x0 = model.steady_state(u0, guess=x0, t=args.t0)
     return x0, u0
+
+
+def _checked(model: Any, values: dict, kind: str, option: str) -> None:
+    """The names and values of ``option`` checked, the error naming the option."""
+    from ..errors import ParameterError
+    from ..symbolic.linearize import point
+    try:
+        point(model, values, kind)
+    except ParameterError as exc:
+        raise ParameterError(f"{option}: {exc.message}", where=exc.where,
+                             hint=exc.hint) from None
 
 
 def _linearised(model: Any, args: Any) -> tuple[Any, dict, dict]:
@@ -279,9 +292,11 @@ def _simulate(args: Any, stdout: TextIO) -> int:
     import sys
 
     from ..simulation import simulate
-    from ..symbolic.linearize import point
     if not np.isfinite(args.t_end) or args.t_end <= 0:
         raise _UsageError(f"--t-end {args.t_end:g}: the end time must be a positive number (s)")
+    if args.dt_out is not None and not (np.isfinite(args.dt_out) and args.dt_out > 0):
+        raise _UsageError(f"--dt-out {args.dt_out:g}: the output step must be a positive "
+                          "number (s)")
     out = pathlib.Path(args.out) if args.out else None
     files = ("result.csv", "plot.png", "energy.json")
     if out is not None:
@@ -308,10 +323,10 @@ def _simulate(args: Any, stdout: TextIO) -> int:
             values[k] = float(v)
         except ValueError:
             raise _UsageError(f"--x0 {k}={v}: not a number (SI)") from None
-    point(model, values, "state")  # names checked before the compilation
+    _checked(model, values, "state", "--x0")  # before the compilation
     if missing:
         getattr(args, "stderr", sys.stderr).write(f"pog: note: no --input for {', '.join(missing)}: held at 0\n")
-    dt_out = args.dt_out or args.t_end / 500
+    dt_out = args.dt_out if args.dt_out is not None else args.t_end / 500
     result = simulate(model, (0.0, args.t_end), values, inputs=inputs, method=args.solver,
                       dt_out=dt_out)
     names = model.symbols
