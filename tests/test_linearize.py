@@ -185,3 +185,19 @@ def test_a_nonlinear_closed_loop_is_refused_naming_the_block():
         _loop(m, saturate=True).to_control()
     with pytest.raises(pog.LinearityError, match="plant 'pmsm' is not linear"):
         pog.ClosedLoop(example("pmsm")).to_scipy()
+
+
+def test_sign_of_an_expression_of_parameters():
+    """Drag b sgn(n v) (n v)² behind a gear n of unknown sign (a symbol): sympy leaves
+    d sgn(n v)/dv unevaluated; its value away from the switch is 0, so
+    ∂F/∂v = −2 b n³ v0 sgn(n v0) (−24 for n = 2, b = ½, v0 = 3). (The hewl plant failed
+    here with "Can't calculate derivative wrt 0".)"""
+    g = pog.Graph("geared_drag")
+    g.parameter("n", 2.0)
+    g.add(pog.EffortSource("F", input="F_in"), pog.Mass("M", 1.0, state="v"),
+          pog.Transformer("gear", "n"), pog.QuadraticDrag("d", 0.5))
+    g.chain("F", "M", "gear", "d")
+    m = pog.derive(g)
+    lin = m.linearize({"v": 3.0})
+    assert lin.to_scipy().A[0, 0] == pytest.approx(-24.0)
+    assert m.linearize({"v": -3.0}).to_scipy().A[0, 0] == pytest.approx(-24.0)

@@ -94,9 +94,21 @@ def _real(model: Model) -> dict[sp.Symbol, sp.Symbol]:
     return {s: sp.Dummy(s.name, real=True) for s in (*model.states, *model.inputs)}
 
 
+def _smooth(a: sp.Basic) -> sp.Basic:
+    """A derivative sympy left unevaluated, where it has a value away from the switch:
+    ``d sgn(g)/dx = 0``, ``d|g|/dx = sgn(g) dg/dx`` (``g`` of parameters of unknown sign)."""
+    if isinstance(a.expr, sp.sign):
+        return sp.Integer(0)
+    g = a.expr.args[0]
+    return sp.sign(g) * sp.diff(g, *a.variables)
+
+
 def _at(e: sp.Expr, sub: Mapping[sp.Basic, sp.Basic]) -> sp.Expr:
     """``e`` at the point: the derivatives of sign functions (DiracDelta) are 0 there."""
     e = e.replace(lambda a: isinstance(a, sp.DiracDelta), lambda a: sp.Integer(0))
+    if e.has(sp.Derivative):
+        e = e.replace(lambda a: isinstance(a, sp.Derivative) and
+                      isinstance(a.expr, (sp.sign, sp.Abs)), _smooth)
     return sp.expand(e.xreplace(sub)) if e.free_symbols & set(sub) else e
 
 
