@@ -156,3 +156,21 @@ def test_export_does_not_overwrite(tmp_path):
     target.write_text("mine")
     one_line_error(["export", "dc_motor", "--to", "json", "--out", str(target)], "--force")
     assert target.read_text() == "mine"
+
+
+def test_a_file_format_is_one_entry_of_the_table(tmp_path, monkeypatch):
+    """A binary format (an FMU, later) is one ``Exporter(file=...)``: it needs ``--out``,
+    is written atomically, and never over an existing file without ``--force``."""
+    from pog.cli import workflow
+
+    def write(model, path, args):
+        path.write_bytes(f"{model.name}:{model.n_states}".encode())
+
+    monkeypatch.setitem(workflow.EXPORTERS, "fake",
+                        workflow.Exporter("a test format", file=write, suffix=".bin"))
+    one_line_error(["export", "dc_motor", "--to", "fake"], "--out FILE.bin")
+    target = tmp_path / "m.bin"
+    code, out, _ = run("export", "dc_motor", "--to", "fake", "--out", str(target))
+    assert code == 0 and target.read_bytes() == b"dc_motor:2"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.bin"]
+    one_line_error(["export", "dc_motor", "--to", "fake", "--out", str(target)], "--force")

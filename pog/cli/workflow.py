@@ -63,7 +63,9 @@ def _point_options(p: argparse.ArgumentParser) -> None:
 class Exporter:
     """One format of ``pog export --to``: ``text(model, args)`` returns what is written
     (to ``--out`` or stdout), or ``file(model, path, args)`` writes ``--out`` itself (a
-    binary format such as an FMU, which then needs ``--out``)."""
+    binary format such as an FMU, which then needs ``--out``). An FMU is one entry:
+    ``EXPORTERS["fmu"] = Exporter("...", file=lambda m, path, args: to_fmu(m, path),
+    suffix=".fmu")``."""
 
     help: str
     text: Callable[[Any, Any], str] | None = None
@@ -268,13 +270,15 @@ def _linearize(args: Any, stdout: TextIO) -> int:
 
 def _export(args: Any, stdout: TextIO) -> int:
     fmt = EXPORTERS[args.to]
+    if fmt.file is not None and not args.out:
+        raise _UsageError(f"--to {args.to} writes a file: give --out FILE{fmt.suffix}")
     model = _model(args)
     if args.at or args.steady:
         model, _, _ = _linearised(model, args)
     if fmt.file is not None:
-        if not args.out:
-            raise _UsageError(f"--to {args.to} writes a file: give --out FILE{fmt.suffix}")
-        fmt.file(model, pathlib.Path(args.out), args)
+        from ..io.files import atomic_path
+        with atomic_path(args.out, suffix=fmt.suffix) as tmp:
+            fmt.file(model, tmp, args)
         stdout.write(f"wrote {args.out}\n")
         return 0
     assert fmt.text is not None
