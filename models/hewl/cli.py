@@ -186,6 +186,26 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--workers", type=int, default=None, metavar="N",
                    help="processes for the sensitivity's runs (default: all cores)")
     c.set_defaults(func=_compare)
+
+    o = sub.add_parser("optimize", help="the optimal energy management of a cycle on the "
+                                        "quasi-static model: DP fuel bound, ECMS")
+    o.add_argument("--method", default="dp", choices=("dp", "ecms"))
+    o.add_argument("--cycle", default="paper", help="a shipped cycle or a CSV file")
+    o.add_argument("--grid", type=int, default=201, metavar="N",
+                   help="stored-energy grid points (default 201)")
+    o.add_argument("--engine-grid", default="50x20", metavar="NWxNT",
+                   help="engine speeds x torques (default 50x20)")
+    o.add_argument("--dt", type=float, default=0.1, help="time step [s] (default 0.1)")
+    o.add_argument("--engine-off", action="store_true", help="let the engine be switched off")
+    o.add_argument("--s", type=float, default=None, metavar="G_PER_J",
+                   help="ECMS equivalence factor (g/J); default: tuned from the DP co-state")
+    o.add_argument("--rule7", action="store_true",
+                   help="also simulate rule (7) on the cycle and compare")
+    o.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    o.add_argument("--out", default="hewl-optimize", help="output folder")
+    o.add_argument("--force", action="store_true")
+    o.add_argument("--no-figures", action="store_true")
+    o.set_defaults(func=_optimize)
     return p
 
 
@@ -412,6 +432,33 @@ def _compare(args) -> int:
             print(sensitivity_md(rows))
     print(f"wrote {', '.join(f.name for f in files)} to {out}")
     return 0
+
+
+def _optimize(args) -> int:
+    from .optimize import optimize, summary_text, write_optimize
+    from .simulation import parse_overrides
+
+    n_w, n_T = _engine_grid(args.engine_grid)
+    overrides = parse_overrides(args.set)
+    out = output_folder(args.out, args.force)
+    with locked(out):
+        result = optimize(args.cycle, method=args.method, overrides=overrides, n_E=args.grid,
+                          n_w=n_w, n_T=n_T, dt=args.dt, engine_off=args.engine_off,
+                          s=args.s, rule7=args.rule7)
+        files = write_optimize(result, out, figures=not args.no_figures)
+    print(summary_text(result["summary"]))
+    print(f"wrote {', '.join(f.name for f in files)} to {out}")
+    return 0
+
+
+def _engine_grid(text: str) -> tuple[int, int]:
+    parts = text.lower().split("x")
+    try:
+        n_w, n_T = (int(p) for p in parts)
+    except ValueError:
+        raise pog.ParameterError(f"--engine-grid {text!r}: expected NWxNT, e.g. 50x20",
+                                 where="--engine-grid") from None
+    return n_w, n_T
 
 
 if __name__ == "__main__":  # pragma: no cover

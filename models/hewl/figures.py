@@ -22,7 +22,7 @@ from pog.io import atomic_path
 from .engine import RPM
 from .strategy import MODES
 
-__all__ = ["fig7", "fig8", "fig9", "save_figure"]
+__all__ = ["fig7", "fig8", "fig9", "save_figure", "draw_bsfc_map"]
 
 
 def save_figure(fig: Figure, path: str | os.PathLike, *, dpi: int = 110) -> pathlib.Path:
@@ -135,11 +135,9 @@ def _motive_force(run) -> np.ndarray:
     return np.full_like(run.columns["t"], np.nan)
 
 
-def fig9(run) -> Figure:
-    """ICE operating points on its specific-consumption map."""
-    eng = run.strategy.engine
-    fig = Figure(figsize=(9, 6.5), layout="constrained")
-    ax = fig.subplots()
+def draw_bsfc_map(ax, eng) -> None:
+    """The engine ``eng``'s BSFC map (g/kWh contours), full-load curve and eq. (6)'s path on
+    the axes ``ax`` (speed in rpm, torque in N m)."""
     w = np.linspace(700, 2250, 120) * RPM
     T = np.linspace(0, 1250, 120)
     W, TT = np.meshgrid(w, T)
@@ -152,6 +150,18 @@ def fig9(run) -> Figure:
     ax.plot(w / RPM, full, "k", lw=1.5, label="full load")
     wp = np.linspace(eng.path_w_min, eng.path_meets_full_load(), 100)
     ax.plot(wp / RPM, eng.path_torque(wp), "m", lw=2, label="minimum-consumption path, eq. (6)")
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel("engine torque [N m]")
+    ax.set_xlim(700, 2250)
+    ax.set_ylim(0, 1300)
+    ax.grid(alpha=0.3)
+
+
+def fig9(run) -> Figure:
+    """ICE operating points on its specific-consumption map."""
+    fig = Figure(figsize=(9, 6.5), layout="constrained")
+    ax = fig.subplots()
+    draw_bsfc_map(ax, run.strategy.engine)
     c = run.columns
     ax.plot(c["w_ice"] / RPM, c["T_ice"], ".", color="C3", ms=3, alpha=0.6, zorder=5,
             label="operating points")
@@ -161,11 +171,6 @@ def fig9(run) -> Figure:
         ax.plot(q.w / RPM, q.T, "o", mfc="white", mec="k", ms=8)
         ax.annotate(f"$Q_{{{name}}}$", (q.w / RPM, q.T), textcoords="offset points",
                     xytext=(6, -12), fontsize=10)
-    ax.set_xlabel("engine speed [rpm]")
-    ax.set_ylabel("engine torque [N m]")
-    ax.set_xlim(700, 2250)
-    ax.set_ylim(0, 1300)
-    ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title("Fig. 9 — ICE operating points on the BSFC map (g/kWh)")
     return fig
