@@ -43,7 +43,7 @@ from .engine import RPM, EngineMaps
 from .quasistatic import QuasiStaticModel
 
 __all__ = ["DPResult", "EngineGrid", "engine_grid", "dynamic_programming", "solve_dp",
-           "ecms", "tune_ecms", "PENALTY", "INFEASIBLE"]
+           "ecms", "tune_ecms", "check_grids", "PENALTY", "INFEASIBLE"]
 
 #: the cost of an infeasible state or control (g): far above any cycle's fuel
 INFEASIBLE = 1e9
@@ -63,15 +63,24 @@ class EngineGrid:
     off: np.ndarray
 
 
+def check_grids(n_E: int, n_w: int, n_T: int) -> None:
+    """A :class:`pog.ParameterError` naming the option unless the stored-energy grid has at
+    least 3 points and the engine grid at least 2 speeds and 2 torques."""
+    if int(n_E) != n_E or n_E < 3:
+        raise pog.ParameterError(f"the stored-energy grid needs at least 3 points, not "
+                                 f"{n_E!r}", where="--grid", hint="e.g. --grid 201")
+    for name, n in (("speeds", n_w), ("torques", n_T)):
+        if int(n) != n or n < 2:
+            raise pog.ParameterError(f"the engine grid needs at least 2 {name}, not {n!r}",
+                                     where="--engine-grid", hint="e.g. --engine-grid 50x20")
+
+
 def engine_grid(engine: EngineMaps, n_w: int = 50, n_T: int = 20, *,
                 engine_off: bool = False) -> EngineGrid:
     """``n_w`` speeds from idle to the full-load curve's last speed with torque, times
     ``n_T`` torques from 0 to the largest full-load torque (points above the full-load
     curve are infeasible and left out); ``engine_off`` adds ``(0, 0)``."""
-    for name, n in (("speeds", n_w), ("torques", n_T)):
-        if int(n) != n or n < 2:
-            raise pog.ParameterError(f"the engine grid needs at least 2 {name}, not {n!r}",
-                                     where="--engine-grid", hint="e.g. --engine-grid 50x20")
+    check_grids(3, n_w, n_T)
     w = np.linspace(engine.idle_rpm * RPM, float(engine.full_load_rpm[-2]) * RPM, int(n_w))
     T = np.linspace(0.0, float(np.max(engine.full_load_Nm)), int(n_T))
     W, TT = (a.ravel() for a in np.meshgrid(w, T, indexing="ij"))
@@ -144,17 +153,19 @@ def _reachable(qs: QuasiStaticModel, ok: np.ndarray, P_bus: np.ndarray, E0: floa
 
 def dynamic_programming(qs: QuasiStaticModel, *, n_E: int = 201, n_w: int = 50,
                         n_T: int = 20, engine_off: bool = False, E0: float | None = None,
-                        E_final: float | None = None,
+                        E_final: float | None = None, final_tolerance: float | None = None,
+                        E_range: tuple[float, float] | None = None,
                         controls: EngineGrid | None = None) -> DPResult:
     """The DP of the module docstring on the quasi-static model ``qs``: ``n_E`` stored-energy
     points, ``n_w × n_T`` engine points (:func:`engine_grid`; or the given ``controls``),
-    starting at ``E0`` (J; default ``C_s V_s0²/2``) and ending at ``E_final`` (default
-    ``E0``)."""
+    starting at ``E0`` (J; default ``C_s V_s0²/2``) and ending within ``final_tolerance``
+    (J; default half a grid step, or half the widest gap between the energy changes of the
+    last step's controls) of ``E_final`` (default ``E0``); the fuel is then corrected by
+    the co-state for the miss (``info["end_correction_g"]``). ``E_range`` (J) sets the
+    grid's range instead of the energies reachable on the way (:func:`_reachable`)."""
     import time
 
-    if int(n_E) != n_E or n_E < 3:
-        raise pog.ParameterError(f"the stored-energy grid needs at least 3 points, not "
-                                 f"{n_E!r}", where="--grid", hint="e.g. --grid 201")
+    check_grids(n_E, n_w, n_T)
     wall0 = time.perf_counter()
     v = qs.values
     C = qs.C_s
@@ -165,7 +176,7 @@ def dynamic_programming(qs: QuasiStaticModel, *, n_E: int = 201, n_w: int = 50,
     ok, P_bus = ev["feasible"], ev["P_bus"]
     fuel = ev["fuel"] * qs.demand.dt
     dt, N = qs.demand.dt, len(qs.demand.t)
-    _check_steps(qs, ok)
+    _check_steps(qs, ok, eg)
     w_lo, w_hi = qs.energy_window()
     # the DC/DC steps the bus down to the store (paper Sec. II): V_s stays below V_dc
     cap = (w_lo if w_lo is not None else 0.0,
@@ -176,10 +187,18 @@ def dynamic_programming(qs: QuasiStaticModel, *, n_E: int = 201, n_w: int = 50,
                 f"the {name} state V_s = {np.sqrt(2 * E / C):.1f} V is outside the "
                 f"supercapacitor window {np.sqrt(2 * cap[0] / C):.1f} … "
                 f"{np.sqrt(2 * cap[1] / C):.1f} V", where="V_s0" if name == "start" else "E_final")
-    lo, hi = _reachable(qs, ok, P_bus, E0, Ef, cap)
+    lo, hi = E_range if E_range is not None else _reachable(qs, ok, P_bus, E0, Ef, cap)
     grid = _energy_grid(lo, hi, Ef, int(n_E))
+    if final_tolerance is None:
+        # half a grid step, or half the widest gap between the energy changes the last
+        # step's controls can make (coarse controls cannot land closer than that)
+        steps = np.unique(-P_bus[N - 1, ok[N - 1]] * dt)
+        gap = float(np.max(np.diff(steps))) if len(steps) > 1 else 0.0
+        tol = 0.5 * max(grid[1] - grid[0], gap)
+    else:
+        tol = float(final_tolerance)
     J = np.empty((N + 1, len(grid)))
-    J[N] = PENALTY * np.abs(grid - Ef)
+    J[N] = PENALTY * np.maximum(np.abs(grid - Ef) - tol, 0.0)
     cols = [np.nonzero(ok[k])[0] for k in range(N)]
     for k in range(N - 1, -1, -1):
         c = cols[k]
@@ -192,13 +211,21 @@ def dynamic_programming(qs: QuasiStaticModel, *, n_E: int = 201, n_w: int = 50,
     if _interp(grid, J[0], np.array([E0]))[0] >= FEASIBLE_BELOW:
         raise _infeasible_error(qs, grid, J, ok, P_bus, E0, Ef)
     res = _forward(qs, eg, ev, grid, J, E0, cols)
+    # within the tolerance the end state misses the target by a little: that energy is
+    # booked at the co-state, so the fuel is the charge-sustaining one
+    lam = res.info["costate_g_per_J"]["median"]
+    burnt = res.fuel_g
+    res.fuel_g = burnt + lam * (Ef - res.E[-1])
     res.info.update({
+        "fuel_g": res.fuel_g, "fuel_burnt_g": burnt,
+        "end_correction_g": res.fuel_g - burnt, "final_tolerance_J": tol,
         "method": "dp", "E0_J": E0, "E_final_target_J": Ef, "grid_points": len(grid),
         "grid_J": [float(grid[0]), float(grid[-1])],
         "grid_V": [float(np.sqrt(2 * grid[0] / C)), float(np.sqrt(2 * grid[-1] / C))],
         "engine_points": int(len(eg.w)), "engine_grid": [int(n_w), int(n_T)],
         "engine_off": bool(eg.off.any()), "dt_s": dt, "steps": N,
-        "final_state": "exact l1 penalty, weight %.4g g/J, target on the grid" % PENALTY,
+        "final_state": f"exact l1 penalty beyond {tol:.4g} J of the target, weight "
+                       f"{PENALTY:.4g} g/J",
         "cost_to_go_g": float(_interp(grid, J[0], np.array([E0]))[0]),
         "wall_backward_s": wall_back, "wall_s": time.perf_counter() - wall0})
     return res
@@ -253,9 +280,9 @@ def _result(qs, eg, ev, E, pick, P_s, extra, grid) -> DPResult:
     return DPResult(t=qs.demand.t, E=E, columns=cols, fuel_g=fuel, grid=grid, info=info)
 
 
-def _check_steps(qs: QuasiStaticModel, ok: np.ndarray) -> None:
+def _check_steps(qs: QuasiStaticModel, ok: np.ndarray, eg: EngineGrid) -> None:
     """A :class:`pog.ParameterError` naming the first time at which no engine point is
-    feasible, and the limit that rules out the last candidates."""
+    feasible, and the limits that rule them out."""
     bad = np.nonzero(~ok.any(axis=1))[0]
     if not len(bad):
         return
@@ -263,26 +290,28 @@ def _check_steps(qs: QuasiStaticModel, ok: np.ndarray) -> None:
     t = qs.demand.t[k] + qs.demand.dt / 2
     raise pog.ParameterError(
         f"the cycle {qs.cycle.name!r} is infeasible at t = {t:.2f} s: no engine operating "
-        f"point keeps {_binding_limit(qs, k)}", where=f"t = {t:.2f} s",
+        f"point of the grid is within every limit ({_binding_limits(qs, k, eg)})",
+        where=f"t = {t:.2f} s",
         hint="the limits applied are in the summary (limits.applied); lower the cycle's "
-             "demand there or raise the limit with --set")
+             "demand there or raise a limit with --set")
 
 
-def _binding_limit(qs: QuasiStaticModel, k: int) -> str:
-    """Which limit rules out every engine point at step ``k`` (a phrase)."""
-    eg = engine_grid(qs.engine, 50, 20)
+def _binding_limits(qs: QuasiStaticModel, k: int, eg: EngineGrid) -> str:
+    """How many of the engine points each limit rules out at step ``k`` (a phrase)."""
     r = qs.evaluate(k, eg.w, eg.T)
-    parts = []
+    n = len(eg.w)
+    parts = [f"the engine's full load rules out {int(np.sum(~r['engine_ok']))} of {n}"]
     for em in ("em2", "em1"):
         T, w = r[f"T_{em}"], r[f"w_{em}"]
-        if not qs._within_envelope(em, T, w).any():
-            lim = {n: qs.limits[n] for n in (f"lim.T_{em}", f"lim.P_{em}", f"lim.w_{em}")
-                   if n in qs.limits}
-            need = float(np.min(np.abs(T)))
-            parts.append(f"{em.upper()} within its envelope ({', '.join(f'{a} = {b:g}' for a, b in lim.items())}; "
-                         f"it would need at least |T| = {need:.0f} N m at "
-                         f"{float(np.min(np.abs(w))):.0f} rad/s)")
-    return " and ".join(parts) or "every limit at once"
+        out = int(np.sum(~qs.within_envelope(em, T, w)))
+        lim = ", ".join(f"{name} = {qs.limits[name]:g}" for name in
+                        (f"lim.T_{em}", f"lim.P_{em}", f"lim.w_{em}") if name in qs.limits)
+        if lim:
+            parts.append(f"{em.upper()}'s envelope ({lim}) {out}: it is asked "
+                         f"{float(np.min(np.abs(T))):.0f} … {float(np.max(np.abs(T))):.0f} N m "
+                         f"at {float(np.min(np.abs(w))):.0f} … {float(np.max(np.abs(w))):.0f} "
+                         "rad/s")
+    return "; ".join(parts)
 
 
 def _infeasible_error(qs, grid, J, ok, P_bus, E0, Ef) -> pog.ParameterError:
@@ -328,7 +357,7 @@ def ecms(qs: QuasiStaticModel, s: float, *, n_w: int = 50, n_T: int = 20,
     hi = w_hi if w_hi is not None else 0.5 * C * v["V_dc_ref"] ** 2
     eg = engine_grid(qs.engine, n_w, n_T, engine_off=engine_off)
     ev = qs.evaluate_all(eg.w, eg.T)
-    _check_steps(qs, ev["feasible"])
+    _check_steps(qs, ev["feasible"], eg)
     dt, N = qs.demand.dt, len(qs.demand.t)
     E = np.empty(N + 1)
     E[0] = E0

@@ -27,7 +27,7 @@ from pog.io import atomic_write
 
 from .cycle import Cycle, load_cycle
 from .engine import RPM
-from .optimal import DPResult, dynamic_programming, tune_ecms
+from .optimal import DPResult, check_grids, dynamic_programming, tune_ecms
 from .params import defaults
 from .quasistatic import QuasiStaticModel
 
@@ -53,6 +53,7 @@ def optimize(cycle: str | Cycle = "paper", *, method: str = "dp",
     if method not in METHODS:
         raise pog.ParameterError(f"unknown method {method!r}", where="--method",
                                  hint="use " + " or ".join(METHODS))
+    check_grids(n_E, n_w, n_T)
     cyc = cycle if isinstance(cycle, Cycle) else load_cycle(cycle)
     values = defaults()
     values.update(overrides or {})

@@ -321,8 +321,8 @@ class QuasiStaticModel:
         P2, Te2 = self.electric_power(T2, w2, "em2")
         P1, Te1 = self.electric_power(T1, w1, "em1")
         engine_ok = (T_c >= 0.0) & (T_c <= self.engine.full_load_torque(w_c) + 1e-9)
-        feasible = engine_ok & self._within_envelope("em2", Te2, w2)
-        feasible &= self._within_envelope("em1", Te1, w1)
+        feasible = engine_ok & self.within_envelope("em2", Te2, w2)
+        feasible &= self.within_envelope("em1", Te1, w1)
         # the engine off (w_c = 0) burns nothing
         fuel = np.where(w_c > 0, self.engine.fuel_rate_v(w_c, T_c), 0.0)
         shape = feasible.shape
@@ -331,7 +331,10 @@ class QuasiStaticModel:
                 "P_em1": P1, "feasible": feasible,
                 "engine_ok": np.broadcast_to(engine_ok, shape)}
 
-    def _within_envelope(self, em: str, T, w):
+    def within_envelope(self, em: str, T, w):
+        """Whether machine ``em`` (``"em1"``, ``"em2"``) at electromagnetic torque ``T``
+        (N m) and speed ``w`` (rad/s) is within its envelope: ``|w| ≤ lim.w``,
+        ``|T| ≤ min(lim.T, lim.P/|w|)`` (each bound only where its parameter is given)."""
         lim = self.limits
         ok = np.ones(np.shape(T), dtype=bool)
         if f"lim.w_{em}" in lim:
