@@ -315,19 +315,30 @@ def _binding_limits(qs: QuasiStaticModel, k: int, eg: EngineGrid) -> str:
 
 
 def _infeasible_error(qs, grid, J, ok, P_bus, E0, Ef) -> pog.ParameterError:
-    """No trajectory from ``E0`` ends at ``Ef`` within the limits: name the first time at
-    which the cost-to-go is infeasible at every energy the store can hold."""
+    """No trajectory from ``E0`` ends at ``Ef`` within the limits: name the latest time from
+    which no stored energy of the grid can reach the end, and what rules out its controls
+    (the current limit, the window, the end state)."""
     C = qs.C_s
+    dt = qs.demand.dt
     dead = np.nonzero((J[:-1] >= FEASIBLE_BELOW).all(axis=1))[0]
-    when = (f"from t = {qs.demand.t[int(dead[-1])]:.2f} s on no stored energy in the grid "
-            if len(dead) else "")
+    k = int(dead[-1]) if len(dead) else 0
+    c = np.nonzero(ok[k])[0]
+    dE, _, sc_ok = qs.supercap(grid[:, None], P_bus[k, c][None, :])
+    nxt = grid[:, None] + dE * dt
+    outside = (nxt < grid[0]) | (nxt > grid[-1])
+    n = sc_ok.size
+    window = (f"{np.sqrt(2 * grid[0] / C):.1f} … {np.sqrt(2 * grid[-1] / C):.1f} V")
+    I_lim = qs.limits.get("lim.I_s")
+    current = (f"the current limit lim.I_s = {I_lim:g} A rules out "
+               f"{int(np.sum(~sc_ok))} of {n}" if I_lim is not None
+               else "no current limit applied")
     return pog.ParameterError(
         f"the cycle {qs.cycle.name!r} cannot be driven from V_s = {np.sqrt(2 * E0 / C):.1f} V "
-        f"to V_s = {np.sqrt(2 * Ef / C):.1f} V within the limits: {when}reaches the end "
-        f"state (the supercapacitor window {np.sqrt(2 * grid[0] / C):.1f} … "
-        f"{np.sqrt(2 * grid[-1] / C):.1f} V, current limit "
-        f"{qs.limits.get('lim.I_s', 'not applied')})", where="E_final",
-        hint="a finer --grid, another end level, or wider limits (--set)")
+        f"to V_s = {np.sqrt(2 * Ef / C):.1f} V within the limits: at t = {qs.demand.t[k]:.2f} s "
+        f"no stored energy of the grid can still reach the end ({current} pairs of state "
+        f"and control; the window {window} {int(np.sum(outside & sc_ok))}; the rest lead to "
+        "states that cannot reach the end)", where=f"t = {qs.demand.t[k]:.2f} s",
+        hint="another end level, wider limits (--set), or a finer --grid")
 
 
 def solve_dp(cycle: Cycle | str, values: Mapping[str, float] | None = None, *,

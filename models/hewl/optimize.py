@@ -5,9 +5,11 @@ against rule (7), with its trajectory, summary and figures.
 (:mod:`hewl.quasistatic`) and, for ``method="ecms"``, the ECMS whose constant equivalence
 factor starts from the DP's co-state and is tuned to end the cycle where it started
 (:func:`hewl.optimal.tune_ecms`). With ``rule7=True`` the cycle is also simulated with
-rule (7) (``hewl simulate``, the elastic model) and its fuel made charge-sustaining as
-``hewl compare`` does (:func:`hewl.compare.charge_correction`), so that the DP bound,
-ECMS and rule (7) are compared on the same cycle and parameters.
+rule (7) (``hewl simulate``, the elastic model). The fuel of ECMS and rule (7) is made
+charge-sustaining as ``hewl compare`` does (:func:`hewl.compare.charge_correction`: the
+stored energy at the engine's efficiency at ``Q_opt``) and, too, at the DP's co-state (the
+fuel a stored joule is worth to the optimum), so that the DP bound, ECMS and rule (7) are
+compared on the same cycle and parameters.
 
 Outputs (:func:`write_optimize`): ``trajectory.csv`` (units in the header), ``summary.json``
 and the figures ``energy.png`` (stored energy and ``V_s`` over time), ``bsfc.png`` (engine
@@ -73,44 +75,48 @@ def optimize(cycle: str | Cycle = "paper", *, method: str = "dp",
             e = tune_ecms(qs, dp.info["costate_g_per_J"]["median"], **opts)
         else:
             e = ecms(qs, s, **opts)
-        e.info["fuel_corrected_g"] = _corrected(e, values)
-        e.info["gap_to_dp_pct"] = 100 * (e.info["fuel_corrected_g"] - dp.fuel_g) / dp.fuel_g
+        e.info.update(_gaps(dp, e.fuel_g, e.E[-1] - e.E[0], values))
         out["ecms"] = e
         summary["ecms"] = _clean(e.info)
     if rule7:
-        out["rule7"] = _rule7(cyc, overrides or {})
-        r7 = out["rule7"]
-        r7["gap_to_dp_pct"] = 100 * (r7["fuel_corrected_g"] - dp.fuel_g) / dp.fuel_g
+        out["rule7"] = r7 = _rule7(cyc, overrides or {})
+        C = values["st.C_s"]
+        r7.update(_gaps(dp, r7["fuel_burnt_g"], 0.5 * C * (r7["V_s_end_V"] ** 2
+                                                           - values["V_s0"] ** 2), values))
         summary["rule7"] = {k: v for k, v in r7.items() if k != "columns"}
     summary["limits"] = qs.limits_report()
     out["summary"] = summary
     return out
 
 
-def _corrected(res: DPResult, values: Mapping[str, float]) -> float:
-    """A trajectory's fuel made charge-sustaining as ``hewl compare`` does (g)."""
+def _gaps(dp: DPResult, burnt: float, dE: float, values: Mapping[str, float]) -> dict:
+    """A run's fuel made charge-sustaining two ways, and each one's gap to the DP bound (%):
+    as ``hewl compare`` does (the stored energy ``dE`` (J) at the engine's efficiency at
+    ``Q_opt``, :func:`hewl.compare.charge_correction`) and at the DP's co-state (what a
+    joule in the store is worth to the optimum)."""
     from .compare import charge_correction
 
     C = float(values["st.C_s"])
-    corr = charge_correction(C, np.sqrt(2 * res.E[0] / C), np.sqrt(2 * res.E[-1] / C),
-                             values["w_opt"])
-    return res.fuel_g - corr["delta_fuel_g"]
+    V0 = float(values["V_s0"])
+    V1 = float(np.sqrt(V0**2 + 2 * dE / C))
+    hewl = burnt - charge_correction(C, V0, V1, values["w_opt"])["delta_fuel_g"]
+    lam = dp.info["costate_g_per_J"]["median"]
+    at_costate = burnt - lam * dE
+    pct = lambda m: 100 * (m - dp.fuel_g) / dp.fuel_g  # noqa: E731
+    return {"fuel_corrected_g": hewl, "gap_to_dp_pct": pct(hewl),
+            "fuel_costate_corrected_g": at_costate, "gap_to_dp_costate_pct": pct(at_costate)}
 
 
 def _rule7(cyc: Cycle, overrides: Mapping[str, float]) -> dict[str, Any]:
-    """Rule (7) on the same cycle (``hewl simulate``, elastic model): fuel burnt, the
-    charge-sustaining fuel of ``hewl compare`` and the run's columns for the figures."""
-    from .compare import charge_correction
+    """Rule (7) on the same cycle (``hewl simulate``, elastic model): fuel burnt, end
+    voltage and the run's columns for the figures."""
     from .simulation import simulate_hewl
 
     ov = {k: v for k, v in overrides.items() if k != "pump_offset"}
     run = simulate_hewl(cyc, overrides=ov)
-    v = run.values
-    corr = charge_correction(v["st.C_s"], v["V_s0"], float(run.columns["V_s"][-1]), v["w_opt"])
     c = run.columns
-    return {"fuel_burnt_g": run.summary["fuel_g"], "charge_correction_g": corr["delta_fuel_g"],
-            "fuel_corrected_g": run.summary["fuel_g"] - corr["delta_fuel_g"],
-            "V_s_end_V": float(c["V_s"][-1]), "model": "elastic",
+    return {"fuel_burnt_g": run.summary["fuel_g"], "V_s_end_V": float(c["V_s"][-1]),
+            "model": "elastic",
             "columns": {k: c[k] for k in ("t", "w_ice", "T_ice", "V_s", "fuel_rate")}}
 
 
@@ -151,13 +157,16 @@ def summary_text(summary: Mapping[str, Any]) -> str:
         e = summary["ecms"]
         lines.append(f"  ECMS                 {e['fuel_corrected_g']:10.1f} g   "
                      f"(burnt {e['fuel_g']:.1f} g, V_s end {e['V_s_end_V']:.1f} V, "
-                     f"s = {e['s_g_per_J'] * 3.6e6:.1f} g/kWh; +{e['gap_to_dp_pct']:.2f} % "
-                     "over DP)")
+                     f"s = {e['s_g_per_J'] * 3.6e6:.1f} g/kWh; {e['gap_to_dp_pct']:+.2f} % "
+                     f"over DP; at the co-state {e['fuel_costate_corrected_g']:.1f} g, "
+                     f"{e['gap_to_dp_costate_pct']:+.2f} %)")
     if summary.get("rule7"):
         r = summary["rule7"]
         lines.append(f"  rule (7)             {r['fuel_corrected_g']:10.1f} g   "
                      f"(burnt {r['fuel_burnt_g']:.1f} g, V_s end {r['V_s_end_V']:.1f} V; "
-                     f"+{r['gap_to_dp_pct']:.2f} % over DP)")
+                     f"{r['gap_to_dp_pct']:+.2f} % over DP; at the co-state "
+                     f"{r['fuel_costate_corrected_g']:.1f} g, "
+                     f"{r['gap_to_dp_costate_pct']:+.2f} %)")
     na = summary["limits"]["not_applied"]
     if na:
         lines.append("  limits not applied   " + ", ".join(na))
