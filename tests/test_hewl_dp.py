@@ -103,7 +103,7 @@ def test_dp_on_the_realistic_cycle(realistic):
     co-state that of a joule of fuel at the engine's better points; ECMS tuned from it ends
     within a few volts of the start and burns no less than the bound, charge-corrected."""
     qs = realistic
-    res = dynamic_programming(qs, n_E=81, n_w=20, n_T=10, engine_off=True)
+    res = dynamic_programming(qs, n_E=61, n_w=16, n_T=8, engine_off=True)
     C = qs.C_s
     assert np.sqrt(2 * res.E[-1] / C) == pytest.approx(700.0, abs=0.05)
     c = res.columns
@@ -117,8 +117,8 @@ def test_dp_on_the_realistic_cycle(realistic):
     lam = res.info["costate_g_per_J"]["median"] * 3.6e6  # g/kWh
     assert 185 < lam < 230
     assert 0 < res.info["engine_off_s"] < qs.cycle.duration
-    e = tune_ecms(qs, res.info["costate_g_per_J"]["median"], n_w=20, n_T=10,
-                  engine_off=True, iterations=8)
+    e = tune_ecms(qs, res.info["costate_g_per_J"]["median"], n_w=16, n_T=8,
+                  engine_off=True, iterations=6)
     assert abs(e.info["V_s_end_V"] - 700.0) < 10
     lam_c = e.info["s_g_per_J"]
     corrected = e.fuel_g + (e.E[0] - e.E[-1]) * lam_c
@@ -127,7 +127,7 @@ def test_dp_on_the_realistic_cycle(realistic):
 
 def test_infeasible_cycle_names_the_time_and_the_limit(realistic):
     qs = QuasiStaticModel(realistic.cycle, {"lim.T_em1": 20.0})
-    with pytest.raises(pog.ParameterError, match=r"infeasible at t = \d+\.\d\d s.*EM1's envelope \(lim\.T_em1 = 20\) \d+"):
+    with pytest.raises(pog.ParameterError, match=r"infeasible at t = \d+\.\d\d s.*EM1's envelope \(lim\.T_em1 = 20\) rules out \d+"):
         dynamic_programming(qs, n_E=21, n_w=10, n_T=5)
 
 

@@ -307,7 +307,7 @@ def _binding_limits(qs: QuasiStaticModel, k: int, eg: EngineGrid) -> str:
         lim = ", ".join(f"{name} = {qs.limits[name]:g}" for name in
                         (f"lim.T_{em}", f"lim.P_{em}", f"lim.w_{em}") if name in qs.limits)
         if lim:
-            parts.append(f"{em.upper()}'s envelope ({lim}) {out}: it is asked "
+            parts.append(f"{em.upper()}'s envelope ({lim}) rules out {out}: it is asked "
                          f"{float(np.min(np.abs(T))):.0f} … {float(np.max(np.abs(T))):.0f} N m "
                          f"at {float(np.min(np.abs(w))):.0f} … {float(np.max(np.abs(w))):.0f} "
                          "rad/s")
@@ -336,7 +336,8 @@ def _infeasible_error(qs, grid, J, ok, P_bus, E0, Ef) -> pog.ParameterError:
         f"the cycle {qs.cycle.name!r} cannot be driven from V_s = {np.sqrt(2 * E0 / C):.1f} V "
         f"to V_s = {np.sqrt(2 * Ef / C):.1f} V within the limits: at t = {qs.demand.t[k]:.2f} s "
         f"no stored energy of the grid can still reach the end ({current} pairs of state "
-        f"and control; the window {window} {int(np.sum(outside & sc_ok))}; the rest lead to "
+        f"and control; the window {window} rules out {int(np.sum(outside & sc_ok))}; the rest "
+        "lead to "
         "states that cannot reach the end)", where=f"t = {qs.demand.t[k]:.2f} s",
         hint="another end level, wider limits (--set), or a finer --grid")
 
