@@ -153,20 +153,15 @@ def summary_text(summary: Mapping[str, Any]) -> str:
              f"engine points, {d['wall_s']:.1f} s)",
              f"  DP co-state          {d['costate_g_per_J']['median'] * 3.6e6:10.1f} g/kWh "
              "(median of -dJ/dE)"]
-    if summary.get("ecms"):
-        e = summary["ecms"]
-        lines.append(f"  ECMS                 {e['fuel_corrected_g']:10.1f} g   "
-                     f"(burnt {e['fuel_g']:.1f} g, V_s end {e['V_s_end_V']:.1f} V, "
-                     f"s = {e['s_g_per_J'] * 3.6e6:.1f} g/kWh; {e['gap_to_dp_pct']:+.2f} % "
-                     f"over DP; at the co-state {e['fuel_costate_corrected_g']:.1f} g, "
-                     f"{e['gap_to_dp_costate_pct']:+.2f} %)")
-    if summary.get("rule7"):
-        r = summary["rule7"]
-        lines.append(f"  rule (7)             {r['fuel_corrected_g']:10.1f} g   "
-                     f"(burnt {r['fuel_burnt_g']:.1f} g, V_s end {r['V_s_end_V']:.1f} V; "
-                     f"{r['gap_to_dp_pct']:+.2f} % over DP; at the co-state "
-                     f"{r['fuel_costate_corrected_g']:.1f} g, "
-                     f"{r['gap_to_dp_costate_pct']:+.2f} %)")
+    for key, label, burnt in (("ecms", "ECMS", "fuel_g"), ("rule7", "rule (7)", "fuel_burnt_g")):
+        r = summary.get(key)
+        if r:
+            factor = (f", s = {r['s_g_per_J'] * 3.6e6:.1f} g/kWh" if "s_g_per_J" in r else "")
+            lines.append(f"  {label:<20} {r['fuel_corrected_g']:10.1f} g   "
+                         f"(burnt {r[burnt]:.1f} g, V_s end {r['V_s_end_V']:.1f} V{factor}; "
+                         f"{r['gap_to_dp_pct']:+.2f} % over DP; at the co-state "
+                         f"{r['fuel_costate_corrected_g']:.1f} g, "
+                         f"{r['gap_to_dp_costate_pct']:+.2f} %)")
     na = summary["limits"]["not_applied"]
     if na:
         lines.append("  limits not applied   " + ", ".join(na))

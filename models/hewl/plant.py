@@ -29,8 +29,8 @@ from .pmsm import pmsm
 from .storage import storage
 from .transmission import transmission
 
-__all__ = ["plant_graph", "planetary_graph", "plant_model", "apply_loss_model", "OUTPUTS",
-           "STIFF_ELEMENTS", "KINDS"]
+__all__ = ["plant_graph", "planetary_graph", "plant_model", "apply_loss_model", "join_mechanics",
+           "OUTPUTS", "STIFF_ELEMENTS", "KINDS"]
 
 #: the model variants of :func:`plant_model`
 KINDS = ("elastic", "rigid")
@@ -119,6 +119,17 @@ def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False) -> 
     g.include(transmission(), "tr")
     g.join("st.em2", "em2.dc")
     g.join("st.em1", "em1.dc")
+    join_mechanics(g)
+    for name, expr in OUTPUTS.items():
+        g.output(name, expr)
+    return g
+
+
+def join_mechanics(g: pog.Graph) -> None:
+    """Join, in a graph that includes the planetary set as ``pg``, the transmission as
+    ``tr`` and the machines' rotors as ``em2``, ``em1`` (each with a port ``shaft``): the
+    rotors to the sun and gear m, the ring to the transmission, and the engine torque
+    ``T_ice`` (an input, N m) to the carrier."""
     g.join("em2.shaft", "pg.em2")
     g.join("em1.shaft", "pg.em1")
     g.join("pg.ring", "tr.ring")
@@ -126,9 +137,6 @@ def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False) -> 
           pog.Port("ice_port"))
     g.connect("ice", "ice_port")
     g.join("ice_port", "pg.ice")
-    for name, expr in OUTPUTS.items():
-        g.output(name, expr)
-    return g
 
 
 def plant_model(kind: str = "elastic", values: dict[str, float] | None = None):

@@ -59,7 +59,7 @@ from .cycle import Cycle
 from .engine import EngineMaps
 from .params import defaults
 from .planetary import MESHES
-from .plant import apply_loss_model, loss_coefficients, planetary_graph
+from .plant import apply_loss_model, join_mechanics, loss_coefficients, planetary_graph
 from .pmsm import pmsm
 from .transmission import transmission
 
@@ -107,13 +107,7 @@ def mechanical_graph() -> pog.Graph:
     g.include(transmission(), "tr")
     g.include(_rotor("em2"), "em2")
     g.include(_rotor("em1"), "em1")
-    g.join("pg.ring", "tr.ring")
-    g.join("em2.shaft", "pg.em2")
-    g.join("em1.shaft", "pg.em1")
-    g.add(pog.EffortSource("ice", input="T_ice", description="engine torque"),
-          pog.Port("ice_port"))
-    g.connect("ice", "ice_port")
-    g.join("ice_port", "pg.ice")
+    join_mechanics(g)
     g.output("w_em2", "em2.w_m")
     g.output("w_em1", "em1.w_m")
     return g
