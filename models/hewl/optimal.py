@@ -109,13 +109,17 @@ class DPResult:
 
 
 def _energy_grid(lo: float, hi: float, target: float, n: int) -> np.ndarray:
-    """A uniform grid of about ``n`` points within ``[lo, hi]`` with ``target`` a node."""
+    """A uniform grid of at least ``n`` (at most ``n + 1``) points within ``[lo, hi]`` with
+    ``target`` a node."""
     if not lo < hi:
         raise pog.ParameterError(f"the stored-energy range is empty ({lo:g} … {hi:g} J)",
                                  where="grid")
-    step = (hi - lo) / (n - 1)
-    below = int(np.floor((target - lo) / step + 1e-9))
-    above = int(np.floor((hi - target) / step + 1e-9))
+    for m in (n - 1, n):  # the target's node costs at most one point against n - 1 steps
+        step = (hi - lo) / m
+        below = int(np.floor((target - lo) / step + 1e-9))
+        above = int(np.floor((hi - target) / step + 1e-9))
+        if below + above + 1 >= n:
+            break
     return target + step * np.arange(-below, above + 1)
 
 
