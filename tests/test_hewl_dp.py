@@ -129,7 +129,8 @@ def test_dp_on_the_realistic_cycle(realistic):
 
 def test_infeasible_cycle_names_the_time_and_the_limit(realistic):
     qs = QuasiStaticModel(realistic.cycle, {"lim.T_em1": 20.0})
-    with pytest.raises(pog.ParameterError, match=r"infeasible at t = \d+\.\d\d s.*EM1's envelope \(lim\.T_em1 = 20\) rules out \d+"):
+    pattern = r"infeasible at t = \d+\.\d\d s.*EM1's envelope \(lim\.T_em1 = 20\) rules out \d+"
+    with pytest.raises(pog.ParameterError, match=pattern):
         dynamic_programming(qs, n_E=21, n_w=10, n_T=5)
 
 

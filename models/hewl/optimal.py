@@ -9,7 +9,7 @@ and torques (optionally also the engine off, ``(0, 0)``). The quasi-static model
 ``Ė(k, u, E)`` (W); with steps of ``Δt``,
 
     E_{k+1} = E_k + Ė Δt,
-    J_N(E) = λ_N |E − E_f|,
+    J_N(E) = λ_N max(|E − E_f| − ε, 0),
     J_k(E) = min_u [ ṁ_f(k, u) Δt + J_{k+1}(E + Ė Δt) ]          (g)
 
 backward in time, ``J_{k+1}`` interpolated linearly between grid points, an infeasible
@@ -18,9 +18,13 @@ constraint ``E_N = E_f`` (``E_f = E_0``: charge-sustaining; or a given level) is
 penalty: with ``λ_N`` above every value the co-state takes (:data:`PENALTY`, a hundred
 times the fuel of a joule at 10 % engine efficiency), the minimum of ``J`` meets the
 constraint whenever it can be met (an ℓ1 penalty is exact beyond the multiplier), and ``E_f``
-is a grid point, so that the interpolated ``J_N`` is exact there. The optimal trajectory is
+is a grid point, so that the interpolated ``J_N`` is exact there; the dead band ``ε`` (half
+a grid step, or of the controls' resolution) keeps coarse controls from paying to land
+exactly, and the miss within it is booked at the co-state. The optimal trajectory is
 found forward from ``E_0`` by the same minimisation at the state reached (not at the grid),
-which gives the fuel lower bound ``Σ ṁ_f Δt`` and, from ``∂J_k/∂E`` (finite differences of
+which gives the fuel ``Σ ṁ_f Δt`` (the optimum to within the grids' discretisation: a
+trajectory the model can drive, so above the exact optimum by the interpolation error,
+less than 0.5 % at the default grids) and, from ``∂J_k/∂E`` (finite differences of
 the grid's cost-to-go, at the trajectory), the co-state ``λ(t) = −∂J/∂E`` (g/J): the fuel
 a joule in the store is worth.
 
@@ -135,6 +139,15 @@ def _interp(grid: np.ndarray, J: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.where(inside, out, INFEASIBLE)
 
 
+def _store_bounds(qs: QuasiStaticModel) -> tuple[float, float]:
+    """The stored energies allowed (J): the window ``st.V_min`` … ``st.V_max`` where given,
+    and always below the bus voltage ``V_dc_ref`` (the DC/DC steps the bus down to the
+    store, paper Sec. II) and above 0."""
+    w_lo, w_hi = qs.energy_window()
+    top = 0.5 * qs.C_s * qs.values["V_dc_ref"] ** 2
+    return (max(w_lo or 0.0, 0.0), min(w_hi if w_hi is not None else top, top))
+
+
 def _reachable(qs: QuasiStaticModel, ok: np.ndarray, P_bus: np.ndarray, E0: float,
                Ef: float, cap: tuple[float, float]) -> tuple[float, float]:
     """The energies the store can take on the way from ``E0`` to ``Ef`` (J): the forward
@@ -181,10 +194,7 @@ def dynamic_programming(qs: QuasiStaticModel, *, n_E: int = 201, n_w: int = 50,
     fuel = ev["fuel"] * qs.demand.dt
     dt, N = qs.demand.dt, len(qs.demand.t)
     _check_steps(qs, ok, eg)
-    w_lo, w_hi = qs.energy_window()
-    # the DC/DC steps the bus down to the store (paper Sec. II): V_s stays below V_dc
-    cap = (w_lo if w_lo is not None else 0.0,
-           w_hi if w_hi is not None else 0.5 * C * v["V_dc_ref"] ** 2)
+    cap = _store_bounds(qs)
     for name, E in (("start", E0), ("end", Ef)):
         if not cap[0] <= E <= cap[1]:
             raise pog.ParameterError(
@@ -368,9 +378,7 @@ def ecms(qs: QuasiStaticModel, s: float, *, n_w: int = 50, n_T: int = 20,
     v = qs.values
     C = qs.C_s
     E0 = 0.5 * C * v["V_s0"] ** 2 if E0 is None else float(E0)
-    w_lo, w_hi = qs.energy_window()
-    lo = w_lo if w_lo is not None else 0.0
-    hi = w_hi if w_hi is not None else 0.5 * C * v["V_dc_ref"] ** 2
+    lo, hi = _store_bounds(qs)
     eg = engine_grid(qs.engine, n_w, n_T, engine_off=engine_off)
     ev = qs.evaluate_all(eg.w, eg.T)
     _check_steps(qs, ev["feasible"], eg)

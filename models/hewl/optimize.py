@@ -209,8 +209,8 @@ def _fig_energy(result):
     C = result["qs"].C_s
     for label, t, V, *_ in _series(result):
         ax.plot(t, V, label=label)
-    ax2 = ax.secondary_yaxis("right", functions=(lambda V: 0.5 * C * V**2 / 1e6,
-                                                  lambda E: np.sqrt(2 * np.maximum(E, 0) * 1e6 / C)))
+    ax2 = ax.secondary_yaxis("right", functions=(
+        lambda V: 0.5 * C * V**2 / 1e6, lambda E: np.sqrt(2 * np.maximum(E, 0) * 1e6 / C)))
     ax2.set_ylabel("stored energy [MJ]")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("supercapacitor voltage $V_s$ [V]")

@@ -174,8 +174,8 @@ class CycleDemand:
 
 
 def cycle_demand(cycle: Cycle, values: Mapping[str, float], dt: float) -> CycleDemand:
-    """The cycle on steps of ``dt`` (s): speeds at the step ends, the rest at midpoints
-    (the kinetic energy then changes by exactly ``M (v₁² − v₀²)/2`` per step). Gear ratios as
+    """The cycle on steps of ``dt`` (s): speeds at the step ends, the rest at midpoints (the
+    kinetic energy then changes by exactly ``M (v₁² − v₀²)/2`` per step). Gear ratios as
     the closed loop drives them (:func:`hewl.control.gear_ratio_table`: shifts ramped);
     load ``F_l = F_dig + C_rr M g tanh(v/v_eps)`` as in the closed loop."""
     if not (np.isfinite(dt) and dt > 0):
