@@ -186,3 +186,15 @@ def test_grid_refinement_converges(cycle, off):
     a = dynamic_programming(qs, n_E=201, n_w=50, n_T=20, engine_off=off).fuel_g
     b = dynamic_programming(qs, n_E=401, n_w=100, n_T=40, engine_off=off).fuel_g
     assert abs(a - b) / b < 0.005
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cycle", ["realistic", "paper"])
+def test_dp_bound_is_below_rule_seven(cycle):
+    """On every shipped cycle the DP bound is below rule (7)'s fuel (``hewl simulate``,
+    elastic model), charge-sustaining either way it is booked."""
+    from hewl.optimize import optimize
+
+    r = optimize(cycle, method="dp", rule7=True)
+    r7 = r["summary"]["rule7"]
+    assert r["dp"].fuel_g < min(r7["fuel_corrected_g"], r7["fuel_costate_corrected_g"])
