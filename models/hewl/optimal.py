@@ -47,12 +47,14 @@ from .engine import RPM, EngineMaps
 from .quasistatic import QuasiStaticModel
 
 __all__ = ["DPResult", "EngineGrid", "engine_grid", "dynamic_programming", "solve_dp",
-           "ecms", "tune_ecms", "check_grids", "PENALTY", "INFEASIBLE"]
+           "ecms", "tune_ecms", "check_grids", "check_size", "PENALTY", "INFEASIBLE"]
 
 #: the cost of an infeasible state or control (g): far above any cycle's fuel
 INFEASIBLE = 1e9
 #: weight of the final-state penalty (g/J): 100 × the fuel of a joule at 10 % efficiency
 PENALTY = 100.0 / (0.10 * 43.0e3)
+#: most values of one array of steps × points (about 80 MB of float64)
+MAX_CELLS = 10_000_000
 #: a cost-to-go at or above this is infeasible (g): interpolation towards INFEASIBLE
 FEASIBLE_BELOW = 1e6
 
@@ -77,6 +79,19 @@ def check_grids(n_E: int, n_w: int, n_T: int) -> None:
         if int(n) != n or n < 2:
             raise pog.ParameterError(f"the engine grid needs at least 2 {name}, not {n!r}",
                                      where="--engine-grid", hint="e.g. --engine-grid 50x20")
+
+
+def check_size(steps: int, points: int, n_E: int = 1) -> None:
+    """A :class:`pog.ParameterError` when the arrays of steps × engine points, or of steps ×
+    stored-energy points, would pass :data:`MAX_CELLS` (memory: several arrays of that
+    size are held at once)."""
+    for what, n, option in (("engine points", points, "--engine-grid"),
+                            ("stored-energy points", n_E, "--grid")):
+        if steps * n > MAX_CELLS:
+            raise pog.ParameterError(
+                f"{steps} steps × {n} {what} = {steps * n:.3g} values, more than the "
+                f"{MAX_CELLS:.0e} held at once", where=option,
+                hint=f"a larger --dt or a smaller {option}")
 
 
 def engine_grid(engine: EngineMaps, n_w: int = 50, n_T: int = 20, *,
@@ -189,6 +204,7 @@ def dynamic_programming(qs: QuasiStaticModel, *, n_E: int = 201, n_w: int = 50,
     E0 = 0.5 * C * v["V_s0"] ** 2 if E0 is None else float(E0)
     Ef = E0 if E_final is None else float(E_final)
     eg = controls or engine_grid(qs.engine, n_w, n_T, engine_off=engine_off)
+    check_size(len(qs.demand.t), len(eg.w), int(n_E))
     ev = qs.evaluate_all(eg.w, eg.T)
     ok, P_bus = ev["feasible"], ev["P_bus"]
     fuel = ev["fuel"] * qs.demand.dt
@@ -198,9 +214,10 @@ def dynamic_programming(qs: QuasiStaticModel, *, n_E: int = 201, n_w: int = 50,
     for name, E in (("start", E0), ("end", Ef)):
         if not cap[0] <= E <= cap[1]:
             raise pog.ParameterError(
-                f"the {name} state V_s = {np.sqrt(2 * E / C):.1f} V is outside the "
-                f"supercapacitor window {np.sqrt(2 * cap[0] / C):.1f} … "
-                f"{np.sqrt(2 * cap[1] / C):.1f} V", where="V_s0" if name == "start" else "E_final")
+                f"the {name} state V_s = {np.sqrt(2 * E / C):.1f} V is outside the store's "
+                f"range {np.sqrt(2 * cap[0] / C):.1f} … {np.sqrt(2 * cap[1] / C):.1f} V (the "
+                "window st.V_min … st.V_max where given, below V_dc_ref)",
+                where="V_s0" if name == "start" else "E_final")
     lo, hi = E_range if E_range is not None else _reachable(qs, ok, P_bus, E0, Ef, cap)
     grid = _energy_grid(lo, hi, Ef, int(n_E))
     if final_tolerance is None:
@@ -343,16 +360,15 @@ def _infeasible_error(qs, grid, J, ok, P_bus, E0, Ef) -> pog.ParameterError:
     n = sc_ok.size
     window = (f"{np.sqrt(2 * grid[0] / C):.1f} … {np.sqrt(2 * grid[-1] / C):.1f} V")
     I_lim = qs.limits.get("lim.I_s")
-    current = (f"the current limit lim.I_s = {I_lim:g} A rules out "
-               f"{int(np.sum(~sc_ok))} of {n}" if I_lim is not None
-               else "no current limit applied")
+    current = (f"the current limit lim.I_s = {I_lim:g} A rules out {int(np.sum(~sc_ok))}, "
+               if I_lim is not None else "")
     return pog.ParameterError(
         f"the cycle {qs.cycle.name!r} cannot be driven from V_s = {np.sqrt(2 * E0 / C):.1f} V "
         f"to V_s = {np.sqrt(2 * Ef / C):.1f} V within the limits: at t = {qs.demand.t[k]:.2f} s "
-        f"no stored energy of the grid can still reach the end ({current} pairs of state "
-        f"and control; the window {window} rules out {int(np.sum(outside & sc_ok))}; the rest "
-        "lead to "
-        "states that cannot reach the end)", where=f"t = {qs.demand.t[k]:.2f} s",
+        f"no stored energy of the grid can still reach the end (of {n} pairs of state and "
+        f"control, {current}the store's range {window} rules out "
+        f"{int(np.sum(outside & sc_ok))}, the rest lead to states that cannot reach the "
+        "end)", where=f"t = {qs.demand.t[k]:.2f} s",
         hint="another end level, wider limits (--set), or a finer --grid")
 
 
@@ -380,6 +396,7 @@ def ecms(qs: QuasiStaticModel, s: float, *, n_w: int = 50, n_T: int = 20,
     E0 = 0.5 * C * v["V_s0"] ** 2 if E0 is None else float(E0)
     lo, hi = _store_bounds(qs)
     eg = engine_grid(qs.engine, n_w, n_T, engine_off=engine_off)
+    check_size(len(qs.demand.t), len(eg.w))
     ev = qs.evaluate_all(eg.w, eg.T)
     _check_steps(qs, ev["feasible"], eg)
     dt, N = qs.demand.dt, len(qs.demand.t)

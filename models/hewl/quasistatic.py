@@ -64,7 +64,7 @@ from .pmsm import pmsm
 from .transmission import transmission
 
 __all__ = ["mechanical_graph", "mechanical_model", "QuasiStaticModel", "CycleDemand",
-           "machine_relations", "LIMITS", "INPUTS"]
+           "machine_relations", "LIMITS", "INPUTS", "MAX_STEPS"]
 
 #: the mechanical model's inputs, in this order (N m, N m, N m, N)
 INPUTS = ("T_ice", "T_em2", "T_em1", "F_l")
@@ -80,6 +80,8 @@ LIMITS = {
     "st.V_min": "supercapacitor voltage window, lower end (V)",
     "st.V_max": "supercapacitor voltage window, upper end (V)",
 }
+#: most steps a cycle is cut into (a 5.5-hour cycle at 0.1 s): beyond, a typo in dt
+MAX_STEPS = 200_000
 _RIGID = tuple(f"pg.K{k}" for k in MESHES) + ("pg.Ksh2", "pg.Ksh1", "tr.Kt", "tr.Kw", "tr.Kv")
 
 
@@ -181,7 +183,12 @@ def cycle_demand(cycle: Cycle, values: Mapping[str, float], dt: float) -> CycleD
     if not (np.isfinite(dt) and dt > 0):
         raise pog.ParameterError(f"the time step must be a positive number of seconds, "
                                  f"not {dt!r}", where="dt", hint="e.g. dt=0.1")
-    n = int(round(cycle.duration / dt))
+    n = int(round(cycle.duration / dt)) if cycle.duration / dt < 10 * MAX_STEPS else -1
+    if n > MAX_STEPS or n < 0:
+        raise pog.ParameterError(f"a time step of {dt:g} s cuts the cycle's "
+                                 f"{cycle.duration:g} s into more than {MAX_STEPS} steps",
+                                 where="dt",
+                                 hint=f"choose dt >= {cycle.duration / MAX_STEPS:.3g} s")
     if n < 1 or abs(n * dt - cycle.duration) > 1e-6 * max(1.0, cycle.duration):
         raise pog.ParameterError(f"the time step {dt:g} s does not divide the cycle's "
                                  f"{cycle.duration:g} s", where="dt",
@@ -355,7 +362,7 @@ class QuasiStaticModel:
             I = P_bus / np.maximum(V, 1e-9)
         if "lim.I_s" in self.limits:
             ok = ok & (np.abs(I) <= self.limits["lim.I_s"])
-        return -V * I, I, ok
+        return -V * I, I, np.broadcast_to(ok, np.shape(I))
 
     def energy_window(self) -> tuple[float | None, float | None]:
         """The stored-energy window (J) from ``st.V_min``/``st.V_max`` (``None`` where the
