@@ -141,6 +141,13 @@ def test_bad_grid(realistic, kw, match):
         dynamic_programming(realistic, **kw)
 
 
+def test_grids_too_large_to_hold(realistic):
+    with pytest.raises(pog.ParameterError, match=r"890 steps × 20001 stored-energy points"):
+        dynamic_programming(realistic, n_E=20001)
+    with pytest.raises(pog.ParameterError, match=r"890 steps × \d+ engine points"):
+        ecms(realistic, 5e-5, n_w=400, n_T=100)
+
+
 def test_ecms_needs_a_positive_factor(realistic):
     with pytest.raises(pog.ParameterError, match="positive"):
         ecms(realistic, -1.0)

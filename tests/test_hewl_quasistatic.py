@@ -128,3 +128,6 @@ def test_bad_time_step(steady_cycle):
         QuasiStaticModel(steady_cycle, dt=0.3)
     with pytest.raises(pog.ParameterError, match="positive"):
         QuasiStaticModel(steady_cycle, dt=-1)
+    # a typo in dt: refused at once, not 2e10 steps allocated (the process was killed)
+    with pytest.raises(pog.ParameterError, match="more than 200000 steps"):
+        QuasiStaticModel(steady_cycle, dt=1e-9)
