@@ -30,6 +30,11 @@ from .study import ModelCase, Study, grid, samples
 
 __version__ = "0.1.0"
 
+# a library leaves the handlers of its log to the application (pog.progress.console_logging)
+import logging as _logging
+
+_logging.getLogger("pog").addHandler(_logging.NullHandler())
+
 __all__ = [
     "Graph", "Node", "Section", "Parameter",
     "Storage", "Inertia", "Mass", "Inductor", "Capacitor", "Spring",

@@ -25,10 +25,13 @@ from typing import Sequence
 
 import pog
 from pog.cli import EXIT_BROKEN_PIPE, silence_stdout
+from pog.progress import console_logging, logger
 
 __all__ = ["main", "SUBSYSTEMS"]
 
 from .subsystems import SUBSYSTEMS
+
+_log = logger("hewl")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -38,7 +41,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), console_logging("hewl", quiet=args.quiet,
+                                                        loggers=("hewl", "pog")):
             warnings.showwarning = _show_warning
             return args.func(args)
     except pog.ModelError as exc:
@@ -102,9 +106,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"hewl {pog.__version__}")
     p.add_argument("--traceback", action="store_true",
                    help="show the Python traceback of an internal error")
+    p.add_argument("--quiet", "-q", action="store_true",
+                   help="no progress bars, and of the diagnostics only errors")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    quiet = _Parser(add_help=False)  # a parent: `hewl compare --quiet` as well as `hewl -q`
+    quiet.add_argument("--quiet", "-q", action="store_true", default=argparse.SUPPRESS,
+                       help="no progress bars, and of the diagnostics only errors")
 
-    s = sub.add_parser("simulate", help="simulate a work cycle; write results, summary, figures")
+    s = sub.add_parser("simulate", parents=[quiet],
+                       help="simulate a work cycle; write results, summary, figures")
     s.add_argument("--cycle", default="paper",
                    help="a shipped cycle (paper, realistic) or a CSV file (default: paper)")
     s.add_argument("--model", default="elastic", choices=("elastic", "rigid"),
@@ -118,7 +128,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--no-figures", action="store_true", help="skip fig7-9")
     s.set_defaults(func=_simulate)
 
-    e = sub.add_parser("equations", help="print a subsystem's POG model, or (control) the "
+    e = sub.add_parser("equations", parents=[quiet],
+                       help="print a subsystem's POG model, or (control) the "
                                          "energy management and controllers, eqs. (7)-(11)")
     e.add_argument("subsystem", choices=(*SUBSYSTEMS, "control"))
     e.add_argument("--reduced", action="store_true",
@@ -133,7 +144,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="with --format latex: a complete document, ready for pdflatex")
     e.set_defaults(func=_equations)
 
-    r = sub.add_parser("report", help="write one document with every subsystem's equations, "
+    r = sub.add_parser("report", parents=[quiet],
+                       help="write one document with every subsystem's equations, "
                                       "the reductions, Table I and the figures")
     r.add_argument("--out", default="hewl-report", help="output folder (default ./hewl-report)")
     r.add_argument("--force", action="store_true")
@@ -141,7 +153,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="a folder of a simulate run whose fig7-9 to include")
     r.set_defaults(func=_report)
 
-    w = sub.add_parser("sweep", help="a design study: the cycle over a grid or samples of "
+    w = sub.add_parser("sweep", parents=[quiet],
+                       help="a design study: the cycle over a grid or samples of "
                                      "parameters; table, best cases, plots")
     w.add_argument("--param", action="append", default=[], metavar="NAME=LO:HI:N",
                    help="a swept parameter (SI): N values from LO to HI (repeat for a grid)")
@@ -167,7 +180,8 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--no-figures", action="store_true", help="skip the plots")
     w.set_defaults(func=_sweep)
 
-    c = sub.add_parser("compare", help="the hybrid against a conventional (torque-converter) "
+    c = sub.add_parser("compare", parents=[quiet],
+                       help="the hybrid against a conventional (torque-converter) "
                                        "wheel loader: fuel, operating points, energy flows")
     c.add_argument("--cycle", action="append", default=None, metavar="NAME|FILE",
                    help="a shipped cycle or a CSV file (repeatable; default: realistic "
@@ -202,7 +216,7 @@ def output_folder(path: str, force: bool) -> pathlib.Path:
         k += 1
     new = pathlib.Path(f"{path}-{k}")
     check_writable(new)
-    print(f"hewl: {out} exists; writing to {new} (use --force to overwrite)", file=sys.stderr)
+    _log.warning("%s exists; writing to %s (use --force to overwrite)", out, new)
     return new
 
 
@@ -383,7 +397,7 @@ def _sweep(args) -> int:
         files = run_sweep(args.param, out=out, samples=args.samples, seed=args.seed,
                           cycle=args.cycle, kind=args.model, base=base,
                           workers=args.workers, scheduler=args.scheduler,
-                          figures=not args.no_figures)
+                          figures=not args.no_figures, progress=None)
     print(f"wrote {', '.join(f.name for f in files)} to {out}")
     return 0
 

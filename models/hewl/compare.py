@@ -47,6 +47,7 @@ import numpy as np
 from scipy.integrate import cumulative_trapezoid, trapezoid
 
 from pog.io import atomic_write
+from pog.progress import bar as progress_bar
 
 from .conventional import simulate_conventional
 from .cycle import Cycle, load_cycle
@@ -199,12 +200,15 @@ def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, f
     cycles = list(cycles)
     out: dict[str, Any] = {"cycles": {}}
     runs = {}
-    for name in cycles:
-        entry, hyb, conv = compare_cycle(name, overrides=overrides, losses=losses,
-                                         repeated=repeated)
-        key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
-        out["cycles"][key] = entry
-        runs[key] = (hyb, conv)
+    with progress_bar(len(cycles), "compare", unit="cycle") as bar:
+        for name in cycles:
+            bar.set_postfix_str(name)
+            entry, hyb, conv = compare_cycle(name, overrides=overrides, losses=losses,
+                                             repeated=repeated)
+            key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
+            out["cycles"][key] = entry
+            runs[key] = (hyb, conv)
+            bar.update()
     out["provenance"] = hewl_provenance(cycles=cycles, model="elastic", overrides=overrides,
                                         solver=default_solver(), losses=losses,
                                         repeated=repeated)

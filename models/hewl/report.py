@@ -14,6 +14,7 @@ import shutil
 
 from pog.export.latex import wrap
 from pog.io import atomic_path, atomic_write, provenance
+from pog.progress import new_bar
 
 from .equations import TITLES, controllers_latex, subsystem_latex
 from .params import table
@@ -92,7 +93,9 @@ def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = 
            r"\title{The power-split hybrid electric wheel loader: POG models}",
            r"\date{}", r"\maketitle"]
     md = ["# The power-split hybrid electric wheel loader: POG models", ""]
+    bar = new_bar(len(SECTIONS) + 2, "report", unit="section")
     for title, name, reduced in SECTIONS:
+        bar.set_postfix_str(name)
         model = subsystem_model(name, reduced=reduced)
         body = subsystem_latex(name, reduced=reduced)
         tex += [rf"\section{{{_tex_escape(title)}}}", body]
@@ -103,12 +106,16 @@ def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = 
             tex += [r"\begin{verbatim}", _ascii(str(report)), r"\end{verbatim}"]
             md += ["```", str(report), "```", ""]
         md += ["```latex", body.strip(), "```", ""]
+        bar.update()
     title = TITLES[("control", False)]
     body = controllers_latex()
     tex += [rf"\section{{{_tex_escape(title)}}}", body]
     md += [f"## {title}", "", "`hewl equations control`", "", "```latex", body.strip(), "```",
            ""]
+    bar.update()
     written = [*_diagrams(out, tex, md)]
+    bar.update()
+    bar.close()
     tex.append(r"\section{Parameters}")
     md += ["## Parameters", "", "| name | value | unit | source | meaning |",
            "|---|---|---|---|---|"]

@@ -243,7 +243,7 @@ def parse_axis(text: str) -> tuple[str, float, float, int]:
 def run_sweep(params: list[str], *, out, samples: int | None = None, seed: int = 0,
               cycle: str = "paper", kind: str = "rigid",
               base: Mapping[str, float] | None = None, workers: int | None = None,
-              scheduler: str | None = None, figures: bool = True, progress: bool = True,
+              scheduler: str | None = None, figures: bool = True, progress: bool | None = True,
               cache_dir: str | None = None):
     """``hewl sweep``: run the study into ``out/cases.csv`` (resumable), then write
     ``table.csv`` (in the space's order), ``best.json`` / ``best.md`` (the best case per

@@ -36,6 +36,7 @@ from typing import Sequence, TextIO
 from ..errors import ModelError, ModelFileError, ParameterError
 from ..io.files import atomic_path, atomic_write
 from ..names import suggest
+from ..progress import console_logging
 
 __all__ = ["main", "build_parser", "silence_stdout", "EXIT_BROKEN_PIPE"]
 
@@ -63,10 +64,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"pog {__version__}")
     parser.add_argument("--traceback", action="store_true",
                         help="show the Python traceback of an internal error")
+    parser.add_argument("--quiet", "-q", action="store_true",
+                        help="no progress bars, and of the diagnostics only errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     tb = _Parser(add_help=False)  # a parent: only its arguments are copied
     tb.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS,
                     help="show the Python traceback of an internal error")
+    tb.add_argument("--quiet", "-q", action="store_true", default=argparse.SUPPRESS,
+                    help="no progress bars, and of the diagnostics only errors")
 
     d = sub.add_parser("derive", parents=[tb], help="derive the model and print L, A, B, C, D",
                        description="Derive the POG model of MODEL (a model file or a shipped "
@@ -277,7 +282,8 @@ def main(argv: Sequence[str] | None = None, *, stdout: TextIO | None = None,
     run = {"derive": _derive, "examples": _examples, "draw": _draw, **COMMANDS}[args.command]
     args.stderr = stderr  # for the notes of the workflow commands
     try:
-        return run(args, stdout)
+        with contextlib.redirect_stderr(stderr), console_logging("pog", quiet=args.quiet):
+            return run(args, stdout)
     except (ModelError, _UsageError) as exc:
         stderr.write(f"pog: error: {_one_line(str(exc))}\n")
         return 2

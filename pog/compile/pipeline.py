@@ -12,6 +12,7 @@ import os
 from typing import Any
 
 from ..errors import CompilerError, ModelError
+from ..progress import bar as progress_bar, logger
 from .c_backend import c_compiler_command
 from .cache import cache_dir as _cache_root
 from .cache import fall_back, library_path, read_entry, warn_once, write_entry
@@ -20,6 +21,8 @@ from .model import CompiledModel
 from .spec import as_spec
 
 __all__ = ["compile_model"]
+
+_log = logger(__name__)
 
 # Beyond this size the C build of the generated functions takes longer than it saves (the
 # kernels themselves are banded and scale linearly).
@@ -61,10 +64,17 @@ def compile_model(model: Any, *, backend: str = "auto",
         gen.meta["parameter_defaults"] = [spec.parameters.get(k) for k in spec.parameter_symbols]
         gen.meta["runtime_defaults"] = [float(v) for v in spec.runtime_defaults]
         gen.meta["discrete"] = spec.discrete_json()
-    else:
-        gen = generate(spec, key, want_c=(backend == "c"))
-        root = _store(root, gen)
-    cm = _load(gen, backend, root, auto, cached=cache_hit)
+    # a bar on a terminal while the code is generated and built (not for a cache hit)
+    with progress_bar(2, f"compiling {spec.name}", unit="step",
+                      show=False if cache_hit else None) as bar:
+        if gen is None:
+            gen = generate(spec, key, want_c=(backend == "c"))
+            root = _store(root, gen)
+        bar.update()
+        cm = _load(gen, backend, root, auto, cached=cache_hit)
+        bar.update()
+    _log.debug("compiled %s (%d states, %s backend, %s)", spec.name, spec.n, backend,
+               "cache hit" if cache_hit else "generated")
     if cm is None:  # the cached metadata does not fit this pog: rebuilt
         gen = generate(spec, key, want_c=(backend == "c"))
         root = _store(root, gen)

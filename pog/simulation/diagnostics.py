@@ -11,6 +11,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import SolverError
+from ..progress import enabled as progress_enabled
 
 __all__ = ["nonfinite", "offending", "Probe", "Progress", "BUDGET_HINT", "Budget"]
 
@@ -110,17 +111,16 @@ class Probe:
 
 
 class Progress:
-    """A tqdm bar, shown only if tqdm is installed, stderr is a terminal and the run has
-    lasted more than ``after`` seconds."""
+    """A tqdm bar, shown only if tqdm is installed, stderr is a terminal, nothing asked for
+    quiet (:func:`pog.progress.set_quiet`, ``POG_QUIET``) and the run has lasted more than
+    ``after`` seconds; ``enabled`` forces it on or off."""
 
     def __init__(self, t0: float, t1: float, enabled: bool | None, after: float = 3.0):
         self.t0, self.t1 = t0, t1
         self.start = time.perf_counter()
         self.after = after
         self.bar: Any = None
-        if enabled is None:
-            enabled = sys.stderr.isatty()
-        self.enabled = enabled
+        self.enabled = progress_enabled(enabled)
         if enabled:
             try:
                 import tqdm  # noqa: F401

@@ -3,7 +3,7 @@
 :meth:`Study.run` opens the store, leaves out every case already in it (by case id; a
 failed case too, unless ``retry_failed``; an ``ok`` row missing the channels the case
 keeps runs again), runs the rest on the chosen executor (:mod:`pog.study.workers`) with a
-progress line, and returns the whole table in the space's order.
+progress bar, and returns the whole table in the space's order.
 """
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import os
 import pathlib
-import sys
 import time
 from typing import Any, Callable, Mapping, Sequence
 
@@ -20,6 +19,7 @@ import numpy as np
 from ..errors import StudyError
 from ..io.lock import writer_lock
 from ..io.origin import provenance
+from ..progress import new_bar
 from .case import ModelCase
 from .result import StudyResult
 from .space import Space, case_id
@@ -30,33 +30,30 @@ __all__ = ["Study"]
 
 
 class _Progress:
-    """``done/total cases, rate, time left`` on one stderr line (a callback may replace it)."""
+    """A bar of ``done/total cases``, rate and time left on stderr
+    (:func:`pog.progress.new_bar`; a callback may replace it)."""
 
-    def __init__(self, total: int, already: int, enabled: bool | Callable):
+    def __init__(self, total: int, already: int, enabled: bool | Callable | None):
         self.total, self.done, self.fresh = total, already, 0
         self.start = time.perf_counter()
         self.callback = enabled if callable(enabled) else None
-        self.enabled = bool(enabled)
-        self.last = 0.0
+        self.bar = new_bar(total, "cases", unit="case", initial=already, leave=True,
+                           show=None if enabled is None else
+                           (bool(enabled) and self.callback is None))
 
     def step(self) -> None:
         self.done += 1
         self.fresh += 1
-        el = time.perf_counter() - self.start
-        rate = self.fresh / el if el > 0 else float("inf")
-        left = (self.total - self.done) / rate if rate > 0 else float("inf")
         if self.callback is not None:
+            el = time.perf_counter() - self.start
+            rate = self.fresh / el if el > 0 else float("inf")
+            left = (self.total - self.done) / rate if rate > 0 else float("inf")
             self.callback(self.done, self.total, rate, left)
-        elif self.enabled and (el - self.last > 0.5 or self.done == self.total):
-            self.last = el
-            sys.stderr.write(f"\r{self.done}/{self.total} cases, {rate:.2f} cases/s, "
-                             f"{left:.0f} s left   ")
-            sys.stderr.flush()
+        else:
+            self.bar.update()
 
     def close(self) -> None:
-        if self.enabled and self.callback is None and self.fresh:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+        self.bar.close()
 
 
 class Study:
@@ -116,7 +113,7 @@ class Study:
 
     def run(self, store: str | os.PathLike, *, executor: str = "processes",
             workers: int | None = None, client: Any = None, scheduler: str | None = None,
-            retry_failed: bool = False, progress: bool | Callable = False,
+            retry_failed: bool = False, progress: bool | Callable | None = False,
             mp_context: Any = None) -> StudyResult:
         """Run every case not already in ``store`` (a CSV path) and return the whole table.
 
@@ -124,7 +121,8 @@ class Study:
         ``workers`` processes, default every core) or ``"dask"`` (a ``distributed.Client``
         given as ``client``, or the ``scheduler`` address ``"tcp://host:8786"``).
         ``retry_failed`` runs the cases stored as failed again. ``progress``: ``True`` for a
-        line on stderr, or a function ``(done, total, rate /s, seconds left)``.
+        bar on stderr, ``None`` for one only on a terminal (:func:`pog.progress.enabled`),
+        or a function ``(done, total, rate /s, seconds left)``.
         """
         if executor not in EXECUTORS:
             raise StudyError(f"unknown executor {executor!r}", where="executor",
@@ -141,7 +139,7 @@ class Study:
                              progress=progress, mp_context=mp_context)
 
     def _run(self, path: pathlib.Path, *, executor: str, workers: int | None, client: Any,
-             scheduler: str | None, retry_failed: bool, progress: bool | Callable,
+             scheduler: str | None, retry_failed: bool, progress: bool | Callable | None,
              mp_context: Any) -> StudyResult:
         st = _Store(path, self.space.names, self.metrics, self.definition,
                     provenance(study=self.name, executor=executor))
