@@ -52,7 +52,7 @@ class _Silent:
     """The stand-in for a bar that is not shown: every tqdm method used here, doing
     nothing."""
 
-    n = 0
+    n: float = 0
 
     def update(self, n: float = 1) -> None:
         self.n += n

@@ -105,6 +105,14 @@ class HewlRun:
     strategy: Strategy
     values: dict[str, float]
 
+    def _repr_html_(self) -> str:
+        """Jupyter's view: the terminal's summary table (fuel, tracking, voltages, modes,
+        energy balance, timing), then the run's own view."""
+        import html
+
+        return (f"<div><pre>{html.escape(summary_table(self.summary))}</pre>"
+                f"{self.result._repr_html_()}</div>")
+
 
 def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
                   overrides: Mapping[str, float] | None = None, exact_qreq: bool = False,

@@ -41,7 +41,7 @@ from ..symbolic import Model
 from .latexnames import latex_name
 from .latextable import symbol_table as _symbol_table, text
 
-__all__ = ["to_latex", "latex_expression", "latex_name", "wrap", "DENSE_LIMIT", "BLOCK_COLUMNS", "LINE", "PREAMBLE"]
+__all__ = ["to_latex", "notebook_latex", "latex_expression", "latex_name", "wrap", "DENSE_LIMIT", "BLOCK_COLUMNS", "LINE", "PREAMBLE"]
 
 #: Above this many states (or inputs, or outputs) matrices are listed by their non-zero
 #: entries instead of being written out.
@@ -659,3 +659,29 @@ def latex_expression(model: Model, expr: Any) -> str:
     """LaTeX of an expression (or a relation such as ``sp.Eq``) in the symbols of ``model``,
     with the model's names (the same as in :func:`to_latex`)."""
     return _printer(model).doprint(sp.sympify(expr))
+
+
+#: a region of math in a LaTeX text: inline ``$…$`` or a display environment
+_MATH = re.compile(r"(\$[^$]*\$|\\begin\{([a-z]+\*?)\}.*?\\end\{\2\})", re.S)
+#: text-mode LaTeX that a notebook shows literally, and what it means
+_TEXT_MODE = (("``", "\u201c"), ("''", "\u201d"), ("\\_", "_"), ("\\&", "&"),
+              ("\\%", "%"), ("\\#", "#"))
+
+
+def notebook_latex(model: Model) -> str:
+    """:func:`to_latex` for a notebook (Jupyter's MathJax): without the symbol table (a
+    ``tabular``), the ``%`` comment lines and, in the prose between the equations, the
+    text-mode escapes (``\\_``, quotes) that MathJax would show literally."""
+    tex = to_latex(model, symbol_table=False)
+    tex = "\n".join(line for line in tex.splitlines() if not line.startswith("%"))
+    pieces = _MATH.split(tex)
+    out = []
+    # split() yields text, math, the environment's name, text, …
+    for k, piece in enumerate(pieces):
+        if k % 3 == 0:
+            for a, b in _TEXT_MODE:
+                piece = piece.replace(a, b)
+            out.append(piece)
+        elif k % 3 == 1:
+            out.append(piece)
+    return "".join(out).strip() + "\n"

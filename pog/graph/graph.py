@@ -272,6 +272,27 @@ class Graph:
     def __len__(self) -> int:
         return self.nx.number_of_nodes()
 
+    def _picture(self, fmt: str) -> bytes | None:
+        """The drawing of :meth:`draw` as ``fmt`` (``"svg"``, ``"png"``); ``None`` for an
+        empty graph, which has nothing to draw."""
+        if not len(self):
+            return None
+        import io
+
+        from ..export.draw import draw
+        buf = io.BytesIO()
+        draw(self).savefig(buf, format=fmt)
+        return buf.getvalue()
+
+    def _repr_svg_(self) -> str | None:
+        """Jupyter's view: the graph as :meth:`draw` draws it, as SVG."""
+        svg = self._picture("svg")
+        return svg.decode("utf-8") if svg is not None else None
+
+    def _repr_png_(self) -> bytes | None:
+        """Jupyter's view for front ends without SVG: the same drawing as PNG."""
+        return self._picture("png")
+
     def __repr__(self) -> str:
         return (f"Graph({self.name!r}, {self.nx.number_of_nodes()} blocks, "
                 f"{self.nx.number_of_edges()} sections)")

@@ -23,6 +23,8 @@ from .problem import time_derivative
 
 if TYPE_CHECKING:
     import pandas
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = ["Result", "EnergyBalance", "Trajectory", "make_result", "resample"]
 
@@ -78,6 +80,7 @@ class Result:
         self.events = list(events)
         self.stats = dict(stats or {})
         self.state_names = list(state_names)
+        self.units = dict(units or {})
 
     @property
     def names(self) -> list[str]:
@@ -104,6 +107,22 @@ class Result:
     def __repr__(self) -> str:
         return (f"Result({len(self.t)} samples, t = {self.t[0]:g}…{self.t[-1]:g} s, "
                 f"{len(self.channels)} channels)")
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: samples and channels, the energy balance, events, solver
+        statistics (:func:`pog.simulation.display.result_html`)."""
+        from .display import result_html
+        return result_html(self)
+
+    def plot(self, *channels: str, ax: Axes | None = None, title: str | None = None
+             ) -> Figure:
+        """Plot channels against ``t`` (s): one panel each, sharing the time axis, labelled
+        with the channel's unit where known; all in the one ``ax`` when given (with a
+        legend). No channel names: the states. An unknown name raises
+        :class:`~pog.errors.SignalError` naming the closest channels. Returns the
+        matplotlib figure (made with pyplot, so that Jupyter shows it)."""
+        from .display import plot_channels
+        return plot_channels(self, channels, ax=ax, title=title)
 
     @staticmethod
     def _target(path, overwrite: bool) -> pathlib.Path:

@@ -6,7 +6,7 @@ import csv
 import math
 import os
 import pathlib
-from typing import Any, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -14,7 +14,13 @@ from ..errors import StudyError
 from ..io.files import atomic_path
 from .store import FIXED_COLUMNS, _cell, _channels_dir, _read_channels
 
+if TYPE_CHECKING:
+    import pandas
+
 __all__ = ["StudyResult"]
+
+#: rows shown by the HTML view
+_HTML_ROWS = 20
 
 
 class StudyResult:
@@ -109,6 +115,31 @@ class StudyResult:
             for r in self.rows:
                 w.writerow([_cell(r.get(c)) for c in self.columns])
         return path
+
+    def to_pandas(self) -> pandas.DataFrame:
+        """The table as a ``pandas.DataFrame``: one row per case in the space's order, the
+        columns in order (needs pandas)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise StudyError("to_pandas needs pandas", hint="pip install pandas, or use "
+                                                            "to_csv / table()") from None
+        return pd.DataFrame([[r.get(c) for c in self.columns] for r in self.rows],
+                            columns=self.columns)
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: the counts and the first rows of the table."""
+        from ..simulation.display import html_table
+
+        shown = self.rows[:_HTML_ROWS]
+        rows: list[list[Any]] = [[r.get(c) for c in self.columns] for r in shown]
+        if len(self.rows) > len(shown):
+            rows.append([f"… and {len(self.rows) - len(shown)} more"] +
+                        [""] * (len(self.columns) - 1))
+        caption = (f"pog.StudyResult: {len(self.rows)} cases, {len(self.failed)} failed, "
+                   f"{self.computed} computed now" + (f", store {self.path}" if self.path
+                                                      else ""))
+        return html_table(rows, self.columns, caption=caption)
 
     def __repr__(self) -> str:
         return (f"<StudyResult {len(self.rows)} cases, {len(self.failed)} failed, "

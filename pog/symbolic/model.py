@@ -385,6 +385,14 @@ class Model:
         from ..export.lti import numeric_matrices
         return numeric_matrices(self, values, t=t, nonlinear=nonlinear)
 
+    def _repr_latex_(self) -> str:
+        """Jupyter's view: the equations as :meth:`to_latex` writes them for a paper (for a
+        reduced model the congruence first), without the symbol table (a ``tabular``, which
+        MathJax does not render) and the ``%`` comment lines; see
+        :func:`pog.export.latex.notebook_latex`."""
+        from ..export.latex import notebook_latex
+        return notebook_latex(self)
+
     def __repr__(self) -> str:
         return (f"Model({self.name!r}, {self.n_states} states, {len(self.inputs)} inputs, "
                 f"{len(self.outputs)} outputs)")
