@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import shutil
 import sys
 from typing import Any, Iterator
 
@@ -80,8 +81,11 @@ def new_bar(total: float | None, desc: str, *, unit: str = "it", show: bool | No
         from tqdm import tqdm
     except ImportError:  # tqdm is a dependency, but a stripped install may lack it
         return _Silent()
+    # a terminal that reports no size (0 × 0: a new pseudo-terminal, some CI runners) would
+    # get no bar at all from tqdm: take the usual 80 × 24 then
+    size = shutil.get_terminal_size((80, 24))
     return tqdm(total=total, desc=desc, unit=unit, leave=leave, file=sys.stderr,
-                dynamic_ncols=True, initial=initial)
+                ncols=size.columns, nrows=size.lines, initial=initial)
 
 
 @contextlib.contextmanager

@@ -107,12 +107,14 @@ def write_report(out: str | os.PathLike, *, figures: str | os.PathLike | None = 
             md += ["```", str(report), "```", ""]
         md += ["```latex", body.strip(), "```", ""]
         bar.update()
+    bar.set_postfix_str("control")
     title = TITLES[("control", False)]
     body = controllers_latex()
     tex += [rf"\section{{{_tex_escape(title)}}}", body]
     md += [f"## {title}", "", "`hewl equations control`", "", "```latex", body.strip(), "```",
            ""]
     bar.update()
+    bar.set_postfix_str("diagrams")
     written = [*_diagrams(out, tex, md)]
     bar.update()
     bar.close()

@@ -4,14 +4,13 @@ spent budgets, and the progress bar of a long run."""
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time
 from typing import Any, Callable
 
 import numpy as np
 
 from ..errors import SolverError
-from ..progress import enabled as progress_enabled
+from ..progress import enabled as progress_enabled, new_bar
 
 __all__ = ["nonfinite", "offending", "Probe", "Progress", "BUDGET_HINT", "Budget"]
 
@@ -121,11 +120,6 @@ class Progress:
         self.after = after
         self.bar: Any = None
         self.enabled = progress_enabled(enabled)
-        if enabled:
-            try:
-                import tqdm  # noqa: F401
-            except ImportError:
-                self.enabled = False
 
     def update(self, t: float) -> None:
         if not self.enabled:
@@ -133,9 +127,7 @@ class Progress:
         if self.bar is None:
             if time.perf_counter() - self.start < self.after:
                 return
-            from tqdm import tqdm
-            self.bar = tqdm(total=self.t1 - self.t0, unit="s(sim)", leave=False,
-                            file=sys.stderr)
+            self.bar = new_bar(self.t1 - self.t0, "simulating", unit="s(sim)", show=True)
         self.bar.n = min(t - self.t0, self.t1 - self.t0)
         self.bar.refresh()
 
