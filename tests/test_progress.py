@@ -23,8 +23,6 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 # a compile that misses the cache (a fresh cache folder) takes long enough to show its bar
 _COMPILE = """
 import sys, pog
-if "--quiet" in sys.argv:
-    pog.progress.set_quiet()
 g = pog.Graph("rc_bar")
 g.parameter("R", 2.0); g.parameter("C", 0.5)
 g.add(pog.EffortSource("V", input="V_in"), pog.Resistor("R1", "R"),
@@ -81,8 +79,6 @@ def test_a_compile_shows_a_bar_on_a_terminal_only(tmp_path):
                            capture_output=True, text=True, timeout=120)
     assert piped.returncode == 0, piped.stderr
     assert piped.stdout.strip() == "done" and piped.stderr == "", piped.stderr
-    quiet = _in_pty([sys.executable, "-c", _COMPILE, str(tmp_path / "c3"), "--quiet"], env)
-    assert "compiling" not in quiet and "done" in quiet, quiet
 
 
 def test_the_bar_follows_the_terminal_and_quiet(monkeypatch):
@@ -146,7 +142,9 @@ def test_console_logging_writes_prog_lines_and_quiet_keeps_errors(capsys):
         log.info("not shown")
         log.warning("shown")
     with progress.console_logging("pog", quiet=True):
+        assert not progress.enabled()  # --quiet: no bar, even on a terminal
         log.warning("hidden")
         log.error("kept")
+    assert not progress.is_quiet()
     err = capsys.readouterr().err
     assert err == "pog: warning: shown\npog: error: kept\n", err
