@@ -6,6 +6,8 @@ is a TTY); the same program with stderr on a pipe must print no bar at all.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import os
 import pathlib
@@ -131,6 +133,13 @@ def test_command_diagnostics_are_log_records_with_the_command_name(tmp_path, mon
         logging.getLogger("hewl").removeHandler(h)
     assert [r.levelno for r in records] == [logging.WARNING]
     assert "writing to out-2" in records[0].getMessage()
+    (tmp_path / "out-2").mkdir()
+    (tmp_path / "out-2" / "x.txt").write_text("kept")
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), progress.console_logging("hewl", loggers=("hewl",)):
+        output_folder("out", False)  # as the command runs it: one line on stderr
+    assert err.getvalue() == ("hewl: warning: out exists; writing to out-3 (use --force to "
+                              "overwrite)\n"), err.getvalue()
 
     code, out, _ = clirun.call(main, ["compare", "--quiet", "--help"])
     assert code == 0 and "--quiet" in out

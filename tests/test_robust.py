@@ -191,7 +191,7 @@ def sensitivity_rows(fuel_hybrid_g):
              "hybrid_follows_cycle": True}]
 
 
-def test_second_compare_does_not_overwrite_the_first(tmp_path, capsys):
+def test_second_compare_does_not_overwrite_the_first(tmp_path, caplog):
     hewl_cli = pytest.importorskip("hewl.cli")
     from hewl.compare import write_sensitivity
 
@@ -201,7 +201,8 @@ def test_second_compare_does_not_overwrite_the_first(tmp_path, capsys):
     before = {f.name: f.read_bytes() for f in first.iterdir()}
     second = hewl_cli.output_folder(target, force=False)
     assert second != first and second.name == "cmp-2"
-    assert "--force" in capsys.readouterr().err
+    # a warning of the hewl logger (the command prints it as `hewl: warning: ...`)
+    assert any("--force" in r.getMessage() and r.name == "hewl" for r in caplog.records)
     write_sensitivity(sensitivity_rows(70.0), second, figures=False)
     assert {f.name: f.read_bytes() for f in first.iterdir()} == before
     assert "70.0" in (second / "sensitivity.md").read_text(encoding="utf-8")
@@ -220,7 +221,8 @@ def test_sweep_folder_resumes_unfinished_and_keeps_finished_studies(tmp_path, ca
     (target / "best.json").write_text("{}\n", encoding="utf-8")
     other = hewl_cli.sweep_folder(str(target), force=False)  # finished: kept
     assert other.name == "sw-2" and not other.exists()
-    assert "--force" in capsys.readouterr().err
+    # a warning of the hewl logger (the command prints it as `hewl: warning: ...`)
+    assert any("--force" in r.getMessage() and r.name == "hewl" for r in caplog.records)
     assert hewl_cli.sweep_folder(str(target), force=True) == target
 
 
