@@ -2,8 +2,9 @@
 
 The convention (docs/architecture.md, "Documentation"): a session at the shell is a
 ```` ```console ```` block; each command is a line starting with ``$ ``; the lines after it,
-up to the next command, are what it prints (an ``…`` stands for text left out, numbers may
-differ, and only the lines shown are checked, each found in the output in order). A command
+up to the next command, are what it prints (an ``…`` stands for text left out, a line of
+``...`` or ``…`` for lines left out, numbers may differ, and only the lines shown are
+checked, each found in the output in order). A command
 whose output holds ``prog: error:`` must end with exit code 2, every other with 0. A
 ```` ```text ```` block is a transcript that cannot be replayed (a Ctrl-C, two runs at once,
 a full disk): it is shown, never run. A block without a language that holds a ``pog`` or
@@ -71,7 +72,7 @@ def console_blocks(page: pathlib.Path) -> list[tuple[int, list[tuple[str, list[s
         for ln in m.group(2).splitlines():
             if ln.startswith("$ "):
                 session.append((ln[2:], []))
-            elif ln.strip():
+            elif ln.strip() and ln.strip() not in ("...", "…"):  # a line of … : left out
                 assert session, f"{page.name}:{line}: output before the first '$ ' command"
                 session[-1][1].append(ln)
         out.append((line, session))
