@@ -211,7 +211,7 @@ def test_second_compare_does_not_overwrite_the_first(tmp_path, caplog):
     assert hewl_cli.output_folder(target, force=True) == first
 
 
-def test_sweep_folder_resumes_unfinished_and_keeps_finished_studies(tmp_path, capsys):
+def test_sweep_folder_resumes_unfinished_and_keeps_finished_studies(tmp_path, caplog):
     hewl_cli = pytest.importorskip("hewl.cli")
     target = tmp_path / "sw"
     assert hewl_cli.sweep_folder(str(target), force=False) == target  # new
