@@ -35,6 +35,7 @@ __all__ = [
     "BatchError",
     "LockedError",
     "CompilerError",
+    "FMUError",
 ]
 
 
@@ -195,6 +196,13 @@ class CompilerError(ModelError):
     cannot be run, or the build fails (the message gives the compiler's first error line).
     Raised by ``backend="c"``; ``backend="auto"`` warns instead and uses the numpy
     backend."""
+
+
+class FMUError(ModelError):
+    """A model, an input, a parameter or an event cannot be represented in an FMI unit
+    (:func:`pog.export.to_fmu`): a Python function of time, a time-varying parameter without
+    an expression of ``t``, an event of :func:`pog.simulate`. The message names it; nothing
+    has been written."""
 
 
 class SimulationInterruptedError(SolverError):

@@ -1,0 +1,207 @@
+"""FMU export: a pog model, reduced model or closed loop as an FMI 2.0 unit.
+
+:func:`to_fmu` writes a Functional Mock-up Unit (a zip archive, ``.fmu``) for Model
+Exchange, Co-Simulation or both, built on pog's generated C code: the model
+``L(t) ẋ = r(t, x, u, p, w)``, ``y = h(t, x, u, p, w)`` of :mod:`pog.compile`, with
+``ẋ = L⁻¹ r`` solved by the band LU of pog's kernels (Model Exchange) or integrated by pog's
+compiled Rodas4 inside the unit (Co-Simulation). The archive holds ``modelDescription.xml``
+(:mod:`~pog.export.fmu.description`), the Linux x86-64 binary and its C sources
+(:mod:`~pog.export.fmu.build`), so that it can be rebuilt on another platform.
+
+What the unit can represent is checked before anything is written: every input is an FMI
+input (a start value may be given; a Python function of time cannot run in the unit), every
+time-varying parameter is given as an expression of ``t`` (compiled in), and the model's
+events are the control blocks' zero crossings and schedules (a Python event function is
+refused). See ``docs/fmu.md``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import pathlib
+import re
+import tempfile
+import uuid
+import zipfile
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import sympy as sp
+
+from ...errors import FMUError, ParameterError
+from ...io import atomic_path
+from ...names import suggest
+from .build import SOURCE_FILES, build_binary, data_header, unit_sources
+from .description import dependencies, layout, model_description
+
+__all__ = ["to_fmu", "KINDS"]
+
+#: the kinds of unit :func:`to_fmu` writes
+KINDS = ("me", "cs", "both")
+
+
+def _identifier(name: str) -> str:
+    """A C identifier from a model name (the unit's ``modelIdentifier``)."""
+    ident = re.sub(r"\W", "_", name, flags=re.ASCII) or "pog_model"
+    return ident if not ident[0].isdigit() else f"m_{ident}"
+
+
+def _descriptions(model: Any, spec: Any) -> tuple[dict[str, str], dict[str, str]]:
+    """(descriptions, units) by variable name, from the model (or the closed loop's plant)."""
+    plant = getattr(model, "plant", model)
+    desc: dict[str, str] = {}
+    units: dict[str, str] = {}
+    for name, p in (getattr(plant, "parameters", None) or {}).items():
+        if getattr(p, "description", ""):
+            desc[name] = p.description
+        units[name] = getattr(p, "unit", "") or ""
+    for slot in getattr(plant, "slots", ()):
+        what = plant.descriptions.get(slot.name, "")
+        for i in slot.indices:
+            if i < len(spec.state_names):
+                desc[spec.state_names[i]] = f"{slot.quantity} of {slot.name}" + \
+                    (f" ({what})" if what else "")
+    return desc, units
+
+
+def _check_inputs(spec: Any, inputs: Mapping[str, Any] | None) -> np.ndarray:
+    """The start values of the inputs; a Python function (or a table called as one) is
+    refused: the unit's inputs come from the importing tool."""
+    u0 = np.zeros(len(spec.input_names))
+    for name, value in (inputs or {}).items():
+        if name not in spec.input_names:
+            raise FMUError(f"unknown input {name!r} of model {spec.name!r}", where=name,
+                           hint=suggest(name, spec.input_names, what="inputs",
+                                        empty="the model has no input"))
+        if callable(value) or not isinstance(value, (int, float, np.floating, np.integer)):
+            raise FMUError(f"input {name!r} is given as {type(value).__name__}: a Python "
+                           "function cannot run inside an FMU", where=name,
+                           hint="leave it an FMI input (the importing tool drives it; a number "
+                                "here is its start value), or build the signal into the model "
+                                "with pog.blocks (TimeTable, Formula) in a ClosedLoop")
+        u0[spec.input_names.index(name)] = float(value)
+    return u0
+
+
+def _time_functions(spec: Any, params: Mapping[str, Any]) -> tuple[Any, dict[str, Any]]:
+    """The system with the time-varying parameters of ``params`` compiled in as expressions
+    of ``t``, and the constant parameters' values; a Python function is refused, and so is a
+    time-varying parameter left without an expression."""
+    from ...compile import with_time_functions
+
+    exprs: dict[str, Any] = {}
+    consts: dict[str, Any] = {}
+    for name, value in params.items():
+        if name in spec.time_varying:
+            if callable(value):
+                raise FMUError(f"time-varying parameter {name!r} is a Python function: it "
+                               "cannot run inside an FMU", where=name,
+                               hint="give it as an expression of t (\"1 + 0.1*sin(t)\"), or "
+                                    "drive it by a block (pog.blocks.TimeTable) in a "
+                                    "ClosedLoop")
+            exprs[name] = sp.Float(float(value)) if isinstance(value, (int, float)) else value
+        else:
+            consts[name] = value
+    spec = with_time_functions(spec, exprs)
+    if spec.time_varying:
+        names = ", ".join(sorted(spec.time_varying))
+        raise FMUError(f"time-varying parameter(s) {names} of model {spec.name!r} have no "
+                       "value the unit can compute", where=names,
+                       hint="give each as an expression of t in params= (\"0.5 + 0.1*t\"), "
+                            "or drive it by a block in a pog.blocks.ClosedLoop")
+    return spec, consts
+
+
+def _check_events(events: Sequence[Any] | None) -> None:
+    for e in events or ():
+        name = getattr(e, "name", repr(e))
+        raise FMUError(f"event {name!r} of the run is a Python event (or reset) of "
+                       "pog.simulate, which cannot run inside an FMU", where=str(name),
+                       hint="model the switching as a control block of a "
+                            "pog.blocks.ClosedLoop (StateMachine, Hysteresis, "
+                            "ScheduledSwitch): its zero crossings become event indicators "
+                            "and its schedules time events")
+
+
+def to_fmu(model: Any, path: str | os.PathLike, *, kind: str = "both",
+           params: Mapping[str, Any] | None = None, x0: Any = None,
+           inputs: Mapping[str, Any] | None = None, events: Sequence[Any] | None = None,
+           start_time: float = 0.0, stop_time: float = 1.0, rtol: float = 1e-6,
+           atol: float = 1e-9, max_step: float = float("inf"),
+           cache_dir: str | os.PathLike | None = None) -> pathlib.Path:
+    """Write ``model`` (a :class:`pog.Model`, a reduced model, a
+    :class:`pog.blocks.ClosedLoop` or a :class:`~pog.compile.SystemSpec`) as an FMI 2.0
+    unit at ``path`` (``.fmu``) and return the path.
+
+    ``kind``: ``"me"`` (Model Exchange: the importing tool integrates ``ẋ = L⁻¹ r``), ``"cs"``
+    (Co-Simulation: each communication step is integrated inside the unit by pog's compiled
+    Rodas4 with ``rtol``/``atol`` and ``max_step`` (s), the inputs held over the step) or
+    ``"both"``. ``params`` gives parameter values (the start values of the unit's tunable
+    parameters) and time-varying parameters as expressions of ``t``; ``x0`` the initial
+    state (a mapping by name or all values; 0 otherwise), ``inputs`` the start values of the
+    inputs (numbers). ``start_time``/``stop_time`` (s) and ``rtol`` form the unit's default
+    experiment. ``events`` exists to refuse the events of :func:`pog.simulate`: a unit's
+    events are its control blocks'.
+
+    Refused before anything is written, with :class:`~pog.errors.FMUError` naming the
+    element: an input or a time-varying parameter given as a Python function, a
+    time-varying parameter without an expression, an event of :func:`pog.simulate`.
+    Missing parameter values raise :class:`~pog.errors.ParameterError`; a missing C
+    compiler :class:`~pog.errors.CompilerError`."""
+    from ... import __version__
+    from ...compile import compile_model
+    from ...compile.spec import as_spec
+    from ...simulation.problem import initial_state
+
+    if kind not in KINDS:
+        raise FMUError(f"unknown kind of unit {kind!r}", where="kind",
+                       hint="use 'me' (Model Exchange), 'cs' (Co-Simulation) or 'both'")
+    if not (float(stop_time) > float(start_time)):
+        raise FMUError(f"stop_time {stop_time!r} must be after start_time {start_time!r}",
+                       where="stop_time")
+    for opt, v in (("rtol", rtol), ("atol", atol), ("max_step", max_step)):
+        if not (float(v) > 0):
+            raise FMUError(f"{opt} must be > 0, got {v!r}", where=opt)
+    _check_events(events)
+    spec = as_spec(model)
+    spec, consts = _time_functions(spec, dict(params or {}))
+    u0 = _check_inputs(spec, inputs)
+    path = pathlib.Path(path)
+    compiled = compile_model(spec, backend="c", cache_dir=cache_dir)
+    p0 = compiled.parameter_vector(consts)
+    if not np.all(np.isfinite(p0)):
+        bad = compiled.parameter_names[int(np.flatnonzero(~np.isfinite(p0))[0])]
+        raise ParameterError(f"parameter {bad!r} is not finite", where=bad)
+    xs = initial_state(compiled, x0)
+    from ...simulation.problem import discrete_start
+    w0 = discrete_start(compiled, -np.inf)
+    desc, units = _descriptions(model, spec)
+    lay = layout(compiled, xs, u0, p0, desc, units)
+    deps = dependencies(compiled, spec, lay)
+    ident = _identifier(spec.name)
+    key = json.dumps([compiled.meta["key"], list(map(float, p0)), list(map(float, xs)),
+                      list(map(float, u0)), kind, rtol, atol], sort_keys=True)
+    guid = "{" + str(uuid.UUID(hashlib.sha256(key.encode()).hexdigest()[:32])) + "}"
+    me, cs = kind in ("me", "both"), kind in ("cs", "both")
+    xml = model_description(
+        name=spec.name, identifier=ident, guid=guid,
+        description=f"{spec.name}: POG model exported by pog", version=__version__,
+        lay=lay, deps=deps, n_events=len(compiled.event_names) if me else 0, me=me, cs=cs,
+        sources=["fmu.c"], start=float(start_time), stop=float(stop_time),
+        tolerance=float(rtol))
+    data = data_header(compiled=compiled, guid=guid, x0=xs, u0=u0, p0=p0, w0=w0,
+                       w_local=lay.w_local, me=me, cs=cs, rtol=float(rtol),
+                       atol=float(atol), max_step=float(max_step))
+    sources = unit_sources(compiled.c_source, data)
+    with tempfile.TemporaryDirectory(prefix="pog-fmu-") as tmp:
+        so = build_binary(sources, pathlib.Path(tmp), ident)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path, suffix=".fmu") as out:
+            with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
+                z.writestr("modelDescription.xml", xml)
+                z.write(so, f"binaries/linux64/{ident}.so")
+                for name in SOURCE_FILES:
+                    z.writestr(f"sources/{name}", sources[name])
+    return path
