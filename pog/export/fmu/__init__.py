@@ -125,6 +125,14 @@ def _check_events(events: Sequence[Any] | None) -> None:
                             "and its schedules time events")
 
 
+def _add(z: zipfile.ZipFile, name: str, data: bytes, mode: int = 0o644) -> None:
+    """One member of the archive, readable by all (and the binary executable)."""
+    info = zipfile.ZipInfo(name, date_time=(2020, 1, 1, 0, 0, 0))
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = (0o100000 | mode) << 16
+    z.writestr(info, data)
+
+
 def to_fmu(model: Any, path: str | os.PathLike, *, kind: str = "both",
            params: Mapping[str, Any] | None = None, x0: Any = None,
            inputs: Mapping[str, Any] | None = None, events: Sequence[Any] | None = None,
@@ -200,8 +208,8 @@ def to_fmu(model: Any, path: str | os.PathLike, *, kind: str = "both",
         path.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(path, suffix=".fmu") as out:
             with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
-                z.writestr("modelDescription.xml", xml)
-                z.write(so, f"binaries/linux64/{ident}.so")
+                _add(z, "modelDescription.xml", xml.encode("utf-8"))
+                _add(z, f"binaries/linux64/{ident}.so", so.read_bytes(), 0o755)
                 for name in SOURCE_FILES:
-                    z.writestr(f"sources/{name}", sources[name])
+                    _add(z, f"sources/{name}", sources[name].encode("utf-8"))
     return path

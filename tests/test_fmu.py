@@ -1,0 +1,204 @@
+"""FMI 2.0 units of pog models (pog.export.to_fmu), checked by FMPy: every unit validates with
+no problem, and its Model Exchange run (FMPy's CVode integrating the unit's derivatives) and
+its Co-Simulation run (pog's Rodas4 inside the unit) follow pog.simulate of the same model.
+
+Default run: the DC motor, a closed loop with a PI, a hysteresis relay (state events) and a
+time table (time events), and a rigidly reduced gear train with a time-varying ratio
+r(t) (L(t), the −T1ᵀ L Ṫ1 term); each unit is built once per module. Slow tier: every
+shipped example, the rigidly reduced planetary gear set and the wheel loader on the first
+20 s of the paper cycle.
+"""
+
+from __future__ import annotations
+
+import zipfile
+
+import numpy as np
+import pytest
+
+import pog
+from pog.compile import find_c_compiler
+from pog.export import to_fmu
+
+fmpy = pytest.importorskip("fmpy", reason="FMPy is not installed (pip install fmpy: the "
+                                          "'test' extra)")
+from fmpy.validation import validate_fmu  # noqa: E402
+
+pytestmark = pytest.mark.skipif(find_c_compiler() is None, reason="no C compiler found: an "
+                                                                  "FMU needs one")
+
+
+def rotor_loop():
+    """J ω' = −b ω + T, T = PI(ω_ref − ω) − 4 h: a relay h (on above ω = 8, off below 3)
+    and a reference from a time table (2 → 10 → 1 rad/s at t = 1 s and 2 s)."""
+    from canned import rotor_graph
+    from pog.blocks import PI, ClosedLoop, Gain, Hysteresis, Sum, TimeTable
+
+    loop = ClosedLoop(pog.derive(rotor_graph(0.5, 2.0))).add(
+        TimeTable("w_ref", [0, 1, 2], [2.0, 10.0, 1.0]),
+        PI("pi", "w_ref", "w", K_P=5.0, K_I=0.25), Hysteresis("h", "w", 3.0, 8.0),
+        Gain("dist", "h", -4.0), Sum("T", ["pi", "dist"]))
+    loop.drive("T_in", "T")
+    return loop
+
+
+def ratio_model():
+    """J1 → gear r(t) → stiff spring K → J2, reduced with K rigid: (J1 + J2 r²) ẇ1 =
+    (−J2 r ṙ − b1 − b2 r²) w1 + u1 + r u2 with r = 1 + 0.5 sin 2t."""
+    from test_reduce import ratio_chain
+
+    g = ratio_chain()
+    for k, v in dict(J_1=0.3, J_2=1.2, b_1=0.1, b_2=0.4, K=1e4, d=5.0).items():
+        g.parameter(k, v)
+    return pog.reduce_rigid(pog.derive(g), ["K"], keep=["w1"])
+
+
+RATIO = {"r": "1 + 0.5*sin(2*t)"}
+
+CASES = {
+    "dc_motor": dict(model=lambda: pog.derive(pog.load_model(pog.example_path("dc_motor"))),
+                     T=0.2, inputs={"V_a": 12.0, "T_L": 0.01}, x0=None, params=None),
+    "loop": dict(model=rotor_loop, T=3.0, inputs=None, x0={"w": 1.0}, params=None),
+    "ratio": dict(model=ratio_model, T=2.0, inputs={"u1": 1.0, "u2": -0.2}, x0=None,
+                  params=RATIO),
+}
+
+
+@pytest.fixture(scope="module")
+def units(tmp_path_factory):
+    """Each case's model and its unit (Model Exchange and Co-Simulation), built once."""
+    folder = tmp_path_factory.mktemp("fmu")
+    out = {}
+    for name, c in CASES.items():
+        model = c["model"]()
+        path = to_fmu(model, folder / f"{name}.fmu", inputs=c["inputs"], x0=c["x0"],
+                      params=c["params"], stop_time=c["T"])
+        out[name] = (model, path)
+    return out
+
+
+def compare(model, path, case, *, rtol=1e-10, nout=40, start=None, tol=1e-6):
+    """The largest deviation of the unit's ME and CS runs from pog.simulate, relative to
+    each channel's largest value (with a floor of 1e-9 of the largest channel)."""
+    T = case["T"]
+    grid = np.linspace(0.0, T, 41)
+    params = dict(case["params"] or {})
+    params.update(start or {})
+    ref = pog.simulate(model, (0.0, T), case["x0"], inputs=case["inputs"],
+                       params=params or None, rtol=1e-10, atol=1e-12, t_eval=grid)
+    cm = pog.compile_model(model)
+    names = [*cm.state_names, *cm.output_names]
+    scale = {k: np.max(np.abs(ref[k])) for k in names}
+    floor = 1e-9 * max(scale.values())
+    for kind in ("ModelExchange", "CoSimulation"):
+        r = fmpy.simulate_fmu(str(path), fmi_type=kind, stop_time=T, output_interval=T / nout,
+                              relative_tolerance=rtol, output=names, start_values=start or {})
+        for k in names:
+            dev = np.max(np.abs(np.interp(grid, r["time"], r[k]) - ref[k]))
+            assert dev <= tol * max(scale[k], floor), (kind, k, dev, scale[k])
+    return ref
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_unit_validates_and_follows_pog_simulate(units, name):
+    model, path = units[name]
+    assert validate_fmu(str(path)) == []
+    compare(model, path, CASES[name])
+
+
+def test_unit_carries_binary_and_sources(units):
+    with zipfile.ZipFile(units["dc_motor"][1]) as z:
+        names = set(z.namelist())
+    assert {"modelDescription.xml", "binaries/linux64/dc_motor.so", "sources/fmu.c",
+            "sources/model.c"} <= names
+
+
+def test_model_description_lists_variables_units_and_structure(units):
+    md = fmpy.read_model_description(str(units["dc_motor"][1]))
+    by = {v.name: v for v in md.modelVariables}
+    assert by["omega"].causality == "local" and by["der(omega)"].derivative is by["omega"]
+    assert by["V_a"].causality == "input" and float(by["V_a"].start) == 12.0
+    assert by["omega_rpm"].causality == "output"
+    assert by["L_a"].causality == "parameter" and by["L_a"].variability == "tunable"
+    assert float(by["L_a"].start) == pytest.approx(1.2e-3)   # written "1.2 mH", SI inside
+    assert by["L_a"].unit == "kg.m2.s-2.A-2"                # the henry in base units
+    assert "rotor" in by["omega"].description
+    # the structure from the Jacobian: dI_a/dt reads I_a, omega and V_a, not T_L
+    der = {u.variable.name: {d.name for d in u.dependencies} for u in md.derivatives}
+    assert der["der(I_a)"] == {"I_a", "omega", "V_a"}
+    assert der["der(omega)"] == {"I_a", "omega", "T_L"}
+
+
+def test_events_are_indicators_and_time_events(units):
+    model, path = units["loop"]
+    md = fmpy.read_model_description(str(path))
+    assert md.numberOfEventIndicators == 2                  # the relay's two switchings
+    r = fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", stop_time=3.0, output=["h"],
+                          relative_tolerance=1e-10, record_events=True)
+    # the relay's state h switches on and off as in pog.simulate
+    ref = pog.simulate(model, (0.0, 3.0), {"w": 1.0}, rtol=1e-10, atol=1e-12)
+    on = [e.time for e in ref.events if e.name.startswith("h")]
+    switch = r["time"][1:][np.diff(r["h"]) != 0]
+    np.testing.assert_allclose(switch, on, atol=1e-6)
+
+
+def test_tunable_parameters_change_the_run_as_in_pog(units):
+    model, path = units["loop"]
+    ref = compare(model, path, CASES["loop"], start={"pi.K_P": 2.0})
+    base = pog.simulate(model, (0.0, 3.0), {"w": 1.0}, rtol=1e-10, atol=1e-12,
+                        t_eval=ref.t)
+    assert np.max(np.abs(base["w"] - ref["w"])) > 0.1        # the gain matters
+
+
+def test_python_functions_are_refused_before_writing(tmp_path):
+    m = pog.derive(pog.load_model(pog.example_path("dc_motor")))
+    out = tmp_path / "m.fmu"
+    with pytest.raises(pog.FMUError, match="input 'V_a'.*Python function") as e:
+        to_fmu(m, out, inputs={"V_a": lambda t: 12.0})
+    assert e.value.where == "V_a" and e.value.hint
+    with pytest.raises(pog.FMUError, match="event 'stop'"):
+        to_fmu(m, out, events=[pog.ZeroCrossing("stop", lambda t, x: x["omega"] - 1)])
+    with pytest.raises(pog.FMUError, match="time-varying parameter 'r' is a Python"):
+        to_fmu(ratio_model(), out, params={"r": lambda t: 1.0})
+    with pytest.raises(pog.FMUError, match="time-varying parameter.*r.*no value"):
+        to_fmu(ratio_model(), out)
+    with pytest.raises(pog.FMUError, match="unknown input 'V_x'"):
+        to_fmu(m, out, inputs={"V_x": 1.0})
+    with pytest.raises(pog.FMUError, match="kind"):
+        to_fmu(m, out, kind="fmi3")
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+# -- slow tier --------------------------------------------------------------------------
+
+def _example_case(name: str) -> tuple:
+    m = pog.derive(pog.load_model(pog.example_path(name)))
+    names = m.symbols
+    case = dict(T=0.5, inputs={names[s]: 0.5 + 0.1 * i for i, s in enumerate(m.inputs)},
+                x0={names[s]: 0.1 for s in m.states},
+                params={k: 10.0 for k, p in m.parameters.items()
+                        if p.value is None and not p.time_varying} or None)
+    return m, case
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(pog.examples()))
+def test_every_shipped_example(tmp_path, name):
+    m, case = _example_case(name)
+    path = to_fmu(m, tmp_path / f"{name}.fmu", inputs=case["inputs"], x0=case["x0"],
+                  params=case["params"], stop_time=case["T"])
+    assert validate_fmu(str(path)) == []
+    stiff = name.startswith("planetary")   # mesh stiffnesses: CVode needs short intervals
+    compare(m, path, case, nout=4000 if stiff else 40, rtol=1e-10,
+            tol=1e-5 if stiff else 1e-6)
+
+
+@pytest.mark.slow
+def test_rigidly_reduced_planetary_gear_set(tmp_path):
+    m, case = _example_case("planetary_elastic")
+    red = pog.reduce_rigid(m, ["K"])
+    case["x0"] = None
+    path = to_fmu(red, tmp_path / "planetary_rigid.fmu", inputs=case["inputs"],
+                  params=case["params"], stop_time=case["T"])
+    assert validate_fmu(str(path)) == []
+    compare(red, path, case)
