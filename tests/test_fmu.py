@@ -77,11 +77,14 @@ def units(tmp_path_factory):
     return out
 
 
-def compare(model, path, case, *, rtol=1e-10, nout=40, start=None, tol=1e-6):
-    """The largest deviation of the unit's ME and CS runs from pog.simulate, relative to
-    each channel's largest value (with a floor of 1e-9 of the largest channel)."""
+def compare(model, path, case, *, rtol=1e-10, nout=40, start=None, tol=1e-6, floor=1e-9):
+    """Check that the unit's ME and CS runs deviate from pog.simulate by at most ``tol``
+    times each channel's largest value, plus ``floor`` (SI units: a channel that stays at
+    0, a d-axis current held at 0 by its controller, is met to CVode's absolute
+    tolerance)."""
     T = case["T"]
-    grid = np.linspace(0.0, T, 41)
+    # off the time events (table breakpoints at round times), where a channel jumps
+    grid = np.linspace(0.0, T, 41) - np.r_[0.0, np.full(40, 3.7e-4 * T)]
     params = dict(case["params"] or {})
     params.update(start or {})
     ref = pog.simulate(model, (0.0, T), case["x0"], inputs=case["inputs"],
@@ -89,13 +92,12 @@ def compare(model, path, case, *, rtol=1e-10, nout=40, start=None, tol=1e-6):
     cm = pog.compile_model(model)
     names = [*cm.state_names, *cm.output_names]
     scale = {k: np.max(np.abs(ref[k])) for k in names}
-    floor = 1e-9 * max(scale.values())
     for kind in ("ModelExchange", "CoSimulation"):
         r = fmpy.simulate_fmu(str(path), fmi_type=kind, stop_time=T, output_interval=T / nout,
                               relative_tolerance=rtol, output=names, start_values=start or {})
         for k in names:
             dev = np.max(np.abs(np.interp(grid, r["time"], r[k]) - ref[k]))
-            assert dev <= tol * max(scale[k], floor), (kind, k, dev, scale[k])
+            assert dev <= tol * scale[k] + floor, (kind, k, dev, scale[k])
     return ref
 
 
@@ -202,3 +204,28 @@ def test_rigidly_reduced_planetary_gear_set(tmp_path):
                   params=case["params"], stop_time=case["T"])
     assert validate_fmu(str(path)) == []
     compare(red, path, case)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", ["elastic", "rigid"])
+def test_wheel_loader_first_20_s_of_the_paper_cycle(tmp_path, variant):
+    """The closed-loop HEWL (cycle built in as time events, rule (7)'s modes as state
+    events) against hewl's own run of the same loop."""
+    from hewl.control import closed_loop, runtime_parameters
+    from hewl.cycle import load_cycle
+    from hewl.fmu import export_hewl_fmu
+    from hewl.params import defaults
+    from hewl.plant import plant_model
+    from hewl.simulation import initial_state, strategy_from
+
+    path = export_hewl_fmu(tmp_path / "hewl.fmu", kind=variant, stop_time=20.0, rtol=1e-8,
+                           atol=1e-8)
+    assert validate_fmu(str(path)) == []
+    values = defaults()
+    strategy = strategy_from(values)
+    loop = closed_loop(plant_model(variant, values), load_cycle("paper", empty_mass=14.4e3),
+                       values, strategy)
+    case = dict(T=20.0, inputs=None, x0=initial_state(values, strategy),
+                params=runtime_parameters(values, strategy))
+    # CVode takes at most 500 steps between output points: short intervals
+    compare(loop, path, case, rtol=1e-8, nout=20000, tol=1e-5, floor=1e-5)

@@ -186,6 +186,24 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--workers", type=int, default=None, metavar="N",
                    help="processes for the sensitivity's runs (default: all cores)")
     c.set_defaults(func=_compare)
+
+    f = sub.add_parser("export-fmu", help="the closed-loop HEWL with its work cycle as an FMI "
+                                          "2.0 unit (Model Exchange and Co-Simulation)")
+    f.add_argument("--model", default="elastic", choices=("elastic", "rigid"),
+                   help="elastic: K_t, K_w, K_v elastic (default); rigid: also K_t rigid")
+    f.add_argument("--cycle", default="paper",
+                   help="the cycle built into the unit: a shipped cycle (paper, realistic) or "
+                        "a CSV file (default: paper)")
+    f.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a parameter (SI, or with a unit): its start value in the unit")
+    f.add_argument("--kind", default="both", choices=("me", "cs", "both"),
+                   help="Model Exchange, Co-Simulation or both (default)")
+    f.add_argument("--stop", type=float, default=None, metavar="SECONDS",
+                   help="stop time of the unit's default experiment (default: the cycle's end)")
+    f.add_argument("--out", default=None,
+                   help="the unit's file (default: ./hewl_<model>.fmu)")
+    f.add_argument("--force", action="store_true", help="overwrite an existing file")
+    f.set_defaults(func=_export_fmu)
     return p
 
 
@@ -411,6 +429,27 @@ def _compare(args) -> int:
             files += write_sensitivity(rows, out, figures=not args.no_figures)
             print(sensitivity_md(rows))
     print(f"wrote {', '.join(f.name for f in files)} to {out}")
+    return 0
+
+
+def _export_fmu(args) -> int:
+    from .fmu import export_hewl_fmu
+    from .simulation import parse_overrides
+
+    overrides = parse_overrides(args.set)
+    out = pathlib.Path(args.out or f"hewl_{args.model}.fmu")
+    if out.is_dir():
+        raise pog.ParameterError(f"--out {str(out)!r} is a folder, not a file", where="--out",
+                                 hint="give the name of the .fmu file to write")
+    if out.exists() and not args.force:
+        raise pog.ParameterError(f"--out {str(out)!r} exists", where="--out",
+                                 hint="use --force to overwrite it, or another --out")
+    check_writable(out.parent if str(out.parent) else pathlib.Path("."))
+    path = export_hewl_fmu(out, cycle=args.cycle, kind=args.model, overrides=overrides,
+                           fmu_kind=args.kind, stop_time=args.stop)
+    what = {"me": "Model Exchange", "cs": "Co-Simulation",
+            "both": "Model Exchange and Co-Simulation"}[args.kind]
+    print(f"wrote {path} (FMI 2.0, {what})")
     return 0
 
 
