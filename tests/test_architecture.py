@@ -28,6 +28,10 @@ FORBIDDEN = {
     "pog.simulation": ("pog.study",),
 }
 
+#: a sub-package allowed what its layer is not: the FMU export builds the model's compiled C
+#: code into a unit and takes a run's start values as pog.simulate does
+ALLOWED = {"pog.export.fmu": ("pog.compile", "pog.simulation")}
+
 
 def _module_name(path: pathlib.Path, base: pathlib.Path, top: str) -> str:
     rel = path.relative_to(base).with_suffix("")
@@ -86,7 +90,8 @@ def test_layers_import_only_downwards():
                     # `from pog import simulation` names the package too
                     hit = _within(target, f) or (target == "pog" and
                                                  any(f == f"pog.{n}" for n in names))
-                    if hit:
+                    if hit and not any(_within(module, sub) and f in ok
+                                       for sub, ok in ALLOWED.items()):
                         bad.append(f"{path.relative_to(ROOT)}:{line} ({layer}) imports {f}")
     assert not bad, "\n".join(bad)
 

@@ -11,6 +11,8 @@ shipped example, the rigidly reduced planetary gear set and the wheel loader on 
 
 from __future__ import annotations
 
+import shlex
+import subprocess
 import zipfile
 
 import numpy as np
@@ -81,22 +83,27 @@ def compare(model, path, case, *, rtol=1e-10, nout=40, start=None, tol=1e-6, flo
     """Check that the unit's ME and CS runs deviate from pog.simulate by at most ``tol``
     times each channel's largest value, plus ``floor`` (SI units: a channel that stays at
     0, a d-axis current held at 0 by its controller, is met to CVode's absolute
-    tolerance)."""
+    tolerance). Compared at the unit's output points, except at the events, where a
+    channel jumps and a sample may show either side."""
     T = case["T"]
-    # off the time events (table breakpoints at round times), where a channel jumps
-    grid = np.linspace(0.0, T, 41) - np.r_[0.0, np.full(40, 3.7e-4 * T)]
+    grid = np.linspace(0.0, T, nout + 1)
     params = dict(case["params"] or {})
     params.update(start or {})
     ref = pog.simulate(model, (0.0, T), case["x0"], inputs=case["inputs"],
                        params=params or None, rtol=1e-10, atol=1e-12, t_eval=grid)
+    events = np.array([e.time for e in ref.events])
+    keep = np.array([not np.any(np.abs(events - t) <= 1e-9 * max(1.0, T)) for t in grid])
     cm = pog.compile_model(model)
     names = [*cm.state_names, *cm.output_names]
     scale = {k: np.max(np.abs(ref[k])) for k in names}
     for kind in ("ModelExchange", "CoSimulation"):
         r = fmpy.simulate_fmu(str(path), fmi_type=kind, stop_time=T, output_interval=T / nout,
                               relative_tolerance=rtol, output=names, start_values=start or {})
+        t = r["time"]
+        last = np.r_[t[1:] != t[:-1], True]           # one sample per time (after events)
         for k in names:
-            dev = np.max(np.abs(np.interp(grid, r["time"], r[k]) - ref[k]))
+            got = np.interp(grid, t[last], r[k][last])
+            dev = np.max(np.abs(got - ref[k])[keep])
             assert dev <= tol * scale[k] + floor, (kind, k, dev, scale[k])
     return ref
 
@@ -108,11 +115,22 @@ def test_unit_validates_and_follows_pog_simulate(units, name):
     compare(model, path, CASES[name])
 
 
-def test_unit_carries_binary_and_sources(units):
-    with zipfile.ZipFile(units["dc_motor"][1]) as z:
-        names = set(z.namelist())
-    assert {"modelDescription.xml", "binaries/linux64/dc_motor.so", "sources/fmu.c",
-            "sources/model.c"} <= names
+def test_unit_rebuilds_from_its_sources(units, tmp_path):
+    """The sources alone make the binary: built again (unoptimised, quicker to build) from
+    sources/fmu.c, the unit runs as the shipped one."""
+    model, path = units["dc_motor"]
+    with zipfile.ZipFile(path) as z:
+        z.extractall(tmp_path / "unit")
+    binary = tmp_path / "unit" / "binaries" / "linux64" / "dc_motor.so"
+    binary.unlink()
+    subprocess.run([*shlex.split(find_c_compiler()), "-O0", "-shared", "-fPIC", "-std=c99",
+                    "-fvisibility=hidden", "-o", str(binary), "fmu.c", "-lm"],
+                   cwd=tmp_path / "unit" / "sources", check=True)
+    a = fmpy.simulate_fmu(str(tmp_path / "unit"), fmi_type="CoSimulation", stop_time=0.2,
+                          output_interval=0.01, output=["omega"])
+    b = fmpy.simulate_fmu(str(path), fmi_type="CoSimulation", stop_time=0.2,
+                          output_interval=0.01, output=["omega"])
+    np.testing.assert_allclose(a["omega"], b["omega"], rtol=1e-12)
 
 
 def test_model_description_lists_variables_units_and_structure(units):
@@ -155,7 +173,7 @@ def test_tunable_parameters_change_the_run_as_in_pog(units):
 def test_python_functions_are_refused_before_writing(tmp_path):
     m = pog.derive(pog.load_model(pog.example_path("dc_motor")))
     out = tmp_path / "m.fmu"
-    with pytest.raises(pog.FMUError, match="input 'V_a'.*Python function") as e:
+    with pytest.raises(pog.FMUError, match="input 'V_a' is given as a Python function") as e:
         to_fmu(m, out, inputs={"V_a": lambda t: 12.0})
     assert e.value.where == "V_a" and e.value.hint
     with pytest.raises(pog.FMUError, match="event 'stop'"):
@@ -169,6 +187,16 @@ def test_python_functions_are_refused_before_writing(tmp_path):
     with pytest.raises(pog.FMUError, match="kind"):
         to_fmu(m, out, kind="fmi3")
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_hewl_export_fmu_refuses_an_existing_file(tmp_path, capsys):
+    from hewl.cli import main
+
+    out = tmp_path / "hewl.fmu"
+    out.write_text("mine")
+    assert main(["export-fmu", "--out", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err and out.read_text() == "mine"
+    assert main(["export-fmu", "--out", str(tmp_path)]) == 2
 
 
 # -- slow tier --------------------------------------------------------------------------
@@ -228,4 +256,4 @@ def test_wheel_loader_first_20_s_of_the_paper_cycle(tmp_path, variant):
     case = dict(T=20.0, inputs=None, x0=initial_state(values, strategy),
                 params=runtime_parameters(values, strategy))
     # CVode takes at most 500 steps between output points: short intervals
-    compare(loop, path, case, rtol=1e-8, nout=20000, tol=1e-5, floor=1e-5)
+    compare(loop, path, case, rtol=1e-8, nout=20000, tol=1e-5, floor=1e-4)

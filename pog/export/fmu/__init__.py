@@ -76,11 +76,12 @@ def _check_inputs(spec: Any, inputs: Mapping[str, Any] | None) -> np.ndarray:
                            hint=suggest(name, spec.input_names, what="inputs",
                                         empty="the model has no input"))
         if callable(value) or not isinstance(value, (int, float, np.floating, np.integer)):
-            raise FMUError(f"input {name!r} is given as {type(value).__name__}: a Python "
-                           "function cannot run inside an FMU", where=name,
-                           hint="leave it an FMI input (the importing tool drives it; a number "
-                                "here is its start value), or build the signal into the model "
-                                "with pog.blocks (TimeTable, Formula) in a ClosedLoop")
+            what = "a Python function" if callable(value) else type(value).__name__
+            raise FMUError(f"input {name!r} is given as {what}, which cannot run inside an "
+                           "FMU", where=name,
+                           hint="leave it an FMI input, driven by the importing tool, with a "
+                                "number here as its start value; or build the signal into the "
+                                "model with pog.blocks (TimeTable, Expression) in a ClosedLoop")
         u0[spec.input_names.index(name)] = float(value)
     return u0
 
@@ -98,9 +99,9 @@ def _time_functions(spec: Any, params: Mapping[str, Any]) -> tuple[Any, dict[str
             if callable(value):
                 raise FMUError(f"time-varying parameter {name!r} is a Python function: it "
                                "cannot run inside an FMU", where=name,
-                               hint="give it as an expression of t (\"1 + 0.1*sin(t)\"), or "
-                                    "drive it by a block (pog.blocks.TimeTable) in a "
-                                    "ClosedLoop")
+                               hint="give it as an expression of t, such as "
+                                    "'1 + 0.1*sin(t)', or drive it by a block "
+                                    "(pog.blocks.TimeTable) in a ClosedLoop")
             exprs[name] = sp.Float(float(value)) if isinstance(value, (int, float)) else value
         else:
             consts[name] = value
@@ -109,8 +110,8 @@ def _time_functions(spec: Any, params: Mapping[str, Any]) -> tuple[Any, dict[str
         names = ", ".join(sorted(spec.time_varying))
         raise FMUError(f"time-varying parameter(s) {names} of model {spec.name!r} have no "
                        "value the unit can compute", where=names,
-                       hint="give each as an expression of t in params= (\"0.5 + 0.1*t\"), "
-                            "or drive it by a block in a pog.blocks.ClosedLoop")
+                       hint="give each as an expression of t in params=, such as "
+                            "'0.5 + 0.1*t', or drive it by a block in a pog.blocks.ClosedLoop")
     return spec, consts
 
 
@@ -120,8 +121,8 @@ def _check_events(events: Sequence[Any] | None) -> None:
         raise FMUError(f"event {name!r} of the run is a Python event (or reset) of "
                        "pog.simulate, which cannot run inside an FMU", where=str(name),
                        hint="model the switching as a control block of a "
-                            "pog.blocks.ClosedLoop (StateMachine, Hysteresis, "
-                            "ScheduledSwitch): its zero crossings become event indicators "
+                            "pog.blocks.ClosedLoop, a StateMachine, Hysteresis or "
+                            "ScheduledSwitch: its zero crossings become event indicators "
                             "and its schedules time events")
 
 
