@@ -141,8 +141,12 @@ def test_model_description_lists_variables_units_and_structure(units):
     assert by["omega_rpm"].causality == "output"
     assert by["L_a"].causality == "parameter" and by["L_a"].variability == "tunable"
     assert float(by["L_a"].start) == pytest.approx(1.2e-3)   # written "1.2 mH", SI inside
-    assert by["L_a"].unit == "kg.m2.s-2.A-2"                # the henry in base units
-    assert "rotor" in by["omega"].description
+    assert by["L_a"].unit == "H"
+    assert by["K_t"].unit == "kg.m2.s-2.A-1"                # N m/A, in base units
+    assert by["omega"].description == "state of the inertia J (rotor)"
+    assert by["omega"].unit == "1/s" and by["I_a"].unit == "A"   # from E = ½ J ω², ½ L i²
+    units = {u.name: u.baseUnit for u in md.unitDefinitions}
+    assert (units["H"].kg, units["H"].m, units["H"].s, units["H"].A) == (1, 2, -2, -2)
     # the structure from the Jacobian: dI_a/dt reads I_a, omega and V_a, not T_L
     der = {u.variable.name: {d.name for d in u.dependencies} for u in md.derivatives}
     assert der["der(I_a)"] == {"I_a", "omega", "V_a"}

@@ -48,21 +48,61 @@ def _identifier(name: str) -> str:
     return ident if not ident[0].isdigit() else f"m_{ident}"
 
 
+def _state_unit(slot: Any, parameters: Mapping[str, Any]) -> str:
+    """The SI unit of a store's state from its energy ``E = ½ c x²`` (J) and the unit of
+    its coefficient ``c`` (a product of powers of parameters): ``[x] = (J / [c])^½``, e.g.
+    A for an inductance (H), V for a capacitance (F), N for a compliance (m/N); ``""``
+    when the coefficient is not such a product or the root is not a unit (angles are
+    counted as 1, as in SI)."""
+    from ...units import Dimension, dimension
+
+    c = slot.coefficient
+    if c.shape != (1, 1):
+        return ""
+    exps = [0] * 9
+    factors = sp.Mul.make_args(sp.sympify(c[0, 0]))
+    by_symbol = {p.symbol: p for p in parameters.values() if not p.time_varying}
+    for f in factors:
+        base, power = f.as_base_exp()
+        if base.is_Number:
+            continue
+        par = by_symbol.get(base)
+        if par is None or not power.is_Integer:
+            return ""
+        try:
+            d = dimension(par.unit or "")
+        except Exception:  # noqa: BLE001 - a unit pog read once; no unit rather than fail
+            return ""
+        exps = [a + int(power) * b for a, b in zip(exps, d.exponents)]
+    joule = (2, 1, -2, 0, 0, 0, 0)
+    half = [joule[i] - exps[i] for i in range(7)]
+    if any(v % 2 for v in half) or not any(exps[:7]):
+        return ""
+    return Dimension(tuple(v // 2 for v in half) + (0, 0)).base_form
+
+
 def _descriptions(model: Any, spec: Any) -> tuple[dict[str, str], dict[str, str]]:
-    """(descriptions, units) by variable name, from the model (or the closed loop's plant)."""
+    """(descriptions, units) by variable name, from the model (or the closed loop's
+    plant): a parameter's own, a state's store (its type, name and description, and the
+    unit from its energy)."""
     plant = getattr(model, "plant", model)
     desc: dict[str, str] = {}
     units: dict[str, str] = {}
-    for name, p in (getattr(plant, "parameters", None) or {}).items():
+    parameters = getattr(plant, "parameters", None) or {}
+    for name, p in parameters.items():
         if getattr(p, "description", ""):
             desc[name] = p.description
         units[name] = getattr(p, "unit", "") or ""
     for slot in getattr(plant, "slots", ()):
         what = plant.descriptions.get(slot.name, "")
+        unit = _state_unit(slot, parameters)
         for i in slot.indices:
             if i < len(spec.state_names):
-                desc[spec.state_names[i]] = f"{slot.quantity} of {slot.name}" + \
+                name = spec.state_names[i]
+                desc[name] = f"state of the {slot.type_name} {slot.name}" + \
                     (f" ({what})" if what else "")
+                if unit:
+                    units[name] = unit
     return desc, units
 
 
@@ -203,6 +243,8 @@ def to_fmu(model: Any, path: str | os.PathLike, *, kind: str = "both",
     data = data_header(compiled=compiled, guid=guid, x0=xs, u0=u0, p0=p0, w0=w0,
                        w_local=lay.w_local, me=me, cs=cs, rtol=float(rtol),
                        atol=float(atol), max_step=float(max_step))
+    if compiled.c_source is None:  # pragma: no cover - backend="c" always carries it
+        raise FMUError(f"model {spec.name!r} has no C source", where=spec.name)
     sources = unit_sources(compiled.c_source, data)
     with tempfile.TemporaryDirectory(prefix="pog-fmu-") as tmp:
         so = build_binary(sources, pathlib.Path(tmp), ident)

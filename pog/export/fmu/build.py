@@ -38,12 +38,12 @@ _FMU_C = """\
 """
 
 
-def _ints(name: str, values: Sequence[int]) -> str:
+def _ints(name: str, values: Sequence[int] | np.ndarray) -> str:
     vals = ", ".join(str(int(v)) for v in values) or "0"
     return f"static const int {name}[] = {{{vals}}};\n"
 
 
-def _reals(name: str, values: Sequence[float]) -> str:
+def _reals(name: str, values: Sequence[float] | np.ndarray) -> str:
     vals = ", ".join(repr(float(v)) for v in values) or "0.0"
     return f"static const double {name}[] = {{{vals}}};\n"
 

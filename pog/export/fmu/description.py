@@ -17,12 +17,16 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import math
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 from xml.sax.saxutils import quoteattr
 
+import numpy as np
 import sympy as sp
 
 from ...units import dimension
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = ["Variable", "Layout", "layout", "model_description", "fmi_unit"]
 
@@ -56,10 +60,22 @@ class Layout:
         return [i + 1 for i, v in enumerate(self.variables) if v.kind == kind]
 
 
+#: the names of derived SI units, by their base-unit exponents (a torque and an energy share
+#: theirs: N.m, the more common of the two in a POG)
+_NAMED = {(("kg", 1), ("m", 2), ("s", -3), ("A", -1)): "V",
+          (("kg", 1), ("m", 2), ("s", -3), ("A", -2)): "Ohm",
+          (("kg", 1), ("m", 2), ("s", -2), ("A", -2)): "H",
+          (("kg", -1), ("m", -2), ("s", 4), ("A", 2)): "F",
+          (("kg", 1), ("m", 1), ("s", -2)): "N", (("kg", 1), ("m", 2), ("s", -2)): "N.m",
+          (("kg", 1), ("m", 2), ("s", -3)): "W", (("kg", 1), ("m", -1), ("s", -2)): "Pa",
+          (("m", 1), ("s", -1)): "m/s", (("s", -1),): "1/s"}
+
+
 def fmi_unit(unit: str) -> tuple[str, dict[str, int]] | None:
     """The SI unit of pog's value of a quantity written in ``unit`` as an FMI unit: its
-    name in Modelica's syntax (``kg.m2.s-2``) and its ``BaseUnit`` exponents; ``None`` for
-    a blank or dimensionless unit (pog stores every value in SI)."""
+    name in Modelica's syntax (``V``, ``N.m``, else the base units ``kg.m2.s-2.A-2``) and
+    its ``BaseUnit`` exponents; ``None`` for a blank or dimensionless unit (pog stores
+    every value in SI)."""
     if not unit.strip():
         return None
     try:
@@ -71,20 +87,26 @@ def fmi_unit(unit: str) -> tuple[str, dict[str, int]] | None:
     if not exps:
         return None
     order = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+    named = _NAMED.get(tuple((k, exps[k]) for k in order if k in exps))
+    if named:
+        return named, exps
     name = ".".join(k + ("" if exps[k] == 1 else str(exps[k])) for k in order if k in exps)
     return name, exps
 
 
-def layout(compiled: Any, x0: Sequence[float], u0: Sequence[float], p0: Sequence[float],
+def layout(compiled: Any, x0: ArrayLike, u0: ArrayLike, p0: ArrayLike,
            descriptions: dict[str, str], units: dict[str, str]) -> Layout:
     """The variables of the unit of ``compiled`` with their start values."""
     n = compiled.n
+    x0, u0, p0 = (np.asarray(a, dtype=float) for a in (x0, u0, p0))
     vs: list[Variable] = []
     for i, name in enumerate(compiled.state_names):
-        vs.append(Variable(name, i, "state", descriptions.get(name, "state"), float(x0[i])))
+        vs.append(Variable(name, i, "state", descriptions.get(name, "state"), float(x0[i]),
+                           units.get(name, "")))
     for i, name in enumerate(compiled.state_names):
+        unit = units.get(name, "")
         vs.append(Variable(f"der({name})", n + i, "derivative", f"time derivative of {name}",
-                           derivative_of=i + 1))
+                           unit=f"{unit} s^-1" if unit else "", derivative_of=i + 1))
     vr = 2 * n
     for i, name in enumerate(compiled.input_names):
         vs.append(Variable(name, vr, "input", descriptions.get(name, "input"), float(u0[i])))
@@ -129,7 +151,7 @@ def _components(n: int, rows: Sequence[int], cols: Sequence[int]) -> list[int]:
     return [find(i) for i in range(n)]
 
 
-def dependencies(compiled: Any, spec: Any, lay: Layout) -> dict[str, list[list[int]]]:
+def dependencies(compiled: Any, spec: Any, lay: Layout) -> dict[str, list[list[list[int]]]]:
     """For each derivative and output, the 1-based indices of the states and inputs it
     depends on (``"continuous"``) and of the states, inputs and parameters
     (``"initial"``)."""
@@ -220,7 +242,7 @@ def model_description(*, name: str, identifier: str, guid: str, description: str
                f'tolerance="{_num(tolerance)}"/>\n')
     out.append("  <ModelVariables>\n")
     for k, v in enumerate(lay.variables, start=1):
-        causality, variability, initial = {
+        causality, variability, start_kind = {
             "state": ("local", "continuous", "exact"),
             "derivative": ("local", "continuous", None),
             "input": ("input", "continuous", None),
@@ -233,7 +255,7 @@ def model_description(*, name: str, identifier: str, guid: str, description: str
                       derivative=v.derivative_of)
         out.append(f"    <!-- {k} -->\n    <ScalarVariable{_attrs(name=v.name)}"
                    f'{_attrs(valueReference=v.vr, description=v.description or None)}'
-                   f'{_attrs(causality=causality, variability=variability, initial=initial)}'
+                   f'{_attrs(causality=causality, variability=variability, initial=start_kind)}'
                    f">\n      <Real{real}/>\n    </ScalarVariable>\n")
     out.append("  </ModelVariables>\n  <ModelStructure>\n")
     outputs, ders = lay.index("output"), lay.index("derivative")
@@ -245,10 +267,10 @@ def model_description(*, name: str, identifier: str, guid: str, description: str
         out.append("    <Derivatives>\n")
         out += [_unknown(i, d[0]) for i, d in zip(ders, deps["derivatives"])]
         out.append("    </Derivatives>\n")
-    initial = sorted([*zip(ders, deps["derivatives"]), *zip(outputs, deps["outputs"])])
-    if initial:
+    unknowns = sorted([*zip(ders, deps["derivatives"]), *zip(outputs, deps["outputs"])])
+    if unknowns:
         out.append("    <InitialUnknowns>\n")
-        out += [_unknown(i, d[1]) for i, d in initial]
+        out += [_unknown(i, d[1]) for i, d in unknowns]
         out.append("    </InitialUnknowns>\n")
     out.append("  </ModelStructure>\n</fmiModelDescription>\n")
     return "".join(out)
