@@ -261,3 +261,22 @@ def test_wheel_loader_first_20_s_of_the_paper_cycle(tmp_path, variant):
                 params=runtime_parameters(values, strategy))
     # CVode takes at most 500 steps between output points: short intervals
     compare(loop, path, case, rtol=1e-8, nout=20000, tol=1e-5, floor=1e-4)
+
+
+@pytest.mark.slow
+def test_hewl_export_fmu_command(tmp_path, capsys):
+    """``hewl export-fmu``: the unit validates, a ``--set`` value is its parameter's start
+    value, and the cycle's breakpoints are its time events (no inputs)."""
+    from hewl.cli import main
+
+    out = tmp_path / "wl.fmu"
+    assert main(["export-fmu", "--model", "rigid", "--kind", "cs", "--stop", "5",
+                 "--set", "st.C_s=40 F", "--out", str(out)]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert validate_fmu(str(out)) == []
+    md = fmpy.read_model_description(str(out))
+    by = {v.name: v for v in md.modelVariables}
+    assert float(by["st.C_s"].start) == 40.0 and by["st.C_s"].unit == "F"
+    assert md.coSimulation is not None and md.modelExchange is None
+    assert not [v for v in md.modelVariables if v.causality == "input"]
+    assert float(md.defaultExperiment.stopTime) == 5.0
