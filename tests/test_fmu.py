@@ -280,3 +280,30 @@ def test_hewl_export_fmu_command(tmp_path, capsys):
     assert md.coSimulation is not None and md.modelExchange is None
     assert not [v for v in md.modelVariables if v.causality == "input"]
     assert float(md.defaultExperiment.stopTime) == 5.0
+
+
+@pytest.mark.slow
+def test_full_energy_matrix_with_a_time_varying_ratio(tmp_path):
+    """A two-body store with a full 2×2 coefficient (L solved by its band LU in the unit),
+    a gear of ratio R_q(t) = 1 + 0.5 sin 2t, a spring and quadratic drag."""
+    g = pog.Graph("coupled")
+    for k, v in dict(J1=0.8, J2=0.3, Jc=0.1, K=400.0, b=0.7, c_d=0.05).items():
+        g.parameter(k, v)
+    g.parameter("R_q", time_varying=True)
+    g.add(pog.EffortSource("T", input="T_in"),
+          pog.Storage("body", [["J1", "Jc"], ["Jc", "J2"]], state=["w1", "w2"], kind="flow"),
+          pog.Transformer("sel", [[1], [0]]), pog.Transformer("gear", [[0, "R_q"]]),
+          pog.Spring("k", "K", state="F_k"), pog.Damper("d", [["b", 0], [0, "b"]]),
+          pog.Inertia("load", "J2", state="w3"), pog.QuadraticDrag("qd", "c_d"))
+    g.connect("T", "sel")
+    g.connect("sel", "body")
+    g.connect("body", "gear")
+    g.chain("gear", "k", "load")
+    g.connect("body", "d")
+    g.connect("load", "qd")
+    m = pog.derive(g)
+    case = dict(T=2.0, inputs={"T_in": 1.0}, x0=None, params={"R_q": "1 + 0.5*sin(2*t)"})
+    path = to_fmu(m, tmp_path / "coupled.fmu", inputs=case["inputs"], params=case["params"],
+                  stop_time=2.0, atol=1e-12)
+    assert validate_fmu(str(path)) == []
+    compare(m, path, case, tol=3e-6)
