@@ -307,3 +307,17 @@ def test_full_energy_matrix_with_a_time_varying_ratio(tmp_path):
                   stop_time=2.0, atol=1e-12)
     assert validate_fmu(str(path)) == []
     compare(m, path, case, tol=3e-6)
+
+
+@pytest.mark.slow
+def test_a_kept_binary_that_is_not_the_recorded_one_is_built_again(tmp_path):
+    m = pog.derive(pog.load_model(pog.example_path("rlc")))
+    cache = tmp_path / "cache"
+    first = to_fmu(m, tmp_path / "a.fmu", inputs={"V_in": 1.0}, cache_dir=cache)
+    kept = list(cache.glob("fmu-*.so"))
+    assert len(kept) == 1
+    kept[0].write_bytes(b"not the library pog built")
+    again = to_fmu(m, tmp_path / "b.fmu", inputs={"V_in": 1.0}, cache_dir=cache)
+    runs = [fmpy.simulate_fmu(str(p), fmi_type="CoSimulation", stop_time=0.1,
+                              output=["V_C"])["V_C"] for p in (first, again)]
+    np.testing.assert_array_equal(*runs)

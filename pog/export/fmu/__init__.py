@@ -247,7 +247,8 @@ def to_fmu(model: Any, path: str | os.PathLike, *, kind: str = "both",
         raise FMUError(f"model {spec.name!r} has no C source", where=spec.name)
     sources = unit_sources(compiled.c_source, data)
     with tempfile.TemporaryDirectory(prefix="pog-fmu-") as tmp:
-        so = build_binary(sources, pathlib.Path(tmp), ident)
+        so = build_binary(sources, pathlib.Path(tmp), ident,
+                          cache=pathlib.Path(compiled.root))
         path.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(path, suffix=".fmu") as out:
             with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:

@@ -7,20 +7,30 @@ orderings of the kernels, the block events and the scheduled assignments, all as
 constants), ``fmi2.h``, ``fmi2_unit.c`` (the FMI functions) and ``fmu.c``, which includes
 the others into one translation unit: the one file to compile on another platform,
 ``cc -shared -fPIC -std=c99 -fvisibility=hidden fmu.c -lm``.
+
+The binary is kept in the compiled-model cache (``fmu-<hash>.so``, by the SHA-256 of the
+sources and the compiler command, with the binary's own SHA-256 beside it), so that
+exporting the same unit again builds nothing; a kept binary that is not the one recorded
+is built again.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import pathlib
+import shutil
 import subprocess
 from typing import Any, Sequence
 
 import numpy as np
 
 from ...compile.c_backend import c_compiler_command
+from ...compile.cache import sha256
 from ...compile.sources import generated_length
 from ...errors import CompilerError
+from ...io import atomic_write
 
 __all__ = ["SOURCE_FILES", "data_header", "unit_sources", "build_binary"]
 
@@ -125,18 +135,44 @@ def unit_sources(model_source: str, data: str) -> dict[str, str]:
             "fmi2_unit.c": (_HERE / "fmi2_unit.c").read_text(encoding="utf-8")}
 
 
-def build_binary(sources: dict[str, str], folder: pathlib.Path, identifier: str
-                 ) -> pathlib.Path:
+def build_binary(sources: dict[str, str], folder: pathlib.Path, identifier: str,
+                 cache: pathlib.Path | None = None) -> pathlib.Path:
     """Write ``sources`` into ``folder`` and build ``<identifier>.so`` there with the system
-    C compiler (the one of ``backend="c"``). Raises :class:`~pog.errors.CompilerError`."""
+    C compiler (the one of ``backend="c"``). With a ``cache`` folder the binary is kept
+    there by the SHA-256 of the sources and the compiler command, and taken from there
+    when it is the file recorded beside it (an export of the same unit builds nothing).
+    Raises :class:`~pog.errors.CompilerError`."""
     cc = c_compiler_command()
     for name, text in sources.items():
         (folder / name).write_text(text, encoding="utf-8")
     so = folder / f"{identifier}.so"
     # the optimisation of pog's own build of the model (large generated code: -O1)
     opt = "-O2" if generated_length(sources["model.c"]) < 200_000 else "-O1"
-    cmd = [*cc, opt, "-shared", "-fPIC", "-std=c99", "-fvisibility=hidden", "-o", str(so),
-           str(folder / "fmu.c"), "-lm"]
+    flags = [opt, "-shared", "-fPIC", "-std=c99", "-fvisibility=hidden"]
+    key = sha256(json.dumps([cc, flags, sorted(sources.items())]))[:32]
+    kept = cache / f"fmu-{key}.so" if cache is not None else None
+    if kept is not None and _recorded(kept):
+        shutil.copyfile(kept, so)
+        return so
+    _compile([*cc, *flags, "-o", str(so), str(folder / "fmu.c"), "-lm"], cc, identifier)
+    if kept is not None:
+        with contextlib.suppress(OSError):  # a cache that cannot be written: built anyway
+            data = so.read_bytes()
+            atomic_write(kept, data)
+            atomic_write(kept.with_name(kept.name + ".sha256"), sha256(data))
+    return so
+
+
+def _recorded(path: pathlib.Path) -> bool:
+    """Whether ``path`` is the binary whose SHA-256 was recorded beside it."""
+    try:
+        return sha256(path.read_bytes()) == \
+            path.with_name(path.name + ".sha256").read_text(encoding="utf-8").strip()
+    except OSError:
+        return False
+
+
+def _compile(cmd: list[str], cc: list[str], identifier: str) -> None:
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     except subprocess.TimeoutExpired:
@@ -150,4 +186,3 @@ def build_binary(sources: dict[str, str], folder: pathlib.Path, identifier: str
                       if "error" in ln.lower()), proc.stderr.strip()[:300])
         raise CompilerError(f"C build of the unit {identifier} failed: {first}",
                             where=identifier, hint="please report the model")
-    return so
