@@ -201,8 +201,8 @@ class CompilerError(ModelError):
 class FMUError(ModelError):
     """A model, an input, a parameter or an event cannot be represented in an FMI unit
     (:func:`pog.export.to_fmu`): a Python function of time, a time-varying parameter without
-    an expression of ``t``, an event of :func:`pog.simulate`. The message names it; nothing
-    has been written."""
+    an expression of ``t``, an event whose function or reset is Python. The message names
+    it; nothing has been written."""
 
 
 class SimulationInterruptedError(SolverError):

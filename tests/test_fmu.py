@@ -166,6 +166,24 @@ def test_events_are_indicators_and_time_events(units):
     np.testing.assert_allclose(switch, on, atol=1e-6)
 
 
+def test_a_terminal_zero_crossing_of_the_run_ends_the_unit_there(tmp_path):
+    """pog.simulate's terminal event ω = 100 rad/s (an expression text) ends the run; the
+    unit's ME (terminateSimulation) and CS (fmi2Discard, Terminated) runs end there too."""
+    m = pog.derive(pog.load_model(pog.example_path("dc_motor")))
+    stop = pog.ZeroCrossing("fast", "omega - 100", direction=1, terminal=True)
+    inputs = {"V_a": 12.0, "T_L": 0.01}
+    path = to_fmu(m, tmp_path / "m.fmu", inputs=inputs, events=[stop], stop_time=0.2)
+    assert validate_fmu(str(path)) == []
+    ref = pog.simulate(m, (0.0, 0.2), inputs=inputs, events=[stop], rtol=1e-10, atol=1e-12)
+    t_stop = ref.t[-1]
+    assert 0 < t_stop < 0.2
+    for kind in ("ModelExchange", "CoSimulation"):
+        r = fmpy.simulate_fmu(str(path), fmi_type=kind, stop_time=0.2, output_interval=1e-3,
+                              relative_tolerance=1e-10, output=["omega"])
+        assert r["time"][-1] == pytest.approx(t_stop, abs=1e-9), kind
+        assert r["omega"][-1] == pytest.approx(100.0, rel=1e-7), kind
+
+
 def test_tunable_parameters_change_the_run_as_in_pog(units):
     model, path = units["loop"]
     ref = compare(model, path, CASES["loop"], start={"pi.K_P": 2.0})
@@ -180,8 +198,11 @@ def test_python_functions_are_refused_before_writing(tmp_path):
     with pytest.raises(pog.FMUError, match="input 'V_a' is given as a Python function") as e:
         to_fmu(m, out, inputs={"V_a": lambda t: 12.0})
     assert e.value.where == "V_a" and e.value.hint
-    with pytest.raises(pog.FMUError, match="event 'stop'"):
+    with pytest.raises(pog.FMUError, match="event 'stop' is a Python event function"):
         to_fmu(m, out, events=[pog.ZeroCrossing("stop", lambda t, x: x["omega"] - 1)])
+    with pytest.raises(pog.FMUError, match="event 'kick' has a reset"):
+        to_fmu(m, out, events=[pog.ZeroCrossing("kick", "omega - 1",
+                                                reset=lambda t, x: {"omega": 0.0})])
     with pytest.raises(pog.FMUError, match="time-varying parameter 'r' is a Python"):
         to_fmu(ratio_model(), out, params={"r": lambda t: 1.0})
     with pytest.raises(pog.FMUError, match="time-varying parameter.*r.*no value"):

@@ -155,15 +155,45 @@ def _time_functions(spec: Any, params: Mapping[str, Any]) -> tuple[Any, dict[str
     return spec, consts
 
 
-def _check_events(events: Sequence[Any] | None) -> None:
+def _user_events(spec: Any, events: Sequence[Any] | None) -> tuple[Any, list[tuple]]:
+    """The system with the zero-crossing functions of the run's events (``events=`` of
+    :func:`pog.simulate`) added, and ``(function index, direction, terminal)`` of each. A
+    :class:`~pog.ZeroCrossing` given as an expression text of the state names and ``t``,
+    without a reset, is an event indicator of the unit (a terminal one ends the run); a
+    Python event function or reset cannot run in the unit and is refused."""
+    import dataclasses
+
+    from ...expr import TIME, parse_expression
+    from ...simulation.events import Scheduled, ZeroCrossing
+
+    hint = ("give a ZeroCrossing as an expression text of the state names and t, such as "
+            "'w - 1', without a reset; or model the switching as a control block of a "
+            "pog.blocks.ClosedLoop, a StateMachine, Hysteresis or ScheduledSwitch, whose zero "
+            "crossings become event indicators and schedules time events")
+    added: dict[str, sp.Expr] = {}
+    out: list[tuple] = []
+    symbols: dict[str, Any] = dict(zip(spec.state_names, spec.states))
+    symbols["t"] = TIME
     for e in events or ():
-        name = getattr(e, "name", repr(e))
-        raise FMUError(f"event {name!r} of the run is a Python event (or reset) of "
-                       "pog.simulate, which cannot run inside an FMU", where=str(name),
-                       hint="model the switching as a control block of a "
-                            "pog.blocks.ClosedLoop, a StateMachine, Hysteresis or "
-                            "ScheduledSwitch: its zero crossings become event indicators "
-                            "and its schedules time events")
+        name = str(getattr(e, "name", repr(e)))
+        if not isinstance(e, (ZeroCrossing, Scheduled)):
+            raise FMUError(f"event {name!r} is a {type(e).__name__}, not a pog.ZeroCrossing",
+                           where=name, hint=hint)
+        if e.reset is not None:
+            raise FMUError(f"event {name!r} has a reset, a Python function, which cannot run "
+                           "inside an FMU", where=name, hint=hint)
+        if isinstance(e, Scheduled):
+            continue  # without a reset it changes nothing: the unit has nothing to do
+        if not isinstance(e.function, str):
+            raise FMUError(f"event {name!r} is a Python event function, which cannot run "
+                           "inside an FMU", where=name, hint=hint)
+        expr = parse_expression(e.function, symbols=symbols, allow_unknown=False,
+                                where=f"event {name!r}")
+        out.append((len(spec.events) + len(added), int(e.direction), bool(e.terminal)))
+        added[f"event:{name}"] = expr
+    if added:
+        spec = dataclasses.replace(spec, events={**spec.events, **added})
+    return spec, out
 
 
 def _add(z: zipfile.ZipFile, name: str, data: bytes, mode: int = 0o644) -> None:
@@ -191,12 +221,15 @@ def to_fmu(model: Any, path: str | os.PathLike, *, kind: str = "both",
     parameters) and time-varying parameters as expressions of ``t``; ``x0`` the initial
     state (a mapping by name or all values; 0 otherwise), ``inputs`` the start values of the
     inputs (numbers). ``start_time``/``stop_time`` (s) and ``rtol`` form the unit's default
-    experiment. ``events`` exists to refuse the events of :func:`pog.simulate`: a unit's
-    events are its control blocks'.
+    experiment. The unit's events are its control blocks' (zero crossings: event
+    indicators; schedules: time events) and ``events``, the events of :func:`pog.simulate`
+    that a unit can hold: a :class:`~pog.ZeroCrossing` given as an expression text of the
+    state names and ``t``, without a reset (a terminal one ends the run).
 
     Refused before anything is written, with :class:`~pog.errors.FMUError` naming the
     element: an input or a time-varying parameter given as a Python function, a
-    time-varying parameter without an expression, an event of :func:`pog.simulate`.
+    time-varying parameter without an expression, an event with a Python function or
+    reset.
     Missing parameter values raise :class:`~pog.errors.ParameterError`; a missing C
     compiler :class:`~pog.errors.CompilerError`."""
     from ... import __version__
@@ -213,8 +246,8 @@ def to_fmu(model: Any, path: str | os.PathLike, *, kind: str = "both",
     for opt, v in (("rtol", rtol), ("atol", atol), ("max_step", max_step)):
         if not (float(v) > 0):
             raise FMUError(f"{opt} must be > 0, got {v!r}", where=opt)
-    _check_events(events)
     spec = as_spec(model)
+    spec, user_events = _user_events(spec, events)
     spec, consts = _time_functions(spec, dict(params or {}))
     u0 = _check_inputs(spec, inputs)
     path = pathlib.Path(path)
@@ -241,7 +274,8 @@ def to_fmu(model: Any, path: str | os.PathLike, *, kind: str = "both",
         sources=["fmu.c"], start=float(start_time), stop=float(stop_time),
         tolerance=float(rtol))
     data = data_header(compiled=compiled, guid=guid, x0=xs, u0=u0, p0=p0, w0=w0,
-                       w_local=lay.w_local, me=me, cs=cs, rtol=float(rtol),
+                       w_local=lay.w_local, user_events=user_events, me=me, cs=cs,
+                       rtol=float(rtol),
                        atol=float(atol), max_step=float(max_step))
     if compiled.c_source is None:  # pragma: no cover - backend="c" always carries it
         raise FMUError(f"model {spec.name!r} has no C source", where=spec.name)

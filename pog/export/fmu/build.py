@@ -59,9 +59,11 @@ def _reals(name: str, values: Sequence[float] | np.ndarray) -> str:
 
 
 def data_header(*, compiled: Any, guid: str, x0: np.ndarray, u0: np.ndarray,
-                p0: np.ndarray, w0: np.ndarray, w_local: Sequence[int], me: bool, cs: bool,
+                p0: np.ndarray, w0: np.ndarray, w_local: Sequence[int],
+                user_events: Sequence[tuple[int, int, bool]], me: bool, cs: bool,
                 rtol: float, atol: float, max_step: float) -> str:
-    """The text of ``fmu_data.h`` for the unit of ``compiled``."""
+    """The text of ``fmu_data.h`` for the unit of ``compiled``; ``user_events`` are the
+    run's zero crossings, ``(function index, direction, terminal)``."""
     cm = compiled
     n, m, ny, np_ = cm.n, len(cm.input_names), len(cm.output_names), len(cm.parameter_names)
     band = cm.band_structure()
@@ -122,6 +124,10 @@ def data_header(*, compiled: Any, guid: str, x0: np.ndarray, u0: np.ndarray,
         _ints("FMU_DE_WHEN_OFF", when_off), _ints("FMU_DE_WHEN_I", when_i),
         _reals("FMU_DE_WHEN_V", when_v), _ints("FMU_DE_SET_OFF", set_off),
         _ints("FMU_DE_SET_I", set_i), _reals("FMU_DE_SET_V", set_v),
+        f"#define FMU_NUE {len(user_events)}\n",
+        _ints("FMU_UE_FUN", [f for f, _, _ in user_events]),
+        _ints("FMU_UE_DIR", [d for _, d, _ in user_events]),
+        _ints("FMU_UE_TERM", [int(t) for _, _, t in user_events]),
         _reals("FMU_SCH_T", sch_t), _ints("FMU_SCH_OFF", sch_off),
         _ints("FMU_SCH_I", sch_i), _reals("FMU_SCH_V", sch_v),
     ]

@@ -31,6 +31,7 @@ typedef struct {
     char name[256];
     fmi2CallbackFunctions cb;
     int logging, mode;
+    int terminated;                 /* a terminal event of the run ended it */
     double t, t_start;
     double x[FMU_MAX1(POG_N)], u[FMU_MAX1(POG_M)], p[FMU_MAX1(FMU_NP)], w[FMU_MAX1(POG_NW)];
     double g_prev[FMU_MAX1(POG_NEV)];
@@ -85,7 +86,8 @@ static int apply_schedule(unit *c, double t) {
     return any;
 }
 
-/* the event indicators: g_j where a block event on function j can fire, else +1 */
+/* the event indicators: g_j where a block event on function j can fire or j is a zero
+   crossing of the run, else +1 */
 static void indicators(unit *c, double *g) {
 #if POG_NEV > 0
     double raw[POG_NEV];
@@ -93,6 +95,7 @@ static void indicators(unit *c, double *g) {
     for (int j = 0; j < POG_NEV; j++) g[j] = 1.0;
     for (int k = 0; k < FMU_NDE; k++)
         if (guard_holds(c, k)) g[FMU_DE_FUN[k]] = raw[FMU_DE_FUN[k]];
+    for (int k = 0; k < FMU_NUE; k++) g[FMU_UE_FUN[k]] = raw[FMU_UE_FUN[k]];
 #else
     (void)c; (void)g;
 #endif
@@ -109,6 +112,11 @@ static int fire_block_events(unit *c) {
     for (int k = 0; k < FMU_NDE; k++) {
         int j = FMU_DE_FUN[k];
         fired[k] = guard_holds(c, k) && crossed(c->g_prev[j], g[j], (double)FMU_DE_DIR[k]);
+    }
+    for (int k = 0; k < FMU_NUE; k++) {
+        int j = FMU_UE_FUN[k];
+        if (FMU_UE_TERM[k] && crossed(c->g_prev[j], g[j], (double)FMU_UE_DIR[k]))
+            c->terminated = 1;
     }
     /* guards are read before any assignment: one crossing fires one transition */
     for (int k = 0; k < FMU_NDE; k++)
@@ -150,6 +158,7 @@ static void start_values(unit *c) {
     c->t = c->t_start = 0.0;
     c->sk = 0;
     c->h = 0.0;
+    c->terminated = 0;
     c->rtol = FMU_RTOL;
     c->atol = FMU_ATOL;
     memset(c->stats, 0, sizeof c->stats);
@@ -349,7 +358,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
     apply_schedule(c, c->t);
     indicators(c, c->g_prev);
     info->newDiscreteStatesNeeded = fmi2False;
-    info->terminateSimulation = fmi2False;
+    info->terminateSimulation = c->terminated ? fmi2True : fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
     info->valuesOfContinuousStatesChanged = fmi2False;
     info->nextEventTimeDefined = c->sk < FMU_NS ? fmi2True : fmi2False;
@@ -377,6 +386,11 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noPrior,
         for (int k = 0; k < FMU_NDE; k++) {
             int j = FMU_DE_FUN[k];
             if (guard_holds(c, k) && crossed(c->g_prev[j], g[j], (double)FMU_DE_DIR[k]))
+                *enterEventMode = fmi2True;
+        }
+        for (int k = 0; k < FMU_NUE; k++) {
+            int j = FMU_UE_FUN[k];
+            if (FMU_UE_TERM[k] && crossed(c->g_prev[j], g[j], (double)FMU_UE_DIR[k]))
                 *enterEventMode = fmi2True;
         }
         if (!*enterEventMode) memcpy(c->g_prev, g, sizeof g);
@@ -453,6 +467,9 @@ static void event_masks(unit *c, double *evdir, int *evact) {
         if (!evact[j]) { evact[j] = 1; evdir[j] = FMU_DE_DIR[k]; }
         else if (evdir[j] != FMU_DE_DIR[k]) evdir[j] = 0.0;
     }
+    /* the run's zero crossings: only a terminal one needs the integration to stop */
+    for (int k = 0; k < FMU_NUE; k++)
+        if (FMU_UE_TERM[k]) { evact[FMU_UE_FUN[k]] = 1; evdir[FMU_UE_FUN[k]] = FMU_UE_DIR[k]; }
 }
 
 static const char *rodas_failure(int status) {
@@ -469,6 +486,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t0, fmi2Real dt, fmi2Boolean 
     unit *c = (unit *)comp;
     (void)noPrior;
     if (c->mode != MODE_STEP) return fail(c, "fmi2DoStep", "not initialized");
+    if (c->terminated) return fail(c, "fmi2DoStep", "the run has ended at a terminal event");
     if (!(dt > 0)) return fail(c, "fmi2DoStep", "the communication step size must be > 0");
     const double t1 = t0 + dt;
     c->t = t0;
@@ -478,7 +496,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t0, fmi2Real dt, fmi2Boolean 
         return fmi2OK;
     }
     int iopt[12] = {FMU_KL, FMU_KU, 0, FMU_NONAUTO, FMU_JAC_CONST, FMU_L_FROZEN, FMU_L_DIAG,
-                    2000, 1, FMU_NDE ? POG_NEV : 0, FMU_LKL, FMU_LKU};
+                    2000, 1, (FMU_NDE || FMU_NUE) ? POG_NEV : 0, FMU_LKL, FMU_LKU};
     double dopt[5] = {c->rtol, c->atol, c->atol, 10.0 * dt > FMU_HMAX ? FMU_HMAX : 10.0 * dt,
                       1e300};
     double evdir[FMU_MAX1(POG_NEV)], evout[2], Tout[1], Zout[FMU_MAX1(POG_N)];
@@ -512,6 +530,13 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t0, fmi2Real dt, fmi2Boolean 
                    hold, assign their values */
                 int j = (int)evout[1];
                 int fired[FMU_MAX1(FMU_NDE)];
+                for (int k = 0; k < FMU_NUE; k++) {
+                    if (FMU_UE_FUN[k] == j && FMU_UE_TERM[k]) {
+                        c->terminated = 1;
+                        say(c, fmi2OK, "logEvents", "terminal event at t = %.17g s", t);
+                        return fmi2Discard;
+                    }
+                }
                 for (int k = 0; k < FMU_NDE; k++)
                     fired[k] = FMU_DE_FUN[k] == j && guard_holds(c, k);
                 for (int k = 0; k < FMU_NDE; k++) if (fired[k]) assign(c, k);
@@ -544,7 +569,7 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *v) {
     unit *c = (unit *)comp;
-    if (s == fmi2Terminated) { *v = c->mode == MODE_TERMINATED; return fmi2OK; }
+    if (s == fmi2Terminated) { *v = c->terminated || c->mode == MODE_TERMINATED; return fmi2OK; }
     return fail(c, "fmi2GetBooleanStatus", "no such status");
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *v) {
