@@ -22,12 +22,17 @@ import pog
 from pog.compile import find_c_compiler
 from pog.export import to_fmu
 
-fmpy = pytest.importorskip("fmpy", reason="FMPy is not installed (pip install fmpy: the "
-                                          "'test' extra)")
-from fmpy.validation import validate_fmu  # noqa: E402
+try:
+    import fmpy
+    from fmpy.validation import validate_fmu
+except ImportError:  # the refusals below need neither FMPy nor a compiler
+    fmpy = None
 
-pytestmark = pytest.mark.skipif(find_c_compiler() is None, reason="no C compiler found: an "
-                                                                  "FMU needs one")
+#: what building and running a unit needs
+needs_unit = pytest.mark.skipif(
+    fmpy is None or find_c_compiler() is None,
+    reason="FMPy is not installed (pip install fmpy: the 'test' extra)" if fmpy is None
+    else "no C compiler found: an FMU needs one")
 
 
 def rotor_loop():
@@ -109,12 +114,14 @@ def compare(model, path, case, *, rtol=1e-10, nout=40, start=None, tol=1e-6, flo
 
 
 @pytest.mark.parametrize("name", list(CASES))
+@needs_unit
 def test_unit_validates_and_follows_pog_simulate(units, name):
     model, path = units[name]
     assert validate_fmu(str(path)) == []
     compare(model, path, CASES[name])
 
 
+@needs_unit
 def test_unit_rebuilds_from_its_sources(units, tmp_path):
     """The sources alone make the binary: built again (unoptimised, quicker to build) from
     sources/fmu.c, the unit runs as the shipped one."""
@@ -133,6 +140,7 @@ def test_unit_rebuilds_from_its_sources(units, tmp_path):
     np.testing.assert_allclose(a["omega"], b["omega"], rtol=1e-12)
 
 
+@needs_unit
 def test_model_description_lists_variables_units_and_structure(units):
     md = fmpy.read_model_description(str(units["dc_motor"][1]))
     by = {v.name: v for v in md.modelVariables}
@@ -153,6 +161,7 @@ def test_model_description_lists_variables_units_and_structure(units):
     assert der["der(omega)"] == {"I_a", "omega", "T_L"}
 
 
+@needs_unit
 def test_events_are_indicators_and_time_events(units):
     model, path = units["loop"]
     md = fmpy.read_model_description(str(path))
@@ -166,6 +175,7 @@ def test_events_are_indicators_and_time_events(units):
     np.testing.assert_allclose(switch, on, atol=1e-6)
 
 
+@needs_unit
 def test_a_terminal_zero_crossing_of_the_run_ends_the_unit_there(tmp_path):
     """pog.simulate's terminal event ω = 100 rad/s (an expression text) ends the run; the
     unit's ME (terminateSimulation) and CS (fmi2Discard, Terminated) runs end there too."""
@@ -184,6 +194,7 @@ def test_a_terminal_zero_crossing_of_the_run_ends_the_unit_there(tmp_path):
         assert r["omega"][-1] == pytest.approx(100.0, rel=1e-7), kind
 
 
+@needs_unit
 def test_tunable_parameters_change_the_run_as_in_pog(units):
     model, path = units["loop"]
     ref = compare(model, path, CASES["loop"], start={"pi.K_P": 2.0})
@@ -238,6 +249,7 @@ def _example_case(name: str) -> tuple:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(pog.examples()))
+@needs_unit
 def test_every_shipped_example(tmp_path, name):
     m, case = _example_case(name)
     path = to_fmu(m, tmp_path / f"{name}.fmu", inputs=case["inputs"], x0=case["x0"],
@@ -249,6 +261,7 @@ def test_every_shipped_example(tmp_path, name):
 
 
 @pytest.mark.slow
+@needs_unit
 def test_rigidly_reduced_planetary_gear_set(tmp_path):
     m, case = _example_case("planetary_elastic")
     red = pog.reduce_rigid(m, ["K"])
@@ -261,6 +274,7 @@ def test_rigidly_reduced_planetary_gear_set(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("variant", ["elastic", "rigid"])
+@needs_unit
 def test_wheel_loader_first_20_s_of_the_paper_cycle(tmp_path, variant):
     """The closed-loop HEWL (cycle built in as time events, rule (7)'s modes as state
     events) against hewl's own run of the same loop."""
@@ -285,6 +299,7 @@ def test_wheel_loader_first_20_s_of_the_paper_cycle(tmp_path, variant):
 
 
 @pytest.mark.slow
+@needs_unit
 def test_hewl_export_fmu_command(tmp_path, capsys):
     """``hewl export-fmu``: the unit validates, a ``--set`` value is its parameter's start
     value, and the cycle's breakpoints are its time events (no inputs)."""
@@ -304,6 +319,7 @@ def test_hewl_export_fmu_command(tmp_path, capsys):
 
 
 @pytest.mark.slow
+@needs_unit
 def test_full_energy_matrix_with_a_time_varying_ratio(tmp_path):
     """A two-body store with a full 2×2 coefficient (L solved by its band LU in the unit),
     a gear of ratio R_q(t) = 1 + 0.5 sin 2t, a spring and quadratic drag."""
@@ -331,6 +347,7 @@ def test_full_energy_matrix_with_a_time_varying_ratio(tmp_path):
 
 
 @pytest.mark.slow
+@needs_unit
 def test_a_kept_binary_that_is_not_the_recorded_one_is_built_again(tmp_path):
     m = pog.derive(pog.load_model(pog.example_path("rlc")))
     cache = tmp_path / "cache"
