@@ -222,6 +222,10 @@ def test_python_functions_are_refused_before_writing(tmp_path):
         to_fmu(m, out, inputs={"V_x": 1.0})
     with pytest.raises(pog.FMUError, match="kind"):
         to_fmu(m, out, kind="fmi3")
+    with pytest.raises(pog.FMUError, match="stop_time must be a number"):
+        to_fmu(m, out, stop_time="soon")
+    with pytest.raises(pog.FMUError, match="is a folder"):
+        to_fmu(m, tmp_path)
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 

@@ -10,15 +10,16 @@ compiled Rodas4 inside the unit (Co-Simulation). The archive holds ``modelDescri
 
 What the unit can represent is checked before anything is written: every input is an FMI
 input (a start value may be given; a Python function of time cannot run in the unit), every
-time-varying parameter is given as an expression of ``t`` (compiled in), and the model's
-events are the control blocks' zero crossings and schedules (a Python event function is
-refused). See ``docs/fmu.md``.
+time-varying parameter is given as an expression of ``t`` (compiled in), and the unit's
+events are the control blocks' zero crossings and schedules and the run's zero crossings
+written as expressions (a Python event function or reset is refused). See ``docs/fmu.md``.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import pathlib
 import re
@@ -196,6 +197,17 @@ def _user_events(spec: Any, events: Sequence[Any] | None) -> tuple[Any, list[tup
     return spec, out
 
 
+def _number(name: str, value: Any, *, infinite: bool = False) -> float:
+    """``value`` as a float, finite unless ``infinite``; else an :class:`FMUError`."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise FMUError(f"{name} must be a number, got {value!r}", where=name) from None
+    if v != v or (math.isinf(v) and not infinite):
+        raise FMUError(f"{name} must be a finite number, got {value!r}", where=name)
+    return v
+
+
 def _add(z: zipfile.ZipFile, name: str, data: bytes, mode: int = 0o644) -> None:
     """One member of the archive, readable by all (and the binary executable)."""
     info = zipfile.ZipInfo(name, date_time=(2020, 1, 1, 0, 0, 0))
@@ -235,30 +247,34 @@ def to_fmu(model: Any, path: str | os.PathLike, *, kind: str = "both",
     from ... import __version__
     from ...compile import compile_model
     from ...compile.spec import as_spec
-    from ...simulation.problem import initial_state
+    from ...simulation.problem import discrete_start, initial_state
 
     if kind not in KINDS:
         raise FMUError(f"unknown kind of unit {kind!r}", where="kind",
                        hint="use 'me' (Model Exchange), 'cs' (Co-Simulation) or 'both'")
-    if not (float(stop_time) > float(start_time)):
+    start_time, stop_time = _number("start_time", start_time), _number("stop_time", stop_time)
+    if not stop_time > start_time:
         raise FMUError(f"stop_time {stop_time!r} must be after start_time {start_time!r}",
                        where="stop_time")
     for opt, v in (("rtol", rtol), ("atol", atol), ("max_step", max_step)):
-        if not (float(v) > 0):
+        if not _number(opt, v, infinite=opt == "max_step") > 0:
             raise FMUError(f"{opt} must be > 0, got {v!r}", where=opt)
+    path = pathlib.Path(path)
+    if path.is_dir():
+        raise FMUError(f"{str(path)!r} is a folder, not a file", where=str(path),
+                       hint="give the name of the .fmu file to write")
     spec = as_spec(model)
     spec, user_events = _user_events(spec, events)
     spec, consts = _time_functions(spec, dict(params or {}))
     u0 = _check_inputs(spec, inputs)
-    path = pathlib.Path(path)
     compiled = compile_model(spec, backend="c", cache_dir=cache_dir)
     p0 = compiled.parameter_vector(consts)
     if not np.all(np.isfinite(p0)):
         bad = compiled.parameter_names[int(np.flatnonzero(~np.isfinite(p0))[0])]
         raise ParameterError(f"parameter {bad!r} is not finite", where=bad)
     xs = initial_state(compiled, x0)
-    from ...simulation.problem import discrete_start
-    w0 = discrete_start(compiled, -np.inf)
+    w0 = discrete_start(compiled, -np.inf)  # the blocks' initial values; the unit applies
+    # the schedule up to its start time itself
     desc, units = _descriptions(model, spec)
     lay = layout(compiled, xs, u0, p0, desc, units)
     deps = dependencies(compiled, spec, lay)
@@ -275,8 +291,7 @@ def to_fmu(model: Any, path: str | os.PathLike, *, kind: str = "both",
         tolerance=float(rtol))
     data = data_header(compiled=compiled, guid=guid, x0=xs, u0=u0, p0=p0, w0=w0,
                        w_local=lay.w_local, user_events=user_events, me=me, cs=cs,
-                       rtol=float(rtol),
-                       atol=float(atol), max_step=float(max_step))
+                       rtol=float(rtol), atol=float(atol), max_step=float(max_step))
     if compiled.c_source is None:  # pragma: no cover - backend="c" always carries it
         raise FMUError(f"model {spec.name!r} has no C source", where=spec.name)
     sources = unit_sources(compiled.c_source, data)

@@ -12,11 +12,13 @@
    function whose block events cannot fire in the current mode reads +1); at an event the
    block events whose guard holds and whose function crossed zero in their direction since
    the last step assign their discrete values; the scheduled assignments (time tables,
-   switch schedules) are time events.
+   switch schedules) are time events. The run's own zero crossings (pog.ZeroCrossing as an
+   expression) are event indicators too; a terminal one ends the run.
 
    Co-Simulation: each step runs pog's compiled Rodas4 (pog_rodas) from the communication
    point to the next, the inputs held, stopping at the scheduled times and at block events
-   (located on the dense output) to assign the discrete values, as pog.simulate does. */
+   (located on the dense output) to assign the discrete values, as pog.simulate does; at a
+   terminal zero crossing the step ends there with fmi2Discard (status fmi2Terminated). */
 #include <stdarg.h>
 #include <stdio.h>
 #include "fmi2.h"
