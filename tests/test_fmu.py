@@ -363,3 +363,27 @@ def test_a_kept_binary_that_is_not_the_recorded_one_is_built_again(tmp_path):
     runs = [fmpy.simulate_fmu(str(p), fmi_type="CoSimulation", stop_time=0.1,
                               output=["V_C"])["V_C"] for p in (first, again)]
     np.testing.assert_array_equal(*runs)
+
+
+@needs_unit
+def test_pog_export_to_fmu_writes_a_unit_that_runs_as_pog_simulate(tmp_path):
+    """``pog export MODEL --to fmu --out F`` from the command line: the unit validates, its
+    inputs are FMI inputs (their start values drive the run) and it follows pog.simulate."""
+    from clirun import call
+
+    from pog.cli import main
+    out = tmp_path / "dc.fmu"
+    code, text, err = call(main, ["export", "dc_motor", "--to", "fmu", "--out", str(out)])
+    assert code == 0, err
+    assert f"wrote {out}" in text
+    assert validate_fmu(str(out)) == []
+    model = pog.derive(pog.load_model(pog.example_path("dc_motor")))
+    u = {"V_a": 12.0, "T_L": 0.01}
+    grid = np.linspace(0.0, 0.2, 21)
+    ref = pog.simulate(model, (0.0, 0.2), inputs=u, rtol=1e-10, atol=1e-12, t_eval=grid)
+    r = fmpy.simulate_fmu(str(out), fmi_type="CoSimulation", stop_time=0.2,
+                          output_interval=0.01, start_values=u, output=["omega"])
+    got = np.interp(grid, r["time"], r["omega"])
+    assert np.max(np.abs(got - ref["omega"])) <= 1e-6 * np.max(np.abs(ref["omega"]))
+    code, _, err = call(main, ["export", "dc_motor", "--to", "fmu", "--out", str(out)])
+    assert code == 2 and "--force" in err

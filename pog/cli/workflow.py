@@ -63,9 +63,7 @@ def _point_options(p: argparse.ArgumentParser) -> None:
 class Exporter:
     """One format of ``pog export --to``: ``text(model, args)`` returns what is written
     (to ``--out`` or stdout), or ``file(model, path, args)`` writes ``--out`` itself (a
-    binary format such as an FMU, which then needs ``--out``). An FMU is one entry:
-    ``EXPORTERS["fmu"] = Exporter("...", file=lambda m, path, args: to_fmu(m, path),
-    suffix=".fmu")``."""
+    binary format such as an FMU, which then needs ``--out``)."""
 
     help: str
     text: Callable[[Any, Any], str] | None = None
@@ -92,6 +90,11 @@ def _control(model: Any, args: Any) -> str:
     return "\n".join(lines)
 
 
+def _fmu(model: Any, path: pathlib.Path, args: Any) -> None:
+    from ..export.fmu import to_fmu
+    to_fmu(model, path, kind="both")
+
+
 #: the formats of ``pog export --to``
 EXPORTERS: dict[str, Exporter] = {
     "json": Exporter("the symbolic model as JSON (pog.model_from_json reads it)", text=_json),
@@ -99,6 +102,8 @@ EXPORTERS: dict[str, Exporter] = {
                       "signal names", text=_scipy),
     "control": Exporter("the python-control StateSpace with the signal names, and its poles",
                         text=_control),
+    "fmu": Exporter("an FMI 2.0 unit, Model Exchange and Co-Simulation (docs/fmu.md)",
+                    file=_fmu, suffix=".fmu"),
 }
 
 
