@@ -21,15 +21,17 @@ removes the stiff modes by exact rigid reductions (:func:`pog.reduce.reduce_rigi
 
 from __future__ import annotations
 
+import functools
 from typing import Mapping
 
 import pog
+import pog.compile
 
 from .pmsm import pmsm
 from .storage import storage
 from .transmission import transmission
 
-__all__ = ["plant_graph", "planetary_graph", "plant_model", "apply_loss_model", "OUTPUTS",
+__all__ = ["plant_graph", "planetary_graph", "plant_model", "plant_source", "apply_loss_model", "OUTPUTS",
            "STIFF_ELEMENTS", "KINDS"]
 
 #: the model variants of :func:`plant_model`
@@ -137,8 +139,14 @@ def plant_model(kind: str = "elastic", values: dict[str, float] | None = None):
 
     Returns a :class:`pog.reduce.ReducedModel`; its report says what was removed.
     """
-    from pog.reduce import reduce_rigid
+    return plant_source(kind, values).model()
 
+
+def plant_source(kind: str = "elastic", values: dict[str, float] | None = None):
+    """The plant of :func:`plant_model` before its derivation, as a
+    :class:`pog.compile.ModelSource`: its graph with the values set, and the reduction as
+    its recipe, so that a compiled model of it is found in the cache without deriving it
+    (:meth:`ModelSource.model` derives and reduces it)."""
     from .params import defaults
 
     if kind not in KINDS:
@@ -153,14 +161,28 @@ def plant_model(kind: str = "elastic", values: dict[str, float] | None = None):
     for name in g.parameters:
         if name in vals and not g.parameters[name].time_varying:
             g.set_value(name, vals[name])
+    elements = list(STIFF_ELEMENTS) + (["tr.Kt"] if kind == "rigid" else [])
+    keep = ["pg.w_c", "pg.w_r"]
+    # keep names the states, so the reduction's choice does not depend on values
+    return pog.compile.ModelSource(
+        g, functools.partial(_derive_reduced, vals=vals, elements=elements, keep=keep,
+                             name=f"hewl_{kind}"),
+        recipe=("hewl plant", kind, losses, elements, keep), name=f"hewl_{kind}",
+        values=vals)
+
+
+def _derive_reduced(g: pog.Graph, *, vals: Mapping[str, float], elements: list[str],
+                    keep: list[str], name: str):
+    """Derive ``g``, give the parameters it declares only implicitly their ``vals``, reduce
+    the ``elements`` rigidly keeping ``keep``, and add the ring torque output."""
+    from pog.reduce import reduce_rigid
+
     full = pog.derive(g)
     missing = [k for k, p in full.parameters.items() if p.value is None and not p.time_varying
                and k in vals]
     if missing:
         full = _with_values(full, {k: vals[k] for k in missing})
-    elements = list(STIFF_ELEMENTS) + (["tr.Kt"] if kind == "rigid" else [])
-    keep = ["pg.w_c", "pg.w_r"]
-    reduced = reduce_rigid(full, elements, keep=keep, name=f"hewl_{kind}")
+    reduced = reduce_rigid(full, elements, keep=keep, name=name)
     return _with_ring_torque(reduced)
 
 

@@ -25,7 +25,7 @@ from pog.io import atomic_write
 from .control import closed_loop, runtime_parameters
 from .cycle import Cycle, load_cycle
 from .params import check_value, defaults
-from .plant import KINDS, plant_model
+from .plant import KINDS, plant_source
 from .postprocess import result_columns, results_csv, run_summary
 from .strategy import Strategy
 
@@ -125,10 +125,11 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     if values["pump_offset"]:
         cyc = cyc.with_pump_offset(values["pump_offset"])
     wall0 = time.perf_counter()
-    plant = plant_model(kind, values)
-    loop = closed_loop(plant, cyc, values, strategy)
+    # the plant before its derivation: a compiled model found by its source needs none
+    loop = closed_loop(plant_source(kind, values), cyc, values, strategy)
     wall1 = time.perf_counter()
     compiled = pog.compile_model(loop, cache_dir=cache_dir)
+    plant = _plant_states(compiled)
     wall2 = time.perf_counter()
     x0 = initial_state(values, strategy)
     try:
@@ -153,8 +154,25 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     return HewlRun(columns, summary, res, cyc, strategy, values)
 
 
+@dataclasses.dataclass(frozen=True)
+class _PlantStates:
+    """The plant's states as :func:`hewl.postprocess.run_summary` lists them, read from
+    the compiled loop (its plant's energy stores, :attr:`pog.CompiledModel.block_states`),
+    so that a cache hit needs no derived plant."""
+
+    states: tuple
+    symbols: Mapping = dataclasses.field(default_factory=dict)
+
+
+def _plant_states(compiled: pog.CompiledModel) -> _PlantStates:
+    import sympy as sp
+
+    n = max((stop for _, stop in compiled.block_states.values()), default=0)
+    return _PlantStates(tuple(sp.Symbol(nm) for nm in compiled.state_names[:n]))
+
+
 def _partial_run(exc: pog.SimulationInterruptedError, cyc: Cycle, values: dict[str, float],
-                 strategy: Strategy, plant: pog.Model, kind: str) -> HewlRun | None:
+                 strategy: Strategy, plant: _PlantStates, kind: str) -> HewlRun | None:
     """The run up to a Ctrl-C (``exc.partial``) post-processed like a whole one, its summary
     marked ``partial`` with where it stopped; ``None`` when nothing was computed."""
     res = exc.partial

@@ -70,7 +70,8 @@ class ClosedLoop:
     def to_spec(self) -> SystemSpec:
         from ..compile import spec_from_model
 
-        spec = spec_from_model(self.plant)
+        plant = self.plant
+        spec = spec_from_model(plant.model() if hasattr(plant, "compile_source") else plant)
         self._params = {}
         state_sym = dict(zip(spec.state_names, spec.states))
         input_sym = dict(zip(spec.input_names, spec.inputs))
@@ -173,6 +174,62 @@ class ClosedLoop:
             events=ev_exprs, block_states=dict(spec.block_states),
             discrete_events=discrete_events, schedules=scheduled,
             discrete_init={base_w + i: v for i, (_, _, v) in enumerate(runtime_extra)})
+
+    # -- the source key: structure and numbers without deriving the plant -------------------
+    def compile_source(self) -> tuple[str, dict] | None:
+        """``(source key, numbers)`` when the plant is a :class:`pog.compile.ModelSource`
+        (``None`` otherwise): the key digests the plant's source key, the loop's name, what
+        drives what and each block's structure, written by its equations on symbolic inputs
+        (``signal[<name>]``): its type, name, signals, outputs, states, discrete values,
+        events and which values its schedules set. The numbers are the plant's and the
+        blocks' parameter values, the discrete values' initial values and the schedules'
+        times and values (:func:`pog.compile.source.source_numbers`)."""
+        if not hasattr(self.plant, "compile_source"):
+            return None
+        from ..graph.fingerprint import digest
+
+        plant_key, numbers = self.plant.compile_source()
+        new_states: list = []
+        runtime_extra: list = []
+        events: list = []
+        schedules: list = []
+        resolved: dict = {}
+
+        def signal(name: str) -> sp.Expr:
+            return TIME if name == "t" else sp.Symbol(f"signal[{name}]")
+
+        saved, self._params = self._params, {}
+        # unevaluated: sympy's simplification of Min/Max would be most of the cost, and an
+        # unevaluated expression tells structures apart at least as well as an evaluated one
+        try:  # a block naming a parameter of a later block: no source key, the full build
+            blocks = []
+            for b in self.blocks:
+                with sp.evaluate(False):
+                    self._expand(b, signal, new_states, runtime_extra, events, schedules,
+                                 resolved, 0)
+                blocks.append((type(b).__module__, type(b).__qualname__, b.name, b.inputs,
+                               b.outputs, b.feedthrough, [resolved[o] for o in b.outputs]))
+            block_params = self._params
+        except (SignalError, TypeError, ValueError, AttributeError):
+            return None
+        finally:
+            self._params = saved
+        names = [nm for nm, _, _ in runtime_extra]
+        key = digest("closed loop", plant_key, self.name, sorted(self.driven.items()),
+                     sorted(self.driven_parameters.items()), blocks,
+                     [(nm, d) for _, nm, d in new_states], [(nm, s) for nm, s, _ in runtime_extra],
+                     [(nm, e, d, {names[i]: v for i, v in when.items()},
+                       {names[i]: v for i, v in set_.items()})
+                      for nm, e, d, when, set_ in events],
+                     [(nm, sorted({names[i] for st in sets for i in st}))
+                      for nm, _, sets in schedules])
+        params = dict(numbers["parameters"])
+        params.update(block_params)
+        return key, {"parameters": params,
+                     "runtime": {nm: v for nm, _, v in runtime_extra},
+                     "schedules": [(nm, [float(t) for t in times],
+                                    [{names[i]: v for i, v in st.items()} for st in sets])
+                                   for nm, times, sets in schedules]}
 
     def _parameter_substitution(self, spec, signal, state_sym) -> dict:
         """Run-time symbols of driven time-varying parameters → their signals (and their

@@ -49,10 +49,11 @@ from .cache import CompileWarning, cache_dir
 from .codegen import CODEGEN_VERSION
 from .model import CompiledModel
 from .pipeline import compile_model
+from .source import ModelSource
 from .spec import DiscreteEvent, DiscreteSchedule, SystemSpec, spec_from_model
 from .timefunc import compile_time_functions, with_time_functions
 
-__all__ = ["compile_model", "CompiledModel", "SystemSpec", "spec_from_model", "cache_dir",
+__all__ = ["compile_model", "CompiledModel", "ModelSource", "SystemSpec", "spec_from_model", "cache_dir",
            "CODEGEN_VERSION", "DiscreteEvent", "DiscreteSchedule", "Kernel", "RODAS_CALLBACK",
            "find_c_compiler", "CompileWarning", "with_time_functions",
            "compile_time_functions"]

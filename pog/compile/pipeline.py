@@ -17,6 +17,8 @@ from .cache import cache_dir as _cache_root
 from .cache import fall_back, library_path, read_entry, warn_once, write_entry
 from .codegen import generate
 from .model import CompiledModel
+from .source import (read_source_record, same_numbers, source_numbers,
+                     write_source_record)
 from .spec import as_spec
 
 __all__ = ["compile_model"]
@@ -45,12 +47,17 @@ def compile_model(model: Any, *, backend: str = "auto",
     if backend not in ("auto", "numpy", "c"):
         raise ModelError(f"unknown backend {backend!r}", where="backend",
                          hint="use 'auto', 'numpy' or 'c'")
-    spec = as_spec(model)
     auto = backend == "auto"
+    source = model.compile_source() if hasattr(model, "compile_source") else None
+    root = _cache_root(cache_dir)
+    if source is not None:
+        cm = _from_source(root, *source, backend)
+        if cm is not None:
+            return cm
+    spec = as_spec(model)
     if auto:
         backend = "c" if (spec.n <= _C_BENEFIT_MAX_N and _compiler_usable()) else "numpy"
     key = spec.structure_key()
-    root = _cache_root(cache_dir)
     if backend == "c" and not library_path(root, key).exists():
         c_compiler_command()  # no compiler: say so before the symbolic work, not after
     gen = read_entry(root, key, need_c=(backend == "c"))
@@ -75,7 +82,50 @@ def compile_model(model: Any, *, backend: str = "auto",
                              where=spec.name, hint="report this as a pog bug")
     cm.cache_hit = cache_hit
     cm.spec = spec
+    if source is not None:
+        _record_source(root, source, gen, spec.name)
     return cm
+
+
+def _from_source(root, source_key: str, numbers: dict, backend: str) -> CompiledModel | None:
+    """The compiled model recorded under ``source_key`` with the ``numbers`` of this
+    source, or ``None`` (no record, no entry, numbers that do not fit: the full build)."""
+    rec = read_source_record(root, source_key)
+    if rec is None:
+        return None
+    auto = backend == "auto"
+    if auto:
+        backend = "c" if (rec["n"] <= _C_BENEFIT_MAX_N and _compiler_usable()) else "numpy"
+    gen = read_entry(root, rec["key"], need_c=(backend == "c"))
+    if gen is None:
+        return None
+    try:
+        filled = source_numbers(gen.meta, numbers)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError):
+        filled = None
+    if filled is None:
+        return None
+    gen.meta.update(filled)
+    cm = _load(gen, backend, root, auto, cached=True)
+    if cm is not None:
+        cm.cache_hit = True
+    return cm
+
+
+def _record_source(root, source: tuple[str, dict], gen, name: str) -> None:
+    """Record ``source``'s key for the entry ``gen`` when its numbers, taken from the
+    source, are those of the derivation; else say so once and record nothing."""
+    source_key, numbers = source
+    filled = source_numbers(gen.meta, numbers)
+    if filled is None or not same_numbers(filled, gen.meta):
+        warn_once(f"source:{name}", f"model {name!r}: the numbers taken from its source do "
+                                    "not match its derivation, so a cache hit by its source "
+                                    "is not recorded (report this as a pog bug)")
+        return
+    try:
+        write_source_record(root, source_key, gen.key, int(gen.meta["n"]))
+    except OSError:
+        pass  # a cache that cannot keep the record: the next run derives again
 
 
 def _compiler_usable() -> bool:

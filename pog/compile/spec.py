@@ -256,6 +256,8 @@ def as_spec(model: Any) -> SystemSpec:
     :class:`pog.Model`."""
     if isinstance(model, SystemSpec):
         return model
+    if hasattr(model, "compile_source") and hasattr(model, "model"):  # a ModelSource
+        model = model.model()
     if hasattr(model, "to_spec"):
         return model.to_spec()
     if hasattr(model, "A") and hasattr(model, "L") and hasattr(model, "states"):

@@ -260,6 +260,18 @@ class Graph:
         """The power sections, in the order they were added."""
         return [d["section"] for _, _, d in self.nx.edges(data=True)]
 
+    def fingerprint(self) -> str:
+        """A digest of the graph's structure (:mod:`pog.graph.fingerprint`): its name, every
+        block with all its attributes, the sections in order, the outputs, the parameters'
+        names, units and time dependence, and pog's code version; not the parameters'
+        values. Two graphs with the same fingerprint derive the same model up to values."""
+        from .fingerprint import code_version, digest
+
+        params = [(p.name, p.unit, p.time_varying) for p in self.parameters.values()]
+        return digest("graph", code_version(), self.name, self.blocks,
+                      [(s.name, s.src, s.dst) for s in self.sections],
+                      list(self.outputs.items()), params)
+
     def sections_of(self, name: str) -> list[Section]:
         """Sections touching ``name``: entering ones first, then leaving ones."""
         ins = [d["section"] for _, _, d in self.nx.in_edges(name, data=True)]

@@ -1,0 +1,152 @@
+"""Finding a compiled model by its source (pog.compile.ModelSource): the key changes with
+every change of structure and not with a run-time value, and a hit, which derives nothing,
+runs exactly as the derived model does."""
+
+import numpy as np
+import pytest
+
+import pog
+from pog.blocks import PI, ClosedLoop, TimeTable
+from pog.compile import ModelSource
+
+
+def shaft(*, K="K", J2="J_2", edge=True, unit="", tv=False, b_value=0.05):
+    g = pog.Graph("shaft")
+    for name, value in dict(J_1=0.1, J_2=0.4, K=1e4, b=b_value).items():
+        g.parameter(name, value, unit=unit if name == "b" else None,
+                    time_varying=tv and name == "b")
+    g.add(pog.EffortSource("T", input="T_m"), pog.Inertia("J1", "J_1", state="omega_1"),
+          pog.Spring("Ks", K, state="T_s"), pog.Inertia("J2", J2, state="omega_2"),
+          pog.Damper("friction", "b"))
+    g.chain("T", "J1", "Ks", "J2")
+    if edge:
+        g.connect("J2", "friction")
+    else:
+        g.connect("J1", "friction")
+    return g
+
+
+def loop_of(source, *, K_P=2.0, times=(0.0, 1.0), values=(1.0, 2.0), measured="omega_1",
+            interpolation="previous"):
+    loop = ClosedLoop(source, name="shaft_loop")
+    loop.add(TimeTable("w_ref", list(times), list(values), interpolation=interpolation),
+             PI("pi", "w_ref", measured, K_P=K_P, K_I=0.5))
+    loop.drive("T_m", "pi")
+    return loop
+
+
+def key(g, **kw):
+    return loop_of(ModelSource(g), **kw).compile_source()[0]
+
+
+def test_graph_fingerprint_follows_structure_not_values():
+    base = shaft().fingerprint()
+    assert shaft().fingerprint() == base  # built again: the same
+    assert shaft(b_value=0.3).fingerprint() == base  # a value is run-time data
+    changed = {"node": shaft(K="2*K").fingerprint(),  # a coefficient
+               "name": shaft(J2="J_1").fingerprint(),  # which parameter a block reads
+               "edge": shaft(edge=False).fingerprint(),  # where the damper sits
+               "unit": shaft(unit="N*m*s/rad").fingerprint(),  # a parameter's declaration
+               "time-varying": shaft(tv=True).fingerprint()}
+    assert base not in changed.values()
+    assert len(set(changed.values())) == len(changed)
+
+
+def test_graph_fingerprint_sees_a_node_type():
+    g, h = shaft(), shaft()
+    h.nx.nodes["friction"]["block"] = pog.Resistor("friction", "b")
+    assert g.fingerprint() != h.fingerprint()
+
+
+def test_loop_key_follows_blocks_not_run_time_values():
+    base = key(shaft())
+    # a PI gain is a parameter, a time table's breakpoints are run-time data (a schedule)
+    assert key(shaft(), K_P=7.0) == base
+    assert key(shaft(), times=(0.0, 3.0), values=(5.0, 1.0)) == base
+    assert key(shaft(), times=(0.0, 1.0, 2.0), values=(1.0, 2.0, 3.0)) == base
+    assert key(shaft(b_value=1.0)) == base
+    # which signal the PI measures, how the table interpolates, the plant
+    others = [key(shaft(), measured="omega_2"), key(shaft(), interpolation="linear"),
+              key(shaft(K="2*K"))]
+    assert base not in others and len(set(others)) == 3
+    # the recipe of the build, and the code that builds
+    assert ModelSource(shaft(), recipe=("a",)).source_key() != \
+        ModelSource(shaft(), recipe=("b",)).source_key()
+
+
+def _reduced(g):
+    return pog.reduce_rigid(pog.derive(g), ["Ks"], keep=["omega_1"])
+
+
+def test_a_hit_derives_nothing_and_runs_as_the_derived_model(tmp_path):
+    # first: no record, the model is derived and compiled, the record written
+    first = ModelSource(shaft(), _reduced)
+    a = pog.compile_model(loop_of(first), backend="numpy", cache_dir=tmp_path)
+    assert first._model is not None
+    assert list(tmp_path.glob("*.source.json"))
+    # new values for a plant parameter, the gain and the table: found without deriving
+    g = shaft()
+    g.set_value("b", 0.2)
+    second = ModelSource(g, _reduced)
+    loop = loop_of(second, K_P=3.0, times=(0.0, 0.5), values=(2.0, 1.0))
+    b = pog.compile_model(loop, backend="numpy", cache_dir=tmp_path)
+    assert second._model is None and b.cache_hit
+    # the reference: the same loop on the derived plant, compiled by its structure
+    ref = pog.compile_model(loop_of(_reduced(g), K_P=3.0, times=(0.0, 0.5), values=(2.0, 1.0)),
+                            backend="numpy", cache_dir=tmp_path / "ref")
+    for k in ("parameter_names", "parameter_defaults", "runtime_names", "runtime_defaults",
+              "discrete", "state_names", "output_names"):
+        assert b.meta[k] == ref.meta[k], k
+    rb = pog.simulate(b, (0.0, 1.0), dt_out=0.01)
+    rr = pog.simulate(ref, (0.0, 1.0), dt_out=0.01)
+    assert np.allclose(rb["omega_1"], rr["omega_1"], rtol=1e-12, atol=1e-12)
+    assert abs(rb["omega_1"][-1] - rb["omega_1"][0]) > 0.1  # it did move
+
+
+def test_a_changed_structure_is_never_a_hit(tmp_path):
+    pog.compile_model(loop_of(ModelSource(shaft(), _reduced)), backend="numpy",
+                      cache_dir=tmp_path)
+    other = ModelSource(shaft(J2="J_1"), _reduced)
+    cm = pog.compile_model(loop_of(other), backend="numpy", cache_dir=tmp_path)
+    assert other._model is not None  # derived: its key is another
+    assert cm.meta["key"] != pog.compile_model(
+        loop_of(ModelSource(shaft(), _reduced)), backend="numpy",
+        cache_dir=tmp_path).meta["key"]
+
+
+def test_a_record_pointing_at_a_missing_entry_derives(tmp_path):
+    src = ModelSource(shaft(), _reduced)
+    cm = pog.compile_model(loop_of(src), backend="numpy", cache_dir=tmp_path)
+    (tmp_path / f"{cm.meta['key']}.json").unlink()
+    again = ModelSource(shaft(), _reduced)
+    cm2 = pog.compile_model(loop_of(again), backend="numpy", cache_dir=tmp_path)
+    assert again._model is not None and cm2.meta["key"] == cm.meta["key"]
+
+
+def test_model_source_alone_compiles_with_its_values(tmp_path):
+    pog.compile_model(ModelSource(shaft()), backend="numpy", cache_dir=tmp_path)
+    g = shaft(b_value=0.7)
+    src = ModelSource(g)
+    cm = pog.compile_model(src, backend="numpy", cache_dir=tmp_path)
+    assert src._model is None
+    assert dict(zip(cm.parameter_names, cm.parameter_vector()))["b"] == pytest.approx(0.7)
+
+
+def test_hewl_key_follows_variant_and_loss_model_not_values():
+    from hewl.control import closed_loop
+    from hewl.cycle import load_cycle
+    from hewl.params import defaults
+    from hewl.plant import plant_source
+    from hewl.simulation import strategy_from
+
+    cyc = load_cycle("paper", empty_mass=14.4e3)
+
+    def hewl_key(kind="elastic", **over):
+        v = defaults()
+        v.update(over)
+        return closed_loop(plant_source(kind, v), cyc, v, strategy_from(v)).compile_source()[0]
+
+    base = hewl_key()
+    # a plant parameter, a controller gain, a threshold: run-time values
+    assert hewl_key(**{"st.C_s": 45.0, "K_P_ice": 3.0, "V_s_up": 715.0}) == base
+    assert len({base, hewl_key("rigid"), hewl_key(loss_model=1.0)}) == 3
