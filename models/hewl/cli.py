@@ -25,6 +25,7 @@ from typing import Sequence
 
 import pog
 from pog.cli import EXIT_BROKEN_PIPE, silence_stdout
+from pog.io import atomic_write
 
 __all__ = ["main", "SUBSYSTEMS"]
 
@@ -289,9 +290,26 @@ def _simulate(args) -> int:
             return _keep_partial(exc, out, record)
         run.summary["provenance"] = record(method_run=run.result.stats.get("method"))
         files = write_outputs(run, out, figures=not args.no_figures)
+        command = _command_seconds()
+        if command is not None:  # the whole command: imports, figures and files included
+            run.summary["timing_s"]["command"] = command
+            atomic_write(out / "summary.json", json.dumps(run.summary, indent=2) + "\n")
     print(summary_table(run.summary))
     print(f"wrote {', '.join(f.name for f in files)} to {out}")
     return 0
+
+
+def _command_seconds() -> float | None:
+    """Seconds since this process started, its imports included (from ``/proc``: Linux);
+    ``None`` where that is not known."""
+    try:
+        with open("/proc/self/stat", encoding="ascii") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        start = float(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22: starttime
+        with open("/proc/uptime", encoding="ascii") as f:
+            return max(float(f.read().split()[0]) - start, 0.0)
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
 
 
 def _keep_partial(exc, out: pathlib.Path, record) -> int:
@@ -299,8 +317,6 @@ def _keep_partial(exc, out: pathlib.Path, record) -> int:
     summary.json marked ``partial``, saying where the run stopped: ``exc.hewl_run`` of
     :func:`hewl.simulation.simulate_hewl`), say so in one line and return 130."""
     from .postprocess import results_csv
-
-    from pog.io import atomic_write
 
     t_stop = exc.time if exc.time is not None else 0.0
     where = f"t = {t_stop:.2f} s of {exc.hewl_cycle.duration:.2f} s"

@@ -40,9 +40,19 @@ def save_figure(fig: Figure, path: str | os.PathLike, *, dpi: int = 110) -> path
     return path
 
 
-def _axes(rows: int, height: float = 2.6, sharex: bool = True):
-    fig = Figure(figsize=(10, height * rows), layout="constrained")
-    axes = fig.subplots(rows, 1, sharex=sharex)
+def _margins(width: float, height: float, *, left: float = 0.8, right: float = 0.25,
+             bottom: float = 0.5, top: float = 0.45) -> dict:
+    """Fixed margins (inches → figure fractions): the figures' labels are of known size, and
+    matplotlib's constrained layout, which measures every text first, cost about a third of
+    the time of writing the figures."""
+    return dict(left=left / width, right=1 - right / width, bottom=bottom / height,
+                top=1 - top / height)
+
+
+def _axes(rows: int, height: float = 2.6, sharex: bool = True, *, right: float = 0.25):
+    fig = Figure(figsize=(10, height * rows))
+    axes = fig.subplots(rows, 1, sharex=sharex, gridspec_kw=dict(
+        hspace=0.12, **_margins(10, height * rows, right=right)))
     return fig, np.atleast_1d(axes)
 
 
@@ -81,7 +91,7 @@ def fig8(run) -> Figure:
     """Vehicle speed; engaged gear; wheel forces and pumps' power; supercapacitor voltage."""
     c = run.columns
     t = c["t"]
-    fig, ax = _axes(4)
+    fig, ax = _axes(4, right=0.75)  # room for the power axis and the V_s labels
     ax[0].plot(t, c["v_des"] * 3.6, "b--", label=r"$v_{des}$")
     ax[0].plot(t, c["v"] * 3.6, "k", lw=1, label="$v$")
     steps = run.cycle.step_times("M")
@@ -138,8 +148,8 @@ def _motive_force(run) -> np.ndarray:
 def fig9(run) -> Figure:
     """ICE operating points on its specific-consumption map."""
     eng = run.strategy.engine
-    fig = Figure(figsize=(9, 6.5), layout="constrained")
-    ax = fig.subplots()
+    fig = Figure(figsize=(9, 6.5))
+    ax = fig.subplots(gridspec_kw=_margins(9, 6.5, top=0.4))
     w = np.linspace(700, 2250, 120) * RPM
     T = np.linspace(0, 1250, 120)
     W, TT = np.meshgrid(w, T)

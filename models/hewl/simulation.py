@@ -224,8 +224,11 @@ def _timing(s: Mapping[str, Any]) -> str:
     if not t:
         return ""
     sim = max(t.get("simulate", 0.0), 1e-9)
-    return (f" (model {t.get('model', 0):.2f} s, compile {t.get('compile', 0):.2f} s, "
-            f"simulation {sim:.3f} s = {s['duration_s'] / sim:.0f}× real time)")
+    parts = (f"model {t.get('model', 0):.2f} s, compile {t.get('compile', 0):.2f} s, "
+             f"simulation {sim:.3f} s = {s['duration_s'] / sim:.0f}× real time")
+    if "command" in t:  # the whole command, imports, figures and files included
+        return f"; whole command {t['command']:.2f} s ({parts})"
+    return f" ({parts})"
 
 
 def summary_table(summary: Mapping[str, Any]) -> str:
