@@ -60,13 +60,22 @@ class _Signal:
     def add(self, other: "_Signal", sign: int = 1) -> None:
         for mine, theirs in ((self.x, other.x), (self.u, other.u)):
             for k, v in theirs.items():
-                v = v if sign == 1 else -v
-                mine[k] = mine[k] + v if k in mine else v
+                v = v if sign == 1 else _neg(v)
+                mine[k] = _plus(mine[k], v) if k in mine else v
         if other.n is not None:
-            n = other.n if sign == 1 else -other.n
-            self.n = n if self.n is None else self.n + n
+            n = other.n if sign == 1 else _neg(other.n)
+            self.n = n if self.n is None else _plus(self.n, n)
 
     def expression(self, xsym: Mapping[str, sp.Matrix], usym: Mapping[str, sp.Matrix]) -> sp.Matrix:
+        if self.dim == 1 and all(v.shape == (1, 1) for v in (*self.x.values(),
+                                                             *self.u.values())):
+            # scalar signals (most of a drivetrain): one sum, not 1×1 matrix products
+            terms = [v[0, 0] * xsym[k][0, 0] for k, v in self.x.items() if xsym[k].rows == 1]
+            terms += [v[0, 0] * usym[k][0, 0] for k, v in self.u.items() if usym[k].rows == 1]
+            if len(terms) == len(self.x) + len(self.u):
+                if self.n is not None:
+                    terms.append(self.n[0, 0])
+                return sp.Matrix([[sp.Add(*terms)]])
         e = sp.zeros(self.dim, 1)
         for k, v in self.x.items():
             e += v * xsym[k]
@@ -75,6 +84,20 @@ class _Signal:
         if self.n is not None:
             e += self.n
         return e
+
+
+def _dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
+    """``aᵀ b`` of two column vectors (a power), as a sum of products: sympy's matrix
+    product costs tens of milliseconds even for 1×1."""
+    return sp.Add(*[a[i, 0] * b[i, 0] for i in range(a.rows)])
+
+
+def _neg(M: sp.Matrix) -> sp.Matrix:
+    return sp.Matrix([[-M[0, 0]]]) if M.shape == (1, 1) else -M
+
+
+def _plus(a: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
+    return sp.Matrix([[a[0, 0] + b[0, 0]]]) if a.shape == (1, 1) == b.shape else a + b
 
 
 def _mul(G: sp.Matrix, M: sp.Matrix) -> sp.Matrix:
@@ -214,7 +237,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         for b in sources:
             sig = received(b.name)
             y = -sig.expression(xsym, usym)
-            supply[b.name] = sp.expand((usym[b.name].T * y)[0, 0])
+            supply[b.name] = sp.expand(_dot(usym[b.name], y))
             for i, (crow, drow, n_i) in enumerate(_rows_of(sig.scaled(-sp.eye(b.dim)),
                                                           xindex, uindex)):
                 Crows.append(crow)
@@ -224,7 +247,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     else:
         for b in sources:
             y = -received(b.name).expression(xsym, usym)
-            supply[b.name] = sp.expand((usym[b.name].T * y)[0, 0])
+            supply[b.name] = sp.expand(_dot(usym[b.name], y))
 
     known = {s.name: s for s in (*states, *inputs)}
     for oname, expr in graph.outputs.items():
@@ -241,7 +264,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         if block.role == "static":
             v = received(block.name).expression(xsym, usym)
             f = _static_output(graph, block, received(block.name), xsym, usym, resolve)
-            dissipation[block.name] = sp.expand((v.T * f)[0, 0])
+            dissipation[block.name] = sp.expand(_dot(v, f))
 
     section_vars: dict[str, tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]] = {}
     for s in graph.sections:

@@ -1,0 +1,146 @@
+"""Where users wait: the whole ``hewl simulate`` command, and finding a cached compiled model.
+
+* **Whole command, warm cache**: ``python -m hewl simulate --out <tmp> --force`` (the paper
+  cycle, figures included) as a new process, wall and CPU time (user + system of the
+  child), median of ``--runs`` runs. With ``--baseline DIR`` (a checkout of an earlier pog,
+  e.g. ``git worktree add /tmp/base <commit>``) the same command of that tree runs
+  interleaved with this one, and the ratios this / baseline are printed: the machine's load
+  moves both alike.
+* **Empty cache** (``--cold``): the same command with ``POG_CACHE_DIR`` set to a new empty
+  folder, once per tree.
+* **Finding the cached model** (in this process, after one warm-up): the source path
+  (:func:`hewl.plant.plant_source`, the closed loop, ``pog.compile_model``: no derivation)
+  against the derived path (:func:`hewl.plant.plant_model`, the closed loop, the
+  structure key), and the source key alone (the graph's fingerprint and the blocks'
+  structure), CPU time, medians.
+
+Run: ``python benchmarks/bench_command.py [--runs 5] [--baseline DIR] [--cold]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def _env(tree: pathlib.Path, cache: str | None = None) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = f"{tree}{os.pathsep}{tree / 'models'}"
+    env["MPLBACKEND"] = "Agg"
+    if cache is not None:
+        env["POG_CACHE_DIR"] = cache
+    return env
+
+
+def command(tree: pathlib.Path, out: str, cache: str | None = None) -> tuple[float, float]:
+    """Wall and CPU seconds of one ``hewl simulate`` of ``tree``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "hewl", "simulate", "--out", out, "--force"],
+                   env=_env(tree, cache), check=True, stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
+
+
+def _median(xs):
+    return statistics.median(xs)
+
+
+def whole_command(trees: dict[str, pathlib.Path], runs: int) -> dict[str, tuple[float, float]]:
+    out = tempfile.mkdtemp(prefix="bench-command-")
+    for tree in trees.values():  # warm the cache and the file system
+        command(tree, out)
+    res: dict[str, list] = {k: [] for k in trees}
+    for _ in range(runs):
+        for name, tree in trees.items():
+            res[name].append(command(tree, out))
+    return {k: (_median([w for w, _ in v]), _median([c for _, c in v])) for k, v in res.items()}
+
+
+def cold_command(trees: dict[str, pathlib.Path]) -> dict[str, tuple[float, float]]:
+    out = tempfile.mkdtemp(prefix="bench-command-")
+    return {name: command(tree, out, tempfile.mkdtemp(prefix="bench-cache-"))
+            for name, tree in trees.items()}
+
+
+def lookup(runs: int) -> dict[str, float]:
+    """CPU seconds (medians) of finding the cached HEWL loop by its source and by its
+    derivation, and of the source key alone."""
+    sys.path[:0] = [str(ROOT), str(ROOT / "models")]
+    import pog
+    from hewl.control import closed_loop
+    from hewl.cycle import load_cycle
+    from hewl.params import defaults
+    from hewl.plant import plant_model, plant_source
+    from hewl.simulation import strategy_from
+
+    v = defaults()
+    s = strategy_from(v)
+    cyc = load_cycle("paper", empty_mass=14.4e3)
+
+    def by_source():
+        return pog.compile_model(closed_loop(plant_source("elastic", v), cyc, v, s))
+
+    def by_derivation():
+        return pog.compile_model(closed_loop(plant_model("elastic", v), cyc, v, s))
+
+    def key_only():
+        loop = closed_loop(plant_source("elastic", v), cyc, v, s)
+        t = time.process_time()
+        loop.compile_source()
+        return time.process_time() - t
+
+    assert by_source().meta["key"] == by_derivation().meta["key"]
+    out: dict[str, list] = {"source": [], "derivation": [], "key": []}
+    for _ in range(runs):
+        for name, fn in (("source", by_source), ("derivation", by_derivation)):
+            t = time.process_time()
+            fn()
+            out[name].append(time.process_time() - t)
+        out["key"].append(key_only())
+    return {k: _median(v) for k, v in out.items()}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--baseline", type=pathlib.Path, default=None,
+                    help="a checkout of an earlier pog to compare with")
+    ap.add_argument("--cold", action="store_true", help="also the empty-cache command")
+    args = ap.parse_args()
+    trees = {"this": ROOT}
+    if args.baseline is not None:
+        trees["baseline"] = args.baseline.resolve()
+    print(f"whole command, warm cache (medians of {args.runs}; wall / CPU s):")
+    warm = whole_command(trees, args.runs)
+    for name, (w, c) in warm.items():
+        print(f"  {name:9s} {w:7.2f} s wall  {c:7.2f} s CPU")
+    if "baseline" in warm:
+        print(f"  ratio this / baseline: wall {warm['this'][0] / warm['baseline'][0]:.2f}, "
+              f"CPU {warm['this'][1] / warm['baseline'][1]:.2f}")
+    if args.cold:
+        print("whole command, empty cache (one run; wall / CPU s):")
+        for name, (w, c) in cold_command(trees).items():
+            print(f"  {name:9s} {w:7.2f} s wall  {c:7.2f} s CPU")
+    lk = lookup(args.runs)
+    print(f"finding the cached HEWL loop (CPU, medians of {args.runs}):")
+    print(f"  by its source      {lk['source'] * 1e3:8.1f} ms (graph, loop, key, entry)")
+    print(f"  by its derivation  {lk['derivation'] * 1e3:8.1f} ms (derive, reduce, spec, "
+          f"structure key, entry)")
+    print(f"  source key alone   {lk['key'] * 1e3:8.1f} ms")
+    print(f"  ratio source / derivation: {lk['source'] / lk['derivation']:.3f}")
+
+
+if __name__ == "__main__":
+    main()
