@@ -132,6 +132,26 @@ def test_model_source_alone_compiles_with_its_values(tmp_path):
     assert dict(zip(cm.parameter_names, cm.parameter_vector()))["b"] == pytest.approx(0.7)
 
 
+def test_a_hit_still_refuses_a_value_the_derivation_refuses(tmp_path):
+    pog.compile_model(loop_of(ModelSource(shaft(), _reduced)), backend="numpy",
+                      cache_dir=tmp_path)
+    g = shaft()
+    g.set_value("J_2", -0.4)
+    with pytest.raises(pog.CoefficientError, match="J2"):
+        pog.compile_model(loop_of(ModelSource(g, _reduced)), backend="numpy",
+                          cache_dir=tmp_path)
+
+
+class MyInertia(pog.Inertia):
+    """A block type of the user's own: the file defining it is part of the key."""
+
+
+def test_a_users_block_type_brings_its_code_into_the_key():
+    g, h = shaft(), shaft()
+    h.nx.nodes["J2"]["block"] = MyInertia("J2", "J_2", state="omega_2")
+    assert g.fingerprint() != h.fingerprint()
+
+
 def test_hewl_key_follows_variant_and_loss_model_not_values():
     from hewl.control import closed_loop
     from hewl.cycle import load_cycle

@@ -114,7 +114,13 @@ class ModelSource:
         return {"parameters": params, "runtime": {}, "schedules": []}
 
     def compile_source(self) -> tuple[str, dict]:
-        """``(source key, numbers)`` for :func:`~pog.compile.compile_model`."""
+        """``(source key, numbers)`` for :func:`~pog.compile.compile_model`, after the
+        checks :func:`pog.derive` makes of the graph and its values
+        (:func:`pog.symbolic.check_graph`): a hit, which derives nothing, must not let a
+        value through that the derivation refuses."""
+        from ..symbolic import check_graph
+
+        check_graph(self.graph)
         return self.source_key(), self.numeric_context()
 
 

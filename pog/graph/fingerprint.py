@@ -23,6 +23,7 @@ __all__ = ["canonical", "digest", "code_version", "file_digest"]
 _PACKAGE = pathlib.Path(__file__).resolve().parent.parent
 _CODE: list[str] = []
 _FILES: dict[str, str] = {}
+_CLASSES: dict[type, str] = {}
 
 
 def canonical(obj: Any) -> str:
@@ -56,7 +57,25 @@ def canonical(obj: Any) -> str:
         if callable(obj):
             raise TypeError(f"cannot fingerprint {obj!r}")
         return f"{type(obj).__qualname__}:{obj!r}"
-    return f"{type(obj).__module__}.{type(obj).__qualname__}" + canonical(dict(state))
+    return f"{type(obj).__module__}.{type(obj).__qualname__}{_class_code(type(obj))}" + \
+        canonical(dict(state))
+
+
+def _class_code(cls: type) -> str:
+    """The digest of the file defining ``cls`` when it is not pog's own (a user's block
+    type: its methods are part of what it derives to); ``""`` for pog's (in
+    :func:`code_version`) or when there is no source file."""
+    if cls not in _CLASSES:
+        code = ""
+        if cls.__module__ != "pog" and not cls.__module__.startswith("pog."):
+            import inspect
+            try:
+                path = inspect.getsourcefile(cls)
+            except TypeError:
+                path = None
+            code = "@" + file_digest(path) if path else ""
+        _CLASSES[cls] = code
+    return _CLASSES[cls]
 
 
 def _expr(e: sp.Basic, memo: dict, dummies: dict) -> str:

@@ -6,7 +6,8 @@ as a value (:class:`Model`, where each store's states sit in ``x``: :class:`Stat
 from a graph (:func:`derive`, with the checks of the coefficients before any algebra).
 """
 
-from .derivation import derive, linear_split
+from .derivation import check_graph, derive, linear_split
 from .model import Model, PassivityReport, PowerBalance, StateSlot
 
-__all__ = ["Model", "StateSlot", "PowerBalance", "PassivityReport", "derive", "linear_split"]
+__all__ = ["Model", "StateSlot", "PowerBalance", "PassivityReport", "derive", "linear_split",
+           "check_graph"]

@@ -29,7 +29,7 @@ from ..graph import (Connection, Graph, NonlinearStatic, Parameter, Section, Sou
                      Storage, symbol_for)
 from .model import Model, StateSlot
 
-__all__ = ["derive", "linear_split"]
+__all__ = ["derive", "linear_split", "check_graph"]
 
 
 class _Signal:
@@ -126,15 +126,10 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     ``conjugate_outputs`` adds every source's conjugate output ``y`` (named ``y_<input>``,
     ``em2.y_<input>`` in a scope) before the graph's own outputs.
     """
-    graph.validate()
+    check_graph(graph)
     blocks = graph.blocks
     stores = cast("list[Storage]", [b for b in blocks if b.role == "storage"])
     sources = cast("list[Source]", [b for b in blocks if b.role == "source"])
-    _check_coefficients(graph, stores)
-    _check_dissipation(graph, cast("list[Static]", [b for b in blocks if b.role == "static"
-                                                    and hasattr(b, "coefficient")]))
-    _check_nonlinear_dissipation(graph, cast("list[NonlinearStatic]", [
-        b for b in blocks if isinstance(b, NonlinearStatic)]))
 
     tv_params = {p.name.replace(".", "__"): p.symbol for p in graph.parameters.values()
                  if p.time_varying}
@@ -384,6 +379,22 @@ def linear_split(expr: sp.Expr, states: Sequence[sp.Symbol], inputs: Sequence[sp
             drow[i - len(states)] = c
         rest = rest - c * s
     return crow, drow, sp.expand(rest)
+
+
+def check_graph(graph: Graph) -> None:
+    """The checks :func:`derive` makes before any algebra: :meth:`Graph.validate`, energy
+    coefficients symmetric and positive (numerically with the given values), linear
+    dissipation positive semidefinite, nonlinear static maps dissipative. Raises the first
+    :class:`~pog.errors.ModelError` found. A model found in the cache by its source
+    (:class:`pog.compile.ModelSource`) is not derived, so its graph is checked by this."""
+    graph.validate()
+    blocks = graph.blocks
+    _check_coefficients(graph, cast("list[Storage]", [b for b in blocks
+                                                      if b.role == "storage"]))
+    _check_dissipation(graph, cast("list[Static]", [b for b in blocks if b.role == "static"
+                                                    and hasattr(b, "coefficient")]))
+    _check_nonlinear_dissipation(graph, cast("list[NonlinearStatic]", [
+        b for b in blocks if isinstance(b, NonlinearStatic)]))
 
 
 def _check_coefficients(graph: Graph, stores: Iterable[Storage]) -> None:
