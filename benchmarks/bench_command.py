@@ -3,7 +3,7 @@
 * **Whole command, warm cache**: ``python -m hewl simulate --out <tmp> --force`` (the paper
   cycle, figures included) as a new process, wall and CPU time (user + system of the
   child), median of ``--runs`` runs. With ``--baseline DIR`` (a checkout of an earlier pog,
-  e.g. ``git worktree add /tmp/base <commit>``) the same command of that tree runs
+  e.g. ``git worktree add <dir> <commit>``) the same command of that tree runs
   interleaved with this one, and the ratios this / baseline are printed: the machine's load
   moves both alike.
 * **Empty cache** (``--cold``): the same command with ``POG_CACHE_DIR`` set to a new empty
