@@ -142,6 +142,24 @@ def test_a_hit_still_refuses_a_value_the_derivation_refuses(tmp_path):
                           cache_dir=tmp_path)
 
 
+def _with_other_value(g):
+    """A build that gives the implicit J_x another value than the source says."""
+    import dataclasses
+
+    m = pog.derive(g)
+    params = dict(m.parameters)
+    params["J_x"] = dataclasses.replace(params["J_x"], value=2.0)
+    return dataclasses.replace(m, parameters=params)
+
+
+def test_numbers_that_disagree_with_the_derivation_are_never_recorded(tmp_path):
+    src = ModelSource(shaft(J2="J_x"), _with_other_value, values={"J_x": 1.0})
+    with pytest.warns(pog.compile.CompileWarning, match="do not match its derivation"):
+        cm = pog.compile_model(src, backend="numpy", cache_dir=tmp_path)
+    assert dict(zip(cm.parameter_names, cm.parameter_vector()))["J_x"] == 2.0
+    assert not list(tmp_path.glob("*.source.json"))
+
+
 class MyInertia(pog.Inertia):
     """A block type of the user's own: the file defining it is part of the key."""
 
