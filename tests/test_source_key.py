@@ -123,6 +123,14 @@ def test_a_record_pointing_at_a_missing_entry_derives(tmp_path):
     assert again._model is not None and cm2.meta["key"] == cm.meta["key"]
 
 
+def test_a_source_stands_in_for_its_model():
+    src = ModelSource(shaft(), _reduced)
+    ref = _reduced(shaft())
+    assert src._model is None
+    assert src.L == ref.L and src.A == ref.A and src.states == ref.states
+    assert src._model is not None
+
+
 def test_model_source_alone_compiles_with_its_values(tmp_path):
     pog.compile_model(ModelSource(shaft()), backend="numpy", cache_dir=tmp_path)
     g = shaft(b_value=0.7)

@@ -41,7 +41,8 @@ class ModelSource:
     does not declare (those its expressions name only implicitly).
 
     Usable where a plant model is (:class:`~pog.blocks.ClosedLoop` reads its ``name``,
-    ``parameters``, ``inputs`` and ``symbols`` from the graph) and by
+    ``parameters``, ``inputs`` and ``symbols`` from the graph; any other attribute, ``A``,
+    ``states``, is the derived model's, derived when first asked) and by
     :func:`~pog.compile.compile_model`, which derives it (:meth:`model`) only on a miss.
     ``build`` must be deterministic in the graph and ``recipe``: a reduction that chooses
     its states by parameter values (``reduce_rigid`` without ``keep``) must name them in
@@ -80,6 +81,12 @@ class ModelSource:
         """Input symbol → display name."""
         return {symbol_for(s): s for b in self.graph.blocks if b.role == "source"
                 for s in b.inputs}
+
+    def __getattr__(self, name: str) -> Any:
+        # anything else is the derived model's (L, A, states, ...): derived when first asked
+        if name.startswith("_") or name in ("graph", "build", "recipe", "values"):
+            raise AttributeError(name)
+        return getattr(self.model(), name)
 
     def model(self) -> Any:
         """The derived model (built once)."""
