@@ -71,7 +71,9 @@ class ClosedLoop:
         from ..compile import spec_from_model
 
         plant = self.plant
-        spec = spec_from_model(plant.model() if hasattr(plant, "compile_source") else plant)
+        # a pog.compile.ModelSource is derived here, on a miss
+        spec = spec_from_model(getattr(plant, "model")() if hasattr(plant, "compile_source")
+                               else plant)
         self._params = {}
         state_sym = dict(zip(spec.state_names, spec.states))
         input_sym = dict(zip(spec.input_names, spec.inputs))

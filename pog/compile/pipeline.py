@@ -51,7 +51,7 @@ def compile_model(model: Any, *, backend: str = "auto",
     source = model.compile_source() if hasattr(model, "compile_source") else None
     root = _cache_root(cache_dir)
     if source is not None:
-        cm = _from_source(root, *source, backend)
+        cm = _from_source(root, source[0], source[1], backend)
         if cm is not None:
             return cm
     spec = as_spec(model)

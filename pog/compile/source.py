@@ -21,9 +21,9 @@ import functools
 import inspect
 import json
 import pathlib
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, cast
 
-from ..graph import Graph, symbol_for
+from ..graph import Graph, Source, symbol_for
 from ..graph.fingerprint import digest, file_digest
 from ..io import atomic_write
 
@@ -74,13 +74,13 @@ class ModelSource:
         """The input symbols, in the order :func:`pog.derive` gives them (sources in the
         order they were added)."""
         return [symbol_for(s) for b in self.graph.blocks if b.role == "source"
-                for s in b.inputs]
+                for s in cast(Source, b).inputs]
 
     @property
     def symbols(self) -> dict:
         """Input symbol → display name."""
         return {symbol_for(s): s for b in self.graph.blocks if b.role == "source"
-                for s in b.inputs}
+                for s in cast(Source, b).inputs}
 
     def __getattr__(self, name: str) -> Any:
         # anything else is the derived model's (L, A, states, ...): derived when first asked
@@ -144,7 +144,7 @@ def _parameters(graph: Graph) -> dict:
     for b in graph.blocks:
         skip.update(symbol_for(v) for v in b.variable_names())
         if b.role == "source":
-            skip.update(symbol_for(v) for v in b.inputs)
+            skip.update(symbol_for(v) for v in cast(Source, b).inputs)
         for v in vars(b).values():
             if isinstance(v, (sp.Basic, sp.MatrixBase)):
                 used |= v.free_symbols
