@@ -107,9 +107,11 @@ def test_a_clamped_pi_shows_its_clamp_and_anti_windup(tex):
     assert lines[-1][1] == (r"\min\left\{\max\left\{v_{ice},\, 0\right\},\, "
                             r"T_{\mathrm{max}}\right\}")
     assert r"\dot{I}_{ice}" == lines[2][0] and r"\frac{ice - v_{ice}}" in lines[2][1]
-    # (8) carries its full-load clamp; (9) and (11) have none
+    # (8) carries its full-load clamp, (9) and (11) their machine's envelope
     assert r"T_{ice_{max}}(\omega_{ice})" in tex
-    assert tex.count(r"\begin{align*}") == 1
+    for em in ("EM2", "EM1"):
+        assert rf"-T_{{{em}_{{lim}}}}(\omega_{{{em}}})" in tex
+    assert tex.count(r"\begin{align*}") == 3
 
 
 def test_the_em1_speed_reference_is_eq_10(tex):

@@ -7,12 +7,19 @@
 * the ICE speed PI, eq. (8), saturated by the full-load curve at the engine's speed;
 * the EM2 torque PI, eq. (9), acting on the ICE torque error;
 * the EM1 speed reference, eq. (10), from the desired vehicle speed, and its PI, eq. (11);
+* the machines' envelopes (:func:`hewl.limits.em_torque_limit`: peak torque, inverter
+  current, peak power, ``lim.*`` in :mod:`hewl.params`): PIs (9) and (11) saturate on them with
+  back-calculation anti-windup, the EM1 speed reference is clipped to EM1's maximum speed,
+  and the ICE torque set point to what EM2 can hold at its speed (eq. (5));
 * vector control of both machines (``I_d → 0``, ``I_q → T_des/K_q`` as first-order tracking
   with time constant ``τ_s``), written as the voltages that give exactly that tracking
   on the d-q model, applied through the inverters' modulations ``m = V/V_dc``;
-* the DC/DC converter's law, holding ``V_dc`` at its reference: the current it sends into
-  the bus balances the machines' and pumps' currents (feed-forward) plus a PI on the
-  voltage error with crossover ``w_dc`` (``docs/hewl.md``);
+* the DC/DC converter's control (:func:`add_dcdc_control`), holding ``V_dc`` near its
+  reference from *measured* quantities: ``V_dc`` and the bus load current through a
+  first-order measurement filter ``τ_m``, a voltage PI with crossover ``w_dc`` plus the
+  measured load current as feed-forward, limited to the converter's power and current and
+  the supercapacitor's current (anti-windup), and the current loop as a first-order lag
+  ``τ_i``: the bus deviates, and the summary reports by how much (``docs/hewl.md``);
 * the cycle: desired speed, gear ratio (same-direction shifts ramped, shuttle shifts at
   standstill stepped), digging force, pump power, vehicle mass.
 
@@ -28,16 +35,18 @@ from typing import Mapping
 import numpy as np
 
 import pog
-from pog.blocks import (PI, ClosedLoop, Constant, Expression, Lookup1D, RateLimiter, StateMachine,
-                        TimeTable)
+from pog.blocks import (PI, ClosedLoop, Constant, Expression, FirstOrderLag, Lookup1D,
+                        RateLimiter, StateMachine, TimeTable)
 
 from .cycle import Cycle
 from .engine import RPM
+from .limits import MACHINES, machine_envelope
 from .plant import loss_coefficients
 from .strategy import MODES, Strategy
 
 __all__ = ["closed_loop", "runtime_parameters", "rule_seven", "ice_speed_pi", "em2_torque_pi",
-           "em1_speed_reference", "em1_speed_pi", "add_cycle_signals", "gear_ratio_table",
+           "em1_speed_reference", "em1_speed_command", "em1_speed_pi", "add_cycle_signals", "gear_ratio_table",
+           "add_em_limits", "add_dcdc_control", "dcdc_initial_state",
            "GRAVITY", "RULE7"]
 
 GRAVITY = 9.81
@@ -107,8 +116,10 @@ def ice_speed_pi(v: Mapping[str, float]) -> PI:
 
 def em2_torque_pi(v: Mapping[str, float]) -> PI:
     """Eq. (9): the EM2 torque ``T_em2_des`` from the ICE torque error
-    ``T_ice − T_ice_des``."""
-    return PI("T_em2_des", "ice_pi", "T_ice_des", K_P=v["K_P2"], K_I=v["K_I2"])
+    ``T_ice − T_ice_des``, saturated to ``±T_em2_max`` (EM2's envelope at its speed,
+    :func:`hewl.limits.em_torque_limit`) with back-calculation anti-windup."""
+    return PI("T_em2_des", "ice_pi", "T_ice_des", K_P=v["K_P2"], K_I=v["K_I2"],
+              u_min_signal="T_em2_min", u_max_signal="T_em2_max")
 
 
 def em1_speed_reference() -> Expression:
@@ -120,9 +131,81 @@ def em1_speed_reference() -> Expression:
                       "vd*tr.R_d/tr.R_r*Rq/max(Rq**2, 0.0025)*pg.r_a2*pg.r_r2/(pg.r_a1*pg.r_m)")
 
 
+def em1_speed_command() -> Expression:
+    """The reference (10) clipped to EM1's maximum speed, ``w_em1_cmd = min(max(w_em1_des,
+    −lim.w_em1), lim.w_em1)``: EM1 is geared rigidly to the ring, so its speed limit is the
+    vehicle's top speed in each gear."""
+    return Expression("w_em1_cmd", {"w": "w_em1_des"},
+                      "min(max(w, -lim_w_em1__value), lim_w_em1__value)")
+
+
 def em1_speed_pi(v: Mapping[str, float]) -> PI:
-    """Eq. (11): the EM1 torque ``T_em1_des`` from the speed error ``w_em1_des − w_em1``."""
-    return PI("T_em1_des", "w_em1_des", "w_em1", K_P=v["K_P1"], K_I=v["K_I1"])
+    """Eq. (11): the EM1 torque ``T_em1_des`` from the speed error ``w_em1_cmd − w_em1``
+    (the reference (10) within EM1's maximum speed), saturated to ``±T_em1_max`` (EM1's
+    envelope at its speed) with back-calculation anti-windup."""
+    return PI("T_em1_des", "w_em1_cmd", "w_em1", K_P=v["K_P1"], K_I=v["K_I1"],
+              u_min_signal="T_em1_min", u_max_signal="T_em1_max")
+
+
+def add_em_limits(loop: ClosedLoop, values: Mapping[str, float]) -> None:
+    """The envelopes of both machines as signals ``T_em<k>_max = T_lim(w_em<k>)`` and
+    ``T_em<k>_min = −T_em<k>_max`` (:func:`hewl.limits.em_torque_limit`, with run-time
+    parameters), which PIs (9) and (11) saturate on."""
+    for em in MACHINES:
+        T0, P, _ = machine_envelope(values, em)
+        loop.add(Constant(f"lim_T_{em}", T0), Constant(f"lim_P_{em}", P),
+                 Expression(f"T_{em}_max", {"w": f"w_{em}", "T": f"lim_T_{em}",
+                                            "P": f"lim_P_{em}"},
+                            "min(T, P/max(abs(w), 1.0))"),
+                 Expression(f"T_{em}_min", {"T": f"T_{em}_max"}, "-T"))
+    loop.add(Constant("lim_w_em1", values["lim.w_em1"]))
+
+
+def add_dcdc_control(loop: ClosedLoop, values: Mapping[str, float]) -> None:
+    """The DC/DC converter's control from measured quantities (``docs/hewl.md``, "Limits
+    and losses: electric").
+
+    * measurements through a first-order filter ``τ_m``: ``V_dc,m`` of ``V_dc`` and
+      ``I_load,m`` of the bus load ``I_load = I_em1 + I_em2 + I_pp`` (A);
+    * the current the converter may send into the bus, ``I_L,max = min(P_dcdc/V_dc,m,
+      min(I_dcdc, I_s) V_s/V_dc,m)`` (the supercapacitor-side current is
+      ``Î_L = I_L V_dc/V_s``);
+    * the voltage PI ``I_dc`` on ``V_dc,ref − V_dc,m`` (gain ``C_dc w_dc``, integral time
+      ``T_dc``), saturated so that ``I_L,ref = I_load,m + I_dc`` stays in
+      ``[−I_L,max, I_L,max]`` (back-calculation anti-windup);
+    * the current loop ``τ_i İ_L = I_L,ref − I_L``; the converter's gain ``g_L = I_L/V_s``.
+    """
+    v = values
+    loop.add(FirstOrderLag("V_dc_m", "st.V_dc", tau=v["dcdc.tau_m"]),
+             Expression("I_load", {"a": "I_em2", "b": "I_em1", "c": "I_pp"}, "a + b + c"),
+             FirstOrderLag("I_load_m", "I_load", tau=v["dcdc.tau_m"]),
+             Constant("lim_P_dcdc", v["lim.P_dcdc"]),
+             Constant("lim_I_dcdc", min(v["lim.I_dcdc"], v["lim.I_s"])),
+             Expression("I_L_max", {"V": "V_dc_m", "Vs": "st.V_s", "P": "lim_P_dcdc",
+                                    "I": "lim_I_dcdc"},
+                        "min(P/max(V, 1.0), I*Vs/max(V, 1.0))"),
+             Expression("I_dc_hi", {"m": "I_L_max", "l": "I_load_m"}, "m - l"),
+             Expression("I_dc_lo", {"m": "I_L_max", "l": "I_load_m"}, "-m - l"),
+             Constant("V_dc_ref", v["V_dc_ref"]),
+             PI("I_dc", "V_dc_ref", "V_dc_m", K_P=v["st.C_dc"] * v["w_dc"], K_I=v["T_dc"],
+                u_min_signal="I_dc_lo", u_max_signal="I_dc_hi"),
+             Expression("I_L_ref", {"l": "I_load_m", "d": "I_dc"}, "l + d"),
+             FirstOrderLag("I_L", "I_L_ref", tau=v["dcdc.tau_i"]),
+             Expression("g_L", {"I": "I_L", "Vs": "st.V_s"}, "I/Vs"),
+             Expression("I_s", {"g": "g_L", "V": "st.V_dc"}, "g*V"))
+    loop.drive("st.g_L", "g_L")
+
+
+def dcdc_initial_state(values: Mapping[str, float], cycle: Cycle | None,
+                       P_machines: float = 0.0) -> dict[str, float]:
+    """The DC/DC control's states at the start: the filters at the measured ``V_dc0`` and
+    the bus load ``(P_machines + P_pp(0))/V_dc0`` (A; the machines' power ``P_machines``
+    in W, the pumps' at ``t = 0`` of ``cycle``, none without one), the current loop
+    carrying that load."""
+    P_pp = 0.0 if cycle is None else float(np.atleast_1d(cycle.value("P_pp", np.array([0.0])))[0])
+    I0 = (P_machines + P_pp) / values["V_dc0"]
+    return {"V_dc_m.y": values["V_dc0"], "I_load_m.y": I0, "I_L.y": I0,
+            "I_dc.I": 0.0}
 
 
 def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
@@ -148,10 +231,15 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
     points = [s.point_of(m) for m in MODES]
     idx = np.arange(len(MODES), dtype=float)
     e = s.engine
+    # the set point is what EM2 can hold: by eq. (5), at steady state EM2 carries
+    # T_s = r_s T_c/(2 r_c), so the ICE torque is clipped to (2 r_c/r_s) lim.margin
+    # T_em2_max(w_em2)
     loop.add(Lookup1D("w_ice_target", "mode", idx, [q.w for q in points]),
              RateLimiter("w_ice_des", "w_ice_target", rising=v["ice_rate"]),
-             Expression("T_ice_des", {"w": "w_ice_des"},
-                        f"{e.a0!r} + {e.a1!r}*w + {e.a2!r}*w**2"))
+             Constant("lim_margin", v["lim.margin"]),
+             Expression("T_ice_des", {"w": "w_ice_des", "Tm": "T_em2_max", "k": "lim_margin"},
+                        f"min({e.a0!r} + {e.a1!r}*w + {e.a2!r}*w**2, "
+                        "2*pg.r_c/pg.r_s*k*Tm)"))
 
     # ICE speed PI (8), limited to [0, full load at the engine's speed]
     wf = np.asarray(eng.full_load_rpm, dtype=float) * RPM
@@ -159,7 +247,9 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
              ice_speed_pi(v))
     loop.drive("T_ice", "ice_pi")
 
-    # EM2 torque PI (9): drives the ICE torque to its set point
+    # the machines' envelopes, and the EM2 torque PI (9) saturated on EM2's: it drives the
+    # ICE torque to its set point
+    add_em_limits(loop, v)
     loop.add(em2_torque_pi(v))
 
     # constants of the laws below, as run-time parameters (changed without recompiling)
@@ -167,7 +257,7 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
              Constant("v_eps", v["v_eps"]))
 
     # EM1 speed reference (10) and PI (11)
-    loop.add(em1_speed_reference(), em1_speed_pi(v))
+    loop.add(em1_speed_reference(), em1_speed_command(), em1_speed_pi(v))
 
     # vector control and inverters of both machines: the voltages that make the d-q model
     # track I_d → 0, I_q → T_des/K_q with time constant τ_s, applied as m = V/V_dc
@@ -188,17 +278,13 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
         loop.drive(f"{em}.m_q", f"{em}_m_q")
 
     # pumps and DC/DC converter
-    loop.add(Expression("I_pp", {"P": "P_pp", "V": "st.V_dc"}, "P/V"),
-             Constant("V_dc_ref", v["V_dc_ref"]),
-             PI("I_dc", "V_dc_ref", "st.V_dc", K_P=v["st.C_dc"] * v["w_dc"], K_I=v["T_dc"]),
-             Expression("g_L", {"a": "I_em2", "b": "I_em1", "c": "I_pp", "d": "I_dc",
-                                "Vs": "st.V_s"}, "(a + b + c + d)/Vs"))
+    loop.add(Expression("I_pp", {"P": "P_pp", "V": "st.V_dc"}, "P/V"))
     loop.drive("st.I_pp", "I_pp")
-    loop.drive("st.g_L", "g_L")
+    add_dcdc_control(loop, v)
     if "st.G_L" in plant.parameters:
-        # the loss model's DC/DC losses R_L Î_L² with Î_L = g_L V_dc (hewl.storage); the
-        # voltage PI's integral makes up for the current they draw from the bus
-        loop.add(Constant("R_L", loss_coefficients(v)["R_L"]),
+        # the loss model's DC/DC and ESR losses R_L Î_L² with Î_L = g_L V_dc
+        # (hewl.storage); the voltage PI's integral makes up for the current they draw
+        loop.add(Constant("R_L", _loss_resistance(v)),
                  Expression("G_L", {"g": "g_L", "R": "R_L"}, "R*g**2"))
         loop.drive("st.G_L", "G_L")
 
@@ -207,6 +293,13 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
                                 "eps": "v_eps"}, "Fd + k*M*tanh(vv/eps)"))
     loop.drive("tr.F_l", "F_l")
     return loop
+
+
+def _loss_resistance(values: Mapping[str, float]) -> float:
+    """The loss model's resistance in the supercapacitor's current path (Ohm): the DC/DC's
+    ``R_L`` and the supercapacitor's ESR in series (:func:`hewl.plant.loss_coefficients`)."""
+    co = loss_coefficients(values)
+    return co["R_L"] + co["R_esr"]
 
 
 #: rule (7)'s transitions: (from, to, the Strategy's voltage level, direction of crossing)
@@ -231,8 +324,17 @@ def runtime_parameters(values: Mapping[str, float],
     out = {k: values[v] for k, v in names.items()}
     out["C_rr_g.value"] = values["C_rr"] * GRAVITY
     out["I_dc.K_P"] = values["st.C_dc"] * values["w_dc"]
+    # the envelopes and the DC/DC control (add_em_limits, add_dcdc_control)
+    for em in MACHINES:
+        out[f"lim_T_{em}.value"], out[f"lim_P_{em}.value"], _ = machine_envelope(values, em)
+    out["lim_w_em1.value"] = values["lim.w_em1"]
+    out["lim_margin.value"] = values["lim.margin"]
+    out["lim_P_dcdc.value"] = values["lim.P_dcdc"]
+    out["lim_I_dcdc.value"] = min(values["lim.I_dcdc"], values["lim.I_s"])
+    out["V_dc_m.tau"] = out["I_load_m.tau"] = values["dcdc.tau_m"]
+    out["I_L.tau"] = values["dcdc.tau_i"]
     if values.get("loss_model", 0.0):
-        out["R_L.value"] = loss_coefficients(values)["R_L"]
+        out["R_L.value"] = _loss_resistance(values)
     if strategy is not None:
         for k, (_, _, level, _) in enumerate(RULE7):
             out[f"mode.threshold{k}"] = getattr(strategy, level)

@@ -50,6 +50,10 @@ CONTROL_NAMES = {
     "pg.r_r2": "r_{r2}", "pg.r_m": "r_{m}",
     "T_em1_des": "T_{EM1_{des}}", "w_em1": "\\omega_{EM1}",
     "T_em1_des.K_P": "K_{P_{1}}", "T_em1_des.K_I": "K_{I_{1}}",
+    # the machines' envelopes (hewl.limits) and EM1's speed within its maximum
+    "T_em2_max": "T_{EM2_{lim}}(\\omega_{EM2})", "T_em2_min": "-T_{EM2_{lim}}(\\omega_{EM2})",
+    "T_em1_max": "T_{EM1_{lim}}(\\omega_{EM1})", "T_em1_min": "-T_{EM1_{lim}}(\\omega_{EM1})",
+    "w_em1_cmd": "\\omega_{EM1_{des}}",
 }
 _TAGS = {("storage", False): {"model": "1"}, ("planetary", False): {"model": "2"},
          ("planetary", True): {"transformation": "3", "model": "4"}}
@@ -113,6 +117,11 @@ _NOTES = {
           r"consumption path, eq.~(6), is approached at a limited rate. Thresholds: "
           r"$V_{s_{min}} < V_{s_{low}} < V_{s_{ref}} < V_{s_{up}}$."),
     "8": r"Unsaturated; with the full-load clamp and back-calculation anti-windup:",
+    "9": (r"Unsaturated; with EM2's envelope $T_{EM2_{lim}}(\omega) = \min(T_{0}, "
+          r"P_{max}/|\omega|)$ and back-calculation anti-windup:"),
+    "11": (r"With $\omega_{EM1_{des}}$ of (10) held within EM1's maximum speed, "
+           r"$|\omega_{EM1_{des}}| \le \omega_{EM1_{max}}$; unsaturated, with EM1's "
+           r"envelope and back-calculation anti-windup:"),
     "10": (r"Wherever $|R_{q}| \ge 0.05$ (every gear: $|R_{q}| \ge 0.3$), this is $\omega_{r_{des}} "
            r"\frac{r_{a2} r_{r2}}{r_{a1} r_{m}}$ with the desired ring speed "
            r"$\omega_{r_{des}} = \frac{v_{des} R_{d}}{R_{r} R_{q}(t)}$; through "

@@ -5,7 +5,11 @@
 * Fig. 8: vehicle speed (desired and actual, with ``t1, t2, t1', t2'``), engaged gear,
   motive and load forces with the pumps' power, and ``V_s`` with the thresholds of rule (7);
 * Fig. 9: the ICE operating points on the BSFC map, with the minimum-consumption path and
-  ``Q_opt``, ``Q_req``, ``Q_max``, ``Q_min``.
+  ``Q_opt``, ``Q_req``, ``Q_max``, ``Q_min``;
+* the electric envelopes (:func:`fig_electric`): each machine's operating points in the
+  torque–speed plane inside its envelope ``±T_lim(w)`` and maximum speed, the DC bus
+  against its reference, the supercapacitor's current and the DC/DC's power against their
+  limits (:mod:`hewl.limits`).
 """
 
 from __future__ import annotations
@@ -20,9 +24,10 @@ from matplotlib.figure import Figure
 from pog.io import atomic_path
 
 from .engine import RPM
+from .limits import MACHINES, em_torque_limit, machine_envelope
 from .strategy import MODES
 
-__all__ = ["fig7", "fig8", "fig9", "save_figure"]
+__all__ = ["fig7", "fig8", "fig9", "fig_electric", "save_figure"]
 
 
 def save_figure(fig: Figure, path: str | os.PathLike, *, dpi: int = 110) -> pathlib.Path:
@@ -168,4 +173,67 @@ def fig9(run) -> Figure:
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title("Fig. 9 — ICE operating points on the BSFC map (g/kWh)")
+    return fig
+
+
+def fig_electric(run) -> Figure:
+    """The electric envelopes: EM1 and EM2 operating points (torque against speed) with
+    their envelopes ``±T_lim(w)`` and maximum speeds; ``V_dc`` against ``V_dc,ref``; the
+    supercapacitor current and the DC/DC power against their limits."""
+    c, v = run.columns, run.values
+    t = c["t"]
+    fig = Figure(figsize=(11, 8.5), layout="constrained")
+    ax = fig.subplots(2, 2)
+    for a, em in zip(ax[0], MACHINES):
+        T0, P, w_max = machine_envelope(v, em)
+        w = np.linspace(-w_max, w_max, 801)
+        lim = em_torque_limit(w, v, em)
+        a.plot(w / RPM, lim, "k", lw=1.5, label=r"envelope $\pm T_{lim}(\omega)$")
+        a.plot(w / RPM, -lim, "k", lw=1.5)
+        for s in (-1, 1):
+            a.axvline(s * w_max / RPM, color="r", ls="--", lw=1,
+                      label="maximum speed" if s > 0 else None)
+        a.plot(c[f"w_{em}"] / RPM, c[f"T_{em}_des"], ".", ms=2, color="C1", alpha=0.5,
+               label="torque asked for")
+        a.plot(c[f"w_{em}"] / RPM, c[f"T_{em}"], ".", ms=2, color="C0", alpha=0.6,
+               label="torque given")
+        a.set_xlabel(f"{em.upper()} speed [rpm]")
+        a.set_ylabel(f"{em.upper()} torque [N m]")
+        a.set_ylim(-1.25 * T0, 1.25 * T0)
+        a.set_title(f"{em.upper()}: {T0:.0f} N m, {P / 1e3:.0f} kW, {w_max / RPM:.0f} rpm, "
+                    f"inverter {v['lim.I_inv']:.0f} A", fontsize=9)
+    a = ax[1, 0]
+    a.plot(t, c["V_dc"], color="C0", lw=0.8, label="$V_{dc}$")
+    ref = v["V_dc_ref"]
+    a.axhline(ref, color="k", ls="--", lw=0.8, label=r"$V_{dc,ref}$")
+    dev = run.summary.get("dc_bus_deviation_V", float(np.max(np.abs(c["V_dc"] - ref))))
+    a.set_title(f"DC bus: {dev:.2f} V at most from its reference", fontsize=9)
+    a.set_ylabel("voltage [V]")
+    a.set_xlabel("time [s]")
+    a = ax[1, 1]
+    a.plot(t, c["I_s"], color="C2", lw=0.8, label=r"$\hat I_L$ (supercapacitor, DC/DC inductor)")
+    I_max = min(v["lim.I_dcdc"], v["lim.I_s"])
+    for s in (-1, 1):
+        a.axhline(s * I_max, color="C2", ls="--", lw=1,
+                  label="DC/DC current limit" if s > 0 else None)
+    a.set_ylabel("current [A]")
+    a.set_xlabel("time [s]")
+    a.set_ylim(-1.3 * I_max, 1.3 * I_max)
+    a2 = a.twinx()
+    a2.plot(t, c["V_dc"] * c["I_L"] / 1e3, color="C4", lw=0.8, label="DC/DC power")
+    for s in (-1, 1):
+        a2.axhline(s * v["lim.P_dcdc"] / 1e3, color="C4", ls=":", lw=1,
+                   label="DC/DC power limit" if s > 0 else None)
+    a2.set_ylim(-1.6 * v["lim.P_dcdc"] / 1e3, 1.6 * v["lim.P_dcdc"] / 1e3)
+    a2.set_ylabel("power [kW]", color="C4")
+    h1, l1 = a.get_legend_handles_labels()
+    h2, l2 = a2.get_legend_handles_labels()
+    a.legend(h1 + h2, l1 + l2, loc="lower left", fontsize=7, ncol=2)
+    a.set_title("supercapacitor current and DC/DC power", fontsize=9)
+    for a in ax.flat:
+        a.grid(alpha=0.3)
+    for a in (ax[0, 0], ax[0, 1], ax[1, 0]):
+        a.legend(loc="lower left", fontsize=7)
+    fig.suptitle(f"Electric envelopes ({run.summary['model']} model, cycle "
+                 f"{run.summary['cycle']})")
     return fig

@@ -54,6 +54,36 @@ def _machine(prefix: str, which: str) -> Iterator[tuple[str, Param]]:
 
 _NONNEG = (-1e-300, math.inf)
 
+
+def _limits() -> Iterator[tuple[str, Param]]:
+    """The electric envelopes (the paper gives none; notes §5.6, docs/hewl.md "Limits and
+    losses: electric" gives the reason for each number)."""
+    for em, which in (("em1", "EM1"), ("em2", "EM2")):
+        yield f"lim.T_{em}", Param(400.0, "N m", "notes §5.6",
+                                   f"{which} peak torque, constant up to the base speed "
+                                   "lim.P/lim.T")
+        yield f"lim.P_{em}", Param(200e3, "W", "notes §5.6",
+                                   f"{which} peak power, constant above the base speed")
+        yield f"lim.w_{em}", Param(6500 * 2 * math.pi / 60, "rad/s", "notes §5.6",
+                                   f"{which} maximum speed (6500 rpm)")
+    yield from {
+        "lim.I_inv": Param(650.0, "A", "notes §5.6", "inverter phase-current amplitude "
+                                                     "(each machine's)"),
+        "lim.P_dcdc": Param(200e3, "W", "notes §5.6", "DC/DC converter power"),
+        "lim.I_dcdc": Param(400.0, "A", "notes §5.6", "DC/DC inductor (supercapacitor-side) "
+                                                      "current"),
+        "lim.I_s": Param(9500.0, "A", "notes §5.6", "supercapacitor current: 5 strings of "
+                                                    "1900 A absolute maximum"),
+        "lim.margin": Param(0.95, "", "design", "share of EM2's envelope the energy "
+                                                "management plans the ICE torque on",
+                            (0.1, 1.0 + 1e-9)),
+        # the DC/DC's control acts on measurements (item 3 of the limits)
+        "dcdc.tau_i": Param(0.32e-3, "s", "design", "DC/DC current loop: closed-loop time "
+                                                    "constant (500 Hz bandwidth)"),
+        "dcdc.tau_m": Param(0.16e-3, "s", "design", "DC/DC measurement filter of V_dc and "
+                                                    "the load current (1 kHz)"),
+    }.items()
+
 PARAMETERS: dict[str, Param] = {
     **dict(_machine("em2", "EM2")),
     **dict(_machine("em1", "EM1")),
@@ -167,9 +197,11 @@ PARAMETERS: dict[str, Param] = {
     "cv.F_b_max": Param(250e3, "N", "design", "service brake force at full pedal "
                                                    "(holds the converter at stall)"),
     "cv.v_eps_b": Param(0.02, "m/s", "design", "speed scale of the brake force's sign"),
-    # electric loss model (notes §5.5; hewl.plant.apply_loss_model, docs/conventional.md)
-    "loss_model": Param(0.0, "", "notes §5.5", "1: realistic machine, inverter and DC/DC "
-                                                "losses; 0: Table I's machines, lossless DC/DC",
+    # electric loss model (notes §5.5; hewl.plant.apply_loss_model, docs/hewl.md "Limits and
+    # losses: electric"): on by default, loss_model=0 gives Table I's machines
+    "loss_model": Param(1.0, "", "notes §5.5", "1: realistic machine, inverter and DC/DC "
+                                                "losses and the supercapacitor's ESR; 0: "
+                                                "Table I's machines, lossless DC/DC and store",
                         (-0.5, 1.5), (0.0, 1.0)),
     "loss.eta_em": Param(0.95, "", "notes §5.5", "machine + inverter best efficiency",
                          (0.5, 1.0)),
@@ -178,6 +210,10 @@ PARAMETERS: dict[str, Param] = {
     "loss.eta_dcdc": Param(0.975, "", "design", "DC/DC efficiency at loss.P_dcdc and V_s_ref",
                            (0.5, 1.0)),
     "loss.P_dcdc": Param(100e3, "W", "design", "DC/DC throughput of loss.eta_dcdc"),
+    "loss.R_esr": Param(20.2e-3, "Ohm", "notes §5.6", "supercapacitor ESR: 16 series x 5 "
+                                                      "parallel 48 V modules of 6.3 mOhm",
+                        _NONNEG),
+    **dict(_limits()),
 }
 
 

@@ -174,12 +174,14 @@ def loss_coefficients(values: Mapping[str, float]) -> dict[str, float]:
     ``(loss.T_em, loss.w_em)`` at efficiency ``loss.eta_em`` gives, with
     ``k = (1/η − 1)/2``, ``a = k w*/T*`` (W/(N m)²) and ``c = k T*/w*`` (N m s/rad).
     DC/DC: the series resistance with loss ``(1 − η_dcdc) P_dcdc`` at ``P_dcdc`` and
-    ``V_s_ref``: ``R_L = (1 − η_dcdc) V_s_ref²/P_dcdc`` (Ohm)."""
+    ``V_s_ref``: ``R_L = (1 − η_dcdc) V_s_ref²/P_dcdc`` (Ohm). The supercapacitor's ESR
+    ``R_esr = loss.R_esr`` (Ohm) carries the same current: the loss resistance in the
+    supercapacitor's current path is ``R_L + R_esr``."""
     k = (1.0 / values["loss.eta_em"] - 1.0) / 2.0
     T, w = values["loss.T_em"], values["loss.w_em"]
     return {"a": k * w / T, "c": k * T / w,
             "R_L": (1.0 - values["loss.eta_dcdc"]) * values["V_s_ref"] ** 2
-            / values["loss.P_dcdc"]}
+            / values["loss.P_dcdc"], "R_esr": values.get("loss.R_esr", 0.0)}
 
 
 def apply_loss_model(values: Mapping[str, float]) -> dict[str, float]:

@@ -29,10 +29,12 @@ __all__ = ["COLUMNS", "V_DC_NOMINAL", "STEADY_AFTER_S", "result_columns", "run_s
            "vehicle_balance", "mode_sequence", "results_csv", "cycle_record",
            "hewl_provenance", "default_solver", "provenance_md"]
 
-#: columns of results.csv, in order (SI units; mode as OPT/REQ/MAX/MIN, fuel_rate in g/s)
+#: columns of results.csv, in order (SI units; mode as OPT/REQ/MAX/MIN, fuel_rate in g/s;
+#: I_em1, I_em2 the inverters' phase-current amplitudes √(I_d² + I_q²), I_L the DC/DC's
+#: current into the bus, I_s the supercapacitor's (A, positive discharging))
 COLUMNS = ("t", "v_des", "v", "gear", "M_v", "F_l", "P_pp", "w_ice_des", "w_ice", "T_ice_des",
            "T_ice", "w_em1_des", "w_em1", "T_em1_des", "T_em1", "w_em2", "T_em2_des", "T_em2",
-           "w_r", "T_r", "V_s", "V_dc", "mode", "fuel_rate")
+           "w_r", "T_r", "V_s", "V_dc", "mode", "fuel_rate", "I_em1", "I_em2", "I_L", "I_s")
 #: the DC bus's nominal voltage (V; the paper's ``V_dc_ref``), from which the summary's
 #: ``V_dc`` deviation is measured
 V_DC_NOMINAL = 750.0
@@ -61,6 +63,9 @@ def result_columns(res: pog.Result, cyc: Cycle, values: Mapping[str, float],
         "mode": mode_idx,
     }
     cols["fuel_rate"] = eng.fuel_rate_v(cols["w_ice"], cols["T_ice"])
+    for em in ("em1", "em2"):
+        cols[f"I_{em}"] = np.hypot(res[f"{em}.I_d"], res[f"{em}.I_q"])
+    cols["I_L"], cols["I_s"] = res["I_L"], res["I_s"]
     return cols
 
 
@@ -100,6 +105,8 @@ def run_summary(c: Mapping[str, np.ndarray], res: pog.Result, cyc: Cycle,
     lhv = strategy.engine.lhv_J_per_g
     balance = vehicle_balance(res.energy_balance, fuel_g * lhv)
     vdc_dev = float(np.max(np.abs(c["V_dc"] - V_DC_NOMINAL)))
+    # the deviation the DC/DC's control really achieves, from its own reference
+    bus_dev = float(np.max(np.abs(c["V_dc"] - res["V_dc_ref"])))
     return {
         "cycle": cyc.name, "model": kind, "duration_s": float(t[-1] - t[0]),
         "fuel_g": fuel_g, "fuel_L": fuel_g / strategy.engine.fuel_density_g_per_L,
@@ -110,6 +117,7 @@ def run_summary(c: Mapping[str, np.ndarray], res: pog.Result, cyc: Cycle,
         "speed_max_error": float(np.max(np.abs(err))),
         "vdc_max_deviation": vdc_dev,
         "vdc_max_deviation_pct": vdc_dev / V_DC_NOMINAL * 100,
+        "dc_bus_deviation_V": bus_dev,
         "vs_min": float(np.min(c["V_s"])), "vs_max": float(np.max(c["V_s"])),
         "vs_final": float(c["V_s"][-1]),
         "modes": mode_sequence(t, c["mode"]),

@@ -24,6 +24,7 @@ from pog.io import atomic_write
 
 from .control import closed_loop, runtime_parameters
 from .cycle import Cycle, load_cycle
+from .limits import envelope_check
 from .params import check_value, defaults
 from .plant import KINDS, plant_model
 from .postprocess import result_columns, results_csv, run_summary
@@ -130,7 +131,7 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     wall1 = time.perf_counter()
     compiled = pog.compile_model(loop, cache_dir=cache_dir)
     wall2 = time.perf_counter()
-    x0 = initial_state(values, strategy)
+    x0 = initial_state(values, strategy, cyc)
     try:
         res = pog.simulate(compiled, (0.0, cyc.duration), x0, method=method, rtol=rtol,
                            atol=atol, dt_out=DT_OUT, progress=progress,
@@ -144,6 +145,7 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     wall = wall3 - wall0
     columns = result_columns(res, cyc, values, strategy.engine)
     summary = run_summary(columns, res, cyc, strategy, plant, kind, wall)
+    summary["electric_limits"] = envelope_check(columns, values)
     # where the wall time goes (s): model building, compiling (or the cache hit),
     # integrating, post-processing into the columns and the summary
     summary["timing_s"] = {"model": wall1 - wall0, "compile": wall2 - wall1,
@@ -174,16 +176,27 @@ def _partial_run(exc: pog.SimulationInterruptedError, cyc: Cycle, values: dict[s
     return HewlRun(columns, summary, res, cyc, strategy, values)
 
 
-def initial_state(values: Mapping[str, float], strategy: Strategy) -> dict[str, float]:
+def initial_state(values: Mapping[str, float], strategy: Strategy,
+                  cycle: Cycle | None = None) -> dict[str, float]:
     """Paper Sec. IV: at rest, the ICE at ``Q_opt``, ``V_s0``, ``V_dc0``; the controllers'
     integrators start at the steady state of ``Q_opt`` (ICE torque ``T_opt``, EM2 torque
     from eq. (5): ``T_s = −r_s T_c / (2 r_c)``) so that the run does not begin with a jump.
     A ``V_s0`` outside rule (7)'s ``OPT`` band starts in the mode it asks for
-    (:meth:`Strategy.initial_mode`), at that mode's operating point."""
+    (:meth:`Strategy.initial_mode`), at that mode's operating point. EM2's current starts
+    at that torque, ``I_q = T_s/K_q``; the DC/DC control's filters and current loop at the
+    measured ``V_dc0`` and the bus load, EM2's power and the pumps' at ``t = 0`` of
+    ``cycle`` (:func:`hewl.control.dcdc_initial_state`; no pumps without it)."""
+    from .control import dcdc_initial_state
+
     q = strategy.point_of(strategy.initial_mode(values["V_s0"]))
-    return {"pg.w_c": q.w, "st.V_s": values["V_s0"], "st.V_dc": values["V_dc0"],
-            "ice_pi.I": q.T, "w_ice_des.y": q.w,
-            "T_em2_des.I": -q.T * values["pg.r_s"] / (2 * values["pg.r_c"])}
+    T_s = -q.T * values["pg.r_s"] / (2 * values["pg.r_c"])
+    x0 = {"pg.w_c": q.w, "st.V_s": values["V_s0"], "st.V_dc": values["V_dc0"],
+          "ice_pi.I": q.T, "w_ice_des.y": q.w, "T_em2_des.I": T_s,
+          "em2.I_q": T_s / values["em2.K_q"]}
+    # at rest (w_r = 0) EM2 turns at w_s = 2 r_c w_c/r_s and takes T_s w_s from the bus
+    P_em2 = T_s * 2 * values["pg.r_c"] * q.w / values["pg.r_s"]
+    x0.update(dcdc_initial_state(values, cycle, P_em2))
+    return x0
 
 
 def write_outputs(run: HewlRun, out: str | os.PathLike, *, figures: bool = True) -> list[pathlib.Path]:
@@ -195,8 +208,9 @@ def write_outputs(run: HewlRun, out: str | os.PathLike, *, figures: bool = True)
     written = [atomic_write(out / "results.csv", results_csv(run.columns)),
                atomic_write(out / "summary.json", json.dumps(run.summary, indent=2) + "\n")]
     if figures:
-        from .figures import fig7, fig8, fig9, save_figure
-        for name, f in (("fig7.png", fig7), ("fig8.png", fig8), ("fig9.png", fig9)):
+        from .figures import fig7, fig8, fig9, fig_electric, save_figure
+        for name, f in (("fig7.png", fig7), ("fig8.png", fig8), ("fig9.png", fig9),
+                        ("fig_electric.png", fig_electric)):
             written.append(save_figure(f(run), out / name))
     return written
 
@@ -218,13 +232,18 @@ def summary_table(summary: Mapping[str, Any]) -> str:
         f"  fuel                 {s['fuel_g']:10.1f} g   ({s['fuel_L']:.3f} L)",
         f"  speed error          {s['speed_rms_error']:10.4f} m/s rms, "
         f"{s['speed_max_error']:.4f} m/s max",
-        f"  V_dc deviation       {s['vdc_max_deviation']:10.3f} V max "
-        f"({s['vdc_max_deviation_pct']:.3f} %)",
+        f"  V_dc deviation       {s.get('dc_bus_deviation_V', s['vdc_max_deviation']):10.3f}"
+        f" V max from V_dc_ref ({s['vdc_max_deviation_pct']:.3f} % of 750 V)",
         f"  V_s                  {s['vs_min']:10.1f} … {s['vs_max']:.1f} V",
         "  modes                " + " → ".join(m for _, m in s["modes"]),
         f"  energy balance       {s['energy_balance_error']:10.2e} (relative closure)",
         f"  wall time            {s['wall_time_s']:10.2f} s" + _timing(s),
     ]
+    lim = s.get("electric_limits")
+    if lim:
+        worst = max(lim, key=lambda k: lim[k]["ratio"])
+        lines.insert(4, f"  electric limits      {lim[worst]['ratio']:10.3f} of the envelope at "
+                        f"most ({worst})")
     if s.get("ice_path_rms_deviation") is not None:
         lines.insert(5, f"  ICE off the path     {s['ice_path_rms_deviation']:10.3f} N m rms "
                         "at steady state")

@@ -126,7 +126,7 @@ def run_case(values: Mapping[str, float], *, cycle: str = "paper", kind: str = "
         warnings.simplefilter("ignore", UserWarning)
         over.update(runtime_parameters(values, strategy))
     p = cm.parameter_vector(over)
-    res = pog.simulate(cm, (0.0, entry.cycle.duration), initial_state(values, strategy),
+    res = pog.simulate(cm, (0.0, entry.cycle.duration), initial_state(values, strategy, entry.cycle),
                        method=method, rtol=rtol, atol=atol, dt_out=DT_OUT, progress=False,
                        p=p)
     columns = result_columns(res, entry.cycle, values, strategy.engine)

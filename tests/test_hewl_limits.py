@@ -1,0 +1,123 @@
+"""The HEWL's electric envelopes, its DC bus and its losses, checked on what a user gets:
+``results.csv`` of every shipped cycle read back and held against every electric limit
+of ``hewl.params`` (``lim.*``); the bus deviates, by the amount the summary reports; the
+energy management plans inside EM2's envelope when that is the binding one."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from hewl.cycle import shipped_cycles
+from hewl.limits import em_torque_limit, envelope_check, machine_envelope
+from hewl.params import PARAMETERS, defaults
+from hewl.simulation import simulate_hewl, write_outputs
+
+#: the torque actually given lags the (saturated) command by the current loop's τ_s while
+#: the speed moves: a little slack on the envelope, far below any real excess
+SLACK = 0.01
+
+
+def _read(path) -> dict[str, np.ndarray]:
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    head = rows[0]
+    return {k: np.array([float(r[i]) if k != "mode" else 0.0 for r in rows[1:]])
+            for i, k in enumerate(head)}
+
+
+@pytest.fixture(scope="module")
+def shipped(tmp_path_factory):
+    """name → (run, results.csv read back) for every shipped cycle, default parameters."""
+    out = {}
+    for name in shipped_cycles():
+        run = simulate_hewl(name)
+        folder = tmp_path_factory.mktemp(name)
+        write_outputs(run, folder, figures=False)
+        out[name] = (run, _read(folder / "results.csv"))
+    return out
+
+
+def test_every_limit_has_a_source_and_the_envelope_is_torque_then_power():
+    v = defaults()
+    for k, p in PARAMETERS.items():
+        if k.startswith("lim."):
+            assert p.source and p.text and p.value > 0, k
+    for em in ("em1", "em2"):
+        T0, P, w_max = machine_envelope(v, em)
+        w_b = P / T0
+        below = np.linspace(0, 0.99 * w_b, 5)
+        above = np.linspace(1.01 * w_b, w_max, 5)
+        assert np.allclose(em_torque_limit(below, v, em), T0)
+        assert np.allclose(em_torque_limit(above, v, em) * above, P)
+        assert np.allclose(em_torque_limit(-above, v, em), em_torque_limit(above, v, em))
+    # the inverter's current binds when it gives less torque than the machine
+    w = np.array([10.0])
+    tight = {**v, "lim.I_inv": 300.0}
+    assert em_torque_limit(w, tight, "em2")[0] == pytest.approx(300.0 * v["em2.K_q"])
+
+
+@pytest.mark.parametrize("name", sorted(shipped_cycles()))
+def test_results_csv_stays_inside_every_electric_envelope(shipped, name):
+    run, c = shipped[name]
+    v = run.values
+    for em in ("em1", "em2"):
+        T0, P, w_max = machine_envelope(v, em)
+        lim = em_torque_limit(c[f"w_{em}"], v, em)
+        # the command never leaves the envelope; what the machine gives, only by the lag
+        assert np.all(np.abs(c[f"T_{em}_des"]) <= lim * (1 + 1e-6)), em  # 9 digits
+        assert np.all(np.abs(c[f"T_{em}"]) <= lim * (1 + SLACK)), em
+        assert np.all(np.abs(c[f"w_{em}"]) <= w_max), em
+        assert np.all(c[f"I_{em}"] <= v["lim.I_inv"]), em
+    assert np.all(np.abs(c["V_dc"] * c["I_L"]) <= v["lim.P_dcdc"] * (1 + SLACK))
+    assert np.all(np.abs(c["I_s"]) <= min(v["lim.I_dcdc"], v["lim.I_s"]) * (1 + SLACK))
+    # the summary's account of it is the same reading of the same columns
+    check = run.summary["electric_limits"]
+    assert check == envelope_check(run.columns, v)
+    assert all(e["ratio"] <= 1 + SLACK for e in check.values()), check
+
+
+def test_the_paper_cycle_asks_for_more_than_the_machines_give(shipped):
+    """Without the envelopes EM2's command spikes to about −660 N m at the shuttle shifts:
+    saturated, it sits at the envelope, and the story of rule (7) is unchanged."""
+    run, c = shipped["paper"]
+    v = run.values
+    lim2 = em_torque_limit(c["w_em2"], v, "em2")
+    at_limit = np.abs(c["T_em2_des"]) >= lim2 * (1 - 1e-6)
+    assert at_limit.any()
+    assert [m for _, m in run.summary["modes"]] == ["OPT", "REQ", "OPT"]
+
+
+@pytest.mark.parametrize("name", sorted(shipped_cycles()))
+def test_the_dc_bus_deviates_and_the_summary_says_by_how_much(shipped, name):
+    run, c = shipped[name]
+    dev = float(np.max(np.abs(c["V_dc"] - run.values["V_dc_ref"])))
+    assert run.summary["dc_bus_deviation_V"] == pytest.approx(dev, rel=1e-6, abs=1e-6)
+    # measured control with a real current loop: not held exactly, but within a few volts
+    assert 0.5 < dev < 10.0
+
+
+def test_losses_are_on_by_default_and_booked(shipped):
+    run, _ = shipped["realistic"]
+    assert run.values["loss_model"] == 1.0
+    diss = run.result.energy_balance.dissipated
+    assert diss["st.DCDC_loss"] > 0
+    assert abs(run.summary["energy_balance_error"]) < 5e-3
+
+
+def test_the_ice_set_point_stays_inside_what_em2_can_hold():
+    """With a smaller EM2 (250 N m), Q_req's torque would need more than EM2 holds at
+    steady state (eq. (5): T_s = r_s T_c/(2 r_c)): the set point is cut to the envelope."""
+    v = defaults()
+    run = simulate_hewl("paper", overrides={"lim.T_em2": 250.0})
+    c = run.columns
+    k = 2 * v["pg.r_c"] / v["pg.r_s"] * v["lim.margin"]
+    lim2 = em_torque_limit(c["w_em2"], run.values, "em2")
+    path = run.strategy.engine.path_torque(c["w_ice_des"])
+    assert np.all(c["T_ice_des"] <= k * lim2 + 1e-6)
+    assert np.any(c["T_ice_des"] < path - 1.0)          # it was cut somewhere
+    assert np.all(np.abs(c["T_em2_des"]) <= lim2 * (1 + 1e-6))
+    assert math.isfinite(run.summary["fuel_g"])
