@@ -45,8 +45,8 @@ from .plant import loss_coefficients
 from .strategy import MODES, Strategy
 
 __all__ = ["closed_loop", "runtime_parameters", "rule_seven", "ice_speed_pi", "em2_torque_pi",
-           "em1_speed_reference", "em1_speed_command", "em1_speed_pi", "add_cycle_signals", "gear_ratio_table",
-           "add_em_limits", "add_dcdc_control", "dcdc_initial_state",
+           "em1_speed_reference", "em1_speed_command", "em1_speed_pi", "add_cycle_signals",
+           "gear_ratio_table", "add_em_limits", "add_dcdc_control", "dcdc_initial_state",
            "GRAVITY", "RULE7"]
 
 GRAVITY = 9.81
@@ -202,7 +202,7 @@ def dcdc_initial_state(values: Mapping[str, float], cycle: Cycle | None,
     the bus load ``(P_machines + P_pp(0))/V_dc0`` (A; the machines' power ``P_machines``
     in W, the pumps' at ``t = 0`` of ``cycle``, none without one), the current loop
     carrying that load."""
-    P_pp = 0.0 if cycle is None else float(np.atleast_1d(cycle.value("P_pp", np.array([0.0])))[0])
+    P_pp = 0.0 if cycle is None else float(np.atleast_1d(cycle.value("P_pp", 0.0))[0])
     I0 = (P_machines + P_pp) / values["V_dc0"]
     return {"V_dc_m.y": values["V_dc0"], "I_load_m.y": I0, "I_L.y": I0,
             "I_dc.I": 0.0}

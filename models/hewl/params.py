@@ -210,7 +210,7 @@ PARAMETERS: dict[str, Param] = {
     "loss.eta_dcdc": Param(0.975, "", "design", "DC/DC efficiency at loss.P_dcdc and V_s_ref",
                            (0.5, 1.0)),
     "loss.P_dcdc": Param(100e3, "W", "design", "DC/DC throughput of loss.eta_dcdc"),
-    "loss.R_esr": Param(20.2e-3, "Ohm", "notes §5.6", "supercapacitor ESR: 16 series x 5 "
+    "loss.R_esr": Param(18.9e-3, "Ohm", "notes §5.6", "supercapacitor ESR: 15 series x 5 "
                                                       "parallel 48 V modules of 6.3 mOhm",
                         _NONNEG),
     **dict(_limits()),
