@@ -119,9 +119,9 @@ _NOTES = {
     "8": r"Unsaturated; with the full-load clamp and back-calculation anti-windup:",
     "9": (r"Unsaturated; with EM2's envelope $T_{EM2_{lim}}(\omega) = \min(T_{0}, "
           r"P_{max}/|\omega|)$ and back-calculation anti-windup:"),
-    "11": (r"With $\omega_{EM1_{des}}$ of (10) held within EM1's maximum speed, "
-           r"$|\omega_{EM1_{des}}| \le \omega_{EM1_{max}}$; unsaturated, with EM1's "
-           r"envelope and back-calculation anti-windup:"),
+    "11": (r"The reference of (10) is held within EM1's maximum speed "
+           r"$\omega_{EM1_{max}}$. Unsaturated; with EM1's envelope and back-calculation "
+           r"anti-windup:"),
     "10": (r"Wherever $|R_{q}| \ge 0.05$ (every gear: $|R_{q}| \ge 0.3$), this is $\omega_{r_{des}} "
            r"\frac{r_{a2} r_{r2}}{r_{a1} r_{m}}$ with the desired ring speed "
            r"$\omega_{r_{des}} = \frac{v_{des} R_{d}}{R_{r} R_{q}(t)}$; through "
