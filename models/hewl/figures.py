@@ -1,7 +1,8 @@
 """The paper's Figs. 7–9 from a simulated cycle (matplotlib, no display needed).
 
 * Fig. 7: planetary speeds (ICE and EM1 desired and actual, EM2, ring) and torques (ICE and
-  EM2 desired and actual; EM1 desired and actual, and the ring's load torque);
+  EM2 desired and actual; EM1 desired and actual, and the ring's load torque), with the
+  machines' envelopes ``±T_lim(w(t))`` and maximum speed as dotted lines;
 * Fig. 8: vehicle speed (desired and actual, with ``t1, t2, t1', t2'``), engaged gear,
   motive and load forces with the pumps' power, and ``V_s`` with the thresholds of rule (7);
 * Fig. 9: the ICE operating points on the BSFC map, with the minimum-consumption path and
@@ -74,6 +75,15 @@ def fig7(run) -> Figure:
     ax[2].plot(t, c["T_r"], color="C3", label=r"$T_r$ (load on the ring)")
     ax[2].set_ylabel("torque [N m]")
     ax[2].set_xlabel("time [s]")
+    # the machines' envelopes at their speeds, and their maximum speed (hewl.limits)
+    v = run.values
+    if "lim.T_em1" in v:
+        ax[0].axhline(v["lim.w_em1"] / RPM, color="gray", ls=":", lw=1,
+                      label="EM maximum speed")
+        for a, em, col in ((ax[1], "em2", "C2"), (ax[2], "em1", "C1")):
+            lim = em_torque_limit(c[f"w_{em}"], v, em)
+            a.plot(t, lim, ":", color=col, lw=1, label=f"{em.upper()} envelope")
+            a.plot(t, -lim, ":", color=col, lw=1)
     for a in ax:
         a.grid(alpha=0.3)
         a.legend(loc="upper right", fontsize=8, ncol=3)
