@@ -57,7 +57,7 @@ def test_reduced_plant_is_passive_with_the_gearbox_frozen(kind):
     r = plant_model(kind)
     frozen = {sp.Function(f"{n}")(pog.TIME): v for n, v in (
         ("tr__R_q", 1 / 1.984), ("tr__M_v", 14.4e3), ("em2__m_d", 0.0), ("em2__m_q", 0.1),
-        ("em1__m_d", 0.0), ("em1__m_q", 0.1), ("st__g_L", 1.0))}
+        ("em1__m_d", 0.0), ("em1__m_q", 0.1), ("st__g_L", 1.0), ("st__G_L", 0.01))}
     frozen.update({sp.Derivative(k, pog.TIME): 0 for k in list(frozen)})
     L = numeric(r, r.L, frozen)
     A = numeric(r, sp.Matrix(r.A).xreplace({s: 0 for s in r.states}), frozen)

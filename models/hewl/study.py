@@ -37,7 +37,7 @@ from pog.io import atomic_write
 from .control import closed_loop, runtime_parameters
 from .cycle import load_cycle
 from .params import check_value, defaults
-from .plant import KINDS, plant_model
+from .plant import KINDS, apply_loss_model, plant_model
 from .postprocess import result_columns, run_summary
 from .simulation import DT_OUT, initial_state, strategy_from
 
@@ -55,7 +55,11 @@ RANK_BY = "fuel_corrected_g"
 
 #: parameters that runtime_parameters() maps to the closed loop's run-time parameters
 _RUNTIME_FROM = ("K_P_ice", "K_I_ice", "K_P2", "K_I2", "K_P1", "K_I1", "tau_s", "v_eps",
-                 "V_dc_ref", "T_dc", "ice_rate", "C_rr", "st.C_dc", "w_dc")
+                 "V_dc_ref", "T_dc", "ice_rate", "C_rr", "st.C_dc", "w_dc",
+                 # the electric envelopes and the DC/DC control (hewl.control)
+                 "lim.T_em1", "lim.P_em1", "lim.w_em1", "lim.T_em2", "lim.P_em2", "lim.w_em2",
+                 "lim.I_inv", "lim.P_dcdc", "lim.I_dcdc", "lim.I_s", "lim.margin",
+                 "dcdc.tau_i", "dcdc.tau_m", "loss.R_esr")
 #: parameters read only by rule (7)'s thresholds and set points, or by the initial state
 _POINTS_FROM = ("Delta_T", "st.C_s", "w_opt", "w_min", "k1", "k2", "V_s0", "V_dc0",
                 "V_s_min", "V_s_low", "V_s_ref", "V_s_up")
@@ -120,7 +124,9 @@ def run_case(values: Mapping[str, float], *, cycle: str = "paper", kind: str = "
     entry = _entry(cycle, kind, values, exact_qreq, cache_dir)
     strategy = strategy_from(values, exact=exact_qreq)
     cm = entry.compiled
-    over = {k: values[k] for k in entry.plant_names}
+    # the plant's numbers as plant_model() set them: with the loss model, its machines
+    plant_values = apply_loss_model(values) if values.get("loss_model") else values
+    over = {k: plant_values[k] for k in entry.plant_names}
     with warnings.catch_warnings():
         # a clamped Q_req is part of the design space being swept, not news per case
         warnings.simplefilter("ignore", UserWarning)
