@@ -353,8 +353,12 @@ def test_rule_seven_starts_in_the_mode_the_initial_voltage_asks_for():
         ["MAX", "REQ", "OPT", "MIN"]
     run = simulate_hewl("realistic", overrides={"V_s0": 741.0})
     assert run.summary["modes"][0][1] == "MIN"
-    # at Q_min from the start the engine gives less than the cycle asks: V_s falls
-    assert run.summary["vs_final"] < 741.0
+    # at Q_min from the start the engine gives less than the cycle asks: V_s falls while
+    # MIN holds (with the electric losses, down to V_s,ref, where rule (7) leaves MIN)
+    modes = run.summary["modes"]
+    left = modes[1][0] if len(modes) > 1 else run.summary["duration_s"]
+    c = run.columns
+    assert np.interp(left, c["t"], c["V_s"]) < 741.0
 
 
 @pytest.mark.parametrize("name", ["loss_model", "cv.inching"])
