@@ -129,7 +129,7 @@ def test_dp_on_the_realistic_cycle(realistic):
 
 def test_infeasible_cycle_names_the_time_and_the_limit(realistic):
     qs = QuasiStaticModel(realistic.cycle, {"lim.T_em1": 20.0})
-    pattern = r"infeasible at t = \d+\.\d\d s.*EM1's envelope \(lim\.T_em1 = 20\) rules out \d+"
+    pattern = r"infeasible at t = \d+\.\d\d s.*EM1's envelope \(lim\.T_em1 = 20[,)].* rules out \d+"
     with pytest.raises(pog.ParameterError, match=pattern):
         dynamic_programming(qs, n_E=21, n_w=10, n_T=5)
 
@@ -164,13 +164,20 @@ def test_hewl_optimize_writes_trajectory_summary_figures(tmp_path):
                                  "--engine-grid", "12x6", "--engine-off", "--out", str(out),
                                  "--method", "ecms"])
     assert code == 0, stderr
-    assert "DP fuel bound" in stdout and "limits not applied" in stdout
+    assert "DP fuel bound" in stdout
     lines = (out / "trajectory.csv").read_text().splitlines()
     assert lines[0].startswith("t [s],E [J],V_s [V],w_c [rad/s],T_c [N m]")
     assert len(lines) == 1 + 61
     s = json.loads((out / "summary.json").read_text())
     assert s["dp"]["fuel_g"] > 0 and s["ecms"]["fuel_g"] > 0
-    assert "lim.I_s" in s["limits"]["not_applied"]
+    # every limit is applied from the parameters that exist, the others reported (never
+    # invented), and the terminal says which are not applied
+    from hewl.params import defaults
+    from hewl.quasistatic import LIMITS
+    given = set(LIMITS) & set(defaults())
+    assert set(s["limits"]["applied"]) == given
+    assert set(s["limits"]["not_applied"]) == set(LIMITS) - given
+    assert ("limits not applied" in stdout) == bool(set(LIMITS) - given)
     for name in ("energy.png", "bsfc.png", "fuel.png"):
         assert (out / name).stat().st_size > 10_000
 

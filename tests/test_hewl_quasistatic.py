@@ -79,8 +79,8 @@ def test_power_balance_closes(qs):
         assert loss2 > 0 and loss1 > 0
         dE, I, ok = qs.supercap(12.25e6, r["P_bus"][j])
         assert ok
-        # lossless DC/DC: what the store gives is what the bus takes
-        fuel_power_minus_losses = T_c[j] * w_c[j] - diss - loss1 - loss2
+        # the DC/DC's series resistance (the store's ESR with the loss model) takes R_L I_s²
+        fuel_power_minus_losses = T_c[j] * w_c[j] - diss - loss1 - loss2 - qs.R_L * I**2
         assert fuel_power_minus_losses == pytest.approx(
             dE + load + x @ L @ xdot + d.P_pp[k], rel=1e-9)
 
@@ -88,7 +88,7 @@ def test_power_balance_closes(qs):
 def test_loss_model_and_dcdc(steady_cycle):
     """With the loss model the machines lose more and the DC/DC's series resistance takes
     R_L I_s² (V_s I_s = P_bus + R_L I_s²)."""
-    plain = QuasiStaticModel(steady_cycle)
+    plain = QuasiStaticModel(steady_cycle, {"loss_model": 0.0})
     lossy = QuasiStaticModel(steady_cycle, {"loss_model": 1.0})
     w, T = np.array([136.8]), np.array([848.9])
     k = len(plain.demand.t) - 1
@@ -109,7 +109,8 @@ def test_limits_applied_only_when_given(steady_cycle):
     free = QuasiStaticModel(steady_cycle)
     assert set(free.limits_report()["not_applied"]) == set(LIMITS) - set(defaults())
     tight = QuasiStaticModel(steady_cycle, {"lim.T_em2": 100.0, "lim.I_s": 50.0})
-    assert tight.limits_report()["applied"] == {"lim.T_em2": 100.0, "lim.I_s": 50.0}
+    applied = tight.limits_report()["applied"]
+    assert applied["lim.T_em2"] == 100.0 and applied["lim.I_s"] == 50.0
     k = len(free.demand.t) - 1
     w, T = np.array([136.8, 136.8]), np.array([848.9, 200.0])
     r_free, r_tight = free.evaluate(k, w, T), tight.evaluate(k, w, T)

@@ -195,4 +195,5 @@ def test_hewl_key_follows_variant_and_loss_model_not_values():
     base = hewl_key()
     # a plant parameter, a controller gain, a threshold: run-time values
     assert hewl_key(**{"st.C_s": 45.0, "K_P_ice": 3.0, "V_s_up": 715.0}) == base
-    assert len({base, hewl_key("rigid"), hewl_key(loss_model=1.0)}) == 3
+    # the loss model is on by default: switching it off changes the plant graph
+    assert len({base, hewl_key("rigid"), hewl_key(loss_model=0.0)}) == 3
