@@ -207,7 +207,7 @@ def test_sensitivity_table_shape(tmp_path):
     assert sensitivity("realistic", grid, losses=False, workers=2) == rows
     assert not any(r["hybrid_q_req_clamped"] for r in rows)
     # a parameter of the conventional machine re-runs it: a lossier gearbox burns more
-    eta = sensitivity("realistic", {"cv.eta_gb": [0.90, 0.95]}, losses=False)
+    eta = sensitivity("realistic", {"eta_gb": [0.90, 0.95]}, losses=False)
     assert eta[0]["fuel_conventional_g"] > eta[1]["fuel_conventional_g"]
     assert eta[0]["fuel_hybrid_g"] == eta[1]["fuel_hybrid_g"]
     files = write_sensitivity(rows, tmp_path, figures=False)

@@ -239,7 +239,7 @@ def test_pog_derive_set_of_another_dimension_is_one_line() -> None:
     ("st.C_s=40 V", '--set st.C_s: "40 V" is a voltage (V), but st.C_s is a capacitance (F)'),
     ("w_opt=30 Hz", "is a frequency (Hz), but w_opt is an angular speed (rad/s)"),
     ("tr.R_d=5 m", "is a length (m), but tr.R_d is dimensionless (1)"),
-    ("cv.eta_gb=5 V", "is a voltage (V), but cv.eta_gb is dimensionless (1)"),
+    ("eta_gb=5 V", "is a voltage (V), but eta_gb is dimensionless (1)"),
 ])
 def test_hewl_set_of_another_dimension(item: str, words: str) -> None:
     from hewl.simulation import parse_overrides
@@ -254,9 +254,9 @@ def test_hewl_set_takes_units_of_the_declared_dimension() -> None:
     from hewl.simulation import parse_overrides
 
     got = parse_overrides(["Delta_T=0.5 min", "st.C_s=40000 mF", "w_opt=1306 rpm",
-                           "cv.eta_gb=92 %", "tr.K_t=4e7 Nm", "tr.R_d=21"])
+                           "eta_gb=92 %", "tr.K_t=4e7 Nm", "tr.R_d=21"])
     assert got == pytest.approx({"Delta_T": 30.0, "st.C_s": 40.0,
-                                 "w_opt": 1306 * 2 * math.pi / 60, "cv.eta_gb": 0.92,
+                                 "w_opt": 1306 * 2 * math.pi / 60, "eta_gb": 0.92,
                                  "tr.K_t": 4e7, "tr.R_d": 21.0})
 
 

@@ -38,7 +38,8 @@ from .strategy import MODES, Strategy
 
 __all__ = ["closed_loop", "runtime_parameters", "rule_seven", "ice_speed_pi", "em2_torque_pi",
            "em1_speed_reference", "em1_speed_pi", "add_cycle_signals", "gear_ratio_table",
-           "GRAVITY", "RULE7"]
+           "regen_limit", "service_brake", "axle_loss", "pump_drive", "ice_torque_floor",
+           "mechanical_constants", "GRAVITY", "RULE7"]
 
 GRAVITY = 9.81
 
@@ -100,9 +101,83 @@ def rule_seven(strategy: Strategy, V_s0: float) -> StateMachine:
 
 def ice_speed_pi(v: Mapping[str, float]) -> PI:
     """Eq. (8): the ICE torque ``ice_pi`` from the speed error ``w_ice_des − w_ice``,
-    limited to ``[0, T_ice_max]`` (the full-load torque at the engine's speed)."""
-    return PI("ice_pi", "w_ice_des", "w_ice", K_P=v["K_P_ice"], K_I=v["K_I_ice"], u_min=0.0,
-              u_max_signal="T_ice_max")
+    limited to ``[T_ice_min, T_ice_max]``: the full-load torque at the engine's speed above,
+    and below the drag of the driven engine with its fuel cut, ``−T_f(w)``
+    (:func:`ice_torque_floor`; 0 without the mechanical losses, as in the paper)."""
+    return PI("ice_pi", "w_ice_des", "w_ice", K_P=v["K_P_ice"], K_I=v["K_I_ice"],
+              u_min_signal="T_ice_min", u_max_signal="T_ice_max")
+
+
+def mechanical_constants(v: Mapping[str, float]) -> dict[str, float]:
+    """The mechanical-loss constants of both machines' control, from the parameters:
+    ``eta_gb`` (gearbox and axle), ``eta_pd_el`` / ``eta_pd_mech`` (electric / geared pump
+    drive) and ``fuel_cut`` (1: a driven engine may pull down to its drag ``−T_f`` with no
+    fuel); all 1 and ``fuel_cut`` 0 when ``mech_losses`` is 0 (the lossless variant)."""
+    on = bool(v.get("mech_losses", 1.0))
+    return {"eta_gb": v["eta_gb"] if on else 1.0,
+            "eta_pd_el": v["eta_pd_el"] if on else 1.0,
+            "eta_pd_mech": v["eta_pd_mech"] if on else 1.0,
+            "fuel_cut": 1.0 if on else 0.0}
+
+
+def ice_torque_floor(loop: ClosedLoop, eng, v: Mapping[str, float], speed: str) -> None:
+    """``T_ice_min = −c T_f(w)`` (N m): the brake torque of the engine driven with its fuel
+    cut (its friction ``T_f(w) = f0 + f2 w²``, notes §5.1), ``c`` the constant ``fuel_cut``
+    (:func:`mechanical_constants`); ``speed`` is the engine speed's signal."""
+    loop.add(Constant("fuel_cut", mechanical_constants(v)["fuel_cut"]),
+             Expression("T_ice_min", {"w": speed, "c": "fuel_cut"},
+                        f"-c*({eng.friction_f0!r} + {eng.friction_f2!r}*w**2)"))
+
+
+def regen_limit(loop: ClosedLoop, v: Mapping[str, float], asked: str = "T_em1_des",
+                out: str = "T_em1_cmd") -> None:
+    """Regenerative braking refused when the store is full: the EM1 torque ``out`` is the
+    speed loop's ``asked`` torque ``T``, scaled down where it generates (``T w < 0``) so that
+    the power it sends to the bus stays below ``P_a = P_r clip((V_max − V_s)/ΔV, 0, 1)``:
+    ``T_cmd = T min(1, (P_a + 1 W)/max(−T w, 1 W))`` (``P_r`` = ``brk.P_regen``, the most
+    it may regenerate below ``V_max − ΔV``; ``ΔV`` = ``brk.dV_regen``). What it refuses the service brake gives
+    (:func:`service_brake`)."""
+    loop.add(Constant("V_s_max", v["st.V_max"]), Constant("dV_regen", v["brk.dV_regen"]),
+             Constant("P_regen", v["brk.P_regen"]),
+             Expression("P_regen_max", {"Vs": "st.V_s", "Vm": "V_s_max", "dV": "dV_regen",
+                                        "P": "P_regen"}, "P*min(max((Vm - Vs)/dV, 0), 1)"),
+             Expression(out, {"T": asked, "w": "w_em1", "P": "P_regen_max"},
+                        "T*min(1, (P + 1)/max(-T*w, 1))"))
+
+
+def service_brake(loop: ClosedLoop, asked: str = "T_em1_des", given: str = "T_em1_cmd") -> None:
+    """The driver's brake blending: regeneration first (the speed loop's EM1 torque), the
+    service brake for what EM1 cannot give. The traction force EM1 misses,
+    ``F_m = (T_asked − T_given) k R_d/(R_q R_r)`` with ``k = r_a2 r_r2/(r_a1 r_m)``
+    (EM1's speed per ring speed, eq. (10)), is given by the brake when it opposes the
+    motion: ``F_b = max(0, −F_m tanh(v/v_eps)) tanh(v/v_eps)`` (N, positive against forward
+    motion, as ``F_l``), on the vehicle's mass as the conventional loader's brake (it only
+    dissipates, ``F_b v ≥ 0``). ``given`` is EM1's torque after every limit (:func:`regen_limit`,
+    and the machine's envelope if one clips it)."""
+    loop.add(Expression("F_brake", {"a": asked, "g": given, "Rq": "R_q", "vv": "tr.v",
+                                "eps": "v_eps"},
+                        "max(0, -(a - g)*pg.r_a2*pg.r_r2/(pg.r_a1*pg.r_m)*tr.R_d/tr.R_r"
+                        "*Rq/max(Rq**2, 0.0025)*tanh(vv/eps))*tanh(vv/eps)"))
+    loop.drive("F_b", "F_brake")
+
+
+def axle_loss(loop: ClosedLoop, v: Mapping[str, float]) -> None:
+    """Gearbox and axle efficiency ``η_gb`` as a friction torque on the wheels' shaft,
+    ``T_gl = (1 − η_gb)|T_w| tanh(w_w/w_eps)`` (N m; ``T_w`` the differential's torque):
+    the conventional loader's law (:mod:`hewl.conventional`) on the hybrid's driveline."""
+    loop.add(Constant("eta_gb", mechanical_constants(v)["eta_gb"]),
+             Constant("gb_w_eps", v["gb.w_eps"]),
+             Expression("T_gb_loss", {"Tw": "tr.T_w", "w": "tr.w_w", "eta": "eta_gb",
+                                 "eps": "gb_w_eps"}, "(1 - eta)*abs(Tw)*tanh(w/eps)"))
+    loop.drive("T_gl", "T_gb_loss")
+
+
+def pump_drive(loop: ClosedLoop, v: Mapping[str, float]) -> None:
+    """The pumps' electric drive: the bus current ``I_pp = P_pp/(η_pd V_dc)`` (A) for the
+    pumps' shaft power ``P_pp`` (the cycle's), ``η_pd`` = ``eta_pd_el``."""
+    loop.add(Constant("eta_pd", mechanical_constants(v)["eta_pd_el"]),
+             Expression("I_pp", {"P": "P_pp", "V": "st.V_dc", "eta": "eta_pd"}, "P/(eta*V)"))
+    loop.drive("st.I_pp", "I_pp")
 
 
 def em2_torque_pi(v: Mapping[str, float]) -> PI:
@@ -155,8 +230,9 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
 
     # ICE speed PI (8), limited to [0, full load at the engine's speed]
     wf = np.asarray(eng.full_load_rpm, dtype=float) * RPM
-    loop.add(Lookup1D("T_ice_max", "w_ice", wf, eng.full_load_Nm),
-             ice_speed_pi(v))
+    loop.add(Lookup1D("T_ice_max", "w_ice", wf, eng.full_load_Nm))
+    ice_torque_floor(loop, eng, v, "w_ice")
+    loop.add(ice_speed_pi(v))
     loop.drive("T_ice", "ice_pi")
 
     # EM2 torque PI (9): drives the ICE torque to its set point
@@ -168,12 +244,16 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
 
     # EM1 speed reference (10) and PI (11)
     loop.add(em1_speed_reference(), em1_speed_pi(v))
+    # regenerative braking first, the service brake for the rest (a full store)
+    regen_limit(loop, v)
+    service_brake(loop)
+    axle_loss(loop, v)
 
     # vector control and inverters of both machines: the voltages that make the d-q model
     # track I_d → 0, I_q → T_des/K_q with time constant τ_s, applied as m = V/V_dc
-    for em in ("em2", "em1"):
+    for em, torque in (("em2", "T_em2_des"), ("em1", "T_em1_cmd")):
         ins = {"Id": f"{em}.I_d", "Iq": f"{em}.I_q", "w": f"w_{em}", "V": "st.V_dc",
-               "T": f"T_{em}_des", "tau": "tau_s"}
+               "T": torque, "tau": "tau_s"}
         P = f"{em}.p"
         L, R, Kq, Rsq = (f"{em}.{k}" for k in ("L_se", "R_s", "K_q", "R_sq"))
         loop.add(Expression(f"{em}_m_d", ins,
@@ -188,12 +268,11 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
         loop.drive(f"{em}.m_q", f"{em}_m_q")
 
     # pumps and DC/DC converter
-    loop.add(Expression("I_pp", {"P": "P_pp", "V": "st.V_dc"}, "P/V"),
-             Constant("V_dc_ref", v["V_dc_ref"]),
+    pump_drive(loop, v)
+    loop.add(Constant("V_dc_ref", v["V_dc_ref"]),
              PI("I_dc", "V_dc_ref", "st.V_dc", K_P=v["st.C_dc"] * v["w_dc"], K_I=v["T_dc"]),
              Expression("g_L", {"a": "I_em2", "b": "I_em1", "c": "I_pp", "d": "I_dc",
                                 "Vs": "st.V_s"}, "(a + b + c + d)/Vs"))
-    loop.drive("st.I_pp", "I_pp")
     loop.drive("st.g_L", "g_L")
     if "st.G_L" in plant.parameters:
         # the loss model's DC/DC losses R_L Î_L² with Î_L = g_L V_dc (hewl.storage); the
@@ -212,7 +291,8 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
 #: rule (7)'s transitions: (from, to, the Strategy's voltage level, direction of crossing)
 RULE7 = (("OPT", "MAX", "V_min", -1), ("OPT", "REQ", "V_low", -1), ("REQ", "MAX", "V_min", -1),
          ("OPT", "MIN", "V_up", +1), ("REQ", "OPT", "V_ref", +1), ("MAX", "OPT", "V_ref", +1),
-         ("MIN", "OPT", "V_ref", -1))
+         ("MIN", "OPT", "V_ref", -1), ("OPT", "FULL", "V_full", +1),
+         ("MIN", "FULL", "V_full", +1), ("FULL", "OPT", "V_ref", -1))
 
 
 def runtime_parameters(values: Mapping[str, float],
@@ -230,6 +310,12 @@ def runtime_parameters(values: Mapping[str, float],
              "w_ice_des.falling": "ice_rate"}
     out = {k: values[v] for k, v in names.items()}
     out["C_rr_g.value"] = values["C_rr"] * GRAVITY
+    mech = mechanical_constants(values)
+    out.update({"eta_gb.value": mech["eta_gb"], "eta_pd.value": mech["eta_pd_el"],
+                "fuel_cut.value": mech["fuel_cut"], "V_s_max.value": values["st.V_max"],
+                "dV_regen.value": values["brk.dV_regen"],
+                "P_regen.value": values["brk.P_regen"],
+                "gb_w_eps.value": values["gb.w_eps"]})
     out["I_dc.K_P"] = values["st.C_dc"] * values["w_dc"]
     if values.get("loss_model", 0.0):
         out["R_L.value"] = loss_coefficients(values)["R_L"]

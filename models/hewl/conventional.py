@@ -11,9 +11,12 @@ Power-oriented graph (positive power from left to right)::
                                                     K_v, M_v(t)) → load (F_l), brake (F_b)
 
 * Engine: the brake torque ``T_ice`` of the same maps as the hybrid
-  (:class:`hewl.engine.EngineMaps`) on the crankshaft inertia ``J_e`` (a real 8.5 L diesel
-  with the converter's impeller, ~2.7 kg m², notes §5.1). The governor is a PI on the
-  engine speed whose output is limited to ``[0, T_full(w_e)]``.
+  (:class:`hewl.engine.EngineMaps`) on the crankshaft inertia ``J_e = ice.J_e + cv.J_imp``
+  (the engine's 2.5 kg m², the same as the hybrid's, and the converter's impeller, 0.2:
+  a real 8.5 L diesel with its impeller, ~2.7 kg m², notes §5.1). The governor is a PI on
+  the engine speed whose output is limited to ``[−T_f(w_e), T_full(w_e)]``: driven by the
+  vehicle (overrun), the engine cuts its fuel and drags with its friction ``T_f``
+  (:func:`hewl.control.ice_torque_floor`; ``[0, T_full]`` when ``mech_losses`` is 0).
 * Three-element torque converter, from the notes' table of the speed ratio
   ``SR = w_tu/w_e``: pump torque ``T_p = c(SR) w_e |w_e|`` with ``c = 1/K(SR)²`` (``K`` the
   capacity factor, rad/s/√(N m)), turbine torque ``T_t = TR(SR) T_p``. It takes
@@ -28,7 +31,8 @@ Power-oriented graph (positive power from left to right)::
   The two torques are computed by :mod:`pog.blocks` (``Lookup1D``, ``Expression``) from
   the states and drive two effort sources; the converter's loss is then
   ``−(P_tc_p + P_tc_t)``, the sum of the two sources' powers, which the energy balance reports.
-* Pumps: the cycle's ``P_pp`` taken at the engine shaft, ``T_pp = P_pp/w_e`` (above
+* Pumps: the cycle's ``P_pp`` (the pumps' shaft power, as in the hybrid) through a geared
+  drive of efficiency ``η_pd`` (``eta_pd_mech``), ``T_pp = P_pp/(η_pd w_e)`` (above
   30 rad/s; below, linear in ``w_e``, so that a stalling engine is braked, not reversed),
   with an anti-stall cut (engine-speed-sensing pump control, **design**): below
   ``w_as,hi`` = 1200 rpm, the full-load torque peak (below it the engine's torque falls
@@ -72,7 +76,7 @@ from scipy.integrate import trapezoid
 import pog
 from pog.blocks import PI, ClosedLoop, Constant, Expression, Lookup1D
 
-from .control import GRAVITY, add_cycle_signals
+from .control import GRAVITY, add_cycle_signals, ice_torque_floor, mechanical_constants
 from .cycle import Cycle, load_cycle
 from .engine import RPM, EngineMaps
 from .params import defaults
@@ -156,6 +160,7 @@ def conventional_model(values: Mapping[str, float] | None = None) -> pog.Model:
     vals = defaults()
     vals.update(values or {})
     g = conventional_graph()
+    vals["cv.J_e"] = vals["ice.J_e"] + vals["cv.J_imp"]
     names = {"J_e": "cv.J_e", "J_tu": "cv.J_tu", "J_tb": "cv.J_tb"}
     for name, p in g.parameters.items():
         if p.time_varying:
@@ -183,7 +188,8 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
     loop.drive("T_t", "T_turb")
 
     # gearbox and axle efficiency as a friction torque on the turbine shaft
-    loop.add(Constant("eta_gb", v["cv.eta_gb"]), Constant("w_eps", v["cv.w_eps"]),
+    mech = mechanical_constants(v)
+    loop.add(Constant("eta_gb", mech["eta_gb"]), Constant("w_eps", v["cv.w_eps"]),
              Expression("T_gb_loss", {"Tt": "T_cl", "w": "w_tb", "eta": "eta_gb",
                                       "eps": "w_eps"}, "(1 - eta)*abs(Tt)*tanh(w/eps)"))
     loop.drive("T_gl", "T_gb_loss")
@@ -203,7 +209,9 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
                         "min(max((we - lo)/band, 0), 1)"),
              Expression("P_pumps", {"P": "P_pp", "s": "as_cut", "Pi": "P_pp_idle"},
                         "min(P, Pi) + max(P - Pi, 0)*s"),
-             Expression("T_pumps", {"P": "P_pumps", "we": "w_e"}, "P*we/max(we**2, 900.0)"))
+             Constant("eta_pd", mech["eta_pd_mech"]),
+             Expression("T_pumps", {"P": "P_pumps", "we": "w_e", "eta": "eta_pd"},
+                        "P/eta*we/max(we**2, 900.0)"))
     loop.drive("T_pp", "T_pumps")
 
     # driver: PI on the speed error in the direction of travel → throttle or brake
@@ -237,9 +245,10 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
 
     # governor: PI on the engine speed, limited by the full-load curve
     wf = np.asarray(eng.full_load_rpm, dtype=float) * RPM
-    loop.add(Lookup1D("T_ice_max", "w_e", wf, eng.full_load_Nm),
-             PI("governor", "w_set", "w_e", K_P=v["cv.K_P_gov"], K_I=v["cv.K_I_gov"],
-                u_min=0.0, u_max_signal="T_ice_max"))
+    loop.add(Lookup1D("T_ice_max", "w_e", wf, eng.full_load_Nm))
+    ice_torque_floor(loop, eng, v, "w_e")
+    loop.add(PI("governor", "w_set", "w_e", K_P=v["cv.K_P_gov"], K_I=v["cv.K_I_gov"],
+                u_min_signal="T_ice_min", u_max_signal="T_ice_max"))
     loop.drive("T_ice", "governor")
 
     # load: digging force plus rolling resistance (as in the hybrid)
@@ -295,7 +304,7 @@ def simulate_conventional(cycle: str | Cycle = "realistic", *,
             "w_tu": res["w_tu"], "T_cl": res["T_cl"], "clutch": res["clutch"],
             "T_p": res["T_pump"], "T_t": res["T_turb"], "SR": res["SR"],
             "F_b": res["F_brake"], "driver": res["driver"],
-            "P_pp_delivered": res["T_pumps"] * res["w_e"]}
+            "P_pp_delivered": res["T_pumps"] * res["w_e"] * res["eta_pd"]}
     cols["fuel_rate"] = eng.fuel_rate_v(cols["w_ice"], cols["T_ice"])
     cols["P_wheel"] = cols["F_l"] * cols["v"]  # power into the load (W)
     fuel_g = float(trapezoid(cols["fuel_rate"], t))

@@ -114,13 +114,16 @@ class EngineMaps:
 
     def fuel_rate(self, w: float, T: float) -> float:
         """Fuel mass flow at ``(w, T)`` (g/s); ``T`` is the brake torque, clipped to the
-        full-load curve. At ``T ≤ 0`` the engine is motored and burns the motoring rate."""
+        full-load curve. At ``T = 0`` the engine burns the motoring rate (the fuel that
+        overcomes its friction ``T_f(w)``); driven below it, ``−T_f(w) < T < 0``, the fuel
+        falls linearly to zero at ``T = −T_f(w)``, the fuel cut of an engine driven by the
+        machine (its brake torque is then the drag ``−T_f``)."""
         w = max(float(w), 1e-6)
         T = min(float(T), float(self.full_load_torque(w)))
         motoring = float(self.motoring_torque(w)) * w / (self.motoring_efficiency *
                                                           self.lhv_J_per_g)
         if T <= 0:
-            return motoring
+            return motoring * max(0.0, 1.0 + T / float(self.motoring_torque(w)))
         T0 = self.low_torque_Nm
         if T < T0:
             at_T0 = self.bsfc(w, T0) * w * T0 / 3.6e6
@@ -154,7 +157,8 @@ class EngineMaps:
 
         mapped = self.bsfc_v(w, Tm) * w * Tm / 3.6e6
         low = motoring + (mapped - motoring) * T / T0
-        return np.where(T <= 0, motoring, np.where(T < T0, low, mapped))
+        driven = motoring * np.maximum(0.0, 1.0 + T / self.motoring_torque(w))
+        return np.where(T <= 0, driven, np.where(T < T0, low, mapped))
 
     def fuel_rate_grid(self, w: np.ndarray, T: np.ndarray) -> np.ndarray:
         """:meth:`fuel_rate` on a grid (g/s); NaN above the full-load curve."""

@@ -83,6 +83,14 @@ PARAMETERS: dict[str, Param] = {
     # storage
     "st.C_s": Param(50.0, "F", "Table I", "supercapacitor"),
     "st.C_dc": Param(10e-3, "F", "Table I", "DC-bus capacitor"),
+    # the supercapacitor's voltage window: 50 F at 750 V is five parallel strings of six
+    # 125 V, 63 F heavy-transport modules (Maxwell BMOD0063 P125: 125 V rated; 6 × 63 F in
+    # series = 10.5 F, five strings = 52.5 F ≈ C_s); docs/hewl.md
+    "st.V_max": Param(750.0, "V", "design", "supercapacitor upper voltage limit: six 125 V "
+                                            "modules in series (BMOD0063 P125), = V_dc"),
+    "st.V_min": Param(375.0, "V", "design", "supercapacitor lower voltage limit: half the "
+                                            "rated voltage (75 % of the energy usable; "
+                                            "below it the DC/DC current doubles)"),
     # transmission and vehicle
     "tr.K_t": Param(4.01e7, "N m/rad", "Table I", "gearbox stiffness"),
     "tr.d_t": Param(305.6, "N m s/rad", "Table I", "gearbox damping", _NONNEG),
@@ -119,6 +127,13 @@ PARAMETERS: dict[str, Param] = {
     "V_s_low": Param(670.0, "V", "notes §5.2", "supercapacitor: REQ threshold"),
     "V_s_ref": Param(700.0, "V", "notes §5.2", "supercapacitor: reference (back to OPT)"),
     "V_s_up": Param(730.0, "V", "notes §5.2", "supercapacitor: MIN threshold"),
+    "V_s_full": Param(740.0, "V", "design", "supercapacitor: FULL threshold (the ICE to the "
+                                            "path's zero-power end, charging stops)"),
+    "brk.P_regen": Param(200e3, "W", "design", "regenerative power EM1 may send to the bus "
+                                              "below st.V_max - brk.dV_regen (above the "
+                                              "machines' 120-190 kW class, notes §5.6)"),
+    "brk.dV_regen": Param(5.0, "V", "design", "regenerative braking fades out over this band "
+                                              "below st.V_max (the service brake takes over)"),
     "Delta_T": Param(30.0, "s", "notes §5.2", "time to recharge in REQ"),
     "w_opt": Param(1306 * 2 * math.pi / 60, "rad/s", "paper", "Q_opt speed (1306 rpm)"),
     "w_min": Param(1050 * 2 * math.pi / 60, "rad/s", "notes §5.1", "Q_min speed (1050 rpm)"),
@@ -133,8 +148,13 @@ PARAMETERS: dict[str, Param] = {
     "pump_offset": Param(0.0, "W", "notes §5.3", "constant power added to the cycle's P_pp",
                          (-1e-300, 1e6)),
     # conventional wheel loader (hewl.conventional)
-    "cv.J_e": Param(2.7, "kg m^2", "notes §5.1", "engine inertia of the conventional loader "
-                                                 "(a real 8.5 L diesel, with the impeller)"),
+    # the engine's own inertia, the same in both machines (notes §5.1: ~2.7 kg m^2 for a
+    # real 8.5 L diesel with the converter's impeller; the impeller is cv.J_imp)
+    "ice.J_e": Param(2.5, "kg m^2", "notes §5.1", "engine crankshaft and flywheel inertia "
+                                                  "(both machines; the hybrid's is on the "
+                                                  "carrier, with pg.J_c)", _NONNEG),
+    "cv.J_imp": Param(0.2, "kg m^2", "design", "converter impeller inertia (on the "
+                                               "conventional engine's shaft)", _NONNEG),
     "cv.J_tu": Param(0.3, "kg m^2", "design", "converter turbine inertia"),
     "cv.J_tb": Param(0.2, "kg m^2", "design", "gearbox input inertia (behind the clutch)"),
     "cv.T_cl_max": Param(6000.0, "N m", "design", "transmission clutch capacity, engaged "
@@ -147,7 +167,6 @@ PARAMETERS: dict[str, Param] = {
     "cv.u_inch": Param(0.2, "", "design", "inching: the first part of the brake pedal "
                                           "that opens the clutch before the brake acts",
                        (1e-3, 0.9)),
-    "cv.eta_gb": Param(0.92, "", "notes §5.4", "gearbox and axle efficiency", (0.5, 1.0)),
     "cv.w_eps": Param(1.0, "rad/s", "design", "speed scale of the gearbox loss's sign"),
     "cv.K_P_gov": Param(200.0, "N m s/rad", "design", "engine governor PI gain"),
     "cv.K_I_gov": Param(0.5, "s", "design", "engine governor PI integral time"),
@@ -167,6 +186,24 @@ PARAMETERS: dict[str, Param] = {
     "cv.F_b_max": Param(250e3, "N", "design", "service brake force at full pedal "
                                                    "(holds the converter at stall)"),
     "cv.v_eps_b": Param(0.02, "m/s", "design", "speed scale of the brake force's sign"),
+    # mechanical losses, the same in both machines (docs/hewl.md, "Braking, traction,
+    # losses, fair comparison"); mech_losses = 0 is the lossless variant of the paper
+    "mech_losses": Param(1.0, "", "design", "1: gearbox/axle and pump-drive efficiencies and "
+                                            "the fuel cut of a driven engine, in both "
+                                            "machines; 0: lossless drives, no fuel cut",
+                         (-0.5, 1.5), (0.0, 1.0)),
+    "eta_gb": Param(0.92, "", "notes §5.4", "gearbox and axle efficiency (both machines)",
+                    (0.5, 1.0 + 1e-12)),
+    "gb.w_eps": Param(0.1, "rad/s", "design", "wheel-speed scale of the hybrid's axle loss "
+                                              "sign"),
+    "eta_pd_el": Param(0.90, "", "design", "hybrid: electric pump drive (motor and inverter, "
+                                           "a 90 kW-class machine at part load, notes §5.5)",
+                       (0.5, 1.0 + 1e-12)),
+    "eta_pd_mech": Param(0.97, "", "design", "conventional: pump drive gear (power take-off, "
+                                             "two spur stages at 0.985)", (0.5, 1.0 + 1e-12)),
+    # traction (notes §5.6): peak tyre-ground friction on earth and gravel
+    "tyre.mu_peak": Param(0.65, "", "notes §5.6", "peak longitudinal friction coefficient, "
+                                                  "earth and gravel (0.6-0.8)", (0.05, 1.5)),
     # electric loss model (notes §5.5; hewl.plant.apply_loss_model, docs/conventional.md)
     "loss_model": Param(0.0, "", "notes §5.5", "1: realistic machine, inverter and DC/DC "
                                                 "losses; 0: Table I's machines, lossless DC/DC",

@@ -29,7 +29,7 @@ from .pmsm import pmsm
 from .storage import storage
 from .transmission import transmission
 
-__all__ = ["plant_graph", "planetary_graph", "plant_model", "apply_loss_model", "OUTPUTS",
+__all__ = ["plant_graph", "planetary_graph", "plant_model", "apply_loss_model", "plant_values", "OUTPUTS",
            "STIFF_ELEMENTS", "KINDS"]
 
 #: the model variants of :func:`plant_model`
@@ -104,8 +104,10 @@ def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False) -> 
 
     ``planetary`` is the planetary gear set's graph with ports ``ice`` (carrier),
     ``em2`` (sun, through EM2's shaft), ``em1`` (gear m, through EM1's shaft) and ``ring``.
-    Inputs of the result: the ICE torque ``T_ice`` (N m), the pumps' current ``I_pp`` (A) and
-    the load force ``F_l`` (N). Time-varying parameters: the inverters' modulations
+    Inputs of the result: the ICE torque ``T_ice`` (N m), the pumps' current ``I_pp`` (A),
+    the load force ``F_l`` (N), the service brake's force ``F_b`` (N, on the vehicle mass,
+    opposing forward motion like ``F_l``, as the conventional loader's) and the gearbox and axle loss torque ``T_gl``
+    (N m, on the wheels' shaft: ``(1 − η_gb)|T_w|``, set by the control). Time-varying parameters: the inverters' modulations
     ``em2.m_d``, ``em2.m_q``, ``em1.m_d``, ``em1.m_q``, the DC/DC gain ``st.g_L``, the gear
     ratio ``tr.R_q`` and the vehicle mass ``tr.M_v``: the controllers and the cycle drive them.
     ``losses=True``: also the DC/DC converter's loss conductance ``st.G_L``
@@ -126,6 +128,12 @@ def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False) -> 
           pog.Port("ice_port"))
     g.connect("ice", "ice_port")
     g.join("ice_port", "pg.ice")
+    # the same service brake and gearbox/axle loss as the conventional loader's
+    # (hewl.conventional): effort sources the control drives, so their work is booked
+    g.add(pog.EffortSource("brake", input="F_b", description="service brake"),
+          pog.EffortSource("gb_loss", input="T_gl", description="gearbox and axle losses"))
+    g.connect("tr.Mv", "brake")
+    g.connect("tr.Jw", "gb_loss")
     for name, expr in OUTPUTS.items():
         g.output(name, expr)
     return g
@@ -144,8 +152,7 @@ def plant_model(kind: str = "elastic", values: dict[str, float] | None = None):
     if kind not in KINDS:
         raise pog.ModelError(f"unknown model variant {kind!r}", where="--model",
                              hint="use " + " or ".join(KINDS))
-    vals = defaults()
-    vals.update(values or {})
+    vals = plant_values({**defaults(), **(values or {})})
     losses = bool(vals.get("loss_model", 0.0))
     if losses:
         vals = apply_loss_model(vals)
@@ -162,6 +169,17 @@ def plant_model(kind: str = "elastic", values: dict[str, float] | None = None):
     keep = ["pg.w_c", "pg.w_r"]
     reduced = reduce_rigid(full, elements, keep=keep, name=f"hewl_{kind}")
     return _with_ring_torque(reduced)
+
+
+def plant_values(values: Mapping[str, float]) -> dict[str, float]:
+    """``values`` with the plant's own parameters derived from the model's: the carrier
+    carries the engine's crankshaft and flywheel, ``pg.J_c + ice.J_e`` (kg m²; the same
+    engine as the conventional loader's; Table I's ``J_c`` is the carrier alone, notes
+    §5.1). A compiled plant's parameter overrides must come from here too."""
+    out = dict(values)
+    if "pg.J_c" in out:
+        out["pg.J_c"] = out["pg.J_c"] + out.get("ice.J_e", 0.0)
+    return out
 
 
 def loss_coefficients(values: Mapping[str, float]) -> dict[str, float]:

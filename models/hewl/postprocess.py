@@ -23,6 +23,7 @@ from pog.io import content_hash, provenance
 
 from .cycle import Cycle
 from .engine import RPM, EngineMaps
+from .feasibility import feasibility
 from .strategy import MODES, Strategy
 
 __all__ = ["COLUMNS", "V_DC_NOMINAL", "STEADY_AFTER_S", "result_columns", "run_summary",
@@ -32,7 +33,8 @@ __all__ = ["COLUMNS", "V_DC_NOMINAL", "STEADY_AFTER_S", "result_columns", "run_s
 #: columns of results.csv, in order (SI units; mode as OPT/REQ/MAX/MIN, fuel_rate in g/s)
 COLUMNS = ("t", "v_des", "v", "gear", "M_v", "F_l", "P_pp", "w_ice_des", "w_ice", "T_ice_des",
            "T_ice", "w_em1_des", "w_em1", "T_em1_des", "T_em1", "w_em2", "T_em2_des", "T_em2",
-           "w_r", "T_r", "V_s", "V_dc", "mode", "fuel_rate")
+           "w_r", "T_r", "V_s", "V_dc", "mode", "fuel_rate", "F_b", "T_gl", "w_w",
+           "F_tyre")
 #: the DC bus's nominal voltage (V; the paper's ``V_dc_ref``), from which the summary's
 #: ``V_dc`` deviation is measured
 V_DC_NOMINAL = 750.0
@@ -58,7 +60,10 @@ def result_columns(res: pog.Result, cyc: Cycle, values: Mapping[str, float],
         "T_em1_des": res["T_em1_des"], "T_em1": Kq1 * res["em1.I_q"],
         "w_em2": res["w_em2"], "T_em2_des": res["T_em2_des"], "T_em2": Kq2 * res["em2.I_q"],
         "w_r": res["w_r"], "T_r": res["T_r"], "V_s": res["st.V_s"], "V_dc": res["st.V_dc"],
-        "mode": mode_idx,
+        "mode": mode_idx, "F_b": res["F_brake"], "T_gl": res["T_gb_loss"], "w_w": res["tr.w_w"],
+        # the tyre's force: its spring and damper, K_v ∥ d_v, on the slip R_r w_w − v
+        "F_tyre": res["tr.F_v"] + values["tr.d_v"] * (values["tr.R_r"] * res["tr.w_w"] -
+                                                     res["tr.v"]),
     }
     cols["fuel_rate"] = eng.fuel_rate_v(cols["w_ice"], cols["T_ice"])
     return cols
@@ -87,7 +92,7 @@ def _steady(t: np.ndarray, mode: np.ndarray) -> np.ndarray:
 
 def run_summary(c: Mapping[str, np.ndarray], res: pog.Result, cyc: Cycle,
                 strategy: Strategy, plant: pog.Model, kind: str,
-                wall: float) -> dict[str, Any]:
+                wall: float, values: Mapping[str, float] | None = None) -> dict[str, Any]:
     """The figures of ``summary.json`` from the columns ``c`` of the run ``res`` of the
     ``kind`` plant ``plant`` on ``cyc`` (module docstring); ``wall`` is the run's wall
     time (s)."""
@@ -121,6 +126,7 @@ def run_summary(c: Mapping[str, np.ndarray], res: pog.Result, cyc: Cycle,
         if steady.any() else None,
         "Q_req": {"w_rpm": strategy.Q_req()[0].w / RPM, "T_Nm": strategy.Q_req()[0].T},
         "wall_time_s": wall,
+        "feasibility": feasibility(c, values) if values is not None else None,
         "states": [plant.symbols.get(s, s.name) for s in plant.states],
     }
 
@@ -134,15 +140,21 @@ def vehicle_balance(eb: pog.EnergyBalance, fuel_J: float) -> dict[str, float]:
     shaft = float(eb.supplied.get("ice", 0.0))
     pumps = -float(eb.supplied.get("st.pumps", 0.0))
     load = -float(eb.supplied.get("tr.load", 0.0))
+    # the service brake's and the gearbox/axle loss's work (effort sources the control
+    # drives: dissipation outside the graph's own elements)
+    brake = -float(eb.supplied.get("brake", 0.0))
+    axle = -float(eb.supplied.get("gb_loss", 0.0))
     stored = float(sum(eb.stored_change.values()))
     dissipated = float(sum(eb.dissipated.values()))
     exchanged = float(sum(eb.exchanged.values()))
     events = float(sum(eb.at_events.values()))
     engine_losses = fuel_J - shaft
-    out = engine_losses + stored + dissipated + pumps + load - exchanged - events
+    out = (engine_losses + stored + dissipated + pumps + load + brake + axle - exchanged
+           - events)
     return {"fuel_J": fuel_J, "engine_shaft_J": shaft, "engine_losses_J": engine_losses,
             "stored_change_J": stored, "dissipated_J": dissipated, "pumps_J": pumps,
-            "load_J": load, "exchanged_J": exchanged, "at_events_J": events,
+            "load_J": load, "brake_J": brake, "gearbox_loss_J": axle,
+            "exchanged_J": exchanged, "at_events_J": events,
             "closure_J": fuel_J - out,
             "relative_error": (fuel_J - out) / fuel_J if fuel_J else float(eb.relative_error),
             "plant_relative_error": float(eb.relative_error)}

@@ -66,7 +66,7 @@ def parse_overrides(pairs: list[str] | None) -> dict[str, float]:
 
 
 #: the supercapacitor voltage set points of rule (7), in the order they must increase
-SET_POINTS = ("V_s_min", "V_s_low", "V_s_ref", "V_s_up")
+SET_POINTS = ("V_s_min", "V_s_low", "V_s_ref", "V_s_up", "V_s_full", "st.V_max")
 
 
 def check_set_points(values: Mapping[str, float]) -> None:
@@ -88,7 +88,7 @@ def strategy_from(values: Mapping[str, float], *, exact: bool = False) -> Strate
     :func:`check_set_points`)."""
     check_set_points(values)
     return Strategy(V_min=values["V_s_min"], V_low=values["V_s_low"], V_ref=values["V_s_ref"],
-                    V_up=values["V_s_up"], Delta_T=values["Delta_T"], C_s=values["st.C_s"],
+                    V_up=values["V_s_up"], V_full=values["V_s_full"], Delta_T=values["Delta_T"], C_s=values["st.C_s"],
                     w_opt=values["w_opt"], w_min=values["w_min"], k1=values["k1"],
                     k2=values["k2"], exact=exact)
 
@@ -143,7 +143,7 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     wall3 = time.perf_counter()
     wall = wall3 - wall0
     columns = result_columns(res, cyc, values, strategy.engine)
-    summary = run_summary(columns, res, cyc, strategy, plant, kind, wall)
+    summary = run_summary(columns, res, cyc, strategy, plant, kind, wall, values)
     # where the wall time goes (s): model building, compiling (or the cache hit),
     # integrating, post-processing into the columns and the summary
     summary["timing_s"] = {"model": wall1 - wall0, "compile": wall2 - wall1,
@@ -163,7 +163,7 @@ def _partial_run(exc: pog.SimulationInterruptedError, cyc: Cycle, values: dict[s
     columns = result_columns(res, cyc, values, strategy.engine)
     try:
         summary = run_summary(columns, res, cyc, strategy, plant, kind,
-                              float(res.stats.get("wall_time", float("nan"))))
+                              float(res.stats.get("wall_time", float("nan"))), values)
     except Exception:  # noqa: BLE001 - the columns are kept even if a figure needs the end
         summary = {"cycle": cyc.name, "model": kind}
     where = f"t = {exc.time if exc.time is not None else 0.0:.2f} s of {cyc.duration:.2f} s"
@@ -225,6 +225,9 @@ def summary_table(summary: Mapping[str, Any]) -> str:
         f"  energy balance       {s['energy_balance_error']:10.2e} (relative closure)",
         f"  wall time            {s['wall_time_s']:10.2f} s" + _timing(s),
     ]
+    if s.get("feasibility"):
+        from .feasibility import feasibility_lines
+        lines[-2:-2] = feasibility_lines(s["feasibility"])
     if s.get("ice_path_rms_deviation") is not None:
         lines.insert(5, f"  ICE off the path     {s['ice_path_rms_deviation']:10.3f} N m rms "
                         "at steady state")

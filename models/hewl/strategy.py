@@ -5,7 +5,11 @@ Rule (7) is a latched state machine on the supercapacitor voltage ``V_s`` (notes
 * ``OPT`` while ``V_s,low < V_s < V_s,up``: the ICE at ``Q_opt``;
 * ``V_s ≤ V_s,low`` enters ``REQ`` (``Q_req``, computed once on entry), ``V_s ≤ V_s,min``
   enters ``MAX`` (``Q_max``; it has priority over ``REQ``), ``V_s ≥ V_s,up`` enters ``MIN``
-  (``Q_min``); each is held until ``V_s`` comes back to ``V_s,ref``, then ``OPT``.
+  (``Q_min``); each is held until ``V_s`` comes back to ``V_s,ref``, then ``OPT``;
+* ``V_s ≥ V_s,full`` (from ``OPT`` or ``MIN``) enters ``FULL``, the store full: the ICE
+  glides to the path's zero-power end ``Q_full`` (``T_path(w) = 0``, 907 rpm), so that it
+  stops charging, and the pumps live on the store until ``V_s`` is back at ``V_s,ref``.
+  Not in the paper, whose rule (7) lets ``Q_min`` charge without bound (``docs/hewl.md``).
 
 ``Q_req`` by the paper's steps 1–4: the extra power ``Δ_P = ½ C_s (V_ref² − V_low²) / Δ_T``
 recharges the supercapacitor in ``Δ_T``; ``P_req = P_opt + Δ_P``; its speed by the paper's
@@ -23,7 +27,7 @@ from .engine import RPM, EngineMaps
 
 __all__ = ["MODES", "OperatingPoint", "Strategy", "RuleSeven"]
 
-MODES = ("OPT", "REQ", "MAX", "MIN")
+MODES = ("OPT", "REQ", "MAX", "MIN", "FULL")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,6 +51,8 @@ class Strategy:
     V_low: float = 670.0
     V_ref: float = 700.0
     V_up: float = 730.0
+    #: the store is full: charging stops (mode ``FULL``)
+    V_full: float = 740.0
     Delta_T: float = 30.0
     C_s: float = 50.0
     w_opt: float = 1306 * RPM
@@ -59,9 +65,10 @@ class Strategy:
     engine: EngineMaps = dataclasses.field(default_factory=EngineMaps)
 
     def __post_init__(self):
-        if not (self.V_min < self.V_low < self.V_ref < self.V_up):
-            raise ValueError("thresholds must satisfy V_min < V_low < V_ref < V_up, got "
-                             f"{self.V_min}, {self.V_low}, {self.V_ref}, {self.V_up}")
+        if not (self.V_min < self.V_low < self.V_ref < self.V_up < self.V_full):
+            raise ValueError("thresholds must satisfy V_min < V_low < V_ref < V_up < V_full, "
+                             f"got {self.V_min}, {self.V_low}, {self.V_ref}, {self.V_up}, "
+                             f"{self.V_full}")
         if self.Delta_T <= 0:
             raise ValueError(f"Delta_T must be positive, got {self.Delta_T}")
 
@@ -83,6 +90,15 @@ class Strategy:
         return self.point(w)
 
     @property
+    def Q_full(self) -> OperatingPoint:
+        """The path's low end, where eq. (6) gives no torque: ``a0 + a1 w + a2 w² = 0``
+        (95.0 rad/s, 907 rpm), the engine unloaded at a speed it can hold."""
+        e = self.engine
+        disc = (e.a1**2 - 4 * e.a2 * e.a0) ** 0.5
+        w = min((-e.a1 + disc) / (2 * e.a2), (-e.a1 - disc) / (2 * e.a2))
+        return OperatingPoint(float(w), 0.0)
+
+    @property
     def Delta_P(self) -> float:
         """Step 1: the extra power ``½ C_s (V_ref² − V_low²) / Δ_T`` (W) that recharges the
         supercapacitor from ``V_low`` to ``V_ref`` in ``Δ_T``."""
@@ -99,9 +115,10 @@ class Strategy:
     def initial_mode(self, V_s0: float) -> str:
         """The mode rule (7) is in at the start, from ``OPT`` and the initial voltage
         ``V_s0`` (V): ``MAX`` at or below ``V_min``, ``REQ`` at or below ``V_low``, ``MIN``
-        at or above ``V_up``, else ``OPT`` (a run that starts outside the ``OPT`` band
+        at or above ``V_up``, ``FULL`` at or above ``V_full``, else ``OPT`` (a run that starts outside the ``OPT`` band
         crosses no threshold, so the latch must start in the mode the voltage asks for)."""
-        return RuleSeven(self).next_mode("OPT", float(V_s0))
+        rule = RuleSeven(self)
+        return rule.next_mode(rule.next_mode("OPT", float(V_s0)), float(V_s0))
 
     def point_of(self, mode: str) -> OperatingPoint:
         """The operating point a mode asks for."""
@@ -113,13 +130,15 @@ class Strategy:
                               f"{self.Delta_P / 1e3:.1f} kW) lies outside [Q_min, Q_max]: "
                               f"clamped to the path's end, {q.w / RPM:.0f} rpm", stacklevel=2)
             return q
-        return {"OPT": self.Q_opt, "MAX": self.Q_max, "MIN": self.Q_min}[mode]
+        return {"OPT": self.Q_opt, "MAX": self.Q_max, "MIN": self.Q_min,
+                "FULL": self.Q_full}[mode]
 
 
 class RuleSeven:
     """Rule (7) as a latched state machine; :meth:`update` gives the mode after a sample of
     ``V_s`` (V). The transitions are the events a simulation locates: the thresholds
-    ``V_low``, ``V_min``, ``V_up`` from ``OPT``, and ``V_ref`` back to ``OPT``."""
+    ``V_low``, ``V_min``, ``V_up`` from ``OPT``, ``V_full`` from ``OPT`` and ``MIN``, and
+    ``V_ref`` back to ``OPT``."""
 
     def __init__(self, strategy: Strategy, mode: str = "OPT"):
         if mode not in MODES:
@@ -132,6 +151,8 @@ class RuleSeven:
         s = self.s
         if V_s <= s.V_min and mode in ("OPT", "REQ"):
             return "MAX"                       # MAX has priority over REQ
+        if V_s >= s.V_full and mode in ("OPT", "MIN"):
+            return "FULL"                      # the store is full: stop charging
         if mode == "OPT":
             if V_s <= s.V_low:
                 return "REQ"
@@ -140,7 +161,7 @@ class RuleSeven:
             return "OPT"
         if mode in ("REQ", "MAX") and V_s >= s.V_ref:
             return "OPT"
-        if mode == "MIN" and V_s <= s.V_ref:
+        if mode in ("MIN", "FULL") and V_s <= s.V_ref:
             return "OPT"
         return mode
 

@@ -37,7 +37,7 @@ from pog.io import atomic_write
 from .control import closed_loop, runtime_parameters
 from .cycle import load_cycle
 from .params import check_value, defaults
-from .plant import KINDS, plant_model
+from .plant import KINDS, plant_model, plant_values
 from .postprocess import result_columns, run_summary
 from .simulation import DT_OUT, initial_state, strategy_from
 
@@ -120,7 +120,8 @@ def run_case(values: Mapping[str, float], *, cycle: str = "paper", kind: str = "
     entry = _entry(cycle, kind, values, exact_qreq, cache_dir)
     strategy = strategy_from(values, exact=exact_qreq)
     cm = entry.compiled
-    over = {k: values[k] for k in entry.plant_names}
+    pv = plant_values(values)
+    over = {k: pv[k] for k in entry.plant_names}
     with warnings.catch_warnings():
         # a clamped Q_req is part of the design space being swept, not news per case
         warnings.simplefilter("ignore", UserWarning)
