@@ -143,7 +143,11 @@ def test_rule_7_has_the_papers_transitions(tex):
              (q["req"], q["max"], r"\le", v["min"]), (q["opt"], q["min"], r"\ge", v["up"]),
              (q["req"], q["opt"], r"\ge", v["ref"]), (q["max"], q["opt"], r"\ge", v["ref"]),
              (q["min"], q["opt"], r"\le", v["ref"])}
-    assert got == paper
+    # and the full store's state (not the paper's: rule (7) alone charges without bound)
+    full, v_full = "Q_{full}", "V_{s_{full}}"
+    store_full = {(q["opt"], full, r"\ge", v_full), (q["min"], full, r"\ge", v_full),
+                  (full, q["opt"], r"\le", v["ref"])}
+    assert got == paper | store_full
     # Q_max has priority over Q_req when V_s falls through both thresholds at once
     assert rhs.index(r"Q_{max} & \text{if } Q = Q_{opt}") < rhs.index(
         r"Q_{req} & \text{if } Q = Q_{opt}")

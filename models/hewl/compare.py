@@ -80,6 +80,13 @@ def machine_metrics(c: Mapping[str, np.ndarray], fuel_g: float,
     pump_J = float(trapezoid(c.get("P_pp_delivered", c["P_pp"]), t))
     short = 100 * (asked_J - pump_J) / asked_J if asked_J > 0 else 0.0
     Tp = eng.path_torque(c["w_ice"])
+    err = np.abs(c["v"] - c["v_des"])
+    # where the wheels spin, and a second after (the machine comes back to the profile)
+    spin = np.asarray(c.get("wheel_spin", np.zeros_like(t)), dtype=float) > 0.5
+    spin_s = float(np.sum(np.gradient(t)[spin])) if len(t) > 1 else 0.0
+    if spin.any():
+        n = max(1, int(round(1.0 / max(float(np.median(np.diff(t))), 1e-9))))
+        spin = np.convolve(spin.astype(float), np.ones(n + 1), mode="full")[:len(t)] > 0
     on_path = np.abs(c["T_ice"] - Tp) <= 0.02 * np.abs(Tp)
     return {"fuel_g": fuel_g, "fuel_L": fuel_g / eng.fuel_density_g_per_L,
             "g_per_kWh_wheel": fuel_g / (wheel_J / 3.6e6) if wheel_J > 0 else None,
@@ -90,9 +97,11 @@ def machine_metrics(c: Mapping[str, np.ndarray], fuel_g: float,
             "speed_rms_error": float(np.sqrt(np.mean((c["v"] - c["v_des"]) ** 2))),
             "speed_max_error": float(np.max(np.abs(c["v"] - c["v_des"]))),
             "w_ice_min": float(np.min(c["w_ice"])), "pump_shortfall_pct": short,
-            # the cycle is followed: speed within SPEED_TOLERANCE, the engine never
-            # stalled, the pump work delivered
-            "follows_cycle": bool(np.max(np.abs(c["v"] - c["v_des"])) <= SPEED_TOLERANCE
+            "wheel_spin_s": spin_s,
+            # the cycle is followed: speed within SPEED_TOLERANCE (except where the wheels
+            # spin: the ground, not the machine, limits there, the same for both), the
+            # engine never stalled, the pump work delivered
+            "follows_cycle": bool(np.max(err[~spin], initial=0.0) <= SPEED_TOLERANCE
                                   and np.min(c["w_ice"]) >= 0.5 * eng.idle_rpm * RPM
                                   and short <= PUMP_TOLERANCE_PCT)}
 
@@ -157,10 +166,13 @@ def repeated_hybrid(cyc: Cycle, *, n: int = REPEATS, kind: str = "elastic",
 
 
 def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None = None,
-                  kind: str = "elastic", losses: bool = True, repeated: bool = True
-                  ) -> tuple[dict[str, Any], Any, Any]:
+                  kind: str = "elastic", losses: bool = True, repeated: bool = True,
+                  fair: bool = True) -> tuple[dict[str, Any], Any, Any]:
     """Both machines on one cycle: the comparison entry and the two runs (the hybrid's run
-    is the one with ``overrides``' own ``loss_model``, default off)."""
+    is the one with ``overrides``' own ``loss_model``, default off). ``fair``: also the
+    like-for-like comparison (:mod:`hewl.fair`): the charge-sustaining hybrid
+    (``charge_sustaining``), the conventional machine's work-speed band
+    (``work_speed_band``) and the savings over it (``savings_fair``)."""
     cyc = cycle if isinstance(cycle, Cycle) else _cycle_for(cycle)
     hyb = simulate_hewl(cyc, kind=kind, overrides=overrides)
     conv = simulate_conventional(cyc, overrides=overrides)
@@ -176,6 +188,8 @@ def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None =
         rep = repeated_hybrid(cyc, kind=kind, overrides=overrides, eng=eng)
         hm["repeated"] = rep
         entry["savings_repeated_pct"] = _savings(cm["fuel_g"], rep["fuel_g"])
+    if fair:
+        _fair(entry, cyc, kind, overrides, cm["fuel_g"])
     if losses and not (overrides or {}).get("loss_model"):
         lossy = simulate_hewl(cyc, kind=kind, overrides={**(overrides or {}), "loss_model": 1.0})
         lm = _hybrid_metrics(lossy, eng)
@@ -190,8 +204,22 @@ def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None =
     return entry, hyb, conv
 
 
+def _fair(entry: dict[str, Any], cyc: Cycle, kind: str,
+          overrides: Mapping[str, float] | None, conv_g: float) -> None:
+    """The like-for-like entries of a cycle (:func:`compare_cycle`, ``fair``)."""
+    from .fair import charge_sustaining, savings_range, work_speed_band
+
+    cs = charge_sustaining(cyc, kind=kind, overrides=overrides)
+    band = work_speed_band(cyc, overrides=overrides)
+    entry["charge_sustaining"] = cs
+    entry["work_speed_band"] = band
+    conv = {"1800": conv_g} if "1800" not in band else {}
+    conv.update({k: b["fuel_g"] for k, b in band.items()})
+    entry["savings_fair"] = savings_range(cs["fuel_g"], conv)
+
+
 def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, float] | None = None,
-            losses: bool = True, repeated: bool = True
+            losses: bool = True, repeated: bool = True, fair: bool = True
             ) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
     """``{"cycles": {name: entry}}`` and the runs by cycle name."""
     from .postprocess import default_solver, hewl_provenance
@@ -201,7 +229,7 @@ def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, f
     runs = {}
     for name in cycles:
         entry, hyb, conv = compare_cycle(name, overrides=overrides, losses=losses,
-                                         repeated=repeated)
+                                         repeated=repeated, fair=fair)
         key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
         out["cycles"][key] = entry
         runs[key] = (hyb, conv)
@@ -422,6 +450,22 @@ def write_sensitivity(rows: list[Mapping[str, Any]], out: str | os.PathLike, *,
     return files
 
 
+def _fair_md(cyc: str, e: Mapping[str, Any]) -> str:
+    """The like-for-like note of a cycle (:func:`_fair`)."""
+    cs, band, sv = e["charge_sustaining"], e["work_speed_band"], e["savings_fair"]
+    slope = ("—" if cs["slope_g_per_MJ"] is None else
+             f"{cs['slope_g_per_MJ']:.1f} g/MJ measured (fuel at the default start corrected "
+             f"by it: {cs['fuel_slope_corrected_g']:.1f} g)")
+    convs = ", ".join(f"{k} rpm: {b['fuel_g']:.1f} g" for k, b in band.items())
+    return (f"- **{cyc}**, like for like: the hybrid charge-sustaining from V_s0 = "
+            f"{cs['V_s0']:.1f} V (ends at {cs['V_s_end']:.1f} V, "
+            f"{'within' if cs['converged'] else 'NOT within'} {cs['tolerance_V']:g} V, "
+            f"{len(cs['runs'])} runs) burns {cs['fuel_g']:.1f} g; fuel per stored energy "
+            f"{slope}, against {cs['assumed_g_per_MJ']:.1f} g/MJ assumed by the correction. "
+            f"Conventional at the operator's work speed {convs}: saving "
+            f"**{sv['low']:.1f} … {sv['high']:.1f} %**.")
+
+
 def table_md(result: Mapping[str, Any]) -> str:
     """The comparison as a Markdown table."""
     rows = ["| cycle | machine | fuel [g] | fuel [L] | g/kWh wheel | g/kWh pump | "
@@ -463,6 +507,8 @@ def table_md(result: Mapping[str, Any]) -> str:
                          f"{pr['charge_correction_g']:+.1f} g per cycle (V_s ends at "
                          f"{pr['V_s_end']:.1f} V), charge-sustaining {pr['fuel_g']:.1f} g: "
                          f"savings {e['savings_repeated_pct']:.1f} %.")
+        if "savings_fair" in e:
+            notes.append(_fair_md(cyc, e))
         if "hybrid_losses" in e:
             hl = e["hybrid_losses"]
             notes.append(f"- **{cyc}**, with the electric loss model: savings "

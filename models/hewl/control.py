@@ -35,6 +35,7 @@ from .cycle import Cycle
 from .engine import RPM
 from .plant import loss_coefficients
 from .strategy import MODES, Strategy
+from .transmission import drive_tyre
 
 __all__ = ["closed_loop", "runtime_parameters", "rule_seven", "ice_speed_pi", "em2_torque_pi",
            "em1_speed_reference", "em1_speed_pi", "add_cycle_signals", "gear_ratio_table",
@@ -281,10 +282,13 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
                  Expression("G_L", {"g": "g_L", "R": "R_L"}, "R*g**2"))
         loop.drive("st.G_L", "G_L")
 
-    # load: digging force plus rolling resistance, whose sign follows the speed
+    # load: digging force plus rolling resistance, whose sign follows the speed; the pile
+    # only resists penetration (F_dig acts while moving into it: a loader whose wheels
+    # spin stalls in the pile, it is not pushed back out)
     loop.add(Expression("F_l", {"Fd": "F_dig", "M": "M_v", "vv": "tr.v", "k": "C_rr_g",
-                                "eps": "v_eps"}, "Fd + k*M*tanh(vv/eps)"))
+                                "eps": "v_eps"}, "Fd*max(tanh(vv/eps), 0) + k*M*tanh(vv/eps)"))
     loop.drive("tr.F_l", "F_l")
+    drive_tyre(loop, v)
     return loop
 
 
@@ -316,6 +320,8 @@ def runtime_parameters(values: Mapping[str, float],
                 "dV_regen.value": values["brk.dV_regen"],
                 "P_regen.value": values["brk.P_regen"],
                 "gb_w_eps.value": values["gb.w_eps"]})
+    if values.get("tyre_slip", 1.0):
+        out["tyre_v0.value"] = values["tyre.v_0"]
     out["I_dc.K_P"] = values["st.C_dc"] * values["w_dc"]
     if values.get("loss_model", 0.0):
         out["R_L.value"] = loss_coefficients(values)["R_L"]

@@ -80,7 +80,8 @@ from .control import GRAVITY, add_cycle_signals, ice_torque_floor, mechanical_co
 from .cycle import Cycle, load_cycle
 from .engine import RPM, EngineMaps
 from .params import defaults
-from .transmission import transmission
+from .postprocess import wheel_columns
+from .transmission import drive_tyre, transmission
 
 __all__ = ["TC_SR", "TC_TR", "TC_K", "converter_tables", "converter_torques",
            "conventional_graph", "conventional_model", "conventional_loop",
@@ -118,7 +119,7 @@ def converter_torques(w_p, w_t) -> tuple[np.ndarray, np.ndarray]:
     return Tp, np.interp(sr, SR, TR) * Tp
 
 
-def conventional_graph() -> pog.Graph:
+def conventional_graph(tyre: str = "linear") -> pog.Graph:
     """The conventional loader's graph (module docstring). States ``w_e`` (engine),
     ``w_tu`` (turbine), ``w_tb`` (gearbox input) and the transmission's ``tr.T_t, tr.w_t,
     tr.T_w, tr.w_w, tr.F_v, tr.v``; inputs ``T_ice, T_pp, T_p, T_t, T_cla, T_clb, T_gl,
@@ -147,7 +148,7 @@ def conventional_graph() -> pog.Graph:
     g.connect("cl_b", "Jtb")
     g.connect("Jtb", "gb_loss")
     g.connect("Jtb", "turbine")
-    g.include(transmission(), "tr")
+    g.include(transmission(tyre=tyre), "tr")
     g.join("turbine", "tr.ring")
     g.add(pog.EffortSource("brake", input="F_b", description="service brake"))
     g.connect("tr.Mv", "brake")
@@ -159,7 +160,9 @@ def conventional_model(values: Mapping[str, float] | None = None) -> pog.Model:
     :func:`hewl.params.defaults`)."""
     vals = defaults()
     vals.update(values or {})
-    g = conventional_graph()
+    from .plant import tyre_of
+
+    g = conventional_graph(tyre_of(vals))
     vals["cv.J_e"] = vals["ice.J_e"] + vals["cv.J_imp"]
     names = {"J_e": "cv.J_e", "J_tu": "cv.J_tu", "J_tb": "cv.J_tb"}
     for name, p in g.parameters.items():
@@ -251,11 +254,13 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
                 u_min_signal="T_ice_min", u_max_signal="T_ice_max"))
     loop.drive("T_ice", "governor")
 
-    # load: digging force plus rolling resistance (as in the hybrid)
+    # load: digging force (resisting penetration only) plus rolling resistance (as in
+    # the hybrid)
     loop.add(Constant("C_rr_g", v["C_rr"] * GRAVITY), Constant("v_eps", v["v_eps"]),
              Expression("F_l", {"Fd": "F_dig", "M": "M_v", "vv": "tr.v", "k": "C_rr_g",
-                                "eps": "v_eps"}, "Fd + k*M*tanh(vv/eps)"))
+                                "eps": "v_eps"}, "Fd*max(tanh(vv/eps), 0) + k*M*tanh(vv/eps)"))
     loop.drive("tr.F_l", "F_l")
+    drive_tyre(loop, v)
     return loop
 
 
@@ -306,6 +311,8 @@ def simulate_conventional(cycle: str | Cycle = "realistic", *,
             "F_b": res["F_brake"], "driver": res["driver"],
             "P_pp_delivered": res["T_pumps"] * res["w_e"] * res["eta_pd"]}
     cols["fuel_rate"] = eng.fuel_rate_v(cols["w_ice"], cols["T_ice"])
+    cols["w_w"] = res["tr.w_w"]
+    cols.update(wheel_columns(values, cols["w_w"], cols["v"], "tr.F_v" not in res))
     cols["P_wheel"] = cols["F_l"] * cols["v"]  # power into the load (W)
     fuel_g = float(trapezoid(cols["fuel_rate"], t))
     pump_asked = float(trapezoid(cols["P_pp"], t))

@@ -39,7 +39,8 @@ TITLES = {
 CONTROL_NAMES = {
     "mode": "Q", "st.V_s": "V_{s}", "OPT": "Q_{opt}", "REQ": "Q_{req}", "MAX": "Q_{max}",
     "MIN": "Q_{min}", "V_min": "V_{s_{min}}", "V_low": "V_{s_{low}}", "V_ref": "V_{s_{ref}}",
-    "V_up": "V_{s_{up}}",
+    "V_up": "V_{s_{up}}", "FULL": "Q_{full}", "V_full": "V_{s_{full}}",
+    "T_ice_min": "-T_{f}(\\omega_{ice})",
     "ice_pi": "T_{ice}", "w_ice_des": "\\omega_{ice_{des}}", "w_ice": "\\omega_{ice}",
     "ice_pi.K_P": "K_{P_{ice}}", "ice_pi.K_I": "K_{I_{ice}}",
     "T_ice_max": "T_{ice_{max}}(\\omega_{ice})",

@@ -13,9 +13,9 @@ least margin (bound − value, in the channel's unit; negative: violated).
 
 Besides: the speed the machine did not follow (time with ``|v − v_des| > 0.1 m/s``), the
 pump work it did not deliver (J), the service brake's work ``∫ F_b v dt`` (J) and time,
-and the wheels' slip ``s = (R_r w_w − v)/max(|R_r w_w|, |v|, 0.1 m/s)``: its peak, and the
-time the tyre force asks for more than ``μ_peak`` of the normal load ``M_v g``
-(``tyre.mu_peak``, earth and gravel).
+and, with the tyres' slip curve (:mod:`hewl.transmission`), the wheels' slip ``s``: its
+peak, and the time it lies beyond the curve's peak (the wheels spin); the friction used,
+``|F_tyre|/(M_v g)``, at most.
 """
 
 from __future__ import annotations
@@ -149,15 +149,19 @@ def feasibility(c: Mapping[str, np.ndarray], values: Mapping[str, float],
         Fb = np.asarray(c["F_b"], dtype=float)
         out["brake_J"] = float(np.sum(Fb * np.asarray(c["v"]) * dt))
         out["brake_s"] = float(dt[np.abs(Fb) > 1.0].sum())
-    if "w_w" in c and "tr.R_r" in values:
-        u = values["tr.R_r"] * np.asarray(c["w_w"], dtype=float)
-        v = np.asarray(c["v"], dtype=float)
-        slip = (u - v) / np.maximum(np.maximum(np.abs(u), np.abs(v)), 0.1)
+    if "w_w" in c and "tr.mu_B" in values and values.get("tyre_slip", 1.0):
+        from .transmission import peak_slip, slip_ratio
+
+        slip = slip_ratio(values, c["w_w"], c["v"])
         out["slip_peak"] = float(np.max(np.abs(slip)))
-        if "F_tyre" in c and "tyre.mu_peak" in values:
-            mu = np.abs(np.asarray(c["F_tyre"])) / (np.asarray(c["M_v"]) * GRAVITY)
-            out["mu_used_peak"] = float(np.max(mu))
-            out["wheel_slip_s"] = float(dt[mu > values["tyre.mu_peak"]].sum())
+        out["slip_at_mu_peak"] = peak_slip(values)
+        # beyond the curve's peak the wheels spin (or lock): more slip gives less force
+        out["wheel_slip_s"] = float(dt[np.abs(slip) > out["slip_at_mu_peak"]].sum())
+    if "F_tyre" in c and "M_v" in c:
+        mu = np.abs(np.asarray(c["F_tyre"])) / (np.asarray(c["M_v"]) * GRAVITY)
+        out["mu_used_peak"] = float(np.max(mu))
+        if "tr.mu_D" in values:
+            out["mu_available"] = float(values["tr.mu_D"])
     return out
 
 
@@ -174,7 +178,10 @@ def feasibility_lines(f: Mapping[str, Any]) -> list[str]:
         lines.append(f"  service brake        {f['brake_J'] / 1e3:10.1f} kJ "
                      f"in {f['brake_s']:.2f} s")
     if "wheel_slip_s" in f:
-        lines.append(f"  wheel slip           {f['wheel_slip_s']:10.2f} s above mu_peak "
-                     f"(mu used up to {f['mu_used_peak']:.2f}, slip up to "
-                     f"{f['slip_peak']:.3f})")
+        lines.append(f"  wheel slip           {f['wheel_slip_s']:10.2f} s beyond the peak "
+                     f"(slip up to {f['slip_peak']:.3f}, peak at {f['slip_at_mu_peak']:.3f}; "
+                     f"mu used up to {f.get('mu_used_peak', float('nan')):.2f})")
+    elif "mu_used_peak" in f:
+        lines.append(f"  tyre friction used  {f['mu_used_peak']:10.2f} at most (linear tyre: "
+                     "no traction limit)")
     return lines

@@ -22,7 +22,7 @@ from pog.io import atomic_path
 from .engine import RPM
 from .strategy import MODES
 
-__all__ = ["fig7", "fig8", "fig9", "save_figure"]
+__all__ = ["fig7", "fig8", "fig9", "fig10", "save_figure"]
 
 
 def save_figure(fig: Figure, path: str | os.PathLike, *, dpi: int = 110) -> pathlib.Path:
@@ -100,7 +100,7 @@ def fig8(run) -> Figure:
     s = run.strategy
     ax[3].plot(t, c["V_s"], color="C2", label="$V_s$")
     for name, v, style in (("min", s.V_min, ":"), ("low", s.V_low, "--"), ("ref", s.V_ref, "-."),
-                           ("up", s.V_up, "--")):
+                           ("up", s.V_up, "--"), ("full", s.V_full, "-")):
         ax[3].axhline(v, color="gray", ls=style, lw=0.8)
         ax[3].text(t[-1], v, f" $V_{{s,{name}}}$", va="center", fontsize=8)
     # shade the time spent away from Q_opt, labelled with the mode of rule (7)
@@ -127,12 +127,58 @@ def fig8(run) -> Figure:
 
 
 def _motive_force(run) -> np.ndarray:
-    res = run.result
-    if "tr.F_v" in res:
-        d_v = run.values["tr.d_v"]
-        R_r = run.values["tr.R_r"]
-        return res["tr.F_v"] + d_v * (R_r * res["tr.w_w"] - res["tr.v"])
-    return np.full_like(run.columns["t"], np.nan)
+    return run.columns["F_tyre"]
+
+
+def fig10(run) -> Figure:
+    """The machine at its limits: the supercapacitor in its window (the hardware limits
+    ``st.V_min``, ``st.V_max`` and the full store's ``V_s,full``), the service brake's force
+    against the regenerative power EM1 sends to the bus, and the wheels' slip against the
+    slip curve's peak, with the friction used against the friction available."""
+    from .transmission import peak_slip
+
+    c, v, s = run.columns, run.values, run.strategy
+    t = c["t"]
+    fig, ax = _axes(3)
+    ax[0].plot(t, c["V_s"], color="C2", label="$V_s$")
+    for name, lvl, style in (("st.V_max", v["st.V_max"], "-"), ("V_{s,full}", s.V_full, "--"),
+                             ("V_{s,up}", s.V_up, ":"), ("V_{s,ref}", s.V_ref, "-.")):
+        ax[0].axhline(lvl, color="r" if name == "st.V_max" else "gray", ls=style, lw=0.9)
+        ax[0].text(t[-1], lvl, f" ${name}$" if "_" in name and "st." not in name
+                   else f" {name}", va="center", fontsize=8)
+    ax[0].set_title(f"window {v['st.V_min']:.0f} … {v['st.V_max']:.0f} V "
+                    f"(st.V_min is below the axis)", fontsize=9)
+    ax[0].set_ylabel("voltage [V]")
+    ax[1].plot(t, c["F_b"] / 1e3, color="C3", label="service brake $F_b$")
+    ax[1].set_ylabel("force [kN]")
+    a1 = ax[1].twinx()
+    a1.plot(t, -np.minimum(c["T_em1"] * c["w_em1"], 0.0) / 1e3, color="C0", lw=0.8,
+            label="EM1 regeneration")
+    a1.set_ylabel("power [kW]", color="C0")
+    h1, l1 = ax[1].get_legend_handles_labels()
+    h2, l2 = a1.get_legend_handles_labels()
+    ax[1].legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8)
+    ax[2].plot(t, c["slip"], color="C4", label="slip $s$")
+    if v.get("tyre_slip", 1.0):
+        sp = peak_slip(v)
+        for lvl in (sp, -sp):
+            ax[2].axhline(lvl, color="r", ls="--", lw=0.9)
+        ax[2].text(t[-1], sp, " peak", va="center", fontsize=8)
+    ax[2].set_ylabel("slip [-]")
+    a2 = ax[2].twinx()
+    a2.plot(t, np.abs(c["F_tyre"]) / (c["M_v"] * 9.81), color="C1", lw=0.8,
+            label=r"friction used $|F|/(M_v g)$")
+    a2.axhline(v["tr.mu_D"], color="C1", ls=":", lw=0.9)
+    a2.set_ylabel("friction [-]", color="C1")
+    h1, l1 = ax[2].get_legend_handles_labels()
+    h2, l2 = a2.get_legend_handles_labels()
+    ax[2].legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8)
+    ax[2].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    ax[0].legend(loc="lower left", fontsize=8)
+    fig.suptitle("Fig. 10 — the machine at its limits: store window, braking, traction")
+    return fig
 
 
 def fig9(run) -> Figure:

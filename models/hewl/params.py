@@ -129,9 +129,11 @@ PARAMETERS: dict[str, Param] = {
     "V_s_up": Param(730.0, "V", "notes §5.2", "supercapacitor: MIN threshold"),
     "V_s_full": Param(740.0, "V", "design", "supercapacitor: FULL threshold (the ICE to the "
                                             "path's zero-power end, charging stops)"),
-    "brk.P_regen": Param(200e3, "W", "design", "regenerative power EM1 may send to the bus "
-                                              "below st.V_max - brk.dV_regen (above the "
-                                              "machines' 120-190 kW class, notes §5.6)"),
+    "brk.P_regen": Param(10e6, "W", "design", "regenerative power EM1 may send to the bus "
+                                             "below st.V_max - brk.dV_regen: no limit of "
+                                             "the store's (a gear shift brakes EM1's rotor "
+                                             "with ~600 kW for a moment; the machine's own "
+                                             "envelope is its limit)"),
     "brk.dV_regen": Param(5.0, "V", "design", "regenerative braking fades out over this band "
                                               "below st.V_max (the service brake takes over)"),
     "Delta_T": Param(30.0, "s", "notes §5.2", "time to recharge in REQ"),
@@ -201,9 +203,20 @@ PARAMETERS: dict[str, Param] = {
                        (0.5, 1.0 + 1e-12)),
     "eta_pd_mech": Param(0.97, "", "design", "conventional: pump drive gear (power take-off, "
                                              "two spur stages at 0.985)", (0.5, 1.0 + 1e-12)),
-    # traction (notes §5.6): peak tyre-ground friction on earth and gravel
-    "tyre.mu_peak": Param(0.65, "", "notes §5.6", "peak longitudinal friction coefficient, "
-                                                  "earth and gravel (0.6-0.8)", (0.05, 1.5)),
+    # traction (hewl.transmission, tyre="slip"): mu(s) = D sin(C atan(B s)), N = M_v g
+    "tyre_slip": Param(1.0, "", "design", "1: the tyres' slip curve mu(s) (wheel spin "
+                                          "possible); 0: Table I's linear tyre K_v, d_v",
+                       (-0.5, 1.5), (0.0, 1.0)),
+    "tr.mu_D": Param(0.65, "", "notes §5.6", "peak tyre-ground friction, earth and gravel "
+                                             "(0.6-0.8; Wong: gravel 0.6, dry earth 0.68)",
+                     (0.05, 1.5)),
+    "tr.mu_C": Param(1.3, "", "design", "slip curve shape: sliding friction mu(1) = 0.92 D "
+                                        "(Wong: gravel 0.55/0.6, dry earth 0.65/0.68)",
+                     (1.0, 2.0)),
+    "tr.mu_B": Param(17.4, "", "design", "slip curve stiffness: the peak at 15 % slip "
+                                         "(tan(pi/(2C))/B), loose ground's 10-20 %"),
+    "tyre.v_0": Param(0.5, "m/s", "design", "slip reference speed floor: the slip is in "
+                                            "slip speed below it (at rest)"),
     # electric loss model (notes §5.5; hewl.plant.apply_loss_model, docs/conventional.md)
     "loss_model": Param(0.0, "", "notes §5.5", "1: realistic machine, inverter and DC/DC "
                                                 "losses; 0: Table I's machines, lossless DC/DC",

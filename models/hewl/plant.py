@@ -29,7 +29,8 @@ from .pmsm import pmsm
 from .storage import storage
 from .transmission import transmission
 
-__all__ = ["plant_graph", "planetary_graph", "plant_model", "apply_loss_model", "plant_values", "OUTPUTS",
+__all__ = ["plant_graph", "planetary_graph", "plant_model", "apply_loss_model", "plant_values",
+           "tyre_of", "OUTPUTS",
            "STIFF_ELEMENTS", "KINDS"]
 
 #: the model variants of :func:`plant_model`
@@ -99,7 +100,8 @@ def planetary_graph(*, standalone: bool = False) -> pog.Graph:
     return g
 
 
-def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False) -> pog.Graph:
+def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False,
+                tyre: str = "linear") -> pog.Graph:
     """The joined, fully elastic HEWL graph.
 
     ``planetary`` is the planetary gear set's graph with ports ``ice`` (carrier),
@@ -111,14 +113,16 @@ def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False) -> 
     ``em2.m_d``, ``em2.m_q``, ``em1.m_d``, ``em1.m_q``, the DC/DC gain ``st.g_L``, the gear
     ratio ``tr.R_q`` and the vehicle mass ``tr.M_v``: the controllers and the cycle drive them.
     ``losses=True``: also the DC/DC converter's loss conductance ``st.G_L``
-    (:func:`hewl.storage.storage`).
+    (:func:`hewl.storage.storage`). ``tyre``: the tyres of
+    :func:`hewl.transmission.transmission` (``"slip"``: the traction curve, with the
+    modulation ``tr.v_s``).
     """
     g = pog.Graph("hewl", description="power-split hybrid electric wheel loader (Fig. 2)")
     g.include(pmsm(standalone=False), "em2")
     g.include(pmsm(standalone=False), "em1")
     g.include(storage(losses=losses), "st")
     g.include(planetary if planetary is not None else planetary_graph(), "pg")
-    g.include(transmission(), "tr")
+    g.include(transmission(tyre=tyre), "tr")
     g.join("st.em2", "em2.dc")
     g.join("st.em1", "em1.dc")
     g.join("em2.shaft", "pg.em2")
@@ -156,7 +160,7 @@ def plant_model(kind: str = "elastic", values: dict[str, float] | None = None):
     losses = bool(vals.get("loss_model", 0.0))
     if losses:
         vals = apply_loss_model(vals)
-    g = plant_graph(losses=losses)
+    g = plant_graph(losses=losses, tyre=tyre_of(vals))
     for name in g.parameters:
         if name in vals and not g.parameters[name].time_varying:
             g.set_value(name, vals[name])
@@ -169,6 +173,11 @@ def plant_model(kind: str = "elastic", values: dict[str, float] | None = None):
     keep = ["pg.w_c", "pg.w_r"]
     reduced = reduce_rigid(full, elements, keep=keep, name=f"hewl_{kind}")
     return _with_ring_torque(reduced)
+
+
+def tyre_of(values: Mapping[str, float]) -> str:
+    """The tyre model the parameter ``tyre_slip`` asks for (``"slip"`` or ``"linear"``)."""
+    return "slip" if values.get("tyre_slip", 1.0) else "linear"
 
 
 def plant_values(values: Mapping[str, float]) -> dict[str, float]:

@@ -24,6 +24,7 @@ from pog.io import content_hash, provenance
 from .cycle import Cycle
 from .engine import RPM, EngineMaps
 from .feasibility import feasibility
+from .transmission import tyre_force
 from .strategy import MODES, Strategy
 
 __all__ = ["COLUMNS", "V_DC_NOMINAL", "STEADY_AFTER_S", "result_columns", "run_summary",
@@ -34,7 +35,7 @@ __all__ = ["COLUMNS", "V_DC_NOMINAL", "STEADY_AFTER_S", "result_columns", "run_s
 COLUMNS = ("t", "v_des", "v", "gear", "M_v", "F_l", "P_pp", "w_ice_des", "w_ice", "T_ice_des",
            "T_ice", "w_em1_des", "w_em1", "T_em1_des", "T_em1", "w_em2", "T_em2_des", "T_em2",
            "w_r", "T_r", "V_s", "V_dc", "mode", "fuel_rate", "F_b", "T_gl", "w_w",
-           "F_tyre")
+           "F_tyre", "slip", "wheel_spin")
 #: the DC bus's nominal voltage (V; the paper's ``V_dc_ref``), from which the summary's
 #: ``V_dc`` deviation is measured
 V_DC_NOMINAL = 750.0
@@ -61,12 +62,25 @@ def result_columns(res: pog.Result, cyc: Cycle, values: Mapping[str, float],
         "w_em2": res["w_em2"], "T_em2_des": res["T_em2_des"], "T_em2": Kq2 * res["em2.I_q"],
         "w_r": res["w_r"], "T_r": res["T_r"], "V_s": res["st.V_s"], "V_dc": res["st.V_dc"],
         "mode": mode_idx, "F_b": res["F_brake"], "T_gl": res["T_gb_loss"], "w_w": res["tr.w_w"],
-        # the tyre's force: its spring and damper, K_v ∥ d_v, on the slip R_r w_w − v
-        "F_tyre": res["tr.F_v"] + values["tr.d_v"] * (values["tr.R_r"] * res["tr.w_w"] -
-                                                     res["tr.v"]),
+        # the tyres' force: the slip curve, or Table I's spring and damper K_v ∥ d_v
+        "F_tyre": tyre_force(values, res["tr.w_w"], res["tr.v"], res["M_v"],
+                             slip="tr.F_v" not in res,
+                             F_v=res["tr.F_v"] if "tr.F_v" in res else None),
     }
     cols["fuel_rate"] = eng.fuel_rate_v(cols["w_ice"], cols["T_ice"])
+    cols.update(wheel_columns(values, cols["w_w"], cols["v"], "tr.F_v" not in res))
     return cols
+
+
+def wheel_columns(values: Mapping[str, float], w_w, v, slip_tyre: bool) -> dict[str, Any]:
+    """``slip`` (the wheels' slip ratio, :func:`hewl.transmission.slip_ratio`) and
+    ``wheel_spin`` (1 where it lies beyond the slip curve's peak: the wheels spin or lock,
+    the ground gives no more; always 0 with the linear tyre, which has no such limit)."""
+    from .transmission import peak_slip, slip_ratio
+
+    s = slip_ratio(values, w_w, v)
+    spin = (np.abs(s) > peak_slip(values)) if slip_tyre else np.zeros(s.shape, dtype=bool)
+    return {"slip": s, "wheel_spin": spin.astype(float)}
 
 
 def mode_sequence(t: np.ndarray, mode: np.ndarray) -> list[list]:

@@ -195,8 +195,9 @@ def write_outputs(run: HewlRun, out: str | os.PathLike, *, figures: bool = True)
     written = [atomic_write(out / "results.csv", results_csv(run.columns)),
                atomic_write(out / "summary.json", json.dumps(run.summary, indent=2) + "\n")]
     if figures:
-        from .figures import fig7, fig8, fig9, save_figure
-        for name, f in (("fig7.png", fig7), ("fig8.png", fig8), ("fig9.png", fig9)):
+        from .figures import fig7, fig8, fig9, fig10, save_figure
+        for name, f in (("fig7.png", fig7), ("fig8.png", fig8), ("fig9.png", fig9),
+                        ("fig10.png", fig10)):
             written.append(save_figure(f(run), out / name))
     return written
 
