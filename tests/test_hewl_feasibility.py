@@ -60,8 +60,8 @@ def test_the_service_brake_takes_what_regeneration_refuses():
     eb = run.summary["energy_balance"]
     assert eb["brake_J"] == pytest.approx(f["brake_J"], rel=0.02)
     assert abs(eb["relative_error"]) < 1e-6
-    # the brake only opposes the motion
-    assert np.all(run.columns["F_b"] * run.columns["v"] >= -1e-6)
+    # the brake only opposes the wheels' rotation
+    assert np.all(run.columns["F_b"] * run.columns["w_w"] >= -1e-6)
 
 
 def test_a_driven_engine_burns_no_fuel():

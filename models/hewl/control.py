@@ -28,8 +28,8 @@ from typing import Mapping
 import numpy as np
 
 import pog
-from pog.blocks import (PI, ClosedLoop, Constant, Expression, Lookup1D, RateLimiter, StateMachine,
-                        TimeTable)
+from pog.blocks import (PI, ClosedLoop, Constant, Expression, FirstOrderLag, Lookup1D,
+                        RateLimiter, StateMachine, TimeTable)
 
 from .cycle import Cycle
 from .engine import RPM
@@ -146,20 +146,30 @@ def regen_limit(loop: ClosedLoop, v: Mapping[str, float], asked: str = "T_em1_de
                         "T*min(1, (P + 1)/max(-T*w, 1))"))
 
 
-def service_brake(loop: ClosedLoop, asked: str = "T_em1_des", given: str = "T_em1_cmd") -> None:
+def service_brake(loop: ClosedLoop, asked: str = "T_em1_des", given: str = "T_em1_cmd",
+                  tau_b: float = 0.05) -> None:
     """The driver's brake blending: regeneration first (the speed loop's EM1 torque), the
     service brake for what EM1 cannot give. The traction force EM1 misses,
     ``F_m = (T_asked − T_given) k R_d/(R_q R_r)`` with ``k = r_a2 r_r2/(r_a1 r_m)``
     (EM1's speed per ring speed, eq. (10)), is given by the brake when it opposes the
-    motion: ``F_b = max(0, −F_m tanh(v/v_eps)) tanh(v/v_eps)`` (N, positive against forward
-    motion, as ``F_l``), on the vehicle's mass as the conventional loader's brake (it only
-    dissipates, ``F_b v ≥ 0``). ``given`` is EM1's torque after every limit (:func:`regen_limit`,
-    and the machine's envelope if one clips it)."""
-    loop.add(Expression("F_brake", {"a": asked, "g": given, "Rq": "R_q", "vv": "tr.v",
-                                "eps": "v_eps"},
+    motion: ``F_b = B tanh(u/v_eps)`` (N at the ground, positive against forward motion,
+    as ``F_l``; ``u = R_r w_w`` the wheels' rim speed), ``B`` the demand
+    ``max(0, −F_m tanh(v/v_eps))`` through the brake's actuation lag ``tau_b``
+    (``brk.tau``: the hydraulics' ~50 ms, which also keeps the blend from chattering
+    against the stiff tyres), applied by the wheels' brakes as the torque ``T_b = F_b R_r``
+    against the wheels' rotation (``T_b w_w ≥ 0``: it only dissipates), so that the force
+    reaches the ground through the tyres and the wheels' own inertia is braked.
+    ``given`` is EM1's torque after every limit (:func:`regen_limit`, and the machine's
+    envelope if one clips it)."""
+    loop.add(Expression("F_brake_dem", {"a": asked, "g": given, "Rq": "R_q", "vv": "tr.v",
+                                    "eps": "v_eps"},
                         "max(0, -(a - g)*pg.r_a2*pg.r_r2/(pg.r_a1*pg.r_m)*tr.R_d/tr.R_r"
-                        "*Rq/max(Rq**2, 0.0025)*tanh(vv/eps))*tanh(vv/eps)"))
-    loop.drive("F_b", "F_brake")
+                        "*Rq/max(Rq**2, 0.0025)*tanh(vv/eps))"),
+             FirstOrderLag("F_brake_act", "F_brake_dem", tau=tau_b),
+             Expression("F_brake", {"B": "F_brake_act", "ww": "tr.w_w", "eps": "v_eps"},
+                        "max(B, 0)*tanh(ww*tr.R_r/eps)"),
+             Expression("T_brake", {"F": "F_brake"}, "F*tr.R_r"))
+    loop.drive("T_b", "T_brake")
 
 
 def axle_loss(loop: ClosedLoop, v: Mapping[str, float]) -> None:
@@ -247,7 +257,7 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
     loop.add(em1_speed_reference(), em1_speed_pi(v))
     # regenerative braking first, the service brake for the rest (a full store)
     regen_limit(loop, v)
-    service_brake(loop)
+    service_brake(loop, tau_b=v["brk.tau"])
     axle_loss(loop, v)
 
     # vector control and inverters of both machines: the voltages that make the d-q model
@@ -319,6 +329,7 @@ def runtime_parameters(values: Mapping[str, float],
                 "fuel_cut.value": mech["fuel_cut"], "V_s_max.value": values["st.V_max"],
                 "dV_regen.value": values["brk.dV_regen"],
                 "P_regen.value": values["brk.P_regen"],
+                "F_brake_act.tau": values["brk.tau"],
                 "gb_w_eps.value": values["gb.w_eps"]})
     if values.get("tyre_slip", 1.0):
         out["tyre_v0.value"] = values["tyre.v_0"]

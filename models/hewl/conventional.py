@@ -8,7 +8,7 @@ Power-oriented graph (positive power from left to right)::
     tc_t (T_t) → J_tu (w_tu) ← cl_a (−T_cl)      turbine, clutch (turbine side)
     cl_b (T_cl) → J_tb (w_tb) → gb_loss (T_gl)   clutch (gearbox side), gearbox/axle loss
                           └→ ring → transmission() (R_q(t), K_t, J_t, 1/R_d, K_w, J_w, R_r,
-                                                    K_v, M_v(t)) → load (F_l), brake (F_b)
+                                                    K_v, M_v(t)) → load (F_l); brake (T_b) on J_w
 
 * Engine: the brake torque ``T_ice`` of the same maps as the hybrid
   (:class:`hewl.engine.EngineMaps`) on the crankshaft inertia ``J_e = ice.J_e + cv.J_imp``
@@ -54,9 +54,10 @@ Power-oriented graph (positive power from left to right)::
   governor's set point ``w_set = w_idle + u (w_hi − w_idle)`` (idle 700 rpm,
   ``w_hi`` = 2100 rpm). ``u < 0`` is the left pedal: its first part ``u_inch`` = 0.2
   opens the clutch (inching, ``c = 1 − min(−u/u_inch, 1)``), the rest is the service brake,
-  a force ``F_b = max(−u − u_inch, 0)/(1 − u_inch) F_b,max tanh(v/v_ε)`` opposing the
-  motion on the vehicle's mass, an effort source that only takes power (``F_b v ≥ 0``): a
-  dissipative element. ``cv.inching = 0`` keeps the clutch engaged (``c = 1``) and makes
+  a force ``F_b = max(−u − u_inch, 0)/(1 − u_inch) F_b,max tanh(R_r w_w/v_ε)`` at the
+  ground, applied by the wheels' brakes as the torque ``F_b R_r`` against the wheels'
+  rotation (as the hybrid's, :func:`hewl.control.service_brake`), an effort source that
+  only takes power (``T_b w_w ≥ 0``): a dissipative element. ``cv.inching = 0`` keeps the clutch engaged (``c = 1``) and makes
   the whole pedal brake. The operator
   raises the engine to the work-cycle speed for the hydraulics: ``w_set`` is at least
   ``w_idle + h (w_work − w_idle)``, ``h = clip((P_pp − P_pp,idle)/(P_h − P_pp,idle), 0, 1)``
@@ -122,8 +123,8 @@ def converter_torques(w_p, w_t) -> tuple[np.ndarray, np.ndarray]:
 def conventional_graph(tyre: str = "linear") -> pog.Graph:
     """The conventional loader's graph (module docstring). States ``w_e`` (engine),
     ``w_tu`` (turbine), ``w_tb`` (gearbox input) and the transmission's ``tr.T_t, tr.w_t,
-    tr.T_w, tr.w_w, tr.F_v, tr.v``; inputs ``T_ice, T_pp, T_p, T_t, T_cla, T_clb, T_gl,
-    F_b`` (N m, N) and ``tr.F_l`` (N)."""
+    tr.T_w, tr.w_w, (tr.F_v,) tr.v``; inputs ``T_ice, T_pp, T_p, T_t, T_cla, T_clb, T_gl,
+    T_b`` (N m; ``T_b`` the service brake on the wheels) and ``tr.F_l`` (N)."""
     g = pog.Graph("conventional", description="conventional wheel loader with a torque "
                                               "converter (notes §5.4)")
     g.parameter("J_e", None, unit="kg m^2", description="engine and impeller inertia")
@@ -150,8 +151,8 @@ def conventional_graph(tyre: str = "linear") -> pog.Graph:
     g.connect("Jtb", "turbine")
     g.include(transmission(tyre=tyre), "tr")
     g.join("turbine", "tr.ring")
-    g.add(pog.EffortSource("brake", input="F_b", description="service brake"))
-    g.connect("tr.Mv", "brake")
+    g.add(pog.EffortSource("brake", input="T_b", description="service brake (wheels)"))
+    g.connect("tr.Jw", "brake")
     return g
 
 
@@ -230,10 +231,12 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
                         "wi + min(max((P - Pi)/(Ph - Pi), 0), 1)*(ww - wi))"),
              Constant("F_b_max", v["cv.F_b_max"]), Constant("v_eps_b", v["cv.v_eps_b"]),
              Constant("u_inch", ui),
-             Expression("F_brake", {"u": "driver", "F": "F_b_max", "vv": "tr.v",
+             Expression("F_brake", {"u": "driver", "F": "F_b_max", "ww": "tr.w_w",
                                     "eps": "v_eps_b", "ui": "u_inch"},
-                        "max(-u - ui, 0)/(1 - ui)*F*tanh(vv/eps)"))
-    loop.drive("F_b", "F_brake")
+                        "max(-u - ui, 0)/(1 - ui)*F*tanh(ww*tr.R_r/eps)"))
+    # the wheels' brakes: the force at the ground times the wheel radius
+    loop.add(Expression("T_brake", {"F": "F_brake"}, "F*tr.R_r"))
+    loop.drive("T_b", "T_brake")
 
     # transmission clutch with inching: the brake pedal's first part opens it
     loop.add(Constant("T_cl_max", v["cv.T_cl_max"]), Constant("w_eps_cl", v["cv.w_eps_cl"]),

@@ -12,7 +12,8 @@ of the bound, or beyond it), the time beyond it (by more than ``tol``), the peak
 least margin (bound − value, in the channel's unit; negative: violated).
 
 Besides: the speed the machine did not follow (time with ``|v − v_des| > 0.1 m/s``), the
-pump work it did not deliver (J), the service brake's work ``∫ F_b v dt`` (J) and time,
+pump work it did not deliver (J), the service brake's work ``∫ F_b R_r w_w dt`` (J) and
+time,
 and, with the tyres' slip curve (:mod:`hewl.transmission`), the wheels' slip ``s``: its
 peak, and the time it lies beyond the curve's peak (the wheels spin); the friction used,
 ``|F_tyre|/(M_v g)``, at most.
@@ -147,7 +148,10 @@ def feasibility(c: Mapping[str, np.ndarray], values: Mapping[str, float],
         out["pump_unmet_J"] = 0.0     # the electric drive delivers every P_pp it is asked
     if "F_b" in c:
         Fb = np.asarray(c["F_b"], dtype=float)
-        out["brake_J"] = float(np.sum(Fb * np.asarray(c["v"]) * dt))
+        # the brake acts at the wheels' rim speed R_r w_w (hewl.control.service_brake)
+        u = (values["tr.R_r"] * np.asarray(c["w_w"]) if "w_w" in c and "tr.R_r" in values
+             else np.asarray(c["v"]))
+        out["brake_J"] = float(np.sum(Fb * u * dt))
         out["brake_s"] = float(dt[np.abs(Fb) > 1.0].sum())
     if "w_w" in c and "tr.mu_B" in values and values.get("tyre_slip", 1.0):
         from .transmission import peak_slip, slip_ratio

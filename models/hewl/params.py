@@ -134,6 +134,8 @@ PARAMETERS: dict[str, Param] = {
                                              "the store's (a gear shift brakes EM1's rotor "
                                              "with ~600 kW for a moment; the machine's own "
                                              "envelope is its limit)"),
+    "brk.tau": Param(0.05, "s", "design", "service brake actuation time constant "
+                                          "(hydraulic wet brakes)", (1e-3, 1.0)),
     "brk.dV_regen": Param(5.0, "V", "design", "regenerative braking fades out over this band "
                                               "below st.V_max (the service brake takes over)"),
     "Delta_T": Param(30.0, "s", "notes §5.2", "time to recharge in REQ"),

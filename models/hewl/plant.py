@@ -107,8 +107,8 @@ def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False,
     ``planetary`` is the planetary gear set's graph with ports ``ice`` (carrier),
     ``em2`` (sun, through EM2's shaft), ``em1`` (gear m, through EM1's shaft) and ``ring``.
     Inputs of the result: the ICE torque ``T_ice`` (N m), the pumps' current ``I_pp`` (A),
-    the load force ``F_l`` (N), the service brake's force ``F_b`` (N, on the vehicle mass,
-    opposing forward motion like ``F_l``, as the conventional loader's) and the gearbox and axle loss torque ``T_gl``
+    the load force ``F_l`` (N), the service brake's torque ``T_b`` (N m, on the wheels,
+    opposing their rotation) and the gearbox and axle loss torque ``T_gl``
     (N m, on the wheels' shaft: ``(1 − η_gb)|T_w|``, set by the control). Time-varying parameters: the inverters' modulations
     ``em2.m_d``, ``em2.m_q``, ``em1.m_d``, ``em1.m_q``, the DC/DC gain ``st.g_L``, the gear
     ratio ``tr.R_q`` and the vehicle mass ``tr.M_v``: the controllers and the cycle drive them.
@@ -134,9 +134,9 @@ def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False,
     g.join("ice_port", "pg.ice")
     # the same service brake and gearbox/axle loss as the conventional loader's
     # (hewl.conventional): effort sources the control drives, so their work is booked
-    g.add(pog.EffortSource("brake", input="F_b", description="service brake"),
+    g.add(pog.EffortSource("brake", input="T_b", description="service brake (wheels)"),
           pog.EffortSource("gb_loss", input="T_gl", description="gearbox and axle losses"))
-    g.connect("tr.Mv", "brake")
+    g.connect("tr.Jw", "brake")
     g.connect("tr.Jw", "gb_loss")
     for name, expr in OUTPUTS.items():
         g.output(name, expr)
