@@ -102,7 +102,8 @@ def test_outputs_respect_the_umask(tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     out = tmp_path / "run"
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["fig7.png", "fig8.png", "fig9.png", "results.csv", "summary.json"]
+    assert names == ["fig10.png", "fig7.png", "fig8.png", "fig9.png", "results.csv",
+                     "summary.json"]
     assert stat.S_IMODE(out.stat().st_mode) == 0o755
     for p in out.iterdir():
         assert stat.S_IMODE(p.stat().st_mode) == 0o644, (p.name, oct(p.stat().st_mode))

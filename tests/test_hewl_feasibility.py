@@ -12,12 +12,19 @@ from hewl.params import defaults
 from hewl.simulation import simulate_hewl
 
 REPEATS = 3
+_RUNS: dict = {}
+
+
+def _repeated(name):
+    """The cycle ``name`` three times in a row (one run per module)."""
+    if name not in _RUNS:
+        _RUNS[name] = simulate_hewl(load_cycle(name, empty_mass=14.4e3).repeated(REPEATS))
+    return _RUNS[name]
 
 
 @pytest.fixture(scope="module", params=sorted(shipped_cycles()))
 def repeated_run(request):
-    cyc = load_cycle(request.param, empty_mass=14.4e3)
-    return request.param, simulate_hewl(cyc.repeated(REPEATS))
+    return request.param, _repeated(request.param)
 
 
 def test_the_store_stays_inside_its_window_on_every_cycle_three_times(repeated_run):
@@ -37,7 +44,7 @@ def test_the_store_stays_inside_its_window_on_every_cycle_three_times(repeated_r
 def test_the_full_store_stops_charging():
     """The realistic cycle over-charges with rule (7) alone (Q_min's 40 kW against 8 kW at
     rest); three in a row reach V_s,full, and FULL takes the engine off the store."""
-    run = simulate_hewl(load_cycle("realistic").repeated(REPEATS))
+    run = _repeated("realistic")
     modes = [m for _, m in run.summary["modes"]]
     assert "FULL" in modes
     c, s = run.columns, run.strategy

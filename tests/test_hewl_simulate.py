@@ -97,7 +97,7 @@ def test_cli_writes_results_summary_and_figures(tmp_path, capsys):
                 "speed_max_error", "vdc_max_deviation", "vs_min", "vs_max", "modes",
                 "ice_path_rms_deviation", "wall_time_s", "states"):
         assert key in summary
-    for fig in ("fig7.png", "fig8.png", "fig9.png"):
+    for fig in ("fig7.png", "fig8.png", "fig9.png", "fig10.png"):
         assert (out / fig).stat().st_size > 20_000
     assert "fuel" in capsys.readouterr().out
     # a second run does not overwrite the first

@@ -572,8 +572,23 @@ def _fig_fuel(runs, result):
         h = result["cycles"][name]["hybrid"]
         ax.plot(hyb.columns["t"][-1], h["fuel_g"], "o", color="C0",
                 label=f"hybrid, charge-sustaining ({h['charge_correction_g']:+.1f} g)")
+        e = result["cycles"][name]
+        title = f"{name}: savings {e['savings_pct']:.1f} %"
+        if "savings_fair" in e:
+            # like for like: the charge-sustaining hybrid, the conventional work-speed band
+            T = hyb.columns["t"][-1]
+            band = [b["fuel_g"] for b in e["work_speed_band"].values()] + \
+                [e["conventional"]["fuel_g"]]
+            ax.plot([T * 1.01] * 2, [min(band), max(band)], "-", color="C1", lw=4, alpha=0.5,
+                    label="conventional, work speed " + " … ".join(
+                        f"{k} rpm" for k in e["work_speed_band"]))
+            ax.plot(T * 1.01, e["charge_sustaining"]["fuel_g"], "s", color="C2",
+                    label=f"hybrid from V_s0 = {e['charge_sustaining']['V_s0']:.1f} V "
+                          "(ends there)")
+            sv = e["savings_fair"]
+            title += f"; like for like {sv['low']:.1f} … {sv['high']:.1f} %"
         ax.set_ylabel("cumulative fuel [g]")
-        ax.set_title(f"{name}: savings {result['cycles'][name]['savings_pct']:.1f} %")
+        ax.set_title(title)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     axes[-1].set_xlabel("time [s]")
