@@ -349,11 +349,11 @@ def test_rule_seven_starts_in_the_mode_the_initial_voltage_asks_for():
     from hewl.strategy import Strategy
 
     s = Strategy()
-    assert [s.initial_mode(V) for V in (600.0, 650.0, 700.0, 741.0)] == \
-        ["MAX", "REQ", "OPT", "MIN"]
+    assert [s.initial_mode(V) for V in (600.0, 650.0, 700.0, 735.0, 741.0)] == \
+        ["MAX", "REQ", "OPT", "MIN", "FULL"]
     run = simulate_hewl("realistic", overrides={"V_s0": 741.0})
-    assert run.summary["modes"][0][1] == "MIN"
-    # at Q_min from the start the engine gives less than the cycle asks: V_s falls
+    assert run.summary["modes"][0][1] == "FULL"
+    # the store full from the start, the engine gives no power: V_s falls
     assert run.summary["vs_final"] < 741.0
 
 
