@@ -207,7 +207,7 @@ def test_sensitivity_table_shape(tmp_path):
     assert sensitivity("realistic", grid, losses=False, workers=2) == rows
     assert not any(r["hybrid_q_req_clamped"] for r in rows)
     # a parameter of the conventional machine re-runs it: a lossier gearbox burns more
-    eta = sensitivity("realistic", {"cv.eta_gb": [0.90, 0.95]}, losses=False)
+    eta = sensitivity("realistic", {"eta_gb": [0.90, 0.95]}, losses=False)
     assert eta[0]["fuel_conventional_g"] > eta[1]["fuel_conventional_g"]
     assert eta[0]["fuel_hybrid_g"] == eta[1]["fuel_hybrid_g"]
     files = write_sensitivity(rows, tmp_path, figures=False)
@@ -349,16 +349,12 @@ def test_rule_seven_starts_in_the_mode_the_initial_voltage_asks_for():
     from hewl.strategy import Strategy
 
     s = Strategy()
-    assert [s.initial_mode(V) for V in (600.0, 650.0, 700.0, 741.0)] == \
-        ["MAX", "REQ", "OPT", "MIN"]
+    assert [s.initial_mode(V) for V in (600.0, 650.0, 700.0, 735.0, 741.0)] == \
+        ["MAX", "REQ", "OPT", "MIN", "FULL"]
     run = simulate_hewl("realistic", overrides={"V_s0": 741.0})
-    assert run.summary["modes"][0][1] == "MIN"
-    # at Q_min from the start the engine gives less than the cycle asks: V_s falls while
-    # MIN holds (with the electric losses, down to V_s,ref, where rule (7) leaves MIN)
-    modes = run.summary["modes"]
-    left = modes[1][0] if len(modes) > 1 else run.summary["duration_s"]
-    c = run.columns
-    assert np.interp(left, c["t"], c["V_s"]) < 741.0
+    assert run.summary["modes"][0][1] == "FULL"
+    # the store full from the start, the engine gives no power: V_s falls
+    assert run.summary["vs_final"] < 741.0
 
 
 @pytest.mark.parametrize("name", ["loss_model", "cv.inching"])

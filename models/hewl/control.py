@@ -43,11 +43,13 @@ from .engine import RPM
 from .limits import MACHINES, machine_envelope
 from .plant import loss_coefficients
 from .strategy import MODES, Strategy
+from .transmission import drive_tyre
 
 __all__ = ["closed_loop", "runtime_parameters", "rule_seven", "ice_speed_pi", "em2_torque_pi",
            "em1_speed_reference", "em1_speed_command", "em1_speed_pi", "add_cycle_signals",
            "gear_ratio_table", "add_em_limits", "add_dcdc_control", "dcdc_initial_state",
-           "GRAVITY", "RULE7"]
+           "regen_limit", "service_brake", "axle_loss", "pump_drive", "ice_torque_floor",
+           "mechanical_constants", "GRAVITY", "RULE7"]
 
 GRAVITY = 9.81
 
@@ -109,9 +111,93 @@ def rule_seven(strategy: Strategy, V_s0: float) -> StateMachine:
 
 def ice_speed_pi(v: Mapping[str, float]) -> PI:
     """Eq. (8): the ICE torque ``ice_pi`` from the speed error ``w_ice_des − w_ice``,
-    limited to ``[0, T_ice_max]`` (the full-load torque at the engine's speed)."""
-    return PI("ice_pi", "w_ice_des", "w_ice", K_P=v["K_P_ice"], K_I=v["K_I_ice"], u_min=0.0,
-              u_max_signal="T_ice_max")
+    limited to ``[T_ice_min, T_ice_max]``: the full-load torque at the engine's speed above,
+    and below the drag of the driven engine with its fuel cut, ``−T_f(w)``
+    (:func:`ice_torque_floor`; 0 without the mechanical losses, as in the paper)."""
+    return PI("ice_pi", "w_ice_des", "w_ice", K_P=v["K_P_ice"], K_I=v["K_I_ice"],
+              u_min_signal="T_ice_min", u_max_signal="T_ice_max")
+
+
+def mechanical_constants(v: Mapping[str, float]) -> dict[str, float]:
+    """The mechanical-loss constants of both machines' control, from the parameters:
+    ``eta_gb`` (gearbox and axle), ``eta_pd_el`` / ``eta_pd_mech`` (electric / geared pump
+    drive) and ``fuel_cut`` (1: a driven engine may pull down to its drag ``−T_f`` with no
+    fuel); all 1 and ``fuel_cut`` 0 when ``mech_losses`` is 0 (the lossless variant)."""
+    on = bool(v.get("mech_losses", 1.0))
+    return {"eta_gb": v["eta_gb"] if on else 1.0,
+            "eta_pd_el": v["eta_pd_el"] if on else 1.0,
+            "eta_pd_mech": v["eta_pd_mech"] if on else 1.0,
+            "fuel_cut": 1.0 if on else 0.0}
+
+
+def ice_torque_floor(loop: ClosedLoop, eng, v: Mapping[str, float], speed: str) -> None:
+    """``T_ice_min = −c T_f(w)`` (N m): the brake torque of the engine driven with its fuel
+    cut (its friction ``T_f(w) = f0 + f2 w²``, notes §5.1), ``c`` the constant ``fuel_cut``
+    (:func:`mechanical_constants`); ``speed`` is the engine speed's signal."""
+    loop.add(Constant("fuel_cut", mechanical_constants(v)["fuel_cut"]),
+             Expression("T_ice_min", {"w": speed, "c": "fuel_cut"},
+                        f"-c*({eng.friction_f0!r} + {eng.friction_f2!r}*w**2)"))
+
+
+def regen_limit(loop: ClosedLoop, v: Mapping[str, float], asked: str = "T_em1_des",
+                out: str = "T_em1_cmd") -> None:
+    """Regenerative braking refused when the store is full: the EM1 torque ``out`` is the
+    speed loop's ``asked`` torque ``T``, scaled down where it generates (``T w < 0``) so that
+    the power it sends to the bus stays below ``P_a = P_r clip((V_max − V_s)/ΔV, 0, 1)``:
+    ``T_cmd = T min(1, (P_a + 1 W)/max(−T w, 1 W))`` (``P_r`` = ``brk.P_regen``, the most
+    it may regenerate below ``V_max − ΔV``; ``ΔV`` = ``brk.dV_regen``). What it refuses the service brake gives
+    (:func:`service_brake`)."""
+    loop.add(Constant("V_s_max", v["st.V_max"]), Constant("dV_regen", v["brk.dV_regen"]),
+             Constant("P_regen", v["brk.P_regen"]),
+             Expression("P_regen_max", {"Vs": "st.V_s", "Vm": "V_s_max", "dV": "dV_regen",
+                                        "P": "P_regen"}, "P*min(max((Vm - Vs)/dV, 0), 1)"),
+             Expression(out, {"T": asked, "w": "w_em1", "P": "P_regen_max"},
+                        "T*min(1, (P + 1)/max(-T*w, 1))"))
+
+
+def service_brake(loop: ClosedLoop, asked: str = "T_em1_des", given: str = "T_em1_cmd",
+                  tau_b: float = 0.05) -> None:
+    """The driver's brake blending: regeneration first (the speed loop's EM1 torque), the
+    service brake for what EM1 cannot give. The traction force EM1 misses,
+    ``F_m = (T_asked − T_given) k R_d/(R_q R_r)`` with ``k = r_a2 r_r2/(r_a1 r_m)``
+    (EM1's speed per ring speed, eq. (10)), is given by the brake when it opposes the
+    motion: ``F_b = B tanh(u/v_eps)`` (N at the ground, positive against forward motion,
+    as ``F_l``; ``u = R_r w_w`` the wheels' rim speed), ``B`` the demand
+    ``max(0, −F_m tanh(v/v_eps))`` through the brake's actuation lag ``tau_b``
+    (``brk.tau``: the hydraulics' ~50 ms, which also keeps the blend from chattering
+    against the stiff tyres), applied by the wheels' brakes as the torque ``T_b = F_b R_r``
+    against the wheels' rotation (``T_b w_w ≥ 0``: it only dissipates), so that the force
+    reaches the ground through the tyres and the wheels' own inertia is braked.
+    ``given`` is EM1's torque after every limit (:func:`regen_limit`, and the machine's
+    envelope if one clips it)."""
+    loop.add(Expression("F_brake_dem", {"a": asked, "g": given, "Rq": "R_q", "vv": "tr.v",
+                                    "eps": "v_eps"},
+                        "max(0, -(a - g)*pg.r_a2*pg.r_r2/(pg.r_a1*pg.r_m)*tr.R_d/tr.R_r"
+                        "*Rq/max(Rq**2, 0.0025)*tanh(vv/eps))"),
+             FirstOrderLag("F_brake_act", "F_brake_dem", tau=tau_b),
+             Expression("F_brake", {"B": "F_brake_act", "ww": "tr.w_w", "eps": "v_eps"},
+                        "max(B, 0)*tanh(ww*tr.R_r/eps)"),
+             Expression("T_brake", {"F": "F_brake"}, "F*tr.R_r"))
+    loop.drive("T_b", "T_brake")
+
+
+def axle_loss(loop: ClosedLoop, v: Mapping[str, float]) -> None:
+    """Gearbox and axle efficiency ``η_gb`` as a friction torque on the wheels' shaft,
+    ``T_gl = (1 − η_gb)|T_w| tanh(w_w/w_eps)`` (N m; ``T_w`` the differential's torque):
+    the conventional loader's law (:mod:`hewl.conventional`) on the hybrid's driveline."""
+    loop.add(Constant("eta_gb", mechanical_constants(v)["eta_gb"]),
+             Constant("gb_w_eps", v["gb.w_eps"]),
+             Expression("T_gb_loss", {"Tw": "tr.T_w", "w": "tr.w_w", "eta": "eta_gb",
+                                 "eps": "gb_w_eps"}, "(1 - eta)*abs(Tw)*tanh(w/eps)"))
+    loop.drive("T_gl", "T_gb_loss")
+
+
+def pump_drive(loop: ClosedLoop, v: Mapping[str, float]) -> None:
+    """The pumps' electric drive: the bus current ``I_pp = P_pp/(η_pd V_dc)`` (A) for the
+    pumps' shaft power ``P_pp`` (the cycle's), ``η_pd`` = ``eta_pd_el``."""
+    loop.add(Constant("eta_pd", mechanical_constants(v)["eta_pd_el"]),
+             Expression("I_pp", {"P": "P_pp", "V": "st.V_dc", "eta": "eta_pd"}, "P/(eta*V)"))
+    loop.drive("st.I_pp", "I_pp")
 
 
 def em2_torque_pi(v: Mapping[str, float]) -> PI:
@@ -243,8 +329,9 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
 
     # ICE speed PI (8), limited to [0, full load at the engine's speed]
     wf = np.asarray(eng.full_load_rpm, dtype=float) * RPM
-    loop.add(Lookup1D("T_ice_max", "w_ice", wf, eng.full_load_Nm),
-             ice_speed_pi(v))
+    loop.add(Lookup1D("T_ice_max", "w_ice", wf, eng.full_load_Nm))
+    ice_torque_floor(loop, eng, v, "w_ice")
+    loop.add(ice_speed_pi(v))
     loop.drive("T_ice", "ice_pi")
 
     # the machines' envelopes, and the EM2 torque PI (9) saturated on EM2's: it drives the
@@ -258,12 +345,17 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
 
     # EM1 speed reference (10) and PI (11)
     loop.add(em1_speed_reference(), em1_speed_command(), em1_speed_pi(v))
+    # regenerative braking first (within EM1's envelope: PI (11) saturates on it), the
+    # service brake for the rest (a full store)
+    regen_limit(loop, v)
+    service_brake(loop, tau_b=v["brk.tau"])
+    axle_loss(loop, v)
 
     # vector control and inverters of both machines: the voltages that make the d-q model
     # track I_d → 0, I_q → T_des/K_q with time constant τ_s, applied as m = V/V_dc
-    for em in ("em2", "em1"):
+    for em, torque in (("em2", "T_em2_des"), ("em1", "T_em1_cmd")):
         ins = {"Id": f"{em}.I_d", "Iq": f"{em}.I_q", "w": f"w_{em}", "V": "st.V_dc",
-               "T": f"T_{em}_des", "tau": "tau_s"}
+               "T": torque, "tau": "tau_s"}
         P = f"{em}.p"
         L, R, Kq, Rsq = (f"{em}.{k}" for k in ("L_se", "R_s", "K_q", "R_sq"))
         loop.add(Expression(f"{em}_m_d", ins,
@@ -278,8 +370,7 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
         loop.drive(f"{em}.m_q", f"{em}_m_q")
 
     # pumps and DC/DC converter
-    loop.add(Expression("I_pp", {"P": "P_pp", "V": "st.V_dc"}, "P/V"))
-    loop.drive("st.I_pp", "I_pp")
+    pump_drive(loop, v)
     add_dcdc_control(loop, v)
     if "st.G_L" in plant.parameters:
         # the loss model's DC/DC and ESR losses R_L Î_L² with Î_L = g_L V_dc
@@ -288,10 +379,13 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
                  Expression("G_L", {"g": "g_L", "R": "R_L"}, "R*g**2"))
         loop.drive("st.G_L", "G_L")
 
-    # load: digging force plus rolling resistance, whose sign follows the speed
+    # load: digging force plus rolling resistance, whose sign follows the speed; the pile
+    # only resists penetration (F_dig acts while moving into it: a loader whose wheels
+    # spin stalls in the pile, it is not pushed back out)
     loop.add(Expression("F_l", {"Fd": "F_dig", "M": "M_v", "vv": "tr.v", "k": "C_rr_g",
-                                "eps": "v_eps"}, "Fd + k*M*tanh(vv/eps)"))
+                                "eps": "v_eps"}, "Fd*max(tanh(vv/eps), 0) + k*M*tanh(vv/eps)"))
     loop.drive("tr.F_l", "F_l")
+    drive_tyre(loop, v)
     return loop
 
 
@@ -305,7 +399,8 @@ def _loss_resistance(values: Mapping[str, float]) -> float:
 #: rule (7)'s transitions: (from, to, the Strategy's voltage level, direction of crossing)
 RULE7 = (("OPT", "MAX", "V_min", -1), ("OPT", "REQ", "V_low", -1), ("REQ", "MAX", "V_min", -1),
          ("OPT", "MIN", "V_up", +1), ("REQ", "OPT", "V_ref", +1), ("MAX", "OPT", "V_ref", +1),
-         ("MIN", "OPT", "V_ref", -1))
+         ("MIN", "OPT", "V_ref", -1), ("OPT", "FULL", "V_full", +1),
+         ("MIN", "FULL", "V_full", +1), ("FULL", "OPT", "V_ref", -1))
 
 
 def runtime_parameters(values: Mapping[str, float],
@@ -323,6 +418,15 @@ def runtime_parameters(values: Mapping[str, float],
              "w_ice_des.falling": "ice_rate"}
     out = {k: values[v] for k, v in names.items()}
     out["C_rr_g.value"] = values["C_rr"] * GRAVITY
+    mech = mechanical_constants(values)
+    out.update({"eta_gb.value": mech["eta_gb"], "eta_pd.value": mech["eta_pd_el"],
+                "fuel_cut.value": mech["fuel_cut"], "V_s_max.value": values["st.V_max"],
+                "dV_regen.value": values["brk.dV_regen"],
+                "P_regen.value": values["brk.P_regen"],
+                "F_brake_act.tau": values["brk.tau"],
+                "gb_w_eps.value": values["gb.w_eps"]})
+    if values.get("tyre_slip", 1.0):
+        out["tyre_v0.value"] = values["tyre.v_0"]
     out["I_dc.K_P"] = values["st.C_dc"] * values["w_dc"]
     # the envelopes and the DC/DC control (add_em_limits, add_dcdc_control)
     for em in MACHINES:

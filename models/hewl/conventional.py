@@ -8,12 +8,15 @@ Power-oriented graph (positive power from left to right)::
     tc_t (T_t) → J_tu (w_tu) ← cl_a (−T_cl)      turbine, clutch (turbine side)
     cl_b (T_cl) → J_tb (w_tb) → gb_loss (T_gl)   clutch (gearbox side), gearbox/axle loss
                           └→ ring → transmission() (R_q(t), K_t, J_t, 1/R_d, K_w, J_w, R_r,
-                                                    K_v, M_v(t)) → load (F_l), brake (F_b)
+                                                    K_v, M_v(t)) → load (F_l); brake (T_b) on J_w
 
 * Engine: the brake torque ``T_ice`` of the same maps as the hybrid
-  (:class:`hewl.engine.EngineMaps`) on the crankshaft inertia ``J_e`` (a real 8.5 L diesel
-  with the converter's impeller, ~2.7 kg m², notes §5.1). The governor is a PI on the
-  engine speed whose output is limited to ``[0, T_full(w_e)]``.
+  (:class:`hewl.engine.EngineMaps`) on the crankshaft inertia ``J_e = ice.J_e + cv.J_imp``
+  (the engine's 2.5 kg m², the same as the hybrid's, and the converter's impeller, 0.2:
+  a real 8.5 L diesel with its impeller, ~2.7 kg m², notes §5.1). The governor is a PI on
+  the engine speed whose output is limited to ``[−T_f(w_e), T_full(w_e)]``: driven by the
+  vehicle (overrun), the engine cuts its fuel and drags with its friction ``T_f``
+  (:func:`hewl.control.ice_torque_floor`; ``[0, T_full]`` when ``mech_losses`` is 0).
 * Three-element torque converter, from the notes' table of the speed ratio
   ``SR = w_tu/w_e``: pump torque ``T_p = c(SR) w_e |w_e|`` with ``c = 1/K(SR)²`` (``K`` the
   capacity factor, rad/s/√(N m)), turbine torque ``T_t = TR(SR) T_p``. It takes
@@ -28,7 +31,8 @@ Power-oriented graph (positive power from left to right)::
   The two torques are computed by :mod:`pog.blocks` (``Lookup1D``, ``Expression``) from
   the states and drive two effort sources; the converter's loss is then
   ``−(P_tc_p + P_tc_t)``, the sum of the two sources' powers, which the energy balance reports.
-* Pumps: the cycle's ``P_pp`` taken at the engine shaft, ``T_pp = P_pp/w_e`` (above
+* Pumps: the cycle's ``P_pp`` (the pumps' shaft power, as in the hybrid) through a geared
+  drive of efficiency ``η_pd`` (``eta_pd_mech``), ``T_pp = P_pp/(η_pd w_e)`` (above
   30 rad/s; below, linear in ``w_e``, so that a stalling engine is braked, not reversed),
   with an anti-stall cut (engine-speed-sensing pump control, **design**): below
   ``w_as,hi`` = 1200 rpm, the full-load torque peak (below it the engine's torque falls
@@ -50,9 +54,10 @@ Power-oriented graph (positive power from left to right)::
   governor's set point ``w_set = w_idle + u (w_hi − w_idle)`` (idle 700 rpm,
   ``w_hi`` = 2100 rpm). ``u < 0`` is the left pedal: its first part ``u_inch`` = 0.2
   opens the clutch (inching, ``c = 1 − min(−u/u_inch, 1)``), the rest is the service brake,
-  a force ``F_b = max(−u − u_inch, 0)/(1 − u_inch) F_b,max tanh(v/v_ε)`` opposing the
-  motion on the vehicle's mass, an effort source that only takes power (``F_b v ≥ 0``): a
-  dissipative element. ``cv.inching = 0`` keeps the clutch engaged (``c = 1``) and makes
+  a force ``F_b = max(−u − u_inch, 0)/(1 − u_inch) F_b,max tanh(R_r w_w/v_ε)`` at the
+  ground, applied by the wheels' brakes as the torque ``F_b R_r`` against the wheels'
+  rotation (as the hybrid's, :func:`hewl.control.service_brake`), an effort source that
+  only takes power (``T_b w_w ≥ 0``): a dissipative element. ``cv.inching = 0`` keeps the clutch engaged (``c = 1``) and makes
   the whole pedal brake. The operator
   raises the engine to the work-cycle speed for the hydraulics: ``w_set`` is at least
   ``w_idle + h (w_work − w_idle)``, ``h = clip((P_pp − P_pp,idle)/(P_h − P_pp,idle), 0, 1)``
@@ -72,11 +77,12 @@ from scipy.integrate import trapezoid
 import pog
 from pog.blocks import PI, ClosedLoop, Constant, Expression, Lookup1D
 
-from .control import GRAVITY, add_cycle_signals
+from .control import GRAVITY, add_cycle_signals, ice_torque_floor, mechanical_constants
 from .cycle import Cycle, load_cycle
 from .engine import RPM, EngineMaps
 from .params import defaults
-from .transmission import transmission
+from .postprocess import wheel_columns
+from .transmission import drive_tyre, transmission
 
 __all__ = ["TC_SR", "TC_TR", "TC_K", "converter_tables", "converter_torques",
            "conventional_graph", "conventional_model", "conventional_loop",
@@ -114,11 +120,11 @@ def converter_torques(w_p, w_t) -> tuple[np.ndarray, np.ndarray]:
     return Tp, np.interp(sr, SR, TR) * Tp
 
 
-def conventional_graph() -> pog.Graph:
+def conventional_graph(tyre: str = "linear") -> pog.Graph:
     """The conventional loader's graph (module docstring). States ``w_e`` (engine),
     ``w_tu`` (turbine), ``w_tb`` (gearbox input) and the transmission's ``tr.T_t, tr.w_t,
-    tr.T_w, tr.w_w, tr.F_v, tr.v``; inputs ``T_ice, T_pp, T_p, T_t, T_cla, T_clb, T_gl,
-    F_b`` (N m, N) and ``tr.F_l`` (N)."""
+    tr.T_w, tr.w_w, (tr.F_v,) tr.v``; inputs ``T_ice, T_pp, T_p, T_t, T_cla, T_clb, T_gl,
+    T_b`` (N m; ``T_b`` the service brake on the wheels) and ``tr.F_l`` (N)."""
     g = pog.Graph("conventional", description="conventional wheel loader with a torque "
                                               "converter (notes §5.4)")
     g.parameter("J_e", None, unit="kg m^2", description="engine and impeller inertia")
@@ -143,10 +149,10 @@ def conventional_graph() -> pog.Graph:
     g.connect("cl_b", "Jtb")
     g.connect("Jtb", "gb_loss")
     g.connect("Jtb", "turbine")
-    g.include(transmission(), "tr")
+    g.include(transmission(tyre=tyre), "tr")
     g.join("turbine", "tr.ring")
-    g.add(pog.EffortSource("brake", input="F_b", description="service brake"))
-    g.connect("tr.Mv", "brake")
+    g.add(pog.EffortSource("brake", input="T_b", description="service brake (wheels)"))
+    g.connect("tr.Jw", "brake")
     return g
 
 
@@ -155,7 +161,10 @@ def conventional_model(values: Mapping[str, float] | None = None) -> pog.Model:
     :func:`hewl.params.defaults`)."""
     vals = defaults()
     vals.update(values or {})
-    g = conventional_graph()
+    from .plant import tyre_of
+
+    g = conventional_graph(tyre_of(vals))
+    vals["cv.J_e"] = vals["ice.J_e"] + vals["cv.J_imp"]
     names = {"J_e": "cv.J_e", "J_tu": "cv.J_tu", "J_tb": "cv.J_tb"}
     for name, p in g.parameters.items():
         if p.time_varying:
@@ -183,7 +192,8 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
     loop.drive("T_t", "T_turb")
 
     # gearbox and axle efficiency as a friction torque on the turbine shaft
-    loop.add(Constant("eta_gb", v["cv.eta_gb"]), Constant("w_eps", v["cv.w_eps"]),
+    mech = mechanical_constants(v)
+    loop.add(Constant("eta_gb", mech["eta_gb"]), Constant("w_eps", v["cv.w_eps"]),
              Expression("T_gb_loss", {"Tt": "T_cl", "w": "w_tb", "eta": "eta_gb",
                                       "eps": "w_eps"}, "(1 - eta)*abs(Tt)*tanh(w/eps)"))
     loop.drive("T_gl", "T_gb_loss")
@@ -203,7 +213,9 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
                         "min(max((we - lo)/band, 0), 1)"),
              Expression("P_pumps", {"P": "P_pp", "s": "as_cut", "Pi": "P_pp_idle"},
                         "min(P, Pi) + max(P - Pi, 0)*s"),
-             Expression("T_pumps", {"P": "P_pumps", "we": "w_e"}, "P*we/max(we**2, 900.0)"))
+             Constant("eta_pd", mech["eta_pd_mech"]),
+             Expression("T_pumps", {"P": "P_pumps", "we": "w_e", "eta": "eta_pd"},
+                        "P/eta*we/max(we**2, 900.0)"))
     loop.drive("T_pp", "T_pumps")
 
     # driver: PI on the speed error in the direction of travel → throttle or brake
@@ -219,10 +231,12 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
                         "wi + min(max((P - Pi)/(Ph - Pi), 0), 1)*(ww - wi))"),
              Constant("F_b_max", v["cv.F_b_max"]), Constant("v_eps_b", v["cv.v_eps_b"]),
              Constant("u_inch", ui),
-             Expression("F_brake", {"u": "driver", "F": "F_b_max", "vv": "tr.v",
+             Expression("F_brake", {"u": "driver", "F": "F_b_max", "ww": "tr.w_w",
                                     "eps": "v_eps_b", "ui": "u_inch"},
-                        "max(-u - ui, 0)/(1 - ui)*F*tanh(vv/eps)"))
-    loop.drive("F_b", "F_brake")
+                        "max(-u - ui, 0)/(1 - ui)*F*tanh(ww*tr.R_r/eps)"))
+    # the wheels' brakes: the force at the ground times the wheel radius
+    loop.add(Expression("T_brake", {"F": "F_brake"}, "F*tr.R_r"))
+    loop.drive("T_b", "T_brake")
 
     # transmission clutch with inching: the brake pedal's first part opens it
     loop.add(Constant("T_cl_max", v["cv.T_cl_max"]), Constant("w_eps_cl", v["cv.w_eps_cl"]),
@@ -237,16 +251,19 @@ def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float
 
     # governor: PI on the engine speed, limited by the full-load curve
     wf = np.asarray(eng.full_load_rpm, dtype=float) * RPM
-    loop.add(Lookup1D("T_ice_max", "w_e", wf, eng.full_load_Nm),
-             PI("governor", "w_set", "w_e", K_P=v["cv.K_P_gov"], K_I=v["cv.K_I_gov"],
-                u_min=0.0, u_max_signal="T_ice_max"))
+    loop.add(Lookup1D("T_ice_max", "w_e", wf, eng.full_load_Nm))
+    ice_torque_floor(loop, eng, v, "w_e")
+    loop.add(PI("governor", "w_set", "w_e", K_P=v["cv.K_P_gov"], K_I=v["cv.K_I_gov"],
+                u_min_signal="T_ice_min", u_max_signal="T_ice_max"))
     loop.drive("T_ice", "governor")
 
-    # load: digging force plus rolling resistance (as in the hybrid)
+    # load: digging force (resisting penetration only) plus rolling resistance (as in
+    # the hybrid)
     loop.add(Constant("C_rr_g", v["C_rr"] * GRAVITY), Constant("v_eps", v["v_eps"]),
              Expression("F_l", {"Fd": "F_dig", "M": "M_v", "vv": "tr.v", "k": "C_rr_g",
-                                "eps": "v_eps"}, "Fd + k*M*tanh(vv/eps)"))
+                                "eps": "v_eps"}, "Fd*max(tanh(vv/eps), 0) + k*M*tanh(vv/eps)"))
     loop.drive("tr.F_l", "F_l")
+    drive_tyre(loop, v)
     return loop
 
 
@@ -295,8 +312,10 @@ def simulate_conventional(cycle: str | Cycle = "realistic", *,
             "w_tu": res["w_tu"], "T_cl": res["T_cl"], "clutch": res["clutch"],
             "T_p": res["T_pump"], "T_t": res["T_turb"], "SR": res["SR"],
             "F_b": res["F_brake"], "driver": res["driver"],
-            "P_pp_delivered": res["T_pumps"] * res["w_e"]}
+            "P_pp_delivered": res["T_pumps"] * res["w_e"] * res["eta_pd"]}
     cols["fuel_rate"] = eng.fuel_rate_v(cols["w_ice"], cols["T_ice"])
+    cols["w_w"] = res["tr.w_w"]
+    cols.update(wheel_columns(values, cols["w_w"], cols["v"], "tr.F_v" not in res))
     cols["P_wheel"] = cols["F_l"] * cols["v"]  # power into the load (W)
     fuel_g = float(trapezoid(cols["fuel_rate"], t))
     pump_asked = float(trapezoid(cols["P_pp"], t))

@@ -73,7 +73,8 @@ def _limits() -> Iterator[tuple[str, Param]]:
         "lim.I_dcdc": Param(400.0, "A", "notes §5.6", "DC/DC inductor (supercapacitor-side) "
                                                       "current"),
         "lim.I_s": Param(9500.0, "A", "notes §5.6", "supercapacitor current: 5 strings of "
-                                                    "1900 A absolute maximum"),
+                                                    "3000 F cells, 1900 A absolute maximum "
+                                                    "each"),
         "lim.margin": Param(0.95, "", "design", "share of EM2's envelope the energy "
                                                 "management plans the ICE torque on",
                             (0.1, 1.0 + 1e-9)),
@@ -113,6 +114,14 @@ PARAMETERS: dict[str, Param] = {
     # storage
     "st.C_s": Param(50.0, "F", "Table I", "supercapacitor"),
     "st.C_dc": Param(10e-3, "F", "Table I", "DC-bus capacitor"),
+    # the supercapacitor's voltage window: 50 F at 750 V is five parallel strings of six
+    # 125 V, 63 F heavy-transport modules (Maxwell BMOD0063 P125: 125 V rated; 6 × 63 F in
+    # series = 10.5 F, five strings = 52.5 F ≈ C_s); docs/hewl.md
+    "st.V_max": Param(750.0, "V", "design", "supercapacitor upper voltage limit: six 125 V "
+                                            "modules in series (BMOD0063 P125), = V_dc"),
+    "st.V_min": Param(375.0, "V", "design", "supercapacitor lower voltage limit: half the "
+                                            "rated voltage (75 % of the energy usable; "
+                                            "below it the DC/DC current doubles)"),
     # transmission and vehicle
     "tr.K_t": Param(4.01e7, "N m/rad", "Table I", "gearbox stiffness"),
     "tr.d_t": Param(305.6, "N m s/rad", "Table I", "gearbox damping", _NONNEG),
@@ -149,6 +158,17 @@ PARAMETERS: dict[str, Param] = {
     "V_s_low": Param(670.0, "V", "notes §5.2", "supercapacitor: REQ threshold"),
     "V_s_ref": Param(700.0, "V", "notes §5.2", "supercapacitor: reference (back to OPT)"),
     "V_s_up": Param(730.0, "V", "notes §5.2", "supercapacitor: MIN threshold"),
+    "V_s_full": Param(740.0, "V", "design", "supercapacitor: FULL threshold (the ICE to the "
+                                            "path's zero-power end, charging stops)"),
+    "brk.P_regen": Param(10e6, "W", "design", "regenerative power EM1 may send to the bus "
+                                             "below st.V_max - brk.dV_regen: no limit of "
+                                             "the store's (a gear shift brakes EM1's rotor "
+                                             "with ~600 kW for a moment; the machine's own "
+                                             "envelope is its limit)"),
+    "brk.tau": Param(0.05, "s", "design", "service brake actuation time constant "
+                                          "(hydraulic wet brakes)", (1e-3, 1.0)),
+    "brk.dV_regen": Param(5.0, "V", "design", "regenerative braking fades out over this band "
+                                              "below st.V_max (the service brake takes over)"),
     "Delta_T": Param(30.0, "s", "notes §5.2", "time to recharge in REQ"),
     "w_opt": Param(1306 * 2 * math.pi / 60, "rad/s", "paper", "Q_opt speed (1306 rpm)"),
     "w_min": Param(1050 * 2 * math.pi / 60, "rad/s", "notes §5.1", "Q_min speed (1050 rpm)"),
@@ -163,8 +183,13 @@ PARAMETERS: dict[str, Param] = {
     "pump_offset": Param(0.0, "W", "notes §5.3", "constant power added to the cycle's P_pp",
                          (-1e-300, 1e6)),
     # conventional wheel loader (hewl.conventional)
-    "cv.J_e": Param(2.7, "kg m^2", "notes §5.1", "engine inertia of the conventional loader "
-                                                 "(a real 8.5 L diesel, with the impeller)"),
+    # the engine's own inertia, the same in both machines (notes §5.1: ~2.7 kg m^2 for a
+    # real 8.5 L diesel with the converter's impeller; the impeller is cv.J_imp)
+    "ice.J_e": Param(2.5, "kg m^2", "notes §5.1", "engine crankshaft and flywheel inertia "
+                                                  "(both machines; the hybrid's is on the "
+                                                  "carrier, with pg.J_c)", _NONNEG),
+    "cv.J_imp": Param(0.2, "kg m^2", "design", "converter impeller inertia (on the "
+                                               "conventional engine's shaft)", _NONNEG),
     "cv.J_tu": Param(0.3, "kg m^2", "design", "converter turbine inertia"),
     "cv.J_tb": Param(0.2, "kg m^2", "design", "gearbox input inertia (behind the clutch)"),
     "cv.T_cl_max": Param(6000.0, "N m", "design", "transmission clutch capacity, engaged "
@@ -177,7 +202,6 @@ PARAMETERS: dict[str, Param] = {
     "cv.u_inch": Param(0.2, "", "design", "inching: the first part of the brake pedal "
                                           "that opens the clutch before the brake acts",
                        (1e-3, 0.9)),
-    "cv.eta_gb": Param(0.92, "", "notes §5.4", "gearbox and axle efficiency", (0.5, 1.0)),
     "cv.w_eps": Param(1.0, "rad/s", "design", "speed scale of the gearbox loss's sign"),
     "cv.K_P_gov": Param(200.0, "N m s/rad", "design", "engine governor PI gain"),
     "cv.K_I_gov": Param(0.5, "s", "design", "engine governor PI integral time"),
@@ -197,6 +221,35 @@ PARAMETERS: dict[str, Param] = {
     "cv.F_b_max": Param(250e3, "N", "design", "service brake force at full pedal "
                                                    "(holds the converter at stall)"),
     "cv.v_eps_b": Param(0.02, "m/s", "design", "speed scale of the brake force's sign"),
+    # mechanical losses, the same in both machines (docs/hewl.md, "Braking, traction,
+    # losses, fair comparison"); mech_losses = 0 is the lossless variant of the paper
+    "mech_losses": Param(1.0, "", "design", "1: gearbox/axle and pump-drive efficiencies and "
+                                            "the fuel cut of a driven engine, in both "
+                                            "machines; 0: lossless drives, no fuel cut",
+                         (-0.5, 1.5), (0.0, 1.0)),
+    "eta_gb": Param(0.92, "", "notes §5.4", "gearbox and axle efficiency (both machines)",
+                    (0.5, 1.0 + 1e-12)),
+    "gb.w_eps": Param(0.1, "rad/s", "design", "wheel-speed scale of the hybrid's axle loss "
+                                              "sign"),
+    "eta_pd_el": Param(0.90, "", "design", "hybrid: electric pump drive (motor and inverter, "
+                                           "a 90 kW-class machine at part load, notes §5.5)",
+                       (0.5, 1.0 + 1e-12)),
+    "eta_pd_mech": Param(0.97, "", "design", "conventional: pump drive gear (power take-off, "
+                                             "two spur stages at 0.985)", (0.5, 1.0 + 1e-12)),
+    # traction (hewl.transmission, tyre="slip"): mu(s) = D sin(C atan(B s)), N = M_v g
+    "tyre_slip": Param(1.0, "", "design", "1: the tyres' slip curve mu(s) (wheel spin "
+                                          "possible); 0: Table I's linear tyre K_v, d_v",
+                       (-0.5, 1.5), (0.0, 1.0)),
+    "tr.mu_D": Param(0.65, "", "notes §5.6", "peak tyre-ground friction, earth and gravel "
+                                             "(0.6-0.8; Wong: gravel 0.6, dry earth 0.68)",
+                     (0.05, 1.5)),
+    "tr.mu_C": Param(1.3, "", "design", "slip curve shape: sliding friction mu(1) = 0.92 D "
+                                        "(Wong: gravel 0.55/0.6, dry earth 0.65/0.68)",
+                     (1.0, 2.0)),
+    "tr.mu_B": Param(17.4, "", "design", "slip curve stiffness: the peak at 15 % slip "
+                                         "(tan(pi/(2C))/B), loose ground's 10-20 %"),
+    "tyre.v_0": Param(0.5, "m/s", "design", "slip reference speed floor: the slip is in "
+                                            "slip speed below it (at rest)"),
     # electric loss model (notes §5.5; hewl.plant.apply_loss_model, docs/hewl.md "Limits and
     # losses: electric"): on by default, loss_model=0 gives Table I's machines
     "loss_model": Param(1.0, "", "notes §5.5", "1: realistic machine, inverter and DC/DC "
@@ -210,8 +263,9 @@ PARAMETERS: dict[str, Param] = {
     "loss.eta_dcdc": Param(0.975, "", "design", "DC/DC efficiency at loss.P_dcdc and V_s_ref",
                            (0.5, 1.0)),
     "loss.P_dcdc": Param(100e3, "W", "design", "DC/DC throughput of loss.eta_dcdc"),
-    "loss.R_esr": Param(18.9e-3, "Ohm", "notes §5.6", "supercapacitor ESR: 15 series x 5 "
-                                                      "parallel 48 V modules of 6.3 mOhm",
+    "loss.R_esr": Param(20.2e-3, "Ohm", "notes §5.6", "supercapacitor ESR: 5 strings of 288 "
+                                                      "3000 F cells (the st.V_max stack), "
+                                                      "0.35 mOhm per cell",
                         _NONNEG),
     **dict(_limits()),
 }

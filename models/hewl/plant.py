@@ -32,7 +32,7 @@ from .storage import storage
 from .transmission import transmission
 
 __all__ = ["plant_graph", "planetary_graph", "plant_model", "plant_source", "apply_loss_model",
-           "join_mechanics", "OUTPUTS", "STIFF_ELEMENTS", "KINDS"]
+           "plant_values", "tyre_of", "join_mechanics", "OUTPUTS", "STIFF_ELEMENTS", "KINDS"]
 
 #: the model variants of :func:`plant_model`
 KINDS = ("elastic", "rigid")
@@ -101,27 +101,38 @@ def planetary_graph(*, standalone: bool = False) -> pog.Graph:
     return g
 
 
-def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False) -> pog.Graph:
+def plant_graph(planetary: pog.Graph | None = None, *, losses: bool = False,
+                tyre: str = "linear") -> pog.Graph:
     """The joined, fully elastic HEWL graph.
 
     ``planetary`` is the planetary gear set's graph with ports ``ice`` (carrier),
     ``em2`` (sun, through EM2's shaft), ``em1`` (gear m, through EM1's shaft) and ``ring``.
-    Inputs of the result: the ICE torque ``T_ice`` (N m), the pumps' current ``I_pp`` (A) and
-    the load force ``F_l`` (N). Time-varying parameters: the inverters' modulations
+    Inputs of the result: the ICE torque ``T_ice`` (N m), the pumps' current ``I_pp`` (A),
+    the load force ``F_l`` (N), the service brake's torque ``T_b`` (N m, on the wheels,
+    opposing their rotation) and the gearbox and axle loss torque ``T_gl``
+    (N m, on the wheels' shaft: ``(1 − η_gb)|T_w|``, set by the control). Time-varying parameters: the inverters' modulations
     ``em2.m_d``, ``em2.m_q``, ``em1.m_d``, ``em1.m_q``, the DC/DC gain ``st.g_L``, the gear
     ratio ``tr.R_q`` and the vehicle mass ``tr.M_v``: the controllers and the cycle drive them.
     ``losses=True``: also the DC/DC converter's loss conductance ``st.G_L``
-    (:func:`hewl.storage.storage`).
+    (:func:`hewl.storage.storage`). ``tyre``: the tyres of
+    :func:`hewl.transmission.transmission` (``"slip"``: the traction curve, with the
+    modulation ``tr.v_s``).
     """
     g = pog.Graph("hewl", description="power-split hybrid electric wheel loader (Fig. 2)")
     g.include(pmsm(standalone=False), "em2")
     g.include(pmsm(standalone=False), "em1")
     g.include(storage(losses=losses), "st")
     g.include(planetary if planetary is not None else planetary_graph(), "pg")
-    g.include(transmission(), "tr")
+    g.include(transmission(tyre=tyre), "tr")
     g.join("st.em2", "em2.dc")
     g.join("st.em1", "em1.dc")
     join_mechanics(g)
+    # the same service brake and gearbox/axle loss as the conventional loader's
+    # (hewl.conventional): effort sources the control drives, so their work is booked
+    g.add(pog.EffortSource("brake", input="T_b", description="service brake (wheels)"),
+          pog.EffortSource("gb_loss", input="T_gl", description="gearbox and axle losses"))
+    g.connect("tr.Jw", "brake")
+    g.connect("tr.Jw", "gb_loss")
     for name, expr in OUTPUTS.items():
         g.output(name, expr)
     return g
@@ -160,12 +171,11 @@ def plant_source(kind: str = "elastic", values: dict[str, float] | None = None):
     if kind not in KINDS:
         raise pog.ModelError(f"unknown model variant {kind!r}", where="--model",
                              hint="use " + " or ".join(KINDS))
-    vals = defaults()
-    vals.update(values or {})
+    vals = plant_values({**defaults(), **(values or {})})
     losses = bool(vals.get("loss_model", 0.0))
     if losses:
         vals = apply_loss_model(vals)
-    g = plant_graph(losses=losses)
+    g = plant_graph(losses=losses, tyre=tyre_of(vals))
     for name in g.parameters:
         if name in vals and not g.parameters[name].time_varying:
             g.set_value(name, vals[name])
@@ -192,6 +202,22 @@ def _derive_reduced(g: pog.Graph, *, vals: Mapping[str, float], elements: list[s
         full = _with_values(full, {k: vals[k] for k in missing})
     reduced = reduce_rigid(full, elements, keep=keep, name=name)
     return _with_ring_torque(reduced)
+
+
+def tyre_of(values: Mapping[str, float]) -> str:
+    """The tyre model the parameter ``tyre_slip`` asks for (``"slip"`` or ``"linear"``)."""
+    return "slip" if values.get("tyre_slip", 1.0) else "linear"
+
+
+def plant_values(values: Mapping[str, float]) -> dict[str, float]:
+    """``values`` with the plant's own parameters derived from the model's: the carrier
+    carries the engine's crankshaft and flywheel, ``pg.J_c + ice.J_e`` (kg m²; the same
+    engine as the conventional loader's; Table I's ``J_c`` is the carrier alone, notes
+    §5.1). A compiled plant's parameter overrides must come from here too."""
+    out = dict(values)
+    if "pg.J_c" in out:
+        out["pg.J_c"] = out["pg.J_c"] + out.get("ice.J_e", 0.0)
+    return out
 
 
 def loss_coefficients(values: Mapping[str, float]) -> dict[str, float]:

@@ -67,7 +67,7 @@ def parse_overrides(pairs: list[str] | None) -> dict[str, float]:
 
 
 #: the supercapacitor voltage set points of rule (7), in the order they must increase
-SET_POINTS = ("V_s_min", "V_s_low", "V_s_ref", "V_s_up")
+SET_POINTS = ("V_s_min", "V_s_low", "V_s_ref", "V_s_up", "V_s_full", "st.V_max")
 
 
 def check_set_points(values: Mapping[str, float]) -> None:
@@ -89,7 +89,7 @@ def strategy_from(values: Mapping[str, float], *, exact: bool = False) -> Strate
     :func:`check_set_points`)."""
     check_set_points(values)
     return Strategy(V_min=values["V_s_min"], V_low=values["V_s_low"], V_ref=values["V_s_ref"],
-                    V_up=values["V_s_up"], Delta_T=values["Delta_T"], C_s=values["st.C_s"],
+                    V_up=values["V_s_up"], V_full=values["V_s_full"], Delta_T=values["Delta_T"], C_s=values["st.C_s"],
                     w_opt=values["w_opt"], w_min=values["w_min"], k1=values["k1"],
                     k2=values["k2"], exact=exact)
 
@@ -153,7 +153,7 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     wall3 = time.perf_counter()
     wall = wall3 - wall0
     columns = result_columns(res, cyc, values, strategy.engine)
-    summary = run_summary(columns, res, cyc, strategy, plant, kind, wall)
+    summary = run_summary(columns, res, cyc, strategy, plant, kind, wall, values)
     summary["electric_limits"] = envelope_check(columns, values)
     # where the wall time goes (s): model building, compiling (or the cache hit),
     # integrating, post-processing into the columns and the summary
@@ -191,7 +191,7 @@ def _partial_run(exc: pog.SimulationInterruptedError, cyc: Cycle, values: dict[s
     columns = result_columns(res, cyc, values, strategy.engine)
     try:
         summary = run_summary(columns, res, cyc, strategy, plant, kind,
-                              float(res.stats.get("wall_time", float("nan"))))
+                              float(res.stats.get("wall_time", float("nan"))), values)
     except Exception:  # noqa: BLE001 - the columns are kept even if a figure needs the end
         summary = {"cycle": cyc.name, "model": kind}
     where = f"t = {exc.time if exc.time is not None else 0.0:.2f} s of {cyc.duration:.2f} s"
@@ -234,9 +234,9 @@ def write_outputs(run: HewlRun, out: str | os.PathLike, *, figures: bool = True)
     written = [atomic_write(out / "results.csv", results_csv(run.columns)),
                atomic_write(out / "summary.json", json.dumps(run.summary, indent=2) + "\n")]
     if figures:
-        from .figures import fig7, fig8, fig9, fig_electric, save_figure
+        from .figures import fig7, fig8, fig9, fig10, fig_electric, save_figure
         for name, f in (("fig7.png", fig7), ("fig8.png", fig8), ("fig9.png", fig9),
-                        ("fig_electric.png", fig_electric)):
+                        ("fig10.png", fig10), ("fig_electric.png", fig_electric)):
             written.append(save_figure(f(run), out / name))
     return written
 
@@ -273,6 +273,9 @@ def summary_table(summary: Mapping[str, Any]) -> str:
         worst = max(lim, key=lambda k: lim[k]["ratio"])
         lines.insert(4, f"  electric limits      {lim[worst]['ratio']:10.3f} of the envelope at "
                         f"most ({worst})")
+    if s.get("feasibility"):
+        from .feasibility import feasibility_lines
+        lines[-2:-2] = feasibility_lines(s["feasibility"])
     if s.get("ice_path_rms_deviation") is not None:
         lines.insert(5, f"  ICE off the path     {s['ice_path_rms_deviation']:10.3f} N m rms "
                         "at steady state")

@@ -37,7 +37,7 @@ from pog.io import atomic_write
 from .control import closed_loop, runtime_parameters
 from .cycle import load_cycle
 from .params import check_value, defaults
-from .plant import KINDS, apply_loss_model, plant_model
+from .plant import KINDS, apply_loss_model, plant_model, plant_values
 from .postprocess import result_columns, run_summary
 from .simulation import DT_OUT, initial_state, strategy_from
 
@@ -124,9 +124,12 @@ def run_case(values: Mapping[str, float], *, cycle: str = "paper", kind: str = "
     entry = _entry(cycle, kind, values, exact_qreq, cache_dir)
     strategy = strategy_from(values, exact=exact_qreq)
     cm = entry.compiled
-    # the plant's numbers as plant_model() set them: with the loss model, its machines
-    plant_values = apply_loss_model(values) if values.get("loss_model") else values
-    over = {k: plant_values[k] for k in entry.plant_names}
+    # the plant's numbers as plant_source() sets them: the engine on the carrier, and with
+    # the loss model its machines
+    pv = plant_values(values)
+    if pv.get("loss_model"):
+        pv = apply_loss_model(pv)
+    over = {k: pv[k] for k in entry.plant_names}
     with warnings.catch_warnings():
         # a clamped Q_req is part of the design space being swept, not news per case
         warnings.simplefilter("ignore", UserWarning)
