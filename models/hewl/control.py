@@ -236,15 +236,29 @@ def em1_speed_pi(v: Mapping[str, float]) -> PI:
 def add_em_limits(loop: ClosedLoop, values: Mapping[str, float]) -> None:
     """The envelopes of both machines as signals ``T_em<k>_max = T_lim(w_em<k>)`` and
     ``T_em<k>_min = −T_em<k>_max`` (:func:`hewl.limits.em_torque_limit`, with run-time
-    parameters), which PIs (9) and (11) saturate on."""
+    parameters), which PIs (9) and (11) saturate on; EM1's motoring side derated below
+    ``lim.V_dc_derate`` of the measured bus voltage, to nothing at ``lim.V_dc_cut``."""
     for em in MACHINES:
         T0, P, _ = machine_envelope(values, em)
         loop.add(Constant(f"lim_T_{em}", T0), Constant(f"lim_P_{em}", P),
-                 Expression(f"T_{em}_max", {"w": f"w_{em}", "T": f"lim_T_{em}",
+                 Expression(f"T_{em}_lim", {"w": f"w_{em}", "T": f"lim_T_{em}",
                                             "P": f"lim_P_{em}"},
-                            "min(T, P/max(abs(w), 1.0))"),
-                 Expression(f"T_{em}_min", {"T": f"T_{em}_max"}, "-T"))
-    loop.add(Constant("lim_w_em1", values["lim.w_em1"]))
+                            "min(T, P/max(abs(w), 1.0))"))
+    loop.add(Expression("T_em2_max", {"T": "T_em2_lim"}, "T"),
+             Expression("T_em2_min", {"T": "T_em2_lim"}, "-T"))
+    # EM1, the traction machine, derates its motoring torque when the bus sags (the DC/DC
+    # at its limit): k = clip((V_dc,m − V_cut)/(V_derate − V_cut), 0, 1) scales the limit on
+    # the motoring side, sgn(w) picked smoothly (1 rad/s), so that the bus settles between
+    # the two voltages instead of collapsing; regeneration stays allowed
+    loop.add(Constant("lim_V_derate", values["lim.V_dc_derate"]),
+             Constant("lim_V_cut", values["lim.V_dc_cut"]),
+             Expression("k_uv", {"V": "V_dc_m", "a": "lim_V_derate", "b": "lim_V_cut"},
+                        "min(max((V - b)/(a - b), 0), 1)"),
+             Expression("T_em1_max", {"T": "T_em1_lim", "k": "k_uv", "w": "w_em1"},
+                        "T*(1 - (1 - k)*(1 + tanh(w))/2)"),
+             Expression("T_em1_min", {"T": "T_em1_lim", "k": "k_uv", "w": "w_em1"},
+                        "-T*(1 - (1 - k)*(1 - tanh(w))/2)"),
+             Constant("lim_w_em1", values["lim.w_em1"]))
 
 
 def add_dcdc_control(loop: ClosedLoop, values: Mapping[str, float]) -> None:
@@ -432,6 +446,8 @@ def runtime_parameters(values: Mapping[str, float],
     for em in MACHINES:
         out[f"lim_T_{em}.value"], out[f"lim_P_{em}.value"], _ = machine_envelope(values, em)
     out["lim_w_em1.value"] = values["lim.w_em1"]
+    out["lim_V_derate.value"] = values["lim.V_dc_derate"]
+    out["lim_V_cut.value"] = values["lim.V_dc_cut"]
     out["lim_margin.value"] = values["lim.margin"]
     out["lim_P_dcdc.value"] = values["lim.P_dcdc"]
     out["lim_I_dcdc.value"] = min(values["lim.I_dcdc"], values["lim.I_s"])

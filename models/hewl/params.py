@@ -75,6 +75,12 @@ def _limits() -> Iterator[tuple[str, Param]]:
         "lim.I_s": Param(9500.0, "A", "notes §5.6", "supercapacitor current: 5 strings of "
                                                     "3000 F cells, 1900 A absolute maximum "
                                                     "each"),
+        "lim.V_dc_derate": Param(730.0, "V", "design", "bus voltage below which EM1's "
+                                                       "motoring torque is derated (the "
+                                                       "DC/DC at its limit)"),
+        "lim.V_dc_cut": Param(680.0, "V", "design", "bus voltage at which EM1's motoring "
+                                                    "torque is derated to nothing",
+                              (1.0, math.inf)),
         "lim.margin": Param(0.95, "", "design", "share of EM2's envelope the energy "
                                                 "management plans the ICE torque on",
                             (0.1, 1.0 + 1e-9)),
