@@ -164,15 +164,15 @@ def fig10(run) -> Figure:
 
     c, v, s = run.columns, run.values, run.strategy
     t = c["t"]
-    fig, ax = _axes(3)
-    ax[0].plot(t, c["V_s"], color="C2", label="$V_s$")
+    fig, ax = _axes(3, right=0.9)  # room for the twin axes' labels on the right
+    ax[0].plot(t, c["V_s"], color="C2",
+               label=f"$V_s$ (window {v['st.V_min']:.0f} … {v['st.V_max']:.0f} V; "
+                     "st.V_min is below the axis)")
     for name, lvl, style in (("st.V_max", v["st.V_max"], "-"), ("V_{s,full}", s.V_full, "--"),
                              ("V_{s,up}", s.V_up, ":"), ("V_{s,ref}", s.V_ref, "-.")):
         ax[0].axhline(lvl, color="r" if name == "st.V_max" else "gray", ls=style, lw=0.9)
         ax[0].text(t[-1], lvl, f" ${name}$" if "_" in name and "st." not in name
                    else f" {name}", va="center", fontsize=8)
-    ax[0].set_title(f"window {v['st.V_min']:.0f} … {v['st.V_max']:.0f} V "
-                    f"(st.V_min is below the axis)", fontsize=9)
     ax[0].set_ylabel("voltage [V]")
     ax[1].plot(t, c["F_b"] / 1e3, color="C3", label="service brake $F_b$")
     ax[1].set_ylabel("force [kN]")
