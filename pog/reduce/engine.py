@@ -29,6 +29,11 @@ from .transform import (SIMPLIFY_LIMIT, ReducedModel, ReductionReport, Rows, _ap
 __all__: list[str] = []
 
 
+
+def _article(noun: str) -> str:
+    """``noun`` with its indefinite article (an inductor, a spring)."""
+    return ("an " if noun[:1].lower() in "aeiou" else "a ") + noun
+
 def _kinds(model: Model) -> list[str]:
     kinds = [""] * model.n_states
     for b in model.slots:
@@ -54,13 +59,13 @@ def _resolve_elements(model: Model, elements: Sequence[str] | str, rigid: bool) 
         if rigid and not _is_elastic(b):
             what = "flow store" if b.kind == FLOW else "store"
             raise ReductionError(
-                f"element {e!r} is a {b.type_name} ({b.quantity}, a {what}), not an elastic "
+                f"element {e!r} is {_article(b.type_name)} ({b.quantity}, a {what}), not an elastic "
                 "element: only springs can be made rigid", where=e,
                 hint="for an inertia → 0 use pog.reduce_massless; elastic elements here: "
                      + (", ".join(x.name for x in model.slots if _is_elastic(x)) or "none"))
         if not rigid and b.kind != FLOW:
             raise ReductionError(
-                f"element {e!r} is a {b.type_name} (an effort store), not an inertia", where=e,
+                f"element {e!r} is {_article(b.type_name)} (an effort store), not an inertia", where=e,
                 hint="reduce_massless removes inertias/masses (flow stores); for K → ∞ use "
                      "pog.reduce_rigid")
         if b in out:
