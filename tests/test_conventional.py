@@ -206,8 +206,9 @@ def test_sensitivity_table_shape(tmp_path):
     # the runs are independent: on two processes, the same rows
     assert sensitivity("realistic", grid, losses=False, workers=2) == rows
     assert not any(r["hybrid_q_req_clamped"] for r in rows)
-    # a parameter of the conventional machine re-runs it: a lossier gearbox burns more
-    eta = sensitivity("realistic", {"eta_gb": [0.90, 0.95]}, losses=False)
+    # a parameter of the conventional machine only re-runs it: a lossier pump drive (the
+    # conventional's gears; the gearbox efficiency eta_gb is both machines') burns more
+    eta = sensitivity("realistic", {"eta_pd_mech": [0.90, 0.97]}, losses=False)
     assert eta[0]["fuel_conventional_g"] > eta[1]["fuel_conventional_g"]
     assert eta[0]["fuel_hybrid_g"] == eta[1]["fuel_hybrid_g"]
     files = write_sensitivity(rows, tmp_path, figures=False)
