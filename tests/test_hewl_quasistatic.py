@@ -31,7 +31,10 @@ def test_steady_point_matches_the_forward_simulation(steady_cycle, qs):
     simulation: the two share the graphs, not a hand-written copy."""
     from hewl.simulation import simulate_hewl
 
-    run = simulate_hewl(steady_cycle)
+    # the quasi-static model has no gearbox/axle loss nor the pumps' drive efficiency yet
+    # nor the tyres' slip (the wheels turn 1.2 % faster than the vehicle at 20 kN): the
+    # forward run without them
+    run = simulate_hewl(steady_cycle, overrides={"mech_losses": 0.0, "tyre_slip": 0.0})
     c = {k: v[-1] for k, v in run.columns.items()}
     assert abs(c["v"] - 6 / 3.6) < 1e-3  # at steady state
     r = qs.evaluate(len(qs.demand.t) - 1, np.array([c["w_ice"]]), np.array([c["T_ice"]]))

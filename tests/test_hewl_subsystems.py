@@ -63,21 +63,21 @@ def test_transmission_chain_by_hand():
     Rq = sp.Function("R_q")(pog.TIME)
     K_t, d_t, J_t, b_t, R_d, K_w, d_w, J_w, b_w, R_r, K_v, d_v, J_r = sp.symbols(
         "K_t d_t J_t b_t R_d K_w d_w J_w b_w R_r K_v d_v J_r")
-    T_t, w_t, T_w, w_w, F_v, v, w_r = m.states
+    by_name = {s.name: s for s in m.states}
+    T_t, w_t, T_w, w_w, F_v, v, w_r = (by_name[n] for n in ("T_t", "w_t", "T_w", "w_w", "F_v",
+                                                             "v", "w_r"))
     Mv = sp.Function("M_v")(pog.TIME)
-    assert same(m.L, sp.diag(1 / K_t, J_t, 1 / K_w, J_w, 1 / K_v, Mv, J_r))
+    coef = {T_t: 1 / K_t, w_t: J_t, T_w: 1 / K_w, w_w: J_w, F_v: 1 / K_v, v: Mv, w_r: J_r}
+    assert same(m.L, sp.diag(*[coef[s] for s in m.states]))
     rhs = sp.Matrix(m.A) * m.x + sp.Matrix(m.B) * m.u
     F_l, T_r = sp.symbols("F_l T_r")
     tq_t = T_t + d_t * (Rq * w_r - w_t)          # gearbox spring ∥ damper
     tq_w = T_w + d_w * (w_t / R_d - w_w)          # differential spring ∥ damper
     f_v = F_v + d_v * (R_r * w_w - v)             # tyre spring ∥ damper
-    expected = sp.Matrix([Rq * w_r - w_t,
-                          tq_t - b_t * w_t - tq_w / R_d,
-                          w_t / R_d - w_w,
-                          tq_w - b_w * w_w - R_r * f_v,
-                          R_r * w_w - v,
-                          f_v - F_l,
-                          T_r - Rq * tq_t])
+    row = {T_t: Rq * w_r - w_t, w_t: tq_t - b_t * w_t - tq_w / R_d, T_w: w_t / R_d - w_w,
+           w_w: tq_w - b_w * w_w - R_r * f_v, F_v: R_r * w_w - v, v: f_v - F_l,
+           w_r: T_r - Rq * tq_t}
+    expected = sp.Matrix([row[s] for s in m.states])
     assert sp.simplify(rhs - expected).is_zero_matrix
     pb = m.power_balance()
     assert pb.residual() == 0
