@@ -173,8 +173,6 @@ def plant_source(kind: str = "elastic", values: dict[str, float] | None = None):
                              hint="use " + " or ".join(KINDS))
     vals = plant_values({**defaults(), **(values or {})})
     losses = bool(vals.get("loss_model", 0.0))
-    if losses:
-        vals = apply_loss_model(vals)
     g = plant_graph(losses=losses, tyre=tyre_of(vals))
     for name in g.parameters:
         if name in vals and not g.parameters[name].time_varying:
@@ -213,11 +211,13 @@ def plant_values(values: Mapping[str, float]) -> dict[str, float]:
     """``values`` with the plant's own parameters derived from the model's: the carrier
     carries the engine's crankshaft and flywheel, ``pg.J_c + ice.J_e`` (kg m²; the same
     engine as the conventional loader's; Table I's ``J_c`` is the carrier alone, notes
-    §5.1). A compiled plant's parameter overrides must come from here too."""
+    §5.1), and with ``loss_model`` on the loss model's machines
+    (:func:`apply_loss_model`). A compiled plant's parameter overrides must come from here
+    too."""
     out = dict(values)
     if "pg.J_c" in out:
         out["pg.J_c"] = out["pg.J_c"] + out.get("ice.J_e", 0.0)
-    return out
+    return apply_loss_model(out) if out.get("loss_model") else out
 
 
 def loss_coefficients(values: Mapping[str, float]) -> dict[str, float]:

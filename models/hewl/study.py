@@ -37,7 +37,7 @@ from pog.io import atomic_write
 from .control import closed_loop, runtime_parameters
 from .cycle import load_cycle
 from .params import check_value, defaults
-from .plant import KINDS, apply_loss_model, plant_model, plant_values
+from .plant import KINDS, plant_model, plant_values
 from .postprocess import result_columns, run_summary
 from .simulation import DT_OUT, initial_state, strategy_from
 
@@ -125,11 +125,7 @@ def run_case(values: Mapping[str, float], *, cycle: str = "paper", kind: str = "
     entry = _entry(cycle, kind, values, exact_qreq, cache_dir)
     strategy = strategy_from(values, exact=exact_qreq)
     cm = entry.compiled
-    # the plant's numbers as plant_source() sets them: the engine on the carrier, and with
-    # the loss model its machines
-    pv = plant_values(values)
-    if pv.get("loss_model"):
-        pv = apply_loss_model(pv)
+    pv = plant_values(values)  # the plant's numbers as plant_source() sets them
     over = {k: pv[k] for k in entry.plant_names}
     with warnings.catch_warnings():
         # a clamped Q_req is part of the design space being swept, not news per case
