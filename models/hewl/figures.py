@@ -253,8 +253,10 @@ def fig_electric(run) -> Figure:
     supercapacitor current and the DC/DC power against their limits."""
     c, v = run.columns, run.values
     t = c["t"]
-    fig = Figure(figsize=(11, 8.5), layout="constrained")
-    ax = fig.subplots(2, 2)
+    fig = Figure(figsize=(11, 8.5))
+    # fixed margins as the other figures (room for the twin power axis on the right)
+    ax = fig.subplots(2, 2, gridspec_kw=dict(wspace=0.3, hspace=0.3,
+                                             **_margins(11, 8.5, right=0.8, top=0.6)))
     for a, em in zip(ax[0], MACHINES):
         T0, P, w_max = machine_envelope(v, em)
         w = np.linspace(-w_max, w_max, 801)
