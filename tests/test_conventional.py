@@ -92,6 +92,7 @@ def test_charge_correction_is_the_stored_energy_at_the_engines_best_efficiency()
     assert charge_correction(50.0, 700.0, 700.0, w, eng)["delta_fuel_g"] == 0.0
 
 
+@pytest.mark.slow   # the whole comparison of a shipped cycle (about a minute)
 def test_hewl_compare_one_cycle(tmp_path):
     from hewl.cli import main
 
@@ -113,7 +114,14 @@ def test_hewl_compare_one_cycle(tmp_path):
     assert rep["repeats"] == 4
     assert abs(rep["charge_correction_g"]) < 0.5 * abs(e["hybrid"]["charge_correction_g"])
     assert abs(e["savings_repeated_pct"] - e["savings_pct"]) < 3.0
-    assert abs(e["savings_losses_repeated_pct"] - e["savings_losses_pct"]) < 3.0
+    assert abs(e["savings_lossless_repeated_pct"] - e["savings_lossless_pct"]) < 3.0
+    # the hybrid is the default machine (the loss model on); the other row is Table I's
+    assert e["hybrid"]["electric_losses_J"] > 3 * e["hybrid_lossless"]["electric_losses_J"]
+    assert "hybrid_losses" not in e
+    # the like-for-like comparison is part of it
+    lfl = d["like_for_like"]["realistic"]
+    assert lfl["method"] in ("zero", "interpolated", "slope") and lfl["losses_same"]
+    assert lfl["savings_low_pct"] <= lfl["savings_pct"]["1800"] <= lfl["savings_high_pct"]
     assert e["conventional"]["follows_cycle"] and e["conventional"]["pump_shortfall_pct"] < 2
     for f in ("comparison.md", "operating_points.png", "cumulative_fuel.png",
               "energy_flow.png"):
@@ -203,8 +211,6 @@ def test_sensitivity_table_shape(tmp_path):
         assert r["savings_losses_pct"] is None
     # C_s does not touch the conventional machine
     assert rows[0]["fuel_conventional_g"] == rows[1]["fuel_conventional_g"]
-    # the runs are independent: on two processes, the same rows
-    assert sensitivity("realistic", grid, losses=False, workers=2) == rows
     assert not any(r["hybrid_q_req_clamped"] for r in rows)
     # a parameter of the conventional machine only re-runs it: a lossier pump drive (the
     # conventional's gears; the gearbox efficiency eta_gb is both machines') burns more
@@ -215,6 +221,15 @@ def test_sensitivity_table_shape(tmp_path):
     lines = (tmp_path / "sensitivity.csv").read_text().splitlines()
     assert lines[0].split(",") == list(SENSITIVITY_COLUMNS) and len(lines) == 3
     assert all(f.stat().st_size > 0 for f in files)
+
+
+@pytest.mark.slow   # two fresh worker processes import and load the models (~30 s)
+def test_sensitivity_runs_are_independent_of_the_processes():
+    from hewl.compare import sensitivity
+
+    grid = {"st.C_s": [40.0, 50.0]}
+    assert sensitivity("realistic", grid, losses=False, workers=2) == \
+        sensitivity("realistic", grid, losses=False)
 
 
 def test_delta_t_sensitivity_moves_to_a_cycle_that_enters_req(monkeypatch, tmp_path):

@@ -1,11 +1,16 @@
-"""The like-for-like comparison of hewl compare (hewl.fair) on a short cycle: the
-charge-sustaining start voltage, the measured fuel/stored-energy slope, the conventional
-machine's work-speed band and the savings' range."""
+"""The like-for-like comparison of hewl compare (hewl.fair): the charge-sustaining search
+on synthetic residuals (a continuous one, one that jumps across zero, one of one sign), and
+on the default machine (limits and losses on) on a short cycle: the store left where it
+was found, the measured fuel/stored-energy slope, the conventional machine's work-speed
+band, the savings' range, the same losses and the same measure of cycle following in both
+machines."""
 
 import pytest
 
+import hewl.fair as fair
 from hewl.cycle import loads_cycle
-from hewl.fair import V_TOLERANCE, charge_sustaining, savings_range, work_speed_band
+from hewl.fair import (METHODS, V_TOLERANCE, charge_sustaining, following_note,
+                       savings_range)
 
 # a dig-and-dump in 14 s: pumps at work, a stop, a short reverse
 SHORT = """t [s],v [km/h],gear,F_dig [kN],P_pp [kW],M [kg]
@@ -22,43 +27,180 @@ SHORT = """t [s],v [km/h],gear,F_dig [kN],P_pp [kW],M [kg]
 14,0,+1,0,30,14400
 """
 
+C_S = 50.0
+
+
+def _fake(end_of, fuel_of=None):
+    """A stand-in for one hybrid run: the end voltage ``end_of(V_s0)`` and a fuel that
+    grows with the stored energy (50 g/MJ) about 300 g, or ``fuel_of(V_s0, ΔE)``."""
+    def run(cyc, kind, overrides, V0, reuse=None):
+        V_end = float(end_of(V0))
+        dE = 0.5 * C_S * (V_end**2 - V0**2)
+        m = fuel_of(V0, dE) if fuel_of else 300.0 + 50e-6 * dE
+        return {"V_s0": V0, "V_s_end": V_end, "residual_V": V_end - V0, "fuel_g": m,
+                "delta_E_sc_J": dE, "modes": ["OPT"], "assumed_g_per_MJ": 53.3,
+                "following": {"speed_unmet_s": 0.0, "pump_unmet_kJ": 0.0,
+                              "pump_unmet_pct": 0.0, "distance_pct": 0.0,
+                              "wheel_slip_s": 0.0}}
+    return run
+
+
+def test_a_continuous_residual_closes_on_a_zero(monkeypatch):
+    # the store relaxes towards 720 V: every start ends nearer 720 V
+    monkeypatch.setattr(fair, "_run", _fake(lambda V: 720.0 + 0.3 * (V - 720.0)))
+    cs = charge_sustaining(None)
+    assert cs["method"] == "zero" and cs["converged"]
+    assert abs(cs["residual_V"]) <= V_TOLERANCE and cs["V_s0"] == pytest.approx(720, abs=1)
+    assert cs["residual_kJ"] == pytest.approx(0.5 * C_S * (cs["V_s_end"] ** 2 -
+                                                           cs["V_s0"] ** 2) / 1e3)
+    assert cs["residual_g"] == pytest.approx(cs["residual_kJ"] * 50e-3, rel=1e-6)
+    assert cs["slope_g_per_MJ"] == pytest.approx(50.0)
+
+
+def test_a_residual_that_jumps_across_zero_is_interpolated_in_the_stored_energy(monkeypatch):
+    """Rule (7)'s latch: below 716.4 V the run ends at 736.8 V (it reaches another mode),
+    above at 714.9 V; no start ends where it started. The fuel is the mix of the two
+    bracketing runs whose stored energies cancel."""
+    def end(V):
+        return 736.8 if V < 716.4 else 714.9
+
+    def fuel(V, dE):  # the two branches burn differently, both 50 g/MJ in ΔE
+        return (400.0 if V < 716.4 else 360.0) + 50e-6 * dE - 0.1 * (V - 716.4)
+
+    monkeypatch.setattr(fair, "_run", _fake(end, fuel))
+    cs = charge_sustaining(None)
+    assert cs["method"] == "interpolated" and cs["converged"] and cs["jump_detected"]
+    a, b = cs["bracket"]
+    assert a["delta_E_sc_J"] > 0 > b["delta_E_sc_J"]
+    assert b["V_s0"] - a["V_s0"] <= fair.JUMP_WIDTH_V
+    assert a["V_s0"] < 716.4 <= b["V_s0"]
+    w = -a["delta_E_sc_J"] / (b["delta_E_sc_J"] - a["delta_E_sc_J"])
+    assert cs["fuel_g"] == pytest.approx(a["fuel_g"] + w * (b["fuel_g"] - a["fuel_g"]))
+    assert min(a["fuel_g"], b["fuel_g"]) < cs["fuel_g"] < max(a["fuel_g"], b["fuel_g"])
+    assert cs["residual_kJ"] == 0.0 and len(cs["runs"]) <= 14
+
+
+def test_no_sign_change_in_the_window_falls_back_to_the_slope(monkeypatch):
+    # every start charges the store by 10 V: no start voltage sustains the charge
+    monkeypatch.setattr(fair, "_run", _fake(lambda V: V + 10.0))
+    cs = charge_sustaining(None)
+    assert cs["method"] == "slope" and not cs["converged"]
+    # on the runs' line the fuel at ΔE = 0 is the 300 g of the stand-in
+    assert cs["fuel_g"] == pytest.approx(300.0)
+    assert cs["residual_kJ"] > 0 and cs["residual_g"] == pytest.approx(
+        cs["residual_kJ"] * 50e-3, rel=1e-6)
+
+
+def test_a_machine_that_fails_where_the_other_follows_is_named():
+    ok = {"speed_unmet_s": 2.0, "pump_unmet_kJ": 0.0, "pump_unmet_pct": 0.0,
+          "wheel_slip_s": 2.0}
+    short = {**ok, "pump_unmet_kJ": 400.0, "pump_unmet_pct": 11.8}
+    notes = following_note(ok, {"1500": short, "2000": ok})
+    assert len(notes) == 1 and notes[0].startswith("the conventional machine")
+    assert "11.8 % of the pump work at 1500 rpm" in notes[0] and "2000" not in notes[0]
+    assert following_note(ok, {"1800": ok}) == []
+    assert "the hybrid" in following_note({**ok, "speed_unmet_s": 9.0}, {"1800": ok})[0]
+
+
+# --- the default machine on a short cycle -------------------------------------------------
 
 @pytest.fixture(scope="module")
-def cycle():
-    return loads_cycle(SHORT, source="short.csv", name="short", empty_mass=14.4e3)
+def comparison():
+    """One comparison of the short cycle on the default machine (limits and losses on),
+    without the repetitions and the other electric path: its like-for-like part."""
+    from hewl.compare import compare_cycle
+
+    cyc = loads_cycle(SHORT, source="short.csv", name="short", empty_mass=14.4e3)
+    e, hyb, conv = compare_cycle(cyc, losses=False, repeated=False)
+    assert hyb.values["loss_model"] == 1.0 and hyb.values["mech_losses"] == 1.0
+    return e, hyb, conv
 
 
 @pytest.fixture(scope="module")
-def cs(cycle):
-    # the electric path as Table I's (lossless): with the loss model on, rule (7)'s latch
-    # makes the end voltage jump and the secant search does not close yet (docs/hewl.md,
-    # "A fair comparison")
-    return charge_sustaining(cycle, overrides={"loss_model": 0.0})
+def entry(comparison):
+    return comparison[0]
 
 
-def test_the_store_ends_where_it_started(cs):
-    assert cs["converged"] and abs(cs["residual_V"]) <= V_TOLERANCE
-    assert abs(cs["V_s_end"] - cs["V_s0"]) <= V_TOLERANCE
-    # the search moved: the default start (700 V) does not sustain the charge here
-    assert abs(cs["runs"][0]["residual_V"]) > V_TOLERANCE
-    assert len(cs["runs"]) >= 2
+def test_the_store_ends_where_it_started(entry):
+    cs = entry["charge_sustaining"]
+    assert cs["method"] in METHODS and cs["converged"]
+    # the default start (700 V) does not sustain the charge here: the search moved
+    assert abs(cs["runs"][0]["residual_V"]) > V_TOLERANCE and len(cs["runs"]) >= 2
+    if cs["method"] == "zero":
+        assert abs(cs["V_s_end"] - cs["V_s0"]) <= V_TOLERANCE
+    else:
+        a, b = cs["bracket"]
+        assert a["delta_E_sc_J"] * b["delta_E_sc_J"] < 0
+    # the residual stored energy is worth under a gram of fuel
+    assert abs(cs["residual_g"]) < 1.0
 
 
-def test_the_measured_slope_is_that_of_an_engine(cs):
+def test_the_measured_slope_is_that_of_an_engine(entry):
     """More stored energy costs more fuel: the slope of the runs' (ΔE_sc, m_f) lies near
     the engine's 1/(η LHV) at its best points (192-250 g/kWh: 53-70 g/MJ), and the fuel
-    corrected by it to ΔE_sc = 0 is near the charge-sustaining run's."""
+    corrected by it to ΔE_sc = 0 is near the charge-sustaining fuel."""
+    cs = entry["charge_sustaining"]
     assert 35.0 < cs["slope_g_per_MJ"] < 90.0
     assert cs["assumed_g_per_MJ"] == pytest.approx(192.0 / 3.6, rel=0.01)
     assert cs["fuel_slope_corrected_g"] == pytest.approx(cs["fuel_g"], rel=0.1)
 
 
-def test_the_conventional_band_and_the_savings_range(cycle, cs):
-    band = work_speed_band(cycle)
-    assert set(band) == {"1500", "2000"}
+def test_the_conventional_band_and_the_savings_range(entry):
+    band = entry["work_speed_band"]
+    assert list(band) == ["1500", "1800", "2000"]
     # the engine governed faster burns more for the same work
-    assert band["2000"]["fuel_g"] > band["1500"]["fuel_g"]
-    sv = savings_range(cs["fuel_g"], {k: b["fuel_g"] for k, b in band.items()})
+    assert band["1500"]["fuel_g"] < band["1800"]["fuel_g"] < band["2000"]["fuel_g"]
+    assert band["1800"]["fuel_g"] == entry["conventional"]["fuel_g"]
+    sv = entry["savings_fair"]
+    assert sv == savings_range(entry["charge_sustaining"]["fuel_g"],
+                               {k: b["fuel_g"] for k, b in band.items()})
     assert sv["low"] == pytest.approx(sv["each"]["1500"])
     assert sv["high"] == pytest.approx(sv["each"]["2000"])
-    assert sv["low"] < sv["high"]
+
+
+def test_both_machines_have_the_same_losses(entry):
+    sym = entry["loss_symmetry"]
+    assert sym["same"]
+    assert sym["eta_gb"] == (0.92, 0.92) and sym["fuel_cut"] == (1.0, 1.0)
+    assert sym["J_engine"] == (2.5, 2.5)
+    assert sym["eta_pd"] == (0.90, 0.97)      # electric and geared drives, by design
+
+
+def test_cycle_following_is_measured_alike_and_reported(entry):
+    from hewl.compare import like_for_like_md, table_md
+
+    fol = entry["following"]
+    assert set(fol["conventional"]) == {"1500", "1800", "2000"}
+    for f in [fol["hybrid"], *fol["conventional"].values()]:
+        assert set(f) == {"speed_unmet_s", "pump_unmet_kJ", "pump_unmet_pct", "distance_pct",
+                          "wheel_slip_s"}
+        assert abs(f["distance_pct"]) < 10
+        assert f["speed_unmet_s"] >= 0 and f["pump_unmet_pct"] >= 0
+    assert fol["notes"] == following_note(fol["hybrid"], fol["conventional"])
+    result = {"cycles": {"short": entry}}
+    from hewl.compare import like_for_like_summary
+
+    result["like_for_like"] = {"short": like_for_like_summary(entry)}
+    md = table_md(result)
+    cs = entry["charge_sustaining"]
+    assert f"like for like ({cs['method']})" in md and "Cycle following" in md
+    assert like_for_like_md(result) in md
+    sv = entry["savings_fair"]
+    assert f"**{sv['low']:.1f} … {sv['high']:.1f}**" in like_for_like_md(result)
+
+
+def test_the_comparison_files_carry_the_like_for_like_part(comparison, tmp_path):
+    import json
+
+    from hewl.compare import like_for_like_summary, write_comparison
+
+    e, hyb, conv = comparison
+    result = {"cycles": {"short": e}, "like_for_like": {"short": like_for_like_summary(e)}}
+    # (the figures: tests/test_conventional.py's whole comparison, slow tier)
+    files = write_comparison(result, {"short": (hyb, conv)}, tmp_path, figures=False)
+    assert {f.name for f in files} == {"comparison.json", "comparison.md"}
+    d = json.loads((tmp_path / "comparison.json").read_text())
+    lfl = d["like_for_like"]["short"]
+    assert lfl["hybrid_g"] == e["charge_sustaining"]["fuel_g"]
+    assert lfl["savings_low_pct"] == e["savings_fair"]["low"] and lfl["losses_same"]
+    assert "## Like for like" in (tmp_path / "comparison.md").read_text()

@@ -185,15 +185,16 @@ def _parser() -> argparse.ArgumentParser:
                        help="the hybrid against a conventional (torque-converter) "
                                        "wheel loader: fuel, operating points, energy flows")
     c.add_argument("--cycle", action="append", default=None, metavar="NAME|FILE",
-                   help="a shipped cycle or a CSV file (repeatable; default: realistic "
-                        "and paper)")
+                   help="a shipped cycle or a CSV file (repeatable; default: every "
+                        "shipped cycle)")
     c.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter of both machines (SI, or with a unit)")
     c.add_argument("--out", default="hewl-compare", help="output folder (default ./hewl-compare)")
     c.add_argument("--force", action="store_true", help="write into an existing output folder")
     c.add_argument("--no-figures", action="store_true", help="skip the figures")
     c.add_argument("--no-losses", action="store_true",
-                   help="skip the runs with the electric loss model (loss_model=1)")
+                   help="skip the hybrid with the other electric path (Table I's "
+                        "lossless machines, or the loss model if loss_model=0)")
     c.add_argument("--sensitivity", action="store_true",
                    help="also the savings against pump_offset, st.C_s and Delta_T, one at a "
                         "time on the first cycle, and Delta_T on the paper cycle if the "

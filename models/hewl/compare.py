@@ -24,13 +24,24 @@ work within :data:`PUMP_TOLERANCE_PCT`.
 The correction is checked by repetition (``repeated=True``, default): the hybrid runs the
 cycle :data:`REPEATS` times back to back, so that the correction, which rule (7) keeps
 bounded, is shared by that many cycles' fuel (``hybrid.repeated``: fuel per cycle;
-``savings_repeated_pct``; with the loss model ``hybrid_losses.repeated`` and
-``savings_losses_repeated_pct``).
+``savings_repeated_pct``; for the other electric path ``hybrid_lossless.repeated`` and
+``savings_lossless_repeated_pct``, or the same with ``losses``).
 
-With ``losses=True`` (default) each cycle also has ``hybrid_losses``: the hybrid with the
-electric loss model (``loss_model = 1``, notes §5.5, :func:`hewl.plant.apply_loss_model`),
-and ``savings_losses_pct`` against the same conventional run (which has no electric path).
-``electric_losses_J`` books what the machines' stators and rotors and the DC/DC dissipate.
+The hybrid is the machine of ``overrides`` (by default with the electric loss model,
+``loss_model = 1``, notes §5.5, :func:`hewl.plant.apply_loss_model`). With ``losses=True``
+(default) each cycle also has the hybrid with the other electric path (:func:`variant_key`):
+``hybrid_lossless`` (Table I's machines, ``loss_model = 0``) and ``savings_lossless_pct``
+when the hybrid has the loss model, else ``hybrid_losses`` and ``savings_losses_pct``,
+against the same conventional run (which has no electric path). ``electric_losses_J``
+books what the machines' stators and rotors and the DC/DC dissipate.
+
+With ``fair=True`` (default) each cycle has the like-for-like comparison of
+:mod:`hewl.fair`: the charge-sustaining hybrid (``charge_sustaining``: its fuel, the
+method that found it and the residual stored energy in kJ and g), the conventional
+machine over the operator's work-speed band (``work_speed_band``), the saving's range
+(``savings_fair``), what each machine did not follow of the cycle measured alike
+(``following``, :func:`hewl.fair.cycle_following`) and the loss constants both share
+(``loss_symmetry``); ``result["like_for_like"]`` gathers them by cycle.
 
 :func:`sensitivity` varies the pump-load offset, ``C_s`` and ``Δ_T`` one at a time about the
 defaults and tabulates the savings with and without the loss model.
@@ -57,11 +68,13 @@ from .simulation import simulate_hewl
 from .strategy import MODES
 
 __all__ = ["compare", "machine_metrics", "charge_correction", "write_comparison",
+           "variant_key", "MACHINE_ROWS", "like_for_like_md", "like_for_like_summary",
            "sensitivity", "sensitivity_all", "write_sensitivity", "repeated_hybrid",
            "DEFAULT_CYCLES", "SENSITIVITY_GRID", "SPEED_TOLERANCE", "PUMP_TOLERANCE_PCT",
            "REPEATS"]
 
-DEFAULT_CYCLES = ("realistic", "paper")
+#: every shipped cycle (hewl.cycle.shipped_cycles)
+DEFAULT_CYCLES = ("paper", "realistic", "short_loading", "load_carry")
 #: the documented tolerance on the vehicle speed (m/s): the conventional machine's driver
 #: lags the profile through the converter by up to about this much (see hewl.conventional)
 SPEED_TOLERANCE = 0.6
@@ -190,33 +203,66 @@ def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None =
         hm["repeated"] = rep
         entry["savings_repeated_pct"] = _savings(cm["fuel_g"], rep["fuel_g"])
     if fair:
-        _fair(entry, cyc, kind, overrides, cm["fuel_g"])
-    if losses and not (overrides or {}).get("loss_model"):
-        lossy = simulate_hewl(cyc, kind=kind, overrides={**(overrides or {}), "loss_model": 1.0})
-        lm = _hybrid_metrics(lossy, eng)
-        entry["hybrid_losses"] = lm
-        entry["savings_losses_pct"] = _savings(cm["fuel_g"], lm["fuel_g"])
-        entry["savings_losses_uncorrected_pct"] = _savings(cm["fuel_g"], lm["fuel_burnt_g"])
+        _fair(entry, cyc, kind, overrides, cm["fuel_g"], hyb, conv)
+    if losses:
+        key, lm_value = variant_key(overrides)
+        ov = {**(overrides or {}), "loss_model": lm_value}
+        lm = _hybrid_metrics(simulate_hewl(cyc, kind=kind, overrides=ov), eng)
+        tag = key.removeprefix("hybrid_")
+        entry[key] = lm
+        entry[f"savings_{tag}_pct"] = _savings(cm["fuel_g"], lm["fuel_g"])
+        entry[f"savings_{tag}_uncorrected_pct"] = _savings(cm["fuel_g"], lm["fuel_burnt_g"])
         if repeated:
-            rep = repeated_hybrid(cyc, kind=kind, eng=eng,
-                                  overrides={**(overrides or {}), "loss_model": 1.0})
+            rep = repeated_hybrid(cyc, kind=kind, eng=eng, overrides=ov)
             lm["repeated"] = rep
-            entry["savings_losses_repeated_pct"] = _savings(cm["fuel_g"], rep["fuel_g"])
+            entry[f"savings_{tag}_repeated_pct"] = _savings(cm["fuel_g"], rep["fuel_g"])
     return entry, hyb, conv
 
 
-def _fair(entry: dict[str, Any], cyc: Cycle, kind: str,
-          overrides: Mapping[str, float] | None, conv_g: float) -> None:
-    """The like-for-like entries of a cycle (:func:`compare_cycle`, ``fair``)."""
-    from .fair import charge_sustaining, savings_range, work_speed_band
+def variant_key(overrides: Mapping[str, float] | None) -> tuple[str, float]:
+    """The entry key and ``loss_model`` value of the hybrid with the other electric path:
+    ``("hybrid_lossless", 0.0)`` (Table I's machines) when ``overrides`` (over the
+    defaults) has the loss model, else ``("hybrid_losses", 1.0)``."""
+    on = bool({**defaults(), **(overrides or {})}["loss_model"])
+    return ("hybrid_lossless", 0.0) if on else ("hybrid_losses", 1.0)
 
-    cs = charge_sustaining(cyc, kind=kind, overrides=overrides)
-    band = work_speed_band(cyc, overrides=overrides)
+
+def _fair(entry: dict[str, Any], cyc: Cycle, kind: str,
+          overrides: Mapping[str, float] | None, conv_g: float, hyb, conv) -> None:
+    """The like-for-like entries of a cycle (:func:`compare_cycle`, ``fair``; module
+    docstring), the conventional machine at 1800 rpm being ``conv``."""
+    from .fair import (charge_sustaining, cycle_following, following_note, loss_symmetry,
+                       savings_range, work_speed_band)
+
+    cs = charge_sustaining(cyc, kind=kind, overrides=overrides, run=hyb)
+    band = work_speed_band(cyc, overrides=overrides, compiled=conv.compiled)
+    vals = {**defaults(), **(overrides or {})}
+    if "1800" not in band:
+        band["1800"] = {"fuel_g": conv_g, "speed_max_error": conv.summary["speed_max_error"],
+                        "pump_shortfall_pct": conv.summary["pump_shortfall_pct"],
+                        "following": cycle_following(conv.columns, vals)}
+    band = dict(sorted(band.items(), key=lambda kv: float(kv[0])))
     entry["charge_sustaining"] = cs
     entry["work_speed_band"] = band
-    conv = {"1800": conv_g} if "1800" not in band else {}
-    conv.update({k: b["fuel_g"] for k, b in band.items()})
-    entry["savings_fair"] = savings_range(cs["fuel_g"], conv)
+    entry["savings_fair"] = savings_range(cs["fuel_g"], {k: b["fuel_g"]
+                                                         for k, b in band.items()})
+    entry["following"] = {"hybrid": cs["following"],
+                          "conventional": {k: b["following"] for k, b in band.items()},
+                          "notes": following_note(cs["following"],
+                                                  {k: b["following"] for k, b in band.items()})}
+    entry["loss_symmetry"] = loss_symmetry(hyb, conv, vals)
+
+
+def like_for_like_summary(entry: Mapping[str, Any]) -> dict[str, Any]:
+    """The summary line of a cycle's like-for-like comparison (``result["like_for_like"]``)."""
+    cs, sv = entry["charge_sustaining"], entry["savings_fair"]
+    return {"hybrid_g": cs["fuel_g"], "method": cs["method"], "V_s0": cs["V_s0"],
+            "residual_kJ": cs["residual_kJ"], "residual_g": cs["residual_g"],
+            "runs": len(cs["runs"]),
+            "conventional_g": {k: b["fuel_g"] for k, b in entry["work_speed_band"].items()},
+            "savings_pct": sv["each"], "savings_low_pct": sv["low"],
+            "savings_high_pct": sv["high"], "following_notes": entry["following"]["notes"],
+            "losses_same": entry["loss_symmetry"]["same"]}
 
 
 def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, float] | None = None,
@@ -236,6 +282,8 @@ def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, f
             key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
             out["cycles"][key] = entry
             runs[key] = (hyb, conv)
+            if "charge_sustaining" in entry:
+                out.setdefault("like_for_like", {})[key] = like_for_like_summary(entry)
             bar.update()
     out["provenance"] = hewl_provenance(cycles=cycles, model="elastic", overrides=overrides,
                                         solver=default_solver(), losses=losses,
@@ -454,24 +502,95 @@ def write_sensitivity(rows: list[Mapping[str, Any]], out: str | os.PathLike, *,
     return files
 
 
+#: the machines' rows of comparison.md's table, in order: (entry key, label). A module
+#: that adds a machine to an entry (its metrics by :func:`machine_metrics`) appends its
+#: row here; an entry without the key has no such row.
+MACHINE_ROWS: list[tuple[str, str]] = [
+    ("hybrid", "hybrid"), ("conventional", "conventional (1800 rpm)"),
+    ("hybrid_lossless", "hybrid, Table I electric path"),
+    ("hybrid_losses", "hybrid, loss model"),
+]
+
+
 def _fair_md(cyc: str, e: Mapping[str, Any]) -> str:
     """The like-for-like note of a cycle (:func:`_fair`)."""
     cs, band, sv = e["charge_sustaining"], e["work_speed_band"], e["savings_fair"]
     slope = ("—" if cs["slope_g_per_MJ"] is None else
-             f"{cs['slope_g_per_MJ']:.1f} g/MJ measured (fuel at the default start corrected "
-             f"by it: {cs['fuel_slope_corrected_g']:.1f} g)")
+             f"{cs['slope_g_per_MJ']:.1f} g/MJ measured over {len(cs['runs'])} runs")
+    if cs["method"] == "zero":
+        how = (f"the run from V_s0 = {cs['V_s0']:.2f} V ends at {cs['V_s_end']:.2f} V "
+               f"(within {cs['tolerance_V']:g} V)")
+    elif cs["method"] == "interpolated":
+        lo, hi = cs["span_kJ"]
+        how = ("the end voltage jumps across the start voltage (rule (7)'s latch), so no "
+               "run ends where it started: the fuel interpolated in the stored energy "
+               "between the two runs that bracket the jump at V_s0 ≈ "
+               f"{cs['V_s0']:.2f} V (ΔE_sc {lo:+.0f} and {hi:+.0f} kJ)")
+    else:
+        how = ("no start voltage in the window sustains the charge: the fuel at "
+               "ΔE_sc = 0 on the runs' fuel/stored-energy line")
     convs = ", ".join(f"{k} rpm: {b['fuel_g']:.1f} g" for k, b in band.items())
-    return (f"- **{cyc}**, like for like: the hybrid charge-sustaining from V_s0 = "
-            f"{cs['V_s0']:.1f} V (ends at {cs['V_s_end']:.1f} V, "
-            f"{'within' if cs['converged'] else 'NOT within'} {cs['tolerance_V']:g} V, "
-            f"{len(cs['runs'])} runs) burns {cs['fuel_g']:.1f} g; fuel per stored energy "
-            f"{slope}, against {cs['assumed_g_per_MJ']:.1f} g/MJ assumed by the correction. "
-            f"Conventional at the operator's work speed {convs}: saving "
-            f"**{sv['low']:.1f} … {sv['high']:.1f} %**.")
+    sym = e.get("loss_symmetry")
+    symtxt = ""
+    if sym:
+        symtxt = (" Losses: gearbox/axle η {0[0]:g} / {0[1]:g}, fuel cut {1[0]:g} / {1[1]:g}, "
+                  "engine inertia {2[0]:g} / {2[1]:g} kg m² (hybrid / conventional: "
+                  "{3}); pump drive {4[0]:g} (electric) / {4[1]:g} (gears)."
+                  ).format(sym["eta_gb"], sym["fuel_cut"], sym["J_engine"],
+                           "the same" if sym["same"] else "NOT the same", sym["eta_pd"])
+    fol = e.get("following", {})
+    h = fol.get("hybrid", cs["following"])
+    foltxt = (f" Cycle following, measured alike: the hybrid leaves the speed profile for "
+              f"{h['speed_unmet_s']:.1f} s and {h['pump_unmet_pct']:.1f} % of the pump work "
+              "undone; the conventional machine " +
+              ", ".join(f"{k} rpm: {c['speed_unmet_s']:.1f} s, {c['pump_unmet_pct']:.1f} %"
+                        for k, c in fol.get("conventional", {}).items()) +
+              f"; distance driven against the profile's: hybrid {h['distance_pct']:+.1f} %, "
+              "conventional " + " / ".join(f"{c['distance_pct']:+.1f}" for c in
+                                           fol.get("conventional", {}).values()) +
+              " %; wheels beyond the tyres' peak slip (the ground limits there, not the "
+              f"machine): hybrid {h['wheel_slip_s']:.1f} s, conventional " +
+              " / ".join(f"{c['wheel_slip_s']:.1f}" for c in
+                         fol.get("conventional", {}).values()) + " s. ")
+    notes = fol.get("notes", [])
+    said = "; ".join(notes)
+    foltxt += (said[0].upper() + said[1:] + "." if notes else
+               "Neither machine fails to follow where the other does.")
+    return (f"- **{cyc}**, like for like ({cs['method']}): {how}; the hybrid "
+            f"charge-sustaining burns **{cs['fuel_g']:.1f} g** (residual "
+            f"{cs['residual_kJ']:+.1f} kJ of stored energy, {cs['residual_g']:+.2f} g of fuel); "
+            f"fuel per stored energy {slope}, against {cs['assumed_g_per_MJ']:.1f} g/MJ "
+            f"assumed by the correction. Conventional at the operator's work speed {convs}: "
+            f"saving **{sv['low']:.1f} … {sv['high']:.1f} %**.{symtxt}{foltxt}")
+
+
+def like_for_like_md(result: Mapping[str, Any]) -> str:
+    """The like-for-like comparison of every cycle as one Markdown table (empty without
+    it)."""
+    lfl = result.get("like_for_like")
+    if not lfl:
+        return ""
+    speeds = sorted({k for r in lfl.values() for k in r["conventional_g"]}, key=float)
+    rows = ["| cycle | hybrid, charge-sustaining [g] | method (runs) | residual [kJ] / [g] | "
+            + " / ".join(speeds) + " rpm: conventional [g] | saving, like for like [%] | "
+            "cycle following |",
+            "|---|---|---|---|---|---|---|"]
+    for cyc, r in lfl.items():
+        conv = " / ".join(f"{r['conventional_g'][k]:.1f}" if k in r["conventional_g"]
+                          else "—" for k in speeds)
+        each = r["savings_pct"]
+        mid = f" ({each['1800']:.1f} at 1800 rpm)" if "1800" in each else ""
+        fol = "; ".join(r["following_notes"]) or "alike"
+        rows.append(f"| {cyc} | {r['hybrid_g']:.1f} | {r['method']} ({r['runs']}) | "
+                    f"{r['residual_kJ']:+.1f} / {r['residual_g']:+.2f} | {conv} | "
+                    f"**{r['savings_low_pct']:.1f} … {r['savings_high_pct']:.1f}**{mid} | "
+                    f"{fol} |")
+    return "## Like for like\n\n" + "\n".join(rows) + "\n"
 
 
 def table_md(result: Mapping[str, Any]) -> str:
-    """The comparison as a Markdown table."""
+    """The comparison as Markdown: the machines' table (:data:`MACHINE_ROWS`), the
+    like-for-like table (:func:`like_for_like_md`) and a note per cycle."""
     rows = ["| cycle | machine | fuel [g] | fuel [L] | g/kWh wheel | g/kWh pump | "
             "w_ice std [rpm] | T_ice std [N m] | path share | speed rms err [m/s] |",
             "|---|---|---|---|---|---|---|---|---|---|"]
@@ -481,8 +600,7 @@ def table_md(result: Mapping[str, Any]) -> str:
 
     notes = []
     for cyc, e in result["cycles"].items():
-        for key, label in (("hybrid", "hybrid"), ("conventional", "conventional"),
-                           ("hybrid_losses", "hybrid, loss model")):
+        for key, label in MACHINE_ROWS:
             if key not in e:
                 continue
             d = e[key]
@@ -491,14 +609,15 @@ def table_md(result: Mapping[str, Any]) -> str:
                         f"{d['w_ice_std'] / RPM:.0f} | {d['T_ice_std']:.0f} | "
                         f"{100 * d['path_share']:.0f} % | {d['speed_rms_error']:.3f} |")
         h = e["hybrid"]
-        for m in ("hybrid", "hybrid_losses", "conventional"):
+        for m, _ in MACHINE_ROWS:
             if m in e and not e[m]["follows_cycle"]:
                 notes.append(f"- **{cyc}**: the {m} machine does NOT follow the cycle (speed "
                              f"error up to {e[m]['speed_max_error']:.2f} m/s, engine down to "
                              f"{e[m]['w_ice_min'] / RPM:.0f} rpm, pump work short by "
                              f"{e[m]['pump_shortfall_pct']:.1f} %): its fuel is not "
                              "comparable.")
-        notes.append(f"- **{cyc}**: savings {e['savings_pct']:.1f} % (charge-sustaining); "
+        notes.append(f"- **{cyc}**: savings {e['savings_pct']:.1f} % (corrected by "
+                     "ΔE_sc/(η(Q_opt) LHV)); "
                      f"{e['savings_uncorrected_pct']:.1f} % on the fuel burnt. Hybrid "
                      f"charge correction {h['charge_correction_g']:+.1f} g "
                      f"({h['charge_correction_pct']:+.1f} % of {h['fuel_burnt_g']:.1f} g; "
@@ -513,22 +632,27 @@ def table_md(result: Mapping[str, Any]) -> str:
                          f"savings {e['savings_repeated_pct']:.1f} %.")
         if "savings_fair" in e:
             notes.append(_fair_md(cyc, e))
-        if "hybrid_losses" in e:
-            hl = e["hybrid_losses"]
-            notes.append(f"- **{cyc}**, with the electric loss model: savings "
-                         f"{e['savings_losses_pct']:.1f} % (charge-sustaining), "
-                         f"{e['savings_losses_uncorrected_pct']:.1f} % on the fuel burnt; "
+        for key, what in (("hybrid_losses", "with the electric loss model"),
+                          ("hybrid_lossless", "with Table I's electric path (lossless)")):
+            if key not in e:
+                continue
+            tag, hl = key.removeprefix("hybrid_"), e[key]
+            notes.append(f"- **{cyc}**, {what}: savings "
+                         f"{e[f'savings_{tag}_pct']:.1f} % (corrected), "
+                         f"{e[f'savings_{tag}_uncorrected_pct']:.1f} % on the fuel burnt; "
                          f"electric losses {hl['electric_losses_J'] / 1e3:.0f} kJ against "
-                         f"{h['electric_losses_J'] / 1e3:.0f} kJ without; charge correction "
-                         f"{hl['charge_correction_g']:+.1f} g" +
-                         (f"; four cycles in a row: {hl['repeated']['fuel_g']:.1f} g per "
-                          f"cycle, savings {e['savings_losses_repeated_pct']:.1f} %."
+                         f"{h['electric_losses_J'] / 1e3:.0f} kJ in the hybrid; charge "
+                         f"correction {hl['charge_correction_g']:+.1f} g" +
+                         (f"; {hl['repeated']['repeats']} cycles in a row: "
+                          f"{hl['repeated']['fuel_g']:.1f} g per "
+                          f"cycle, savings {e[f'savings_{tag}_repeated_pct']:.1f} %."
                           if "repeated" in hl else "."))
     from .postprocess import provenance_md
 
     tail = "\n" + provenance_md(result["provenance"]) if "provenance" in result else ""
+    lfl = like_for_like_md(result)
     return ("# Hybrid vs conventional wheel loader\n\n" + "\n".join(rows) + "\n\n"
-            + "\n".join(notes) + "\n" + tail)
+            + (lfl + "\n" if lfl else "") + "\n".join(notes) + "\n" + tail)
 
 
 def _fig_bsfc(runs, eng: EngineMaps):
@@ -619,8 +743,9 @@ def _fig_energy(result):
 
         rows = {
             "hybrid": hybrid_parts(e["hybrid"]),
-            **({"hybrid, loss model": hybrid_parts(e["hybrid_losses"])}
-               if "hybrid_losses" in e else {}),
+            **{label: hybrid_parts(e[key]) for key, label in
+               (("hybrid_losses", "hybrid, loss model"),
+                ("hybrid_lossless", "hybrid, Table I")) if key in e},
             "conventional": [("engine losses", cb["engine_losses_J"]),
                              ("converter", cb["converter_loss_J"]),
                              ("clutch (inching)", cb.get("clutch_loss_J", 0.0)),

@@ -85,14 +85,20 @@ from .postprocess import wheel_columns
 from .transmission import drive_tyre, transmission
 
 __all__ = ["TC_SR", "TC_TR", "TC_K", "converter_tables", "converter_torques",
-           "conventional_graph", "conventional_model", "conventional_loop",
-           "simulate_conventional", "ConventionalRun"]
+           "conventional_graph", "conventional_model", "crankshaft_inertia",
+           "conventional_loop",
+           "simulate_conventional", "ConventionalRun", "RUNTIME"]
 
 #: the torque converter of notes §5.4: speed ratio, torque ratio, capacity factor
 #: K = w_pump/√T_pump (rad/s/√(N m))
 TC_SR = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0)
 TC_TR = (2.90, 2.66, 2.42, 2.17, 1.93, 1.70, 1.43, 1.20, 1.04, 1.00, 1.00, 1.00, 1.00)
 TC_K = (5.8, 5.8, 5.8, 5.8, 5.8, 5.8, 5.9, 6.2, 6.9, 7.6, 9.0, 13.0, 40.0)
+
+
+#: the loop's run-time parameters (block → parameter): passed on every run, so that a
+#: compiled loop runs with the run's own values
+RUNTIME = {"w_work.value": "cv.w_work"}
 
 
 def converter_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -164,13 +170,20 @@ def conventional_model(values: Mapping[str, float] | None = None) -> pog.Model:
     from .plant import tyre_of
 
     g = conventional_graph(tyre_of(vals))
-    vals["cv.J_e"] = vals["ice.J_e"] + vals["cv.J_imp"]
+    vals["cv.J_e"] = crankshaft_inertia(vals)
     names = {"J_e": "cv.J_e", "J_tu": "cv.J_tu", "J_tb": "cv.J_tb"}
     for name, p in g.parameters.items():
         if p.time_varying:
             continue
         g.set_value(name, vals[names.get(name, name)])
     return pog.derive(g)
+
+
+def crankshaft_inertia(values: Mapping[str, float]) -> float:
+    """``J_e = ice.J_e + cv.J_imp`` (kg m²): the engine's crankshaft and flywheel, the same
+    ``ice.J_e`` as the hybrid's carrier carries (:func:`hewl.plant.plant_values`), and the
+    converter's impeller."""
+    return float(values["ice.J_e"] + values["cv.J_imp"])
 
 
 def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float]) -> ClosedLoop:
@@ -276,24 +289,31 @@ class ConventionalRun:
     summary: dict[str, Any]
     result: pog.Result
     cycle: Cycle
+    #: the compiled loop, for another run on the same cycle (``compiled`` of
+    #: :func:`simulate_conventional`)
+    compiled: pog.CompiledModel | None = None
 
 
 def simulate_conventional(cycle: str | Cycle = "realistic", *,
                           overrides: Mapping[str, float] | None = None,
                           cache_dir: str | None = None, rtol: float = 1e-6,
-                          atol: float = 1e-6, dt_out: float = 0.01) -> ConventionalRun:
+                          atol: float = 1e-6, dt_out: float = 0.01,
+                          compiled: pog.CompiledModel | None = None) -> ConventionalRun:
     """Simulate the conventional loader on ``cycle`` (a shipped name, a CSV path or a
     :class:`Cycle`); the cycle's pump offset (``pump_offset``) is applied as for the
-    hybrid. Starts at rest, the engine at idle."""
+    hybrid. Starts at rest, the engine at idle. ``compiled``: the loop of an earlier run
+    (its ``run.compiled``) on the same cycle with the same parameters but the operator's
+    work speed ``cv.w_work`` (a run-time parameter: :data:`RUNTIME`), simulated again
+    without deriving and compiling the machine (the work-speed band, :mod:`hewl.fair`)."""
     values = defaults()
     values.update(overrides or {})
     cyc = cycle if isinstance(cycle, Cycle) else load_cycle(cycle, empty_mass=14.4e3)
     if values["pump_offset"]:
         cyc = cyc.with_pump_offset(values["pump_offset"])
     wall0 = time.perf_counter()
-    model = conventional_model(values)
-    loop = conventional_loop(model, cyc, values)
-    compiled = pog.compile_model(loop, cache_dir=cache_dir)
+    if compiled is None:
+        loop = conventional_loop(conventional_model(values), cyc, values)
+        compiled = pog.compile_model(loop, cache_dir=cache_dir)
     eng = EngineMaps()
     # at rest, the engine at the set point of the cycle's first pump load (module docstring)
     P0 = float(cyc.value("P_pp", 0.0))
@@ -304,7 +324,7 @@ def simulate_conventional(cycle: str | Cycle = "realistic", *,
     Tp0, _ = converter_torques(w0, 0.0)
     x0 = {"w_e": w0, "governor.I": min(float(Tp0) + P0 / w0, float(eng.full_load_torque(w0)))}
     res = pog.simulate(compiled, (0.0, cyc.duration), x0, rtol=rtol, atol=atol,
-                       dt_out=dt_out)
+                       dt_out=dt_out, params={k: values[v] for k, v in RUNTIME.items()})
     t = res.t
     cols = {"t": t, "v_des": res["v_des"], "v": res["tr.v"], "M_v": res["M_v"],
             "F_l": res["F_l"], "P_pp": res["P_pp"], "w_ice_des": res["w_set"],
@@ -330,7 +350,7 @@ def simulate_conventional(cycle: str | Cycle = "realistic", *,
                "pump_shortfall_pct": 100 * pump_short / pump_asked if pump_asked else 0.0,
                "energy_balance": energy_flows(eb, fuel_g * eng.lhv_J_per_g),
                "wall_time_s": time.perf_counter() - wall0}
-    return ConventionalRun(cols, summary, res, cyc)
+    return ConventionalRun(cols, summary, res, cyc, compiled)
 
 
 def energy_flows(eb, fuel_J: float) -> dict[str, float]:

@@ -105,6 +105,9 @@ class HewlRun:
     cycle: Cycle
     strategy: Strategy
     values: dict[str, float]
+    #: the compiled closed loop, for another run of the same cycle and structure
+    #: (:func:`simulate_hewl`'s ``compiled``)
+    compiled: pog.CompiledModel | None = None
 
     def _repr_html_(self) -> str:
         """Jupyter's view: the terminal's summary table (fuel, tracking, voltages, modes,
@@ -118,8 +121,16 @@ class HewlRun:
 def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
                   overrides: Mapping[str, float] | None = None, exact_qreq: bool = False,
                   progress: bool | None = None, cache_dir: str | None = None,
-                  method: str = "auto", rtol: float = 1e-6, atol: float = 1e-6) -> HewlRun:
+                  method: str = "auto", rtol: float = 1e-6, atol: float = 1e-6,
+                  compiled: pog.CompiledModel | None = None) -> HewlRun:
     """Simulate the HEWL on ``cycle`` (a shipped name, a CSV path, or a :class:`Cycle`).
+
+    ``compiled``: the closed loop of an earlier run (its ``run.compiled``) on the same
+    cycle, ``kind`` and parameters but for run-time ones
+    (:func:`hewl.control.runtime_parameters`) and the initial state (a ``V_s0`` in the
+    same mode of rule (7), :meth:`Strategy.initial_mode`: the state machine's initial
+    mode is the loop's): it is simulated again, without building and compiling the loop
+    (a start-voltage search, :mod:`hewl.fair`).
 
     On Ctrl-C the :class:`pog.SimulationInterruptedError` propagates with ``hewl_run``, the
     partial run post-processed (its summary marked ``partial``; ``None`` when nothing was
@@ -135,9 +146,12 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
         cyc = cyc.with_pump_offset(values["pump_offset"])
     wall0 = time.perf_counter()
     # the plant before its derivation: a compiled model found by its source needs none
-    loop = closed_loop(plant_source(kind, values), cyc, values, strategy)
-    wall1 = time.perf_counter()
-    compiled = pog.compile_model(loop, cache_dir=cache_dir)
+    if compiled is None:
+        loop = closed_loop(plant_source(kind, values), cyc, values, strategy)
+        wall1 = time.perf_counter()
+        compiled = pog.compile_model(loop, cache_dir=cache_dir)
+    else:
+        wall1 = time.perf_counter()
     plant = _plant_states(compiled)
     wall2 = time.perf_counter()
     x0 = initial_state(values, strategy, cyc)
@@ -161,7 +175,7 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
                            "simulate": wall3 - wall2,
                            "postprocess": time.perf_counter() - wall3,
                            "method": res.stats.get("method", method)}
-    return HewlRun(columns, summary, res, cyc, strategy, values)
+    return HewlRun(columns, summary, res, cyc, strategy, values, compiled)
 
 
 @dataclasses.dataclass(frozen=True)
