@@ -204,3 +204,27 @@ def test_the_comparison_files_carry_the_like_for_like_part(comparison, tmp_path)
     assert lfl["hybrid_g"] == e["charge_sustaining"]["fuel_g"]
     assert lfl["savings_low_pct"] == e["savings_fair"]["low"] and lfl["losses_same"]
     assert "## Like for like" in (tmp_path / "comparison.md").read_text()
+
+
+def test_a_reused_compiled_loop_gives_the_fresh_runs_answer(comparison):
+    """The search's runs share a compiled loop per initial mode, the band's one loop for
+    every work speed: each gives what a run built from scratch gives."""
+    import numpy as np
+
+    from hewl.conventional import simulate_conventional
+    from hewl.engine import RPM
+    from hewl.simulation import simulate_hewl
+
+    e, hyb, conv = comparison
+    cyc = hyb.cycle
+    # a start in MIN (above V_s,up) on the loop compiled from the same mode's start
+    first = simulate_hewl(cyc, overrides={"V_s0": 735.0})
+    again = simulate_hewl(cyc, overrides={"V_s0": 738.0}, compiled=first.compiled)
+    fresh = simulate_hewl(cyc, overrides={"V_s0": 738.0})
+    assert again.summary["fuel_g"] == pytest.approx(fresh.summary["fuel_g"], rel=1e-9)
+    assert np.allclose(again.columns["V_s"], fresh.columns["V_s"], rtol=0, atol=1e-6)
+    # the conventional machine at 1500 rpm, fresh, against the band's (on 1800's loop)
+    low = simulate_conventional(cyc, overrides={"cv.w_work": 1500 * RPM})
+    assert e["work_speed_band"]["1500"]["fuel_g"] == pytest.approx(low.summary["fuel_g"],
+                                                                   rel=1e-9)
+    assert low.summary["fuel_g"] < conv.summary["fuel_g"]
