@@ -44,7 +44,7 @@ for, with no include path and no risk of pairing a model with kernels of another
 The structure key hashes the kernel files, so that an edited kernel is a new cache entry.
 """
 
-from .c_backend import RODAS_CALLBACK, Kernel, find_c_compiler
+from .c_backend import RODAS_CALLBACK, Kernel, address, find_c_compiler
 from .cache import CompileWarning, cache_dir
 from .codegen import CODEGEN_VERSION
 from .model import CompiledModel
@@ -55,5 +55,5 @@ from .timefunc import compile_time_functions, with_time_functions
 
 __all__ = ["compile_model", "CompiledModel", "ModelSource", "SystemSpec", "spec_from_model", "cache_dir",
            "CODEGEN_VERSION", "DiscreteEvent", "DiscreteSchedule", "Kernel", "RODAS_CALLBACK",
-           "find_c_compiler", "CompileWarning", "with_time_functions",
+           "find_c_compiler", "CompileWarning", "with_time_functions", "address",
            "compile_time_functions"]

@@ -41,7 +41,7 @@ except ImportError:  # not POSIX: atomic renames alone keep the cache whole
     fcntl = None  # type: ignore[assignment]
 
 __all__ = ["find_c_compiler", "c_compiler_command", "build_library", "load_kernel",
-           "Kernel", "RODAS_CALLBACK", "MODEL_FUNCTIONS"]
+           "Kernel", "RODAS_CALLBACK", "MODEL_FUNCTIONS", "address"]
 
 #: the generated functions of a model library, each ``void f(t, x, u, p, w, out)``
 MODEL_FUNCTIONS = ("pog_rhs", "pog_jac", "pog_L", "pog_out", "pog_pow", "pog_events",
@@ -188,20 +188,33 @@ def _declare(lib: ctypes.CDLL) -> None:
         f.restype = None
         f.argtypes = [ctypes.c_double, dp, dp, dp, dp, dp]
     ci, cd = ctypes.c_int, ctypes.c_double
+    # the kernels take their arrays as addresses (c_void_p: a plain int or a ctypes
+    # pointer), so that a run passes the addresses it took once instead of making a
+    # ctypes pointer object per array and call (about 5 µs each)
+    vp = ctypes.c_void_p
     lib.pog_trap.restype = ci
-    lib.pog_trap.argtypes = [cd, cd, ci, dp, dp, ci, dp, ci, dp, dp, ip, ip, ip, ip, ip, ip,
-                             ci, cd, ci, ip]
+    lib.pog_trap.argtypes = [cd, cd, ci, vp, vp, ci, vp, ci, vp, vp, vp, vp, vp, vp, vp, vp,
+                             ci, cd, ci, vp]
     lib.pog_rodas.restype = ci
-    lib.pog_rodas.argtypes = [cd, dp, dp, dp, dp, RODAS_CALLBACK, RODAS_CALLBACK, dp, dp, ci,
-                              dp, ip, dp, ip, ip, ip, ip, ip, dp, ip, dp, ci, ip, dp,
-                              dp, ci, ip, dp, dp, ip, ip, ip]
+    lib.pog_rodas.argtypes = [cd, vp, vp, vp, vp, RODAS_CALLBACK, RODAS_CALLBACK, vp, vp, ci,
+                              vp, vp, vp, vp, vp, vp, vp, vp, vp, vp, vp, ci, vp, vp,
+                              vp, ci, vp, vp, vp, vp, vp, vp]
     lib.pog_eval_many.restype = None
-    lib.pog_eval_many.argtypes = [ci, ci, dp, dp, dp, dp, dp, dp]
+    lib.pog_eval_many.argtypes = [ci, ci, vp, vp, vp, vp, vp, vp]
     if hasattr(lib, "pog_rodas_batch"):  # absent from a library built before version 9
         lib.pog_rodas_batch.restype = ci
         lib.pog_rodas_batch.argtypes = [ci, cd, cd, cd, dp, dp, dp, dp, ci, ip, dp, ip,
                                         ip, ip, ip, ip, dp, ci, dp, ci, ip, ip, ip, dp,
                                         dp, ci, ip, ip, dp, dp, dp]
+
+
+def address(a: np.ndarray) -> int:
+    """The address of the first element of the C-contiguous array ``a``, for the kernels'
+    pointer arguments (about six times cheaper than ``a.ctypes.data`` for a writable array;
+    the caller keeps ``a`` alive while the address is in use)."""
+    if a.flags.writeable and a.size:
+        return ctypes.addressof(ctypes.c_char.from_buffer(a))
+    return int(a.ctypes.data)
 
 
 class Kernel:
@@ -222,6 +235,9 @@ class Kernel:
         self.rodas_batch = getattr(lib, "pog_rodas_batch", None)
         self.eval_many = lib.pog_eval_many
         self.L_rows, self.L_cols = L_rows, L_cols
+        #: free work spaces of the solvers by their shape, reused run after run (a run
+        #: takes one out and puts it back; two runs at once never share one)
+        self.workspaces: dict[tuple, list] = {}
 
     def __repr__(self) -> str:
         return f"<pog kernel {self.lib._name}>"

@@ -10,14 +10,13 @@ the ordering and band of the kernels' linear algebra (:mod:`pog.compile.sparsity
 
 from __future__ import annotations
 
-import ctypes
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
 from ..errors import ModelError, ParameterError
 from ..names import suggest
-from .c_backend import Kernel, load_kernel
+from .c_backend import Kernel, address, load_kernel
 from .cache import cache_dir, fall_back, library_path
 from .numpy_backend import load_python, vectorised
 from .sparsity import band_structure
@@ -146,7 +145,17 @@ class CompiledModel:
     def parameter_vector(self, overrides: Mapping[str, float] | None = None) -> np.ndarray:
         """The parameter vector ``p`` (order :attr:`parameter_names`) from the model's values,
         with ``overrides`` by name. Missing values raise :class:`~pog.errors.ParameterError`."""
-        overrides = dict(overrides or {})
+        if not overrides:
+            # the model's own values are checked once and kept (a run with them is common)
+            # (kept with the values it was made of: a changed metadata list is new values)
+            values = tuple(self.meta["parameter_defaults"])
+            cached = self.__dict__.get("_default_p")
+            if cached is None or cached[0] != values:
+                cached = self.__dict__["_default_p"] = (values, self._parameter_vector({}))
+            return cached[1].copy()
+        return self._parameter_vector(dict(overrides))
+
+    def _parameter_vector(self, overrides: dict[str, Any]) -> np.ndarray:
         names = self.parameter_names
         for k in overrides:
             if k not in names:
@@ -299,24 +308,33 @@ class CompiledModel:
                   w: np.ndarray) -> np.ndarray | None:
         """Outputs (0), powers (1) or energies (2) at the samples ``t`` (N,) in the compiled
         library (``x`` (n, N), ``u`` (m, N), ``w`` (nw, N)); ``None`` without it."""
+        out = self.eval_all((which,), t, x, u, p, w)
+        return None if out is None else out[0]
+
+    def eval_all(self, which: Sequence[int], t: np.ndarray, x: np.ndarray, u: np.ndarray,
+                 p: np.ndarray, w: np.ndarray) -> list[np.ndarray] | None:
+        """:meth:`eval_many` of each of ``which`` on the same samples (their addresses are
+        taken once); ``None`` without the compiled library."""
         if self.kernel is None:
             return None
-        lib = self.kernel.lib
-        k = (len(self.output_names), len(self.power_names), len(self.energy_names))[which]
+        f = self.kernel.eval_many
         N = len(t)
-        dp = ctypes.POINTER(ctypes.c_double)
 
         def arr(a):
             a = np.ascontiguousarray(a, dtype=float)
-            return a if a.size else np.zeros(1)
+            if not a.size or not a.flags.writeable:
+                a = a.copy() if a.size else np.zeros(1)
+            return address(a), a
 
-        T, X, U, W, pv = arr(t), arr(x), arr(u), arr(w), arr(p)
-        out = np.empty((k, N))
-        if k and N:
-            lib.pog_eval_many(which, N, T.ctypes.data_as(dp), X.ctypes.data_as(dp),
-                              U.ctypes.data_as(dp), W.ctypes.data_as(dp),
-                              pv.ctypes.data_as(dp), out.ctypes.data_as(dp))
-        return out
+        (T, _t), (X, _x), (U, _u), (W, _w), (pv, _p) = arr(t), arr(x), arr(u), arr(w), arr(p)
+        sizes = (len(self.output_names), len(self.power_names), len(self.energy_names))
+        outs = []
+        for k in which:
+            out = np.empty((sizes[k], N))
+            if sizes[k] and N:
+                f(k, N, T, X, U, W, pv, address(out))
+            outs.append(out)
+        return outs
 
     def evaluate_many(self, which: int, t: np.ndarray, x: np.ndarray, u: np.ndarray,
                       p: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -324,10 +342,18 @@ class CompiledModel:
         library when there is one (sample by sample, faster than the vectorised Python of a
         model full of Piecewise tables, which numpy.select evaluates branch by branch), else
         the vectorised Python."""
-        out = self.eval_many(which, t, x, u, p, w)
+        return self.evaluate_all((which,), t, x, u, p, w)[0]
+
+    def evaluate_all(self, which: Sequence[int], t: np.ndarray, x: np.ndarray, u: np.ndarray,
+                     p: np.ndarray, w: np.ndarray) -> list[np.ndarray]:
+        """:meth:`evaluate_many` of each of ``which`` (outputs 0, powers 1, energies 2) on
+        the same samples, each ``(k, N)``."""
+        out = self.eval_all(which, t, x, u, p, w)
         if out is not None:
             return out
-        return (self.outputs, self.powers, self.energies)[which](t, x, u, p, w)
+        fns = (self.outputs, self.powers, self.energies)
+        sizes = (len(self.output_names), len(self.power_names), len(self.energy_names))
+        return [np.broadcast_to(fns[k](t, x, u, p, w), (sizes[k], len(t))) for k in which]
 
     def power_point(self, t: float, x: ArrayLike, u: ArrayLike, p: ArrayLike,
                     w: ArrayLike = ()) -> np.ndarray:

@@ -119,13 +119,16 @@ class Progress:
         self.start = time.perf_counter()
         self.after = after
         self.bar: Any = None
-        self.enabled = progress_enabled(enabled)
+        self.requested = enabled
+
+    @property
+    def enabled(self) -> bool:
+        return progress_enabled(self.requested)
 
     def update(self, t: float) -> None:
-        if not self.enabled:
-            return
         if self.bar is None:
-            if time.perf_counter() - self.start < self.after:
+            # decided only once the run lasts (a short run asks nothing of the terminal)
+            if time.perf_counter() - self.start < self.after or not self.enabled:
                 return
             self.bar = new_bar(self.t1 - self.t0, "simulating", unit="s(sim)", show=True)
         self.bar.n = min(t - self.t0, self.t1 - self.t0)

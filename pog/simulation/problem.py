@@ -23,7 +23,7 @@ from ..errors import ModelError, ParameterError, SignalError
 from ..limits import format_bytes, max_output_memory
 from ..names import suggest
 from .events import Scheduled, ZeroCrossing
-from .registry import methods
+from .registry import SOLVERS, methods
 
 __all__ = ["Problem", "SolverOptions", "Signals", "METHODS", "OPTIONS", "initial_state",
            "output_grid", "discrete_start", "time_span", "check_options", "time_derivative",
@@ -52,10 +52,9 @@ class SolverOptions:
     max_events: int = 10_000
 
     def __post_init__(self) -> None:
-        known = methods()
-        if self.method not in known:
+        if self.method != "auto" and self.method not in SOLVERS:
             raise ModelError(f"unknown method {self.method!r}", where="method",
-                             hint="use one of " + ", ".join(known))
+                             hint="use one of " + ", ".join(methods()))
         _positive("rtol", self.rtol)
         _positive("atol", self.atol, zero=True)
         _positive("max_step", self.max_step, infinite=True)

@@ -75,12 +75,56 @@ class Result:
                  events: Sequence[EventRecord] = (), stats: Mapping[str, Any] | None = None,
                  state_names: Sequence[str] = ()):
         self.t = t
-        self.channels = channels
-        self.energy_balance = energy_balance
+        self._channels = channels
+        self._balance = energy_balance
+        self._assemble: Callable[[], tuple[dict, EnergyBalance | None]] | None = None
         self.events = list(events)
         self.stats = dict(stats or {})
         self.state_names = list(state_names)
         self.units = dict(units or {})
+
+    @classmethod
+    def deferred(cls, t: np.ndarray, assemble: Callable[[], tuple[dict, EnergyBalance | None]],
+                 *, events: Sequence[EventRecord] = (), stats: Mapping[str, Any] | None = None,
+                 state_names: Sequence[str] = ()) -> "Result":
+        """A result whose channels and energy balance ``assemble()`` computes when they
+        are first asked for (a run that is only looked at in part, or not at all, pays
+        for no post-processing it does not read)."""
+        r = cls(t, {}, events=events, stats=stats, state_names=state_names)
+        r._assemble = assemble
+        return r
+
+    def _ready(self) -> None:
+        if self._assemble is not None:
+            assemble, self._assemble = self._assemble, None
+            self._channels, self._balance = assemble()
+
+    @property
+    def channels(self) -> dict[str, np.ndarray]:
+        """Every channel by name (arrays over :attr:`t`)."""
+        self._ready()
+        return self._channels
+
+    @channels.setter
+    def channels(self, value: dict[str, np.ndarray]) -> None:
+        self._ready()
+        self._channels = value
+
+    @property
+    def energy_balance(self) -> EnergyBalance | None:
+        """The :class:`EnergyBalance` of the whole run (None when run with
+        ``energy=False`` on a model without stores)."""
+        self._ready()
+        return self._balance
+
+    @energy_balance.setter
+    def energy_balance(self, value: EnergyBalance | None) -> None:
+        self._ready()
+        self._balance = value
+
+    def __getstate__(self) -> dict:
+        self._ready()
+        return self.__dict__.copy()
 
     @property
     def names(self) -> list[str]:
@@ -186,15 +230,15 @@ class Trajectory:
     def add(self, t: np.ndarray, z: np.ndarray, w: np.ndarray) -> None:
         """Samples at the times ``t`` (k,), states ``z`` (N, k), all with the discrete
         values ``w`` (nw,) or one column of them per sample (nw, k)."""
-        t = np.asarray(t, dtype=float).reshape(-1)
+        t = np.array(t, dtype=float).reshape(-1)  # copies: the solvers reuse their buffers
         k = len(t)
         if k == 0:
             return
-        z = np.asarray(z, dtype=float).reshape(-1, k)
-        w = np.asarray(w, dtype=float)
-        self._t.append(t.copy())
-        self._z.append(z.copy())
-        self._w.append(np.repeat(w.reshape(-1, 1), k, axis=1) if w.ndim == 1 else w.copy())
+        self._t.append(t)
+        self._z.append(np.array(z, dtype=float).reshape(-1, k))
+        w = np.array(w, dtype=float)
+        # one column for all k samples is repeated only when the arrays are asked for
+        self._w.append(w.reshape(-1, 1) if w.ndim == 1 else w)
 
     def add_point(self, t: float, z: np.ndarray, w: np.ndarray) -> None:
         self.add(np.array([t]), np.asarray(z, dtype=float).reshape(-1, 1), w)
@@ -212,7 +256,9 @@ class Trajectory:
         else:
             T = np.concatenate(self._t)
             Z = np.concatenate(self._z, axis=1)
-            W = np.concatenate(self._w, axis=1)
+            W = np.concatenate([w if w.shape[1] == len(t) else
+                                np.repeat(w, len(t), axis=1)
+                                for t, w in zip(self._t, self._w)], axis=1)
         return T, Z[:self.n], Z[self.n:], W
 
 
@@ -244,8 +290,24 @@ def make_result(problem: Any, T: np.ndarray, X: np.ndarray, Q: np.ndarray,
     (n, N), power integrals ``Q`` (npw, N) from ``t0``, ``history`` the discrete run-time
     values during each sample (nw, N), and ``jumps`` the stored energy added at events (J)."""
     cm = problem.compiled
+    T = np.asarray(T, dtype=float)
+    # the signals now (the user's functions of t are called during the run's call, and
+    # raise there); the compiled post-processing when the result is first read
+    U, W = _signals(problem, T, history)
+    jumps = dict(jumps or {})
+
+    def assemble() -> tuple[dict, EnergyBalance | None]:
+        return _channels(problem, T, X, Q, U, W, jumps)
+
+    return Result.deferred(T, assemble, events=records, stats=stats,
+                           state_names=cm.state_names)
+
+
+def _signals(problem: Any, T: np.ndarray, history: np.ndarray | None
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The inputs ``U`` (m, N) and run-time values ``W`` (nw, N) at the samples ``T``."""
+    cm = problem.compiled
     sig = problem.signals
-    p = problem.p
     N = len(T)
     U = _sampled(sig.u_of, T, len(cm.input_names), sig.u_constant)
     nw = len(cm.runtime_names)
@@ -256,44 +318,46 @@ def make_result(problem: Any, T: np.ndarray, X: np.ndarray, Q: np.ndarray,
     for iv, idv, f in sig.time_varying:
         W[iv] = [f(t) for t in T]
         W[idv] = [time_derivative(f, t) for t in T]
+    return U, W
+
+
+def _channels(problem: Any, T: np.ndarray, X: np.ndarray, Q: np.ndarray, U: np.ndarray,
+              W: np.ndarray, jumps: dict[str, float]
+              ) -> tuple[dict[str, np.ndarray], EnergyBalance | None]:
+    """The channels of :func:`make_result` and the energy balance."""
+    cm = problem.compiled
+    sig = problem.signals
+    p = problem.p
     channels: dict[str, np.ndarray] = {}
     for i, name in enumerate(cm.state_names):
         channels[name] = X[i]
     for i, name in enumerate(cm.input_names):
         channels.setdefault(name, U[i])
-    # contiguous once, not per call
+    # contiguous once; outputs, powers and energies in one pass over the samples
     Tc, Xc, Uc, Wc = (np.ascontiguousarray(a, dtype=float) for a in (T, X, U, W))
-
-    def many(which: int) -> np.ndarray:
-        return cm.evaluate_many(which, Tc, Xc, Uc, p, Wc)
-
-    Y = many(0)
+    Y, P, E = cm.evaluate_all((0, 1, 2), Tc, Xc, Uc, p, Wc)
     for i, name in enumerate(cm.output_names):
-        channels.setdefault(name, np.broadcast_to(Y[i], (N,)).astype(float))
+        channels.setdefault(name, Y[i] if Y.flags.writeable else np.array(Y[i], dtype=float))
     for k, name in enumerate(cm.runtime_names):
         if not name.startswith("d") or "/dt" not in name:
             channels.setdefault(name, W[k])
-    P = np.broadcast_to(many(1), (len(cm.power_names), N))
     for i, name in enumerate(cm.power_names):
-        channels[name] = np.array(P[i], dtype=float)
-    E = np.broadcast_to(many(2), (len(cm.energy_names), N))
+        channels[name] = P[i] if P.flags.writeable else np.array(P[i], dtype=float)
     for i, name in enumerate(cm.energy_names):
-        channels[name] = np.array(E[i], dtype=float)
+        channels[name] = E[i] if E.flags.writeable else np.array(E[i], dtype=float)
     if len(cm.energy_names):
-        channels["E_total"] = np.sum(E, axis=0)
+        channels["E_total"] = E.sum(axis=0)
     if not len(cm.energy_names):
         E0 = np.zeros(0)
     elif T[0] > problem.t0:  # the grid starts late: the balance still covers [t0, t_end]
         t0 = np.array([problem.t0])
         x0, u0 = problem.x0.reshape(-1, 1), sig.u_of(problem.t0).reshape(-1, 1)
         w0 = sig.w_of(np.asarray(problem.w0, dtype=float), problem.t0).reshape(-1, 1)
-        E0 = np.broadcast_to(cm.evaluate_many(2, t0, x0, u0, p, w0),
-                             (len(cm.energy_names), 1))[:, 0]
+        E0 = cm.evaluate_all((2,), t0, x0, u0, p, w0)[0][:, 0]
     else:
         E0 = E[:, 0]
-    balance = _balance(cm, Q, E, E0, channels, dict(jumps or {})) if problem.energy else None
-    return Result(np.asarray(T, dtype=float), channels, energy_balance=balance,
-                  events=records, stats=stats, state_names=cm.state_names)
+    balance = _balance(cm, Q, E, E0, channels, jumps) if problem.energy else None
+    return channels, balance
 
 
 def _balance(cm: Any, Q: np.ndarray, E: np.ndarray, E0: np.ndarray,
@@ -301,21 +365,23 @@ def _balance(cm: Any, Q: np.ndarray, E: np.ndarray, E0: np.ndarray,
     """The energy balance of the whole run, ``[t0, t_end]``, and the running integrals
     ``W_*`` (J) from ``t0``: the power integrals ``Q`` start at 0 at ``t0`` (whatever the
     first output time), and ``E0`` are the stored energies at ``t0``."""
-    dE = {name[2:]: float(E[i, -1] - E0[i]) for i, name in enumerate(cm.energy_names)}
+    dE_v = (E[:, -1] - E0).tolist() if len(cm.energy_names) else []
+    dE = {name[2:]: v for name, v in zip(cm.energy_names, dE_v)}
+    scale_E = float(np.abs(channels["E_total"]).max()) if "E_total" in channels else 0.0
     if len(Q):
+        Qc = np.array(Q, dtype=float)  # the result's own copy of the integrals
         for i, name in enumerate(cm.power_names):
-            channels["W" + name[1:]] = np.array(Q[i], dtype=float)
+            channels["W" + name[1:]] = Qc[i]
         terms: dict[str, dict[str, float]] = {"supply": {}, "dissipation": {},
                                               "exchanged": {}}
-        for i, (name, kind) in enumerate(zip(cm.power_names, cm.power_kinds)):
-            terms[kind][name[2:]] = float(Q[i, -1])
+        for name, kind, v in zip(cm.power_names, cm.power_kinds, Qc[:, -1].tolist()):
+            terms[kind][name[2:]] = v
         sup, dis, exc = terms["supply"], terms["dissipation"], terms["exchanged"]
         err = sum(sup.values()) + sum(exc.values()) + sum(jumps.values()) - \
             sum(dE.values()) - sum(dis.values())
         scale = max([abs(v) for v in (*sup.values(), *dis.values(), *exc.values(),
                                       *dE.values(), *jumps.values())] +
-                    [abs(sum(dE.values()))] +
-                    [float(np.max(np.abs(channels.get("E_total", np.zeros(1)))))] + [1e-300])
+                    [abs(sum(dE.values())), scale_E, 1e-300])
         return EnergyBalance(sup, dis, exc, dE, float(err), float(abs(err) / scale), jumps)
     if len(cm.energy_names):
         err = sum(jumps.values()) - sum(dE.values())

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ..compile import RODAS_CALLBACK, address
 from ..errors import ModelError, SolverError
 from .diagnostics import BUDGET_HINT, Budget, Probe
 from .events import EventHandler
@@ -95,65 +96,137 @@ def failure(probe: Probe, status: int, t: float, x: np.ndarray, *, max_steps: in
     return SolverError(f"solver rodas: {what}", time=t, states=probe.offending(t, x), hint=hint)
 
 
+class _Workspace:
+    """The arrays ``pog_rodas`` reads and writes for one shape of run (states with power
+    integrals ``N``, inputs, run-time values, user and block events, parameters) with their
+    addresses taken once, and the model's constant arrays (band, ordering, pattern of
+    ``L``): kept in the kernel's pool and reused run after run, so that a run of a small
+    model costs no ctypes pointer per array."""
+
+    def __init__(self, cm: Any, N: int, nuser: int, nev: int, npar: int):
+        band, kernel = cm.band_structure(), cm.kernel
+        self.tio, self.z = np.zeros(2), np.zeros(N)
+        self.ub = np.zeros(max(len(cm.input_names), 1))
+        self.wb = np.zeros(max(len(cm.runtime_names), 1))
+        self.xbuf, self.gbuf = np.zeros(int(cm.n)), np.zeros(max(nuser, 1))
+        self.pv = np.zeros(max(npar, 1))
+        self.iopt, self.dopt = np.zeros(12, dtype=np.int32), np.zeros(5)
+        self.evdir = np.zeros(max(nev, 1))
+        self.evact = np.zeros(max(nev, 1), dtype=np.int32)
+        self.count, self.gidx = np.zeros(1, dtype=np.int32), np.zeros(1, dtype=np.int32)
+        self.stats, self.evout = np.zeros(6), np.zeros(2)
+        # the model's constant arrays, kept alive here behind their addresses
+        self.constant = [np.ascontiguousarray(a, dtype=np.int32) for a in (
+            band["iperm"], band["jpos"], band["lpos"], kernel.L_rows, kernel.L_cols,
+            band["L_iperm"], band["L_lpos"], band["sparse"])]
+        self.static = [address(a) for a in self.constant]
+        a = {k: address(getattr(self, k)) for k in (
+            "tio", "z", "ub", "wb", "xbuf", "gbuf", "pv", "iopt", "dopt", "evdir", "evact",
+            "count", "gidx", "stats", "evout")}
+        self.addr = a
+        self.cap = 0
+        self.Tout, self.Zout, self.N = np.empty(0), np.empty((0, N)), N
+        self.grid = np.zeros(1)
+        self.grid_addr = address(self.grid)
+
+    def output(self, cap: int) -> None:
+        """Output buffers for at least ``cap`` samples."""
+        if cap > self.cap:
+            self.cap = cap
+            self.Tout, self.Zout = np.empty(cap), np.empty((cap, self.N))
+            self.addr["Tout"], self.addr["Zout"] = address(self.Tout), address(self.Zout)
+
+    def set_grid(self, grid: np.ndarray) -> None:
+        """The output times inside the span (copied into the work space's own array)."""
+        if len(grid) > len(self.grid):
+            self.grid = np.zeros(len(grid))
+            self.grid_addr = address(self.grid)
+        self.grid[:len(grid)] = grid
+
+
+_NULL: Any = None  # the NULL callback, made once
+
+
+def _null_callback() -> Any:
+    global _NULL
+    if _NULL is None:
+        _NULL = ctypes.cast(None, RODAS_CALLBACK)  # type: ignore[arg-type]
+    return _NULL
+
+
 class _Kernel:
-    """The buffers of one run of ``pog_rodas`` (their pointers are taken once) and the
-    Python callbacks it calls: inputs and run-time values, and the user event functions."""
+    """One run of ``pog_rodas``: its work space (taken from the kernel's pool, given back by
+    :meth:`release`) filled with the run's values, and the Python callbacks it calls:
+    inputs and run-time values, and the user event functions."""
 
     def __init__(self, problem: Any, h: EventHandler):
-        from ..compile import RODAS_CALLBACK
-
         cm = problem.compiled
         self.pb, self.h, self.cm = problem, h, cm
         n, N = problem.n, problem.n + problem.npw
         self.n, self.m, self.nw = n, len(cm.input_names), len(cm.runtime_names)
         self.band = band = cm.band_structure()
-        self.ub, self.wb = np.zeros(max(self.m, 1)), np.zeros(max(self.nw, 1))
         self.failures: list[BaseException] = []
         self.first_bad: list[float] = []  # the first time an input or run-time value was not finite
         self.need_cb = (not problem.signals.u_constant) or bool(problem.signals.time_varying)
-        no_callback = ctypes.cast(None, RODAS_CALLBACK)  # type: ignore[arg-type]  # NULL
-        self.uw_cb = RODAS_CALLBACK(self._uw) if self.need_cb else no_callback
+        self.uw_cb = RODAS_CALLBACK(self._uw) if self.need_cb else _null_callback()
         self.nuser = h.n_user
-        self.xbuf, self.gbuf = np.zeros(n), np.zeros(max(self.nuser, 1))
-        self.ev_cb = RODAS_CALLBACK(self._ev) if self.nuser else no_callback
+        self.ev_cb = RODAS_CALLBACK(self._ev) if self.nuser else _null_callback()
         self.nint = len(cm.event_names) if cm.discrete_events else 0
         # kernel event index → handler crossing index, and → the block event
         self.block_at = {d.function: h.n_user + i for i, d in enumerate(cm.discrete_events)}
         self.block_event = {d.function: d for d in cm.discrete_events}
         nev = self.nint + self.nuser
-        self.evdir = np.zeros(max(nev, 1))
-        self.evact = np.zeros(max(nev, 1), dtype=np.int32)
+        shape = (N, self.nuser, nev, len(problem.p))
+        pool = cm.kernel.workspaces.setdefault(shape, [])
+        try:
+            ws = pool.pop()
+        except IndexError:
+            ws = _Workspace(cm, *shape)
+        self.ws, self._pool = ws, pool
+        self.ub, self.wb, self.xbuf, self.gbuf = ws.ub, ws.wb, ws.xbuf, ws.gbuf
+        self.evdir, self.evact = ws.evdir, ws.evact
+        self.evdir[:] = 0.0
+        self.evact[:] = 0
         for k, c in enumerate(h.crossings[:self.nuser]):
             self.evdir[self.nint + k], self.evact[self.nint + k] = c.direction, 1
         grid = problem.grid
-        self.grid_c = np.ascontiguousarray(grid[(grid > problem.t0) & (grid <= problem.t1)]) \
-            if grid is not None else np.zeros(1)
-        self.cap = max(len(self.grid_c), 1) if grid is not None else 4096
-        self.Tout, self.Zout = np.empty(self.cap), np.empty((self.cap, N))
-        self.count, self.gidx = np.zeros(1, dtype=np.int32), np.zeros(1, dtype=np.int32)
-        self.stats, self.evout = np.zeros(6), np.zeros(2)
+        if grid is not None:
+            inside = grid[(grid > problem.t0) & (grid <= problem.t1)]
+            ws.set_grid(inside)
+            ngrid = len(inside)
+            ws.output(max(ngrid, 1))
+        else:
+            ngrid = 1
+            ws.output(4096)
+        self.cap = max(ngrid, 1) if grid is not None else 4096
+        self.Tout, self.Zout = ws.Tout, ws.Zout
+        self.count, self.gidx = ws.count, ws.gidx
+        self.count[0] = self.gidx[0] = 0
+        self.stats, self.evout = ws.stats, ws.evout
+        self.stats[:] = 0.0
         opts = problem.options
-        self.tio = np.array([problem.t0, float(opts.first_step) if opts.first_step else 0.0])
-        self.z = np.ascontiguousarray(np.concatenate([problem.x0, np.zeros(problem.npw)]))
-        self.iopt, self.dopt = kernel_options(problem, band, self.need_cb, self.nint)
-        self.pv = np.ascontiguousarray(problem.p if len(problem.p) else np.zeros(1))
-        self.args = self._arguments()
+        self.tio = ws.tio
+        self.tio[0] = problem.t0
+        self.tio[1] = float(opts.first_step) if opts.first_step else 0.0
+        self.z = ws.z
+        self.z[:n] = problem.x0
+        self.z[n:] = 0.0
+        self.iopt, self.dopt = ws.iopt, ws.dopt
+        self.iopt[:], self.dopt[:] = kernel_options(problem, band, self.need_cb, self.nint)
+        if len(problem.p):
+            ws.pv[:] = problem.p
+        a, st = ws.addr, ws.static
+        self.args = (a["tio"], a["z"], a["ub"], a["wb"], self.uw_cb, self.ev_cb, a["xbuf"],
+                     a["gbuf"], self.nuser, a["pv"], a["iopt"], a["dopt"], st[0], st[1],
+                     st[2], st[3], st[4], a["evdir"], a["evact"], ws.grid_addr, ngrid,
+                     a["gidx"], a["Tout"], a["Zout"], self.cap, a["count"], a["stats"],
+                     a["evout"], st[5], st[6], st[7])
 
-    def _arguments(self) -> tuple:
-        dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
-        kernel, band = self.cm.kernel, self.band
-
-        def P(a, kind=dp):
-            return a.ctypes.data_as(kind)
-
-        return (P(self.tio), P(self.z), P(self.ub), P(self.wb), self.uw_cb, self.ev_cb,
-                P(self.xbuf), P(self.gbuf), self.nuser, P(self.pv), P(self.iopt, ip),
-                P(self.dopt), P(band["iperm"], ip), P(band["jpos"], ip), P(band["lpos"], ip),
-                P(kernel.L_rows, ip), P(kernel.L_cols, ip), P(self.evdir), P(self.evact, ip),
-                P(self.grid_c), len(self.grid_c) if self.pb.grid is not None else 1,
-                P(self.gidx, ip), P(self.Tout), P(self.Zout), self.cap, P(self.count, ip),
-                P(self.stats), P(self.evout), P(band["L_iperm"], ip), P(band["L_lpos"], ip),
-                P(band["sparse"], ip))
+    def release(self) -> None:
+        """Give the work space back to the kernel's pool (the run is over)."""
+        ws, self.ws = self.ws, None
+        if ws is not None:
+            self._pool.append(ws)
 
     def _uw(self, t: float) -> int:
         try:
@@ -302,4 +375,7 @@ def run(problem: Any, handler: EventHandler, out: Trajectory, progress: Any) -> 
     except KeyboardInterrupt:
         o.flush()
         raise
-    return k.statistics()
+    finally:
+        stats = k.statistics()
+        k.release()
+    return stats
