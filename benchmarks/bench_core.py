@@ -4,7 +4,8 @@
 a torque step, 10 ms, rodas) called many times on one compiled model: CPU time per call,
 and the time spent inside the compiled kernel (``pog_rodas``, timed by wrapping the
 kernel's ctypes function); the difference is the Python work of one call. Target: under
-0.2 ms above the kernel.
+0.2 ms above the kernel. ``call_and_read_ms``: the call and reading one channel (which
+assembles the result's channels and energy balance).
 
 ``fixed``: the fixed-step trapezoidal rule on the elastic driveline with a speed PI loop
 (closed loop: the PI block's state and its clamp are discrete blocks) and a time-varying
@@ -72,8 +73,14 @@ def measure_overhead() -> dict:
             simulate(cm, (0.0, 0.01), None, **kw)
         totals.append((time.process_time() - t) / CALLS * 1e3)
         kernels.append(spent[0] / CALLS * 1e3)
+    reads = []
+    for _ in range(5):
+        t = time.process_time()
+        for _ in range(CALLS):
+            simulate(cm, (0.0, 0.01), None, **kw)["w1"]
+        reads.append((time.process_time() - t) / CALLS * 1e3)
     return dict(call_ms=statistics.median(totals), kernel_ms=statistics.median(kernels),
-                steps=int(r.stats["nsteps"]))
+                call_and_read_ms=statistics.median(reads), steps=int(r.stats["nsteps"]))
 
 
 MEASURES = {"overhead": measure_overhead}

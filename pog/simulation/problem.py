@@ -18,6 +18,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from ..compile.inputfunc import compile_input_expressions
 from ..compile.timefunc import compile_time_expressions
 from ..errors import ModelError, ParameterError, SignalError
 from ..limits import format_bytes, max_output_memory
@@ -236,8 +237,9 @@ def _scalar_signal(value: Any, where: str) -> Callable[[float], float]:
         v = float(value)
     except (TypeError, ValueError):
         raise SignalError(f"{where}: {value!r} is neither a number nor a function of t",
-                          where=where, hint="give a number, a function f(t) or a "
-                                            "pog.blocks.TimeTable") from None
+                          where=where, hint="give a number, a function f(t), an expression "
+                                            "of t (compiled in) or a pog.blocks.TimeTable"
+                          ) from None
     if not math.isfinite(v):
         raise SignalError(f"{where}: value {value!r} is not finite", where=where)
     return lambda t: v
@@ -411,6 +413,7 @@ class Problem:
                              where=", ".join(solver_options))
         t0, t1 = time_span(t_span)
         compiled, params = compile_time_expressions(compiled, params)
+        compiled, inputs = compile_input_expressions(compiled, inputs)
         x = initial_state(compiled, x0)
         const, tv = _split_params(compiled, params)
         pv = _parameter_vector(compiled, const, p)

@@ -190,10 +190,10 @@ class _FixedRun:
         if npw:
             # powers at the grid points (vectorised), integrated by the same trapezoidal rule
             tt = Tg[:done + 1]
-            Pw = cm.powers(tt, Xo[:done + 1].T,
-                           U[:done + 1].T[:m] if m else np.zeros((0, done + 1)), p,
-                           W[:done + 1].T[:nw] if nw else np.zeros((0, done + 1)))
-            Pw = np.broadcast_to(Pw, (npw, done + 1))
+            # (in the compiled library: one pass, no Piecewise evaluated branch by branch)
+            Pw = cm.evaluate_all((1,), tt, Xo[:done + 1].T,
+                                 U[:done + 1].T[:m] if m else np.zeros((0, done + 1)), p,
+                                 W[:done + 1].T[:nw] if nw else np.zeros((0, done + 1)))[0]
             inc = 0.5 * (tt[1:] - tt[:-1]) * (Pw[:, 1:] + Pw[:, :-1])
             g.Q[:, k0 + 1:k0 + done + 1] = g.Q[:, k0:k0 + 1] + np.cumsum(inc, axis=1)
         self.stats["nfev"] += done

@@ -1,0 +1,152 @@
+"""Inputs given as expressions of ``t``, compiled into the model.
+
+An input ``u_k(t)`` given as a Python function is called back from the compiled loop at
+every right-hand-side evaluation (Rodas) or tabulated by Python at every step (the
+fixed-step rule). Given instead as an expression of ``t`` (``"100 + 50*sin(t)"``, or a sympy
+expression in :data:`pog.TIME` and the model's constant parameters), it is substituted into
+the system before code generation, ``u_k → expr(t)``, in the right-hand side, ``L``, the
+outputs, powers, energies and event functions: the generated code evaluates it with the
+rest and no Python runs during the run. The input leaves the model's inputs and becomes an
+output of its own name, so that a result still shows its values.
+
+Like a time-varying parameter given as an expression (:mod:`pog.compile.timefunc`), the
+expression is structure: a new expression is a new compilation (a cache hit when it was
+compiled before); numbers meant to change between runs belong in constant parameters of
+the model (``"F_0 + a*sin(w*t)"``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import weakref
+from typing import Any, Mapping
+
+import sympy as sp
+
+from ..errors import ExpressionError, SignalError
+from ..expr import TIME, parse_expression
+from ..names import suggest
+from .spec import SystemSpec, as_spec
+
+__all__ = ["is_input_expression", "with_input_functions", "compile_input_expressions"]
+
+
+def is_input_expression(value: Any) -> bool:
+    """Whether an ``inputs=`` value is an expression of ``t`` to compile (a text, or a
+    sympy expression that is not a number), rather than a number or a Python function."""
+    return isinstance(value, str) or (isinstance(value, sp.Basic) and not value.is_Number)
+
+
+def _input_expression(spec: SystemSpec, name: str, value: Any) -> sp.Expr:
+    where = f"input {name!r}"
+    symbols = dict(spec.parameter_symbols)
+    symbols.update({k.replace(".", "__"): s for k, s in spec.parameter_symbols.items()})
+    if isinstance(value, sp.Basic):
+        expr = value
+    else:
+        try:
+            expr = parse_expression(value, symbols=symbols, allow_unknown=False, where=where)
+        except ExpressionError as exc:
+            raise SignalError(f"{exc}", where=name,
+                              hint="an expression of t and the model's constant parameters: "
+                                   + ", ".join(sorted(spec.parameter_symbols)[:10])) from None
+    allowed = {TIME, *spec.parameter_symbols.values()}
+    stray = sorted(map(str, (expr.free_symbols - allowed) |
+                   expr.atoms(sp.core.function.AppliedUndef)))
+    if stray:
+        raise SignalError(f"{where}: {expr} uses {', '.join(stray)}, which is neither t nor "
+                          "a constant parameter of the model", where=name,
+                          hint="write it in t and the model's constant parameters, or give a "
+                               "Python function of t")
+    return sp.sympify(expr)
+
+
+def with_input_functions(model: Any, functions: Mapping[str, Any]) -> SystemSpec:
+    """The system of ``model`` (a :class:`pog.Model`, a closed loop or a
+    :class:`SystemSpec`) with the inputs named in ``functions`` replaced by their
+    expressions of ``t``: ``u_k → expr_k(t)`` everywhere; each such input leaves
+    :attr:`SystemSpec.inputs` and becomes an output of its name. Raises
+    :class:`~pog.errors.SignalError` naming an unknown input or an expression with other
+    names than ``t`` and constant parameters."""
+    spec = as_spec(model)
+    if not functions:
+        return spec
+    index = {name: i for i, name in enumerate(spec.input_names)}
+    sub: dict[sp.Basic, sp.Basic] = {}
+    added: list[tuple[str, sp.Expr]] = []
+    for name, value in functions.items():
+        if name not in index:
+            raise SignalError(f"{name!r} is not an input of model {spec.name!r}", where=name,
+                              hint=suggest(name, index, what="inputs",
+                                           empty="the model has no input"))
+        expr = _input_expression(spec, name, value)
+        sub[spec.inputs[index[name]]] = expr
+        added.append((name, expr))
+
+    def S(e: sp.Basic) -> sp.Basic:
+        return e.xreplace(sub)
+
+    keep = [i for i, name in enumerate(spec.input_names) if name not in functions]
+    return dataclasses.replace(
+        spec,
+        inputs=[spec.inputs[i] for i in keep],
+        input_names=[spec.input_names[i] for i in keep],
+        L=sp.SparseMatrix(spec.L.rows, spec.L.cols,
+                          {k: S(v) for k, v in sp.SparseMatrix(spec.L).todok().items()}),
+        rhs=[S(e) for e in spec.rhs],
+        output_names=[*spec.output_names, *(n for n, _ in added)],
+        outputs=[*(S(e) for e in spec.outputs), *(e for _, e in added)],
+        powers={k: (kind, S(e)) for k, (kind, e) in spec.powers.items()},
+        energies={k: S(e) for k, e in spec.energies.items()},
+        events={k: S(e) for k, e in spec.events.items()},
+    )
+
+
+def compile_input_functions(model: Any, functions: Mapping[str, Any], *,
+                            backend: str = "auto",
+                            cache_dir: str | os.PathLike | None = None) -> Any:
+    """Compile ``model`` (a model, a closed loop, a spec, or a
+    :class:`~pog.compile.CompiledModel` compiled in this process, which keeps its system)
+    with the inputs of ``functions`` given as expressions of ``t``
+    (:func:`with_input_functions`)."""
+    from .pipeline import compile_model
+
+    if hasattr(model, "residual") and hasattr(model, "runtime_names"):  # a CompiledModel
+        spec = getattr(model, "spec", None)
+        if spec is None:
+            raise SignalError("this compiled model does not carry its system (it was "
+                              "unpickled or found in the cache by its source), so an input "
+                              "expression cannot be compiled into it",
+                              where=", ".join(functions),
+                              hint="pass the pog.Model or closed loop to pog.simulate, or "
+                                   "give the input as a number or a function of t")
+        backend = model.backend if backend == "auto" else backend
+        cache_dir = model.root if cache_dir is None else cache_dir
+        model = spec
+    return compile_model(with_input_functions(model, functions), backend=backend,
+                         cache_dir=cache_dir)
+
+
+def compile_input_expressions(compiled: Any, inputs: Any) -> tuple[Any, Any]:
+    """What a run does with ``inputs=``: the compiled model with the inputs that ``inputs``
+    gives as expressions of ``t`` compiled into it, and the rest of ``inputs`` (numbers and
+    Python functions stay run-time values)."""
+    if not isinstance(inputs, Mapping) or not inputs:
+        return compiled, inputs
+    exprs = {k: v for k, v in inputs.items()
+             if k in compiled.input_names and is_input_expression(v)}
+    if not exprs:
+        return compiled, inputs
+    rest = {k: v for k, v in inputs.items() if k not in exprs}
+    # the variant compiled for the same expressions is kept with the model, so that runs
+    # after the first cost no symbolic work or cache look-up
+    key = tuple(sorted((k, sp.srepr(v) if isinstance(v, sp.Basic) else str(v))
+                       for k, v in exprs.items()))
+    variants = _VARIANTS.setdefault(compiled, {})
+    if key not in variants:
+        variants[key] = compile_input_functions(compiled, exprs)
+    return variants[key], rest
+
+
+_VARIANTS: "weakref.WeakKeyDictionary[Any, dict]" = weakref.WeakKeyDictionary()
