@@ -8,9 +8,10 @@ kernel's ctypes function); the difference is the Python work of one call. Target
 assembles the result's channels and energy balance).
 
 ``fixed``: the fixed-step trapezoidal rule on the elastic driveline with a speed PI loop
-(closed loop: the PI block's state and its clamp are discrete blocks) and a time-varying
-load ``F_l(t)`` given as an expression of t (compiled into the kernel) against the same
-load as a Python function (called back at every step), 20 s at dt = 1 ms.
+and a time-varying load ``F_l(t)`` given as an expression of t (compiled into the kernel)
+against the same load as a Python function (tabulated by Python at every step) and a
+constant load (no signal work at all), 20 s at dt = 1 ms. A baseline tree without
+compiled input expressions fails this measurement.
 
 Every figure is the median of ``--runs`` repeats, each in its own process per tree; with
 ``--baseline <checkout>`` the same measurement runs on an earlier pog in the same loop
@@ -83,14 +84,48 @@ def measure_overhead() -> dict:
                 call_and_read_ms=statistics.median(reads), steps=int(r.stats["nsteps"]))
 
 
-MEASURES = {"overhead": measure_overhead}
+def measure_fixed() -> dict:
+    """CPU time (ms, median of 3) of the fixed-step trapezoidal rule, 20 s at dt = 1 ms, on
+    the elastic driveline with a speed PI loop and the load ``F_l(t) = 100 + 50 sin t`` N:
+    as a Python function, as an expression of t (compiled in), and constant (the floor)."""
+    import math
+
+    import numpy as np
+
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+    from bench_simulate import driveline_loop
+
+    from pog.compile import compile_model
+    from pog.simulation import simulate
+
+    cm = compile_model(driveline_loop(), backend="c")
+    cases = {"python_ms": {"F_l": lambda t: 100.0 + 50.0 * math.sin(t)},
+             "expression_ms": {"F_l": "100 + 50*sin(t)"}, "constant_ms": {"F_l": 100.0}}
+    out, v = {}, {}
+    for name, inputs in cases.items():
+        simulate(cm, (0.0, 20.0), None, inputs=inputs, method="fixed-trapezoidal", dt=1e-3)
+        times = []
+        for _ in range(3):
+            t = time.process_time()
+            r = simulate(cm, (0.0, 20.0), None, inputs=inputs, method="fixed-trapezoidal",
+                         dt=1e-3, dt_out=0.01)
+            v[name] = r["v"]
+            times.append((time.process_time() - t) * 1e3)
+        out[name] = statistics.median(times)
+    out["max_dv_expression_python"] = float(np.max(np.abs(v["expression_ms"] - v["python_ms"])))
+    return out
 
 
-def _in_process(tree: pathlib.Path, what: str) -> dict:
+MEASURES = {"overhead": measure_overhead, "fixed": measure_fixed}
+
+
+def _in_process(tree: pathlib.Path, what: str) -> dict | None:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), str(tree / "models")]))
-    out = subprocess.run([sys.executable, __file__, "--measure", what], env=env, check=True,
-                         capture_output=True, text=True, cwd=str(tree)).stdout
-    return json.loads(out.strip().splitlines()[-1])
+    done = subprocess.run([sys.executable, __file__, "--measure", what], env=env,
+                          capture_output=True, text=True, cwd=str(tree))
+    if done.returncode:
+        return None  # the tree cannot run this measurement (an older pog)
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
@@ -111,9 +146,11 @@ def main() -> None:
         runs: dict[str, list[dict]] = {name: [] for name in trees}
         for _ in range(args.runs):
             for name, tree in trees.items():
-                runs[name].append(_in_process(tree, what))
+                got = _in_process(tree, what)
+                if got is not None:
+                    runs[name].append(got)
         med = {name: {k: statistics.median(r[k] for r in rs) for k in rs[0]}
-               for name, rs in runs.items()}
+               for name, rs in runs.items() if rs}
         print(f"{what} (medians of {args.runs} processes):")
         for name, m in med.items():
             print(f"  {name:9s} " + ", ".join(f"{k} {v:.4g}" for k, v in m.items()))
@@ -121,6 +158,10 @@ def main() -> None:
             for name, m in med.items():
                 print(f"  {name:9s} Python per call above the kernel: "
                       f"{m['call_ms'] - m['kernel_ms']:.3f} ms (target < 0.2 ms)")
+        if what == "fixed":
+            for name, m in med.items():
+                print(f"  {name:9s} expression / python {m['expression_ms'] / m['python_ms']:.2f}, "
+                      f"expression / constant {m['expression_ms'] / m['constant_ms']:.2f}")
         if "baseline" in med:
             key = next(iter(med["this"]))
             print(f"  ratio this / baseline ({key}): "
