@@ -116,7 +116,46 @@ def measure_fixed() -> dict:
     return out
 
 
-MEASURES = {"overhead": measure_overhead, "fixed": measure_fixed}
+def measure_hewl() -> dict:
+    """CPU time (s, median of 5) of ``pog.simulate`` of the wheel loader's closed loop over
+    the paper cycle (rodas, rtol = atol = 1e-6, output every 10 ms), rigid and elastic
+    plant, and the real-time factors (cycle duration / CPU time)."""
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "models"))
+    import pog
+    from hewl import simulation as hs
+    from hewl.control import runtime_parameters
+    from hewl.cycle import load_cycle
+
+    values = hs.defaults()
+    strategy = hs.strategy_from(values)
+    cyc = load_cycle("paper", empty_mass=14.4e3)
+    if values["pump_offset"]:
+        cyc = cyc.with_pump_offset(values["pump_offset"])
+    out = {}
+    for kind in ("rigid", "elastic"):
+        loop = hs.closed_loop(hs.plant_source(kind, values), cyc, values, strategy)
+        cm = pog.compile_model(loop, backend="c")
+        x0 = hs.initial_state(values, strategy, cyc)
+        params = runtime_parameters(values, strategy)
+
+        def run():
+            return pog.simulate(cm, (0.0, cyc.duration), x0, method="rodas", rtol=1e-6,
+                                atol=1e-6, dt_out=hs.DT_OUT, params=params)
+        r = run()
+        times = []
+        for _ in range(5):
+            t = time.process_time()
+            r = run()
+            times.append(time.process_time() - t)
+        out[f"{kind}_s"] = statistics.median(times)
+        out[f"{kind}_x_real_time"] = cyc.duration / out[f"{kind}_s"]
+        out[f"{kind}_nlu"] = r.stats["nlu"]
+        out[f"{kind}_V_s_end"] = float(r[cm.state_names[0]][-1])
+    out["rigid_over_elastic"] = out["rigid_s"] / out["elastic_s"]
+    return out
+
+
+MEASURES = {"overhead": measure_overhead, "fixed": measure_fixed, "hewl": measure_hewl}
 
 
 def _in_process(tree: pathlib.Path, what: str) -> dict | None:

@@ -21,6 +21,11 @@ from .result import Trajectory
 
 __all__ = ["run", "choose", "kernel_options", "failure", "MAX_FLOPS"]
 
+#: Keep the LUs of ``L(t)`` and of the Rosenbrock matrix while ``L``'s values repeat (a
+#: gear ratio from a time table is constant on most of a cycle); False refactorises at
+#: every stage, for comparison.
+HOLD_L = True
+
 #: Above this cost of one band LU (floating-point operations) ``method="auto"`` prefers
 #: scipy's sparse Radau to the compiled Rosenbrock method (a wide band is dense work).
 MAX_FLOPS = 2e7
@@ -71,7 +76,7 @@ def kernel_options(problem: Any, band: dict, need_cb: bool, nint: int
         nonauto = 2 if (compiled.t_explicit and compiled.dt_symbolic and not need_cb) else 1
     iopt = np.array([band["kl"], band["ku"], npw, nonauto, int(compiled.jac_const),
                      int(L_frozen), int(compiled.L_diagonal), 2000, int(grid_mode), nint,
-                     band["L_kl"], band["L_ku"]], dtype=np.int32)
+                     band["L_kl"], band["L_ku"], int(HOLD_L)], dtype=np.int32)
     dopt = np.array([options.rtol, options.atol, max(options.atol, 1e-12), hmax,
                      float(options.max_steps)])
     return iopt, dopt
@@ -110,7 +115,7 @@ class _Workspace:
         self.wb = np.zeros(max(len(cm.runtime_names), 1))
         self.xbuf, self.gbuf = np.zeros(int(cm.n)), np.zeros(max(nuser, 1))
         self.pv = np.zeros(max(npar, 1))
-        self.iopt, self.dopt = np.zeros(12, dtype=np.int32), np.zeros(5)
+        self.iopt, self.dopt = np.zeros(13, dtype=np.int32), np.zeros(5)
         self.evdir = np.zeros(max(nev, 1))
         self.evact = np.zeros(max(nev, 1), dtype=np.int32)
         self.count, self.gidx = np.zeros(1, dtype=np.int32), np.zeros(1, dtype=np.int32)

@@ -35,33 +35,46 @@ typedef struct {
     int L_const, L_diag;
     const int *lr, *lc;
     const double *lv0;   /* L at the step start t0 */
-    double *lvt;         /* L at the time t_L (values, and its LU in SL) */
+    double *lvt;         /* L at the time t_L (values) */
+    double *lvh;         /* the values whose LU SL holds (L_lu) */
     pog_lin *SL;         /* for L(t) solves when L is not constant: L's own band ordering */
     const int *lposL;    /* band positions of the L nonzeros in SL */
     double *nfev;
     int failed;
-    int L_ok;            /* lvt / SL hold L(t_L) */
-    double t_L, t0;
+    int L_ok;            /* lvt holds L(t_L) */
+    int L_lu;            /* SL holds the LU of lvh = L(t_lu) */
+    int hold;            /* keep the LUs while L's values repeat (iopt[12]) */
+    double t_L, t_lu, t0;
 } pog_ctx;
 
 static void uw_at(pog_ctx *c, double t) {
     if (c->uwcb && c->uwcb(t)) c->failed = 1;
 }
 
-/* L(t) (values, and the band LU of a full L in its own, usually much narrower, ordering),
-   kept while t repeats: t + h is the time of the last two stages and the start of the next
-   step. Run-time values are functions of t within one kernel call. Returns 1 if singular. */
-static int L_at(pog_ctx *c, double t) {
-    if (c->L_ok && c->t_L == t) return 0;
+/* L(t)'s values in lvt, kept while t repeats: t + h is the time of the last two stages
+   and the start of the next step. Run-time values are functions of t within one kernel
+   call. */
+static void L_values(pog_ctx *c, double t) {
+    if (c->L_ok && c->t_L == t) return;
     pog_L(t, 0, 0, c->p, c->w, c->lvt);
-    c->L_ok = 0;
-    if (!c->L_diag) {
-        pog_lin *S = c->SL;
-        memset(S->ab, 0, sizeof(double) * (size_t)S->ld * S->n);
-        for (int k = 0; k < POG_NL; k++) S->ab[c->lposL[k]] += c->lvt[k];
-        if (band_factor(S->ab, S->piv, S->n, S->kl, S->ku)) { c->failed = 2; return 1; }
-    }
     c->L_ok = 1; c->t_L = t;
+}
+
+/* L(t) and, for a full L, its band LU in its own (usually much narrower) ordering: kept
+   while t repeats, and with hold while L's values repeat (a gear ratio from a time table
+   is constant on most of a cycle). Returns 1 if singular. */
+static int L_at(pog_ctx *c, double t) {
+    L_values(c, t);
+    if (c->L_diag) return 0;
+    if (c->L_lu && (c->hold ? !memcmp(c->lvh, c->lvt, sizeof(double) * POG_NL)
+                            : c->t_lu == t)) return 0;
+    pog_lin *S = c->SL;
+    c->L_lu = 0;
+    memset(S->ab, 0, sizeof(double) * (size_t)S->ld * S->n);
+    for (int k = 0; k < POG_NL; k++) S->ab[c->lposL[k]] += c->lvt[k];
+    if (band_factor(S->ab, S->piv, S->n, S->kl, S->ku)) { c->failed = 2; return 1; }
+    memcpy(c->lvh, c->lvt, sizeof(double) * POG_NL);
+    c->L_lu = 1; c->t_lu = t;
     return 0;
 }
 
@@ -80,6 +93,9 @@ static void eval_F(pog_ctx *c, double t, const double *x, double *out, double *q
     c->nfev[0] += 1;
     if (c->L_const || t == c->t0) return;
     const int n = POG_N;
+    L_values(c, t);
+    /* L(t) = L(t0) exactly: L0 L(t)⁻¹ r is r, no LU or solve */
+    if (c->hold && !memcmp(c->lvt, c->lv0, sizeof(double) * POG_NL)) return;
     if (L_at(c, t)) return;
     L_solve(c, out);
     memset(tmp, 0, sizeof(double) * n);
@@ -158,7 +174,7 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
     const double budget = dopt[4];
     int status = 0;
     size_t nd = (size_t)ld * n + (L_const || L_diag ? 0 : (size_t)ldL * n) + 22 * (size_t)N
-        + 2 * (size_t)n + 2 * (size_t)POG_NL + POG_NNZ + POG_NDT
+        + 2 * (size_t)n + 4 * (size_t)POG_NL + POG_NNZ + POG_NDT
         + 3 * (size_t)nev + (size_t)spl[0] + 3 * (size_t)npw + 16;
     double *mem = (double *)calloc(nd, sizeof(double));
     int *piv = (int *)malloc(sizeof(int) * 2 * (size_t)(n + 1));
@@ -177,6 +193,7 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
     double *ftmp = q; q += N; double *g0 = q; q += nev + 1; double *g1 = q; q += nev + 1;
     double *gt = q; q += nev + 1;
     double *lv0 = q; q += POG_NL; double *lvt = q; q += POG_NL;
+    double *lvh = q; q += POG_NL; double *lvp = q; q += POG_NL;
     double *jv = q; q += POG_NNZ;
     double *dtv = q; q += POG_NDT;
     double *pq0 = q; q += npw; double *pqm = q; q += npw; double *pq1 = q; q += npw;
@@ -184,8 +201,9 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
     const int spon = spl[0] > 0;
     if (spon) { S.sp = spl; S.spv = q; q += spl[0]; }
     (void)zi; (void)q;
-    pog_ctx c = {u, w, uwcb, p, L_const, L_diag, lr, lc, lv0, lvt, &SLt, lpos_L, &stats[0], 0,
-                 0, 0.0, 0.0};
+    const int hold = iopt[12];
+    pog_ctx c = {u, w, uwcb, p, L_const, L_diag, lr, lc, lv0, lvt, lvh, &SLt, lpos_L,
+                 &stats[0], 0, 0, 0, hold, 0.0, 0.0, 0.0};
     double t = tio[0], h = tio[1];
     const double span = fabs(t_end - t);
     memcpy(y0, z, sizeof(double) * N);
@@ -218,7 +236,13 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
                 have_jac = 1;
                 have_lu = 0;
             }
-            if (!L_const) { pog_L(t, 0, 0, p, w, lv0); have_lu = 0; }
+            if (!L_const) {
+                /* E = L0/(hγ) − J keeps its LU while L0 and J repeat (a constant
+                   Jacobian, L constant on a segment) */
+                memcpy(lvp, lv0, sizeof(double) * POG_NL);
+                pog_L(t, 0, 0, p, w, lv0);
+                if (!hold || memcmp(lvp, lv0, sizeof(double) * POG_NL)) have_lu = 0;
+            }
             c.t0 = t;
             eval_F(&c, t, y0, dy1, NULL, 0, ftmp);
             if (npw && !p0_ok) { pog_pow(t, y0, u, p, w, pq0); p0_ok = 1; }
@@ -226,7 +250,12 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
                 /* L0 ∂F/∂t = ∂r/∂t − L̇ L0⁻¹ r at (t0, x0); dy1 = r there */
                 pog_dt(t, y0, u, p, w, dtv);
                 memcpy(fx, dtv, sizeof(double) * n);
-                if (!L_const && !L_at(&c, t)) {
+                int L_moves = !L_const;
+                if (L_moves && hold) {  /* L̇ = 0 (a flat segment of a table): no term */
+                    L_moves = 0;
+                    for (int k = 0; k < POG_NL; k++) if (dtv[n + k] != 0.0) { L_moves = 1; break; }
+                }
+                if (L_moves && !L_at(&c, t)) {
                     memcpy(ftmp, dy1, sizeof(double) * n);
                     L_solve(&c, ftmp);
                     for (int k = 0; k < POG_NL; k++) fx[lr[k]] -= dtv[n + k] * ftmp[lc[k]];

@@ -24,7 +24,9 @@ typedef int (*pog_cb)(double t);
                     L⁻¹ (∂r/∂t − L̇ F)), jac_const, L_const (constant within this call),
                     L_diagonal, max accepted steps in this call, grid output (1) or every
                     step (0), number of internal event functions in use (0 or POG_NEV), kl
-                    and ku of L alone in its ordering iperm_L (band positions lpos_L)
+                    and ku of L alone in its ordering iperm_L (band positions lpos_L),
+                    hold (1: keep the LU of L(t) and of E while L's values repeat, and
+                    take L̂F = r where L(t) = L(t0) exactly; 0: refactorise at every stage)
        dopt         rtol, atol, atol of the quadratures, hmax, budget of r evaluations
        iperm, jpos, lpos
                     the band ordering of E and the band storage indices of the Jacobian
