@@ -92,11 +92,12 @@ def measure_fixed() -> dict:
 
     import numpy as np
 
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-    from bench_simulate import driveline_loop
-
+    # pog first, from the tree measured (bench_simulate puts this file's tree on the path)
     from pog.compile import compile_model
     from pog.simulation import simulate
+
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+    from bench_simulate import driveline_loop
 
     cm = compile_model(driveline_loop(), backend="c")
     cases = {"python_ms": {"F_l": lambda t: 100.0 + 50.0 * math.sin(t)},

@@ -213,7 +213,7 @@ def address(a: np.ndarray) -> int:
     pointer arguments (about six times cheaper than ``a.ctypes.data`` for a writable array;
     the caller keeps ``a`` alive while the address is in use)."""
     if a.flags.writeable and a.size:
-        return ctypes.addressof(ctypes.c_char.from_buffer(a))
+        return ctypes.addressof(ctypes.c_char.from_buffer(a))  # type: ignore[arg-type]
     return int(a.ctypes.data)
 
 
