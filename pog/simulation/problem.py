@@ -18,12 +18,13 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from ..compile.inputfunc import compile_input_expressions
 from ..compile.timefunc import compile_time_expressions
 from ..errors import ModelError, ParameterError, SignalError
 from ..limits import format_bytes, max_output_memory
 from ..names import suggest
 from .events import Scheduled, ZeroCrossing
-from .registry import methods
+from .registry import SOLVERS, methods
 
 __all__ = ["Problem", "SolverOptions", "Signals", "METHODS", "OPTIONS", "initial_state",
            "output_grid", "discrete_start", "time_span", "check_options", "time_derivative",
@@ -52,10 +53,9 @@ class SolverOptions:
     max_events: int = 10_000
 
     def __post_init__(self) -> None:
-        known = methods()
-        if self.method not in known:
+        if self.method != "auto" and self.method not in SOLVERS:
             raise ModelError(f"unknown method {self.method!r}", where="method",
-                             hint="use one of " + ", ".join(known))
+                             hint="use one of " + ", ".join(methods()))
         _positive("rtol", self.rtol)
         _positive("atol", self.atol, zero=True)
         _positive("max_step", self.max_step, infinite=True)
@@ -237,8 +237,9 @@ def _scalar_signal(value: Any, where: str) -> Callable[[float], float]:
         v = float(value)
     except (TypeError, ValueError):
         raise SignalError(f"{where}: {value!r} is neither a number nor a function of t",
-                          where=where, hint="give a number, a function f(t) or a "
-                                            "pog.blocks.TimeTable") from None
+                          where=where, hint="give a number, a function f(t), an expression "
+                                            "of t (compiled in) or a pog.blocks.TimeTable"
+                          ) from None
     if not math.isfinite(v):
         raise SignalError(f"{where}: value {value!r} is not finite", where=where)
     return lambda t: v
@@ -412,6 +413,7 @@ class Problem:
                              where=", ".join(solver_options))
         t0, t1 = time_span(t_span)
         compiled, params = compile_time_expressions(compiled, params)
+        compiled, inputs = compile_input_expressions(compiled, inputs)
         x = initial_state(compiled, x0)
         const, tv = _split_params(compiled, params)
         pv = _parameter_vector(compiled, const, p)
