@@ -94,3 +94,27 @@ def pytest_sessionfinish(session, exitstatus):
             f"docs/errors.md documents errors no test raised (pytest.raises): {missing}",
             red=True)
         session.exitstatus = 1
+
+
+# -- work shared by the whole session ---------------------------------------------------
+#
+# A run of the wheel loader on a whole cycle costs seconds to tens of seconds (more when the
+# machine is shared): the tests that only read a run's results share one per (cycle, model,
+# overrides) for the whole session instead of each module simulating it again. The runs
+# are read-only by convention: a test that changes a run's arrays works on a copy.
+
+_HEWL_RUNS: dict = {}
+
+
+@pytest.fixture(scope="session")
+def hewl_run():
+    """``hewl_run(cycle="paper", kind="elastic", **overrides)``: ``simulate_hewl`` of that
+    cycle, model and parameter overrides (default compile cache), done once a session."""
+    from hewl.simulation import simulate_hewl
+
+    def run(cycle: str = "paper", kind: str = "elastic", **overrides):
+        key = (cycle, kind, tuple(sorted(overrides.items())))
+        if key not in _HEWL_RUNS:
+            _HEWL_RUNS[key] = simulate_hewl(cycle, kind=kind, overrides=overrides or None)
+        return _HEWL_RUNS[key]
+    return run

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import pathlib
+import shutil
 import stat
 import subprocess
 import sys
@@ -26,6 +27,15 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 ENV = dict(os.environ, PYTHONPATH=os.pathsep.join(
     [str(ROOT), str(ROOT / "models"), os.environ.get("PYTHONPATH", "")]))
 QUICK = ("--model", "rigid", "--no-figures")
+#: a 2 s cycle (the one of tests/test_hewl_outputs.py): for the runs whose outcome does not
+#: depend on the cycle, so that they cost a second of simulation and not 89 s of cycle
+CYCLE = "t [s],v [km/h]\n0,0\n2,5\n"
+
+
+def short_cycle(folder: pathlib.Path) -> str:
+    """The 2 s cycle written into ``folder``, as the path to give ``--cycle``."""
+    (folder / "mine.csv").write_text(CYCLE)
+    return "./mine.csv"
 
 
 def hewl(*argv: str, cwd: pathlib.Path, env: dict | None = None, timeout: float = 600,
@@ -85,8 +95,9 @@ def test_a_local_file_or_folder_does_not_hide_a_shipped_cycle(tmp_path, monkeypa
 
 def test_simulate_after_an_output_folder_named_paper(tmp_path):
     """``hewl simulate --out paper`` used to make the next ``hewl simulate`` fail with
-    "Is a directory"."""
-    first = hewl("simulate", *QUICK, "--out", "paper", cwd=tmp_path)
+    "Is a directory". (The first run only makes the folder: any cycle does.)"""
+    first = hewl("simulate", *QUICK, "--cycle", short_cycle(tmp_path), "--out", "paper",
+                 cwd=tmp_path)
     assert first.returncode == 0, first.stderr[-3000:]
     second = hewl("simulate", *QUICK, "--out", "next", cwd=tmp_path)
     assert second.returncode == 0, second.stderr[-3000:]
@@ -98,7 +109,9 @@ def test_simulate_after_an_output_folder_named_paper(tmp_path):
 # ----------------------------------------------------------------------------------------
 
 def test_outputs_respect_the_umask(tmp_path):
-    done = hewl("simulate", "--model", "rigid", "--out", "run", cwd=tmp_path, umask=0o022)
+    # every figure is written whatever the cycle: the short one writes the same files
+    done = hewl("simulate", "--model", "rigid", "--cycle", short_cycle(tmp_path), "--out",
+                "run", cwd=tmp_path, umask=0o022)
     assert done.returncode == 0, done.stderr[-3000:]
     out = tmp_path / "run"
     names = sorted(p.name for p in out.iterdir())
@@ -176,12 +189,32 @@ def test_a_full_disk_is_one_line(tmp_path):
     assert done.stderr.strip() == "hewl: error: cannot write the output: No space left on device"
 
 
+def _cache_without_libraries(dest: pathlib.Path, cycle: str) -> pathlib.Path:
+    """A compile cache in ``dest`` holding the default cache's entries (the derivations and
+    the generated code, among them the rigid model's on ``cycle``) but no compiled C
+    library: nothing is compiled for the C compiler yet, and the minutes of a cold
+    derivation of the wheel loader are not spent again (a cold build of it is the test of
+    an unusable cache in tests/test_cache.py)."""
+    from hewl.simulation import simulate_hewl
+    from pog.compile.cache import cache_dir
+
+    simulate_hewl(cycle, kind="rigid")  # the rigid model's entry in the default cache
+    dest.mkdir()
+    for p in cache_dir().iterdir():
+        if p.is_file() and not p.name.endswith((".so", ".so.json", ".lock")):
+            shutil.copy2(p, dest / p.name)
+    return dest
+
+
 def test_a_C_compiler_that_does_not_exist_is_named(tmp_path):
     """``CC=/nonexistent hewl simulate`` (with nothing compiled yet) used to end in a
     FileNotFoundError traceback. Either it is one line naming CC, or, where pog falls back
     to numpy when the C build fails, one warning naming it."""
-    env = dict(ENV, CC="/nonexistent", POG_CACHE_DIR=str(tmp_path / "cache"))
-    done = hewl("simulate", *QUICK, "--out", "o", cwd=tmp_path, env=env)
+    cycle = short_cycle(tmp_path)
+    cache = _cache_without_libraries(tmp_path / "cache", str(tmp_path / "mine.csv"))
+    env = dict(ENV, CC="/nonexistent", POG_CACHE_DIR=str(cache))
+    # the compile does not depend on the cycle (a run-time table): the short one suffices
+    done = hewl("simulate", *QUICK, "--cycle", cycle, "--out", "o", cwd=tmp_path, env=env)
     assert "Traceback" not in done.stderr, done.stderr[-3000:]
     if done.returncode == 2:
         line = one_line_error(done, "CC='/nonexistent'", "cannot be run")

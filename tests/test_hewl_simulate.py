@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import csv
-import pathlib
 import json
+import pathlib
+import shutil
 
 import numpy as np
 import pytest
@@ -15,19 +16,31 @@ from hewl.simulation import simulate_hewl
 
 
 @pytest.fixture(scope="module")
-def elastic_cache(tmp_path_factory):
-    return str(tmp_path_factory.mktemp("cache"))
+def elastic(hewl_run):
+    # the session's run (default compile cache); a cold build of the elastic model is
+    # test_a_cold_build_runs_as_the_cached_one, in the slow tier
+    return hewl_run("paper", "elastic")
 
 
 @pytest.fixture(scope="module")
-def elastic(elastic_cache):
-    return simulate_hewl("paper", kind="elastic", cache_dir=elastic_cache)
+def elastic_cache(elastic, tmp_path_factory):
+    """A compile cache of this module's own, where the paper run's compiled code is: a
+    copy of the default cache after that run (which other processes may write into while
+    the tests run)."""
+    from pog.compile.cache import cache_dir
+
+    folder = tmp_path_factory.mktemp("cache")
+    for p in cache_dir().iterdir():
+        if p.is_file():  # the entries, and the lock files loading a library makes
+            shutil.copy2(p, folder / p.name)
+    return str(folder)
 
 
 @pytest.fixture(scope="module")
-def rigid():
-    # the user's cache, shared with the other tests (the elastic run covers a cold build)
-    return simulate_hewl("paper", kind="rigid")
+def rigid(hewl_run):
+    # the user's cache and the session's run, shared with the other tests (the elastic run
+    # covers a cold build)
+    return hewl_run("paper", "rigid")
 
 
 def test_vehicle_follows_the_desired_speed(elastic):
@@ -121,8 +134,12 @@ def test_cli_writes_results_summary_and_figures(tmp_path, capsys):
     for fig in ("fig7.png", "fig8.png", "fig9.png", "fig10.png"):
         assert (out / fig).stat().st_size > 20_000
     assert "fuel" in capsys.readouterr().out
-    # a second run does not overwrite the first
-    assert main(["simulate", "--out", str(out), "--no-figures", "--model", "rigid"]) == 0
+    # a second run does not overwrite the first (on a 4 s cycle: which run it is does not
+    # matter here)
+    short = tmp_path / "short.csv"
+    short.write_text(SHORT_CYCLE, encoding="utf-8")
+    assert main(["simulate", "--out", str(out), "--no-figures", "--model", "rigid",
+                 "--cycle", str(short)]) == 0
     assert (tmp_path / "run-2" / "results.csv").exists()
 
 
@@ -190,3 +207,15 @@ def test_numbers_and_cycles_are_run_time_data(elastic, elastic_cache, tmp_path):
         s = run_case(values, cycle=str(cycle), kind="elastic", cache_dir=elastic_cache)
         assert np.isfinite(s["fuel_g"]) and s["fuel_g"] > 0
     assert _entries(elastic_cache) == before
+
+
+@pytest.mark.slow
+def test_a_cold_build_runs_as_the_cached_one(elastic, tmp_path):
+    """The elastic model built into an empty cache (derivation, generated code, C library:
+    minutes) runs as the cached one the default tier uses. A cold build of the rigid model
+    stays in the default tier (tests/test_cache.py, the run on an unusable cache)."""
+    cold = simulate_hewl("paper", kind="elastic", cache_dir=str(tmp_path / "cache"))
+    assert any((tmp_path / "cache").iterdir())
+    assert cold.summary["fuel_g"] == pytest.approx(elastic.summary["fuel_g"], rel=1e-9)
+    assert [m for _, m in cold.summary["modes"]] == ["OPT", "REQ", "OPT"]
+    np.testing.assert_allclose(cold.columns["v"], elastic.columns["v"], rtol=1e-9, atol=1e-12)

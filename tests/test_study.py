@@ -362,14 +362,16 @@ def test_bad_kept_channels_are_refused(msd_cm, channels, match):
 
 # -- HEWL ---------------------------------------------------------------------------------
 
-def test_hewl_sweep_matches_simulate_hewl(tmp_path):
+def test_hewl_sweep_matches_simulate_hewl(tmp_path, hewl_run):
     """Two cases of the rigid model through ``hewl sweep``: the per-worker fast path gives
-    the figures of simulate_hewl, and the outputs are written."""
+    the figures of simulate_hewl, and the outputs are written. (The second case is the
+    default Delta_T = 30 s, so that the reference is the session's run of the rigid model.)"""
     hewl_cli = pytest.importorskip("hewl.cli")
-    from hewl.simulation import simulate_hewl
+    from hewl.params import defaults
 
+    assert defaults()["Delta_T"] == 30.0
     out = tmp_path / "sweep"
-    assert hewl_cli.main(["sweep", "--param", "Delta_T=15:25:2", "--model", "rigid",
+    assert hewl_cli.main(["sweep", "--param", "Delta_T=25:30:2", "--model", "rigid",
                           "--workers", "1", "--out", str(out)]) == 0
     for name in ("cases.csv", "table.csv", "best.json", "best.md", "fuel_vs_tracking.png"):
         assert (out / name).exists(), name
@@ -378,8 +380,8 @@ def test_hewl_sweep_matches_simulate_hewl(tmp_path):
     best = json.loads((out / "best.json").read_text())
     assert best["best"]["fuel_g"]["value"] == min(res["fuel_g"])
     row = res.rows[1]
-    assert row["Delta_T"] == 25.0
-    ref = simulate_hewl("paper", kind="rigid", overrides={"Delta_T": 25.0}).summary
+    assert row["Delta_T"] == 30.0
+    ref = hewl_run("paper", "rigid").summary
     for k in ("fuel_g", "speed_rms_error", "vs_min", "vs_max", "energy_balance_error"):
         assert row[k] == pytest.approx(ref[k], rel=1e-9, abs=1e-12), k
     assert row["n_mode_switches"] == len(ref["modes"]) - 1
