@@ -118,3 +118,15 @@ def hewl_run():
             _HEWL_RUNS[key] = simulate_hewl(cycle, kind=kind, overrides=overrides or None)
         return _HEWL_RUNS[key]
     return run
+
+
+@pytest.fixture(scope="session")
+def hewl_report(tmp_path_factory):
+    """``(folder, files)``: ``hewl.report.write_report`` with its defaults, written once a
+    session (every equation derived, the figures drawn: seconds to tens of seconds). Read
+    it; a test that writes beside it (a LaTeX build) works on a copy."""
+    from hewl.report import write_report
+
+    folder = tmp_path_factory.mktemp("hewl-report") / "rep"
+    files = write_report(folder)
+    return folder, files

@@ -206,12 +206,10 @@ def test_hewl_equations_control_command(capsys):
         assert message in err and err.count("\n") == 1
 
 
-def test_hewl_report_has_the_controllers(tmp_path):
-    from hewl.report import write_report
-
-    write_report(tmp_path)
-    tex = (tmp_path / "report.tex").read_text(encoding="utf-8")
+def test_hewl_report_has_the_controllers(hewl_report):
+    folder, _ = hewl_report
+    tex = (folder / "report.tex").read_text(encoding="utf-8")
     assert controllers_latex().strip() in tex
     assert tex.count(r"\begin{tikzpicture}") == 3
-    md = (tmp_path / "report.md").read_text(encoding="utf-8")
-    assert "`hewl equations control`" in md and (tmp_path / "transmission.png").exists()
+    md = (folder / "report.md").read_text(encoding="utf-8")
+    assert "`hewl equations control`" in md and (folder / "transmission.png").exists()

@@ -243,12 +243,10 @@ def test_comparison_and_report_record_their_provenance(tmp_path, monkeypatch):
     assert prov["cycles"][0]["sha256"].startswith("sha256:") and prov["model"] == "elastic"
 
 
-def test_report_ends_with_its_provenance(tmp_path):
-    from hewl.report import write_report
-
-    files = write_report(tmp_path / "rep")
-    md = (tmp_path / "rep" / "report.md").read_text()
-    tex = (tmp_path / "rep" / "report.tex").read_text()
+def test_report_ends_with_its_provenance(hewl_report):
+    folder, files = hewl_report
+    md = (folder / "report.md").read_text()
+    tex = (folder / "report.tex").read_text()
     assert {f.name for f in files} == {"report.tex", "report.md", "plant.png", "planetary.png",
                                       "transmission.png"}
     tail = md.split("## Provenance", 1)[1]

@@ -8,6 +8,7 @@ as papers write them; every line fits a page; with a TeX engine the documents co
 from __future__ import annotations
 
 import re
+import shutil
 
 import pytest
 import sympy as sp
@@ -174,12 +175,10 @@ def test_every_subsystem_fits_a_page(name):
         assert not long, long[:1]
 
 
-def test_report_tex_has_no_unicode_in_verbatim(tmp_path):
+def test_report_tex_has_no_unicode_in_verbatim(hewl_report):
     """Regression: ``report.tex`` put "→" inside a verbatim block, which pdflatex rejects."""
-    from hewl.report import write_report
-
-    write_report(tmp_path)
-    tex = (tmp_path / "report.tex").read_text(encoding="utf-8")
+    folder, _ = hewl_report
+    tex = (folder / "report.tex").read_text(encoding="utf-8")
     for block in re.findall(r"\\begin\{verbatim\}(.*?)\\end\{verbatim\}", tex, re.S):
         assert block.isascii(), [c for c in block if not c.isascii()][:3]
     assert max(len(line) for line in tex.splitlines()) <= 100
@@ -198,10 +197,9 @@ def test_hewl_equations_compile(name, tmp_path):
 
 
 @needs_tex
-def test_hewl_report_compiles(tmp_path):
-    from hewl.report import write_report
-
-    write_report(tmp_path)
+def test_hewl_report_compiles(tmp_path, hewl_report):
+    # the session's report, copied: the LaTeX build writes beside it
+    shutil.copytree(hewl_report[0], tmp_path, dirs_exist_ok=True)
     _compile(tmp_path, (tmp_path / "report.tex").read_text(encoding="utf-8"), "report")
     assert (tmp_path / "report.pdf").stat().st_size > 10_000
 
