@@ -16,6 +16,7 @@ import hashlib
 import json
 import os
 import pathlib
+import shutil
 import signal
 import subprocess
 import sys
@@ -50,15 +51,31 @@ def here(tmp_path):
     return tmp_path
 
 
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """The folder ``sw`` of one run of :data:`SWEEP`, done once for this module; a test
+    that changes it works on a copy (:func:`swept_into`)."""
+    folder = tmp_path_factory.mktemp("swept")
+    (folder / "mine.csv").write_text(CYCLE)
+    done = hewl(*SWEEP, "--out", "sw", cwd=folder)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return folder / "sw"
+
+
+def swept_into(swept: pathlib.Path, here: pathlib.Path) -> pathlib.Path:
+    """A copy of the module's sweep as ``here/sw``, as if :data:`SWEEP` had run in ``here``
+    (the store records the cycle by its relative name and its hash, both the same)."""
+    shutil.copytree(swept, here / "sw")
+    return here / "sw"
+
+
 # -- item 8 and 5: the sweep's ranking, one study per store ---------------------------------
 
-def test_sweep_ranks_by_charge_sustaining_fuel_and_refuses_a_mixed_resume(here):
+def test_sweep_ranks_by_charge_sustaining_fuel_and_refuses_a_mixed_resume(swept, here):
     from hewl.compare import charge_correction
     from hewl.params import defaults
 
-    done = hewl(*SWEEP, "--out", "sw", cwd=here)
-    assert done.returncode == 0, done.stderr[-3000:]
-    out = here / "sw"
+    out = swept_into(swept, here)
     with open(out / "table.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2
@@ -104,10 +121,8 @@ def test_sweep_ranks_by_charge_sustaining_fuel_and_refuses_a_mixed_resume(here):
 
 # -- item 13: a damaged store ---------------------------------------------------------------
 
-def test_a_damaged_sweep_store_is_a_warning_or_one_line(here):
-    done = hewl(*SWEEP, "--out", "sw", cwd=here)
-    assert done.returncode == 0, done.stderr[-3000:]
-    store = here / "sw" / "cases.csv"
+def test_a_damaged_sweep_store_is_a_warning_or_one_line(swept, here):
+    store = swept_into(swept, here) / "cases.csv"
     (here / "sw" / "best.json").unlink()
     lines = store.read_text().splitlines(keepends=True)
     store.write_text(lines[0] + lines[1][: len(lines[1]) // 2] + "\n" + lines[2])
