@@ -94,3 +94,39 @@ def pytest_sessionfinish(session, exitstatus):
             f"docs/errors.md documents errors no test raised (pytest.raises): {missing}",
             red=True)
         session.exitstatus = 1
+
+
+# -- work shared by the whole session ---------------------------------------------------
+#
+# A run of the wheel loader on a whole cycle costs seconds to tens of seconds (more when the
+# machine is shared): the tests that only read a run's results share one per (cycle, model,
+# overrides) for the whole session instead of each module simulating it again. The runs
+# are read-only by convention: a test that changes a run's arrays works on a copy.
+
+_HEWL_RUNS: dict = {}
+
+
+@pytest.fixture(scope="session")
+def hewl_run():
+    """``hewl_run(cycle="paper", kind="elastic", **overrides)``: ``simulate_hewl`` of that
+    cycle, model and parameter overrides (default compile cache), done once a session."""
+    from hewl.simulation import simulate_hewl
+
+    def run(cycle: str = "paper", kind: str = "elastic", **overrides):
+        key = (cycle, kind, tuple(sorted(overrides.items())))
+        if key not in _HEWL_RUNS:
+            _HEWL_RUNS[key] = simulate_hewl(cycle, kind=kind, overrides=overrides or None)
+        return _HEWL_RUNS[key]
+    return run
+
+
+@pytest.fixture(scope="session")
+def hewl_report(tmp_path_factory):
+    """``(folder, files)``: ``hewl.report.write_report`` with its defaults, written once a
+    session (every equation derived, the figures drawn: seconds to tens of seconds). Read
+    it; a test that writes beside it (a LaTeX build) works on a copy."""
+    from hewl.report import write_report
+
+    folder = tmp_path_factory.mktemp("hewl-report") / "rep"
+    files = write_report(folder)
+    return folder, files
