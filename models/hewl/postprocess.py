@@ -185,14 +185,11 @@ def vehicle_balance(eb: pog.EnergyBalance, fuel_J: float) -> dict[str, float]:
 def results_csv(c: Mapping[str, np.ndarray]) -> str:
     """The text of ``results.csv``: a header of :data:`COLUMNS`, then one line per sample
     (9 significant digits; ``mode`` by name)."""
-    rows = [",".join(COLUMNS)]
-    for i in range(len(c["t"])):
-        cells = []
-        for k in COLUMNS:
-            v = c[k][i]
-            cells.append(MODES[int(v)] if k == "mode" else f"{float(v):.9g}")
-        rows.append(",".join(cells))
-    return "\n".join(rows) + "\n"
+    # column by column over Python floats, then the rows joined: a cell per ``c[k][i]``
+    # (a numpy scalar each) cost 1.7 times as much; what is left is float formatting
+    cols = [[MODES[m] for m in np.asarray(c[k]).astype(int).tolist()] if k == "mode" else
+            ["%.9g" % v for v in np.asarray(c[k], dtype=float).tolist()] for k in COLUMNS]
+    return "\n".join([",".join(COLUMNS), *map(",".join, zip(*cols))]) + "\n"
 
 
 def cycle_record(cycle: str | Cycle) -> dict[str, Any]:
