@@ -8,13 +8,16 @@
   moves both alike.
 * **Empty cache** (``--cold``): the same command with ``POG_CACHE_DIR`` set to a new empty
   folder, once per tree.
+* **Profile** (``--profile``): the warm command of each tree once under ``cProfile`` with
+  CPU time as its clock (the whole process: imports, figures and files included), its
+  largest cumulative entries and their shares of the whole.
 * **Finding the cached model** (in this process, after one warm-up): the source path
   (:func:`hewl.plant.plant_source`, the closed loop, ``pog.compile_model``: no derivation)
   against the derived path (:func:`hewl.plant.plant_model`, the closed loop, the
   structure key), and the source key alone (the graph's fingerprint and the blocks'
   structure), CPU time, medians.
 
-Run: ``python benchmarks/bench_command.py [--runs 5] [--baseline DIR] [--cold]``.
+Run: ``python benchmarks/bench_command.py [--runs 5] [--baseline DIR] [--cold] [--profile]``.
 """
 
 from __future__ import annotations
@@ -74,6 +77,55 @@ def cold_command(trees: dict[str, pathlib.Path]) -> dict[str, tuple[float, float
             for name, tree in trees.items()}
 
 
+_PROFILED = """
+import cProfile, pstats, sys, time
+pr = cProfile.Profile(time.process_time)
+pr.enable()
+from hewl.cli import main
+code = main(["simulate", "--out", sys.argv[1], "--force", "--quiet"])
+pr.disable()
+pr.dump_stats(sys.argv[2])
+raise SystemExit(code)
+"""
+
+#: entries of the libraries to show (substrings of their pstats names) and the imports
+#: (module-level code of these files)
+_LIBRARY = ("figure.py:3360(savefig)", "mathtext.py:62(parse)", "axis.py:1335(_update_ticks)",
+            "legend.py:765(draw)")
+_IMPORTS = ("numpy/__init__.py", "sympy/__init__.py", "networkx/__init__.py",
+            "scipy/interpolate/__init__.py", "scipy/optimize/__init__.py",
+            "matplotlib/figure.py")
+
+
+def profile(tree: pathlib.Path, top: int = 14) -> list[tuple[str, float]]:
+    """The warm ``hewl simulate`` of ``tree`` once under cProfile (CPU clock): the whole
+    command's profiled seconds, the ``top`` entries of pog and hewl by cumulative CPU time,
+    the library entries of :data:`_LIBRARY` and the imports of :data:`_IMPORTS`, each
+    ``(name, seconds)``."""
+    import pstats
+
+    out = tempfile.mkdtemp(prefix="bench-command-")
+    stats_file = os.path.join(out, "profile.stats")
+    subprocess.run([sys.executable, "-c", _PROFILED, os.path.join(out, "run"), stats_file],
+                   env=_env(tree), check=True, stdout=subprocess.DEVNULL)
+    st = pstats.Stats(stats_file)
+    own, lib, imports = [], [], []
+    for (file, line, fn), (_, _, _, cum, _) in st.stats.items():
+        path = pathlib.Path(file).as_posix()
+        name = f"{pathlib.Path(file).name}:{line}({fn})"
+        if fn == "<module>" and line <= 1 and any(path.endswith("site-packages/" + m) for m in _IMPORTS):
+            imports.append((f"import {path.rsplit('site-packages/', 1)[-1]}", cum))
+        elif any(name.endswith(e) for e in _LIBRARY):
+            lib.append((name, cum))
+        elif "site-packages" not in path and ("/pog/" in path or "/hewl/" in path):
+            pkg = "hewl" if "/hewl/" in path else "pog"
+            rel = f"{pkg}/" + path.split(f"/{pkg}/", 1)[-1]
+            own.append((f"{rel}:{line}({fn})", cum))
+    ranked = sorted(own, key=lambda kv: -kv[1])[:top]
+    return [("whole command (profiled)", st.total_tt), *ranked,
+            *sorted(lib, key=lambda kv: -kv[1]), *sorted(imports, key=lambda kv: -kv[1])]
+
+
 def lookup(runs: int) -> dict[str, float]:
     """CPU seconds (medians) of finding the cached HEWL loop by its source and by its
     derivation, and of the source key alone."""
@@ -118,6 +170,8 @@ def main() -> None:
     ap.add_argument("--baseline", type=pathlib.Path, default=None,
                     help="a checkout of an earlier pog to compare with")
     ap.add_argument("--cold", action="store_true", help="also the empty-cache command")
+    ap.add_argument("--profile", action="store_true",
+                    help="also the warm command of each tree once under cProfile")
     args = ap.parse_args()
     trees = {"this": ROOT}
     if args.baseline is not None:
@@ -133,6 +187,13 @@ def main() -> None:
         print("whole command, empty cache (one run; wall / CPU s):")
         for name, (w, c) in cold_command(trees).items():
             print(f"  {name:9s} {w:7.2f} s wall  {c:7.2f} s CPU")
+    if args.profile:
+        for name, tree in trees.items():
+            rows = profile(tree)
+            whole = rows[0][1]
+            print(f"profile of the warm command, {name} (cumulative CPU s, share):")
+            for entry, sec in rows:
+                print(f"  {sec:8.2f}  {100 * sec / whole:5.1f} %  {entry}")
     lk = lookup(args.runs)
     print(f"finding the cached HEWL loop (CPU, medians of {args.runs}):")
     print(f"  by its source      {lk['source'] * 1e3:8.1f} ms (graph, loop, key, entry)")
