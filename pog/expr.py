@@ -18,6 +18,7 @@ from __future__ import annotations
 import ast
 import math
 import operator
+import re
 from typing import Any, Callable, Iterable, Mapping
 
 import sympy as sp
@@ -103,11 +104,46 @@ def parse_expression(
                               f"{src.index('#') + 1}",
                               hint="an expression has no comments; in a model file, write a "
                                    "comment after the closing quote")
-    tree = _parse(src, text, where)
-    conv = _Converter(src, symbols or {}, allow_unknown, where, set(functions))
-    expr = conv.visit(tree.body, 0)
-    _check_finite(expr, text, where)
+    functions = frozenset(functions)
+    key = _memo_key(src, symbols or {}, allow_unknown, functions)
+    expr = _PARSED.get(key) if key is not None else None
+    if expr is None:
+        tree = _parse(src, text, where)
+        conv = _Converter(src, symbols or {}, allow_unknown, where, set(functions))
+        expr = conv.visit(tree.body, 0)
+        _check_finite(expr, text, where)
+        if key is not None:
+            if len(_PARSED) >= _MEMO_SIZE:
+                _PARSED.clear()
+            _PARSED[key] = expr
     return expr
+
+
+#: Parsed texts, by :func:`_memo_key`: a closed loop is built again for every run of a study
+#: and every comparison, each time with the same block texts (sympy expressions are
+#: immutable, so one may be handed out twice). Only successes are kept: an error is raised
+#: again, with the ``where`` of the call that made it.
+_PARSED: dict[tuple, sp.Expr] = {}
+_MEMO_SIZE = 8192
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def _memo_key(src: str, symbols: Mapping[str, sp.Basic], allow_unknown: bool,
+              functions: frozenset[str]) -> tuple | None:
+    """What the parse of ``src`` depends on: the text, the options, and the value in
+    ``symbols`` of every name the text could look up (each identifier and each dotted run of
+    them, ``em2.L_se``); ``None`` when a value cannot be hashed."""
+    names = set(_NAME.findall(src))
+    for run in re.findall(r"[A-Za-z_][A-Za-z0-9_]*(?:\s*\.\s*[A-Za-z_][A-Za-z0-9_]*)+", src):
+        parts = [p.strip() for p in run.split(".")]
+        names.update(".".join(parts[:k]) for k in range(2, len(parts) + 1))
+    looked_up = tuple(sorted((n, symbols[n]) for n in names if n in symbols))
+    key = (src, allow_unknown, functions, looked_up)
+    try:
+        hash(key)
+    except TypeError:
+        return None
+    return key
 
 
 def _parse(src: str, text: str, where: str | None) -> ast.Expression:

@@ -53,6 +53,11 @@ class Sum(Block):
                     sp.Integer(0))]
 
 
+#: Parsed formulas of :class:`Expression`, by text and input names: a closed loop is built
+#: again for every run of a study or comparison with the same formulas.
+_FORMULAS: dict[tuple[str, tuple[str, ...]], tuple[dict[str, sp.Dummy], sp.Expr]] = {}
+
+
 class Expression(Block):
     """``y = f(inputs)``: a formula of signals and parameters, written as text and parsed by
     the safe parser (never evaluated). ``inputs`` maps the names used in the formula to
@@ -72,10 +77,18 @@ class Expression(Block):
                 local[s.replace(".", "_")] = s
         super().__init__(name, list(local.values()))
         self.local = list(local)
-        from ..expr import parse_expression
-        self._placeholders = {k: sp.Dummy(k) for k in self.local}
-        self.formula = parse_expression(formula, symbols=self._placeholders,
-                                        where=f"block {name!r} formula")
+        key = (formula, tuple(self.local))
+        if key not in _FORMULAS:
+            from ..expr import parse_expression
+            placeholders = {k: sp.Dummy(k) for k in self.local}
+            parsed = parse_expression(formula, symbols=placeholders,
+                                      where=f"block {name!r} formula")
+            if len(_FORMULAS) >= 4096:
+                _FORMULAS.clear()
+            _FORMULAS[key] = (placeholders, parsed)
+        # blocks of one formula share its placeholders: each block substitutes its own
+        # signals for them in :meth:`equations`, so they never meet in one expression
+        self._placeholders, self.formula = _FORMULAS[key]
 
     def equations(self, ins: list[sp.Expr], ctx: BlockContext) -> list[sp.Expr]:
         params = {s for s in self.formula.free_symbols if s not in self._placeholders.values()}

@@ -476,6 +476,10 @@ def _check_nonlinear_dissipation(graph: Graph, maps: Iterable[NonlinearStatic]) 
 
     values = _given_values(graph)
     for b in maps:
+        key = (b.function, tuple(sorted((str(s), values.get(s))
+                                        for s in b.function.free_symbols)))
+        if key in _DISSIPATIVE:
+            continue
         for v in _PROBE:
             f = sp.sympify(sp.sympify(b.output(sp.Float(v))).xreplace(values))
             f = sp.sympify(f.xreplace({s: sp.Integer(1) for s in f.free_symbols}))
@@ -491,6 +495,14 @@ def _check_nonlinear_dissipation(graph: Graph, maps: Iterable[NonlinearStatic]) 
                     f"v·f(v) = {power.real:.6g} at v = {v:g}", where=b.name,
                     hint="a static block takes power out, v·f(v) ≥ 0 (friction, drag, a "
                          "diode); a source of power is a source block")
+        if len(_DISSIPATIVE) >= 4096:
+            _DISSIPATIVE.clear()
+        _DISSIPATIVE.add(key)
+
+
+#: maps found dissipative, by function and the values of its parameters: a model found in
+#: the cache is checked at every run of a study, with the same maps
+_DISSIPATIVE: set[tuple] = set()
 
 
 def _given_values(graph: Graph) -> dict[sp.Basic, float]:
