@@ -127,6 +127,12 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--exact-qreq", action="store_true",
                    help="Q_req by inverting the path's power instead of the paper's linear fit")
     s.add_argument("--no-figures", action="store_true", help="skip fig7-9")
+    s.add_argument("--strategy", default="rule7", choices=("rule7", "ecms", "aecms"),
+                   help="energy management: rule (7) (default), ECMS or adaptive ECMS "
+                        "(docs/ems.md)")
+    s.add_argument("--s", type=float, default=None, metavar="G_PER_J",
+                   help="the (A-)ECMS equivalence factor s0 [g/J] (default: the cycle's "
+                        "median DP co-state)")
     s.set_defaults(func=_simulate)
 
     e = sub.add_parser("equations", parents=[quiet],
@@ -336,7 +342,7 @@ def _simulate(args) -> int:
 
         try:
             run = simulate_hewl(args.cycle, kind=args.model, overrides=overrides,
-                                exact_qreq=args.exact_qreq)
+                                exact_qreq=args.exact_qreq, strategy=args.strategy, s=args.s)
         except pog.SimulationInterruptedError as exc:
             return _keep_partial(exc, out, record)
         run.summary["provenance"] = record(method_run=run.result.stats.get("method"))

@@ -309,37 +309,50 @@ def dcdc_initial_state(values: Mapping[str, float], cycle: Cycle | None,
 
 
 def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
-                strategy: Strategy) -> ClosedLoop:
+                strategy: Strategy, energy=None) -> ClosedLoop:
     """The plant with its controllers and the cycle's signals.
 
     ``values`` holds the plant and controller parameters by name (SI): the plant's own, and
     ``K_P_ice, K_I_ice, K_P2, K_I2, K_P1, K_I1, tau_s, V_dc_ref, w_dc, T_dc, C_rr, v_eps`` and
     the gear ratios ``r_1f … r_4f, r_1b … r_3b``.
+
+    ``energy`` chooses the ICE set point instead of rule (7) (``None``): an object whose
+    ``add_set_point(loop, strategy, values)`` adds the blocks of a signal ``w_ice_target``
+    (rad/s) and a signal ``mode`` (for the results), and returns the name of the ICE torque
+    set point's signal, or ``None`` for the path's torque at ``w_ice_des``, eq. (6)
+    (:mod:`hewl.ecms`, :mod:`hewl.replay`).
     """
     v = values
     eng = strategy.engine
     loop = ClosedLoop(plant, name="hewl_loop")
     add_cycle_signals(loop, cycle, v)
 
-    # rule (7) and the ICE set point of each mode; the thresholds (``mode.threshold<k>``)
-    # and the set points (``w_ice_target.y<m>``) are run-time parameters
     s = strategy
-    loop.add(rule_seven(s, v["V_s0"]))
-    # the set point glides along the path from one mode's point to the next (a rate limit on
-    # the speed, the torque on eq. (6)): a step would ask EM2, through the gain of PI (9),
-    # for tens of kN m for an instant
-    points = [s.point_of(m) for m in MODES]
-    idx = np.arange(len(MODES), dtype=float)
     e = s.engine
+    if energy is None:
+        # rule (7) and the ICE set point of each mode; the thresholds (``mode.threshold<k>``)
+        # and the set points (``w_ice_target.y<m>``) are run-time parameters
+        loop.add(rule_seven(s, v["V_s0"]))
+        points = [s.point_of(m) for m in MODES]
+        idx = np.arange(len(MODES), dtype=float)
+        loop.add(Lookup1D("w_ice_target", "mode", idx, [q.w for q in points]))
+        T_set = None
+    else:
+        T_set = energy.add_set_point(loop, s, v)
+    # the set point glides from one point to the next (a rate limit on the speed, the
+    # torque on eq. (6) or the strategy's): a step would ask EM2, through the gain of
+    # PI (9), for tens of kN m for an instant
     # the set point is what EM2 can hold: by eq. (5), at steady state EM2 carries
     # T_s = r_s T_c/(2 r_c), so the ICE torque is clipped to (2 r_c/r_s) lim.margin
     # T_em2_max(w_em2)
-    loop.add(Lookup1D("w_ice_target", "mode", idx, [q.w for q in points]),
-             RateLimiter("w_ice_des", "w_ice_target", rising=v["ice_rate"]),
+    path = f"{e.a0!r} + {e.a1!r}*w + {e.a2!r}*w**2"
+    ins = {"w": "w_ice_des", "Tm": "T_em2_max", "k": "lim_margin"}
+    if T_set is not None:
+        ins["Tr"] = T_set
+    loop.add(RateLimiter("w_ice_des", "w_ice_target", rising=v["ice_rate"]),
              Constant("lim_margin", v["lim.margin"]),
-             Expression("T_ice_des", {"w": "w_ice_des", "Tm": "T_em2_max", "k": "lim_margin"},
-                        f"min({e.a0!r} + {e.a1!r}*w + {e.a2!r}*w**2, "
-                        "2*pg.r_c/pg.r_s*k*Tm)"))
+             Expression("T_ice_des", ins,
+                        f"min({path if T_set is None else 'Tr'}, 2*pg.r_c/pg.r_s*k*Tm)"))
 
     # ICE speed PI (8), limited to [0, full load at the engine's speed]
     wf = np.asarray(eng.full_load_rpm, dtype=float) * RPM

@@ -28,6 +28,7 @@ from .limits import envelope_check
 from .params import check_value, defaults
 from .plant import KINDS, plant_source
 from .postprocess import result_columns, results_csv, run_summary
+from .ecms import STRATEGIES, EcmsControl, dp_costate
 from .strategy import Strategy
 
 __all__ = ["HewlRun", "simulate_hewl", "parse_overrides", "strategy_from", "initial_state",
@@ -118,8 +119,15 @@ class HewlRun:
 def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
                   overrides: Mapping[str, float] | None = None, exact_qreq: bool = False,
                   progress: bool | None = None, cache_dir: str | None = None,
-                  method: str = "auto", rtol: float = 1e-6, atol: float = 1e-6) -> HewlRun:
+                  method: str = "auto", rtol: float = 1e-6, atol: float = 1e-6,
+                  strategy: str = "rule7", s: float | None = None, energy=None) -> HewlRun:
     """Simulate the HEWL on ``cycle`` (a shipped name, a CSV path, or a :class:`Cycle`).
+
+    ``strategy`` is the energy management: ``"rule7"`` (the paper's), ``"ecms"`` or
+    ``"aecms"`` (:mod:`hewl.ecms`; ``s`` the equivalence factor in g/J, by default the
+    median DP co-state of the cycle, :func:`hewl.ecms.dp_costate`); ``energy`` an
+    energy-management object for :func:`hewl.control.closed_loop` instead (the DP replay,
+    :mod:`hewl.replay`).
 
     On Ctrl-C the :class:`pog.SimulationInterruptedError` propagates with ``hewl_run``, the
     partial run post-processed (its summary marked ``partial``; ``None`` when nothing was
@@ -127,6 +135,14 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     if kind not in KINDS:
         raise pog.ModelError(f"unknown model variant {kind!r}", where="--model",
                              hint="use " + " or ".join(KINDS))
+    if strategy not in STRATEGIES:
+        from pog.names import suggest
+        raise pog.ParameterError(f"unknown strategy {strategy!r}{suggest(strategy, STRATEGIES)}",
+                                 where="--strategy", hint="use " + ", ".join(STRATEGIES))
+    if s is not None and strategy == "rule7":
+        raise pog.ParameterError("an equivalence factor --s is for --strategy ecms or aecms",
+                                 where="--s", hint="add --strategy ecms")
+    strategy_name = strategy
     values = defaults()
     values.update(overrides or {})
     strategy = strategy_from(values, exact=exact_qreq)
@@ -134,17 +150,25 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     if values["pump_offset"]:
         cyc = cyc.with_pump_offset(values["pump_offset"])
     wall0 = time.perf_counter()
+    energy = energy_management(strategy_name, cyc, values, s) if energy is None else energy
+    wall_em = time.perf_counter() - wall0
     # the plant before its derivation: a compiled model found by its source needs none
-    loop = closed_loop(plant_source(kind, values), cyc, values, strategy)
+    loop = closed_loop(plant_source(kind, values), cyc, values, strategy, energy=energy)
     wall1 = time.perf_counter()
     compiled = pog.compile_model(loop, cache_dir=cache_dir)
     plant = _plant_states(compiled)
     wall2 = time.perf_counter()
-    x0 = initial_state(values, strategy, cyc)
+    if energy is None:
+        x0 = initial_state(values, strategy, cyc)
+        params = runtime_parameters(values, strategy)
+    else:
+        x0 = initial_state(values, strategy, cyc, point=energy.initial_point(values, strategy))
+        if hasattr(energy, "initial_states"):
+            x0.update(energy.initial_states(values, strategy, cyc))
+        params = {**runtime_parameters(values), **energy.runtime_parameters()}
     try:
         res = pog.simulate(compiled, (0.0, cyc.duration), x0, method=method, rtol=rtol,
-                           atol=atol, dt_out=DT_OUT, progress=progress,
-                           params=runtime_parameters(values, strategy))
+                           atol=atol, dt_out=DT_OUT, progress=progress, params=params)
     except pog.SimulationInterruptedError as exc:
         # post-processed here, where the cycle, values and plant of the run are at hand
         exc.hewl_cycle = cyc
@@ -155,9 +179,17 @@ def simulate_hewl(cycle: str | Cycle = "paper", *, kind: str = "elastic",
     columns = result_columns(res, cyc, values, strategy.engine)
     summary = run_summary(columns, res, cyc, strategy, plant, kind, wall, values)
     summary["electric_limits"] = envelope_check(columns, values)
+    if energy is not None:
+        summary["energy_management"] = energy.describe()
+        summary["modes"] = [[0.0, summary["energy_management"]["strategy"].upper()]]
+        if "s_ecms" in res:
+            # the equivalence factor the run used (g/kWh): its spread is the adaptation
+            sv = np.asarray(res["s_ecms"], dtype=float)
+            summary["energy_management"]["s_g_per_kWh"] = {
+                "min": float(sv.min()), "median": float(np.median(sv)), "max": float(sv.max())}
     # where the wall time goes (s): model building, compiling (or the cache hit),
     # integrating, post-processing into the columns and the summary
-    summary["timing_s"] = {"model": wall1 - wall0, "compile": wall2 - wall1,
+    summary["timing_s"] = {"energy_management": wall_em, "model": wall1 - wall0 - wall_em, "compile": wall2 - wall1,
                            "simulate": wall3 - wall2,
                            "postprocess": time.perf_counter() - wall3,
                            "method": res.stats.get("method", method)}
@@ -202,8 +234,20 @@ def _partial_run(exc: pog.SimulationInterruptedError, cyc: Cycle, values: dict[s
     return HewlRun(columns, summary, res, cyc, strategy, values)
 
 
+def energy_management(name: str, cycle: Cycle, values: Mapping[str, float],
+                      s: float | None = None) -> EcmsControl | None:
+    """The energy management ``name`` of :data:`hewl.ecms.STRATEGIES` for the closed loop:
+    ``None`` for rule (7), else the (A-)ECMS with the factor ``s`` (g/J; by default the
+    cycle's median DP co-state)."""
+    if name == "rule7":
+        return None
+    s0 = dp_costate(cycle, values) if s is None else s
+    return EcmsControl(s0=s0, adaptive=name == "aecms")
+
+
 def initial_state(values: Mapping[str, float], strategy: Strategy,
-                  cycle: Cycle | None = None) -> dict[str, float]:
+                  cycle: Cycle | None = None,
+                  point: tuple[float, float] | None = None) -> dict[str, float]:
     """Paper Sec. IV: at rest, the ICE at ``Q_opt``, ``V_s0``, ``V_dc0``; the controllers'
     integrators start at the steady state of ``Q_opt`` (ICE torque ``T_opt``, EM2 torque
     from eq. (5): ``T_s = −r_s T_c / (2 r_c)``) so that the run does not begin with a jump.
@@ -211,10 +255,14 @@ def initial_state(values: Mapping[str, float], strategy: Strategy,
     (:meth:`Strategy.initial_mode`), at that mode's operating point. EM2's current starts
     at that torque, ``I_q = T_s/K_q``; the DC/DC control's filters and current loop at the
     measured ``V_dc0`` and the bus load, EM2's power and the pumps' at ``t = 0`` of
-    ``cycle`` (:func:`hewl.control.dcdc_initial_state`; no pumps without it)."""
+    ``cycle`` (:func:`hewl.control.dcdc_initial_state`; no pumps without it). ``point``
+    ``(w, T)`` (rad/s, N m) is the engine's start instead of rule (7)'s (another energy
+    management's)."""
     from .control import dcdc_initial_state
+    from .strategy import OperatingPoint
 
-    q = strategy.point_of(strategy.initial_mode(values["V_s0"]))
+    q = (strategy.point_of(strategy.initial_mode(values["V_s0"])) if point is None
+         else OperatingPoint(*point))
     T_s = -q.T * values["pg.r_s"] / (2 * values["pg.r_c"])
     x0 = {"pg.w_c": q.w, "st.V_s": values["V_s0"], "st.V_dc": values["V_dc0"],
           "ice_pi.I": q.T, "w_ice_des.y": q.w, "T_em2_des.I": T_s,
@@ -276,6 +324,12 @@ def summary_table(summary: Mapping[str, Any]) -> str:
     if s.get("feasibility"):
         from .feasibility import feasibility_lines
         lines[-2:-2] = feasibility_lines(s["feasibility"])
+    em = s.get("energy_management")
+    if em and "s0_g_per_kWh" in em:
+        spread = em.get("s_g_per_kWh")
+        lines.insert(6, f"  equivalence factor   {em['s0_g_per_kWh']:10.1f} g/kWh s0"
+                        + (f" (s {spread['min']:.1f} … {spread['max']:.1f} g/kWh over the run)"
+                           if spread else ""))
     if s.get("ice_path_rms_deviation") is not None:
         lines.insert(5, f"  ICE off the path     {s['ice_path_rms_deviation']:10.3f} N m rms "
                         "at steady state")

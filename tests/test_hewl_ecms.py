@@ -1,0 +1,129 @@
+"""ECMS and A-ECMS in the closed loop (hewl.ecms), the replay of the DP optimum
+(hewl.replay): the choice is the instantaneous minimisation it stands for, the runs keep
+every limit, and the DP bound is below each strategy's charge-sustaining fuel."""
+
+import numpy as np
+import pytest
+
+import pog
+from clirun import call
+from hewl.cli import main
+from hewl.cycle import load_cycle, loads_cycle
+from hewl.ecms import G_PER_KWH, candidates
+from hewl.params import defaults
+from hewl.simulation import simulate_hewl, strategy_from
+
+# 30 s: accelerate in F2, dig, carry at 6 km/h with the pumps on, stop, pumps at rest
+CUT = ("t [s],v [km/h],gear,F_dig [kN],P_pp [kW],M [kg]\n0,0,2,0,40,14400\n4,6,,,,\n"
+       "8,6,,30,60,14400\n14,6,,0,90,16400\n22,6,,,,\n25,0,,,30,\n30,0,,,30,\n")
+
+
+@pytest.fixture(scope="module")
+def cut():
+    return loads_cycle(CUT, name="cut")
+
+
+def test_the_table_is_the_instantaneous_minimisation():
+    """For every equivalence factor the engine point of the table w_ecms(s) is the candidate
+    minimising fuel − s P_g (brute force), away from the ramps between two of them; the
+    path's candidates are inside the engine's full load."""
+    v = defaults()
+    st = strategy_from(v)
+    c = candidates(v, st, 41)
+    e = st.engine
+    assert np.all(c.T <= e.full_load_torque(c.w) + 1e-9)
+    xs, ws = c.table()
+    for s in np.linspace(150, 280, 400):
+        near = np.min(np.abs(c.slopes * G_PER_KWH - s)) if len(c.slopes) else np.inf
+        if near < 0.6:
+            continue
+        assert np.interp(s, xs, ws) == pytest.approx(c.w[c.choose(s / G_PER_KWH)])
+    # a low factor (stored energy cheap) idles, a high one runs at full power
+    assert c.choose(100 / G_PER_KWH) == int(np.argmin(c.w))
+    assert c.choose(400 / G_PER_KWH) == int(np.argmax(c.w))
+
+
+def _limits_kept(run, values, engine):
+    """Every limit of the run: the engine within full load, the electric envelopes, the
+    store within its window, the vehicle following the cycle."""
+    c = run.columns
+    assert np.all(c["T_ice"] <= engine.full_load_torque(c["w_ice"]) * 1.02 + 1.0)
+    for name, lim in run.summary["electric_limits"].items():
+        assert lim["ratio"] <= 1.02, name
+    assert values["st.V_min"] <= c["V_s"].min() and c["V_s"].max() <= values["st.V_max"]
+    assert run.summary["speed_rms_error"] < 0.15
+
+
+@pytest.fixture(scope="module")
+def runs(cut):
+    from hewl.optimal import solve_dp
+    from hewl.replay import replay_dp
+
+    dp = solve_dp(cut, None, n_E=81, n_w=20, n_T=10)
+    s0 = dp.info["costate_g_per_J"]["median"]
+    out = {"dp": dp, "rule7": simulate_hewl(cut)}
+    for name in ("ecms", "aecms"):
+        out[name] = simulate_hewl(cut, strategy=name, s=s0)
+    out["replay"] = replay_dp(cut, dp=dp)
+    return out
+
+
+@pytest.mark.parametrize("name", ["rule7", "ecms", "aecms"])
+def test_strategies_keep_the_limits_and_stay_above_the_bound(runs, name):
+    run = runs[name]
+    v = defaults()
+    _limits_kept(run, v, run.strategy.engine)
+    dp = runs["dp"]
+    lam = dp.info["costate_g_per_J"]["median"]
+    C = v["st.C_s"]
+    dE = 0.5 * C * (run.columns["V_s"][-1] ** 2 - v["V_s0"] ** 2)
+    assert run.summary["fuel_g"] - lam * dE >= dp.fuel_g
+
+
+def test_ecms_runs_compiled_on_the_elastic_plant(runs):
+    """The (A-)ECMS decision is part of the compiled loop: its factor is a channel of the
+    result, the A-ECMS's moves with the stored energy and the ECMS's does not inside the
+    band."""
+    for name in ("ecms", "aecms"):
+        em = runs[name].summary["energy_management"]
+        assert em["strategy"] == name and "s_g_per_kWh" in em
+    a = runs["aecms"].summary["energy_management"]["s_g_per_kWh"]
+    assert a["max"] - a["min"] > 1.0
+
+
+def test_replay_respects_every_limit(runs):
+    r = runs["replay"]
+    run = r["run"]
+    _limits_kept(run, defaults(), run.strategy.engine)
+    # the engine follows the DP's speeds (through the rate limit of the set point)
+    dp = r["dp"]
+    w = np.interp(dp.t + dp.info["dt_s"] / 2, run.columns["t"], run.columns["w_ice"])
+    assert np.median(np.abs(w - dp.columns["w_c"])) < 5.0
+    assert r["fuel_costate_g"] >= dp.fuel_g
+
+
+def test_strategy_errors(tmp_path):
+    with pytest.raises(pog.ParameterError, match="unknown strategy 'ecm'"):
+        simulate_hewl("paper", strategy="ecm")
+    with pytest.raises(pog.ParameterError, match="--s is for --strategy ecms"):
+        simulate_hewl("paper", s=5e-5)
+    code, _, err = call(main, ["simulate", "--strategy", "ecms", "--s", "-1", "--out",
+                               str(tmp_path / "o"), "--no-figures"])
+    assert code == 2 and "equivalence factor must be a positive number" in err
+    assert err.count("\n") == 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cycle", ["paper", "realistic", "short_loading", "load_carry"])
+def test_dp_bound_below_every_strategy_on_shipped_cycles(cycle):
+    from hewl.optimal import solve_dp
+
+    cyc = load_cycle(cycle, empty_mass=14.4e3)
+    dp = solve_dp(cyc, None)
+    lam = dp.info["costate_g_per_J"]["median"]
+    v = defaults()
+    for name in ("rule7", "ecms", "aecms"):
+        run = simulate_hewl(cyc, strategy=name, s=None if name == "rule7" else lam)
+        _limits_kept(run, v, run.strategy.engine)
+        dE = 0.5 * v["st.C_s"] * (run.columns["V_s"][-1] ** 2 - v["V_s0"] ** 2)
+        assert run.summary["fuel_g"] - lam * dE >= dp.fuel_g, name
