@@ -31,18 +31,24 @@ def test_steady_point_matches_the_forward_simulation(steady_cycle, qs):
     simulation: the two share the graphs, not a hand-written copy."""
     from hewl.simulation import simulate_hewl
 
-    # the quasi-static model has no gearbox/axle loss nor the pumps' drive efficiency yet
-    # nor the tyres' slip (the wheels turn 1.2 % faster than the vehicle at 20 kN): the
-    # forward run without them
-    run = simulate_hewl(steady_cycle, overrides={"mech_losses": 0.0, "tyre_slip": 0.0})
+    # the default machine in both: gearbox/axle loss, the pumps' drive efficiency, the slip
+    # tyre. The closed loop's EM1 follows the cycle's speed at the rim (eq. (10)), so the
+    # vehicle runs the slip (1.2 % at 20 kN) slower: the quasi-static model is given the
+    # vehicle speed the forward run reached, and finds the rim speed from the slip curve
+    run = simulate_hewl(steady_cycle)
     c = {k: v[-1] for k, v in run.columns.items()}
-    assert abs(c["v"] - 6 / 3.6) < 1e-3  # at steady state
-    r = qs.evaluate(len(qs.demand.t) - 1, np.array([c["w_ice"]]), np.array([c["T_ice"]]))
+    assert c["v"] == pytest.approx(6 / 3.6, rel=0.03)
+    assert np.std(run.columns["v"][-100:]) < 1e-4  # at steady state
+    kmh = float(c["v"] * 3.6)
+    reached = loads_cycle(f"t [s],v [km/h],gear,F_dig [kN],P_pp [kW],M [kg]\n0,{kmh!r},2,20,30,"
+                          f"14400\n5,{kmh!r},2,20,30,14400\n", name="reached")
+    q = QuasiStaticModel(reached, dt=0.1)
+    r = q.evaluate(len(q.demand.t) - 1, np.array([c["w_ice"]]), np.array([c["T_ice"]]))
     for name in ("T_em2", "T_em1"):
         assert r[name][0] == pytest.approx(c[name], rel=2e-3, abs=0.05), name
     for name in ("w_em2", "w_em1"):
-        assert r[name][0] == pytest.approx(c[name], rel=1e-4), name
-    assert qs.demand.w_r[-1] == pytest.approx(c["w_r"], rel=1e-4)
+        assert r[name][0] == pytest.approx(c[name], rel=1e-3), name
+    assert q.demand.w_r[-1] == pytest.approx(c["w_r"], rel=1e-3)
     assert r["feasible"][0]
 
 
@@ -74,7 +80,8 @@ def test_power_balance_closes(qs):
         diss = sum(float(_numeric(e, m, vals).xreplace(dict(zip(syms, x)))
                          .subs(sp.Symbol("t"), 0)) for e in m.dissipation.values())
         shaft = T_c[j] * w_c[j] + T2 * r["w_em2"][j] + T1 * r["w_em1"][j]
-        load = d.F_l[k] * d.v[k]
+        # the load force (the axle loss at the rim included) at the rim speed (the slip)
+        load = d.F_l[k] * d.u[k]
         assert shaft == pytest.approx(load + x @ L @ xdot + diss, rel=1e-9)
         # electric side: bus power = mechanical power + the machines' losses (>= 0)
         loss2 = r["P_em2"][j] - T2 * r["w_em2"][j]
@@ -85,7 +92,9 @@ def test_power_balance_closes(qs):
         # the DC/DC's series resistance (the store's ESR with the loss model) takes R_L I_s²
         fuel_power_minus_losses = T_c[j] * w_c[j] - diss - loss1 - loss2 - qs.R_L * I**2
         assert fuel_power_minus_losses == pytest.approx(
-            dE + load + x @ L @ xdot + d.P_pp[k], rel=1e-9)
+            dE + load + x @ L @ xdot + qs.P_pp_bus[k], rel=1e-9)
+        # the pumps' electric drive takes its loss from the bus
+        assert qs.P_pp_bus[k] == pytest.approx(d.P_pp[k] / qs.values["eta_pd_el"])
 
 
 def test_loss_model_and_dcdc(steady_cycle):

@@ -31,9 +31,16 @@ on (``loss_model = 1``) the machines' ``R_s`` and ``b_M`` are those of
 :func:`hewl.plant.apply_loss_model`.
 
 **DC/DC and supercapacitor.** The bus at steady voltage: the supercapacitor's power
-``V_s I_s = P_em2 + P_em1 + P_pp + R_L I_s²`` with ``R_L`` the converter's series resistance
+``V_s I_s = P_em2 + P_em1 + P_pp/η_pd + R_L I_s²`` with ``R_L`` the converter's series resistance
 of the loss model (0 without it), so ``I_s = (V_s − √(V_s² − 4 R_L P_bus))/(2 R_L)``; the one
 state is the stored energy ``E = C_s V_s²/2``, ``Ė = −V_s I_s``.
+
+**Mechanical losses, tyre, brake** (like for like with the closed loop,
+:mod:`hewl.control`; with ``mech_losses`` and ``tyre_slip`` as there): the pumps' electric
+drive ``η_pd`` (``eta_pd_el``), the gearbox/axle efficiency ``η_gb`` as a load at the rim
+(:func:`axle_loss_force`), the ring at the rim speed of the slip tyre for the force it
+carries (:func:`rim_speed`), and EM1's regeneration capped at ``brk.P_regen``, the
+service brake taking the rest.
 
 **Limits.** A control is infeasible when the engine torque is above its full-load curve,
 a machine is beyond its envelope (``lim.T_em*`` up to base speed, then constant power
@@ -160,7 +167,8 @@ def machine_relations(values: Mapping[str, float], which: str):
 class CycleDemand:
     """What the cycle asks of the machine at the midpoints of steps of ``dt`` (s): per step
     the ring speed ``w_r`` (rad/s) and acceleration ``a_r`` (rad/s²), the load force ``F_l``
-    (N), the pumps' power ``P_pp`` (W), the vehicle speed ``v`` (m/s), its acceleration
+    (N, the axle loss included), the pumps' shaft power ``P_pp`` (W), the vehicle speed
+    ``v`` (m/s), its acceleration
     (m/s²), the gear ratio ``R_q`` and the mass ``M_v`` (kg); ``t`` is each step's start (s)."""
 
     t: np.ndarray
@@ -173,13 +181,18 @@ class CycleDemand:
     P_pp: np.ndarray
     w_r: np.ndarray
     a_r: np.ndarray
+    #: the wheels' rim speed ``R_r w_w`` (m/s): ``v`` and the slip (:func:`rim_speed`)
+    u: np.ndarray | None = None
 
 
 def cycle_demand(cycle: Cycle, values: Mapping[str, float], dt: float) -> CycleDemand:
     """The cycle on steps of ``dt`` (s): speeds at the step ends, the rest at midpoints (the
     kinetic energy then changes by exactly ``M (v₁² − v₀²)/2`` per step). Gear ratios as
     the closed loop drives them (:func:`hewl.control.gear_ratio_table`: shifts ramped);
-    load ``F_l = F_dig + C_rr M g tanh(v/v_eps)`` as in the closed loop."""
+    load ``F_l = F_dig + C_rr M g tanh(v/v_eps)`` as in the closed loop, plus the axle loss
+    (:func:`axle_loss_force`); the ring turns with the wheels' rim speed of the slip tyre
+    (:func:`rim_speed`) when ``tyre_slip`` is on (the vehicle's acceleration is kept for
+    the ring's: the slip changes slowly)."""
     if not (np.isfinite(dt) and dt > 0):
         raise pog.ParameterError(f"the time step must be a positive number of seconds, "
                                  f"not {dt!r}", where="dt", hint="e.g. dt=0.1")
@@ -210,8 +223,48 @@ def cycle_demand(cycle: Cycle, values: Mapping[str, float], dt: float) -> CycleD
     k = values["tr.R_d"] / values["tr.R_r"]
     safe = np.abs(R_q) >= 0.05
     inv = np.where(safe, 1.0 / np.where(safe, R_q, 1.0), 0.0)
+    # the tyres' slip: the wheels' rim speed u for the tyre force F_t = M a + F_l
+    u = rim_speed(values, v, M * a + F_l, M) if values.get("tyre_slip", 1.0) else v
+    # the gearbox and axle loss on the wheels' shaft, as a load force at the rim
+    F_l = F_l + axle_loss_force(values, u, M * a + F_l, a)
     return CycleDemand(t=t[:-1], dt=dt, v=v, a=a, R_q=R_q, M_v=M, F_l=F_l, P_pp=P_pp,
-                       w_r=k * v * inv, a_r=k * a * inv)
+                       w_r=k * u * inv, a_r=k * a * inv, u=u)
+
+
+def rim_speed(values: Mapping[str, float], v, F_t, M) -> np.ndarray:
+    """The wheels' rim speed ``u = R_r w_w`` (m/s) at which the slip tyre of the dynamic
+    plant (:mod:`hewl.transmission`: ``F_t = M g D sin(C atan(B s))``,
+    ``s = (u − v)/max(|v|, |u|, v_0)``) carries the force ``F_t`` (N) at vehicle speed
+    ``v``: ``s`` from the curve's rising branch (clipped below its peak), then ``u`` by
+    the fixed point of ``u = v + s max(|v|, |u|, v_0)`` (a contraction: ``|s| < 1``)."""
+    D, B, C = values["tr.mu_D"], values["tr.mu_B"], values["tr.mu_C"]
+    mu = np.clip(np.asarray(F_t, dtype=float) / (np.asarray(M, dtype=float) * GRAVITY * D),
+                 -0.999, 0.999)
+    slip = np.tan(np.arcsin(mu) / C) / B
+    v = np.asarray(v, dtype=float)
+    u = v.copy()
+    for _ in range(60):
+        u = v + slip * np.maximum(np.maximum(np.abs(v), np.abs(u)), values["tyre.v_0"])
+    return u
+
+
+def axle_loss_force(values: Mapping[str, float], u, F_t, a) -> np.ndarray:
+    """The closed loop's gearbox/axle loss (:func:`hewl.control.axle_loss`,
+    ``T_gl = (1 − η_gb)|T_w| tanh(w_w/w_eps)`` against the wheels' rotation) as a force at
+    the rim (N), 0 without the mechanical losses. With the driveline rigid, the wheels'
+    shaft carries ``X = R_r F_t + J_w ẇ_w + b_w w_w`` without the loss, ``w_w = u/R_r``; so
+    ``T_w = X/(1 − (1 − η) τ sgn X)`` with ``τ = tanh(w_w/w_eps)``, and the loss is
+    ``(T_w − X)/R_r``."""
+    from .control import mechanical_constants
+
+    eta = mechanical_constants(values)["eta_gb"]
+    R_r = values["tr.R_r"]
+    w_w = np.asarray(u, dtype=float) / R_r
+    X = R_r * np.asarray(F_t, dtype=float) + values["tr.J_w"] * np.asarray(a) / R_r \
+        + values["tr.b_w"] * w_w
+    tau = np.tanh(w_w / values["gb.w_eps"])
+    T_w = X / (1.0 - (1.0 - eta) * tau * np.sign(X))
+    return (T_w - X) / R_r
 
 
 class QuasiStaticModel:
@@ -237,6 +290,12 @@ class QuasiStaticModel:
         self.C_s = float(vals["st.C_s"])
         self.R_L = loss_coefficients(vals)["R_L"] if self.losses else 0.0
         self.limits = {k: float(vals[k]) for k in LIMITS if k in vals}
+        from .control import mechanical_constants
+        # the pumps' electric drive (hewl.control.pump_drive): P_pp/η_pd from the bus
+        self.eta_pd = mechanical_constants(vals)["eta_pd_el"]
+        self.P_pp_bus = self.demand.P_pp / self.eta_pd
+        # what EM1 may regenerate; the service brake takes the rest (hewl.control.regen_limit)
+        self.P_regen = float(vals.get("brk.P_regen", np.inf))
         self._machines = {em: machine_relations(vals, em) for em in ("em2", "em1")}
         self._affine = self._mechanics()
 
@@ -292,14 +351,14 @@ class QuasiStaticModel:
         ``feasible`` (also the machines' envelopes; the supercapacitor's limits depend on
         the state: :meth:`supercap`)."""
         aff = {name: v[k] for name, v in self._affine.items()}
-        return self._evaluate(aff, self.demand.P_pp[k], np.asarray(w_c, dtype=float),
+        return self._evaluate(aff, self.P_pp_bus[k], np.asarray(w_c, dtype=float),
                               np.asarray(T_c, dtype=float))
 
     def evaluate_all(self, w_c, T_c) -> dict[str, np.ndarray]:
         """:meth:`evaluate` for every step at once: the engine points ``(w_c, T_c)`` (1-D
         arrays of one length ``m``) give arrays of shape ``(steps, m)``."""
         aff = {name: v[:, None, :] for name, v in self._affine.items()}
-        return self._evaluate(aff, self.demand.P_pp[:, None],
+        return self._evaluate(aff, self.P_pp_bus[:, None],
                               np.asarray(w_c, dtype=float)[None, :],
                               np.asarray(T_c, dtype=float)[None, :])
 
@@ -321,6 +380,12 @@ class QuasiStaticModel:
         w2, w1 = (aff["om0"][..., i] + aff["om1"][..., i] * w_c for i in (0, 1))
         P2, Te2 = self.electric_power(T2, w2, "em2")
         P1, Te1 = self.electric_power(T1, w1, "em1")
+        # braking beyond what EM1 may regenerate: the service brake takes the rest (its
+        # torque is not EM1's), EM1 sends P_regen
+        over = P1 < -self.P_regen
+        if np.any(over):
+            scale = np.where(over, -self.P_regen / np.where(over, P1, -1.0), 1.0)
+            P1, Te1 = np.where(over, -self.P_regen, P1), Te1 * scale
         engine_ok = (T_c >= 0.0) & (T_c <= self.engine.full_load_torque(w_c) + 1e-9)
         feasible = engine_ok & self.within_envelope("em2", Te2, w2)
         feasible &= self.within_envelope("em1", Te1, w1)
