@@ -358,7 +358,8 @@ _HEWL = {
                  "nosuch.csv", ".", "--model", "elastic", "rigid", "nope", "--set",
                  "Delta_T=1", "Delta_T=20 km", "st.C_s=40 F", "st.C_s=-1", "nosuch=1",
                  "V_s_min=390", "V_s_ref=300", "--out", "out1", "tiny.csv", "--force",
-                 "--exact-qreq", "-h", "--", "-x"],
+                 "--exact-qreq", "-h", "--", "-x", "--strategy", "ecms", "aecms", "nope",
+                 "--s", "-1", "5e-5"],
     "sweep": ["--param", "Delta_T=15:25:1", "st.C_s=30:70:1", "a=1:2:1", "Delta_T=1:0:2",
               "Delta_T=15:25:1000000", "Delta_T", "--samples", "1", "0", "-3", "--seed",
               "x", "--cycle", "tiny.csv", "bad.csv", "--model", "rigid", "--workers", "1",
@@ -367,6 +368,10 @@ _HEWL = {
                 "--out", "cmp1", "tiny.csv", "--force", "--no-losses", "--workers", "0",
                 "-3", "-h"],
     "report": ["--out", "rep1", "tiny.csv", "--force", "--figures", "nosuch", "-h"],
+    "optimize": ["--method", "dp", "ecms", "nope", "--grid", "2", "11", "x", "--engine-grid",
+                 "6x4", "1x4", "6by4", "--dt", "0.1", "0.3", "0", "-1", "--engine-off", "--s",
+                 "-1", "5e-5", "--cycle", "tiny.csv", "bad.csv", "nosuch.csv", "--set",
+                 "nosuch=1", "st.C_s=40 F", "--out", "opt1", "tiny.csv", "--force", "-h"],
 }
 
 
@@ -377,7 +382,9 @@ def hewl_argv(draw, command: str):
     fixed = {"simulate": ["--cycle", "tiny.csv", "--no-figures"],
              "sweep": ["--cycle", "tiny.csv", "--workers", "1", "--no-figures"],
              "compare": ["--cycle", "tiny.csv", "--no-figures", "--no-losses"],
-             "report": []}[command]
+             "report": [],
+             "optimize": ["--cycle", "tiny.csv", "--no-figures", "--grid", "11",
+                          "--engine-grid", "6x4"]}[command]
     return [command, *fixed, *tokens]
 
 
@@ -390,7 +397,7 @@ def run_hewl(argv: list[str]) -> None:
     STAGES[f"hewl {argv[0]}"]["exit 0" if code == 0 else "exit 2"] += 1
 
 
-@pytest.mark.parametrize("command", ["sweep", "report"])
+@pytest.mark.parametrize("command", ["sweep", "report", "optimize"])
 @budget(4, deadline=None)
 @given(data=st.data())
 def test_hewl_commands_exit_0_or_2(command, data):
@@ -400,7 +407,7 @@ def test_hewl_commands_exit_0_or_2(command, data):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("command", ["simulate", "sweep", "compare", "report"])
+@pytest.mark.parametrize("command", ["simulate", "sweep", "compare", "report", "optimize"])
 @budget(80, deadline=None)
 @given(data=st.data())
 def test_hewl_commands_many(command, data):

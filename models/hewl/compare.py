@@ -220,9 +220,11 @@ def _fair(entry: dict[str, Any], cyc: Cycle, kind: str,
 
 
 def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, float] | None = None,
-            losses: bool = True, repeated: bool = True, fair: bool = True
+            losses: bool = True, repeated: bool = True, fair: bool = True, ems: bool = False
             ) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
-    """``{"cycles": {name: entry}}`` and the runs by cycle name."""
+    """``{"cycles": {name: entry}}`` and the runs by cycle name; ``ems`` adds each cycle's
+    rows of rule (7), ECMS, A-ECMS, the DP replayed and the DP bound
+    (:func:`hewl.ems_rows.ems_rows`) as ``entry["ems"]``."""
     from .postprocess import default_solver, hewl_provenance
 
     cycles = list(cycles)
@@ -234,6 +236,9 @@ def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, f
             entry, hyb, conv = compare_cycle(name, overrides=overrides, losses=losses,
                                              repeated=repeated, fair=fair)
             key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
+            if ems:
+                from .ems_rows import ems_rows
+                entry["ems"] = ems_rows(name, overrides, conventional=False)
             out["cycles"][key] = entry
             runs[key] = (hyb, conv)
             bar.update()
@@ -513,6 +518,9 @@ def table_md(result: Mapping[str, Any]) -> str:
                          f"savings {e['savings_repeated_pct']:.1f} %.")
         if "savings_fair" in e:
             notes.append(_fair_md(cyc, e))
+        if "ems" in e:
+            from .ems_rows import ems_md
+            notes.append(ems_md(cyc, e["ems"]))
         if "hybrid_losses" in e:
             hl = e["hybrid_losses"]
             notes.append(f"- **{cyc}**, with the electric loss model: savings "

@@ -15,7 +15,7 @@ from typing import Any, Mapping
 
 from .cycle import Cycle, load_cycle
 
-__all__ = ["ems_rows", "STRATEGY_ROWS"]
+__all__ = ["ems_rows", "ems_md", "STRATEGY_ROWS"]
 
 #: the rows, in order: key → label
 STRATEGY_ROWS = {"conventional": "conventional", "rule7": "rule (7)", "ecms": "ECMS",
@@ -85,3 +85,16 @@ def ems_rows(cycle: str | Cycle, overrides: Mapping[str, float] | None = None, *
         r["cycle"] = cyc.name
     rows[-1]["total_wall_s"] = time.perf_counter() - t0
     return rows
+
+
+def ems_md(cycle: str, rows: list[dict[str, Any]]) -> str:
+    """The rows of :func:`ems_rows` as a Markdown list item with a table."""
+    lines = [f"- **{cycle}**, energy management against the DP bound (fuel charge-sustaining "
+             "at the DP co-state; in brackets at the engine's efficiency at Q_opt):", "",
+             "  | strategy | burnt [g] | V_s end [V] | fuel [g] | gap to DP |",
+             "  |---|---|---|---|---|"]
+    for r in rows:
+        V = "—" if r["V_s_end_V"] is None else f"{r['V_s_end_V']:.1f}"
+        lines.append(f"  | {r['label']} | {r['fuel_burnt_g']:.1f} | {V} | {r['fuel_g']:.1f} "
+                     f"({r['fuel_qopt_g']:.1f}) | {r['gap_pct']:+.2f} % |")
+    return "\n".join(lines)
