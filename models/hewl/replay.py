@@ -2,7 +2,9 @@
 
 The DP's engine operating points (:func:`hewl.optimal.dynamic_programming`, one per step of
 ``Δt``) become time tables of set points instead of rule (7): ``w_ice_target(t) = w_c,k``
-and the torque set point ``T_c,k`` (held over each step), through the same rate limit on
+and the torque set point ``T_c,k`` (linear between the steps' midpoints; the torque as
+the DP's offset from the path, ``T_path(w_ice_des) + T_c − T_path(w_c)``, through a lag of
+0.1 s, so that it follows the path while the speed glides), through the same rate limit on
 the speed, the same clip of the torque to what EM2 can hold (eq. (5)) and the same PIs
 (8), (9) as rule (7)'s set points. The fuel the dynamic plant then burns, made
 charge-sustaining at the DP's co-state, against the DP bound says how much the
@@ -21,11 +23,17 @@ from typing import Any, Mapping
 import numpy as np
 
 import pog
-from pog.blocks import ClosedLoop, Constant, TimeTable
+from pog.blocks import ClosedLoop, Constant, Expression, FirstOrderLag, TimeTable
 
+from .engine import RPM
 from .strategy import Strategy
 
-__all__ = ["ReplayControl", "replay_dp"]
+__all__ = ["ReplayControl", "replay_dp", "SMOOTH_TAU"]
+
+#: the replay's speed set points stay this far above idle (rpm)
+IDLE_MARGIN_RPM = 50.0
+#: time constant of the torque set point's lag (s)
+SMOOTH_TAU = 0.1
 
 
 @dataclasses.dataclass
@@ -51,16 +59,39 @@ class ReplayControl:
 
     def add_set_point(self, loop: ClosedLoop, strategy: Strategy,
                       values: Mapping[str, float]) -> str:
+        # linear between the steps' midpoints; the torque as the DP's offset from the path,
+        # T_set = max(T_path(w_ice_des) + T_c − T_path(w_c), 0), through a lag of
+        # SMOOTH_TAU: while the speed set point glides (its rate limit) the torque follows
+        # the path at the engine's speed as rule (7)'s does, instead of loading the engine
+        # beyond its full load at the old speed; at the DP's speed it is the DP's torque
+        e = strategy.engine
+        tm = self.t + 0.5 * (self.t[1] - self.t[0])
+        w = self.speeds(e)
+        offset = self.T - np.asarray(e.path_torque(w), dtype=float)
         loop.add(Constant("mode", 0.0),
-                 TimeTable("w_ice_target", self.t, self.w, interpolation="previous"),
-                 TimeTable("T_ice_set", self.t, self.T, interpolation="previous"))
+                 TimeTable("w_ice_target", tm, w),
+                 TimeTable("T_ice_offset", tm, offset),
+                 FirstOrderLag("T_ice_offset_f", "T_ice_offset", tau=SMOOTH_TAU),
+                 Expression("T_ice_set", {"w": "w_ice_des", "d": "T_ice_offset_f"},
+                            f"max({e.a0!r} + {e.a1!r}*w + {e.a2!r}*w**2 + d, 0)"))
         return "T_ice_set"
+
+    def speeds(self, engine) -> np.ndarray:
+        """The speed set points (rad/s): the DP's, at least :data:`IDLE_MARGIN_RPM` above
+        the engine's idle (the DP's lowest speed is idle itself, and the speed loop's
+        undershoot would take the engine below it, where it has no full load)."""
+        return np.maximum(self.w, (engine.idle_rpm + IDLE_MARGIN_RPM) * RPM)
+
+    def initial_states(self, values, strategy, cycle) -> dict[str, float]:
+        e = strategy.engine
+        w = self.speeds(e)
+        return {"T_ice_offset_f.y": float(self.T[0] - e.path_torque(w[0]))}
 
     def runtime_parameters(self) -> dict[str, float]:
         return {}
 
     def initial_point(self, values: Mapping[str, float], strategy: Strategy):
-        return float(self.w[0]), float(self.T[0])
+        return float(self.speeds(strategy.engine)[0]), float(self.T[0])
 
     def describe(self) -> dict[str, Any]:
         return {"strategy": "dp_replay", "steps": int(len(self.t)),
