@@ -266,9 +266,11 @@ def like_for_like_summary(entry: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, float] | None = None,
-            losses: bool = True, repeated: bool = True, fair: bool = True
+            losses: bool = True, repeated: bool = True, fair: bool = True, ems: bool = False
             ) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
-    """``{"cycles": {name: entry}}`` and the runs by cycle name."""
+    """``{"cycles": {name: entry}}`` and the runs by cycle name; ``ems`` adds each cycle's
+    rows of rule (7), ECMS, A-ECMS, the DP replayed and the DP bound
+    (:func:`hewl.ems_rows.ems_rows`) as ``entry["ems"]``."""
     from .postprocess import default_solver, hewl_provenance
 
     cycles = list(cycles)
@@ -280,6 +282,9 @@ def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, f
             entry, hyb, conv = compare_cycle(name, overrides=overrides, losses=losses,
                                              repeated=repeated, fair=fair)
             key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
+            if ems:
+                from .ems_rows import ems_rows
+                entry["ems"] = ems_rows(name, overrides, conventional=False)
             out["cycles"][key] = entry
             runs[key] = (hyb, conv)
             if "charge_sustaining" in entry:
@@ -632,6 +637,9 @@ def table_md(result: Mapping[str, Any]) -> str:
                          f"savings {e['savings_repeated_pct']:.1f} %.")
         if "savings_fair" in e:
             notes.append(_fair_md(cyc, e))
+        if "ems" in e:
+            from .ems_rows import ems_md
+            notes.append(ems_md(cyc, e["ems"]))
         for key, what in (("hybrid_losses", "with the electric loss model"),
                           ("hybrid_lossless", "with Table I's electric path (lossless)")):
             if key not in e:
