@@ -201,6 +201,10 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--no-losses", action="store_true",
                    help="skip the hybrid with the other electric path (Table I's "
                         "lossless machines, or the loss model if loss_model=0)")
+    c.add_argument("--ems", action="store_true",
+                   help="also rule (7), ECMS, A-ECMS, the DP optimum replayed and the DP "
+                        "bound on each cycle, charge-sustaining (docs/ems.md; a DP per "
+                        "cycle and three more closed loops)")
     c.add_argument("--sensitivity", action="store_true",
                    help="also the savings against pump_offset, st.C_s and Delta_T, one at a "
                         "time on the first cycle, and Delta_T on the paper cycle if the "
@@ -474,7 +478,8 @@ def _compare(args) -> int:
     out = output_folder(args.out, args.force)
     cycles = args.cycle or DEFAULT_CYCLES
     with locked(out):
-        result, runs = compare(cycles, overrides=overrides, losses=not args.no_losses)
+        result, runs = compare(cycles, overrides=overrides, losses=not args.no_losses,
+                               ems=args.ems)
         files = write_comparison(result, runs, out, figures=not args.no_figures)
         print(table_md(result))
         if args.sensitivity:
