@@ -2,44 +2,34 @@
 cycle (three repetitions back to back), the full store's state, the service brake, the
 fuel cut of a driven engine, and the feasibility report."""
 
+import functools
+
 import numpy as np
 import pytest
 
-from hewl.cycle import load_cycle, shipped_cycles
+from hewl.cycle import shipped_cycles
 from hewl.engine import EngineMaps
 from hewl.feasibility import Limit, feasibility, limit_report, limits_from_parameters
 from hewl.params import defaults
 from hewl.simulation import simulate_hewl
 
-REPEATS = 3
-_RUNS: dict = {}
-
-
-def _repeated(name):
-    """The cycle ``name`` three times in a row (one run per module)."""
-    if name not in _RUNS:
-        _RUNS[name] = simulate_hewl(load_cycle(name, empty_mass=14.4e3).repeated(REPEATS))
-    return _RUNS[name]
+from hewl_runs import REPEATS, shipped_run
 
 
 @pytest.fixture(scope="module", params=sorted(shipped_cycles()))
 def repeated_run(request):
-    return request.param, _repeated(request.param)
-
-
-#: known defect (issue of the machine's limits): where the DC/DC reaches its power limit
-#: the bus sags below the store (short_loading at 43 s: V_dc 702 V against V_s 717 V, the
-#: converter at 200 kW), which a boost converter cannot do; EM1's undervoltage derating
-#: (from 730 V) acts too late. Remove the names here once it is mended.
-BUS_BELOW_STORE = ("realistic", "short_loading")
+    """A shipped cycle three times in a row (one run per test session)."""
+    return request.param, shipped_run(request.param, REPEATS)
 
 
 def test_the_store_stays_below_the_bus(repeated_run):
-    """A boost DC/DC needs ``V_s < V_dc`` at every instant."""
+    """A boost DC/DC needs ``V_s < V_dc`` at every instant: the bus budget keeps the
+    machines' and pumps' load inside what the converter gives (short_loading and three
+    repetitions of realistic sagged below the store at its power limit before it)."""
     name, run = repeated_run
-    if name in BUS_BELOW_STORE:
-        pytest.xfail("known defect: the bus sags below the store at the DC/DC's power limit")
-    assert run.columns["V_s"].max() < run.columns["V_dc"].min(), name
+    c = run.columns
+    assert np.all(c["V_s"] < c["V_dc"]), name
+    assert run.summary["dc_bus_deviation_V"] < 6.0, name
 
 
 def test_the_store_stays_inside_its_window_on_every_cycle_three_times(repeated_run):
@@ -57,7 +47,7 @@ def test_the_store_stays_inside_its_window_on_every_cycle_three_times(repeated_r
 def test_the_full_store_stops_charging():
     """The realistic cycle over-charges with rule (7) alone (Q_min's 40 kW against 8 kW at
     rest); three in a row reach V_s,full, and FULL takes the engine off the store."""
-    run = _repeated("realistic")
+    run = shipped_run("realistic", REPEATS)
     modes = [m for _, m in run.summary["modes"]]
     assert "FULL" in modes
     c, s = run.columns, run.strategy
@@ -68,11 +58,37 @@ def test_the_full_store_stops_charging():
     assert np.all(np.abs(c["T_ice"][late] * c["w_ice"][late]) < 5e3)
 
 
+@functools.lru_cache(maxsize=None)
+def _limited_regen():
+    """Started nearly full, regeneration limited to 20 kW (one run per session)."""
+    return simulate_hewl("realistic", overrides={"V_s0": 749.5, "brk.P_regen": 20e3})
+
+
+def _turning_points(x: np.ndarray, swing: float) -> int:
+    """How often ``x`` turns back by more than ``swing`` (a hysteresis count)."""
+    n, ref, up = 0, x[0], None
+    for xi in x[1:]:
+        if up is None:
+            if abs(xi - ref) > swing:
+                up, ref = xi > ref, xi
+        elif up:
+            if xi > ref:
+                ref = xi
+            elif ref - xi > swing:
+                n, up, ref = n + 1, False, xi
+        else:
+            if xi < ref:
+                ref = xi
+            elif xi - ref > swing:
+                n, up, ref = n + 1, True, xi
+    return n
+
+
 def test_the_service_brake_takes_what_regeneration_refuses():
     """Started nearly full with regeneration limited to 20 kW, EM1 cannot give the braking
     the speed loop asks: the service brake gives it, the vehicle still follows the cycle,
     the store stays below its limit and the energy balance books the brake's work."""
-    run = simulate_hewl("realistic", overrides={"V_s0": 749.5, "brk.P_regen": 20e3})
+    run = _limited_regen()
     f = run.summary["feasibility"]
     assert f["brake_J"] > 1e5 and f["brake_s"] > 1.0
     assert run.columns["V_s"].max() <= defaults()["st.V_max"]
@@ -82,6 +98,22 @@ def test_the_service_brake_takes_what_regeneration_refuses():
     assert abs(eb["relative_error"]) < 1e-6
     # the brake only opposes the wheels' rotation
     assert np.all(run.columns["F_b"] * run.columns["w_w"] >= -1e-6)
+
+
+def test_the_brake_blend_does_not_chatter():
+    """With regeneration strongly limited the brake took the speed loop's fast swings
+    through its lag and the blend oscillated: 177 turns of the brake force by more than
+    5 kN over the cycle (16 on/off switches of its 8 brakings). The brake now takes the
+    slow part of what EM1 cannot give and EM1 the fast part: a turn or two per braking."""
+    c = _limited_regen().columns
+    Fb = np.abs(c["F_b"])
+    on = Fb > 1e3
+    switches = int(np.sum(np.diff(on.astype(int)) != 0))
+    assert switches <= 20
+    assert _turning_points(Fb, 5e3) <= 3 * switches
+    # what EM1 cannot brake, beyond its envelope as beyond the regeneration limit, is the
+    # brake's: the speed loop asks it of both together
+    assert np.min(c["T_em1_des"] * np.sign(c["w_em1"])) < -1.5 * defaults()["lim.T_em1"]
 
 
 def test_a_driven_engine_burns_no_fuel():

@@ -16,9 +16,13 @@ from hewl.limits import em_torque_limit, envelope_check, machine_envelope
 from hewl.params import PARAMETERS, defaults
 from hewl.simulation import simulate_hewl, write_outputs
 
+from hewl_runs import shipped_run
+
 #: the torque actually given lags the (saturated) command by the current loop's τ_s while
 #: the speed moves: a little slack on the envelope, far below any real excess
 SLACK = 0.01
+#: the bus deviation the DC/DC control holds on every shipped cycle (V; docs/hewl.md)
+BUS_DEVIATION = 6.0
 
 
 def _read(path) -> dict[str, np.ndarray]:
@@ -34,7 +38,7 @@ def shipped(tmp_path_factory):
     """name → (run, results.csv read back) for every shipped cycle, default parameters."""
     out = {}
     for name in shipped_cycles():
-        run = simulate_hewl(name)
+        run = shipped_run(name)
         folder = tmp_path_factory.mktemp(name)
         write_outputs(run, folder, figures=False)
         out[name] = (run, _read(folder / "results.csv"))
@@ -67,13 +71,22 @@ def test_results_csv_stays_inside_every_electric_envelope(shipped, name):
     for em in ("em1", "em2"):
         T0, P, w_max = machine_envelope(v, em)
         lim = em_torque_limit(c[f"w_{em}"], v, em)
-        # the command never leaves the envelope; what the machine gives, only by the lag
-        assert np.all(np.abs(c[f"T_{em}_des"]) <= lim * (1 + 1e-6)), em  # 9 digits
+        # what the machine gives leaves its envelope only by the current loop's lag
         assert np.all(np.abs(c[f"T_{em}"]) <= lim * (1 + SLACK)), em
+        # EM2's command never leaves it; EM1's speed loop asks the service brake for what
+        # EM1 cannot brake, so only its motoring side is EM1's envelope
+        if em == "em2":
+            assert np.all(np.abs(c["T_em2_des"]) <= lim * (1 + 1e-6))  # 9 digits
+        else:
+            motoring = c["T_em1_des"] * np.sign(c["w_em1"])
+            assert np.all(motoring <= lim * (1 + 1e-6))
         assert np.all(np.abs(c[f"w_{em}"]) <= w_max), em
         assert np.all(c[f"I_{em}"] <= v["lim.I_inv"]), em
     assert np.all(np.abs(c["V_dc"] * c["I_L"]) <= v["lim.P_dcdc"] * (1 + SLACK))
     assert np.all(np.abs(c["I_s"]) <= min(v["lim.I_dcdc"], v["lim.I_s"]) * (1 + SLACK))
+    # the store inside its window, below the bus (a boost converter), read from the file
+    assert v["st.V_min"] < c["V_s"].min() and c["V_s"].max() < v["st.V_max"]
+    assert np.all(c["V_s"] < c["V_dc"])
     # the summary's account of it is the same reading of the same columns
     check = run.summary["electric_limits"]
     assert check == envelope_check(run.columns, v)
@@ -96,10 +109,11 @@ def test_the_dc_bus_deviates_and_the_summary_says_by_how_much(shipped, name):
     run, c = shipped[name]
     dev = float(np.max(np.abs(c["V_dc"] - run.values["V_dc_ref"])))
     assert run.summary["dc_bus_deviation_V"] == pytest.approx(dev, rel=1e-6, abs=1e-6)
-    # measured control with a real current loop: not held exactly, but within a few volts
-    if name == "short_loading":  # known defect: the DC/DC at its power limit lets it sag 48 V
-        pytest.xfail("known defect: the bus sags at the DC/DC's power limit (48 V at 43 s)")
-    assert 0.5 < dev < 10.0
+    # measured control with a real current loop: not held exactly, but within a few volts,
+    # also where the machines ask more than the DC/DC gives (short_loading at 43 s sagged
+    # 48 V, below the store, before the bus budget); EM1's undervoltage derating not needed
+    assert 0.5 < dev < BUS_DEVIATION, name
+    assert c["V_dc"].min() > run.values["lim.V_dc_derate"], name
 
 
 def test_losses_are_on_by_default_and_booked(shipped):

@@ -47,7 +47,7 @@ from .transmission import drive_tyre
 
 __all__ = ["closed_loop", "runtime_parameters", "rule_seven", "ice_speed_pi", "em2_torque_pi",
            "em1_speed_reference", "em1_speed_command", "em1_speed_pi", "add_cycle_signals",
-           "gear_ratio_table", "add_em_limits", "add_dcdc_control", "dcdc_initial_state",
+           "gear_ratio_table", "add_em_limits", "bus_budget", "add_dcdc_control", "dcdc_initial_state",
            "regen_limit", "service_brake", "axle_loss", "pump_drive", "ice_torque_floor",
            "mechanical_constants", "GRAVITY", "RULE7"]
 
@@ -139,45 +139,73 @@ def ice_torque_floor(loop: ClosedLoop, eng, v: Mapping[str, float], speed: str) 
                         f"-c*({eng.friction_f0!r} + {eng.friction_f2!r}*w**2)"))
 
 
-def regen_limit(loop: ClosedLoop, v: Mapping[str, float], asked: str = "T_em1_des",
-                out: str = "T_em1_cmd") -> None:
-    """Regenerative braking refused when the store is full: the EM1 torque ``out`` is the
-    speed loop's ``asked`` torque ``T``, scaled down where it generates (``T w < 0``) so that
-    the power it sends to the bus stays below ``P_a = P_r clip((V_max − V_s)/ΔV, 0, 1)``:
-    ``T_cmd = T min(1, (P_a + 1 W)/max(−T w, 1 W))`` (``P_r`` = ``brk.P_regen``, the most
-    it may regenerate below ``V_max − ΔV``; ``ΔV`` = ``brk.dV_regen``). What it refuses the service brake gives
+def regen_limit(loop: ClosedLoop, v: Mapping[str, float]) -> None:
+    """Regenerative braking refused when the store is full: the power EM1 may send to the
+    bus for the store, ``P_a = P_r clip((V_max − V_s)/ΔV, 0, 1)`` (W; ``P_r`` =
+    ``brk.P_regen``, the most it may regenerate below ``V_max − ΔV``, ``ΔV`` =
+    ``brk.dV_regen``), the signal ``P_regen_max``. It caps EM1's generating side
+    (:func:`bus_budget`); what EM1 then cannot brake, the service brake does
     (:func:`service_brake`)."""
     loop.add(Constant("V_s_max", v["st.V_max"]), Constant("dV_regen", v["brk.dV_regen"]),
              Constant("P_regen", v["brk.P_regen"]),
              Expression("P_regen_max", {"Vs": "st.V_s", "Vm": "V_s_max", "dV": "dV_regen",
-                                        "P": "P_regen"}, "P*min(max((Vm - Vs)/dV, 0), 1)"),
-             Expression(out, {"T": asked, "w": "w_em1", "P": "P_regen_max"},
-                        "T*min(1, (P + 1)/max(-T*w, 1))"))
+                                        "P": "P_regen"}, "P*min(max((Vm - Vs)/dV, 0), 1)"))
 
 
-def service_brake(loop: ClosedLoop, asked: str = "T_em1_des", given: str = "T_em1_cmd",
-                  tau_b: float = 0.05) -> None:
-    """The driver's brake blending: regeneration first (the speed loop's EM1 torque), the
-    service brake for what EM1 cannot give. The traction force EM1 misses,
-    ``F_m = (T_asked − T_given) k R_d/(R_q R_r)`` with ``k = r_a2 r_r2/(r_a1 r_m)``
-    (EM1's speed per ring speed, eq. (10)), is given by the brake when it opposes the
-    motion: ``F_b = B tanh(u/v_eps)`` (N at the ground, positive against forward motion,
-    as ``F_l``; ``u = R_r w_w`` the wheels' rim speed), ``B`` the demand
-    ``max(0, −F_m tanh(v/v_eps))`` through the brake's actuation lag ``tau_b``
-    (``brk.tau``: the hydraulics' ~50 ms, which also keeps the blend from chattering
-    against the stiff tyres), applied by the wheels' brakes as the torque ``T_b = F_b R_r``
-    against the wheels' rotation (``T_b w_w ≥ 0``: it only dissipates), so that the force
-    reaches the ground through the tyres and the wheels' own inertia is braked.
-    ``given`` is EM1's torque after every limit (:func:`regen_limit`, and the machine's
-    envelope if one clips it)."""
-    loop.add(Expression("F_brake_dem", {"a": asked, "g": given, "Rq": "R_q", "vv": "tr.v",
-                                    "eps": "v_eps"},
-                        "max(0, -(a - g)*pg.r_a2*pg.r_r2/(pg.r_a1*pg.r_m)*tr.R_d/tr.R_r"
-                        "*Rq/max(Rq**2, 0.0025)*tanh(vv/eps))"),
-             FirstOrderLag("F_brake_act", "F_brake_dem", tau=tau_b),
+#: EM1's torque per unit of traction force at the ground, ``1/G = R_q R_r/(k R_d)`` (m),
+#: with ``k = r_a2 r_r2/(r_a1 r_m)`` EM1's speed per ring speed (eq. (10)); signed by the
+#: gear, zero through a shuttle shift's neutral
+_EM1_PER_FORCE = "Rq*tr.R_r*pg.r_a1*pg.r_m/(pg.r_a2*pg.r_r2*tr.R_d)"
+#: the ground force per unit of EM1 torque, ``G = k R_d/(R_q R_r)`` (1/m), taken linear in
+#: ``R_q`` where ``|R_q| < 0.05`` (a shuttle shift; every gear has ``|R_q| ≥ 0.3``)
+_FORCE_PER_EM1 = "pg.r_a2*pg.r_r2/(pg.r_a1*pg.r_m)*tr.R_d/tr.R_r*Rq/max(Rq**2, 0.0025)"
+
+
+def service_brake(loop: ClosedLoop, v: Mapping[str, float]) -> None:
+    """The driver's brake blending: the speed loop (11) asks a traction torque ``T_d``
+    (``T_em1_des``, in EM1's torque), EM1 gives what it can, the service brake the rest,
+    and EM1 makes up for the brake's slow actuation.
+
+    * the speed loop's range is EM1's (``T_em1_min … T_em1_max``: envelope, bus budget,
+      a full store) widened on the braking side by the brake's capacity ``brk.F_max`` in
+      EM1's torque, ``T_bk = F_max |1/G|`` (``1/G = R_q R_r/(k R_d)``, EM1's torque per
+      newton at the ground, ``k = r_a2 r_r2/(r_a1 r_m)``): ``T_drv,max = T_em1,max +
+      (1 − s) T_bk``, ``T_drv,min = T_em1,min − s T_bk``, ``s = (1 + tanh(w_EM1))/2``
+      (braking opposes EM1's rotation), so that PI (11)'s anti-windup holds only what
+      neither can give;
+    * the brake's demand is what EM1 cannot give, ``e = T_d − clip(T_d, T_em1,min,
+      T_em1,max)``, as a force against the motion, ``B = min(F_max, max(0, −e G
+      tanh(v/v_eps)))`` (N at the ground, positive against forward motion, as ``F_l``),
+      through the brake's actuation lag ``tau_b`` (``brk.tau``, the hydraulics' ~50 ms):
+      ``F_b = B_act tanh(u/v_eps)`` with ``u = R_r w_w``, applied by the wheels' brakes as
+      ``T_b = F_b R_r`` against the wheels' rotation (``T_b w_w ≥ 0``: it only dissipates);
+    * EM1 gives the rest of the demand, ``T_em1,cmd = clip(T_d − T_b1, T_em1,min,
+      T_em1,max)`` with ``T_b1 = −F_b/G`` the brake's actual force in EM1's torque: while
+      the brake builds up EM1 stays at its limit, and while it releases EM1 brakes less at
+      once, so that the blend follows the speed loop at EM1's speed, not the hydraulics'
+      (without it the blend of a strongly limited regeneration oscillated through the
+      brake's lag).
+    """
+    loop.add(Constant("F_brake_max", v["brk.F_max"]),
+             Expression("T_brake_cap", {"F": "F_brake_max", "Rq": "R_q"},
+                        "F*abs(" + _EM1_PER_FORCE + ")"),
+             Expression("T_drv_max", {"T": "T_em1_max", "B": "T_brake_cap", "w": "w_em1"},
+                        "T + B*(1 - tanh(w))/2"),
+             Expression("T_drv_min", {"T": "T_em1_min", "B": "T_brake_cap", "w": "w_em1"},
+                        "T - B*(1 + tanh(w))/2"),
+             Expression("F_brake_dem", {"d": "T_em1_des", "lo": "T_em1_min", "hi": "T_em1_max",
+                                        "Rq": "R_q", "vv": "tr.v", "eps": "v_eps",
+                                        "F": "F_brake_max"},
+                        "min(F, max(0, -(d - min(max(d, lo), hi))*" + _FORCE_PER_EM1 +
+                        "*tanh(vv/eps)))"),
+             FirstOrderLag("F_brake_blend", "F_brake_dem", tau=v["brk.tau_blend"]),
+             FirstOrderLag("F_brake_act", "F_brake_blend", tau=v["brk.tau"]),
              Expression("F_brake", {"B": "F_brake_act", "ww": "tr.w_w", "eps": "v_eps"},
                         "max(B, 0)*tanh(ww*tr.R_r/eps)"),
-             Expression("T_brake", {"F": "F_brake"}, "F*tr.R_r"))
+             Expression("T_brake", {"F": "F_brake"}, "F*tr.R_r"),
+             Expression("T_em1_cmd", {"d": "T_em1_des", "F": "F_brake", "Rq": "R_q",
+                                      "lo": "T_em1_min", "hi": "T_em1_max"},
+                        "min(max(d + F*" + _EM1_PER_FORCE + ", lo), hi)"))
     loop.drive("T_b", "T_brake")
 
 
@@ -226,18 +254,30 @@ def em1_speed_command() -> Expression:
 
 
 def em1_speed_pi(v: Mapping[str, float]) -> PI:
-    """Eq. (11): the EM1 torque ``T_em1_des`` from the speed error ``w_em1_cmd − w_em1``
-    (the reference (10) within EM1's maximum speed), saturated to ``±T_em1_max`` (EM1's
-    envelope at its speed) with back-calculation anti-windup."""
+    """Eq. (11): the traction torque ``T_em1_des`` (in EM1's torque) from the speed error
+    ``w_em1_cmd − w_em1`` (the reference (10) within EM1's maximum speed), saturated with
+    back-calculation anti-windup to what EM1 and the service brake together can give,
+    ``T_drv_min … T_drv_max`` (:func:`service_brake`: EM1's range at its speed, and on
+    the braking side the brake's capacity); EM1 gives its share, ``T_em1_cmd``."""
     return PI("T_em1_des", "w_em1_cmd", "w_em1", K_P=v["K_P1"], K_I=v["K_I1"],
-              u_min_signal="T_em1_min", u_max_signal="T_em1_max")
+              u_min_signal="T_drv_min", u_max_signal="T_drv_max")
 
 
 def add_em_limits(loop: ClosedLoop, values: Mapping[str, float]) -> None:
-    """The envelopes of both machines as signals ``T_em<k>_max = T_lim(w_em<k>)`` and
-    ``T_em<k>_min = −T_em<k>_max`` (:func:`hewl.limits.em_torque_limit`, with run-time
-    parameters), which PIs (9) and (11) saturate on; EM1's motoring side derated below
-    ``lim.V_dc_derate`` of the measured bus voltage, to nothing at ``lim.V_dc_cut``."""
+    """The envelopes of both machines as signals: ``T_em2_max = T_lim(w_em2)``,
+    ``T_em2_min = −T_em2_max`` (:func:`hewl.limits.em_torque_limit`, with run-time
+    parameters), which PI (9) saturates on; EM1's range ``T_em1_min … T_em1_max``, which
+    its command stays in (:func:`service_brake`):
+
+    * motoring, ``T_mot = min(k_uv T_lim(w), P_mot/max(|w|, 1 rad/s))``: the envelope,
+      derated below ``lim.V_dc_derate`` of the measured bus voltage to nothing at
+      ``lim.V_dc_cut`` (``k_uv = clip((V_dc,m − V_cut)/(V_derate − V_cut), 0, 1)``), and
+      the bus budget's power ``P_mot`` (:func:`bus_budget`);
+    * generating, ``T_gen = min(T_lim(w), P_gen/max(|w|, 1 rad/s))``: the envelope and the
+      power the bus and the store may take (``P_gen``, :func:`bus_budget`);
+    * ``T_em1_max = s T_mot + (1 − s) T_gen``, ``T_em1_min = −(s T_gen + (1 − s) T_mot)``
+      with ``s = (1 + tanh(w_em1))/2`` (motoring is torque along the rotation).
+    """
     for em in MACHINES:
         T0, P, _ = machine_envelope(values, em)
         loop.add(Constant(f"lim_T_{em}", T0), Constant(f"lim_P_{em}", P),
@@ -246,19 +286,57 @@ def add_em_limits(loop: ClosedLoop, values: Mapping[str, float]) -> None:
                             "min(T, P/max(abs(w), 1.0))"))
     loop.add(Expression("T_em2_max", {"T": "T_em2_lim"}, "T"),
              Expression("T_em2_min", {"T": "T_em2_lim"}, "-T"))
-    # EM1, the traction machine, derates its motoring torque when the bus sags (the DC/DC
-    # at its limit): k = clip((V_dc,m − V_cut)/(V_derate − V_cut), 0, 1) scales the limit on
-    # the motoring side, sgn(w) picked smoothly (1 rad/s), so that the bus settles between
-    # the two voltages instead of collapsing; regeneration stays allowed
+    bus_budget(loop, values)
+    # the undervoltage derating stays as the drive's own protection, behind the budget
     loop.add(Constant("lim_V_derate", values["lim.V_dc_derate"]),
              Constant("lim_V_cut", values["lim.V_dc_cut"]),
              Expression("k_uv", {"V": "V_dc_m", "a": "lim_V_derate", "b": "lim_V_cut"},
                         "min(max((V - b)/(a - b), 0), 1)"),
-             Expression("T_em1_max", {"T": "T_em1_lim", "k": "k_uv", "w": "w_em1"},
-                        "T*(1 - (1 - k)*(1 + tanh(w))/2)"),
-             Expression("T_em1_min", {"T": "T_em1_lim", "k": "k_uv", "w": "w_em1"},
-                        "-T*(1 - (1 - k)*(1 - tanh(w))/2)"),
+             Expression("T_em1_mot", {"T": "T_em1_lim", "k": "k_uv", "P": "P_em1_mot",
+                                      "w": "w_em1"}, "min(k*T, P/max(abs(w), 1.0))"),
+             Expression("T_em1_gen", {"T": "T_em1_lim", "P": "P_em1_gen", "w": "w_em1"},
+                        "min(T, P/max(abs(w), 1.0))"),
+             Expression("T_em1_max", {"m": "T_em1_mot", "g": "T_em1_gen", "w": "w_em1"},
+                        "(m*(1 + tanh(w)) + g*(1 - tanh(w)))/2"),
+             Expression("T_em1_min", {"m": "T_em1_mot", "g": "T_em1_gen", "w": "w_em1"},
+                        "-(g*(1 + tanh(w)) + m*(1 - tanh(w)))/2"),
              Constant("lim_w_em1", values["lim.w_em1"]))
+
+
+def bus_budget(loop: ClosedLoop, values: Mapping[str, float]) -> None:
+    """The DC bus's power budget: what EM1 may draw from or send to the bus so that the
+    bus load stays inside what the DC/DC converter can carry (W).
+
+    The converter gives the bus at most ``P_conv = V_dc,m I_L,max − R Î_max²``: its limit
+    ``V_dc,m I_L,max = min(P_dcdc, min(I_dcdc, I_s) V_s)`` (:func:`add_dcdc_control`) less
+    its own loss and the supercapacitor's there, ``R = R_L + R_esr`` (Ohm, 0 without the
+    loss model) at ``Î_max = I_L,max V_dc,m/V_s``, which the bus pays (:mod:`hewl.storage`:
+    the loss is a conductance on the bus); EM2 (which holds the engine's
+    torque, eq. (9)) and the pumps come first, their bus power measured as EM1's drive
+    sees it, ``P_rest = V_dc,m I_rest,m`` (``I_rest = I_EM2 + I_pp`` through the
+    measurement filter ``τ_m``). EM1, the traction machine, gets the rest of a share
+    ``k_b`` (``lim.bus_share``; the remainder is the voltage loop's headroom and EM1's own
+    losses):
+
+    * motoring ``P_em1_mot = max(k_b P_conv − P_rest, 0)``;
+    * generating ``P_em1_gen = min(max(k_b V_dc,m I_L,max + P_rest, 0), P_a)``, ``P_a``
+      what a full store still takes (:func:`regen_limit`).
+
+    Without it the machines could ask the bus for more than the converter gives, and the
+    bus sagged below the supercapacitor's voltage, which a boost converter cannot do.
+    """
+    v = values
+    loop.add(Expression("I_rest", {"a": "I_em2", "c": "I_pp"}, "a + c"),
+             FirstOrderLag("I_rest_m", "I_rest", tau=v["dcdc.tau_m"]),
+             Constant("lim_bus_share", v["lim.bus_share"]),
+             Constant("R_bus_loss", _budget_resistance(v)),
+             Expression("P_em1_mot", {"V": "V_dc_m", "I": "I_L_max", "r": "I_rest_m",
+                                      "k": "lim_bus_share", "R": "R_bus_loss",
+                                      "Vs": "st.V_s"},
+                        "max(k*(V*I - R*(I*V/Vs)**2) - V*r, 0)"),
+             Expression("P_em1_gen", {"V": "V_dc_m", "I": "I_L_max", "r": "I_rest_m",
+                                      "k": "lim_bus_share", "P": "P_regen_max"},
+                        "min(max(V*(k*I + r), 0), P)"))
 
 
 def add_dcdc_control(loop: ClosedLoop, values: Mapping[str, float]) -> None:
@@ -305,7 +383,7 @@ def dcdc_initial_state(values: Mapping[str, float], cycle: Cycle | None,
     P_pp = 0.0 if cycle is None else float(np.atleast_1d(cycle.value("P_pp", 0.0))[0])
     I0 = (P_machines + P_pp) / values["V_dc0"]
     return {"V_dc_m.y": values["V_dc0"], "I_load_m.y": I0, "I_L.y": I0,
-            "I_dc.I": 0.0}
+            "I_rest_m.y": I0, "I_dc.I": 0.0}
 
 
 def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
@@ -362,7 +440,7 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
     # regenerative braking first (within EM1's envelope: PI (11) saturates on it), the
     # service brake for the rest (a full store)
     regen_limit(loop, v)
-    service_brake(loop, tau_b=v["brk.tau"])
+    service_brake(loop, v)
     axle_loss(loop, v)
 
     # vector control and inverters of both machines: the voltages that make the d-q model
@@ -403,6 +481,12 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
     return loop
 
 
+def _budget_resistance(values: Mapping[str, float]) -> float:
+    """The loss resistance the bus budget counts (Ohm): :func:`_loss_resistance` with the
+    loss model, none without it."""
+    return _loss_resistance(values) if values.get("loss_model", 0.0) else 0.0
+
+
 def _loss_resistance(values: Mapping[str, float]) -> float:
     """The loss model's resistance in the supercapacitor's current path (Ohm): the DC/DC's
     ``R_L`` and the supercapacitor's ESR in series (:func:`hewl.plant.loss_coefficients`)."""
@@ -438,6 +522,8 @@ def runtime_parameters(values: Mapping[str, float],
                 "dV_regen.value": values["brk.dV_regen"],
                 "P_regen.value": values["brk.P_regen"],
                 "F_brake_act.tau": values["brk.tau"],
+                "F_brake_max.value": values["brk.F_max"],
+                "F_brake_blend.tau": values["brk.tau_blend"],
                 "gb_w_eps.value": values["gb.w_eps"]})
     if values.get("tyre_slip", 1.0):
         out["tyre_v0.value"] = values["tyre.v_0"]
@@ -449,9 +535,11 @@ def runtime_parameters(values: Mapping[str, float],
     out["lim_V_derate.value"] = values["lim.V_dc_derate"]
     out["lim_V_cut.value"] = values["lim.V_dc_cut"]
     out["lim_margin.value"] = values["lim.margin"]
+    out["lim_bus_share.value"] = values["lim.bus_share"]
+    out["R_bus_loss.value"] = _budget_resistance(values)
     out["lim_P_dcdc.value"] = values["lim.P_dcdc"]
     out["lim_I_dcdc.value"] = min(values["lim.I_dcdc"], values["lim.I_s"])
-    out["V_dc_m.tau"] = out["I_load_m.tau"] = values["dcdc.tau_m"]
+    out["V_dc_m.tau"] = out["I_load_m.tau"] = out["I_rest_m.tau"] = values["dcdc.tau_m"]
     out["I_L.tau"] = values["dcdc.tau_i"]
     if values.get("loss_model", 0.0):
         out["R_L.value"] = _loss_resistance(values)

@@ -81,6 +81,11 @@ def _limits() -> Iterator[tuple[str, Param]]:
         "lim.V_dc_cut": Param(680.0, "V", "design", "bus voltage at which EM1's motoring "
                                                     "torque is derated to nothing",
                               (1.0, math.inf)),
+        "lim.bus_share": Param(0.95, "", "design", "share of the DC/DC's power the bus "
+                                                   "budget hands out to the machines and "
+                                                   "pumps (the rest: the voltage loop's "
+                                                   "headroom and EM1's losses)",
+                               (0.1, 1.0 + 1e-9)),
         "lim.margin": Param(0.95, "", "design", "share of EM2's envelope the energy "
                                                 "management plans the ICE torque on",
                             (0.1, 1.0 + 1e-9)),
@@ -171,8 +176,15 @@ PARAMETERS: dict[str, Param] = {
                                              "the store's (a gear shift brakes EM1's rotor "
                                              "with ~600 kW for a moment; the machine's own "
                                              "envelope is its limit)"),
+    "brk.F_max": Param(250e3, "N", "design", "service brake force at the ground, at most "
+                                              "(the same axle brakes as the conventional "
+                                              "machine's, cv.F_b_max)"),
     "brk.tau": Param(0.05, "s", "design", "service brake actuation time constant "
                                           "(hydraulic wet brakes)", (1e-3, 1.0)),
+    "brk.tau_blend": Param(0.1, "s", "design", "brake blending: the service brake takes "
+                                              "the part of the braking EM1 cannot give "
+                                              "slower than this (EM1 the faster part)",
+                           (1e-3, 2.0)),
     "brk.dV_regen": Param(5.0, "V", "design", "regenerative braking fades out over this band "
                                               "below st.V_max (the service brake takes over)"),
     "Delta_T": Param(30.0, "s", "notes §5.2", "time to recharge in REQ"),

@@ -59,7 +59,8 @@ _RUNTIME_FROM = ("K_P_ice", "K_I_ice", "K_P2", "K_I2", "K_P1", "K_I1", "tau_s", 
                  # the electric envelopes and the DC/DC control (hewl.control)
                  "lim.T_em1", "lim.P_em1", "lim.w_em1", "lim.T_em2", "lim.P_em2", "lim.w_em2",
                  "lim.I_inv", "lim.P_dcdc", "lim.I_dcdc", "lim.I_s", "lim.margin",
-                 "lim.V_dc_derate", "lim.V_dc_cut",
+                 "lim.V_dc_derate", "lim.V_dc_cut", "lim.bus_share", "brk.F_max",
+                 "brk.tau_blend",
                  "dcdc.tau_i", "dcdc.tau_m", "loss.R_esr")
 #: parameters read only by rule (7)'s thresholds and set points, or by the initial state
 _POINTS_FROM = ("Delta_T", "st.C_s", "w_opt", "w_min", "k1", "k2", "V_s0", "V_dc0",

@@ -1,0 +1,21 @@
+"""Runs of the HEWL shared by the test files of its limits and feasibility: one run per
+cycle (and per number of repetitions) in a test session, so that each file reads the same
+run instead of simulating it again."""
+
+from __future__ import annotations
+
+import functools
+
+from hewl.cycle import load_cycle
+from hewl.simulation import simulate_hewl
+
+#: the repetitions of a cycle that the store's window is checked on
+REPEATS = 3
+
+
+@functools.lru_cache(maxsize=None)
+def shipped_run(name: str, repeats: int = 1):
+    """The shipped cycle ``name`` run ``repeats`` times back to back, default parameters
+    (a :class:`hewl.simulation.HewlRun`; do not change it: it is shared)."""
+    cyc = load_cycle(name, empty_mass=14.4e3)
+    return simulate_hewl(cyc if repeats == 1 else cyc.repeated(repeats))
