@@ -279,6 +279,12 @@ def fig_electric(run) -> Figure:
     a.plot(t, c["V_dc"], color="C0", lw=0.8, label="$V_{dc}$")
     ref = v["V_dc_ref"]
     a.axhline(ref, color="k", ls="--", lw=0.8, label=r"$V_{dc,ref}$")
+    # the bus's floors: the store's voltage (a boost converter needs V_dc > V_s) and where
+    # EM1's undervoltage derating starts
+    a.plot(t, c["V_s"], color="C3", lw=0.8, label="$V_s$ (the bus must stay above)")
+    if "lim.V_dc_derate" in v:
+        a.axhline(v["lim.V_dc_derate"], color="C1", ls=":", lw=1, label="EM1 derating")
+    a.legend(fontsize=7, loc="lower right")
     dev = run.summary.get("dc_bus_deviation_V", float(np.max(np.abs(c["V_dc"] - ref))))
     a.set_title(f"DC bus: {dev:.2f} V at most from its reference", fontsize=9)
     a.set_ylabel("voltage [V]")

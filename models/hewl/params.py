@@ -69,7 +69,10 @@ def _limits() -> Iterator[tuple[str, Param]]:
     yield from {
         "lim.I_inv": Param(650.0, "A", "notes §5.6", "inverter phase-current amplitude "
                                                      "(each machine's)"),
-        "lim.P_dcdc": Param(200e3, "W", "notes §5.6", "DC/DC converter power"),
+        "lim.P_dcdc": Param(200e3, "W", "notes §5.6", "DC/DC converter power (one "
+                                                      "machine's rating; the bus budget, "
+                                                      "lim.bus_share, keeps the machines' "
+                                                      "and pumps' load inside it)"),
         "lim.I_dcdc": Param(400.0, "A", "notes §5.6", "DC/DC inductor (supercapacitor-side) "
                                                       "current"),
         "lim.I_s": Param(9500.0, "A", "notes §5.6", "supercapacitor current: 5 strings of "
