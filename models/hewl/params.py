@@ -69,7 +69,10 @@ def _limits() -> Iterator[tuple[str, Param]]:
     yield from {
         "lim.I_inv": Param(650.0, "A", "notes §5.6", "inverter phase-current amplitude "
                                                      "(each machine's)"),
-        "lim.P_dcdc": Param(200e3, "W", "notes §5.6", "DC/DC converter power"),
+        "lim.P_dcdc": Param(200e3, "W", "notes §5.6", "DC/DC converter power (one "
+                                                      "machine's rating; the bus budget, "
+                                                      "lim.bus_share, keeps the machines' "
+                                                      "and pumps' load inside it)"),
         "lim.I_dcdc": Param(400.0, "A", "notes §5.6", "DC/DC inductor (supercapacitor-side) "
                                                       "current"),
         "lim.I_s": Param(9500.0, "A", "notes §5.6", "supercapacitor current: 5 strings of "
@@ -81,6 +84,11 @@ def _limits() -> Iterator[tuple[str, Param]]:
         "lim.V_dc_cut": Param(680.0, "V", "design", "bus voltage at which EM1's motoring "
                                                     "torque is derated to nothing",
                               (1.0, math.inf)),
+        "lim.bus_share": Param(0.95, "", "design", "share of the DC/DC's power the bus "
+                                                   "budget hands out to the machines and "
+                                                   "pumps (the rest: the voltage loop's "
+                                                   "headroom and EM1's losses)",
+                               (0.1, 1.0 + 1e-9)),
         "lim.margin": Param(0.95, "", "design", "share of EM2's envelope the energy "
                                                 "management plans the ICE torque on",
                             (0.1, 1.0 + 1e-9)),
@@ -171,8 +179,15 @@ PARAMETERS: dict[str, Param] = {
                                              "the store's (a gear shift brakes EM1's rotor "
                                              "with ~600 kW for a moment; the machine's own "
                                              "envelope is its limit)"),
+    "brk.F_max": Param(250e3, "N", "design", "service brake force at the ground, at most "
+                                              "(the same axle brakes as the conventional "
+                                              "machine's, cv.F_b_max)"),
     "brk.tau": Param(0.05, "s", "design", "service brake actuation time constant "
                                           "(hydraulic wet brakes)", (1e-3, 1.0)),
+    "brk.tau_blend": Param(0.1, "s", "design", "brake blending: the service brake takes "
+                                              "the part of the braking EM1 cannot give "
+                                              "slower than this (EM1 the faster part)",
+                           (1e-3, 2.0)),
     "brk.dV_regen": Param(5.0, "V", "design", "regenerative braking fades out over this band "
                                               "below st.V_max (the service brake takes over)"),
     "Delta_T": Param(30.0, "s", "notes §5.2", "time to recharge in REQ"),
