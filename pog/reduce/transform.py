@@ -29,6 +29,7 @@ from ..expr import TIME
 from ..graph import Parameter
 from ..names import suggest
 from ..symbolic import Model, PowerBalance, StateSlot, linear_split
+from ..symbolic.matrices import immutable_sparse
 
 __all__ = ["ReducedModel", "ReductionReport", "congruence"]
 
@@ -299,8 +300,7 @@ def _map(X: Rows, f: Callable[[sp.Expr], sp.Expr]) -> Rows:
 
 
 def _sparse(rows: Rows, n: int, m: int) -> sp.ImmutableSparseMatrix:
-    return sp.ImmutableSparseMatrix(n, m, {(i, j): v for i, r in rows.items()
-                                           for j, v in r.items()})
+    return immutable_sparse(n, m, {(i, j): v for i, r in rows.items() for j, v in r.items()})
 
 
 def _tidy(e: sp.Expr) -> sp.Expr:

@@ -27,6 +27,7 @@ from ..errors import CoefficientError, ModelError
 from ..expr import TIME
 from ..graph import (Connection, Graph, NonlinearStatic, Parameter, Section, Source, Static,
                      Storage, symbol_for)
+from .matrices import immutable_column, immutable_sparse
 from .model import Model, StateSlot
 
 __all__ = ["derive", "linear_split", "check_graph"]
@@ -75,7 +76,7 @@ class _Signal:
             if len(terms) == len(self.x) + len(self.u):
                 if self.n is not None:
                     terms.append(self.n[0, 0])
-                return sp.Matrix([[sp.Add(*terms)]])
+                return _m1(sp.Add(*terms))
         e = sp.zeros(self.dim, 1)
         for k, v in self.x.items():
             e += v * xsym[k]
@@ -86,6 +87,12 @@ class _Signal:
         return e
 
 
+def _m1(e: sp.Expr) -> sp.Matrix:
+    """The 1×1 matrix ``[e]``, without sympy's general creation path (a third of the cost of
+    deriving a scalar chain)."""
+    return sp.MutableDenseMatrix._new(1, 1, [sp.sympify(e)], copy=False)
+
+
 def _dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
     """``aᵀ b`` of two column vectors (a power), as a sum of products: sympy's matrix
     product costs tens of milliseconds even for 1×1."""
@@ -93,11 +100,11 @@ def _dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
 
 
 def _neg(M: sp.Matrix) -> sp.Matrix:
-    return sp.Matrix([[-M[0, 0]]]) if M.shape == (1, 1) else -M
+    return _m1(-M[0, 0]) if M.shape == (1, 1) else -M
 
 
 def _plus(a: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
-    return sp.Matrix([[a[0, 0] + b[0, 0]]]) if a.shape == (1, 1) == b.shape else a + b
+    return _m1(a[0, 0] + b[0, 0]) if a.shape == (1, 1) == b.shape else a + b
 
 
 def _mul(G: sp.Matrix, M: sp.Matrix) -> sp.Matrix:
@@ -106,7 +113,7 @@ def _mul(G: sp.Matrix, M: sp.Matrix) -> sp.Matrix:
         if g == 1:
             return M
         if M.shape == (1, 1):  # scalar chains: skip sympy's matrix product machinery
-            return sp.Matrix([[g * M[0, 0]]])
+            return _m1(g * M[0, 0])
         return -M if g == -1 else M * g
     return G * M
 
@@ -165,7 +172,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
                 return r.scaled(resolve(ob.coefficient))
             v = r.expression(xsym, usym)[0, 0]
             out = _Signal(1)
-            out.n = sp.Matrix([[resolve(sp.Matrix([[cast(NonlinearStatic, ob).output(v)]]))[0, 0]]])
+            out.n = _m1(resolve(_m1(cast(NonlinearStatic, ob).output(v)))[0, 0])
             return out
         if ob.role == "connection":
             # leaving through the out-port means it came in at the in-port, and back
@@ -265,10 +272,9 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     for s in graph.sections:
         fwd = sent(s, s.dst).expression(xsym, usym)
         bwd = sent(s, s.src).expression(xsym, usym)
-        section_vars[s.name] = (sp.ImmutableMatrix(fwd), sp.ImmutableMatrix(bwd))
+        section_vars[s.name] = (immutable_column(list(fwd)), immutable_column(list(bwd)))
 
-    def sparse(rows, cols, dok):
-        return sp.ImmutableSparseMatrix(rows, cols, dok)
+    sparse = immutable_sparse
 
     p = len(out_names)
     Cdok = {(i, j): v for i, row in enumerate(Crows) for j, v in row.items() if v != 0}
@@ -405,7 +411,7 @@ def _check_coefficients(graph: Graph, stores: Iterable[Storage]) -> None:
     for b in stores:
         L = b.coefficient
         where = f"node {b.name!r}"
-        if not L.is_symmetric():
+        if L.shape != (1, 1) and not L.is_symmetric():
             raise CoefficientError(f"{where}: energy coefficient is not symmetric: {L.tolist()}",
                                    where=b.name, hint="L must be symmetric positive definite")
         if L.free_symbols & state_syms:
@@ -415,7 +421,9 @@ def _check_coefficients(graph: Graph, stores: Iterable[Storage]) -> None:
                                         "through a state-modulated connection block")
         for i in range(L.rows):
             # physical parameters are positive: judge the sign of the diagonal under that
-            # assumption, so that "-J_1" is caught while "J_1" is accepted
+            # assumption, so that "-J_1" is caught while "J_1" is accepted (a lone symbol is)
+            if L[i, i].is_Symbol:
+                continue
             d = L[i, i].xreplace({s: sp.Dummy(s.name, positive=True) for s in L[i, i].free_symbols})
             if d.is_zero:
                 raise CoefficientError(f"{where}: energy coefficient is zero", where=b.name,
@@ -446,10 +454,12 @@ def _check_dissipation(graph: Graph, statics: Iterable[Static]) -> None:
     for b in statics:
         beta = b.coefficient
         where = f"node {b.name!r}"
-        if not beta.is_symmetric():
+        if beta.shape != (1, 1) and not beta.is_symmetric():
             raise CoefficientError(f"{where}: dissipation coefficient is not symmetric",
                                    where=b.name, hint=hint)
         for i in range(beta.rows):
+            if beta[i, i].is_Symbol:
+                continue
             d = beta[i, i].xreplace({s: sp.Dummy(s.name, positive=True)
                                      for s in beta[i, i].free_symbols})
             if d.is_negative:
