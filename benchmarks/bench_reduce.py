@@ -88,9 +88,11 @@ def plain_congruence(model: pog.Model, T1: sp.ImmutableSparseMatrix):
 
 def _model_hash(m) -> str:
     h = hashlib.sha256()
-    for M in (m.L, m.A, m.B, m.C, m.D, m.nonlinear):
+    for M in (m.L, m.A, m.B, m.C, m.D, m.nonlinear, m.output_nonlinear):
         h.update(sp.srepr(M).encode())
         h.update(repr(M.args).encode())
+    for part in (m.dissipation, m.supply, dict(m.section_variables)):
+        h.update(sp.srepr(sorted(part.items())).encode())
     return h.hexdigest()[:16]
 
 

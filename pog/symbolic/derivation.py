@@ -33,22 +33,29 @@ from .model import Model, StateSlot
 __all__ = ["derive", "linear_split", "check_graph"]
 
 
+#: identity matrices by size, shared by every signal (never modified)
+_EYE: dict[int, sp.ImmutableMatrix] = {}
+
+
 class _Signal:
     """A vector signal as a sparse linear combination of store states and source inputs plus
     an explicit nonlinear part: ``Σ C_j x_j + Σ D_k u_k + n``."""
 
-    __slots__ = ("dim", "x", "u", "n")
+    __slots__ = ("dim", "x", "u", "n", "_expr")
 
     def __init__(self, dim: int):
         self.dim = dim
         self.x: dict[str, sp.Matrix] = {}
         self.u: dict[str, sp.Matrix] = {}
         self.n: sp.Matrix | None = None
+        self._expr: sp.Matrix | None = None
 
     @classmethod
     def of(cls, key: str, dim: int, which: str) -> "_Signal":
         s = cls(dim)
-        getattr(s, which)[key] = sp.eye(dim)
+        if dim not in _EYE:
+            _EYE[dim] = sp.ImmutableMatrix(sp.eye(dim))
+        getattr(s, which)[key] = _EYE[dim]
         return s
 
     def scaled(self, G: sp.Matrix) -> "_Signal":
@@ -68,6 +75,13 @@ class _Signal:
             self.n = n if self.n is None else _plus(self.n, n)
 
     def expression(self, xsym: Mapping[str, sp.Matrix], usym: Mapping[str, sp.Matrix]) -> sp.Matrix:
+        """``Σ C_j x_j + Σ D_k u_k + n`` (formed once: a signal is complete when read)."""
+        if self._expr is None:
+            self._expr = self._expression(xsym, usym)
+        return self._expr
+
+    def _expression(self, xsym: Mapping[str, sp.Matrix], usym: Mapping[str, sp.Matrix]
+                    ) -> sp.Matrix:
         if self.dim == 1 and all(v.shape == (1, 1) for v in (*self.x.values(),
                                                              *self.u.values())):
             # scalar signals (most of a drivetrain): one sum, not 1×1 matrix products
@@ -97,6 +111,34 @@ def _dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
     """``aᵀ b`` of two column vectors (a power), as a sum of products: sympy's matrix
     product costs tens of milliseconds even for 1×1."""
     return sp.Add(*[a[i, 0] * b[i, 0] for i in range(a.rows)])
+
+
+def _monomial(e: sp.Expr) -> bool:
+    """Whether ``e`` is a number, a symbol, a function of symbols (``J(t)``), an integer power
+    of one of these, or a product of such: nothing :func:`sympy.expand` would rewrite."""
+    if e.is_Number or e.is_Symbol:
+        return True
+    if e.is_Pow:
+        return e.exp.is_Integer and _monomial(e.base) and not e.base.is_Mul
+    if e.is_Mul:
+        return all(_monomial(a) and not a.is_Mul for a in e.args)
+    if isinstance(e, sp.core.function.AppliedUndef):
+        return all(a.is_Symbol for a in e.args)
+    return False
+
+
+def _expanded_dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
+    """``expand(aᵀ b)`` (a power as a sum of monomials). Where every entry of ``a`` and ``b``
+    is already a sum of monomials, the product is distributed term by term, which gives what
+    :func:`sympy.expand` gives (sympy's ``Add`` and ``Mul`` are canonical) at a fraction of
+    its cost; otherwise it is :func:`sympy.expand`."""
+    terms = []
+    for i in range(a.rows):
+        ta, tb = sp.Add.make_args(a[i, 0]), sp.Add.make_args(b[i, 0])
+        if not all(_monomial(t) for t in (*ta, *tb)):
+            return sp.expand(_dot(a, b))
+        terms.extend(x * y for x in ta for y in tb)
+    return sp.Add(*terms)
 
 
 def _neg(M: sp.Matrix) -> sp.Matrix:
@@ -224,8 +266,8 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         if sig.n is not None:
             for i in range(store.dim):
                 nl[r0 + i] += sig.n[i, 0]
-        dL = Lb.diff(TIME)
-        if not dL.is_zero_matrix and store.time_varying != "state":
+        dL = Lb.diff(TIME) if TIME in Lb.free_symbols else None
+        if dL is not None and not dL.is_zero_matrix and store.time_varying != "state":
             factor = -1 if store.time_varying == "momentum" else -sp.Rational(1, 2)
             _scatter(Adok, r0, r0, factor * dL)
 
@@ -239,7 +281,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         for b in sources:
             sig = received(b.name)
             y = -sig.expression(xsym, usym)
-            supply[b.name] = sp.expand(_dot(usym[b.name], y))
+            supply[b.name] = _expanded_dot(usym[b.name], y)
             for i, (crow, drow, n_i) in enumerate(_rows_of(sig.scaled(-sp.eye(b.dim)),
                                                           xindex, uindex)):
                 Crows.append(crow)
@@ -249,7 +291,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     else:
         for b in sources:
             y = -received(b.name).expression(xsym, usym)
-            supply[b.name] = sp.expand(_dot(usym[b.name], y))
+            supply[b.name] = _expanded_dot(usym[b.name], y)
 
     known = {s.name: s for s in (*states, *inputs)}
     for oname, expr in graph.outputs.items():
@@ -266,7 +308,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         if block.role == "static":
             v = received(block.name).expression(xsym, usym)
             f = _static_output(graph, block, received(block.name), xsym, usym, resolve)
-            dissipation[block.name] = sp.expand(_dot(v, f))
+            dissipation[block.name] = _expanded_dot(v, f)
 
     section_vars: dict[str, tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]] = {}
     for s in graph.sections:
@@ -320,7 +362,10 @@ def _state_slots(stores: Iterable[Storage], resolve
 
 def _scatter(dok: dict[tuple[int, int], sp.Expr], r0: int, c0: int, M: sp.Matrix) -> None:
     """Add ``M`` into the dictionary of keys ``dok`` at row ``r0``, column ``c0``."""
-    for (i, j), v in sp.SparseMatrix(M).todok().items():
+    entries = {(0, 0): M[0, 0]} if M.shape == (1, 1) else sp.SparseMatrix(M).todok()
+    for (i, j), v in entries.items():
+        if v == 0:
+            continue
         key = (r0 + i, c0 + j)
         val = dok.get(key, 0) + v
         if val == 0:
@@ -514,6 +559,8 @@ def _eigenvalues_with(M: sp.Matrix, values: Mapping[sp.Basic, float]):
     ``None`` when ``M`` still holds a symbol or cannot be evaluated."""
     import numpy as np
 
+    if M.shape == (1, 1) and sp.sympify(M[0, 0].xreplace(values)).free_symbols:
+        return None  # a scalar left symbolic: sympy's matrix machinery not needed to tell
     num = M.xreplace(values)
     if num.free_symbols or num.atoms(sp.core.function.AppliedUndef):
         return None
