@@ -33,8 +33,41 @@ from .model import Model, StateSlot
 __all__ = ["derive", "linear_split", "check_graph"]
 
 
-#: identity matrices by size, shared by every signal (never modified)
-_EYE: dict[int, sp.ImmutableMatrix] = {}
+class _Scalar:
+    """A 1×1 block ``[e]`` of a signal: the few matrix operations the derivation uses, on
+    the entry itself (sympy's 1×1 matrices cost a fresh ``DomainMatrix`` per operation,
+    which was half the cost of deriving a scalar chain). Never leaves the derivation."""
+
+    __slots__ = ("e",)
+    shape = (1, 1)
+    rows = cols = 1
+
+    def __init__(self, e: sp.Expr):
+        self.e = e
+
+    def __getitem__(self, ij: tuple[int, int]) -> sp.Expr:
+        if ij != (0, 0):
+            raise IndexError(ij)
+        return self.e
+
+    def __iter__(self):
+        yield self.e
+
+    @property
+    def T(self) -> "_Scalar":
+        return self
+
+    def xreplace(self, rule) -> "_Scalar":
+        return _Scalar(self.e.xreplace(rule))
+
+
+def _real(M) -> sp.Matrix:
+    """A sympy matrix of ``M`` (a :class:`_Scalar` or already a matrix)."""
+    return sp.Matrix([[M.e]]) if isinstance(M, _Scalar) else M
+
+
+#: identity blocks by size, shared by every signal (never modified)
+_EYE: dict[int, object] = {1: _Scalar(sp.S.One)}
 
 
 class _Signal:
@@ -93,18 +126,17 @@ class _Signal:
                 return _m1(sp.Add(*terms))
         e = sp.zeros(self.dim, 1)
         for k, v in self.x.items():
-            e += v * xsym[k]
+            e += _real(v) * xsym[k]
         for k, v in self.u.items():
-            e += v * usym[k]
+            e += _real(v) * usym[k]
         if self.n is not None:
-            e += self.n
+            e += _real(self.n)
         return e
 
 
-def _m1(e: sp.Expr) -> sp.Matrix:
-    """The 1×1 matrix ``[e]``, without sympy's general creation path (a third of the cost of
-    deriving a scalar chain)."""
-    return sp.MutableDenseMatrix._new(1, 1, [sp.sympify(e)], copy=False)
+def _m1(e: sp.Expr) -> _Scalar:
+    """The 1×1 block ``[e]``."""
+    return _Scalar(sp.sympify(e))
 
 
 def _dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
@@ -142,11 +174,11 @@ def _expanded_dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
 
 
 def _neg(M: sp.Matrix) -> sp.Matrix:
-    return _m1(-M[0, 0]) if M.shape == (1, 1) else -M
+    return _m1(-M[0, 0]) if M.shape == (1, 1) else -_real(M)
 
 
 def _plus(a: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
-    return _m1(a[0, 0] + b[0, 0]) if a.shape == (1, 1) == b.shape else a + b
+    return _m1(a[0, 0] + b[0, 0]) if a.shape == (1, 1) == b.shape else _real(a) + _real(b)
 
 
 def _mul(G: sp.Matrix, M: sp.Matrix) -> sp.Matrix:
@@ -157,7 +189,7 @@ def _mul(G: sp.Matrix, M: sp.Matrix) -> sp.Matrix:
         if M.shape == (1, 1):  # scalar chains: skip sympy's matrix product machinery
             return _m1(g * M[0, 0])
         return -M if g == -1 else M * g
-    return G * M
+    return G * M[0, 0] if isinstance(M, _Scalar) else G * M
 
 
 def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
@@ -280,7 +312,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     if conjugate_outputs:
         for b in sources:
             sig = received(b.name)
-            y = -sig.expression(xsym, usym)
+            y = _neg(sig.expression(xsym, usym))
             supply[b.name] = _expanded_dot(usym[b.name], y)
             for i, (crow, drow, n_i) in enumerate(_rows_of(sig.scaled(-sp.eye(b.dim)),
                                                           xindex, uindex)):
@@ -290,7 +322,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
                 out_names.append(_conjugate_name(b.inputs[i]))
     else:
         for b in sources:
-            y = -received(b.name).expression(xsym, usym)
+            y = _neg(received(b.name).expression(xsym, usym))
             supply[b.name] = _expanded_dot(usym[b.name], y)
 
     known = {s.name: s for s in (*states, *inputs)}
