@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import random
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import sympy as sp
 
@@ -29,6 +29,7 @@ from ..expr import TIME
 from ..graph import Parameter
 from ..names import suggest
 from ..symbolic import Model, PowerBalance, StateSlot, linear_split
+from ..symbolic.lazy import LazyMapping as _Lazy
 from ..symbolic.matrices import immutable_sparse
 
 __all__ = ["ReducedModel", "ReductionReport", "congruence"]
@@ -92,40 +93,6 @@ class ReductionReport:
             lines.append(f"  T1: {T1.rows}×{T1.cols}, {len(T1.todok())} nonzero entries")
         lines.extend("  note: " + n for n in self.notes)
         return "\n".join(lines)
-
-
-class _Lazy(Mapping):
-    """A mapping whose values are computed on first use (constraint forces can be costly and
-    are often not needed)."""
-
-    def __init__(self, keys: Sequence[Any], compute: Callable[[], Mapping[Any, Any]]):
-        self._keys = list(keys)
-        self._keyset = set(self._keys)
-        self._compute = compute
-        self._data: Mapping[Any, Any] | None = None
-
-    def _get(self) -> Mapping[Any, Any]:
-        if self._data is None:
-            self._data = dict(self._compute())
-        return self._data
-
-    def __getitem__(self, key):
-        if key not in self._keyset:
-            raise KeyError(key)
-        return self._get()[key]
-
-    def __iter__(self) -> Iterator[Any]:
-        return iter(self._keys)
-
-    def __len__(self) -> int:
-        return len(self._keys)
-
-    def __contains__(self, key) -> bool:
-        return key in self._keyset
-
-    def __repr__(self) -> str:
-        state = "computed" if self._data is not None else "not computed yet"
-        return f"<{len(self._keys)} entries, {state}: {', '.join(map(str, self._keys[:6]))}>"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -27,6 +27,7 @@ from ..errors import CoefficientError, ModelError
 from ..expr import TIME
 from ..graph import (Connection, Graph, NonlinearStatic, Parameter, Section, Source, Static,
                      Storage, symbol_for)
+from .lazy import LazyMapping
 from .matrices import immutable_column, immutable_sparse
 from .model import Model, StateSlot
 
@@ -342,11 +343,17 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
             f = _static_output(graph, block, received(block.name), xsym, usym, resolve)
             dissipation[block.name] = _expanded_dot(v, f)
 
-    section_vars: dict[str, tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]] = {}
-    for s in graph.sections:
-        fwd = sent(s, s.dst).expression(xsym, usym)
-        bwd = sent(s, s.src).expression(xsym, usym)
-        section_vars[s.name] = (immutable_column(list(fwd)), immutable_column(list(bwd)))
+    def section_variables() -> dict[str, tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]]:
+        # what travels each way along each section: formed when first read (half of the
+        # algebra of a long chain, and read only by exports and reports)
+        out = {}
+        for s in graph.sections:
+            fwd = sent(s, s.dst).expression(xsym, usym)
+            bwd = sent(s, s.src).expression(xsym, usym)
+            out[s.name] = (immutable_column(list(fwd)), immutable_column(list(bwd)))
+        return out
+
+    section_vars = LazyMapping([s.name for s in graph.sections], section_variables)
 
     sparse = immutable_sparse
 
