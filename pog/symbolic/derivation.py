@@ -27,27 +27,69 @@ from ..errors import CoefficientError, ModelError
 from ..expr import TIME
 from ..graph import (Connection, Graph, NonlinearStatic, Parameter, Section, Source, Static,
                      Storage, symbol_for)
+from .lazy import LazyMapping
+from .matrices import immutable_column, immutable_sparse
 from .model import Model, StateSlot
 
 __all__ = ["derive", "linear_split", "check_graph"]
+
+
+class _Scalar:
+    """A 1×1 block ``[e]`` of a signal: the few matrix operations the derivation uses, on
+    the entry itself (sympy's 1×1 matrices cost a fresh ``DomainMatrix`` per operation,
+    which was half the cost of deriving a scalar chain). Never leaves the derivation."""
+
+    __slots__ = ("e",)
+    shape = (1, 1)
+    rows = cols = 1
+
+    def __init__(self, e: sp.Expr):
+        self.e = e
+
+    def __getitem__(self, ij: tuple[int, int]) -> sp.Expr:
+        if ij != (0, 0):
+            raise IndexError(ij)
+        return self.e
+
+    def __iter__(self):
+        yield self.e
+
+    @property
+    def T(self) -> "_Scalar":
+        return self
+
+    def xreplace(self, rule) -> "_Scalar":
+        return _Scalar(self.e.xreplace(rule))
+
+
+def _real(M) -> sp.Matrix:
+    """A sympy matrix of ``M`` (a :class:`_Scalar` or already a matrix)."""
+    return sp.Matrix([[M.e]]) if isinstance(M, _Scalar) else M
+
+
+#: identity blocks by size, shared by every signal (never modified)
+_EYE: dict[int, object] = {1: _Scalar(sp.S.One)}
 
 
 class _Signal:
     """A vector signal as a sparse linear combination of store states and source inputs plus
     an explicit nonlinear part: ``Σ C_j x_j + Σ D_k u_k + n``."""
 
-    __slots__ = ("dim", "x", "u", "n")
+    __slots__ = ("dim", "x", "u", "n", "_expr")
 
     def __init__(self, dim: int):
         self.dim = dim
         self.x: dict[str, sp.Matrix] = {}
         self.u: dict[str, sp.Matrix] = {}
         self.n: sp.Matrix | None = None
+        self._expr: sp.Matrix | None = None
 
     @classmethod
     def of(cls, key: str, dim: int, which: str) -> "_Signal":
         s = cls(dim)
-        getattr(s, which)[key] = sp.eye(dim)
+        if dim not in _EYE:
+            _EYE[dim] = sp.ImmutableMatrix(sp.eye(dim))
+        getattr(s, which)[key] = _EYE[dim]
         return s
 
     def scaled(self, G: sp.Matrix) -> "_Signal":
@@ -67,6 +109,13 @@ class _Signal:
             self.n = n if self.n is None else _plus(self.n, n)
 
     def expression(self, xsym: Mapping[str, sp.Matrix], usym: Mapping[str, sp.Matrix]) -> sp.Matrix:
+        """``Σ C_j x_j + Σ D_k u_k + n`` (formed once: a signal is complete when read)."""
+        if self._expr is None:
+            self._expr = self._expression(xsym, usym)
+        return self._expr
+
+    def _expression(self, xsym: Mapping[str, sp.Matrix], usym: Mapping[str, sp.Matrix]
+                    ) -> sp.Matrix:
         if self.dim == 1 and all(v.shape == (1, 1) for v in (*self.x.values(),
                                                              *self.u.values())):
             # scalar signals (most of a drivetrain): one sum, not 1×1 matrix products
@@ -75,15 +124,20 @@ class _Signal:
             if len(terms) == len(self.x) + len(self.u):
                 if self.n is not None:
                     terms.append(self.n[0, 0])
-                return sp.Matrix([[sp.Add(*terms)]])
+                return _m1(sp.Add(*terms))
         e = sp.zeros(self.dim, 1)
         for k, v in self.x.items():
-            e += v * xsym[k]
+            e += _real(v) * xsym[k]
         for k, v in self.u.items():
-            e += v * usym[k]
+            e += _real(v) * usym[k]
         if self.n is not None:
-            e += self.n
+            e += _real(self.n)
         return e
+
+
+def _m1(e: sp.Expr) -> _Scalar:
+    """The 1×1 block ``[e]``."""
+    return _Scalar(sp.sympify(e))
 
 
 def _dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
@@ -92,12 +146,40 @@ def _dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
     return sp.Add(*[a[i, 0] * b[i, 0] for i in range(a.rows)])
 
 
+def _monomial(e: sp.Expr) -> bool:
+    """Whether ``e`` is a number, a symbol, a function of symbols (``J(t)``), an integer power
+    of one of these, or a product of such: nothing :func:`sympy.expand` would rewrite."""
+    if e.is_Number or e.is_Symbol:
+        return True
+    if e.is_Pow:
+        return e.exp.is_Integer and _monomial(e.base) and not e.base.is_Mul
+    if e.is_Mul:
+        return all(_monomial(a) and not a.is_Mul for a in e.args)
+    if isinstance(e, sp.core.function.AppliedUndef):
+        return all(a.is_Symbol for a in e.args)
+    return False
+
+
+def _expanded_dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
+    """``expand(aᵀ b)`` (a power as a sum of monomials). Where every entry of ``a`` and ``b``
+    is already a sum of monomials, the product is distributed term by term, which gives what
+    :func:`sympy.expand` gives (sympy's ``Add`` and ``Mul`` are canonical) at a fraction of
+    its cost; otherwise it is :func:`sympy.expand`."""
+    terms = []
+    for i in range(a.rows):
+        ta, tb = sp.Add.make_args(a[i, 0]), sp.Add.make_args(b[i, 0])
+        if not all(_monomial(t) for t in (*ta, *tb)):
+            return sp.expand(_dot(a, b))
+        terms.extend(x * y for x in ta for y in tb)
+    return sp.Add(*terms)
+
+
 def _neg(M: sp.Matrix) -> sp.Matrix:
-    return sp.Matrix([[-M[0, 0]]]) if M.shape == (1, 1) else -M
+    return _m1(-M[0, 0]) if M.shape == (1, 1) else -_real(M)
 
 
 def _plus(a: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
-    return sp.Matrix([[a[0, 0] + b[0, 0]]]) if a.shape == (1, 1) == b.shape else a + b
+    return _m1(a[0, 0] + b[0, 0]) if a.shape == (1, 1) == b.shape else _real(a) + _real(b)
 
 
 def _mul(G: sp.Matrix, M: sp.Matrix) -> sp.Matrix:
@@ -106,9 +188,9 @@ def _mul(G: sp.Matrix, M: sp.Matrix) -> sp.Matrix:
         if g == 1:
             return M
         if M.shape == (1, 1):  # scalar chains: skip sympy's matrix product machinery
-            return sp.Matrix([[g * M[0, 0]]])
+            return _m1(g * M[0, 0])
         return -M if g == -1 else M * g
-    return G * M
+    return G * M[0, 0] if isinstance(M, _Scalar) else G * M
 
 
 def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
@@ -165,7 +247,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
                 return r.scaled(resolve(ob.coefficient))
             v = r.expression(xsym, usym)[0, 0]
             out = _Signal(1)
-            out.n = sp.Matrix([[resolve(sp.Matrix([[cast(NonlinearStatic, ob).output(v)]]))[0, 0]]])
+            out.n = _m1(resolve(_m1(cast(NonlinearStatic, ob).output(v)))[0, 0])
             return out
         if ob.role == "connection":
             # leaving through the out-port means it came in at the in-port, and back
@@ -217,8 +299,8 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         if sig.n is not None:
             for i in range(store.dim):
                 nl[r0 + i] += sig.n[i, 0]
-        dL = Lb.diff(TIME)
-        if not dL.is_zero_matrix and store.time_varying != "state":
+        dL = Lb.diff(TIME) if TIME in Lb.free_symbols else None
+        if dL is not None and not dL.is_zero_matrix and store.time_varying != "state":
             factor = -1 if store.time_varying == "momentum" else -sp.Rational(1, 2)
             _scatter(Adok, r0, r0, factor * dL)
 
@@ -231,8 +313,8 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     if conjugate_outputs:
         for b in sources:
             sig = received(b.name)
-            y = -sig.expression(xsym, usym)
-            supply[b.name] = sp.expand(_dot(usym[b.name], y))
+            y = _neg(sig.expression(xsym, usym))
+            supply[b.name] = _expanded_dot(usym[b.name], y)
             for i, (crow, drow, n_i) in enumerate(_rows_of(sig.scaled(-sp.eye(b.dim)),
                                                           xindex, uindex)):
                 Crows.append(crow)
@@ -241,8 +323,8 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
                 out_names.append(_conjugate_name(b.inputs[i]))
     else:
         for b in sources:
-            y = -received(b.name).expression(xsym, usym)
-            supply[b.name] = sp.expand(_dot(usym[b.name], y))
+            y = _neg(received(b.name).expression(xsym, usym))
+            supply[b.name] = _expanded_dot(usym[b.name], y)
 
     known = {s.name: s for s in (*states, *inputs)}
     for oname, expr in graph.outputs.items():
@@ -259,16 +341,21 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         if block.role == "static":
             v = received(block.name).expression(xsym, usym)
             f = _static_output(graph, block, received(block.name), xsym, usym, resolve)
-            dissipation[block.name] = sp.expand(_dot(v, f))
+            dissipation[block.name] = _expanded_dot(v, f)
 
-    section_vars: dict[str, tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]] = {}
-    for s in graph.sections:
-        fwd = sent(s, s.dst).expression(xsym, usym)
-        bwd = sent(s, s.src).expression(xsym, usym)
-        section_vars[s.name] = (sp.ImmutableMatrix(fwd), sp.ImmutableMatrix(bwd))
+    def section_variables() -> dict[str, tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]]:
+        # what travels each way along each section: formed when first read (half of the
+        # algebra of a long chain, and read only by exports and reports)
+        out = {}
+        for s in graph.sections:
+            fwd = sent(s, s.dst).expression(xsym, usym)
+            bwd = sent(s, s.src).expression(xsym, usym)
+            out[s.name] = (immutable_column(list(fwd)), immutable_column(list(bwd)))
+        return out
 
-    def sparse(rows, cols, dok):
-        return sp.ImmutableSparseMatrix(rows, cols, dok)
+    section_vars = LazyMapping([s.name for s in graph.sections], section_variables)
+
+    sparse = immutable_sparse
 
     p = len(out_names)
     Cdok = {(i, j): v for i, row in enumerate(Crows) for j, v in row.items() if v != 0}
@@ -314,7 +401,10 @@ def _state_slots(stores: Iterable[Storage], resolve
 
 def _scatter(dok: dict[tuple[int, int], sp.Expr], r0: int, c0: int, M: sp.Matrix) -> None:
     """Add ``M`` into the dictionary of keys ``dok`` at row ``r0``, column ``c0``."""
-    for (i, j), v in sp.SparseMatrix(M).todok().items():
+    entries = {(0, 0): M[0, 0]} if M.shape == (1, 1) else sp.SparseMatrix(M).todok()
+    for (i, j), v in entries.items():
+        if v == 0:
+            continue
         key = (r0 + i, c0 + j)
         val = dok.get(key, 0) + v
         if val == 0:
@@ -405,7 +495,7 @@ def _check_coefficients(graph: Graph, stores: Iterable[Storage]) -> None:
     for b in stores:
         L = b.coefficient
         where = f"node {b.name!r}"
-        if not L.is_symmetric():
+        if L.shape != (1, 1) and not L.is_symmetric():
             raise CoefficientError(f"{where}: energy coefficient is not symmetric: {L.tolist()}",
                                    where=b.name, hint="L must be symmetric positive definite")
         if L.free_symbols & state_syms:
@@ -415,7 +505,9 @@ def _check_coefficients(graph: Graph, stores: Iterable[Storage]) -> None:
                                         "through a state-modulated connection block")
         for i in range(L.rows):
             # physical parameters are positive: judge the sign of the diagonal under that
-            # assumption, so that "-J_1" is caught while "J_1" is accepted
+            # assumption, so that "-J_1" is caught while "J_1" is accepted (a lone symbol is)
+            if L[i, i].is_Symbol:
+                continue
             d = L[i, i].xreplace({s: sp.Dummy(s.name, positive=True) for s in L[i, i].free_symbols})
             if d.is_zero:
                 raise CoefficientError(f"{where}: energy coefficient is zero", where=b.name,
@@ -446,10 +538,12 @@ def _check_dissipation(graph: Graph, statics: Iterable[Static]) -> None:
     for b in statics:
         beta = b.coefficient
         where = f"node {b.name!r}"
-        if not beta.is_symmetric():
+        if beta.shape != (1, 1) and not beta.is_symmetric():
             raise CoefficientError(f"{where}: dissipation coefficient is not symmetric",
                                    where=b.name, hint=hint)
         for i in range(beta.rows):
+            if beta[i, i].is_Symbol:
+                continue
             d = beta[i, i].xreplace({s: sp.Dummy(s.name, positive=True)
                                      for s in beta[i, i].free_symbols})
             if d.is_negative:
@@ -516,6 +610,8 @@ def _eigenvalues_with(M: sp.Matrix, values: Mapping[sp.Basic, float]):
     ``None`` when ``M`` still holds a symbol or cannot be evaluated."""
     import numpy as np
 
+    if M.shape == (1, 1) and sp.sympify(M[0, 0].xreplace(values)).free_symbols:
+        return None  # a scalar left symbolic: sympy's matrix machinery not needed to tell
     num = M.xreplace(values)
     if num.free_symbols or num.atoms(sp.core.function.AppliedUndef):
         return None
