@@ -107,10 +107,11 @@ def test_a_clamped_pi_shows_its_clamp_and_anti_windup(tex):
     assert lines[-1][1] == (r"\min\left\{\max\left\{v_{ice},\, 0\right\},\, "
                             r"T_{\mathrm{max}}\right\}")
     assert r"\dot{I}_{ice}" == lines[2][0] and r"\frac{ice - v_{ice}}" in lines[2][1]
-    # (8) carries its full-load clamp, (9) and (11) their machine's envelope
+    # (8) carries its full-load clamp, (9) EM2's envelope, (11) the range of EM1 and the
+    # service brake together (the brake takes what EM1's envelope and budget refuse)
     assert r"T_{ice_{max}}(\omega_{ice})" in tex
-    for em in ("EM2", "EM1"):
-        assert rf"-T_{{{em}_{{lim}}}}(\omega_{{{em}}})" in tex
+    assert r"-T_{EM2_{lim}}(\omega_{EM2})" in tex
+    assert r"T_{drv_{min}}(\omega_{EM1})" in tex and r"T_{drv_{max}}(\omega_{EM1})" in tex
     assert tex.count(r"\begin{align*}") == 3
 
 

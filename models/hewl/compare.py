@@ -707,7 +707,8 @@ def _fig_fuel(runs, result):
             ax.plot(c["t"], cumulative_trapezoid(c["fuel_rate"], c["t"], initial=0), label=lab)
         h = result["cycles"][name]["hybrid"]
         ax.plot(hyb.columns["t"][-1], h["fuel_g"], "o", color="C0",
-                label=f"hybrid, charge-sustaining ({h['charge_correction_g']:+.1f} g)")
+                label=f"hybrid, charge-sustaining (burnt − {h['charge_correction_g']:+.1f} g "
+                      "of energy stored)")
         e = result["cycles"][name]
         title = f"{name}: savings {e['savings_pct']:.1f} %"
         if "savings_fair" in e:

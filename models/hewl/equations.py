@@ -53,7 +53,8 @@ CONTROL_NAMES = {
     "T_em1_des.K_P": "K_{P_{1}}", "T_em1_des.K_I": "K_{I_{1}}",
     # the machines' envelopes (hewl.limits) and EM1's speed within its maximum
     "T_em2_max": "T_{EM2_{lim}}(\\omega_{EM2})", "T_em2_min": "-T_{EM2_{lim}}(\\omega_{EM2})",
-    "T_em1_max": "T_{EM1_{lim}}(\\omega_{EM1})", "T_em1_min": "-T_{EM1_{lim}}(\\omega_{EM1})",
+    # PI (11) saturates on what EM1 and the service brake give together (hewl.control)
+    "T_drv_max": "T_{drv_{max}}(\\omega_{EM1})", "T_drv_min": "T_{drv_{min}}(\\omega_{EM1})",
     "w_em1_cmd": "\\omega_{EM1_{des}}",
 }
 _TAGS = {("storage", False): {"model": "1"}, ("planetary", False): {"model": "2"},
