@@ -72,6 +72,13 @@ def runs(cut):
     return out
 
 
+#: The closed loops of ECMS, A-ECMS and the DP replay are three more compiled models of the
+#: wheel loader (minutes each on an empty cache): their runs are the slow tier; the default
+#: run checks the decision table, the errors, and rule (7)'s loop everywhere else.
+CLOSED_LOOPS = pytest.mark.slow
+
+
+@CLOSED_LOOPS
 @pytest.mark.parametrize("name", ["rule7", "ecms", "aecms"])
 def test_strategies_keep_the_limits_and_stay_above_the_bound(runs, name):
     run = runs[name]
@@ -85,6 +92,7 @@ def test_strategies_keep_the_limits_and_stay_above_the_bound(runs, name):
     assert run.summary["fuel_g"] - lam * dE >= (1 - DP_PRECISION) * dp.fuel_g
 
 
+@CLOSED_LOOPS
 def test_ecms_runs_compiled_on_the_elastic_plant(runs):
     """The (A-)ECMS decision is part of the compiled loop: its factor is a channel of the
     result, the A-ECMS's moves with the stored energy and the ECMS's does not inside the
@@ -96,6 +104,7 @@ def test_ecms_runs_compiled_on_the_elastic_plant(runs):
     assert a["max"] - a["min"] > 1.0
 
 
+@CLOSED_LOOPS
 def test_replay_respects_every_limit(runs):
     r = runs["replay"]
     run = r["run"]
@@ -132,3 +141,25 @@ def test_dp_bound_below_every_strategy_on_shipped_cycles(cycle):
         _limits_kept(run, v, run.strategy.engine)
         dE = 0.5 * v["st.C_s"] * (run.columns["V_s"][-1] ** 2 - v["V_s0"] ** 2)
         assert run.summary["fuel_g"] - lam * dE >= (1 - DP_PRECISION) * dp.fuel_g, name
+
+
+@CLOSED_LOOPS
+def test_optimize_draws_the_closed_loop_strategies_beside_the_bound(cut, tmp_path):
+    """``hewl optimize --forward ecms --forward aecms --rule7``: each closed-loop run is
+    booked against the DP bound of the same cycle (charge-sustaining at the co-state, above
+    the bound) and drawn on the BSFC map, the energy and the fuel figures."""
+    from hewl.optimize import optimize, summary_text, write_optimize
+
+    r = optimize(cut, rule7=True, forward=("ecms", "aecms", "rule7"))
+    text = summary_text(r["summary"])
+    for key, label in (("rule7", "rule (7)"), ("ecms_forward", "ECMS, closed loop"),
+                       ("aecms_forward", "A-ECMS, closed loop")):
+        booked = r["summary"][key]
+        assert booked["fuel_costate_corrected_g"] >= r["dp"].fuel_g * (1 - DP_PRECISION), key
+        assert label in text
+    assert r["summary"]["ecms_forward"]["s_g_per_J"] == pytest.approx(
+        r["dp"].info["costate_g_per_J"]["median"])
+    files = {f.name for f in write_optimize(r, tmp_path)}
+    assert {"bsfc.png", "energy.png", "fuel.png"} <= files
+    with pytest.raises(pog.ParameterError, match="unknown closed-loop strategy 'ecm'"):
+        optimize(cut, forward=("ecm",))

@@ -226,7 +226,10 @@ def _parser() -> argparse.ArgumentParser:
     o.add_argument("--s", type=float, default=None, metavar="G_PER_J",
                    help="ECMS equivalence factor (g/J); default: tuned from the DP co-state")
     o.add_argument("--rule7", action="store_true",
-                   help="also simulate rule (7) on the cycle and compare")
+                   help="also simulate rule (7) on the cycle and compare (--forward rule7)")
+    o.add_argument("--forward", action="append", default=[], choices=("rule7", "ecms", "aecms"),
+                   help="also simulate this closed-loop energy management on the cycle "
+                        "(repeatable; ECMS and A-ECMS at the DP's co-state or --s)")
     o.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     o.add_argument("--out", default="hewl-optimize", help="output folder")
     o.add_argument("--force", action="store_true")
@@ -503,7 +506,8 @@ def _optimize(args) -> int:
     with locked(out):
         result = optimize(args.cycle, method=args.method, overrides=overrides, n_E=args.grid,
                           n_w=n_w, n_T=n_T, dt=args.dt, engine_off=args.engine_off,
-                          s=args.s, rule7=args.rule7)
+                          s=args.s, rule7=args.rule7,
+                          forward=tuple(args.forward))
         files = write_optimize(result, out, figures=not args.no_figures)
     print(summary_text(result["summary"]))
     print(f"wrote {', '.join(f.name for f in files)} to {out}")

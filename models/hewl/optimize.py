@@ -4,8 +4,10 @@ against rule (7), with its trajectory, summary and figures.
 :func:`optimize` runs :func:`hewl.optimal.dynamic_programming` on the quasi-static model
 (:mod:`hewl.quasistatic`) and, for ``method="ecms"``, the ECMS whose constant equivalence
 factor starts from the DP's co-state and is tuned to end the cycle where it started
-(:func:`hewl.optimal.tune_ecms`). With ``rule7=True`` the cycle is also simulated with
-rule (7) (``hewl simulate``, the elastic model). The fuel of ECMS and rule (7) is made
+(:func:`hewl.optimal.tune_ecms`). ``forward`` simulates the cycle with closed-loop
+energy managements too (``hewl simulate --strategy``, the elastic model: rule (7), and the
+real-time ECMS and A-ECMS at the DP's co-state, :mod:`hewl.ecms`; ``rule7=True`` is
+``forward=("rule7",)``). The fuel of ECMS and of every forward run is made
 charge-sustaining as ``hewl compare`` does (:func:`hewl.compare.charge_correction`: the
 stored energy at the engine's efficiency at ``Q_opt``) and, too, at the DP's co-state (the
 fuel a stored joule is worth to the optimum), so that the DP bound, ECMS and rule (7) are
@@ -37,6 +39,10 @@ __all__ = ["optimize", "write_optimize", "trajectory_csv", "summary_text", "METH
            "TRAJECTORY_COLUMNS"]
 
 METHODS = ("dp", "ecms")
+#: the closed-loop strategies ``optimize`` may simulate beside the optimum: key of the
+#: result and the summary, label in the table and the figures
+FORWARD = {"rule7": ("rule7", "rule (7)"), "ecms": ("ecms_forward", "ECMS, closed loop"),
+           "aecms": ("aecms_forward", "A-ECMS, closed loop")}
 #: trajectory.csv: column → (unit, source column)
 TRAJECTORY_COLUMNS = {
     "t": "s", "E": "J", "V_s": "V", "w_c": "rad/s", "T_c": "N m", "engine_off": "",
@@ -48,14 +54,23 @@ TRAJECTORY_COLUMNS = {
 def optimize(cycle: str | Cycle = "paper", *, method: str = "dp",
              overrides: Mapping[str, float] | None = None, n_E: int = 201, n_w: int = 50,
              n_T: int = 20, dt: float = 0.1, engine_off: bool = False, s: float | None = None,
-             rule7: bool = False) -> dict[str, Any]:
+             rule7: bool = False, forward: tuple[str, ...] = ()) -> dict[str, Any]:
     """The optimum on ``cycle``: ``{"dp": DPResult, "ecms": DPResult or None, "rule7": {…}
-    or None, "summary": {…}, "qs": QuasiStaticModel}``. ``s`` (g/J) fixes the ECMS's
-    equivalence factor instead of tuning it from the DP."""
+    or None, "ecms_forward": …, "aecms_forward": …, "summary": {…}, "qs":
+    QuasiStaticModel}``. ``s`` (g/J) fixes the ECMS's equivalence factor instead of tuning
+    it from the DP (the quasi-static and the closed-loop ECMS alike); ``forward``: the
+    closed-loop strategies to simulate too (``rule7``, ``ecms``, ``aecms``)."""
     if method not in METHODS:
         raise pog.ParameterError(f"unknown method {method!r}", where="--method",
                                  hint="use " + " or ".join(METHODS))
     check_grids(n_E, n_w, n_T)
+    forward = tuple(dict.fromkeys((("rule7",) if rule7 else ()) + tuple(forward)))
+    for name in forward:
+        if name not in FORWARD:
+            from pog.names import suggest
+            raise pog.ParameterError(f"unknown closed-loop strategy {name!r}"
+                                     f"{suggest(name, FORWARD)}", where="--forward",
+                                     hint="use " + ", ".join(FORWARD))
     cyc = cycle if isinstance(cycle, Cycle) else load_cycle(cycle)
     values = defaults()
     values.update(overrides or {})
@@ -65,7 +80,8 @@ def optimize(cycle: str | Cycle = "paper", *, method: str = "dp",
     qs = QuasiStaticModel(cyc, values, dt=dt)
     opts = dict(n_w=n_w, n_T=n_T, engine_off=engine_off)
     dp = dynamic_programming(qs, n_E=n_E, **opts)
-    out: dict[str, Any] = {"dp": dp, "ecms": None, "rule7": None, "qs": qs}
+    out: dict[str, Any] = {"dp": dp, "ecms": None, "qs": qs,
+                           **{FORWARD[k][0]: None for k in FORWARD}}
     summary: dict[str, Any] = {"cycle": cyc.name, "duration_s": cyc.duration,
                                "method": method, "dp": _clean(dp.info)}
     if method == "ecms":
@@ -78,12 +94,15 @@ def optimize(cycle: str | Cycle = "paper", *, method: str = "dp",
         e.info.update(_gaps(dp, e.fuel_g, e.E[-1] - e.E[0], values))
         out["ecms"] = e
         summary["ecms"] = _clean(e.info)
-    if rule7:
-        out["rule7"] = r7 = _rule7(cyc, overrides or {})
+    lam = dp.info["costate_g_per_J"]["median"]
+    for name in forward:
+        key = FORWARD[name][0]
+        out[key] = r = _forward(cyc, overrides or {}, name,
+                                None if name == "rule7" else (s if s is not None else lam))
         C = values["st.C_s"]
-        r7.update(_gaps(dp, r7["fuel_burnt_g"], 0.5 * C * (r7["V_s_end_V"] ** 2
-                                                           - values["V_s0"] ** 2), values))
-        summary["rule7"] = {k: v for k, v in r7.items() if k != "columns"}
+        r.update(_gaps(dp, r["fuel_burnt_g"], 0.5 * C * (r["V_s_end_V"] ** 2
+                                                         - values["V_s0"] ** 2), values))
+        summary[key] = {k: v for k, v in r.items() if k != "columns"}
     summary["limits"] = qs.limits_report()
     out["summary"] = summary
     return out
@@ -107,16 +126,21 @@ def _gaps(dp: DPResult, burnt: float, dE: float, values: Mapping[str, float]) ->
             "fuel_costate_corrected_g": at_costate, "gap_to_dp_costate_pct": pct(at_costate)}
 
 
-def _rule7(cyc: Cycle, overrides: Mapping[str, float]) -> dict[str, Any]:
-    """Rule (7) on the same cycle (``hewl simulate``, elastic model): fuel burnt, end
-    voltage and the run's columns for the figures."""
+def _forward(cyc: Cycle, overrides: Mapping[str, float], strategy: str,
+             s: float | None) -> dict[str, Any]:
+    """A closed-loop energy management on the same cycle (``hewl simulate --strategy``,
+    elastic model; ``s`` the ECMS's equivalence factor, g/J): fuel burnt, end voltage and
+    the run's columns for the figures."""
     from .simulation import simulate_hewl
 
     ov = {k: v for k, v in overrides.items() if k != "pump_offset"}
-    run = simulate_hewl(cyc, overrides=ov)
+    run = simulate_hewl(cyc, overrides=ov, strategy=strategy, s=s)
     c = run.columns
-    return {"fuel_burnt_g": run.summary["fuel_g"], "V_s_end_V": float(c["V_s"][-1]),
-            "model": "elastic",
+    out = {"fuel_burnt_g": run.summary["fuel_g"], "V_s_end_V": float(c["V_s"][-1]),
+           "model": "elastic", "strategy": strategy}
+    if s is not None:
+        out["s_g_per_J"] = s
+    return {**out,
             "columns": {k: c[k] for k in ("t", "w_ice", "T_ice", "V_s", "fuel_rate")}}
 
 
@@ -153,7 +177,8 @@ def summary_text(summary: Mapping[str, Any]) -> str:
              f"engine points, {d['wall_s']:.1f} s)",
              f"  DP co-state          {d['costate_g_per_J']['median'] * 3.6e6:10.1f} g/kWh "
              "(median of -dJ/dE)"]
-    for key, label, burnt in (("ecms", "ECMS", "fuel_g"), ("rule7", "rule (7)", "fuel_burnt_g")):
+    for key, label, burnt in (("ecms", "ECMS", "fuel_g"),
+                              *((k, lab, "fuel_burnt_g") for k, lab in FORWARD.values())):
         r = summary.get(key)
         if r:
             factor = (f", s = {r['s_g_per_J'] * 3.6e6:.1f} g/kWh" if "s_g_per_J" in r else "")
@@ -195,10 +220,13 @@ def _series(result):
             yield (label, np.r_[r.t, r.t[-1] + result["qs"].demand.dt],
                    np.sqrt(2 * r.E / C), r.columns["w_c"], r.columns["T_c"],
                    r.columns["fuel_rate"], r.t)
-    r7 = result["rule7"]
-    if r7 is not None:
-        c = r7["columns"]
-        yield ("rule (7)", c["t"], c["V_s"], c["w_ice"], c["T_ice"], c["fuel_rate"], c["t"])
+    for key, label in FORWARD.values():
+        if result.get(key) is not None:
+            c = result[key]["columns"]
+            yield (label, c["t"], c["V_s"], c["w_ice"], c["T_ice"], c["fuel_rate"], c["t"])
+
+
+FORWARD_LABELS = {lab for _, lab in FORWARD.values()}
 
 
 def _fig_energy(result):
@@ -228,7 +256,8 @@ def _fig_bsfc(result):
     fig = Figure(figsize=(9, 6.5), layout="constrained")
     ax = fig.subplots()
     draw_bsfc_map(ax, result["qs"].engine)
-    marks = {"DP (bound)": ("o", 4), "ECMS": ("x", 4), "rule (7)": (".", 3)}
+    marks = {"DP (bound)": ("o", 4), "ECMS": ("x", 4), "rule (7)": (".", 3),
+             "ECMS, closed loop": ("+", 3), "A-ECMS, closed loop": ("1", 3)}
     for label, _, _, w, T, *_ in _series(result):
         on = w > 0
         m, ms = marks[label]
@@ -246,7 +275,7 @@ def _fig_fuel(result):
     ax = fig.subplots()
     dt = result["qs"].demand.dt
     for label, *_, rate, tr in _series(result):
-        if label == "rule (7)":
+        if label in FORWARD_LABELS:
             ax.plot(tr, cumulative_trapezoid(rate, tr, initial=0.0), label=label + ", burnt")
         else:
             ax.plot(np.r_[tr, tr[-1] + dt], np.r_[0.0, np.cumsum(rate) * dt], label=label)
