@@ -24,42 +24,17 @@ from typing import Any, Mapping
 
 import sympy as sp
 
-from ..errors import ExpressionError, SignalError
-from ..expr import TIME, parse_expression
+from ..errors import SignalError
 from ..names import suggest
 from .spec import SystemSpec, as_spec
+from .timefunc import is_time_expression, time_expression
 
 __all__ = ["is_input_expression", "with_input_functions", "compile_input_expressions"]
 
 
-def is_input_expression(value: Any) -> bool:
-    """Whether an ``inputs=`` value is an expression of ``t`` to compile (a text, or a
-    sympy expression that is not a number), rather than a number or a Python function."""
-    return isinstance(value, str) or (isinstance(value, sp.Basic) and not value.is_Number)
-
-
-def _input_expression(spec: SystemSpec, name: str, value: Any) -> sp.Expr:
-    where = f"input {name!r}"
-    symbols = dict(spec.parameter_symbols)
-    symbols.update({k.replace(".", "__"): s for k, s in spec.parameter_symbols.items()})
-    if isinstance(value, sp.Basic):
-        expr = value
-    else:
-        try:
-            expr = parse_expression(value, symbols=symbols, allow_unknown=False, where=where)
-        except ExpressionError as exc:
-            raise SignalError(f"{exc}", where=name,
-                              hint="an expression of t and the model's constant parameters: "
-                                   + ", ".join(sorted(spec.parameter_symbols)[:10])) from None
-    allowed = {TIME, *spec.parameter_symbols.values()}
-    stray = sorted(map(str, (expr.free_symbols - allowed) |
-                   expr.atoms(sp.core.function.AppliedUndef)))
-    if stray:
-        raise SignalError(f"{where}: {expr} uses {', '.join(stray)}, which is neither t nor "
-                          "a constant parameter of the model", where=name,
-                          hint="write it in t and the model's constant parameters, or give a "
-                               "Python function of t")
-    return sp.sympify(expr)
+#: whether an ``inputs=`` value is an expression of ``t`` to compile (a text, or a sympy
+#: expression that is not a number), rather than a number or a Python function
+is_input_expression = is_time_expression
 
 
 def with_input_functions(model: Any, functions: Mapping[str, Any]) -> SystemSpec:
@@ -80,7 +55,7 @@ def with_input_functions(model: Any, functions: Mapping[str, Any]) -> SystemSpec
             raise SignalError(f"{name!r} is not an input of model {spec.name!r}", where=name,
                               hint=suggest(name, index, what="inputs",
                                            empty="the model has no input"))
-        expr = _input_expression(spec, name, value)
+        expr = time_expression(spec, name, value, f"input {name!r}")
         sub[spec.inputs[index[name]]] = expr
         added.append((name, expr))
 

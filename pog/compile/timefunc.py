@@ -33,13 +33,16 @@ __all__ = ["is_time_expression", "with_time_functions", "compile_time_functions"
 
 
 def is_time_expression(value: Any) -> bool:
-    """Whether a ``params=`` value of a time-varying parameter is an expression of ``t``
-    to compile (a text, or a sympy expression), rather than a number or a Python function."""
+    """Whether a ``params=`` value of a time-varying parameter (or an ``inputs=`` value) is
+    an expression of ``t`` to compile (a text, or a sympy expression that is not a number),
+    rather than a number or a Python function."""
     return isinstance(value, str) or (isinstance(value, sp.Basic) and not value.is_Number)
 
 
-def _expression(spec: SystemSpec, name: str, value: Any) -> sp.Expr:
-    where = f"time-varying parameter {name!r}"
+def time_expression(spec: SystemSpec, name: str, value: Any, where: str) -> sp.Expr:
+    """``value`` (a text, parsed safely, or a sympy expression) as an expression of ``t``
+    and the constant parameters of ``spec``; ``where`` names it in a
+    :class:`~pog.errors.SignalError` (a parse error, or another name than those)."""
     symbols = {k: s for k, s in spec.parameter_symbols.items()}
     symbols.update({k.replace(".", "__"): s for k, s in spec.parameter_symbols.items()})
     if isinstance(value, sp.Basic):
@@ -89,7 +92,7 @@ def with_time_functions(model: Any, functions: Mapping[str, Any]) -> SystemSpec:
                               f"{spec.name!r}", where=name,
                               hint=suggest(name, spec.time_varying, what="time-varying parameters",
                                            empty="the model has no time-varying parameter"))
-        expr = _expression(spec, name, value)
+        expr = time_expression(spec, name, value, f"time-varying parameter {name!r}")
         iv, idv = spec.time_varying[name]
         sub[spec.runtime_symbols[iv]] = expr
         der_sym = spec.runtime_symbols[idv]

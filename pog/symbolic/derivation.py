@@ -165,7 +165,7 @@ def _expanded_dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
     is already a sum of monomials, the product is distributed term by term, which gives what
     :func:`sympy.expand` gives (sympy's ``Add`` and ``Mul`` are canonical) at a fraction of
     its cost; otherwise it is :func:`sympy.expand`."""
-    terms = []
+    terms: list[sp.Expr] = []
     for i in range(a.rows):
         ta, tb = sp.Add.make_args(a[i, 0]), sp.Add.make_args(b[i, 0])
         if not all(_monomial(t) for t in (*ta, *tb)):
