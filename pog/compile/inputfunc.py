@@ -27,7 +27,7 @@ import sympy as sp
 from ..errors import SignalError
 from ..names import suggest
 from .spec import SystemSpec, as_spec
-from .timefunc import is_time_expression, time_expression
+from .timefunc import compile_with, is_time_expression, time_expression
 
 __all__ = ["is_input_expression", "with_input_functions", "compile_input_expressions"]
 
@@ -85,22 +85,13 @@ def compile_input_functions(model: Any, functions: Mapping[str, Any], *,
     :class:`~pog.compile.CompiledModel` compiled in this process, which keeps its system)
     with the inputs of ``functions`` given as expressions of ``t``
     (:func:`with_input_functions`)."""
-    from .pipeline import compile_model
-
-    if hasattr(model, "residual") and hasattr(model, "runtime_names"):  # a CompiledModel
-        spec = getattr(model, "spec", None)
-        if spec is None:
-            raise SignalError("this compiled model does not carry its system (it was "
-                              "unpickled or found in the cache by its source), so an input "
-                              "expression cannot be compiled into it",
-                              where=", ".join(functions),
-                              hint="pass the pog.Model or closed loop to pog.simulate, or "
-                                   "give the input as a number or a function of t")
-        backend = model.backend if backend == "auto" else backend
-        cache_dir = model.root if cache_dir is None else cache_dir
-        model = spec
-    return compile_model(with_input_functions(model, functions), backend=backend,
-                         cache_dir=cache_dir)
+    return compile_with(model, with_input_functions, functions, backend=backend,
+                        cache_dir=cache_dir,
+                        what="this compiled model does not carry its system (it was "
+                             "unpickled or found in the cache by its source), so an input "
+                             "expression cannot be compiled into it",
+                        hint="pass the pog.Model or closed loop to pog.simulate, or "
+                             "give the input as a number or a function of t")
 
 
 def compile_input_expressions(compiled: Any, inputs: Any) -> tuple[Any, Any]:

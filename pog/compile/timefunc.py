@@ -131,23 +131,33 @@ def compile_time_functions(model: Any, functions: Mapping[str, Any], *, backend:
     :class:`~pog.compile.CompiledModel` compiled in this process (it keeps its system);
     it is then compiled again with its own backend and cache. Returns the new
     :class:`~pog.compile.CompiledModel`."""
+    return compile_with(model, with_time_functions, functions, backend=backend,
+                        cache_dir=cache_dir,
+                        what="this compiled model does not carry its system (it was "
+                             "unpickled or loaded), so a time expression cannot be "
+                             "compiled into it",
+                        hint="compile it in beforehand, pog.compile."
+                             "compile_time_functions(model, {name: expression}), and "
+                             "run that; or pass the pog.Model to pog.simulate; or give "
+                             "the parameter as a function of t")
+
+
+def compile_with(model: Any, system: Any, functions: Mapping[str, Any], *, backend: str,
+                 cache_dir: str | os.PathLike | None, what: str, hint: str) -> Any:
+    """Compile ``system(model, functions)`` (a :class:`SystemSpec` with expressions of
+    ``t`` put in). A :class:`~pog.compile.CompiledModel` compiled in this process stands
+    for its own system, compiled again with its backend and cache; one that does not carry
+    it (unpickled, or found in the cache by its source) is refused with ``what``/``hint``."""
     from .pipeline import compile_model
 
     if hasattr(model, "residual") and hasattr(model, "runtime_names"):  # a CompiledModel
         spec = getattr(model, "spec", None)
         if spec is None:
-            raise SignalError("this compiled model does not carry its system (it was "
-                              "unpickled or loaded), so a time expression cannot be "
-                              "compiled into it", where=", ".join(functions),
-                              hint="compile it in beforehand, pog.compile."
-                                   "compile_time_functions(model, {name: expression}), and "
-                                   "run that; or pass the pog.Model to pog.simulate; or give "
-                                   "the parameter as a function of t")
+            raise SignalError(what, where=", ".join(functions), hint=hint)
         backend = model.backend if backend == "auto" else backend
         cache_dir = model.root if cache_dir is None else cache_dir
         model = spec
-    return compile_model(with_time_functions(model, functions), backend=backend,
-                         cache_dir=cache_dir)
+    return compile_model(system(model, functions), backend=backend, cache_dir=cache_dir)
 
 
 def compile_time_expressions(compiled: Any, params: Mapping[str, Any] | None
