@@ -319,8 +319,12 @@ def test_a_machine_without_compiler_uses_numpy_quietly(cache, monkeypatch):
 
 
 # -- hewl on a cache it cannot use ------------------------------------------------------------
+@pytest.mark.slow
 def test_hewl_simulate_runs_on_an_unusable_cache(tmp_path):
-    """A read-only cache (as root, who writes anywhere: one that cannot be created)."""
+    """A read-only cache (as root, who writes anywhere: one that cannot be created), end to
+    end: the whole wheel loader compiled in the private cache (minutes: the slow tier; the
+    fallback itself is checked on a small model above, the one-line warning of the command
+    in test_hewl_cli)."""
     if hasattr(os, "geteuid") and os.geteuid() == 0:
         (tmp_path / "file").write_text("")
         cache = tmp_path / "file" / "cache"

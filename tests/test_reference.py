@@ -28,9 +28,9 @@ def _read(name: str) -> dict[str, np.ndarray]:
     return {h: data[:, i] for i, h in enumerate(head)}
 
 
-def _hewl_run(cache_dir=None):
+def _hewl_run():
     from hewl.simulation import simulate_hewl
-    return simulate_hewl("paper", kind="elastic", cache_dir=cache_dir).columns
+    return simulate_hewl("paper", kind="elastic").columns
 
 
 def _dc_motor_run():
@@ -55,8 +55,10 @@ def _check(ref: dict[str, np.ndarray], run: dict[str, np.ndarray], tubes: dict[s
             f"reference {ref[ch][worst]:.6g} (± {width:g})")
 
 
-def test_hewl_default_cycle_stays_in_its_tubes(tmp_path):
-    _check(_read("hewl_paper_elastic.csv"), _hewl_run(str(tmp_path)), HEWL_TUBES)
+def test_hewl_default_cycle_stays_in_its_tubes(hewl_run):
+    """``hewl simulate``'s run (the session's: the compiled model is found by its source,
+    so a change of the physics compiles anew and is checked here)."""
+    _check(_read("hewl_paper_elastic.csv"), hewl_run("paper", "elastic").columns, HEWL_TUBES)
 
 
 def test_dc_motor_example_step_response_stays_in_its_tubes():

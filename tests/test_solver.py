@@ -211,7 +211,8 @@ def test_nonlinear_stiff_model_matches_radau(cache):
     grid = np.linspace(0, 3, 61)
     kw = dict(inputs={"T_in": lambda t: 3.0 * math.sin(2 * t)}, params={"R_q": Ratio()},
               t_eval=grid)
-    ref = simulate(cm, (0, 3), {"w1": 1.0}, method="Radau", rtol=1e-11, atol=1e-13, **kw)
+    # the reference at 1e-10: its error (~1e-10) is far inside the check's 1e-6
+    ref = simulate(cm, (0, 3), {"w1": 1.0}, method="Radau", rtol=1e-10, atol=1e-12, **kw)
     r = simulate(cm, (0, 3), {"w1": 1.0}, method="rodas", rtol=1e-8, atol=1e-10, **kw)
     scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
     assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
@@ -240,7 +241,8 @@ def test_time_varying_full_energy_matrix(cache):
     grid = np.linspace(0, 5, 51)
     kw = dict(inputs={"T_in": math.cos}, params={"Jc": lambda t: 0.1 + 0.05 * math.sin(3 * t)},
               t_eval=grid)
-    ref = simulate(cm, (0, 5), {"w1": 1.0}, method="Radau", rtol=1e-11, atol=1e-13, **kw)
+    # the reference at 1e-10: its error (~1e-10) is far inside the check's 2e-7
+    ref = simulate(cm, (0, 5), {"w1": 1.0}, method="Radau", rtol=1e-10, atol=1e-12, **kw)
     r = simulate(cm, (0, 5), {"w1": 1.0}, method="rodas", rtol=1e-8, atol=1e-11, **kw)
     np.testing.assert_allclose(r.x, ref.x, rtol=0, atol=2e-7)
     assert r.energy_balance.relative_error < 1e-6
@@ -255,7 +257,9 @@ def test_chain_uses_a_narrow_band_and_matches_radau(cache):
     assert sorted(band["iperm"]) == list(range(cm.n))
     grid = np.linspace(0, 0.05, 11)
     kw = dict(inputs={"T_in": 1.0}, t_eval=grid)
-    ref = simulate(cm, (0, 0.05), method="Radau", rtol=1e-10, atol=1e-12, **kw)
+    # Radau at 1e-9 is within 3e-10 of its run at 1e-10 (half the time): far inside the
+    # 1e-6 the check allows
+    ref = simulate(cm, (0, 0.05), method="Radau", rtol=1e-9, atol=1e-11, **kw)
     r = simulate(cm, (0, 0.05), method="rodas", rtol=1e-8, atol=1e-10, **kw)
     assert np.max(np.abs(r.x - ref.x)) < 1e-6 * np.max(np.abs(ref.x))
     # all the torque goes into the chain: the balance closes
