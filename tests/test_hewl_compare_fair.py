@@ -33,7 +33,7 @@ C_S = 50.0
 def _fake(end_of, fuel_of=None):
     """A stand-in for one hybrid run: the end voltage ``end_of(V_s0)`` and a fuel that
     grows with the stored energy (50 g/MJ) about 300 g, or ``fuel_of(V_s0, ΔE)``."""
-    def run(cyc, kind, overrides, V0, reuse=None):
+    def run(cyc, kind, overrides, V0, reuse=None, strategy="rule7", s=None):
         V_end = float(end_of(V0))
         dE = 0.5 * C_S * (V_end**2 - V0**2)
         m = fuel_of(V0, dE) if fuel_of else 300.0 + 50e-6 * dE
@@ -89,6 +89,64 @@ def test_no_sign_change_in_the_window_falls_back_to_the_slope(monkeypatch):
     assert cs["fuel_g"] == pytest.approx(300.0)
     assert cs["residual_kJ"] > 0 and cs["residual_g"] == pytest.approx(
         cs["residual_kJ"] * 50e-3, rel=1e-6)
+
+
+def _jump(V):
+    """Rule (7)'s latch of the test above: the end voltage of a start ``V`` (V)."""
+    return 736.8 if V < 716.4 else 714.9
+
+
+@pytest.mark.parametrize("strategy", ["rule7", "ecms", "aecms"])
+def test_the_search_reuses_only_a_loop_of_the_same_structure(monkeypatch, strategy):
+    """The runs of one search share compiled loops by what the loop depends on: rule (7)'s
+    by its initial mode (its state machine starts there), the (A-)ECMS's one loop for every
+    start (its start is the initial state). A stand-in simulate_hewl builds a "loop" that
+    records its structure and refuses one built for another; the factor the first run
+    resolves is the one every later run takes; a given run of another strategy is not
+    reused."""
+    from types import SimpleNamespace
+
+    from hewl.params import defaults
+    from hewl.simulation import strategy_from
+
+    built, factors = [], []
+
+    def structure(strategy_, V0):
+        if strategy_ == "rule7":
+            return ("rule7", strategy_from(defaults()).initial_mode(V0))
+        return (strategy_,)
+
+    def simulate(cyc, *, kind, overrides, compiled, strategy, s):
+        V0 = overrides["V_s0"]
+        if compiled is None:
+            compiled = SimpleNamespace(structure=structure(strategy, V0))
+            built.append(compiled.structure)
+        assert compiled.structure == structure(strategy, V0), "a wrong loop was reused"
+        factors.append(s)
+        em = {} if strategy == "rule7" else {"energy_management": {
+            "strategy": strategy, "s0_g_per_kWh": 190.0 if s is None else s * 3.6e6}}
+        return SimpleNamespace(compiled=compiled, columns={"V_s": [V0, _jump(V0)]},
+                               values={"st.C_s": C_S, "V_s0": V0},
+                               summary={"fuel_g": 300.0, "modes": [[0.0, "OPT"]], **em})
+
+    monkeypatch.setattr(fair, "simulate_hewl", simulate)
+    monkeypatch.setattr(fair, "cycle_following", lambda c, v: {"speed_unmet_s": 0.0})
+    monkeypatch.setattr(fair, "_assumed_slope", lambda run: 53.3)
+    # a rule (7) run from 700 V handed over, as hewl compare does
+    given = simulate(None, kind="elastic", overrides={"V_s0": 700.0}, compiled=None,
+                     strategy="rule7", s=None)
+    built.clear(), factors.clear()
+    cs = charge_sustaining(None, run=given, strategy=strategy)
+    starts = [r["V_s0"] for r in cs["runs"]]
+    assert cs["strategy"] == strategy and cs["method"] == "interpolated"
+    if strategy == "rule7":
+        # the runs start in OPT (700 V: the loop handed over) and in MIN (above 730 V)
+        assert any(V > 730.0 for V in starts) and built == [("rule7", "MIN")]
+        assert cs["s_g_per_J"] is None and set(factors) == {None}
+    else:
+        assert built == [(strategy,)]
+        assert factors[0] is None and set(factors[1:]) == {190.0 / 3.6e6}
+        assert cs["s_g_per_J"] == pytest.approx(190.0 / 3.6e6)
 
 
 def test_a_machine_that_fails_where_the_other_follows_is_named():

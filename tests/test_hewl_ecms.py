@@ -130,17 +130,52 @@ def test_strategy_errors(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("cycle", ["paper", "realistic", "short_loading", "load_carry"])
 def test_dp_bound_below_every_strategy_on_shipped_cycles(cycle):
-    from hewl.optimal import solve_dp
+    """Issue 18's Done-when with hewl compare's booking: rule (7), ECMS and A-ECMS each
+    charge-sustaining by the start-voltage search (hewl.fair.charge_sustaining, converged:
+    its run ends where it started, or two runs bracket the jump), every run the figure is
+    made of within every limit, and the DP bound at most each one's fuel."""
+    from hewl.ems_rows import SEARCHED, ems_rows
+    from hewl.fair import loop_key
 
     cyc = load_cycle(cycle, empty_mass=14.4e3)
-    dp = solve_dp(cyc, None)
-    lam = dp.info["costate_g_per_J"]["median"]
+    rows = {r["key"]: r for r in ems_rows(cyc, conventional=False, replay=False)}
+    bound = rows["dp"]["fuel_g"]
+    lam = rows["dp"]["costate_g_per_kWh"] / G_PER_KWH
     v = defaults()
-    for name in ("rule7", "ecms", "aecms"):
-        run = simulate_hewl(cyc, strategy=name, s=None if name == "rule7" else lam)
-        _limits_kept(run, v, run.strategy.engine)
-        dE = 0.5 * v["st.C_s"] * (run.columns["V_s"][-1] ** 2 - v["V_s0"] ** 2)
-        assert run.summary["fuel_g"] - lam * dE >= (1 - DP_PRECISION) * dp.fuel_g, name
+    loops: dict = {}
+    for name in SEARCHED:
+        r = rows[name]
+        assert r["converged"] and r["method"] in ("zero", "interpolated"), name
+        assert r["fuel_g"] >= (1 - DP_PRECISION) * bound, name
+        for V in r["starts_V"]:
+            ov = {"V_s0": V}
+            key = loop_key(name, ov)
+            run = simulate_hewl(cyc, strategy=name, s=None if name == "rule7" else lam,
+                                overrides=ov, compiled=loops.get(key))
+            loops[key] = run.compiled
+            _limits_kept(run, v, run.strategy.engine)
+            if r["method"] == "zero":
+                assert abs(run.columns["V_s"][-1] - V) <= 0.5, name
+
+
+@CLOSED_LOOPS
+@pytest.mark.parametrize("name", ["ecms", "aecms"])
+def test_a_reused_ecms_loop_gives_the_fresh_runs_answer(runs, cut, name):
+    """The start-voltage search runs every start of the (A-)ECMS on one compiled loop
+    (hewl.fair.loop_key): a start above the band (the window guard lowers s, the table's
+    initial engine point moves) on the loop compiled from 700 V gives what a loop built for
+    that start gives."""
+    from hewl.fair import loop_key
+
+    s0 = runs[name].summary["energy_management"]["s0_g_per_kWh"] / G_PER_KWH
+    ov = {"V_s0": 736.0}
+    assert loop_key(name, ov) == loop_key(name, {"V_s0": 700.0})
+    again = simulate_hewl(cut, strategy=name, s=s0, overrides=ov,
+                          compiled=runs[name].compiled)
+    fresh = simulate_hewl(cut, strategy=name, s=s0, overrides=ov)
+    assert again.columns["w_ice"][0] != pytest.approx(runs[name].columns["w_ice"][0])
+    assert again.summary["fuel_g"] == pytest.approx(fresh.summary["fuel_g"], rel=1e-9)
+    assert np.allclose(again.columns["V_s"], fresh.columns["V_s"], rtol=0, atol=1e-6)
 
 
 @CLOSED_LOOPS

@@ -270,7 +270,8 @@ def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, f
             ) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
     """``{"cycles": {name: entry}}`` and the runs by cycle name; ``ems`` adds each cycle's
     rows of rule (7), ECMS, A-ECMS, the DP replayed and the DP bound
-    (:func:`hewl.ems_rows.ems_rows`) as ``entry["ems"]``."""
+    (:func:`hewl.ems_rows.ems_rows`) as ``entry["ems"]``, rule (7)'s being the like-for-like
+    ``charge_sustaining`` (with ``fair``)."""
     from .postprocess import default_solver, hewl_provenance
 
     cycles = list(cycles)
@@ -284,7 +285,9 @@ def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, f
             key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
             if ems:
                 from .ems_rows import ems_rows
-                entry["ems"] = ems_rows(name, overrides, conventional=False)
+                # rule (7)'s row is the like-for-like search's (one figure, one search)
+                entry["ems"] = ems_rows(name, overrides, conventional=False,
+                                        rule7=entry.get("charge_sustaining"))
             out["cycles"][key] = entry
             runs[key] = (hyb, conv)
             if "charge_sustaining" in entry:

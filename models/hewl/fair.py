@@ -6,7 +6,11 @@ same cycle following.
   energy where it found it, ``ΔE_sc = C_s (V_s,end² − V_s0²)/2 = 0``, from the residual
   ``r(V_s0) = V_s,end − V_s0`` (V) over start voltages ``V_s0`` in
   ``[V_s,low + 1 V, V_s,full − 1 V]`` (inside rule (7)'s band: a start in ``REQ`` or
-  ``FULL`` would be another strategy's). Rule (7)'s latch makes ``r`` piecewise: where a
+  ``FULL`` would be another strategy's). The energy management is rule (7) by default,
+  or the ECMS or A-ECMS (``strategy``, :mod:`hewl.ecms`, every run at the same
+  equivalence factor ``s``), searched the same way over the same window, so that every
+  strategy's fuel is charge-sustaining alike (``docs/ems.md``). The runs of one search
+  share their compiled loop (:func:`loop_key`). Rule (7)'s latch makes ``r`` piecewise: where a
   run starts to reach another mode (``FULL``, ``MIN``, ``REQ``) its end voltage jumps, so
   a zero of ``r`` need not exist. The search (:func:`_bracket`, :func:`_refine`):
 
@@ -52,10 +56,11 @@ import numpy as np
 
 from .conventional import simulate_conventional
 from .cycle import Cycle
+from .ecms import G_PER_KWH
 from .engine import RPM
 from .simulation import simulate_hewl
 
-__all__ = ["charge_sustaining", "work_speed_band", "savings_range", "cycle_following",
+__all__ = ["charge_sustaining", "loop_key", "work_speed_band", "savings_range", "cycle_following",
            "following_note", "loss_symmetry", "WORK_SPEEDS_RPM", "V_TOLERANCE",
            "JUMP_WIDTH_V", "JUMP_SLOPE", "METHODS"]
 
@@ -72,23 +77,44 @@ METHODS = ("zero", "interpolated", "slope")
 
 
 def _run(cyc: Cycle, kind: str, overrides: Mapping[str, float], V0: float,
-         reuse: dict | None = None) -> dict[str, Any]:
-    """One hybrid run from ``V0``; ``reuse`` keeps the compiled loop between the runs of
-    one search, by rule (7)'s initial mode (the loop's one structural dependence on
-    ``V_s0``: its state machine's initial value)."""
+         reuse: dict | None = None, *, strategy: str = "rule7",
+         s: float | None = None) -> dict[str, Any]:
+    """One hybrid run from ``V0`` with the energy management ``strategy`` (``s`` its
+    equivalence factor, g/J, :func:`hewl.simulation.simulate_hewl`); ``reuse`` keeps the
+    compiled loops of one search by :func:`loop_key`."""
     reuse = {} if reuse is None else reuse
     ov = {**overrides, "V_s0": float(V0)}
-    mode = _initial_mode(ov)
-    run = simulate_hewl(cyc, kind=kind, overrides=ov, compiled=reuse.get(mode))
-    reuse[mode] = run.compiled
+    key = loop_key(strategy, ov)
+    run = simulate_hewl(cyc, kind=kind, overrides=ov, compiled=reuse.get(key),
+                        strategy=strategy, s=s)
+    reuse[key] = run.compiled
     V_end = float(run.columns["V_s"][-1])
     C_s = run.values["st.C_s"]
+    em = run.summary.get("energy_management", {})
     return {"V_s0": float(V0), "V_s_end": V_end, "residual_V": V_end - float(V0),
             "fuel_g": float(run.summary["fuel_g"]),
             "delta_E_sc_J": 0.5 * C_s * (V_end**2 - float(V0) ** 2),
             "modes": [m for _, m in run.summary["modes"]],
             "following": cycle_following(run.columns, run.values),
-            "assumed_g_per_MJ": _assumed_slope(run)}
+            "assumed_g_per_MJ": _assumed_slope(run),
+            "s_g_per_J": (em["s0_g_per_kWh"] / G_PER_KWH if "s0_g_per_kWh" in em else None)}
+
+
+def loop_key(strategy: str, overrides: Mapping[str, float]) -> tuple[str, ...]:
+    """What a compiled closed loop depends on, of what a start-voltage search changes
+    (``V_s0``): rule (7)'s loop by its initial mode (its state machine's initial value,
+    :meth:`hewl.strategy.Strategy.initial_mode`), one loop per mode; the ECMS's and
+    A-ECMS's loop not at all (:class:`hewl.ecms.EcmsControl`: its start, the table's
+    engine point at ``s(V_s0)`` and the filters' states, is the initial state, and ``s_0``
+    a run-time parameter), one loop for every start."""
+    return ("rule7", _initial_mode(overrides)) if strategy == "rule7" else (strategy,)
+
+
+def _run_key(run, overrides: Mapping[str, float]) -> tuple[str, ...]:
+    """:func:`loop_key` of a run of :func:`hewl.simulation.simulate_hewl` (its energy
+    management from its summary; rule (7) has none there)."""
+    return loop_key(run.summary.get("energy_management", {}).get("strategy", "rule7"),
+                    {**overrides, "V_s0": run.values["V_s0"]})
 
 
 def _initial_mode(overrides: Mapping[str, float]) -> str:
@@ -158,8 +184,13 @@ def _refine(evaluate, a: dict, b: dict, tol: float, max_runs: int, runs: list
 
 def charge_sustaining(cyc: Cycle, *, kind: str = "elastic",
                       overrides: Mapping[str, float] | None = None, tol: float = V_TOLERANCE,
-                      max_runs: int = 14, run=None) -> dict[str, Any]:
-    """The charge-sustaining hybrid on ``cyc`` (module docstring): ``method`` (one of
+                      max_runs: int = 14, run=None, strategy: str = "rule7",
+                      s: float | None = None) -> dict[str, Any]:
+    """The charge-sustaining hybrid on ``cyc`` (module docstring) with the energy
+    management ``strategy`` (``"rule7"``, ``"ecms"`` or ``"aecms"``; ``s`` the ECMS's
+    equivalence factor, g/J, by default the one the first run takes,
+    :func:`hewl.simulation.simulate_hewl`; every run of the search uses the same):
+    ``method`` (one of
     :data:`METHODS`), ``fuel_g``, its start ``V_s0`` and end ``V_s_end`` (V; for
     ``"interpolated"`` the bracketing runs' in ``bracket``), ``residual_V``,
     ``residual_kJ`` and ``residual_g`` (the stored energy the fuel still carries, kJ and
@@ -167,18 +198,23 @@ def charge_sustaining(cyc: Cycle, *, kind: str = "elastic",
     measured slope ``slope_g_per_MJ`` and the assumed ``assumed_g_per_MJ``, and the
     fuel at the default start corrected by the measured slope
     (``fuel_slope_corrected_g``). ``run``: a hybrid run on ``cyc`` with ``overrides``
-    (:func:`hewl.simulation.simulate_hewl`), whose compiled loop the runs that start in
-    its initial mode reuse."""
+    (:func:`hewl.simulation.simulate_hewl`), whose compiled loop the runs with its
+    :func:`loop_key` reuse (another strategy's run is not reused). ``strategy`` and
+    ``s_g_per_J`` (``None`` for rule (7)) say which energy management was searched."""
     from .params import defaults
 
     ov = dict(overrides or {})
     vals = {**defaults(), **ov}
     lo, hi = vals["V_s_low"] + 1.0, vals["V_s_full"] - 1.0
     runs: list[dict] = []
-    reuse: dict = {} if run is None else {_initial_mode(run.values): run.compiled}
+    reuse: dict = {} if run is None else {_run_key(run, ov): run.compiled}
+    factor = s
 
     def evaluate(V):
-        runs.append(_run(cyc, kind, ov, V, reuse))
+        nonlocal factor
+        runs.append(_run(cyc, kind, ov, V, reuse, strategy=strategy, s=factor))
+        # the factor the first run resolved (the cycle's DP co-state) for every later run
+        factor = runs[-1].get("s_g_per_J") if factor is None else factor
         return runs[-1]
 
     first = evaluate(min(max(vals.get("V_s0", vals["V_s_ref"]), lo), hi))
@@ -194,7 +230,8 @@ def charge_sustaining(cyc: Cycle, *, kind: str = "elastic",
     slope = None if fit is None else float(fit[0] * 1e6)
     assumed = first["assumed_g_per_MJ"]
     per_J = (slope if slope is not None else assumed) * 1e-6
-    out: dict[str, Any] = {"tolerance_V": tol, "runs": runs, "slope_g_per_MJ": slope,
+    out: dict[str, Any] = {"strategy": strategy, "s_g_per_J": factor,
+                           "tolerance_V": tol, "runs": runs, "slope_g_per_MJ": slope,
                            "assumed_g_per_MJ": assumed, "jump_detected": jump,
                            "fuel_slope_corrected_g": None if fit is None else
                            float(first["fuel_g"] - fit[0] * first["delta_E_sc_J"])}
