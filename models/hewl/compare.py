@@ -285,7 +285,6 @@ def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, f
             key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
             if ems:
                 from .ems_rows import ems_rows
-                # rule (7)'s row is the like-for-like search's (one figure, one search)
                 entry["ems"] = ems_rows(name, overrides, conventional=False,
                                         rule7=entry.get("charge_sustaining"))
             out["cycles"][key] = entry
