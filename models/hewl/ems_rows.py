@@ -44,9 +44,9 @@ def ems_rows(cycle: str | Cycle, overrides: Mapping[str, float] | None = None, *
     replay, ``"constraint"`` for the DP bound, ``None`` for the conventional machine),
     ``"V_s0_V"`` (the start the search found), ``"start_V"``, ``"fuel_burnt_g"`` and
     ``"V_s_end_V"`` (the run from the default start), ``"fuel_costate_g"`` (that run at
-    the DP's co-state), ``"gap_pct"`` (of ``fuel_g`` to the DP bound), ``"wall_s"}``; the searched rows also
-    ``"converged"``, ``"runs"``, ``"residual_g"`` and ``"starts_V"`` (the starts of the runs
-    the figure is made of).
+    the DP's co-state), ``"gap_pct"`` (of ``fuel_g`` to the DP bound), ``"wall_s"}``; the
+    searched rows also ``"converged"``, ``"runs"``, ``"residual_g"`` and ``"starts_V"``
+    (the starts of the runs the figure is made of).
     ``rule7``: :func:`hewl.fair.charge_sustaining` of rule (7) on the same cycle and
     ``overrides`` already at hand (``hewl compare``'s like for like), used instead of
     searching again. ``strategies``: which of :data:`SEARCHED` to run (each a closed loop
