@@ -87,3 +87,12 @@ def test_compare_books_its_like_for_like_search_as_the_rule7_row(monkeypatch):
 def test_an_unknown_strategy_is_refused_before_any_run():
     with pytest.raises(pog.ParameterError, match="unknown strategy 'ecm': did you mean"):
         ems_rows(CYCLE, strategies=("rule7", "ecm"))
+
+
+def test_the_table_command_refuses_an_unknown_cycle_in_one_line(capsys):
+    from hewl.ems_rows import main
+
+    assert main(["no_such_cycle"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("hewl.ems_rows: error:") and "no_such_cycle" in err
+    assert err.count("\n") == 1
