@@ -66,3 +66,21 @@ def test_vectorised_map_equals_the_pointwise_one():
     np.testing.assert_allclose(e.bsfc_v(W, T), np.vectorize(e.bsfc)(W, T), rtol=1e-12)
     np.testing.assert_allclose(e.fuel_rate_v(W, T - 200), np.vectorize(e.fuel_rate)(W, T - 200),
                                rtol=1e-12)
+
+
+def test_path_bsfc_is_the_monotone_cubic_of_its_table():
+    """The path's BSFC passes through its table, is monotone between neighbouring
+    points (PCHIP: no overshoot), and is scipy's ``PchipInterpolator`` of the table
+    (hewl interpolates it itself so that a run does not import scipy)."""
+    interpolate = pytest.importorskip("scipy.interpolate")
+    rpm = np.asarray(E.path_rpm, dtype=float)
+    table = np.asarray(E.path_g_per_kWh, dtype=float)
+    assert np.allclose(E.path_bsfc(rpm * RPM), table, rtol=0, atol=1e-12)
+    q = np.linspace(rpm[0], rpm[-1], 4001)
+    b = E.path_bsfc(q * RPM)
+    k = np.clip(np.searchsorted(rpm, q, side="right") - 1, 0, len(rpm) - 2)
+    assert np.all(b >= np.minimum(table[k], table[k + 1]) - 1e-9)
+    assert np.all(b <= np.maximum(table[k], table[k + 1]) + 1e-9)
+    wide = np.linspace(rpm[0] - 100, rpm[-1] + 100, 2001)  # extrapolated by the end cubics
+    ref = interpolate.PchipInterpolator(rpm, table, extrapolate=True)(wide)
+    assert np.allclose(E.path_bsfc(wide * RPM), ref, rtol=1e-14, atol=0)

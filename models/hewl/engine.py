@@ -21,12 +21,72 @@ import functools
 from typing import Sequence
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
-from scipy.optimize import brentq, minimize_scalar
 
 __all__ = ["EngineMaps", "RPM"]
 
 RPM = 2 * np.pi / 60  # rad/s per rpm
+
+
+class _Pchip:
+    """The monotone piecewise cubic through ``(x_k, y_k)`` (Fritsch–Carlson: the slopes
+    ``d_k`` are the weighted harmonic mean ``(w1 + w2)/d_k = w1/m_{k-1} + w2/m_k`` of the
+    neighbouring secants ``m``, ``w1 = 2h_k + h_{k-1}``, ``w2 = h_k + 2h_{k-1}``, zero where
+    the secants change sign; the ends by the shape-preserving three-point formula), the
+    Hermite cubic on each interval, extrapolated by the end intervals' cubics. The same
+    coefficients and evaluation order as scipy's ``PchipInterpolator`` (whose import costs
+    half a second of every ``hewl`` command: the engine maps are all it was needed for)."""
+
+    def __init__(self, x: Sequence[float], y: Sequence[float]):
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        h = np.diff(x)
+        m = np.diff(y) / h
+        d = np.zeros_like(y)
+        sm = np.sign(m)
+        flat = (sm[1:] != sm[:-1]) | (m[1:] == 0) | (m[:-1] == 0)
+        w1 = 2 * h[1:] + h[:-1]
+        w2 = h[1:] + 2 * h[:-1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            whmean = (w1 / m[:-1] + w2 / m[1:]) / (w1 + w2)
+        d[1:-1][~flat] = 1.0 / whmean[~flat]
+        d[0] = self._edge(h[0], h[1], m[0], m[1])
+        d[-1] = self._edge(h[-1], h[-2], m[-1], m[-2])
+        t = (d[:-1] + d[1:] - 2 * m) / h
+        # power basis per interval: c0 s³ + c1 s² + c2 s + c3, s = x − x_k
+        self._c = (t / h, (m - d[:-1]) / h - t, d[:-1], y[:-1])
+        self._x = x
+
+    @staticmethod
+    def _edge(h0: float, h1: float, m0: float, m1: float) -> float:
+        d = ((2 * h0 + h1) * m0 - h0 * m1) / (h0 + h1)
+        if np.sign(d) != np.sign(m0):
+            return 0.0
+        if np.sign(m0) != np.sign(m1) and abs(d) > 3.0 * abs(m0):
+            return 3.0 * m0
+        return d
+
+    def __call__(self, xq):
+        xq = np.asarray(xq, dtype=float)
+        k = np.clip(np.searchsorted(self._x, xq, side="right") - 1, 0, len(self._x) - 2)
+        s = xq - self._x[k]
+        c0, c1, c2, c3 = (c[k] for c in self._c)
+        z = s * s
+        return c3 + c2 * s + c1 * z + c0 * (z * s)
+
+
+def _bisect(f, lo: float, hi: float) -> float:
+    """The root of ``f`` in ``[lo, hi]`` (``f(lo)``, ``f(hi)`` of opposite signs), halved
+    down to the floating-point resolution of the interval."""
+    f_lo = f(lo) > 0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if (f(mid) > 0) == f_lo:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +136,7 @@ class EngineMaps:
             return lo
         if P >= self.path_power(hi):
             return hi
-        return brentq(lambda w: self.path_power(w) - P, lo, hi, xtol=1e-12)
+        return _bisect(lambda w: float(self.path_power(w)) - P, lo, hi)
 
     def full_load_torque(self, w):
         """Maximum torque at speed ``w`` (N m), linear in the table, 0 outside it."""
@@ -95,7 +155,7 @@ class EngineMaps:
     @functools.cached_property
     def _b_path(self):
         # built once per engine (a frozen dataclass: its fields never change)
-        return PchipInterpolator(self.path_rpm, self.path_g_per_kWh, extrapolate=True)
+        return _Pchip(self.path_rpm, self.path_g_per_kWh)
 
     # -- the map --------------------------------------------------------------------------
     def bsfc(self, w: float, T: float) -> float:
@@ -174,6 +234,8 @@ class EngineMaps:
         Returns speeds (rad/s) and torques (N m); for a map consistent with eq. (6) these
         lie on ``T_path``.
         """
+        from scipy.optimize import minimize_scalar  # a check of the map, not run by hewl
+
         ws, Ts = [], []
         lo, hi = self.idle_rpm * RPM, float(self.full_load_rpm[-2]) * RPM
         for P in np.atleast_1d(powers):
@@ -193,5 +255,5 @@ class EngineMaps:
 
     def path_meets_full_load(self) -> float:
         """Speed where eq. (6) meets the full-load curve (rad/s): the ``Q_max`` point."""
-        f = lambda w: self.path_torque(w) - self.full_load_torque(w)  # noqa: E731
-        return brentq(f, 1300 * RPM, 1900 * RPM, xtol=1e-12)
+        return _bisect(lambda w: float(self.path_torque(w) - self.full_load_torque(w)),
+                       1300 * RPM, 1900 * RPM)

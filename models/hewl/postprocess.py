@@ -16,7 +16,6 @@ import pathlib
 from typing import Any, Mapping
 
 import numpy as np
-from scipy.integrate import trapezoid
 
 import pog
 from pog.io import content_hash, provenance
@@ -117,7 +116,10 @@ def run_summary(c: Mapping[str, np.ndarray], res: pog.Result, cyc: Cycle,
     time (s)."""
     t = c["t"]
     err = c["v"] - c["v_des"]
-    fuel_g = float(trapezoid(c["fuel_rate"], t))
+    # the trapezoidal rule as scipy.integrate.trapezoid forms it (scipy.integrate is not
+    # imported for one sum: a tenth of a second of every command)
+    rate = c["fuel_rate"]
+    fuel_g = float((np.diff(t) * (rate[1:] + rate[:-1]) / 2.0).sum())
     # ICE on the path at steady state
     steady = _steady(t, c["mode"])
     dev = c["T_ice"] - strategy.engine.path_torque(c["w_ice"])

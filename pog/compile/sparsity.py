@@ -14,8 +14,42 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["band_order", "min_degree_order", "sparse_lu_plan", "band_structure",
+__all__ = ["band_order", "reverse_cuthill_mckee", "min_degree_order", "sparse_lu_plan", "band_structure",
            "SPARSE_LU_MAX_N"]
+
+def reverse_cuthill_mckee(n: int, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The reverse Cuthill–McKee order of the symmetric pattern ``(rows, cols) ∪ (cols,
+    rows)`` of an ``n × n`` matrix: a breadth-first search from a node of least degree
+    (each component in turn), each node's unvisited neighbours appended in increasing
+    degree, the whole reversed. The same order as ``scipy.sparse.csgraph``'s (the same
+    degrees, a stored diagonal counting twice, the same seeds and ties), without its import:
+    a third of a second of every process that runs a cached model."""
+    rows = np.asarray(rows, dtype=np.int64)
+    cols = np.asarray(cols, dtype=np.int64)
+    pairs = np.unique(np.concatenate([rows * n + cols, cols * n + rows]))
+    pr, pc = np.divmod(pairs, n)  # the symmetric pattern, row by row, columns ascending
+    degree = np.bincount(pr, minlength=n) + np.bincount(pr[pr == pc], minlength=n)
+    start = np.searchsorted(pr, np.arange(n + 1))
+    neighbours = [pc[start[i]:start[i + 1]].tolist() for i in range(n)]
+    deg = degree.tolist()
+    visited = [False] * n
+    order: list[int] = []
+    for seed in np.argsort(degree).tolist():
+        if visited[seed]:
+            continue
+        visited[seed] = True
+        order.append(seed)
+        head = len(order) - 1
+        while head < len(order):
+            new = [j for j in neighbours[order[head]] if not visited[j]]
+            for j in new:
+                visited[j] = True
+            order.extend(sorted(new, key=deg.__getitem__))  # stable: ties keep their order
+            head += 1
+        if len(order) == n:
+            break
+    return np.asarray(order[::-1], dtype=np.int64)
+
 
 def band_order(n: int, r: np.ndarray, c: np.ndarray) -> tuple[int, int, np.ndarray]:
     """(kl, ku, iperm) of the pattern (r, c) plus the diagonal: a reverse Cuthill–McKee
@@ -30,10 +64,7 @@ def band_order(n: int, r: np.ndarray, c: np.ndarray) -> tuple[int, int, np.ndarr
     best = np.arange(n)
     kl, ku = bands(best)
     if n > 2 and kl + ku > 0:
-        import scipy.sparse as sps
-        from scipy.sparse.csgraph import reverse_cuthill_mckee
-        P = sps.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-        perm = np.asarray(reverse_cuthill_mckee((P + P.T).tocsr(), symmetric_mode=True))
+        perm = reverse_cuthill_mckee(n, rows, cols)
         iperm = np.empty(n, dtype=np.int64)
         iperm[perm] = np.arange(n)
         kl2, ku2 = bands(iperm)
