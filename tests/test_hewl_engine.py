@@ -82,5 +82,5 @@ def test_path_bsfc_is_the_monotone_cubic_of_its_table():
     assert np.all(b >= np.minimum(table[k], table[k + 1]) - 1e-9)
     assert np.all(b <= np.maximum(table[k], table[k + 1]) + 1e-9)
     wide = np.linspace(rpm[0] - 100, rpm[-1] + 100, 2001)  # extrapolated by the end cubics
-    ref = interpolate.PchipInterpolator(rpm, table, extrapolate=True)(wide)
-    assert np.allclose(E.path_bsfc(wide * RPM), ref, rtol=1e-14, atol=0)
+    ref = interpolate.PchipInterpolator(rpm, table, extrapolate=True)(wide * RPM / RPM)
+    assert np.array_equal(E.path_bsfc(wide * RPM), ref)
