@@ -105,3 +105,21 @@ def test_a_warm_run_imports_no_sympy(paper):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=300, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_a_warm_command_imports_no_scipy(paper, tmp_path):
+    """``hewl simulate`` on a cached model imports no scipy (its import was half a second
+    of every command: the engine maps' PCHIP and roots, the fuel's trapezoidal sum and the
+    kernels' band ordering are hewl's and pog's own; the figures, matplotlib's, need none
+    either and are left out to keep the test short)."""
+    code = textwrap.dedent("""
+        import sys
+        from hewl.cli import main
+        code = main(["simulate", "--model", "rigid", "--out", sys.argv[1], "--quiet",
+                     "--no-figures"])
+        print(code, "scipy" in sys.modules)
+    """)
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "run")],
+                         capture_output=True, text=True, timeout=300, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "0 False"
+    assert (tmp_path / "run" / "results.csv").stat().st_size > 0
