@@ -11,7 +11,6 @@ import pathlib
 
 from ..errors import ModelFileError
 from ..names import suggest
-from .modelfile import toml_parser
 
 __all__ = ["EXAMPLES_DIR", "examples", "example_path"]
 
@@ -23,6 +22,8 @@ _SHOWN = 15
 
 def examples() -> dict[str, str]:
     """The example models shipped with pog: ``{name: one-line description}``."""
+    from .modelfile import toml_parser  # the model-file reader only when listing
+
     out = {}
     for f in sorted(EXAMPLES_DIR.glob("*.toml")):
         try:
