@@ -23,6 +23,7 @@ Run: ``python benchmarks/bench_command.py [--runs 5] [--baseline DIR] [--cold] [
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import pathlib
 import resource
@@ -53,7 +54,21 @@ def command(tree: pathlib.Path, out: str, cache: str | None = None) -> tuple[flo
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    _REPORTED.setdefault(str(tree), []).append((wall, _reported(out)))
     return wall, cpu
+
+
+#: per tree: (wall measured here, the whole command's seconds its summary reports)
+_REPORTED: dict[str, list[tuple[float, float | None]]] = {}
+
+
+def _reported(out: str) -> float | None:
+    """``timing_s.command`` of the run's ``summary.json`` (``None`` if it has none)."""
+    try:
+        with open(os.path.join(out, "summary.json"), encoding="utf-8") as f:
+            return json.load(f)["timing_s"].get("command")
+    except (OSError, KeyError, ValueError):
+        return None
 
 
 def _median(xs):
@@ -183,6 +198,12 @@ def main() -> None:
     if "baseline" in warm:
         print(f"  ratio this / baseline: wall {warm['this'][0] / warm['baseline'][0]:.2f}, "
               f"CPU {warm['this'][1] / warm['baseline'][1]:.2f}")
+    for name, tree in trees.items():
+        pairs = [(w, r) for w, r in _REPORTED.get(str(tree), []) if r is not None]
+        if pairs:  # the summary's timing line against the wall time measured from outside
+            print(f"  {name:9s} the summary's 'whole command' is "
+                  f"{_median([r / w for w, r in pairs]):.3f} of the wall time measured here "
+                  f"(median of {len(pairs)}; the rest: starting the interpreter, exiting)")
     if args.cold:
         print("whole command, empty cache (one run; wall / CPU s):")
         for name, (w, c) in cold_command(trees).items():
