@@ -33,3 +33,25 @@ def test_command_seconds_count_from_the_process_start():
     assert seconds is not None and seconds >= since_import - 0.02
     with open("/proc/uptime") as f:
         assert seconds <= float(f.read().split()[0])
+
+
+def test_the_command_exits_with_mains_code_and_runs_the_exit_handlers(tmp_path):
+    """``hewl.cli.run`` (``python -m hewl``, the ``hewl`` script) exits with the code of
+    :func:`hewl.cli.main` after its fast teardown, and exit handlers still run: a user's
+    mistake is exit code 2 with its one line."""
+    import subprocess
+    import textwrap
+
+    code = textwrap.dedent("""
+        import atexit, sys
+        atexit.register(lambda: print("exit handlers ran", flush=True))
+        sys.argv = ["hewl", "simulate", "--set", "no_such_parameter=1", "--out", sys.argv[1]]
+        from hewl.cli import run
+        run()
+    """)
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "out")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert "exit handlers ran" in out.stdout
+    assert out.stderr.strip().startswith("hewl: error") and "no_such_parameter" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1

@@ -1,7 +1,5 @@
 """``python -m hewl``: the ``hewl`` command (see :mod:`hewl.cli`)."""
 
-import sys
+from .cli import run
 
-from .cli import main
-
-sys.exit(main())
+run()

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import gc
 import json
 import os
 import pathlib
@@ -21,18 +22,30 @@ import sys
 import tempfile
 import traceback
 import warnings
-from typing import Sequence
+from typing import NoReturn, Sequence
 
 import pog
 from pog.cli import EXIT_BROKEN_PIPE, silence_stdout
 from pog.io import atomic_write
 from pog.progress import console_logging, logger
 
-__all__ = ["main", "SUBSYSTEMS"]
+__all__ = ["main", "run", "SUBSYSTEMS"]
 
 from .subsystems import SUBSYSTEMS
 
 _log = logger("hewl")
+
+
+def run() -> NoReturn:
+    """The ``hewl`` command as a process (``python -m hewl``, the ``hewl`` script):
+    :func:`main` on ``sys.argv``, then exit with its code. Before the interpreter's
+    teardown, what the run made is moved out of the garbage collector's reach
+    (``gc.freeze``): the teardown's collections walked every object of sympy, matplotlib and
+    the run, 0.4 s of CPU of a warm ``hewl simulate`` (a tenth of it). The exit handlers
+    still run and the streams are flushed; the process's memory goes back with its exit."""
+    code = main()
+    gc.freeze()
+    sys.exit(code)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
