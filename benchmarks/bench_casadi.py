@@ -28,7 +28,8 @@ reports its own phases (``time.process_time``). Accuracy: both trajectories agai
 pog Rodas run at ``rtol = 1e-11`` (and CasADi's at ``1e-11`` as a check of the reference).
 
 Needs ``casadi`` (``pip install 'pog[bench]'``); without it the benchmark says so and stops.
-Run: ``python benchmarks/bench_casadi.py [--runs 7]``.
+With ``--baseline DIR`` (a checkout of an earlier pog) that tree's pog process is measured
+too, interleaved. Run: ``python benchmarks/bench_casadi.py [--runs 7] [--baseline DIR]``.
 """
 
 from __future__ import annotations
@@ -165,19 +166,20 @@ print(f"phases import {t_import - T0:.3f} build {t_build - t_import:.3f} "
 """
 
 
-def _env() -> dict:
+def _env(tree: pathlib.Path = ROOT) -> dict:
     env = dict(os.environ)
-    env["PYTHONPATH"] = f"{ROOT}{os.pathsep}{env.get('PYTHONPATH', '')}"
+    env["PYTHONPATH"] = f"{tree}{os.pathsep}{env.get('PYTHONPATH', '')}"
     env.setdefault("OMP_NUM_THREADS", "1")
     return env
 
 
-def one_process(script: str, out: str, rtol: float = 1e-6) -> tuple[float, float, str]:
+def one_process(script: str, out: str, rtol: float = 1e-6,
+                tree: pathlib.Path = ROOT) -> tuple[float, float, str]:
     """Wall and CPU seconds of ``script`` as a fresh ``python -c`` process, and its phase
     line (imports, build, compile, run: its own CPU seconds)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", script, out, repr(rtol)], env=_env(),
+    done = subprocess.run([sys.executable, "-c", script, out, repr(rtol)], env=_env(tree),
                           check=True, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -198,6 +200,8 @@ def _phases(lines: list[str]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--baseline", type=pathlib.Path, default=None,
+                    help="a checkout of an earlier pog: its side measured too, interleaved")
     args = ap.parse_args()
     if importlib.util.find_spec("casadi") is None:
         print("bench_casadi: casadi is not installed (pip install 'pog[bench]', or "
@@ -206,14 +210,16 @@ def main() -> None:
     import numpy as np
 
     tmp = tempfile.mkdtemp(prefix="bench-casadi-")
-    scripts = {"pog": POG_SCRIPT, "casadi": CASADI_SCRIPT}
-    files = {k: os.path.join(tmp, f"{k}.npz") for k in scripts}
-    for name, script in scripts.items():  # warm pog's compile cache and the file system
-        one_process(script, files[name])
+    scripts = {"pog": (POG_SCRIPT, ROOT), "casadi": (CASADI_SCRIPT, ROOT)}
+    if args.baseline is not None:
+        scripts["pog base"] = (POG_SCRIPT, args.baseline.resolve())
+    files = {k: os.path.join(tmp, f"{k.replace(' ', '_')}.npz") for k in scripts}
+    for name, (script, tree) in scripts.items():  # warm pog's cache and the file system
+        one_process(script, files[name], tree=tree)
     res: dict[str, list] = {k: [] for k in scripts}
     for _ in range(args.runs):
-        for name, script in scripts.items():
-            res[name].append(one_process(script, files[name]))
+        for name, (script, tree) in scripts.items():
+            res[name].append(one_process(script, files[name], tree=tree))
     print(f"whole process, 11-state driveline, 20 s (medians of {args.runs}; "
           "the phases are each process's own CPU s):")
     med = {}
@@ -221,9 +227,11 @@ def main() -> None:
         wall = statistics.median(r[0] for r in rows)
         cpu = statistics.median(r[1] for r in rows)
         med[name] = (wall, cpu)
-        print(f"  {name:7s} {wall:7.3f} s wall  {cpu:7.3f} s CPU   ({_phases([r[2] for r in rows])})")
-    print(f"  ratio pog / CasADi: wall {med['pog'][0] / med['casadi'][0]:.2f}, "
-          f"CPU {med['pog'][1] / med['casadi'][1]:.2f}")
+        print(f"  {name:8s} {wall:7.3f} s wall  {cpu:7.3f} s CPU   ({_phases([r[2] for r in rows])})")
+    for name in med:
+        if name != "casadi":
+            print(f"  ratio {name} / CasADi: wall {med[name][0] / med['casadi'][0]:.2f}, "
+                  f"CPU {med[name][1] / med['casadi'][1]:.2f}")
 
     ref_file = os.path.join(tmp, "ref.npz")
     one_process(POG_SCRIPT, ref_file, rtol=1e-11)
