@@ -22,6 +22,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..expr import TIME
+from .held import held
 from .sources import c_model_source
 
 if TYPE_CHECKING:
@@ -54,18 +55,38 @@ def _symbol_map(spec: SystemSpec) -> tuple[dict[sp.Basic, sp.Symbol], dict[str, 
     return mapping, access
 
 
+def _leaves(exprs: Sequence[sp.Basic]) -> tuple[set, set]:
+    """The symbols and the applied undefined functions of ``exprs`` (one walk of every
+    node, shared subexpressions once: ``free_symbols`` and ``atoms`` walk a shared
+    subtree at each of its uses)."""
+    seen: set[int] = set()
+    syms: set = set()
+    funcs: set = set()
+    stack = list(exprs)
+    while stack:
+        e = stack.pop()
+        if id(e) in seen:
+            continue
+        seen.add(id(e))
+        if isinstance(e, sp.Symbol):
+            syms.add(e)
+        elif isinstance(e, sp.core.function.AppliedUndef):
+            funcs.add(e)
+        stack.extend(e.args)
+    return syms, funcs
+
+
 def _check_symbols(spec: SystemSpec, exprs: Sequence[sp.Expr], mapping) -> None:
     allowed = set(mapping)
-    for e in exprs:
-        bad = [s for s in e.free_symbols if s not in allowed]
-        bad += [f for f in e.atoms(sp.core.function.AppliedUndef)
-                if not getattr(f, "_pog_numeric", False)]
-        if bad:
-            raise ModelError(f"model {spec.name!r}: cannot compile, unknown quantity "
-                             f"{', '.join(sorted(map(str, bad)))}",
-                             where=", ".join(sorted(map(str, bad))),
-                             hint="declare it as a parameter (Graph.parameter), or as "
-                                  "time_varying=True to supply it at run time")
+    syms, funcs = _leaves(exprs)
+    bad = [s for s in syms if s not in allowed]
+    bad += [f for f in funcs if not getattr(f, "_pog_numeric", False)]
+    if bad:
+        raise ModelError(f"model {spec.name!r}: cannot compile, unknown quantity "
+                         f"{', '.join(sorted(map(str, bad)))}",
+                         where=", ".join(sorted(map(str, bad))),
+                         hint="declare it as a parameter (Graph.parameter), or as "
+                              "time_varying=True to supply it at run time")
 
 
 class _PyPrinter:
@@ -91,6 +112,9 @@ class _PyPrinter:
 
             def _print_Min(self, e):
                 return self._minmax(e, "min")
+
+            def _print_HeldAbs(self, e):
+                return self._print(sp.Abs(e.args[0], evaluate=False))
 
             def _print_Max(self, e):
                 return self._minmax(e, "max")
@@ -190,6 +214,9 @@ class _CPrinter:
                     return e._pog_c(self)
                 return super()._print_Function(e)
 
+            def _print_HeldAbs(self, e):
+                return self._print(sp.Abs(e.args[0], evaluate=False))
+
             def _print_Pow(self, e):
                 b, x = e.args
                 if x.is_Integer and 1 < abs(int(x)) <= 4:
@@ -199,8 +226,10 @@ class _CPrinter:
                     return f"({s})" if x > 0 else f"(1.0/({s}))"
                 return super()._print_Pow(e)
 
-        # no math macros (M_SQRT2, M_LN2, ...): plain C99 calls and literals
-        self.printer = P({"math_macros": {}})
+        # no math macros (M_SQRT2, M_LN2, ...): plain C99 calls and literals; the held
+        # Min/Max of pog.compile.minmax print as C99's fmin/fmax, as Min/Max do
+        self.printer = P({"math_macros": {},
+                          "user_functions": {"HeldMin": "fmin", "HeldMax": "fmax"}})
 
     def doprint(self, e) -> str:
         return self.printer.doprint(e)
@@ -258,17 +287,19 @@ def jacobian_entries(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol]
     the states that appear in it (linear cost in the size of the model)."""
     index = {s: j for j, s in enumerate(states)}
     rows, cols, vals = [], [], []
-    for i, e in enumerate(rhs):
-        e = sp.sympify(e)
+    exprs = [sp.sympify(e) for e in rhs]
+    # differentiate with real symbols so that |v|' = sgn v, sgn' = 2δ (then 0: the
+    # derivative almost everywhere, what a Newton iteration can use); one renaming for all
+    # rows, whose shared subexpressions it rebuilds once (Min/Max/Abs held: see held())
+    syms, _ = _leaves(exprs)
+    fwd = {s: sp.Symbol(s.name, real=True) for s in syms if not s.is_real}
+    back = {v: k for k, v in fwd.items()}
+    fmemo: dict = {}
+    bmemo: dict = {}
+    for i, (e, er) in enumerate(zip(exprs, held(exprs, fwd, fmemo))):
         found = sorted((e.free_symbols & index.keys()), key=lambda s: index[s])
         if not found:
             continue
-        # differentiate with real symbols so that |v|' = sgn v, sgn' = 2δ (then 0: the
-        # derivative almost everywhere, what a Newton iteration can use)
-        fwd = {s: sp.Symbol(s.name, real=True) for s in e.free_symbols
-               if isinstance(s, sp.Symbol) and not s.is_real}
-        back = {v: k for k, v in fwd.items()}
-        er = e.xreplace(fwd)
         for s in found:
             d = sp.diff(er, fwd.get(s, s))
             if d.has(sp.re, sp.im):
@@ -281,7 +312,7 @@ def jacobian_entries(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol]
             if d.has(sp.Derivative):
                 d = d.replace(lambda a: isinstance(a, sp.Derivative) and a.expr.func in
                               (sp.sign, sp.Heaviside), lambda a: sp.Integer(0))
-            d = d.xreplace(back)
+            d = held([d], back, bmemo)[0]
             if d != 0:
                 rows.append(i)
                 cols.append(index[s])
@@ -414,14 +445,19 @@ def generate(spec: SystemSpec, key: str, want_c: bool) -> Generated:
     mapping, access = _symbol_map(spec)
     n = spec.n
 
-    def code(exprs):
-        return [sp.sympify(e).xreplace(mapping) for e in exprs]
+    memo: dict = {}
 
-    jr, jc, jv = jacobian_entries(spec.rhs, spec.states)
+    def code(exprs):
+        # renamed, and Min/Max/Abs held (pog.compile.held): differentiating and cse rebuild
+        # them, and sympy would compare a Min's arguments pairwise at each rebuild
+        return held(exprs, mapping, memo)
+
+    rhs = held(spec.rhs)
+    jr, jc, jv = jacobian_entries(rhs, spec.states)
     Ldok = sorted(sp.SparseMatrix(spec.L).todok().items())
     Lr = [i for (i, _), _ in Ldok]
     Lc = [j for (_, j), _ in Ldok]
-    g = _Groups(rhs=code(spec.rhs), jac=code(jv), L=code(v for _, v in Ldok),
+    g = _Groups(rhs=code(rhs), jac=code(jv), L=code(v for _, v in Ldok),
                 outputs=code(spec.outputs), powers=code(e for _, e in spec.powers.values()),
                 energies=code(spec.energies.values()), events=code(spec.events.values()),
                 dt=[])

@@ -1,0 +1,126 @@
+"""``Min``, ``Max`` and ``Abs`` that are not simplified again each time they are rebuilt.
+
+sympy simplifies a ``Min``/``Max`` whenever it is constructed: it compares every pair of
+arguments (``factor_terms`` of each difference, then assumptions), at a cost that grows
+with the size of the arguments. Code generation rebuilds every expression several times
+(renaming symbols, the real symbols of the Jacobian, its derivatives, cse), and a ``Min``
+of the wheel loader's control (a limit on a torque, a saturation) holds large arguments:
+those comparisons were nine tenths of the compile step on an empty cache, and they decide
+nothing new, as the model's own ``Min``/``Max`` were simplified when it was derived.
+Likewise ``∂|a|/∂x``: sympy writes it with ``re(a)`` and ``im(a)`` whenever it cannot
+prove ``a`` real (a quotient by a parameter), and expands both.
+
+:func:`held` gives the expressions with each ``Min``/``Max``/``Abs`` replaced by
+:class:`HeldMin`/:class:`HeldMax`/:class:`HeldAbs`: subclasses, printed as the functions
+they hold, whose construction only orders their arguments, and whose derivatives are
+those almost everywhere of real arguments (every quantity of a model is real):
+``∂ min(a, b)/∂a = H(b − a)``, ``∂ max(a, b)/∂a = H(a − b)``, ``∂|a|/∂a = sgn a``, with
+the Heaviside step ``H`` and the sign left for the run time to evaluate.
+"""
+
+from __future__ import annotations
+
+from typing import Iterable, Mapping
+
+import sympy as sp
+from sympy.core.expr import Expr
+from sympy.core.sorting import ordered
+
+__all__ = ["HeldMin", "HeldMax", "HeldAbs", "held"]
+
+
+def _build(cls, args):
+    """The node of ``cls`` over ``args`` without the pairwise simplification (duplicates
+    dropped and the arguments ordered, as an evaluated one: equal nodes stay equal)."""
+    argset = frozenset(sp.sympify(a) for a in args)
+    if len(argset) == 1:
+        return next(iter(argset))
+    obj = Expr.__new__(cls, *ordered(argset))
+    obj._argset = argset
+    return obj
+
+
+def _step(arg: sp.Expr) -> sp.Expr:
+    """``H(arg)``, evaluated only for a number (proving the sign of a large expression
+    costs more than the run time's test)."""
+    return sp.Heaviside(arg) if arg.is_Number else sp.Heaviside(arg, evaluate=False)
+
+
+class HeldMin(sp.Min):
+    """``min(a, b, …)``, built without sympy's simplification of its arguments."""
+
+    def __new__(cls, *args, **assumptions):
+        return _build(cls, args)
+
+    def fdiff(self, argindex=1):
+        """``∂ min(a_1 … a_n)/∂a_k = H(min_{j≠k} a_j − a_k)`` (Heaviside)."""
+        k = argindex - 1
+        if not 0 <= k < len(self.args):
+            raise sp.ArgumentIndexError(self, argindex)
+        others = [a for j, a in enumerate(self.args) if j != k]
+        return _step(HeldMin(*others) - self.args[k])
+
+
+class HeldMax(sp.Max):
+    """``max(a, b, …)``, built without sympy's simplification of its arguments."""
+
+    def __new__(cls, *args, **assumptions):
+        return _build(cls, args)
+
+    def fdiff(self, argindex=1):
+        """``∂ max(a_1 … a_n)/∂a_k = H(a_k − max_{j≠k} a_j)`` (Heaviside)."""
+        k = argindex - 1
+        if not 0 <= k < len(self.args):
+            raise sp.ArgumentIndexError(self, argindex)
+        others = [a for j, a in enumerate(self.args) if j != k]
+        return _step(self.args[k] - HeldMax(*others))
+
+
+class HeldAbs(sp.Abs):
+    """``|a|`` of a real ``a``, built without sympy's evaluation."""
+
+    def __new__(cls, arg, **assumptions):
+        return Expr.__new__(cls, sp.sympify(arg))
+
+    def _eval_derivative(self, x):
+        """``∂|a|/∂x = sgn(a) ∂a/∂x`` (``a`` real; almost everywhere)."""
+        a = self.args[0]
+        da = a.diff(x)
+        if da == 0:
+            return sp.Integer(0)
+        return (sp.sign(a) if a.is_Number else sp.sign(a, evaluate=False)) * da
+
+
+_HELD = {sp.Min: HeldMin, sp.Max: HeldMax, sp.Abs: HeldAbs}
+
+
+def held(exprs: Iterable[sp.Basic], replace: Mapping[sp.Basic, sp.Basic] | None = None,
+         memo: dict | None = None) -> list[sp.Basic]:
+    """``exprs`` with every ``Min``/``Max``/``Abs`` held (the same values) and the
+    subexpressions in ``replace`` replaced (as :meth:`~sympy.core.basic.Basic.xreplace`
+    does), in one pass. Subexpressions shared between the expressions are rebuilt once;
+    ``memo`` (a dict) shares that work between calls with the same ``replace``."""
+    replace = replace or {}
+    memo = {} if memo is None else memo
+
+    def walk(e: sp.Basic) -> sp.Basic:
+        r = replace.get(e)
+        if r is not None:
+            return r
+        if not e.args:
+            return e
+        hit = memo.get(e)
+        if hit is not None:
+            return hit
+        args = tuple(walk(a) for a in e.args)
+        cls = _HELD.get(type(e))
+        if cls is not None:
+            out: sp.Basic = cls(*args)
+        elif args != e.args:
+            out = e.func(*args)
+        else:
+            out = e
+        memo[e] = out
+        return out
+
+    return [walk(sp.sympify(e)) for e in exprs]
