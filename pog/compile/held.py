@@ -31,8 +31,11 @@ __all__ = ["HeldMin", "HeldMax", "HeldAbs", "held"]
 
 def _build(cls, args):
     """The node of ``cls`` over ``args`` without the pairwise simplification (duplicates
-    dropped and the arguments ordered, as an evaluated one: equal nodes stay equal)."""
+    dropped and the arguments ordered, as an evaluated one: equal nodes stay equal);
+    numbers alone give the number."""
     argset = frozenset(sp.sympify(a) for a in args)
+    if all(a.is_Number for a in argset):
+        return cls.__mro__[1](*argset)
     if len(argset) == 1:
         return next(iter(argset))
     obj = Expr.__new__(cls, *ordered(argset))
@@ -52,6 +55,9 @@ class HeldMin(sp.Min):
     def __new__(cls, *args, **assumptions):
         return _build(cls, args)
 
+    def _eval_evalf(self, prec):
+        return sp.Min(*self.args)._eval_evalf(prec)
+
     def fdiff(self, argindex=1):
         """``∂ min(a_1 … a_n)/∂a_k = H(min_{j≠k} a_j − a_k)`` (Heaviside)."""
         k = argindex - 1
@@ -67,6 +73,9 @@ class HeldMax(sp.Max):
     def __new__(cls, *args, **assumptions):
         return _build(cls, args)
 
+    def _eval_evalf(self, prec):
+        return sp.Max(*self.args)._eval_evalf(prec)
+
     def fdiff(self, argindex=1):
         """``∂ max(a_1 … a_n)/∂a_k = H(a_k − max_{j≠k} a_j)`` (Heaviside)."""
         k = argindex - 1
@@ -80,7 +89,11 @@ class HeldAbs(sp.Abs):
     """``|a|`` of a real ``a``, built without sympy's evaluation."""
 
     def __new__(cls, arg, **assumptions):
-        return Expr.__new__(cls, sp.sympify(arg))
+        arg = sp.sympify(arg)
+        return sp.Abs(arg) if arg.is_Number else Expr.__new__(cls, arg)
+
+    def _eval_evalf(self, prec):
+        return sp.Abs(*self.args)._eval_evalf(prec)
 
     def _eval_derivative(self, x):
         """``∂|a|/∂x = sgn(a) ∂a/∂x`` (``a`` real; almost everywhere)."""
