@@ -105,6 +105,7 @@ class HeldAbs(sp.Abs):
 
 
 _HELD = {sp.Min: HeldMin, sp.Max: HeldMax, sp.Abs: HeldAbs}
+_UNEVALUATED = (sp.Heaviside, sp.sign)
 
 
 def held(exprs: Iterable[sp.Basic], replace: Mapping[sp.Basic, sp.Basic] | None = None,
@@ -129,6 +130,9 @@ def held(exprs: Iterable[sp.Basic], replace: Mapping[sp.Basic, sp.Basic] | None 
         cls = _HELD.get(type(e))
         if cls is not None:
             out: sp.Basic = cls(*args)
+        elif type(e) in _UNEVALUATED and not args[0].is_Number:
+            # H(a), sgn(a) of a large a: proving its sign costs more than the run time's test
+            out = e.func(*args, evaluate=False)
         elif args != e.args:
             out = e.func(*args)
         else:
