@@ -75,6 +75,7 @@ import numpy as np
 from scipy.integrate import trapezoid
 
 import pog
+import pog.compile
 from pog.blocks import PI, ClosedLoop, Constant, Expression, Lookup1D
 
 from .control import GRAVITY, add_cycle_signals, ice_torque_floor, mechanical_constants
@@ -85,7 +86,8 @@ from .postprocess import wheel_columns
 from .transmission import drive_tyre, transmission
 
 __all__ = ["TC_SR", "TC_TR", "TC_K", "converter_tables", "converter_torques",
-           "conventional_graph", "conventional_model", "crankshaft_inertia",
+           "conventional_graph", "conventional_model", "conventional_source",
+           "crankshaft_inertia",
            "conventional_loop",
            "simulate_conventional", "ConventionalRun", "RUNTIME"]
 
@@ -165,6 +167,13 @@ def conventional_graph(tyre: str = "linear") -> pog.Graph:
 def conventional_model(values: Mapping[str, float] | None = None) -> pog.Model:
     """The derived graph with parameter values (by name, SI; default
     :func:`hewl.params.defaults`)."""
+    return conventional_source(values).model()
+
+
+def conventional_source(values: Mapping[str, float] | None = None) -> pog.compile.ModelSource:
+    """The machine of :func:`conventional_model` before its derivation (its graph with the
+    values set), so that a compiled loop of it is found in the cache by its source, with
+    no symbolic work (as the hybrid's :func:`hewl.plant.plant_source`)."""
     vals = defaults()
     vals.update(values or {})
     from .plant import tyre_of
@@ -176,7 +185,7 @@ def conventional_model(values: Mapping[str, float] | None = None) -> pog.Model:
         if p.time_varying:
             continue
         g.set_value(name, vals[names.get(name, name)])
-    return pog.derive(g)
+    return pog.compile.ModelSource(g)
 
 
 def crankshaft_inertia(values: Mapping[str, float]) -> float:
@@ -186,7 +195,8 @@ def crankshaft_inertia(values: Mapping[str, float]) -> float:
     return float(values["ice.J_e"] + values["cv.J_imp"])
 
 
-def conventional_loop(model: pog.Model, cycle: Cycle, values: Mapping[str, float]) -> ClosedLoop:
+def conventional_loop(model: pog.Model | pog.compile.ModelSource, cycle: Cycle,
+                      values: Mapping[str, float]) -> ClosedLoop:
     """The plant with governor, driver, converter, pumps, brake and the cycle's signals."""
     v = values
     eng = EngineMaps()
@@ -312,7 +322,7 @@ def simulate_conventional(cycle: str | Cycle = "realistic", *,
         cyc = cyc.with_pump_offset(values["pump_offset"])
     wall0 = time.perf_counter()
     if compiled is None:
-        loop = conventional_loop(conventional_model(values), cyc, values)
+        loop = conventional_loop(conventional_source(values), cyc, values)
         compiled = pog.compile_model(loop, cache_dir=cache_dir)
     eng = EngineMaps()
     # at rest, the engine at the set point of the cycle's first pump load (module docstring)
