@@ -35,7 +35,7 @@ def _build(cls, args):
     numbers alone give the number."""
     argset = frozenset(sp.sympify(a) for a in args)
     if all(a.is_Number for a in argset):
-        return cls.__mro__[1](*argset)
+        return cls.__mro__[2](*argset)
     if len(argset) == 1:
         return next(iter(argset))
     obj = Expr.__new__(cls, *ordered(argset))
@@ -49,40 +49,38 @@ def _step(arg: sp.Expr) -> sp.Expr:
     return sp.Heaviside(arg) if arg.is_Number else sp.Heaviside(arg, evaluate=False)
 
 
-class HeldMin(sp.Min):
-    """``min(a, b, …)``, built without sympy's simplification of its arguments."""
+class _HeldMinMax:
+    """What :class:`HeldMin` and :class:`HeldMax` share: construction without the
+    simplification, numeric evaluation as the function held, and
+    ``∂f(a_1 … a_n)/∂a_k = H(±(f_{j≠k} a_j − a_k))`` (Heaviside; ``+`` for min)."""
+
+    args: tuple
+    _sign = 1
 
     def __new__(cls, *args, **assumptions):
         return _build(cls, args)
 
     def _eval_evalf(self, prec):
-        return sp.Min(*self.args)._eval_evalf(prec)
+        return type(self).__mro__[2](*self.args)._eval_evalf(prec)
 
     def fdiff(self, argindex=1):
-        """``∂ min(a_1 … a_n)/∂a_k = H(min_{j≠k} a_j − a_k)`` (Heaviside)."""
         k = argindex - 1
         if not 0 <= k < len(self.args):
             raise sp.ArgumentIndexError(self, argindex)
-        others = [a for j, a in enumerate(self.args) if j != k]
-        return _step(HeldMin(*others) - self.args[k])
+        others = type(self)(*[a for j, a in enumerate(self.args) if j != k])
+        return _step(self._sign * (others - self.args[k]))
 
 
-class HeldMax(sp.Max):
-    """``max(a, b, …)``, built without sympy's simplification of its arguments."""
+class HeldMin(_HeldMinMax, sp.Min):
+    """``min(a, b, …)``, built without sympy's simplification of its arguments;
+    ``∂ min(a_1 … a_n)/∂a_k = H(min_{j≠k} a_j − a_k)``."""
 
-    def __new__(cls, *args, **assumptions):
-        return _build(cls, args)
 
-    def _eval_evalf(self, prec):
-        return sp.Max(*self.args)._eval_evalf(prec)
+class HeldMax(_HeldMinMax, sp.Max):
+    """``max(a, b, …)``, built without sympy's simplification of its arguments;
+    ``∂ max(a_1 … a_n)/∂a_k = H(a_k − max_{j≠k} a_j)``."""
 
-    def fdiff(self, argindex=1):
-        """``∂ max(a_1 … a_n)/∂a_k = H(a_k − max_{j≠k} a_j)`` (Heaviside)."""
-        k = argindex - 1
-        if not 0 <= k < len(self.args):
-            raise sp.ArgumentIndexError(self, argindex)
-        others = [a for j, a in enumerate(self.args) if j != k]
-        return _step(self.args[k] - HeldMax(*others))
+    _sign = -1
 
 
 class HeldAbs(sp.Abs):
