@@ -302,6 +302,29 @@ def test_star_topology_sparse_lu_matches_radau(cache):
     assert r.energy_balance.relative_error < 1e-6
 
 
+def test_a_filter_reading_many_states_through_a_large_gain_keeps_the_sparse_lu(cache):
+    """A measurement filter y' = (k Σ w_i − y)/τ with k/τ large against the inertias'
+    rows, eliminated last (it reads every shaft): its column entries are far above the
+    shafts' pivots, but the filter feeds nothing back, so eliminating without pivoting
+    stays stable (every update small against its own row). The sparse LU keeps its
+    diagonal pivots (the classical threshold test sent every factorisation to the band LU
+    with partial pivoting) and the run agrees with Radau."""
+    k = 6
+    shafts = [f"w{i}" for i in range(k)]
+    loop = ClosedLoop(pog.derive(star_graph(k))).add(
+        Sum("w_sum", shafts), Gain("w_big", "w_sum", 1e3),
+        pog.blocks.FirstOrderLag("w_meas", "w_big", tau=1e-4))
+    cm = compile_model(loop, backend="c", cache_dir=cache)
+    assert cm.band_structure()["sparse"][0] > 0
+    grid = np.linspace(0, 0.5, 26)
+    kw = dict(inputs={"V_in": lambda t: 100.0 * min(1.0, t / 0.1)}, t_eval=grid)
+    ref = simulate(cm, (0, 0.5), method="Radau", rtol=1e-10, atol=1e-10, **kw)
+    r = simulate(cm, (0, 0.5), method="rodas", rtol=1e-8, atol=1e-9, **kw)
+    assert r.stats["nlu_pivoting"] == 0 < r.stats["nlu"]
+    scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
+    assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
+
+
 def test_lossless_balance_closes(cache):
     """b = 0: ∫P_in = ΔE exactly for the system; the quadratures follow each step by
     Simpson's rule on the dense output."""

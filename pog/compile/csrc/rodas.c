@@ -173,9 +173,9 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
     const double rtol = dopt[0], atol = dopt[1], hmax = dopt[3];
     const double budget = dopt[4];
     int status = 0;
-    size_t nd = (size_t)ld * n + (L_const || L_diag ? 0 : (size_t)ldL * n) + 22 * (size_t)N
-        + 2 * (size_t)n + 4 * (size_t)POG_NL + POG_NNZ + POG_NDT
-        + 3 * (size_t)nev + (size_t)spl[0] + 3 * (size_t)npw + 16;
+    size_t nd = (size_t)ld * n + (L_const || L_diag ? 0 : (size_t)ldL * n) + 21 * (size_t)N
+        + 3 * (size_t)n + 4 * (size_t)POG_NL + POG_NNZ + POG_NDT
+        + 3 * (size_t)nev + (spl[0] ? (size_t)sp_size(spl, n) : 0) + 3 * (size_t)npw + 16;
     double *mem = (double *)calloc(nd, sizeof(double));
     int *piv = (int *)malloc(sizeof(int) * 2 * (size_t)(n + 1));
     if (!mem || !piv) { free(mem); free(piv); return -4; }
@@ -183,12 +183,12 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
     pog_lin S = {n, kl, ku, ld, iperm, q, NULL, piv}; q += (size_t)ld * n;
     pog_lin SLt = {n, klL, kuL, ldL, iperm_L, NULL, NULL, piv + n + 1};
     if (!(L_const || L_diag)) { SLt.ab = q; q += (size_t)ldL * n; }
-    S.tmp = q; q += n; SLt.tmp = q; q += n;
+    S.tmp = q; q += 2 * (size_t)n; SLt.tmp = q; q += n;  /* sp_factor: 2n of scratch */
     double *y0 = q; q += N; double *y1 = q; q += N; double *ys = q; q += N;
     double *dy1 = q; q += N; double *dy = q; q += N; double *fx = q; q += N;
     double *k1 = q; q += N; double *k2 = q; q += N; double *k3 = q; q += N;
     double *k4 = q; q += N; double *k5 = q; q += N; double *k6 = q; q += N;
-    double *cs = q; q += N; double *rb = q; q += N; double *d2 = q; q += N;
+    double *cs = q; q += N; double *d2 = q; q += N;
     double *d3 = q; q += N; double *zi = q; q += N; double *tmpn = q; q += N;
     double *ftmp = q; q += N; double *g0 = q; q += nev + 1; double *g1 = q; q += nev + 1;
     double *gt = q; q += nev + 1;
@@ -199,7 +199,7 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
     double *pq0 = q; q += npw; double *pqm = q; q += npw; double *pq1 = q; q += npw;
     int p0_ok = 0;  /* pq0 = P(t, y0) */
     const int spon = spl[0] > 0;
-    if (spon) { S.sp = spl; S.spv = q; q += spl[0]; }
+    if (spon) { S.sp = spl; S.spv = q; q += sp_size(spl, n); }
     (void)zi; (void)q;
     const int hold = iopt[12];
     pog_ctx c = {u, w, uwcb, p, L_const, L_diag, lr, lc, lv0, lvt, lvh, &SLt, lpos_L,
@@ -299,9 +299,9 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
         /* stage solve: k = E⁻¹ (F_i + hd fx + L0 cs/h...) with cs the Σ c_ij k_j (scaled) */
 #define STAGE(K, F, HD, WITHC)                                                          \
         do {                                                                            \
-            for (int i = 0; i < n; i++) rb[i] = (F)[i] + ((HD) != 0.0 ? (HD) * fx[i] : 0.0); \
-            if (WITHC) L_mul_add(lv0, lr, lc, cs, rb);                                  \
-            memcpy(K, rb, sizeof(double) * n);                                          \
+            if ((HD) != 0.0) for (int i = 0; i < n; i++) (K)[i] = (F)[i] + (HD) * fx[i];   \
+            else memcpy(K, F, sizeof(double) * n);                                      \
+            if (WITHC) L_mul_add(lv0, lr, lc, cs, K);                                   \
             lin_solve(&S, K);                                                           \
         } while (0)
         const double hd1 = nonauto ? h * GM1 : 0.0, hd2 = nonauto ? h * GM2 : 0.0;
