@@ -120,7 +120,9 @@ def measure_fixed() -> dict:
 def measure_hewl() -> dict:
     """CPU time (s, median of 5) of ``pog.simulate`` of the wheel loader's closed loop over
     the paper cycle (rodas, rtol = atol = 1e-6, output every 10 ms), rigid and elastic
-    plant, and the real-time factors (cycle duration / CPU time)."""
+    plant, the real-time factors (cycle duration / CPU time), the share of the C kernel
+    (``pog_rodas``) and the kernel's counts (steps, rejected steps, right-hand sides, LUs,
+    LUs that fell back to the band LU with partial pivoting)."""
     sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "models"))
     import pog
     from hewl import simulation as hs
@@ -143,14 +145,28 @@ def measure_hewl() -> dict:
             return pog.simulate(cm, (0.0, cyc.duration), x0, method="rodas", rtol=1e-6,
                                 atol=1e-6, dt_out=hs.DT_OUT, params=params)
         r = run()
-        times = []
+        times, inside = [], []
+        rodas = cm.kernel.rodas
+        spent = [0.0]
+
+        def timed_rodas(*args):
+            t = time.process_time()
+            status = rodas(*args)
+            spent[0] += time.process_time() - t
+            return status
+        cm.kernel.rodas = timed_rodas  # the C kernel's share of each run
         for _ in range(5):
+            spent[0] = 0.0
             t = time.process_time()
             r = run()
             times.append(time.process_time() - t)
+            inside.append(spent[0])
+        cm.kernel.rodas = rodas
         out[f"{kind}_s"] = statistics.median(times)
         out[f"{kind}_x_real_time"] = cyc.duration / out[f"{kind}_s"]
-        out[f"{kind}_nlu"] = r.stats["nlu"]
+        out[f"{kind}_kernel_s"] = statistics.median(inside)
+        for k in ("nsteps", "nrejected", "nfev", "nlu", "nlu_pivoting"):
+            out[f"{kind}_{k}"] = r.stats[k]
         out[f"{kind}_V_s_end"] = float(r[cm.state_names[0]][-1])
     out["rigid_over_elastic"] = out["rigid_s"] / out["elastic_s"]
     return out
