@@ -47,12 +47,9 @@ def _three_states():
     return pog.derive(g)
 
 
-def measure_overhead() -> dict:
-    """CPU time per ``simulate`` call and inside the kernel (ms, median of batches)."""
-    from pog.compile import compile_model
-    from pog.simulation import simulate
-
-    cm = compile_model(_three_states(), backend="c")
+def _time_kernel(cm) -> list[float]:
+    """Wrap the compiled model's ``pog_rodas`` so that the CPU time spent inside it adds up
+    in the returned one-element list (reset it to 0 before a measurement)."""
     rodas = cm.kernel.rodas
     spent = [0.0]
 
@@ -63,6 +60,16 @@ def measure_overhead() -> dict:
         return status
 
     cm.kernel.rodas = timed
+    return spent
+
+
+def measure_overhead() -> dict:
+    """CPU time per ``simulate`` call and inside the kernel (ms, median of batches)."""
+    from pog.compile import compile_model
+    from pog.simulation import simulate
+
+    cm = compile_model(_three_states(), backend="c")
+    spent = _time_kernel(cm)
     kw = dict(inputs={"T_in": 1.0}, method="rodas", rtol=1e-6, atol=1e-8)
     for _ in range(50):
         r = simulate(cm, (0.0, 0.01), None, **kw)
@@ -147,14 +154,7 @@ def measure_hewl() -> dict:
         r = run()
         times, inside = [], []
         rodas = cm.kernel.rodas
-        spent = [0.0]
-
-        def timed_rodas(*args):
-            t = time.process_time()
-            status = rodas(*args)
-            spent[0] += time.process_time() - t
-            return status
-        cm.kernel.rodas = timed_rodas  # the C kernel's share of each run
+        spent = _time_kernel(cm)  # the C kernel's share of each run
         for _ in range(5):
             spent[0] = 0.0
             t = time.process_time()
