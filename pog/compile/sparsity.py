@@ -71,12 +71,12 @@ def sparse_lu_plan(n: int, rows: np.ndarray, cols: np.ndarray, kl: int, ku: int,
                     jr: np.ndarray, jc: np.ndarray, lr: np.ndarray, lc: np.ndarray
                     ) -> dict[str, Any] | None:
     """The elimination plan of a sparse LU with diagonal pivots in a minimum-degree order
-    (the kernels check each pivot against its column and fall back to the band LU with
-    partial pivoting when it is small), packed into one int32 array; ``None`` when it would
-    not be cheaper than the band LU. Layout: a header of 12 offsets, then ``diag`` (n),
-    ``lstart``/``ustart`` (n + 1), ``lrow``/``lpos``, ``ucol``/``upos``, ``upd`` (the
-    update targets in loop order), the positions of the Jacobian and ``L`` nonzeros, and
-    ``iperm``."""
+    (the kernels check the growth of each pivot's updates against their rows and fall back
+    to the band LU with partial pivoting when it is too large: ``csrc/sparse_lu.h``),
+    packed into one int32 array; ``None`` when it would not be cheaper than the band LU.
+    Layout: a header of 12 offsets, then ``diag`` (n), ``lstart``/``ustart`` (n + 1),
+    ``lrow``/``lpos``, ``ucol``/``upos``, ``upd`` (the update targets in loop order), the
+    positions of the Jacobian and ``L`` nonzeros, and ``iperm``."""
     if n < 2 or n > SPARSE_LU_MAX_N:
         return None
     order = min_degree_order(n, rows, cols)
