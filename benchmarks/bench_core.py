@@ -47,12 +47,9 @@ def _three_states():
     return pog.derive(g)
 
 
-def measure_overhead() -> dict:
-    """CPU time per ``simulate`` call and inside the kernel (ms, median of batches)."""
-    from pog.compile import compile_model
-    from pog.simulation import simulate
-
-    cm = compile_model(_three_states(), backend="c")
+def _time_kernel(cm) -> list[float]:
+    """Wrap the compiled model's ``pog_rodas`` so that the CPU time spent inside it adds up
+    in the returned one-element list (reset it to 0 before a measurement)."""
     rodas = cm.kernel.rodas
     spent = [0.0]
 
@@ -63,6 +60,16 @@ def measure_overhead() -> dict:
         return status
 
     cm.kernel.rodas = timed
+    return spent
+
+
+def measure_overhead() -> dict:
+    """CPU time per ``simulate`` call and inside the kernel (ms, median of batches)."""
+    from pog.compile import compile_model
+    from pog.simulation import simulate
+
+    cm = compile_model(_three_states(), backend="c")
+    spent = _time_kernel(cm)
     kw = dict(inputs={"T_in": 1.0}, method="rodas", rtol=1e-6, atol=1e-8)
     for _ in range(50):
         r = simulate(cm, (0.0, 0.01), None, **kw)
@@ -120,7 +127,9 @@ def measure_fixed() -> dict:
 def measure_hewl() -> dict:
     """CPU time (s, median of 5) of ``pog.simulate`` of the wheel loader's closed loop over
     the paper cycle (rodas, rtol = atol = 1e-6, output every 10 ms), rigid and elastic
-    plant, and the real-time factors (cycle duration / CPU time)."""
+    plant, the real-time factors (cycle duration / CPU time), the share of the C kernel
+    (``pog_rodas``) and the kernel's counts (steps, rejected steps, right-hand sides, LUs,
+    LUs that fell back to the band LU with partial pivoting)."""
     sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "models"))
     import pog
     from hewl import simulation as hs
@@ -143,14 +152,21 @@ def measure_hewl() -> dict:
             return pog.simulate(cm, (0.0, cyc.duration), x0, method="rodas", rtol=1e-6,
                                 atol=1e-6, dt_out=hs.DT_OUT, params=params)
         r = run()
-        times = []
+        times, inside = [], []
+        rodas = cm.kernel.rodas
+        spent = _time_kernel(cm)  # the C kernel's share of each run
         for _ in range(5):
+            spent[0] = 0.0
             t = time.process_time()
             r = run()
             times.append(time.process_time() - t)
+            inside.append(spent[0])
+        cm.kernel.rodas = rodas
         out[f"{kind}_s"] = statistics.median(times)
         out[f"{kind}_x_real_time"] = cyc.duration / out[f"{kind}_s"]
-        out[f"{kind}_nlu"] = r.stats["nlu"]
+        out[f"{kind}_kernel_s"] = statistics.median(inside)
+        for k in ("nsteps", "nrejected", "nfev", "nlu", "nlu_pivoting"):
+            out[f"{kind}_{k}"] = r.stats[k]
         out[f"{kind}_V_s_end"] = float(r[cm.state_names[0]][-1])
     out["rigid_over_elastic"] = out["rigid_s"] / out["elastic_s"]
     return out
