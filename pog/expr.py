@@ -25,7 +25,7 @@ import sympy as sp
 
 from .errors import ExpressionError
 
-__all__ = ["parse_expression", "FUNCTIONS", "TIME", "MAX_EXPONENT", "MAX_LENGTH"]
+__all__ = ["parse_expression", "check_syntax", "FUNCTIONS", "TIME", "MAX_EXPONENT", "MAX_LENGTH"]
 
 #: The time symbol shared by every model.
 TIME = sp.Symbol("t")
@@ -93,17 +93,7 @@ def parse_expression(
     if not isinstance(text, str):
         raise ExpressionError(f"{_prefix(where)}expected a number or an expression text, got "
                               f"{type(text).__name__}")
-    if len(text) > MAX_LENGTH:
-        raise ExpressionError(f"{_prefix(where)}expression is {len(text)} characters long; "
-                              f"the limit is {MAX_LENGTH}")
-    src = text.strip()
-    if not src:
-        raise ExpressionError(f"{_prefix(where)}empty expression")
-    if "#" in src:  # Python's parser would read the rest as a comment and drop it
-        raise ExpressionError(f"{_prefix(where)}'#' is not allowed in {src!r} at column "
-                              f"{src.index('#') + 1}",
-                              hint="an expression has no comments; in a model file, write a "
-                                   "comment after the closing quote")
+    src = _source(text, where)
     functions = frozenset(functions)
     key = _memo_key(src, symbols or {}, allow_unknown, functions)
     expr = _PARSED.get(key) if key is not None else None
@@ -117,6 +107,46 @@ def parse_expression(
                 _PARSED.clear()
             _PARSED[key] = expr
     return expr
+
+
+def _source(text: str, where: str | None) -> str:
+    """``text`` stripped, after the checks of its length, emptiness and ``#``."""
+    if len(text) > MAX_LENGTH:
+        raise ExpressionError(f"{_prefix(where)}expression is {len(text)} characters long; "
+                              f"the limit is {MAX_LENGTH}")
+    src = text.strip()
+    if not src:
+        raise ExpressionError(f"{_prefix(where)}empty expression")
+    if "#" in src:  # Python's parser would read the rest as a comment and drop it
+        raise ExpressionError(f"{_prefix(where)}'#' is not allowed in {src!r} at column "
+                              f"{src.index('#') + 1}",
+                              hint="an expression has no comments; in a model file, write a "
+                                   "comment after the closing quote")
+    return src
+
+
+def check_syntax(text: str, *, local: Iterable[str] = (),
+                 where: str | None = None) -> tuple[str, frozenset[str]]:
+    """The checks of :func:`parse_expression` that need no algebra, made without sympy:
+    the text parses, and uses only numbers (finite literals a double holds), names not
+    starting with ``_``, ``+ - * / **``, unary signs and calls of the named functions or of
+    ``name(t)``, each refused with the message and column :func:`parse_expression` gives.
+    What needs the values (``1/0``, ``acos(2)``, an exponent's size, a function's number
+    of arguments) is left to :func:`parse_expression`.
+
+    Returns ``(normal form, names)``: the syntax tree's dump (equal for texts that differ
+    only in spacing or redundant parentheses, hence parse alike) and the names the
+    expression's symbols will have, dotted (``em2.L_se``; ``t`` included), other than
+    those in ``local``, ``pi`` and ``E``.
+    """
+    if not isinstance(text, str):
+        raise ExpressionError(f"{_prefix(where)}expected an expression text, got "
+                              f"{type(text).__name__}")
+    src = _source(text, where)
+    tree = _parse(src, text, where)
+    walk = _Syntax(src, frozenset(local), where)
+    walk.visit(tree.body, 0)
+    return ast.dump(tree.body), frozenset(walk.names)
 
 
 #: Parsed texts, by :func:`_memo_key`: a closed loop is built again for every run of a study
@@ -460,5 +490,112 @@ class _Converter:
                             hint="use + - * / **")
         if isinstance(node, ast.Call):
             return self.call(node, d)
+        raise self.fail(node, f"{type(node).__name__} is not allowed",
+                        hint="use numbers, names, + - * / ** and named functions")
+
+
+class _Syntax(_Converter):
+    """The walk of :class:`_Converter` that builds nothing: the same rejections of the
+    syntax, in the same order, and the names the expression uses."""
+
+    def __init__(self, src: str, local: frozenset[str], where: str | None):
+        super().__init__(src, {}, True, where, set())
+        self.local = local
+        self.names: set[str] = set()
+
+    def ident(self, node: ast.AST, ident: str) -> None:
+        if ident in self.local or ident in _CONSTANTS:
+            return
+        if ident.startswith("_"):
+            raise self.fail(node, f"name {ident!r} is not allowed",
+                            hint="names start with a letter")
+        # the symbol's name, read back as the converter's callers do (a__b is a.b)
+        self.names.add(ident.replace(".", "__").replace("__", "."))
+
+    def literal(self, node: ast.Constant) -> None:
+        if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
+            raise self.fail(node, f"constant {node.value!r} is not a number")
+        if isinstance(node.value, int):
+            if abs(node.value) > 10**30:
+                raise self.fail(node, "integer literal too large")
+            return
+        literal = ast.get_source_segment(self.src, node) or repr(node.value)
+        if not math.isfinite(node.value):
+            raise self.fail(node, f"the number {literal} is beyond floating-point range",
+                            hint=f"|value| <= {_FLOAT_MAX:.4g}")
+        nonzero = any(c in "123456789" for c in literal.lower().split("e")[0])
+        if nonzero and node.value == 0.0:
+            raise self.fail(node, f"the number {literal} is too small for a double (it would "
+                                  "become 0)", hint=f"|value| >= {_FLOAT_TINY:.4g}, or 0")
+
+    def call_syntax(self, node: ast.Call, depth: int) -> None:
+        if node.keywords:
+            raise self.fail(node, "keyword arguments are not allowed")
+        fname = self.dotted(node.func)
+        if fname is None:
+            raise self.fail(node, "only named functions may be called")
+        if fname in ("Derivative", "diff"):
+            if len(node.args) != 2:
+                raise self.fail(node, "Derivative takes an expression and t, or (t, order)")
+            self.visit(node.args[0], depth)
+            spec = node.args[1]
+            if isinstance(spec, ast.Tuple):
+                if len(spec.elts) != 2:
+                    raise self.fail(spec, "write the order as (t, k)")
+                for e in spec.elts:
+                    self.visit(e, depth)
+            else:
+                self.visit(spec, depth)
+            return
+        for a in node.args:
+            self.visit(a, depth)
+        if fname in FUNCTIONS:
+            return
+        # name(t): only an argument that is t after the algebra; a number or another
+        # name never is (anything else is left to the full parse)
+        arg = node.args[0] if len(node.args) == 1 else None
+        if (fname.startswith("_") or arg is None or isinstance(arg, ast.Constant)
+                or (isinstance(arg, ast.Name) and (arg.id != "t" or "t" in self.local))):
+            raise self.fail(node, f"unknown function {fname!r}",
+                            hint="known: " + ", ".join(sorted(FUNCTIONS)) +
+                                 "; or name(t) for a quantity varying in time")
+
+    def visit(self, node: ast.AST, depth: int) -> Any:
+        if depth > _MAX_DEPTH:
+            raise self.fail(node, "expression nested too deeply")
+        d = depth + 1
+        if isinstance(node, ast.Constant):
+            return self.literal(node)
+        if isinstance(node, ast.Name):
+            return self.ident(node, node.id)
+        if isinstance(node, ast.Attribute):
+            ident = self.dotted(node)
+            if ident is None or any(p.startswith("_") for p in ident.split(".")):
+                raise self.fail(node, "attribute access is not allowed",
+                                hint="only scoped names such as em2.L_se are accepted")
+            return self.ident(node, ident)
+        if isinstance(node, ast.UnaryOp):
+            self.visit(node.operand, d)
+            if not isinstance(node.op, (ast.USub, ast.UAdd)):
+                raise self.fail(node, f"operator {type(node.op).__name__} is not allowed")
+            return None
+        if isinstance(node, ast.BinOp) and type(node.op) in _ARITHMETIC:
+            chain = []
+            cur: ast.AST = node
+            while isinstance(cur, ast.BinOp) and type(cur.op) in _ARITHMETIC:
+                chain.append(cur)
+                cur = cur.left
+            self.visit(cur, d)
+            for link in reversed(chain):
+                self.visit(link.right, d)
+            return None
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+            self.visit(node.left, d)
+            return self.visit(node.right, d)
+        if isinstance(node, ast.BinOp):
+            raise self.fail(node, f"operator {type(node.op).__name__} is not allowed",
+                            hint="use + - * / **")
+        if isinstance(node, ast.Call):
+            return self.call_syntax(node, d)
         raise self.fail(node, f"{type(node).__name__} is not allowed",
                         hint="use numbers, names, + - * / ** and named functions")

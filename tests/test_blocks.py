@@ -278,6 +278,22 @@ def test_expression_block_and_signal_limits_of_a_pi():
         Expression("bad", ["x"], "x.__class__")
 
 
+def test_expression_faults_of_syntax_at_construction_of_values_at_assembly():
+    """A formula's syntax is refused when the block is made, naming the block; a fault
+    only its algebra shows (``1/0``) when the loop is assembled, naming the block too."""
+    from pog.blocks import Expression
+
+    with pytest.raises(pog.ExpressionError, match=r"block 'bad' formula: .*'x\[0\]'"):
+        Expression("bad", ["x"], "x[0]")
+    with pytest.raises(pog.ExpressionError, match="block 'bad' formula: unknown function 'f'"):
+        Expression("bad", ["x"], "f(x)")
+    e = Expression("ratio", {"w": "w"}, "w/(1 - 1)")
+    loop = ClosedLoop(plant()).add(e, Sum("T", ["ratio"]))
+    loop.drive("T_in", "T")
+    with pytest.raises(pog.ExpressionError, match="block 'ratio' formula: .*not finite"):
+        loop.to_spec()
+
+
 def _table_loop(times, values, levels=(0.5, 2.0)):
     loop = ClosedLoop(plant()).add(TimeTable("T_tab", times, values),
                                    Lookup1D("gain", "w", [0.0, 10.0], list(levels)),

@@ -131,3 +131,51 @@ def test_a_name_with_a_newline_or_space_fails_every_name_check(name):
         pog.Graph("m").parameter(name, 1.0)
     with pytest.raises(pog.ModelError, match="invalid body name"):
         GearSet("gs").body(name, "sun", 1.0, radius=0.1)
+
+
+#: texts whose fault is in the syntax: refused by check_syntax, without sympy, exactly as
+#: parse_expression refuses them
+SYNTAX_FAULTS = ["x.__class__", "x[0]", "lambda: 1", "'a'", "a if b else c", "sin(x, k=1)",
+                 "_x + 1", "a // b", "not a", "~a", "1e-400", "1e999",
+                 "100000000000000000000000000000000 + x", "a < b", "f(x)", "f(2)", "g(t, t)",
+                 "(a)(t)(t)", "R_a # r", "", "   ", "x +", "sin(" * 70 + "x" + ")" * 70,
+                 "Derivative(x)", "Derivative(x, (t, 1, 2))", "a.b()", "2j", "True + x",
+                 "-" * 70 + "x"]
+
+
+@pytest.mark.parametrize("text", SYNTAX_FAULTS)
+def test_syntax_check_refuses_as_the_parser_does(text):
+    with pytest.raises(pog.ExpressionError) as full:
+        pog.parse_expression(text, symbols={"x": sp.Dummy("x")}, where="block 'e' formula")
+    with pytest.raises(pog.ExpressionError) as cheap:
+        pog.expr.check_syntax(text, local=["x"], where="block 'e' formula")
+    assert str(cheap.value) == str(full.value)
+
+
+@pytest.mark.parametrize("text", ["1/0", "x + acos(2)", "x**100", "sin(x, x)", "exp(1000)",
+                                  "Derivative(x, y)"])
+def test_faults_of_values_are_left_to_the_parser(text):
+    """What needs the algebra is not judged by the syntax check (and still refused by the
+    parser)."""
+    pog.expr.check_syntax(text, local=["x"])
+    with pytest.raises(pog.ExpressionError):
+        pog.parse_expression(text, symbols={"x": sp.Dummy("x")})
+
+
+@pytest.mark.parametrize("text", ["a*x + em2.L_se", "x/(eta*V) + pi*E", "sin(t) + R_q(t)*x",
+                                  "max(x, em1__T_max) - Min(b.c.d, 2)", "K_t*x**2",
+                                  "sign(x)*abs(w_eps)"])
+def test_syntax_names_are_the_parsed_symbols(text):
+    """The names the syntax check reports are those of the parsed expression's symbols
+    (dotted), the local names, ``pi`` and ``E`` left out."""
+    x = sp.Dummy("x")
+    parsed = pog.parse_expression(text, symbols={"x": x})
+    _, names = pog.expr.check_syntax(text, local=["x"])
+    assert names == {s.name.replace("__", ".") for s in parsed.free_symbols if s != x}
+
+
+def test_syntax_normal_form_ignores_spacing_only():
+    form = pog.expr.check_syntax("a*x + 1", local=["x"])[0]
+    assert pog.expr.check_syntax(" ( a * x )+1 ", local=["x"])[0] == form
+    assert pog.expr.check_syntax("a*x + 1.0", local=["x"])[0] != form
+    assert pog.expr.check_syntax("x*a + 1", local=["x"])[0] != form

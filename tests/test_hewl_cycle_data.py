@@ -92,8 +92,8 @@ def test_results_csv_is_the_per_cell_text(paper):
 
 
 @pytest.mark.xfail(strict=True, reason="pog imports sympy at import (pog.expr's TIME, the "
-                   "graph's coefficients, the blocks' expressions), and the closed loop "
-                   "parses its Expression blocks with sympy even on a cache hit")
+                   "graph's coefficients, the blocks' equations), and a hit builds the "
+                   "plant graph and the blocks' source key with sympy objects")
 def test_a_warm_run_imports_no_sympy(paper):
     code = textwrap.dedent("""
         import sys
@@ -106,6 +106,27 @@ def test_a_warm_run_imports_no_sympy(paper):
                          timeout=300, check=True)
     assert out.stdout.strip() == "False"
 
+
+def test_a_warm_run_parses_no_formula(paper):
+    """On a cache hit the closed loop's ``Expression`` blocks are found by their text's
+    normal form: a new process running the paper cycle on the cached model parses none
+    of their formulas with sympy (about a third of a second of every warm command)."""
+    code = textwrap.dedent("""
+        import pog.expr
+        from hewl.simulation import simulate_hewl
+        parsed = []
+        parse = pog.expr.parse_expression
+        def counting(text, **kw):
+            if str(kw.get("where", "")).endswith("formula"):
+                parsed.append(text)
+            return parse(text, **kw)
+        pog.expr.parse_expression = counting
+        res = simulate_hewl("paper", kind="rigid")
+        print(len(parsed), res.compiled.cache_hit, float(res.result.t[-1]) > 80.0)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "0 True True"
 
 def test_a_warm_command_imports_no_scipy(paper, tmp_path):
     """``hewl simulate`` on a cached model imports no scipy (its import was half a second

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import pog
-from pog.blocks import PI, ClosedLoop, TimeTable
+from pog.blocks import PI, ClosedLoop, Expression, TimeTable
 from pog.compile import ModelSource
 
 
@@ -72,6 +72,34 @@ def test_loop_key_follows_blocks_not_run_time_values():
     # the recipe of the build, and the code that builds
     assert ModelSource(shaft(), recipe=("a",)).source_key() != \
         ModelSource(shaft(), recipe=("b",)).source_key()
+
+
+def _formula_key(formula, inputs=None, block="lim"):
+    loop = loop_of(ModelSource(shaft()))
+    loop.add(Expression(block, inputs or {"w": "omega_1", "v": "omega_2"}, formula))
+    return loop.compile_source()[0]
+
+
+def test_loop_key_follows_a_formula_not_its_spacing():
+    """An ``Expression`` enters the key by its text's normal form (unparsed): a change
+    that may change its equation changes the key, spacing and redundant parentheses do
+    not."""
+    base = _formula_key("K*w - b*v")
+    assert _formula_key(" (K * w) - b*v ") == base
+    others = [_formula_key("K*w - b*v + 0"), _formula_key("K*v - b*w"),
+              _formula_key("K*w - b*v", {"w": "omega_2", "v": "omega_1"}),  # other wiring
+              _formula_key("K*w - b*v", {"v": "omega_1", "w": "omega_2"}),  # other order
+              _formula_key("K*w - J_1*v"), _formula_key("K*w - b*v", block="lim2")]
+    assert base not in others and len(set(others)) == len(others)
+
+
+def test_a_formula_naming_an_unknown_parameter_has_no_source_key():
+    """As its equations would: the full build then reports it by the block's name."""
+    loop = loop_of(ModelSource(shaft()))
+    loop.add(Expression("lim", {"w": "omega_1"}, "K_unknown*w"))
+    assert loop.compile_source() is None
+    with pytest.raises(pog.SignalError, match="lim.*K_unknown"):
+        loop.to_spec()
 
 
 def _reduced(g):

@@ -302,3 +302,38 @@ def test_a_nonlinear_static_map_must_dissipate(function, ok):
     with pytest.raises(pog.CoefficientError) as info:
         pog.derive(g)
     assert info.value.where == "f" and "gives power out" in str(info.value)
+
+
+@pytest.mark.parametrize("function", ["b*sign(vv)*vv**2", "b*tanh(vv/0.01)",
+                                      "9.81*b*sin(1.3*atan(vv*b/(1 + abs(vv))))",
+                                      "exp(-vv**2)*vv + max(vv, 0) - Min(vv, 1)/3",
+                                      "sqrt(vv**2 + 1) - 1 + Heaviside(vv)*pi*E",
+                                      "(vv - 1)**(1/3)*b", "log(vv)", "1/(vv - 1000)", "R_q(t)*vv",
+                                      "cosh(vv)*b**-2.5"])
+def test_a_maps_value_in_doubles_is_sympys(function):
+    """The hit's dissipation probe reads a map's value in doubles from its tree: the
+    number sympy's evaluation gives (to rounding), an error or complex value where sympy
+    has none that is real, and NotNumeric where the tree holds what doubles cannot read."""
+    from pog.symbolic.numeric import NotNumeric, float_value
+
+    v, b = sp.Symbol("vv"), sp.Symbol("b")
+    f = pog.parse_expression(function, symbols={"vv": v, "b": b})
+    for x in (-1e4, -3.0, -1e-3, 0.0, 1e-3, 2.0, 1e3):
+        exact = f.xreplace({v: sp.Float(x), b: sp.Float(0.3)})
+        exact = exact.xreplace({s: sp.Integer(1) for s in exact.free_symbols})
+        try:
+            want = complex(sp.N(exact))
+        except (TypeError, ValueError, ZeroDivisionError):
+            want = None
+        try:
+            got = complex(float_value(f, {v: x, b: 0.3}))
+        except NotNumeric:
+            assert f.atoms(sp.core.function.AppliedUndef)
+            continue
+        except (ValueError, ZeroDivisionError, OverflowError):
+            got = None
+        if want is None or got is None or not np.isfinite(want) or want.imag:
+            # neither a real finite number: both skipped by the probe
+            assert got is None or not np.isfinite(got) or got.imag or want is None
+            continue
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-300)

@@ -84,6 +84,13 @@ class Block:
     def equations(self, ins: list[sp.Expr], ctx: BlockContext) -> list[sp.Expr]:  # pragma: no cover
         raise NotImplementedError
 
+    def source_structure(self, ins: list[sp.Expr], ctx: BlockContext) -> list:
+        """What the source key of a :class:`~pog.blocks.ClosedLoop` digests of this block's
+        law, one item per output, given symbolic inputs: by default its equations. A block
+        whose equations cost algebra may give instead any data that determines them
+        exactly (equal data, equal equations), asking ``ctx`` for the same parameters."""
+        return self.equations(ins, ctx)
+
     def latex(self, names: Mapping[str, str] | None = None) -> list[tuple[str, str]]:
         """The block's law as LaTeX lines ``(left, right)``, ``names`` mapping signals,
         parameters and modes to a paper's symbols (:func:`pog.blocks.latex.block_latex`)."""

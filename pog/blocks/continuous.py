@@ -64,6 +64,11 @@ class Expression(Block):
     signal names (or is a list of signal names used as they are, if they are identifiers);
     other names in the formula must be parameters of the plant or of other blocks.
 
+    The text's syntax is checked when the block is made (:func:`pog.expr.check_syntax`);
+    it becomes sympy (:attr:`formula`, with the checks of its values such as ``1/0``) only
+    when the loop's equations are needed: a closed loop found in the cache by its source
+    key (:meth:`source_structure`: the normal form of the text) parses no formula.
+
     >>> Expression("I_pp", {"P": "P_pp", "V": "V_dc"}, "P / V")     # doctest: +SKIP
     """
 
@@ -77,25 +82,58 @@ class Expression(Block):
                 local[s.replace(".", "_")] = s
         super().__init__(name, list(local.values()))
         self.local = list(local)
-        key = (formula, tuple(self.local))
-        if key not in _FORMULAS:
-            from ..expr import parse_expression
-            placeholders = {k: sp.Dummy(k) for k in self.local}
-            parsed = parse_expression(formula, symbols=placeholders,
-                                      where=f"block {name!r} formula")
-            if len(_FORMULAS) >= 4096:
-                _FORMULAS.clear()
-            _FORMULAS[key] = (placeholders, parsed)
-        # blocks of one formula share its placeholders: each block substitutes its own
-        # signals for them in :meth:`equations`, so they never meet in one expression
-        self._placeholders, self.formula = _FORMULAS[key]
+        self.text = formula
+        self._where = f"block {name!r} formula"
+        self._syntax: tuple[str, frozenset[str]] | None = None
+        self._parsed: tuple[dict[str, sp.Dummy], sp.Expr] | None = None
+        if isinstance(formula, str):
+            from ..expr import check_syntax
+            self._syntax = check_syntax(formula, local=self.local, where=self._where)
+        else:  # a number or a sympy expression: nothing to put off
+            self._parse()
+
+    def _parse(self) -> tuple[dict[str, sp.Dummy], sp.Expr]:
+        if self._parsed is None:
+            key = (self.text, tuple(self.local))
+            if key not in _FORMULAS:
+                from ..expr import parse_expression
+                placeholders = {k: sp.Dummy(k) for k in self.local}
+                parsed = parse_expression(self.text, symbols=placeholders, where=self._where)
+                if len(_FORMULAS) >= 4096:
+                    _FORMULAS.clear()
+                _FORMULAS[key] = (placeholders, parsed)
+            # blocks of one formula share its placeholders: each block substitutes its own
+            # signals for them in :meth:`equations`, so they never meet in one expression
+            self._parsed = _FORMULAS[key]
+        return self._parsed
+
+    @property
+    def formula(self) -> sp.Expr:
+        """The formula as sympy, its inputs as placeholders (parsed when first asked)."""
+        return self._parse()[1]
+
+    @property
+    def _placeholders(self) -> dict[str, sp.Dummy]:
+        return self._parse()[0]
 
     def equations(self, ins: list[sp.Expr], ctx: BlockContext) -> list[sp.Expr]:
-        params = {s for s in self.formula.free_symbols if s not in self._placeholders.values()}
+        placeholders, formula = self._parse()
+        params = {s for s in formula.free_symbols if s not in placeholders.values()}
         for s in params:
             ctx.param(s.name, s.name.replace("__", "."))
-        return [self.formula.xreplace({self._placeholders[k]: v
-                                       for k, v in zip(self.local, ins)})]
+        return [formula.xreplace({placeholders[k]: v for k, v in zip(self.local, ins)})]
+
+    def source_structure(self, ins: list[sp.Expr], ctx: BlockContext) -> list:
+        """The text's normal form and the formula's input names, which determine the
+        parse; the parameters it names are checked to exist, as :meth:`equations` does
+        (a name the algebra would cancel, ``x - x``, is asked for too: at worst no source
+        key and the full build)."""
+        if self._syntax is None:
+            return self.equations(ins, ctx)
+        normal, names = self._syntax
+        for n in sorted(names):
+            ctx.param(n.replace(".", "__"), n)
+        return [("formula", normal, tuple(self.local))]
 
 
 class Saturation(Block):

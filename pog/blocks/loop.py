@@ -182,7 +182,8 @@ class ClosedLoop:
         """``(source key, numbers)`` when the plant is a :class:`pog.compile.ModelSource`
         (``None`` otherwise): the key digests the plant's source key, the loop's name, what
         drives what and each block's structure, written by its equations on symbolic inputs
-        (``signal[<name>]``): its type, name, signals, outputs, states, discrete values,
+        (``signal[<name>]``; an ``Expression`` by its text's normal form, unparsed:
+        :meth:`~pog.blocks.Block.source_structure`): its type, name, signals, outputs, states, discrete values,
         events and which values its schedules set. The numbers are the plant's and the
         blocks' parameter values, the discrete values' initial values and the schedules'
         times and values (:func:`pog.compile.source.source_numbers`)."""
@@ -208,7 +209,7 @@ class ClosedLoop:
             for b in self.blocks:
                 with sp.evaluate(False):
                     self._expand(b, signal, new_states, runtime_extra, events, schedules,
-                                 resolved, 0)
+                                 resolved, 0, structure=True)
                 blocks.append((type(b).__module__, type(b).__qualname__, b.name, b.inputs,
                                b.outputs, b.feedthrough, [resolved[o] for o in b.outputs]))
             block_params = self._params
@@ -258,7 +259,9 @@ class ClosedLoop:
         return out
 
     def _expand(self, b: Block, signal, new_states, runtime_extra, events, schedules,
-                resolved, base_w) -> None:
+                resolved, base_w, structure: bool = False) -> None:
+        """Run ``b``'s equations (or, for the source key, ``structure``, its
+        :meth:`~pog.blocks.Block.source_structure`) and collect what they ask for."""
         loop = self
         local_discrete: dict[str, int] = {}
 
@@ -288,7 +291,7 @@ class ClosedLoop:
 
         ctx = Ctx(loop, b)
         ins = [signal(i) for i in b.inputs]
-        outs = b.equations(ins, ctx)
+        outs = b.source_structure(ins, ctx) if structure else b.equations(ins, ctx)
         for o, e in zip(b.outputs, outs):
             resolved[o] = e
 

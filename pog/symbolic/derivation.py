@@ -568,19 +568,30 @@ def _check_nonlinear_dissipation(graph: Graph, maps: Iterable[NonlinearStatic]) 
     the linear check takes them), so that ``f = -2*v`` is an error, not a source."""
     import numpy as np
 
+    from .numeric import NotNumeric, float_value
+
     values = _given_values(graph)
     for b in maps:
         key = (b.function, tuple(sorted((str(s), values.get(s))
                                         for s in b.function.free_symbols)))
         if key in _DISSIPATIVE:
             continue
+        x = sp.Dummy("v")
+        fx = b.output(x)
         for v in _PROBE:
-            f = sp.sympify(sp.sympify(b.output(sp.Float(v))).xreplace(values))
-            f = sp.sympify(f.xreplace({s: sp.Integer(1) for s in f.free_symbols}))
+            # in doubles from the tree (sympy's numbers cost a tenth of a second per graph
+            # in a new process); by sympy where the tree has a node the doubles do not know
             try:
-                power = complex(sp.N(f)) * v
-            except (TypeError, ValueError, ZeroDivisionError):
+                power = complex(float_value(fx, {**values, x: v})) * v
+            except (ValueError, ZeroDivisionError, OverflowError):
                 continue
+            except NotNumeric:
+                f = sp.sympify(sp.sympify(b.output(sp.Float(v))).xreplace(values))
+                f = sp.sympify(f.xreplace({s: sp.Integer(1) for s in f.free_symbols}))
+                try:
+                    power = complex(sp.N(f)) * v
+                except (TypeError, ValueError, ZeroDivisionError):
+                    continue
             if abs(power.imag) > 0 or not np.isfinite(power.real):
                 continue
             if power.real < -1e-12 * max(1.0, abs(v)):
