@@ -16,8 +16,12 @@
   against the derived path (:func:`hewl.plant.plant_model`, the closed loop, the
   structure key), and the source key alone (the graph's fingerprint and the blocks'
   structure), CPU time, medians.
+* **The first hit in a new process** (``--first-hit``): the source path of the elastic
+  loop as the first work of a new interpreter of each tree (after its imports, which are
+  not counted), where no memo of a parse or a check helps: what a warm command pays.
 
-Run: ``python benchmarks/bench_command.py [--runs 5] [--baseline DIR] [--cold] [--profile]``.
+Run: ``python benchmarks/bench_command.py [--runs 5] [--baseline DIR] [--cold] [--profile]
+[--first-hit]``.
 """
 
 from __future__ import annotations
@@ -37,6 +41,9 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
 def _env(tree: pathlib.Path, cache: str | None = None) -> dict:
+    # the child runs in ``tree`` (``cwd=tree``): ``python -m`` and ``-c`` put the working
+    # directory before PYTHONPATH, so a baseline run from this checkout would import this
+    # checkout's pog
     env = dict(os.environ)
     env["PYTHONPATH"] = f"{tree}{os.pathsep}{tree / 'models'}"
     env["MPLBACKEND"] = "Agg"
@@ -50,7 +57,7 @@ def command(tree: pathlib.Path, out: str, cache: str | None = None) -> tuple[flo
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "hewl", "simulate", "--out", out, "--force"],
-                   env=_env(tree, cache), check=True, stdout=subprocess.DEVNULL)
+                   env=_env(tree, cache), check=True, stdout=subprocess.DEVNULL, cwd=tree)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -122,7 +129,7 @@ def profile(tree: pathlib.Path, top: int = 14) -> list[tuple[str, float]]:
     out = tempfile.mkdtemp(prefix="bench-command-")
     stats_file = os.path.join(out, "profile.stats")
     subprocess.run([sys.executable, "-c", _PROFILED, os.path.join(out, "run"), stats_file],
-                   env=_env(tree), check=True, stdout=subprocess.DEVNULL)
+                   env=_env(tree), check=True, stdout=subprocess.DEVNULL, cwd=tree)
     st = pstats.Stats(stats_file)
     own, lib, imports = [], [], []
     for (file, line, fn), (_, _, _, cum, _) in st.stats.items():
@@ -179,6 +186,37 @@ def lookup(runs: int) -> dict[str, float]:
     return {k: _median(v) for k, v in out.items()}
 
 
+_FIRST_HIT = """
+import sys, time
+import pog
+from hewl.control import closed_loop
+from hewl.cycle import load_cycle
+from hewl.params import defaults
+from hewl.plant import plant_source
+from hewl.simulation import strategy_from
+v = defaults()
+s, cyc = strategy_from(v), load_cycle("paper", empty_mass=14.4e3)
+t = time.process_time()
+cm = pog.compile_model(closed_loop(plant_source("elastic", v), cyc, v, s))
+print(time.process_time() - t, cm.cache_hit)
+"""
+
+
+def first_hit(trees: dict[str, pathlib.Path], runs: int) -> dict[str, float]:
+    """CPU seconds (medians) of the first cache hit of the elastic HEWL loop in a new
+    process of each tree, interleaved (a first run of each warms the cache)."""
+    out: dict[str, list] = {name: [] for name in trees}
+    for k in range(runs + 1):
+        for name, tree in trees.items():
+            done = subprocess.run([sys.executable, "-c", _FIRST_HIT], env=_env(tree),
+                                  cwd=tree, check=True, capture_output=True, text=True)
+            sec, hit = done.stdout.split()
+            if k:
+                assert hit == "True", f"{name}: not a cache hit"
+                out[name].append(float(sec))
+    return {name: _median(v) for name, v in out.items()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=5)
@@ -187,10 +225,21 @@ def main() -> None:
     ap.add_argument("--cold", action="store_true", help="also the empty-cache command")
     ap.add_argument("--profile", action="store_true",
                     help="also the warm command of each tree once under cProfile")
+    ap.add_argument("--first-hit", action="store_true",
+                    help="only the first cache hit in a new process of each tree")
     args = ap.parse_args()
     trees = {"this": ROOT}
     if args.baseline is not None:
         trees["baseline"] = args.baseline.resolve()
+    if args.first_hit:
+        fh = first_hit(trees, args.runs)
+        print(f"first cache hit of the HEWL loop in a new process (CPU, medians of "
+              f"{args.runs}):")
+        for name, sec in fh.items():
+            print(f"  {name:9s} {sec * 1e3:8.1f} ms")
+        if "baseline" in fh:
+            print(f"  ratio this / baseline: {fh['this'] / fh['baseline']:.3f}")
+        return
     print(f"whole command, warm cache (medians of {args.runs}; wall / CPU s):")
     warm = whole_command(trees, args.runs)
     for name, (w, c) in warm.items():

@@ -228,6 +228,18 @@ def _prefix(where: str | None) -> str:
     return f"{where}: " if where else ""
 
 
+def _left_spine(node: ast.BinOp) -> tuple[ast.AST, list[ast.BinOp]]:
+    """The left-most operand of ``a + b - c * d …`` and the operations above it, innermost
+    first: walked without recursion, so that a long flat sum or product is not mistaken
+    for deep nesting."""
+    chain = []
+    cur: ast.AST = node
+    while isinstance(cur, ast.BinOp) and type(cur.op) in _ARITHMETIC:
+        chain.append(cur)
+        cur = cur.left
+    return cur, chain[::-1]
+
+
 class _Converter:
     """The walk from Python's syntax tree to sympy, bottom-up, with every constant checked
     where it is built. ``approx`` holds the double value of each constant seen (so that a
@@ -287,6 +299,15 @@ class _Converter:
             parts.append(node.id)
             return ".".join(reversed(parts))
         return None
+
+    def scoped(self, node: ast.Attribute) -> str:
+        """The scoped name ``em2.L_se`` an attribute node writes; any other attribute
+        access is refused."""
+        ident = self.dotted(node)
+        if ident is None or any(p.startswith("_") for p in ident.split(".")):
+            raise self.fail(node, "attribute access is not allowed",
+                            hint="only scoped names such as em2.L_se are accepted")
+        return ident
 
     def derivative(self, node: ast.Call, depth: int) -> sp.Basic:
         """``Derivative(f(t), t)`` or ``Derivative(f(t), (t, k))``: time derivatives only,
@@ -443,9 +464,12 @@ class _Converter:
                 raise self.fail(node, f"unknown time-varying quantity {fname!r}",
                                 hint="declare it as a parameter with time_varying = true")
             return sp.Function(fname.replace(".", "__"))(TIME)
-        raise self.fail(node, f"unknown function {fname!r}",
-                        hint="known: " + ", ".join(sorted(FUNCTIONS)) +
-                             "; or name(t) for a quantity varying in time")
+        raise self.unknown_function(node, fname)
+
+    def unknown_function(self, node: ast.AST, fname: str) -> ExpressionError:
+        return self.fail(node, f"unknown function {fname!r}",
+                         hint="known: " + ", ".join(sorted(FUNCTIONS)) +
+                              "; or name(t) for a quantity varying in time")
 
     def visit(self, node: ast.AST, depth: int) -> sp.Basic:
         if depth > _MAX_DEPTH:
@@ -456,11 +480,7 @@ class _Converter:
         if isinstance(node, ast.Name):
             return self.name(node, node.id)
         if isinstance(node, ast.Attribute):
-            ident = self.dotted(node)
-            if ident is None or any(p.startswith("_") for p in ident.split(".")):
-                raise self.fail(node, "attribute access is not allowed",
-                                hint="only scoped names such as em2.L_se are accepted")
-            return self.name(node, ident)
+            return self.name(node, self.scoped(node))
         if isinstance(node, ast.UnaryOp):
             operand = self.visit(node.operand, d)
             if isinstance(node.op, ast.USub):
@@ -472,15 +492,9 @@ class _Converter:
                 return operand
             raise self.fail(node, f"operator {type(node.op).__name__} is not allowed")
         if isinstance(node, ast.BinOp) and type(node.op) in _ARITHMETIC:
-            # walk the left spine of a + b - c * d … without recursion, so that a long flat
-            # sum or product is not mistaken for deep nesting
-            chain = []
-            cur: ast.AST = node
-            while isinstance(cur, ast.BinOp) and type(cur.op) in _ARITHMETIC:
-                chain.append(cur)
-                cur = cur.left
-            acc = self.visit(cur, d)
-            for link in reversed(chain):
+            first, links = _left_spine(node)
+            acc = self.visit(first, d)
+            for link in links:
                 acc = self.arithmetic(link, acc, self.visit(link.right, d))
             return acc
         if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
@@ -556,9 +570,7 @@ class _Syntax(_Converter):
         arg = node.args[0] if len(node.args) == 1 else None
         if (fname.startswith("_") or arg is None or isinstance(arg, ast.Constant)
                 or (isinstance(arg, ast.Name) and (arg.id != "t" or "t" in self.local))):
-            raise self.fail(node, f"unknown function {fname!r}",
-                            hint="known: " + ", ".join(sorted(FUNCTIONS)) +
-                                 "; or name(t) for a quantity varying in time")
+            raise self.unknown_function(node, fname)
 
     def visit(self, node: ast.AST, depth: int) -> Any:
         if depth > _MAX_DEPTH:
@@ -569,24 +581,16 @@ class _Syntax(_Converter):
         if isinstance(node, ast.Name):
             return self.ident(node, node.id)
         if isinstance(node, ast.Attribute):
-            ident = self.dotted(node)
-            if ident is None or any(p.startswith("_") for p in ident.split(".")):
-                raise self.fail(node, "attribute access is not allowed",
-                                hint="only scoped names such as em2.L_se are accepted")
-            return self.ident(node, ident)
+            return self.ident(node, self.scoped(node))
         if isinstance(node, ast.UnaryOp):
             self.visit(node.operand, d)
             if not isinstance(node.op, (ast.USub, ast.UAdd)):
                 raise self.fail(node, f"operator {type(node.op).__name__} is not allowed")
             return None
         if isinstance(node, ast.BinOp) and type(node.op) in _ARITHMETIC:
-            chain = []
-            cur: ast.AST = node
-            while isinstance(cur, ast.BinOp) and type(cur.op) in _ARITHMETIC:
-                chain.append(cur)
-                cur = cur.left
-            self.visit(cur, d)
-            for link in reversed(chain):
+            first, links = _left_spine(node)
+            self.visit(first, d)
+            for link in links:
                 self.visit(link.right, d)
             return None
         if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):

@@ -57,7 +57,9 @@ def float_value(expr: sp.Basic, env: Mapping[sp.Basic, float], default: float = 
         return default
     args = [float_value(a, env, default) for a in expr.args]
     if expr.is_Add:
-        return sum(args) if any(isinstance(a, complex) for a in args) else math.fsum(args)
+        if any(isinstance(a, complex) for a in args):
+            return sum(args)
+        return math.fsum(a.real for a in args)
     if expr.is_Mul:
         out: complex = 1.0
         for a in args:
