@@ -19,3 +19,15 @@ def shipped_run(name: str, repeats: int = 1):
     (a :class:`hewl.simulation.HewlRun`; do not change it: it is shared)."""
     cyc = load_cycle(name, empty_mass=14.4e3)
     return simulate_hewl(cyc if repeats == 1 else cyc.repeated(repeats))
+
+
+#: the start voltage of the low-store runs: rule (7) starts in MAX, where the DC/DC takes
+#: less than Q_max's power (400 A at 400 V)
+LOW_V_S0 = 400.0
+
+
+@functools.lru_cache(maxsize=None)
+def low_start_run(name: str, V_s0: float = LOW_V_S0):
+    """The shipped cycle ``name`` from the store voltage ``V_s0`` (V), default parameters
+    otherwise (shared, as :func:`shipped_run`)."""
+    return simulate_hewl(load_cycle(name, empty_mass=14.4e3), overrides={"V_s0": V_s0})

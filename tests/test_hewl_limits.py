@@ -1,7 +1,8 @@
 """The HEWL's electric envelopes, its DC bus and its losses, checked on what a user gets:
 ``results.csv`` of every shipped cycle read back and held against every electric limit
 of ``hewl.params`` (``lim.*``); the bus deviates, by the amount the summary reports; the
-energy management plans inside EM2's envelope when that is the binding one."""
+energy management plans inside EM2's envelope when that is the binding one, and inside
+what the DC/DC can pass to a low store."""
 
 from __future__ import annotations
 
@@ -11,12 +12,13 @@ import math
 import numpy as np
 import pytest
 
+from hewl.buscap import cap_at_rest, capped_speed, path_power
 from hewl.cycle import shipped_cycles
 from hewl.limits import em_torque_limit, envelope_check, machine_envelope
 from hewl.params import PARAMETERS, defaults
-from hewl.simulation import simulate_hewl, write_outputs
+from hewl.simulation import simulate_hewl, strategy_from, write_outputs
 
-from hewl_runs import shipped_run
+from hewl_runs import LOW_V_S0, low_start_run, shipped_run
 
 #: the torque actually given lags the (saturated) command by the current loop's τ_s while
 #: the speed moves: a little slack on the envelope, far below any real excess
@@ -137,3 +139,66 @@ def test_the_ice_set_point_stays_inside_what_em2_can_hold():
     assert np.any(c["T_ice_des"] < path - 1.0)          # it was cut somewhere
     assert np.all(np.abs(c["T_em2_des"]) <= lim2 * (1 + 1e-6))
     assert math.isfinite(run.summary["fuel_g"])
+
+
+def test_a_low_store_caps_rule_sevens_set_point_to_what_the_bus_absorbs():
+    """Started at 400 V rule (7) is in MAX, and Q_max's 181 kW from EM2 is more than the
+    DC/DC passes to the store there (400 A × 400 V = 160 kW, plus the pumps): the set
+    point is capped on the path to what the bus absorbs, from the start, and the converter
+    stays inside its current limit (before the cap: 1.142 of I_dcdc, from the start)."""
+    run = low_start_run("realistic")
+    c, v = run.columns, run.values
+    assert run.summary["modes"][0][1] == "MAX"
+    i_lim = min(v["lim.I_dcdc"], v["lim.I_s"])
+    assert np.all(np.abs(c["I_s"]) <= i_lim * (1 + SLACK))
+    assert np.all(np.abs(c["V_dc"] * c["I_L"]) <= v["lim.P_dcdc"] * (1 + SLACK))
+    assert all(e["ratio"] <= 1 + SLACK for e in run.summary["electric_limits"].values())
+    # the cap is what held it: MAX's speed is cut at the start, by the converter's current
+    # at the store's voltage, and the report says for how long
+    q_max = run.strategy.Q_max.w
+    assert c["w_ice_cap"][0] < q_max - 5.0 and c["w_ice_des"][0] <= c["w_ice_cap"][0] + 1e-9
+    assert run.summary["feasibility"]["ice_at_bus_cap_s"] > 1.0
+    assert c["V_s"][0] == pytest.approx(LOW_V_S0)
+
+
+@pytest.mark.xfail(strict=True, reason="open: at standstill with the bus full EM1 has no "
+                   "generating budget (T_gen = P_gen/max(|w|, 1 rad/s) = 0) and cannot hold "
+                   "the ring against the engine's reaction; the service brake acts only "
+                   "when the wheels turn, and EM1, EM2 and the brake cycle for the first "
+                   "2 s: V_dc 15.6 V off (docs/hewl.md)")
+def test_a_low_store_holds_the_bus_as_the_shipped_cycles_do():
+    run = low_start_run("realistic")
+    c, v = run.columns, run.values
+    assert float(np.max(np.abs(c["V_dc"] - v["V_dc_ref"]))) < BUS_DEVIATION
+
+
+def test_on_the_paper_cycle_the_cap_binds_only_while_em1_brakes(shipped):
+    """On the paper cycle the DC/DC takes all EM2 makes, except while EM1 sends the
+    braking energy to the bus too: then the engine's set point gives way, and rule (7)'s
+    story is unchanged."""
+    run, c = shipped["paper"]
+    assert [m for _, m in run.summary["modes"]] == ["OPT", "REQ", "OPT"]
+    top = run.strategy.Q_max.w
+    at = (c["w_ice_cap"] < top * (1 - 2e-3)) & (c["w_ice_des"] >= c["w_ice_cap"] * (1 - 2e-3))
+    assert float(np.sum(at)) * 0.01 == pytest.approx(
+        run.summary["feasibility"]["ice_at_bus_cap_s"], abs=0.05)
+    # EM1 regenerates there (its power K_q I_q w, W): it is the bus's other source
+    assert np.all(c["T_em1"][at] * c["w_em1"][at] < -50e3)
+
+
+def test_the_bus_cap_is_the_inverse_of_the_paths_electric_power():
+    """``w_cap = P_g⁻¹(P_cap)`` on the minimum-consumption path: EM2 makes less than the
+    engine gives (its losses), more along the path; a cap above ``P_g(Q_max)`` cuts
+    nothing; at 400 V the converter's 400 A (160 kW) cuts ``Q_max``."""
+    v = defaults()
+    s = strategy_from(v)
+    w, T, P = path_power(v, s)
+    assert np.all(np.diff(P) > 0)
+    assert np.all(P[T > 0] < (T * w)[T > 0])
+    for share in (0.3, 0.6, 0.9):
+        wc = capped_speed(s.Q_max.w, share * P[-1], w, P)
+        assert np.interp(wc, w, P) == pytest.approx(share * P[-1], rel=0.02)
+    assert capped_speed(s.Q_opt.w, 2 * P[-1], w, P) == s.Q_opt.w
+    P0 = cap_at_rest({**v, "V_s0": LOW_V_S0})
+    assert P0 == pytest.approx(min(v["lim.I_dcdc"], v["lim.I_s"]) * LOW_V_S0)
+    assert capped_speed(s.Q_max.w, P0, w, P) < s.Q_max.w - 5.0

@@ -1,7 +1,13 @@
 """The HEWL's controllers and cycle signals, as pog control blocks around the plant.
 
 * Rule (7) on ``V_s`` (a latched :class:`pog.blocks.StateMachine`), the ICE set point of the
-  mode (``Q_opt``, ``Q_req``, ``Q_max``, ``Q_min`` on the minimum-consumption path);
+  mode (``Q_opt``, ``Q_req``, ``Q_max``, ``Q_min`` on the minimum-consumption path), its
+  speed capped by what the bus can absorb, ``w_ice_target = min(w_ice_mode, w_cap)``
+  (:mod:`hewl.buscap`: ``P_g(w_cap) = K_q,1 I_q,1 w_em1 + V_dc I_pp + k V_dc,m I_L,max``,
+  W, the law the ECMS uses, with ``k = k_b k_m`` the bus budget's share times the energy
+  management's margin, ``lim.bus_share`` and ``lim.margin``): the mode still says
+  ``MAX``, the set point is what the bus and the DC/DC can take, with the room the
+  voltage loop and EM1's braking need;
 * between modes, the set point glides along the path (the speed rate-limited, the torque
   on eq. (6));
 * the ICE speed PI, eq. (8), saturated by the full-load curve at the engine's speed;
@@ -38,6 +44,7 @@ import pog
 from pog.blocks import (PI, ClosedLoop, Constant, Expression, FirstOrderLag, Lookup1D,
                         RateLimiter, StateMachine, TimeTable)
 
+from .buscap import RULE7_SHARE, add_speed_cap, path_power
 from .cycle import Cycle
 from .engine import RPM
 from .limits import MACHINES, machine_envelope
@@ -377,11 +384,12 @@ def add_dcdc_control(loop: ClosedLoop, values: Mapping[str, float]) -> None:
 def dcdc_initial_state(values: Mapping[str, float], cycle: Cycle | None,
                        P_machines: float = 0.0) -> dict[str, float]:
     """The DC/DC control's states at the start: the filters at the measured ``V_dc0`` and
-    the bus load ``(P_machines + P_pp(0))/V_dc0`` (A; the machines' power ``P_machines``
-    in W, the pumps' at ``t = 0`` of ``cycle``, none without one), the current loop
+    the bus load ``(P_machines + P_pp(0)/η_pd)/V_dc0`` (A; the machines' power
+    ``P_machines`` in W, the pumps' shaft power at ``t = 0`` of ``cycle`` through their
+    drive's efficiency, :func:`pump_drive`; none without a cycle), the current loop
     carrying that load."""
     P_pp = 0.0 if cycle is None else float(np.atleast_1d(cycle.value("P_pp", 0.0))[0])
-    I0 = (P_machines + P_pp) / values["V_dc0"]
+    I0 = (P_machines + P_pp / mechanical_constants(values)["eta_pd_el"]) / values["V_dc0"]
     return {"V_dc_m.y": values["V_dc0"], "I_load_m.y": I0, "I_L.y": I0,
             "I_rest_m.y": I0, "I_dc.I": 0.0}
 
@@ -409,11 +417,14 @@ def closed_loop(plant: pog.Model, cycle: Cycle, values: dict[str, float],
     e = s.engine
     if energy is None:
         # rule (7) and the ICE set point of each mode; the thresholds (``mode.threshold<k>``)
-        # and the set points (``w_ice_target.y<m>``) are run-time parameters
+        # and the set points (``w_ice_mode.y<m>``) are run-time parameters; the mode's
+        # speed is capped by what the bus can absorb (hewl.buscap, as for the ECMS)
         loop.add(rule_seven(s, v["V_s0"]))
         points = [s.point_of(m) for m in MODES]
         idx = np.arange(len(MODES), dtype=float)
-        loop.add(Lookup1D("w_ice_target", "mode", idx, [q.w for q in points]))
+        loop.add(Lookup1D("w_ice_mode", "mode", idx, [q.w for q in points]))
+        w_path, _, P_path = path_power(v, s)
+        add_speed_cap(loop, w_path, P_path, "w_ice_mode", "w_ice_target", RULE7_SHARE)
         T_set = None
     else:
         T_set = energy.add_set_point(loop, s, v)
@@ -562,6 +573,6 @@ def runtime_parameters(values: Mapping[str, float],
         with warnings.catch_warnings():
             # closed_loop() has said it once if Q_req is clamped
             warnings.simplefilter("ignore", UserWarning)
-            out.update({f"w_ice_target.y{i}": strategy.point_of(m).w
+            out.update({f"w_ice_mode.y{i}": strategy.point_of(m).w
                         for i, m in enumerate(MODES)})
     return out

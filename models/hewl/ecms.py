@@ -20,7 +20,7 @@ graph (:func:`hewl.quasistatic.machine_relations`); how the split's losses move 
 vehicle speed is not in the choice. The minimiser of a family of lines is a vertex of the
 lower convex hull of the points ``(P_g,i, ṁ_i)``: vertex ``j`` for ``s`` between the
 slopes of its two hull edges. :func:`candidates` computes the hull once; in the loop the
-choice is a piecewise-linear formula ``w_ecms(s)`` (:func:`ramps`; each jump between vertices a ramp
+choice is a piecewise-linear formula ``w_ecms(s)`` (:func:`hewl.buscap.ramps`; each jump between vertices a ramp
 of ±0.5 g/kWh, so the set point is continuous and no solver event is needed): compiled,
 no Python per step. Its inputs (``s`` and the electric limit below) pass through
 first-order measurement filters of 0.1 s and so does the chosen speed (a decision at
@@ -32,7 +32,8 @@ and the DC/DC pass to the store: ``P_g ≤ K_q,1 I_q,1 w_em1 + V_dc I_pp + V_dc,
 (EM1's and the pumps' power from the bus, plus the most the converter passes to the
 store, :func:`hewl.control.add_dcdc_control`: ``lim.P_dcdc``, ``lim.I_dcdc``,
 ``lim.I_s``; plant states only, so that the choice closes no loop of blocks); this
-caps the speed on the path (``w_cap``, the inverse of ``P_g(w)``). EM2's envelope caps the
+caps the speed on the path (``w_cap``, the inverse of ``P_g(w)``): the law of
+:mod:`hewl.buscap`, which rule (7) shares. EM2's envelope caps the
 torque set point as for rule (7) (:func:`hewl.control.closed_loop`).
 
 **The equivalence factor.**
@@ -58,7 +59,7 @@ import numpy as np
 import pog
 from pog.blocks import PI, ClosedLoop, Constant, Expression, FirstOrderLag
 
-from .engine import EngineMaps
+from .buscap import DECISION_TAU, cap_at_rest, cap_power_blocks, cap_speed_blocks, path_power, ramps
 from .strategy import Strategy
 
 __all__ = ["Candidates", "candidates", "EcmsControl", "dp_costate", "STRATEGIES",
@@ -72,10 +73,6 @@ G_PER_KWH = 3.6e6
 AECMS_GAINS = {"k_p": 1.0, "T_i": 60.0}
 #: the window guard's gain (per band width beyond the band)
 GUARD_GAIN = 4.0
-#: time constant of the filters of the decision's inputs and output (s): a 10 Hz decision
-DECISION_TAU = 0.1
-#: points of the path's electric power P_g(w) the speed cap interpolates
-CAP_POINTS = 11
 #: half-width of the ramp between two hull vertices in the table w_ecms(s) (g/kWh)
 RAMP_G_PER_KWH = 0.5
 
@@ -115,24 +112,6 @@ class Candidates:
         return np.array(xs), np.array(ys)
 
 
-def ramps(var: str, xs: np.ndarray, ys: np.ndarray) -> str:
-    """The piecewise-linear function through ``(xs, ys)`` (``xs`` increasing; the end values
-    held outside) as a formula in ``var`` of clipped ramps,
-    ``y_0 + Σ_k (y_k+1 − y_k) clip((var − x_k)/(x_k+1 − x_k), 0, 1)`` with
-    ``clip(x, 0, 1) = (1 + |x| − |x − 1|)/2``: absolute values only, no nested min/max or
-    conditions, so that deriving its Jacobian stays cheap (sympy's nested ``Min``/``Max``
-    compare their arguments pairwise on every rebuild)."""
-    xs = [float(x) for x in xs]
-    ys = [float(y) for y in ys]
-    terms = [f"{ys[0]!r}"]
-    for k in range(len(xs) - 1):
-        dy = ys[k + 1] - ys[k]
-        if dy != 0.0:
-            x = f"({var} - {xs[k]!r})/{xs[k + 1] - xs[k]!r}"
-            terms.append(f"{dy / 2!r}*(1 + abs({x}) - abs({x} - 1))")
-    return " + ".join(terms)
-
-
 def _lower_hull(P: np.ndarray, f: np.ndarray) -> np.ndarray:
     """Indices of the lower convex hull of the points ``(P, f)``, ``P`` increasing
     (Andrew's monotone chain)."""
@@ -155,24 +134,11 @@ def candidates(values: Mapping[str, float], strategy: Strategy, n: int = 41) -> 
     map, :class:`hewl.engine.EngineMaps`) and the electric power EM2 makes reacting the
     engine's torque at rest (module docstring); the machines those of the loss model when
     ``loss_model`` is on, as in the plant."""
-    from .plant import apply_loss_model
-    from .quasistatic import machine_relations
-
     if int(n) != n or n < 2:
         raise pog.ParameterError(f"the ECMS needs at least 2 candidate points, not {n!r}",
                                  where="candidates")
-    vals = dict(values)
-    if vals.get("loss_model", 0.0):
-        vals = apply_loss_model(vals)
-    e: EngineMaps = strategy.engine
-    w = np.linspace(strategy.Q_full.w, strategy.Q_max.w, int(n))
-    T = np.maximum(np.asarray(e.path_torque(w), dtype=float), 0.0)
-    fuel = np.asarray(e.fuel_rate_v(w, T), dtype=float)
-    r_s, r_c = vals["pg.r_s"], vals["pg.r_c"]
-    T_s = -r_s * T / (2 * r_c)
-    w_s = 2 * r_c * w / r_s
-    current, losses = machine_relations(vals, "em2")
-    P_g = -(T_s * w_s + losses(current(T_s, w_s), w_s))
+    w, T, P_g = path_power(values, strategy, int(n))
+    fuel = np.asarray(strategy.engine.fuel_rate_v(w, T), dtype=float)
     hull = _lower_hull(P_g, fuel)
     slopes = np.diff(fuel[hull]) / np.diff(P_g[hull])
     return Candidates(w=w, T=T, fuel=fuel, P_g=P_g, hull=hull, slopes=slopes)
@@ -236,24 +202,13 @@ class EcmsControl:
         else:
             loop.add(Expression("s_ecms", ins, f"s0*{guard}"))
         xs, ws = c.table()
-        # the electric limit: the power the bus can use plus what the DC/DC may pass to
-        # the store, as a speed on the path (P_g increases along it)
-        order = np.argsort(c.P_g)
-        P, w = c.P_g[order], c.w[order]
-        keep = np.r_[True, np.diff(P) > 0]
-        cap = np.linspace(0, int(np.sum(keep)) - 1, CAP_POINTS).round().astype(int)
         # the decision's two inputs through measurement filters of DECISION_TAU (the
-        # decision is then a function of two states: its Jacobian stays small to derive)
+        # decision is then a function of two states: its Jacobian stays small to derive);
+        # the electric limit is hewl.buscap's, as for rule (7)
         loop.add(FirstOrderLag("s_ecms_m", "s_ecms", tau=DECISION_TAU),
-                 Expression("P_g_cap", {"V": "st.V_dc", "I": "em1.I_q", "w": "w_em1",
-                                        "p": "I_pp", "m": "I_L_max", "Vm": "V_dc_m"},
-                            "em1.K_q*I*w + V*p + Vm*m"),
-                 FirstOrderLag("P_g_cap_m", "P_g_cap", tau=DECISION_TAU),
+                 *cap_power_blocks(),
                  Expression("w_ecms", {"s": "s_ecms_m"}, ramps("s", xs, ws)),
-                 Expression("w_cap", {"P": "P_g_cap_m"},
-                            ramps("P", P[keep][cap], w[keep][cap])),
-                 Expression("w_ice_choice", {"a": "w_ecms", "b": "w_cap"},
-                            "(a + b - abs(a - b))/2"),
+                 *cap_speed_blocks(c.w, c.P_g, "w_ecms", "w_ice_choice"),
                  FirstOrderLag("w_ice_target", "w_ice_choice", tau=DECISION_TAU))
         return None
 
@@ -282,12 +237,11 @@ class EcmsControl:
     def initial_states(self, values: Mapping[str, float], strategy: Strategy,
                        cycle) -> dict[str, float]:
         """The filters' states at the start: the factor and the chosen speed of
-        :meth:`initial_point`, the electric limit at rest (the converter's power and the
-        pumps' at ``t = 0``)."""
+        :meth:`initial_point`, the electric limit at rest
+        (:func:`hewl.buscap.cap_at_rest`)."""
         w, _ = self.initial_point(values, strategy)
-        P_pp = float(np.atleast_1d(cycle.value("P_pp", 0.0))[0])
         return {"s_ecms_m.y": self._s_start, "w_ice_target.y": w,
-                "P_g_cap_m.y": values["lim.P_dcdc"] + P_pp}
+                "P_g_cap_m.y": cap_at_rest(values, cycle)}
 
     def describe(self) -> dict[str, Any]:
         c = self.cand

@@ -11,7 +11,10 @@ parameter, with no change here. For each limit: the time at it (within ``tol``, 
 of the bound, or beyond it), the time beyond it (by more than ``tol``), the peak and the
 least margin (bound − value, in the channel's unit; negative: violated).
 
-Besides: the speed the machine did not follow (time with ``|v − v_des| > 0.1 m/s``), the
+Besides: the time the ICE speed set point sits at the bus cap (``ice_at_bus_cap_s``,
+:mod:`hewl.buscap`: the cap ``w_ice_cap`` below ``Q_max``'s speed, where it binds, and the
+set point ``w_ice_des`` at or above it, within ``tol`` relative; the energy management's
+mode may say ``MAX`` while the bus takes less), the speed the machine did not follow (time with ``|v − v_des| > 0.1 m/s``), the
 pump work it did not deliver (J), the service brake's work ``∫ F_b R_r w_w dt`` (J) and
 time,
 and, with the tyres' slip curve (:mod:`hewl.transmission`), the wheels' slip ``s``: its
@@ -27,6 +30,7 @@ from typing import Any, Callable, Iterable, Mapping, Union
 import numpy as np
 
 __all__ = ["Limit", "LIMITS", "limits_from_parameters", "limit_report", "feasibility",
+           "ice_at_cap_time",
            "SPEED_TOLERANCE", "feasibility_lines"]
 
 Bound = Union[float, str, Callable[[Mapping[str, np.ndarray], Mapping[str, float]], Any], None]
@@ -138,6 +142,8 @@ def feasibility(c: Mapping[str, np.ndarray], values: Mapping[str, float],
     for lim in lims:
         if lim.column in c:
             out["limits"][lim.name] = limit_report(lim, c, values)
+    if "w_ice_cap" in c and "w_ice_des" in c:
+        out["ice_at_bus_cap_s"] = ice_at_cap_time(c)
     err = np.abs(np.asarray(c["v"]) - np.asarray(c["v_des"]))
     out["speed_unmet_s"] = float(dt[err > SPEED_TOLERANCE].sum())
     out["speed_tolerance_m_s"] = SPEED_TOLERANCE
@@ -169,12 +175,30 @@ def feasibility(c: Mapping[str, np.ndarray], values: Mapping[str, float],
     return out
 
 
+def ice_at_cap_time(c: Mapping[str, np.ndarray], tol: float = 2e-3) -> float:
+    """The time (s) the ICE speed set point ``w_ice_des`` sits at (or, while the rate
+    limiter brings it down, above) the bus cap ``w_ice_cap`` where the cap binds, below the
+    path's end ``Q_max`` (rad/s; module docstring); a cap of nan (none) never binds."""
+    from .engine import EngineMaps
+
+    t = np.asarray(c["t"], dtype=float)
+    dt = np.gradient(t) if len(t) > 1 else np.zeros_like(t)
+    cap = np.asarray(c["w_ice_cap"], dtype=float)
+    top = EngineMaps().path_meets_full_load()
+    with np.errstate(invalid="ignore"):
+        at = (cap < top * (1 - tol)) & (np.asarray(c["w_ice_des"]) >= cap * (1 - tol))
+    return float(dt[at].sum())
+
+
 def feasibility_lines(f: Mapping[str, Any]) -> list[str]:
     """The report as lines of ``hewl simulate``'s table."""
     lines = []
     for name, r in f.get("limits", {}).items():
         lines.append(f"  at limit: {name:<12} {r['time_at_limit_s']:7.2f} s "
                      f"(beyond {r['time_beyond_s']:.2f} s; {r['min']:.4g} … {r['peak']:.4g})")
+    if "ice_at_bus_cap_s" in f:
+        lines.append(f"  ICE at the bus cap   {f['ice_at_bus_cap_s']:10.2f} s (set point capped "
+                     "to what the bus absorbs)")
     lines.append(f"  speed not followed   {f['speed_unmet_s']:10.2f} s "
                  f"(|v − v_des| > {f['speed_tolerance_m_s']:g} m/s)")
     lines.append(f"  pump work not given  {f['pump_unmet_J'] / 1e3:10.1f} kJ")

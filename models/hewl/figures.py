@@ -70,6 +70,13 @@ def fig7(run) -> Figure:
     k = 30 / np.pi
     ax[0].plot(t, c["w_ice_des"] * k, "--", color="C0", label=r"$\omega_{ice,des}$")
     ax[0].plot(t, c["w_ice"] * k, color="C0", label=r"$\omega_{ice}=\omega_c$")
+    if "w_ice_cap" in c and np.any(np.isfinite(c["w_ice_cap"])):
+        # the bus cap on the ICE set point (hewl.buscap), drawn where it lies below Q_max
+        top = run.strategy.Q_max.w
+        cap = np.where(c["w_ice_cap"] < top * (1 - 2e-3), c["w_ice_cap"], np.nan)
+        if np.any(np.isfinite(cap)):
+            ax[0].plot(t, cap * k, ":", color="C0", lw=1.5,
+                       label=r"$\omega_{cap}$ (what the bus absorbs)")
     ax[0].plot(t, c["w_em1_des"] * k, "--", color="C1", label=r"$\omega_{EM1,des}$")
     ax[0].plot(t, c["w_em1"] * k, color="C1", label=r"$\omega_{EM1}=\omega_m$")
     ax[0].plot(t, c["w_em2"] * k, color="C2", label=r"$\omega_{EM2}=\omega_s$")

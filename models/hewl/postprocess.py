@@ -33,11 +33,13 @@ __all__ = ["COLUMNS", "V_DC_NOMINAL", "STEADY_AFTER_S", "result_columns", "run_s
 
 #: columns of results.csv, in order (SI units; mode as OPT/REQ/MAX/MIN, fuel_rate in g/s;
 #: I_em1, I_em2 the inverters' phase-current amplitudes √(I_d² + I_q²), I_L the DC/DC's
-#: current into the bus, I_s the supercapacitor's (A, positive discharging))
+#: current into the bus, I_s the supercapacitor's (A, positive discharging); w_ice_cap the
+#: ICE speed the bus can absorb, which caps the set point (rad/s, hewl.buscap; nan where the
+#: energy management has no cap, the DP replay))
 COLUMNS = ("t", "v_des", "v", "gear", "M_v", "F_l", "P_pp", "w_ice_des", "w_ice", "T_ice_des",
            "T_ice", "w_em1_des", "w_em1", "T_em1_des", "T_em1", "w_em2", "T_em2_des", "T_em2",
            "w_r", "T_r", "V_s", "V_dc", "mode", "fuel_rate", "I_em1", "I_em2", "I_L", "I_s",
-           "F_b", "T_gl", "w_w", "F_tyre", "slip", "wheel_spin")
+           "F_b", "T_gl", "w_w", "F_tyre", "slip", "wheel_spin", "w_ice_cap")
 #: the DC bus's nominal voltage (V; the paper's ``V_dc_ref``), from which the summary's
 #: ``V_dc`` deviation is measured
 V_DC_NOMINAL = 750.0
@@ -73,6 +75,7 @@ def result_columns(res: pog.Result, cyc: Cycle, values: Mapping[str, float],
     for em in ("em1", "em2"):
         cols[f"I_{em}"] = np.hypot(res[f"{em}.I_d"], res[f"{em}.I_q"])
     cols["I_L"], cols["I_s"] = res["I_L"], res["I_s"]
+    cols["w_ice_cap"] = res["w_cap"] if "w_cap" in res else np.full(len(t), np.nan)
     cols.update(wheel_columns(values, cols["w_w"], cols["v"], "tr.F_v" not in res))
     return cols
 

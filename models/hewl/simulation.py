@@ -271,19 +271,33 @@ def initial_state(values: Mapping[str, float], strategy: Strategy,
     measured ``V_dc0`` and the bus load, EM2's power and the pumps' at ``t = 0`` of
     ``cycle`` (:func:`hewl.control.dcdc_initial_state`; no pumps without it). ``point``
     ``(w, T)`` (rad/s, N m) is the engine's start instead of rule (7)'s (another energy
-    management's)."""
+    management's). Rule (7)'s start is capped by what the bus can absorb at rest
+    (:func:`hewl.buscap.cap_at_rest`), as the loop caps it: the cap's filter starts there."""
+    from .buscap import cap_at_rest, capped_speed, em2_bus_power, path_power
     from .control import dcdc_initial_state
     from .strategy import OperatingPoint
 
-    q = (strategy.point_of(strategy.initial_mode(values["V_s0"])) if point is None
-         else OperatingPoint(*point))
+    cap = {}
+    if point is None:
+        # rule (7)'s mode, capped as the loop caps it (hewl.buscap): at a low V_s0 the
+        # DC/DC cannot take all of Q_max's power
+        P_cap = cap_at_rest(values, cycle, values["lim.bus_share"] * values["lim.margin"])
+        w_path, _, P_path = path_power(values, strategy)
+        q = strategy.point_of(strategy.initial_mode(values["V_s0"]))
+        w_cap = capped_speed(q.w, P_cap, w_path, P_path)
+        q = q if w_cap >= q.w else strategy.point(w_cap)
+        cap = {"P_g_cap_m.y": P_cap}
+    else:
+        q = OperatingPoint(*point)
     T_s = -q.T * values["pg.r_s"] / (2 * values["pg.r_c"])
     x0 = {"pg.w_c": q.w, "st.V_s": values["V_s0"], "st.V_dc": values["V_dc0"],
           "ice_pi.I": q.T, "w_ice_des.y": q.w, "T_em2_des.I": T_s,
           "em2.I_q": T_s / values["em2.K_q"]}
-    # at rest (w_r = 0) EM2 turns at w_s = 2 r_c w_c/r_s and takes T_s w_s from the bus
-    P_em2 = T_s * 2 * values["pg.r_c"] * q.w / values["pg.r_s"]
+    # at rest (w_r = 0) EM2 turns at w_s = 2 r_c w_c/r_s and takes T_s w_s and its losses
+    # from the bus
+    P_em2 = float(em2_bus_power(values, q.w, q.T))
     x0.update(dcdc_initial_state(values, cycle, P_em2))
+    x0.update(cap)
     return x0
 
 
