@@ -161,11 +161,29 @@ def test_a_low_store_caps_rule_sevens_set_point_to_what_the_bus_absorbs():
     assert c["V_s"][0] == pytest.approx(LOW_V_S0)
 
 
-@pytest.mark.xfail(strict=True, reason="open: at standstill with the bus full EM1 has no "
-                   "generating budget (T_gen = P_gen/max(|w|, 1 rad/s) = 0) and cannot hold "
-                   "the ring against the engine's reaction; the service brake acts only "
-                   "when the wheels turn, and EM1, EM2 and the brake cycle for the first "
-                   "2 s: V_dc 15.6 V off (docs/hewl.md)")
+def test_a_low_store_holds_the_machine_and_the_bus_at_a_standstill():
+    """Started at 400 V the engine's ~161 kW go through EM2 to a bus the converter can
+    barely empty, and the planetary's ring reaction pushes the vehicle: while the driver
+    asks a standstill, EM1's holding torque near zero speed (``lim.w_hold_em1``, whatever
+    the bus budget) holds it.
+    Before, EM1's generating limit was 0 with the budget at 0, the brake faded to nothing
+    at zero speed, the vehicle crept at up to 0.09 m/s (EM1 at 33 rad/s), and EM1, EM2 and
+    the budget cycled at ~16 Hz: the bus 15.6 V off at 0.19 s."""
+    run = low_start_run("realistic")
+    c, v = run.columns, run.values
+    # after the first 50 ms (the controllers' start from rest) and until v_des rises
+    stand = (c["v_des"] == 0.0) & (c["t"] > 0.05)
+    assert stand.sum() > 50
+    assert float(np.max(np.abs(c["v"][stand]))) < 0.02
+    assert float(np.max(np.abs(c["w_em1"][stand]))) < v["lim.w_hold_em1"] / 4
+    assert float(np.max(np.abs(c["V_dc"][stand] - v["V_dc_ref"]))) < BUS_DEVIATION
+
+
+@pytest.mark.xfail(strict=True, reason="open: at the launch from a low store (t ≈ 1.2 s, "
+                   "EM1 at 25-40 rad/s, above its holding speed) the bus budget leaves EM1 "
+                   "no generating power and the bus is 11.5 V off (11.9 V in the first "
+                   "10 ms, the controllers' start; 7.9 V at 21 s when EM1 starts braking "
+                   "with the converter at its limit); docs/hewl.md")
 def test_a_low_store_holds_the_bus_as_the_shipped_cycles_do():
     run = low_start_run("realistic")
     c, v = run.columns, run.values

@@ -280,8 +280,14 @@ def add_em_limits(loop: ClosedLoop, values: Mapping[str, float]) -> None:
       derated below ``lim.V_dc_derate`` of the measured bus voltage to nothing at
       ``lim.V_dc_cut`` (``k_uv = clip((V_dc,m − V_cut)/(V_derate − V_cut), 0, 1)``), and
       the bus budget's power ``P_mot`` (:func:`bus_budget`);
-    * generating, ``T_gen = min(T_lim(w), P_gen/max(|w|, 1 rad/s))``: the envelope and the
-      power the bus and the store may take (``P_gen``, :func:`bus_budget`);
+    * generating, ``T_gen = min(T_lim(w), P_gen/max(|w|, 1 rad/s) + T_lim(w) (1 −
+      tanh((w/w_h)²)))``: the envelope and the power the bus and the store may take
+      (``P_gen``, :func:`bus_budget`), and near standstill (``w_h`` = ``lim.w_hold_em1``)
+      the torque to hold the ring against the engine's reaction whatever the budget: it
+      generates at most ``max_w T_lim w (1 − tanh((w/w_h)²)) ≈ 0.37 T_lim w_h`` (≈ 3 kW),
+      which the voltage loop's headroom ``(1 − k_b) V_dc,m I_L,max`` takes (with a budget
+      of 0, ``T_gen`` was 0 and EM1 could not hold the ring: the bus budget, EM2 and EM1
+      cycled at ~16 Hz at a standstill with a low store);
     * ``T_em1_max = s T_mot + (1 − s) T_gen``, ``T_em1_min = −(s T_gen + (1 − s) T_mot)``
       with ``s = (1 + tanh(w_em1))/2`` (motoring is torque along the rotation).
     """
@@ -301,8 +307,10 @@ def add_em_limits(loop: ClosedLoop, values: Mapping[str, float]) -> None:
                         "min(max((V - b)/(a - b), 0), 1)"),
              Expression("T_em1_mot", {"T": "T_em1_lim", "k": "k_uv", "P": "P_em1_mot",
                                       "w": "w_em1"}, "min(k*T, P/max(abs(w), 1.0))"),
-             Expression("T_em1_gen", {"T": "T_em1_lim", "P": "P_em1_gen", "w": "w_em1"},
-                        "min(T, P/max(abs(w), 1.0))"),
+             Constant("lim_w_hold", values["lim.w_hold_em1"]),
+             Expression("T_em1_gen", {"T": "T_em1_lim", "P": "P_em1_gen", "w": "w_em1",
+                                      "wh": "lim_w_hold"},
+                        "min(T, P/max(abs(w), 1.0) + T*(1 - tanh((w/wh)**2)))"),
              Expression("T_em1_max", {"m": "T_em1_mot", "g": "T_em1_gen", "w": "w_em1"},
                         "(m*(1 + tanh(w)) + g*(1 - tanh(w)))/2"),
              Expression("T_em1_min", {"m": "T_em1_mot", "g": "T_em1_gen", "w": "w_em1"},
@@ -556,6 +564,7 @@ def runtime_parameters(values: Mapping[str, float],
     for em in MACHINES:
         out[f"lim_T_{em}.value"], out[f"lim_P_{em}.value"], _ = machine_envelope(values, em)
     out["lim_w_em1.value"] = values["lim.w_em1"]
+    out["lim_w_hold.value"] = values["lim.w_hold_em1"]
     out["lim_V_derate.value"] = values["lim.V_dc_derate"]
     out["lim_V_cut.value"] = values["lim.V_dc_cut"]
     out["lim_margin.value"] = values["lim.margin"]
