@@ -179,11 +179,10 @@ def test_a_low_store_holds_the_machine_and_the_bus_at_a_standstill():
     assert float(np.max(np.abs(c["V_dc"][stand] - v["V_dc_ref"]))) < BUS_DEVIATION
 
 
-@pytest.mark.xfail(strict=True, reason="open: at the launch from a low store (t ≈ 1.2 s, "
-                   "EM1 at 25-40 rad/s, above its holding speed) the bus budget leaves EM1 "
-                   "no generating power and the bus is 11.5 V off (11.9 V in the first "
-                   "10 ms, the controllers' start; 7.9 V at 21 s when EM1 starts braking "
-                   "with the converter at its limit); docs/hewl.md")
+@pytest.mark.xfail(strict=True, reason="open: from a low store the bus is 11.9 V off in "
+                   "the first 10 ms (the controllers' start from rest) and 7.9 V at 21 s, "
+                   "where EM1 starts regenerating ~180 kW in 40 ms with no limit binding "
+                   "(the voltage loop's answer to the step); docs/hewl.md")
 def test_a_low_store_holds_the_bus_as_the_shipped_cycles_do():
     run = low_start_run("realistic")
     c, v = run.columns, run.values

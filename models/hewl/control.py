@@ -284,7 +284,7 @@ def add_em_limits(loop: ClosedLoop, values: Mapping[str, float]) -> None:
       tanh((w/w_h)²)))``: the envelope and the power the bus and the store may take
       (``P_gen``, :func:`bus_budget`), and near standstill (``w_h`` = ``lim.w_hold_em1``)
       the torque to hold the ring against the engine's reaction whatever the budget: it
-      generates at most ``max_w T_lim w (1 − tanh((w/w_h)²)) ≈ 0.37 T_lim w_h`` (≈ 3 kW),
+      generates at most ``max_w T_lim w (1 − tanh((w/w_h)²)) ≈ 0.37 T_lim w_h`` (≈ 4.4 kW),
       which the voltage loop's headroom ``(1 − k_b) V_dc,m I_L,max`` takes (with a budget
       of 0, ``T_gen`` was 0 and EM1 could not hold the ring: the bus budget, EM2 and EM1
       cycled at ~16 Hz at a standstill with a low store);

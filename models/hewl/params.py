@@ -89,9 +89,9 @@ def _limits() -> Iterator[tuple[str, Param]]:
                                                    "pumps (the rest: the voltage loop's "
                                                    "headroom and EM1's losses)",
                                (0.1, 1.0 + 1e-9)),
-        "lim.w_hold_em1": Param(20.0, "rad/s", "design", "EM1 may hold its envelope's "
+        "lim.w_hold_em1": Param(30.0, "rad/s", "design", "EM1 may hold its envelope's "
                                 "generating torque below about this speed whatever the bus "
-                                "budget (the ring's reaction at a standstill; <= ~3 kW, "
+                                "budget (the ring's reaction at a standstill; <= ~4.4 kW, "
                                 "inside the voltage loop's headroom)", (1e-3, 200.0)),
         "lim.margin": Param(0.95, "", "design", "share of EM2's envelope the energy "
                                                 "management plans the ICE torque on",
