@@ -15,7 +15,7 @@ Besides: the time the ICE speed set point sits at the bus cap (``ice_at_bus_cap_
 :mod:`hewl.buscap`: the cap ``w_ice_cap`` below ``Q_max``'s speed, where it binds, and the
 set point ``w_ice_des`` at or above it, within ``tol`` relative; the energy management's
 mode may say ``MAX`` while the bus takes less), the speed the machine did not follow (time with ``|v − v_des| > 0.1 m/s``), the
-pump work it did not deliver (J), the service brake's work ``∫ F_b R_r w_w dt`` (J) and
+pump work it did not deliver, ``∫ max(P_pp − P_pp,delivered, 0) dt`` (J), the service brake's work ``∫ F_b R_r w_w dt`` (J) and
 time,
 and, with the tyres' slip curve (:mod:`hewl.transmission`), the wheels' slip ``s``: its
 peak, and the time it lies beyond the curve's peak (the wheels spin); the friction used,
@@ -148,8 +148,11 @@ def feasibility(c: Mapping[str, np.ndarray], values: Mapping[str, float],
     out["speed_unmet_s"] = float(dt[err > SPEED_TOLERANCE].sum())
     out["speed_tolerance_m_s"] = SPEED_TOLERANCE
     if "P_pp_delivered" in c:
-        out["pump_unmet_J"] = float(np.sum((np.asarray(c["P_pp"]) -
-                                            np.asarray(c["P_pp_delivered"])) * dt))
+        # one-sided: work given beyond the demand at one instant (rounding, where the
+        # drive delivers what it is asked) does not make up for work not given at another
+        out["pump_unmet_J"] = float(np.sum(np.maximum(np.asarray(c["P_pp"]) -
+                                                      np.asarray(c["P_pp_delivered"]),
+                                                      0.0) * dt))
     else:
         out["pump_unmet_J"] = 0.0     # the electric drive delivers every P_pp it is asked
     if "F_b" in c:
