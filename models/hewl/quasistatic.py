@@ -145,12 +145,28 @@ def machine_relations(values: Mapping[str, float], which: str):
 
     ``current(T, w)``: ``I_q`` (A) solving the rotor row ``0 = K_q I_q − b_M w − n(w) − T``;
     ``losses(I_q, w)``: ``Σ dissipation`` of the graph's loss elements (W).
+
+    Remembered by the machine's parameter values: a run builds them for its closed loop's
+    bus cap and again for its initial state, and solving and compiling them (sympy,
+    ``lambdify``) is a tenth of a second each time.
     """
     m = _pmsm_model()
+    pv = {p.symbol: float(values[f"{which}.{name}"]) for name, p in m.parameters.items()}
+    key = tuple(sorted((str(s), v) for s, v in pv.items()))
+    if key not in _RELATIONS:
+        _RELATIONS[key] = _solve_relations(m, pv, which)
+    return _RELATIONS[key]
+
+
+#: :func:`machine_relations` by the machine's parameter values
+_RELATIONS: dict[tuple, tuple] = {}
+
+
+def _solve_relations(m: pog.Model, pv: dict, which: str):
+    """:func:`machine_relations` of the derived d-q model ``m`` at the values ``pv``."""
     sym = {m.symbols[s]: s for s in m.states}
     Id, Iq, w = sym["I_d"], sym["I_q"], sym["w_m"]
     T = m.inputs[2]
-    pv = {p.symbol: float(values[f"{which}.{name}"]) for name, p in m.parameters.items()}
     row = (m.A * m.x + m.B * m.u + m.nonlinear)[2].xreplace(pv).subs(Id, 0)
     slope = sp.diff(row, Iq)
     if slope.free_symbols or sp.diff(row, Iq, 2) != 0:  # pragma: no cover - the graph's form
