@@ -57,9 +57,10 @@ import functools
 from typing import Mapping
 
 import numpy as np
-import sympy as sp
-
 import pog
+import pog.compile
+from pog.graph.fingerprint import code_version, digest, file_digest
+from pog.io import atomic_write
 
 from .control import GRAVITY, gear_ratio_table
 from .cycle import Cycle
@@ -146,24 +147,106 @@ def machine_relations(values: Mapping[str, float], which: str):
     ``current(T, w)``: ``I_q`` (A) solving the rotor row ``0 = K_q I_q − b_M w − n(w) − T``;
     ``losses(I_q, w)``: ``Σ dissipation`` of the graph's loss elements (W).
 
-    Remembered by the machine's parameter values: a run builds them for its closed loop's
-    bus cap and again for its initial state, and solving and compiling them (sympy,
-    ``lambdify``) is a tenth of a second each time.
+    Remembered by the machine's parameter values (every value named ``<which>.…``): in
+    the process, since a run builds them for its closed loop's bus cap and again for its
+    initial state, and in the compile cache (:func:`pog.compile.cache_dir`) as the code
+    ``lambdify`` wrote for them, so that a new process finds them without deriving,
+    solving or compiling anything (sympy's import and ``lambdify``'s first use, about
+    0.3 s). The cached code is the same text run in the same namespace: the same numbers.
     """
-    m = _pmsm_model()
-    pv = {p.symbol: float(values[f"{which}.{name}"]) for name, p in m.parameters.items()}
-    key = tuple(sorted((str(s), v) for s, v in pv.items()))
+    key = (which, tuple(sorted((k, float(v)) for k, v in values.items()
+                               if k.startswith(f"{which}."))))
     if key not in _RELATIONS:
-        _RELATIONS[key] = _solve_relations(m, pv, which)
+        _RELATIONS[key] = _cached_relations(values, which, key)
     return _RELATIONS[key]
 
 
 #: :func:`machine_relations` by the machine's parameter values
 _RELATIONS: dict[tuple, tuple] = {}
+#: the layout of a cached relations record
+_RELATIONS_FORMAT = 1
 
 
-def _solve_relations(m: pog.Model, pv: dict, which: str):
-    """:func:`machine_relations` of the derived d-q model ``m`` at the values ``pv``."""
+def _relations_namespace() -> dict:
+    """The names the code of :func:`_solve_relations` runs with: ``lambdify``'s for its
+    ``modules`` (``sign``, ``tanh`` of numpy first, then numpy's own names)."""
+    return {**vars(np), "numpy": np, "sign": np.sign, "tanh": np.tanh}
+
+
+def _cached_relations(values: Mapping[str, float], which: str, key: tuple):
+    """:func:`machine_relations` from the compile cache's record of the code for ``key``
+    (the machine's values and everything the code is made from: pog's code, the d-q graph's
+    and this module's files; sympy's version is left out, as pog's own cache leaves it),
+    or solved and recorded."""
+    import hashlib
+    import json
+
+    root = pog.compile.cache_dir()
+    name = digest("hewl machine relations", _RELATIONS_FORMAT, key, code_version(),
+                  file_digest(__file__), file_digest(_pmsm_file()), np.__version__)
+    path = root / f"relations-{name}.json"
+    try:
+        rec = json.loads(path.read_text(encoding="utf-8"))
+        texts = [rec["current"], rec["losses"]]
+        if (rec.get("format") != _RELATIONS_FORMAT
+                or rec.get("sha256") != hashlib.sha256("\0".join(texts).encode()).hexdigest()):
+            raise ValueError("not this layout, or not the text written")
+        return tuple(_run_code(t) for t in texts)
+    except (OSError, ValueError, KeyError, TypeError, SyntaxError):
+        pass
+    funcs = _solve_relations(_pmsm_model(), values, which)
+    texts = [_code_of(f) for f in funcs]
+    if all(t is not None for t in texts):
+        try:
+            atomic_write(path, json.dumps(
+                {"format": _RELATIONS_FORMAT, "current": texts[0], "losses": texts[1],
+                 "sha256": hashlib.sha256("\0".join(texts).encode()).hexdigest()}))
+        except OSError:  # a cache that cannot be written: the next process solves again
+            pass
+    return funcs
+
+
+def _pmsm_file() -> str:
+    import inspect
+    return inspect.getsourcefile(pmsm) or ""
+
+
+def _code_of(fn) -> str | None:
+    """The source ``lambdify`` wrote for ``fn`` when every global name it reads is the
+    same object in :func:`_relations_namespace`, else ``None`` (not cached)."""
+    import builtins
+    import inspect
+
+    ns = _relations_namespace()
+    for n in fn.__code__.co_names:
+        used = fn.__globals__[n] if n in fn.__globals__ else getattr(builtins, n, None)
+        if ns.get(n, getattr(builtins, n, None)) is not used:
+            return None
+    try:
+        return inspect.getsource(fn)
+    except (OSError, TypeError):
+        return None
+
+
+def _run_code(text: str):
+    """The function defined by the recorded ``text`` (one ``def``), in the namespace of
+    :func:`_relations_namespace`."""
+    import ast
+
+    tree = ast.parse(text)
+    if len(tree.body) != 1 or not isinstance(tree.body[0], ast.FunctionDef):
+        raise ValueError("not one function")
+    ns = _relations_namespace()
+    exec(compile(tree, "<hewl machine relations>", "exec"), ns)
+    return ns[tree.body[0].name]
+
+
+def _solve_relations(m: pog.Model, values: Mapping[str, float], which: str):
+    """:func:`machine_relations` of the derived d-q model ``m`` at the ``values`` of the
+    machine ``which``."""
+    import sympy as sp
+
+    pv = {p.symbol: float(values[f"{which}.{name}"]) for name, p in m.parameters.items()}
     sym = {m.symbols[s]: s for s in m.states}
     Id, Iq, w = sym["I_d"], sym["I_q"], sym["w_m"]
     T = m.inputs[2]
