@@ -387,6 +387,9 @@ class _Converter:
             if abs(node.value) > 10**30:
                 raise self.fail(node, "integer literal too large")
             return self.number(node, sp.Integer(node.value))
+        if node.value != 0.0 and math.isfinite(node.value):
+            # its text (slow to cut out of a long formula) only serves the refusals below
+            return self.number(node, sp.Float(node.value))
         literal = ast.get_source_segment(self.src, node) or repr(node.value)
         if not math.isfinite(node.value):
             raise self.fail(node, f"the number {literal} is beyond floating-point range",
@@ -533,6 +536,8 @@ class _Syntax(_Converter):
             if abs(node.value) > 10**30:
                 raise self.fail(node, "integer literal too large")
             return
+        if node.value != 0.0 and math.isfinite(node.value):
+            return  # as in the converter: its text only serves the refusals below
         literal = ast.get_source_segment(self.src, node) or repr(node.value)
         if not math.isfinite(node.value):
             raise self.fail(node, f"the number {literal} is beyond floating-point range",

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import pog
-from pog.blocks import PI, ClosedLoop, Expression, TimeTable
+from pog.blocks import PI, ClosedLoop, Expression, Lookup1D, Lookup2D, TimeTable
 from pog.compile import ModelSource
 
 
@@ -90,6 +90,51 @@ def test_loop_key_follows_a_formula_not_its_spacing():
               _formula_key("K*w - b*v", {"w": "omega_2", "v": "omega_1"}),  # other wiring
               _formula_key("K*w - b*v", {"v": "omega_1", "w": "omega_2"}),  # other order
               _formula_key("K*w - J_1*v"), _formula_key("K*w - b*v", block="lim2")]
+    assert base not in others and len(set(others)) == len(others)
+
+
+def _table_key(x=(0.0, 1.0, 2.0), y=(0.0, 3.0, 1.0), extrapolation="clamp",
+               grid=((0.0, 1.0), (0.0, 2.0, 4.0)), z=((1.0, 2.0, 3.0), (4.0, 5.0, 6.0))):
+    loop = loop_of(ModelSource(shaft()))
+    loop.add(Lookup1D("tab", "omega_1", list(x), list(y), extrapolation=extrapolation),
+             Lookup2D("map", ["omega_1", "tab"], list(grid[0]), list(grid[1]), z))
+    return loop.compile_source()
+
+
+def test_loop_key_follows_a_tables_breakpoints_not_its_values():
+    """A lookup table's breakpoints and extrapolation are structure (they place the
+    branches), its values run-time parameters: in the numbers, not in the key."""
+    base, numbers = _table_key()
+    other_values, other_numbers = _table_key(y=(1.0, -2.0, 5.0), z=((0, 0, 0), (9, 9, 9)))
+    assert other_values == base
+    assert numbers["parameters"]["tab.y1"] == 3.0
+    assert other_numbers["parameters"]["tab.y1"] == -2.0
+    assert other_numbers["parameters"]["map.z1_2"] == 9.0
+    others = [_table_key(x=(0.0, 1.5, 2.0))[0], _table_key(extrapolation="linear")[0],
+              _table_key(grid=((0.0, 1.0), (0.0, 2.5, 4.0)))[0],
+              _table_key(x=(0.0, 1.0, 2.0, 3.0), y=(0.0, 3.0, 1.0, 1.0))[0]]
+    assert base not in others and len(set(others)) == len(others)
+
+
+def test_graph_fingerprint_follows_a_matrix_coefficient():
+    """A vector store's coefficient matrix is read entry by entry: which entry holds which
+    parameter is structure."""
+    import sympy as sp
+
+    def two_mass(L):
+        g = pog.Graph("pair")
+        g.parameter("a", 1.0)
+        g.parameter("c", 0.5)
+        g.add(pog.EffortSource("T", input=["T_1", "T_2"]),
+              pog.Inertia("J", sp.Matrix(L), state=["w_1", "w_2"]))
+        g.connect("T", "J")
+        return g.fingerprint()
+
+    a, c = sp.symbols("a c")
+    base = two_mass([[a, c], [c, a]])
+    assert two_mass([[a, c], [c, a]]) == base
+    others = [two_mass([[c, a], [a, c]]), two_mass([[a, 0], [0, a]]),
+              two_mass([[a, c], [c, 2 * a]])]
     assert base not in others and len(set(others)) == len(others)
 
 

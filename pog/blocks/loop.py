@@ -203,15 +203,17 @@ class ClosedLoop:
 
         saved, self._params = self._params, {}
         # unevaluated: sympy's simplification of Min/Max would be most of the cost, and an
-        # unevaluated expression tells structures apart at least as well as an evaluated one
+        # unevaluated expression tells structures apart at least as well as an evaluated one;
+        # once for all blocks: each switch of sympy's evaluate flag clears all of its caches
         try:  # a block naming a parameter of a later block: no source key, the full build
             blocks = []
-            for b in self.blocks:
-                with sp.evaluate(False):
+            with sp.evaluate(False):
+                for b in self.blocks:
                     self._expand(b, signal, new_states, runtime_extra, events, schedules,
                                  resolved, 0, structure=True)
-                blocks.append((type(b).__module__, type(b).__qualname__, b.name, b.inputs,
-                               b.outputs, b.feedthrough, [resolved[o] for o in b.outputs]))
+                    blocks.append((type(b).__module__, type(b).__qualname__, b.name,
+                                   b.inputs, b.outputs, b.feedthrough,
+                                   [resolved[o] for o in b.outputs]))
             block_params = self._params
         except (SignalError, TypeError, ValueError, AttributeError):
             return None

@@ -93,6 +93,12 @@ class Lookup1D(Block):
         ys = [ctx.param(f"y{i}", v) for i, v in enumerate(self.y)]
         return [_piecewise_linear(ins[0], self.x, ys, self.extrapolation)]
 
+    def source_structure(self, ins: list[sp.Expr], ctx: BlockContext) -> list:
+        # what determines the Piecewise exactly, without building it (its conditions
+        # cost sympy's relational algebra on every source key)
+        ys = [ctx.param(f"y{i}", v) for i, v in enumerate(self.y)]
+        return [("piecewise linear", ins[0], self.x, ys, self.extrapolation)]
+
 
 class Lookup2D(Block):
     """2-D lookup table ``z = f(u₁, u₂)`` (a BSFC map), bilinear in each cell.
@@ -133,6 +139,12 @@ class Lookup2D(Block):
                        for j, hj in enumerate(hb)), sp.Integer(0))
             total += hi * row
         return [total]
+
+    def source_structure(self, ins: list[sp.Expr], ctx: BlockContext) -> list:
+        # what determines the sum of hats exactly, without building it
+        zs = [[ctx.param(f"z{i}_{j}", self.table[i, j]) for j in range(len(self.y))]
+              for i in range(len(self.x))]
+        return [("bilinear, clamped", ins[0], ins[1], self.x, self.y, zs)]
 
 
 def _hats(v, xs):

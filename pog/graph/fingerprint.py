@@ -24,16 +24,27 @@ _PACKAGE = pathlib.Path(__file__).resolve().parent.parent
 _CODE: list[str] = []
 _FILES: dict[str, str] = {}
 _CLASSES: dict[type, str] = {}
+_ATOMS = frozenset((str, int, float, bool, complex, type(None)))
 
 
 def canonical(obj: Any) -> str:
     """A text that is equal for equal structures: sympy objects by ``srepr``, numpy arrays
     by dtype, shape and bytes, containers item by item (mappings sorted by key), other
     objects by their type and their attributes (``vars``), numbers by ``repr``."""
+    kind = type(obj)
+    # the most frequent types first, by exact type (a subclass takes the general path below,
+    # whose answer for these types is the same text)
+    if kind in _ATOMS:
+        return f"{kind.__name__}:{obj!r}"
+    if kind is list or kind is tuple:
+        return f"{kind.__name__}[" + ",".join(canonical(v) for v in obj) + "]"
     import numpy as np
 
     if isinstance(obj, sp.MatrixBase) and not isinstance(obj, sp.Basic):
-        return f"M{obj.shape}" + canonical(sp.ImmutableMatrix(obj))
+        # entry by entry, one numbering of dummies for all (no immutable copy built)
+        memo: dict = {}
+        dummies: dict = {}
+        return f"M{obj.shape}[" + ",".join(_expr(e, memo, dummies) for e in obj) + "]"
     if isinstance(obj, sp.Basic):
         return _expr(obj, {}, {})
     if isinstance(obj, np.ndarray):
