@@ -22,14 +22,19 @@ w_w − v)``, ``Ḟ_v = K_v (R_r w_w − v)``, ``M_v v̇ = F + F_l`` (SI: rad/s,
 Each side is **a whole fresh process**: its imports, building the model, compiling it (pog:
 its compile cache, warmed by a first run; CasADi: building the CVODES integrator, which has
 no cache) and one run with the same tolerances (``rtol = 1e-6``, ``atol = 1e-8``) on the same
-output grid (10 ms). Wall and CPU time (user + system of the child), medians of ``--runs``,
-the two tools interleaved so that the machine's load moves both alike; each process also
-reports its own phases (``time.process_time``). Accuracy: both trajectories against a
-pog Rodas run at ``rtol = 1e-11`` (and CasADi's at ``1e-11`` as a check of the reference).
+output grid (10 ms). pog's script gives the closed loop its plant as a
+:class:`pog.compile.ModelSource` (the graph, derived only on a cache miss), as a user's
+script that runs the same model again would; ``--derive``: also the same script with
+``pog.derive(g)``, derived on every run. Wall and CPU time (user + system of the child),
+medians of ``--runs``, the two tools interleaved so that the machine's load moves both
+alike; each process also reports its own phases (``time.process_time``). Accuracy: both
+trajectories against a pog Rodas run at ``rtol = 1e-11`` (and CasADi's at ``1e-11`` as a
+check of the reference).
 
 Needs ``casadi`` (``pip install 'pog[bench]'``); without it the benchmark says so and stops.
 With ``--baseline DIR`` (a checkout of an earlier pog) that tree's pog process is measured
-too, interleaved. Run: ``python benchmarks/bench_casadi.py [--runs 7] [--baseline DIR]``.
+too, interleaved. Run:
+``python benchmarks/bench_casadi.py [--runs 7] [--baseline DIR] [--derive]``.
 """
 
 from __future__ import annotations
@@ -69,6 +74,7 @@ POG_SCRIPT = _COMMON + """
 import numpy as np
 import sympy as sp
 import pog
+import pog.compile
 from pog.blocks import PI, ClosedLoop, Constant, FirstOrderLag
 t_import = time.process_time()
 
@@ -94,7 +100,8 @@ for a, b in (("T", "pg"), ("pg", "b_pg"), ("pg", "ring"), ("ring", "Kt"), ("Kt",
              ("wheel", "Kv"), ("Kv", "Mv"), ("wheel", "dv"), ("dv", "Mv"), ("load", "Mv")):
     g.connect(a, b)
 L = LOOPS
-loop = ClosedLoop(pog.derive(g))
+# the plant by its source: derived only when the compile cache has no model of it
+loop = ClosedLoop(pog.compile.ModelSource(g))
 loop.add(Constant("w_ref", L["w_ref"]), Constant("v_ref", L["v_ref"]),
          PI("pi_c", "w_ref", "w_c", K_P=L["KP_c"], K_I=L["KI_c"], u_min=0.0,
             u_max=L["Tc_max"]),
@@ -114,6 +121,9 @@ np.savez(sys.argv[1], t=res.t, X=X)
 print(f"phases import {t_import - T0:.3f} build {t_build - t_import:.3f} "
       f"compile {t_compile - t_build:.3f} run {t_run - t_compile:.4f}")
 """ % {"states": STATES}
+#: the same script deriving the plant on every run, as before ``ModelSource`` (``--derive``)
+POG_DERIVE_SCRIPT = POG_SCRIPT.replace("ClosedLoop(pog.compile.ModelSource(g))",
+                                       "ClosedLoop(pog.derive(g))")
 
 CASADI_SCRIPT = _COMMON + """
 import numpy as np
@@ -202,6 +212,9 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=7)
     ap.add_argument("--baseline", type=pathlib.Path, default=None,
                     help="a checkout of an earlier pog: its side measured too, interleaved")
+    ap.add_argument("--derive", action="store_true",
+                    help="also this pog with the plant derived on every run (pog.derive) "
+                         "instead of found by its source")
     args = ap.parse_args()
     if importlib.util.find_spec("casadi") is None:
         print("bench_casadi: casadi is not installed (pip install 'pog[bench]', or "
@@ -213,6 +226,8 @@ def main() -> None:
     scripts = {"pog": (POG_SCRIPT, ROOT), "casadi": (CASADI_SCRIPT, ROOT)}
     if args.baseline is not None:
         scripts["pog base"] = (POG_SCRIPT, args.baseline.resolve())
+    if args.derive:
+        scripts["pog derive"] = (POG_DERIVE_SCRIPT, ROOT)
     files = {k: os.path.join(tmp, f"{k.replace(' ', '_')}.npz") for k in scripts}
     for name, (script, tree) in scripts.items():  # warm pog's cache and the file system
         one_process(script, files[name], tree=tree)
