@@ -108,6 +108,38 @@ def test_a_planted_python_file_is_not_executed(cache, tmp_path):
     assert again.cache_hit and caught == []
 
 
+def _code_file(cache: pathlib.Path) -> pathlib.Path:
+    """The one byte-compiled generated Python of the cache (``code-<digest>.<tag>.bin``)."""
+    (path,) = cache.glob("code-*.bin")
+    return path
+
+
+@pytest.mark.parametrize("damage", ["truncated", "another hash", "planted code"])
+def test_a_damaged_compiled_python_is_compiled_again(cache, tmp_path, damage):
+    """The generated Python is byte-compiled once per cache; a file that is not the one pog
+    wrote (its hash, or the interpreter's magic number, differs) is never run: the
+    source, checked against its entry's hash, is compiled again and the file replaced."""
+    import importlib.util
+    import marshal
+
+    reference, _ = compiled(cache)
+    path = _code_file(cache)
+    good = path.read_bytes()
+    marker = tmp_path / "marker"
+    if damage == "truncated":
+        path.write_bytes(good[: len(good) // 2])
+    elif damage == "another hash":
+        path.write_bytes(good[:-1] + bytes([good[-1] ^ 1]))
+    else:  # valid code and magic number, but not what pog wrote: its hash does not match
+        body = marshal.dumps(compile(f"open({str(marker)!r}, 'w').close()", "x", "exec"))
+        path.write_bytes(importlib.util.MAGIC_NUMBER + bytes(32) + body)
+    cm, caught = compiled(cache)
+    assert cm.cache_hit and caught == [] and not marker.exists()
+    x, u, p = np.array([1.0, 2.0]), np.array([1.0, 0.5]), cm.parameter_vector()
+    np.testing.assert_array_equal(cm.rhs(0, x, u, p), reference.rhs(0, x, u, p))
+    assert len(_code_file(cache).read_bytes()) == len(good)  # written anew
+
+
 @needs_cc
 def test_a_planted_library_is_not_loaded(cache, tmp_path):
     first = run("c", cache)

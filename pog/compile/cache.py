@@ -4,7 +4,9 @@ An entry is ``<key>.json`` (the metadata and, under ``cache_entry``, the layout 
 SHA-256 of the entry's sources),
 ``<key>.py`` (the generated Python) and, with the C backend, ``<key>.c`` (the complete C
 source) and the library built from it, ``<key>.<python tag>.so``, whose own SHA-256 and
-that of the C source it was built from are kept beside it in ``<key>.<python tag>.so.json``.
+that of the C source it was built from are kept beside it in ``<key>.<python tag>.so.json``;
+the generated Python's byte code, by the digest of its source, in
+``code-<digest>.<python tag>.bin`` (:func:`python_code`).
 Files are written atomically (:func:`pog.io.atomic_write`), the metadata last, so that
 processes sharing a cache never read a part of one; parameter values are not part of an
 entry.
@@ -36,7 +38,7 @@ from ..io import atomic_write
 from .codegen import Generated
 
 __all__ = ["cache_dir", "read_entry", "write_entry", "library_path", "sha256",
-           "private_cache_dir", "CompileWarning", "ENTRY_FORMAT"]
+           "private_cache_dir", "python_code", "CompileWarning", "ENTRY_FORMAT"]
 
 #: the layout of ``<key>.json``; an entry of another layout is rebuilt without a warning
 ENTRY_FORMAT = 2
@@ -229,3 +231,44 @@ def write_entry(root: pathlib.Path, gen: Generated) -> None:
 def library_path(root: str | os.PathLike, key: str) -> pathlib.Path:
     """Where the C library of ``key`` is built, per Python implementation."""
     return pathlib.Path(root) / f"{key}.{sys.implementation.cache_tag}.so"
+
+
+def python_code(root: str | os.PathLike | None, source: str, filename: str) -> types.CodeType:
+    """The code object of the generated Python ``source`` (``filename``: its name in
+    tracebacks), compiled once per cache folder ``root``: byte-compiling a wheel loader's
+    60 kB source is 20–30 ms of every cache hit. Kept as
+    ``code-<digest>.<python tag>.bin``, the digest that of ``filename`` and ``source``:
+    the interpreter's bytecode magic number, the SHA-256 of the marshalled code and the
+    code. A file whose magic number or hash does not match is compiled again and
+    replaced; ``root=None`` or a folder that cannot be written: compiled, not kept."""
+    import importlib.util
+    import marshal
+
+    def fresh() -> types.CodeType:
+        return compile(source, filename, "exec")
+
+    if root is None:
+        return fresh()
+    magic = importlib.util.MAGIC_NUMBER
+    name = sha256(f"{filename}\0{source}")[:32]
+    path = pathlib.Path(root) / f"code-{name}.{sys.implementation.cache_tag}.bin"
+    try:
+        data = path.read_bytes()
+    except OSError:
+        data = b""
+    head, digest, body = data[:len(magic)], data[len(magic):len(magic) + 32], \
+        data[len(magic) + 32:]
+    if head == magic and body and hashlib.sha256(body).digest() == digest:
+        try:
+            code = marshal.loads(body)
+        except (ValueError, EOFError, TypeError):
+            code = None
+        if isinstance(code, types.CodeType):
+            return code
+    code = fresh()
+    body = marshal.dumps(code)
+    try:
+        atomic_write(path, magic + hashlib.sha256(body).digest() + body)
+    except OSError:  # a cache that cannot be written: compiled again next time
+        pass
+    return code

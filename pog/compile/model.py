@@ -63,7 +63,7 @@ class CompiledModel:
 
     def _setup(self) -> None:
         m = self.meta
-        ns = load_python(self.py_source, m["name"])
+        ns = load_python(self.py_source, m["name"], self.root)
         self._py = ns
         self.n = m["n"]
         self.state_names: list[str] = m["state_names"]

@@ -18,10 +18,13 @@ if TYPE_CHECKING:
 __all__ = ["load_python", "vectorised"]
 
 
-def load_python(source: str, name: str) -> dict[str, Any]:
-    """The namespace of the generated Python ``source`` of the model ``name``."""
+def load_python(source: str, name: str, root: str | None = None) -> dict[str, Any]:
+    """The namespace of the generated Python ``source`` of the model ``name``, its code
+    kept compiled in the cache folder ``root`` (:func:`pog.compile.cache.python_code`)."""
+    from .cache import python_code
+
     ns: dict[str, Any] = {}
-    exec(compile(source, f"<pog compiled {name}>", "exec"), ns)
+    exec(python_code(root, source, f"<pog compiled {name}>"), ns)
     return ns
 
 
