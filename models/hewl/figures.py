@@ -15,16 +15,20 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pathlib
 import sys
 
 import numpy as np
+from matplotlib.backend_bases import FigureCanvasBase
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from pog.io import atomic_path
 
 from .engine import RPM
+from .figure_ticks import freeze_ticks
 from .limits import MACHINES, em_torque_limit, machine_envelope
 from .strategy import MODES
 
@@ -34,16 +38,36 @@ __all__ = ["fig7", "fig8", "fig9", "fig10", "fig_electric", "save_figure", "draw
 def save_figure(fig: Figure, path: str | os.PathLike, *, dpi: int = 110) -> pathlib.Path:
     """Save ``fig`` as the PNG ``path`` through a temporary file renamed over it (a broken
     run never leaves a truncated image under the final name), then release it from pyplot
-    if pyplot made it. Returns the path."""
+    if pyplot made it. Returns the path.
+
+    The ticks of a figure not made by pyplot are drawn as a few plain artists first
+    (:func:`hewl.figure_ticks.freeze_ticks`: the same marks, labels and grid, at half the
+    cost of drawing the figure); such a figure's ticks no longer follow its limits."""
     path = pathlib.Path(path)
     try:
+        if type(fig.canvas) in (FigureCanvasBase, FigureCanvasAgg):
+            FigureCanvasAgg(fig)  # its renderer measures the labels at the saved dpi
+            with _dpi(fig, dpi):
+                freeze_ticks(fig)
         with atomic_path(path, suffix=".png") as tmp:
-            fig.savefig(tmp, dpi=dpi)
+            # zlib level 3 instead of PIL's 6: a fifth of the time of writing a figure went
+            # into compressing it; the files are about 7 % larger
+            fig.savefig(tmp, dpi=dpi, pil_kwargs={"compress_level": 3})
     finally:
         plt = sys.modules.get("matplotlib.pyplot")
         if plt is not None:  # a figure of pyplot stays open until closed
             plt.close(fig)
     return path
+
+
+@contextlib.contextmanager
+def _dpi(fig: Figure, dpi: float):
+    old = fig.dpi
+    fig.set_dpi(dpi)
+    try:
+        yield
+    finally:
+        fig.set_dpi(old)
 
 
 def _margins(width: float, height: float, *, left: float = 0.8, right: float = 0.25,
@@ -53,6 +77,13 @@ def _margins(width: float, height: float, *, left: float = 0.8, right: float = 0
     the time of writing the figures."""
     return dict(left=left / width, right=1 - right / width, bottom=bottom / height,
                 top=1 - top / height)
+
+
+def _title(ax, text: str, **kw) -> None:
+    """``ax``'s title at the axes' top (``y=1``, where matplotlib puts it above bottom-tick
+    axes anyway): a title placed automatically measures every axis of its row at each
+    draw, a sixth of the drawing of the electric figure."""
+    ax.set_title(text, y=1.0, **kw)
 
 
 def _axes(rows: int, height: float = 2.6, sharex: bool = True, *, right: float = 0.25):
@@ -68,28 +99,28 @@ def fig7(run) -> Figure:
     t = c["t"]
     fig, ax = _axes(3)
     k = 30 / np.pi
-    ax[0].plot(t, c["w_ice_des"] * k, "--", color="C0", label=r"$\omega_{ice,des}$")
-    ax[0].plot(t, c["w_ice"] * k, color="C0", label=r"$\omega_{ice}=\omega_c$")
+    ax[0].plot(t, c["w_ice_des"] * k, "--", color="C0", label="ω_ice,des")
+    ax[0].plot(t, c["w_ice"] * k, color="C0", label="ω_ice = ω_c")
     if "w_ice_cap" in c and np.any(np.isfinite(c["w_ice_cap"])):
         # the bus cap on the ICE set point (hewl.buscap), drawn where it lies below Q_max
         top = run.strategy.Q_max.w
         cap = np.where(c["w_ice_cap"] < top * (1 - 2e-3), c["w_ice_cap"], np.nan)
         if np.any(np.isfinite(cap)):
             ax[0].plot(t, cap * k, ":", color="C0", lw=1.5,
-                       label=r"$\omega_{cap}$ (what the bus absorbs)")
-    ax[0].plot(t, c["w_em1_des"] * k, "--", color="C1", label=r"$\omega_{EM1,des}$")
-    ax[0].plot(t, c["w_em1"] * k, color="C1", label=r"$\omega_{EM1}=\omega_m$")
-    ax[0].plot(t, c["w_em2"] * k, color="C2", label=r"$\omega_{EM2}=\omega_s$")
-    ax[0].plot(t, c["w_r"] * k, color="C3", label=r"$\omega_r$")
+                       label="ω_cap (what the bus absorbs)")
+    ax[0].plot(t, c["w_em1_des"] * k, "--", color="C1", label="ω_EM1,des")
+    ax[0].plot(t, c["w_em1"] * k, color="C1", label="ω_EM1 = ω_m")
+    ax[0].plot(t, c["w_em2"] * k, color="C2", label="ω_EM2 = ω_s")
+    ax[0].plot(t, c["w_r"] * k, color="C3", label="ω_r")
     ax[0].set_ylabel("speed [rpm]")
-    ax[1].plot(t, c["T_ice_des"], "--", color="C0", label=r"$T_{ice,des}$")
-    ax[1].plot(t, c["T_ice"], color="C0", label=r"$T_{ice}=T_c$")
-    ax[1].plot(t, c["T_em2_des"], "--", color="C2", label=r"$T_{EM2,des}$")
-    ax[1].plot(t, c["T_em2"], color="C2", label=r"$T_{EM2}=T_s$")
+    ax[1].plot(t, c["T_ice_des"], "--", color="C0", label="T_ice,des")
+    ax[1].plot(t, c["T_ice"], color="C0", label="T_ice = T_c")
+    ax[1].plot(t, c["T_em2_des"], "--", color="C2", label="T_EM2,des")
+    ax[1].plot(t, c["T_em2"], color="C2", label="T_EM2 = T_s")
     ax[1].set_ylabel("torque [N m]")
-    ax[2].plot(t, c["T_em1_des"], "--", color="C1", label=r"$T_{EM1,des}$")
-    ax[2].plot(t, c["T_em1"], color="C1", label=r"$T_{EM1}=T_m$")
-    ax[2].plot(t, c["T_r"], color="C3", label=r"$T_r$ (load on the ring)")
+    ax[2].plot(t, c["T_em1_des"], "--", color="C1", label="T_EM1,des")
+    ax[2].plot(t, c["T_em1"], color="C1", label="T_EM1 = T_m")
+    ax[2].plot(t, c["T_r"], color="C3", label="T_r (load on the ring)")
     ax[2].set_ylabel("torque [N m]")
     ax[2].set_xlabel("time [s]")
     # the machines' envelopes at their speeds, and their maximum speed (hewl.limits)
@@ -114,27 +145,27 @@ def fig8(run) -> Figure:
     c = run.columns
     t = c["t"]
     fig, ax = _axes(4, right=0.75)  # room for the power axis and the V_s labels
-    ax[0].plot(t, c["v_des"] * 3.6, "b--", label=r"$v_{des}$")
-    ax[0].plot(t, c["v"] * 3.6, "k", lw=1, label="$v$")
+    ax[0].plot(t, c["v_des"] * 3.6, "b--", label="v_des")
+    ax[0].plot(t, c["v"] * 3.6, "k", lw=1, label="v")
     steps = run.cycle.step_times("M")
-    ax[0].plot(steps, np.interp(steps, t, c["v"]) * 3.6, "ro", label=r"$t_1, t_2, t_1', t_2'$")
+    ax[0].plot(steps, np.interp(steps, t, c["v"]) * 3.6, "ro", label="t₁, t₂, t₁′, t₂′")
     ax[0].set_ylabel("speed [km/h]")
     ax[1].step(t, c["gear"], where="post", color="C4")
     ax[1].set_ylabel("gear")
     ax[1].set_yticks(range(-3, 5))
     motive = _motive_force(run)
     ax[2].plot(t, motive / 1e3, color="C0", label="motive (tyre) force")
-    ax[2].plot(t, c["F_l"] / 1e3, "k--", label="load force $F_l$")
+    ax[2].plot(t, c["F_l"] / 1e3, "k--", label="load force F_l")
     ax[2].set_ylabel("force [kN]")
     a2 = ax[2].twinx()
-    a2.plot(t, c["P_pp"] / 1e3, color="violet", label="pumps $P_{pp}$")
+    a2.plot(t, c["P_pp"] / 1e3, color="violet", label="pumps P_pp")
     a2.set_ylabel("power [kW]", color="violet")
     s = run.strategy
-    ax[3].plot(t, c["V_s"], color="C2", label="$V_s$")
+    ax[3].plot(t, c["V_s"], color="C2", label="V_s")
     for name, v, style in (("min", s.V_min, ":"), ("low", s.V_low, "--"), ("ref", s.V_ref, "-."),
                            ("up", s.V_up, "--"), ("full", s.V_full, "-")):
         ax[3].axhline(v, color="gray", ls=style, lw=0.8)
-        ax[3].text(t[-1], v, f" $V_{{s,{name}}}$", va="center", fontsize=8)
+        ax[3].text(t[-1], v, f" V_s,{name}", va="center", fontsize=8)
     # shade the time spent away from Q_opt, labelled with the mode of rule (7)
     modes = c["mode"]
     change = np.flatnonzero(np.diff(modes)) + 1
@@ -173,15 +204,14 @@ def fig10(run) -> Figure:
     t = c["t"]
     fig, ax = _axes(3, right=0.9)  # room for the twin axes' labels on the right
     ax[0].plot(t, c["V_s"], color="C2",
-               label=f"$V_s$ (window {v['st.V_min']:.0f} … {v['st.V_max']:.0f} V; "
+               label=f"V_s (window {v['st.V_min']:.0f} … {v['st.V_max']:.0f} V; "
                      "st.V_min is below the axis)")
-    for name, lvl, style in (("st.V_max", v["st.V_max"], "-"), ("V_{s,full}", s.V_full, "--"),
-                             ("V_{s,up}", s.V_up, ":"), ("V_{s,ref}", s.V_ref, "-.")):
+    for name, lvl, style in (("st.V_max", v["st.V_max"], "-"), ("V_s,full", s.V_full, "--"),
+                             ("V_s,up", s.V_up, ":"), ("V_s,ref", s.V_ref, "-.")):
         ax[0].axhline(lvl, color="r" if name == "st.V_max" else "gray", ls=style, lw=0.9)
-        ax[0].text(t[-1], lvl, f" ${name}$" if "_" in name and "st." not in name
-                   else f" {name}", va="center", fontsize=8)
+        ax[0].text(t[-1], lvl, f" {name}", va="center", fontsize=8)
     ax[0].set_ylabel("voltage [V]")
-    ax[1].plot(t, c["F_b"] / 1e3, color="C3", label="service brake $F_b$")
+    ax[1].plot(t, c["F_b"] / 1e3, color="C3", label="service brake F_b")
     ax[1].set_ylabel("force [kN]")
     a1 = ax[1].twinx()
     a1.plot(t, -np.minimum(c["T_em1"] * c["w_em1"], 0.0) / 1e3, color="C0", lw=0.8,
@@ -190,7 +220,7 @@ def fig10(run) -> Figure:
     h1, l1 = ax[1].get_legend_handles_labels()
     h2, l2 = a1.get_legend_handles_labels()
     ax[1].legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8)
-    ax[2].plot(t, c["slip"], color="C4", label="slip $s$")
+    ax[2].plot(t, c["slip"], color="C4", label="slip s")
     if v.get("tyre_slip", 1.0):
         sp = peak_slip(v)
         for lvl in (sp, -sp):
@@ -199,7 +229,7 @@ def fig10(run) -> Figure:
     ax[2].set_ylabel("slip [-]")
     a2 = ax[2].twinx()
     a2.plot(t, np.abs(c["F_tyre"]) / (c["M_v"] * 9.81), color="C1", lw=0.8,
-            label=r"friction used $|F|/(M_v g)$")
+            label="friction used |F|/(M_v g)")
     a2.axhline(v["tr.mu_D"], color="C1", ls=":", lw=0.9)
     a2.set_ylabel("friction [-]", color="C1")
     h1, l1 = ax[2].get_legend_handles_labels()
@@ -247,10 +277,10 @@ def fig9(run) -> Figure:
     for name, q in (("opt", s.Q_opt), ("req", s.Q_req()[0]), ("max", s.Q_max),
                     ("min", s.Q_min)):
         ax.plot(q.w / RPM, q.T, "o", mfc="white", mec="k", ms=8)
-        ax.annotate(f"$Q_{{{name}}}$", (q.w / RPM, q.T), textcoords="offset points",
+        ax.annotate(f"Q_{name}", (q.w / RPM, q.T), textcoords="offset points",
                     xytext=(6, -12), fontsize=10)
     ax.legend(loc="lower right", fontsize=8)
-    ax.set_title("Fig. 9 — ICE operating points on the BSFC map (g/kWh)")
+    _title(ax, "Fig. 9 — ICE operating points on the BSFC map (g/kWh)")
     return fig
 
 
@@ -268,7 +298,7 @@ def fig_electric(run) -> Figure:
         T0, P, w_max = machine_envelope(v, em)
         w = np.linspace(-w_max, w_max, 801)
         lim = em_torque_limit(w, v, em)
-        a.plot(w / RPM, lim, "k", lw=1.5, label=r"envelope $\pm T_{lim}(\omega)$")
+        a.plot(w / RPM, lim, "k", lw=1.5, label="envelope ±T_lim(ω)")
         a.plot(w / RPM, -lim, "k", lw=1.5)
         for s in (-1, 1):
             a.axvline(s * w_max / RPM, color="r", ls="--", lw=1,
@@ -280,24 +310,24 @@ def fig_electric(run) -> Figure:
         a.set_xlabel(f"{em.upper()} speed [rpm]")
         a.set_ylabel(f"{em.upper()} torque [N m]")
         a.set_ylim(-1.25 * T0, 1.25 * T0)
-        a.set_title(f"{em.upper()}: {T0:.0f} N m, {P / 1e3:.0f} kW, {w_max / RPM:.0f} rpm, "
+        _title(a, f"{em.upper()}: {T0:.0f} N m, {P / 1e3:.0f} kW, {w_max / RPM:.0f} rpm, "
                     f"inverter {v['lim.I_inv']:.0f} A", fontsize=9)
     a = ax[1, 0]
-    a.plot(t, c["V_dc"], color="C0", lw=0.8, label="$V_{dc}$")
+    a.plot(t, c["V_dc"], color="C0", lw=0.8, label="V_dc")
     ref = v["V_dc_ref"]
-    a.axhline(ref, color="k", ls="--", lw=0.8, label=r"$V_{dc,ref}$")
+    a.axhline(ref, color="k", ls="--", lw=0.8, label="V_dc,ref")
     # the bus's floors: the store's voltage (a boost converter needs V_dc > V_s) and where
     # EM1's undervoltage derating starts
-    a.plot(t, c["V_s"], color="C3", lw=0.8, label="$V_s$ (the bus must stay above)")
+    a.plot(t, c["V_s"], color="C3", lw=0.8, label="V_s (the bus must stay above)")
     if "lim.V_dc_derate" in v:
         a.axhline(v["lim.V_dc_derate"], color="C1", ls=":", lw=1, label="EM1 derating")
     a.legend(fontsize=7, loc="lower right")
     dev = run.summary.get("dc_bus_deviation_V", float(np.max(np.abs(c["V_dc"] - ref))))
-    a.set_title(f"DC bus: {dev:.2f} V at most from its reference", fontsize=9)
+    _title(a, f"DC bus: {dev:.2f} V at most from its reference", fontsize=9)
     a.set_ylabel("voltage [V]")
     a.set_xlabel("time [s]")
     a = ax[1, 1]
-    a.plot(t, c["I_s"], color="C2", lw=0.8, label=r"$\hat I_L$ (supercapacitor, DC/DC inductor)")
+    a.plot(t, c["I_s"], color="C2", lw=0.8, label="Î_L (supercapacitor, DC/DC inductor)")
     I_max = min(v["lim.I_dcdc"], v["lim.I_s"])
     for s in (-1, 1):
         a.axhline(s * I_max, color="C2", ls="--", lw=1,
@@ -315,7 +345,7 @@ def fig_electric(run) -> Figure:
     h1, l1 = a.get_legend_handles_labels()
     h2, l2 = a2.get_legend_handles_labels()
     a.legend(h1 + h2, l1 + l2, loc="lower left", fontsize=7, ncol=2)
-    a.set_title("supercapacitor current and DC/DC power", fontsize=9)
+    _title(a, "supercapacitor current and DC/DC power", fontsize=9)
     for a in ax.flat:
         a.grid(alpha=0.3)
     for a in (ax[0, 0], ax[0, 1], ax[1, 0]):
