@@ -95,7 +95,8 @@ def _draw(ax, axis, name: str, locs, labels, params, renderer) -> None:
         xy = (across, along) if name == "x" else (along, across)
         ax.add_artist(Line2D(*xy, transform=tr, color=rc["grid.color"],
                              linewidth=rc["grid.linewidth"], linestyle=rc["grid.linestyle"],
-                             alpha=params.get("grid_alpha", rc["grid.alpha"]), zorder=zorder))
+                             alpha=params.get("grid_alpha", rc["grid.alpha"]), zorder=zorder,
+                             label="_tick grid"))
     extent = 0.0  # the labels' extent beyond the spine (points), for the axis label
     dpi = ax.get_figure(root=True).dpi
     for k, side in enumerate(sides):
@@ -105,7 +106,7 @@ def _draw(ax, axis, name: str, locs, labels, params, renderer) -> None:
             xy = (locs, at) if name == "x" else (at, locs)
             mark = Line2D(*xy, transform=tr, linestyle="none", marker=marker, markersize=size,
                           markeredgewidth=width, color=color, markeredgecolor=color,
-                          zorder=zorder)
+                          zorder=zorder, label="_tick marks")
             ax.add_artist(mark)
             mark.set_clip_on(False)
         if not params.get(f"label{side}", rc[f"{name}tick.label{side}"]):
