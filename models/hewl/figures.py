@@ -20,6 +20,7 @@ import os
 import pathlib
 import sys
 
+import matplotlib as mpl
 import numpy as np
 from matplotlib.backend_bases import FigureCanvasBase
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -45,19 +46,35 @@ def save_figure(fig: Figure, path: str | os.PathLike, *, dpi: int = 110) -> path
     cost of drawing the figure); such a figure's ticks no longer follow its limits."""
     path = pathlib.Path(path)
     try:
-        if type(fig.canvas) in (FigureCanvasBase, FigureCanvasAgg):
-            FigureCanvasAgg(fig)  # its renderer measures the labels at the saved dpi
-            with _dpi(fig, dpi):
-                freeze_ticks(fig)
         with atomic_path(path, suffix=".png") as tmp:
-            # zlib level 3 instead of PIL's 6: a fifth of the time of writing a figure went
-            # into compressing it; the files are about 7 % larger
-            fig.savefig(tmp, dpi=dpi, pil_kwargs={"compress_level": 3})
+            if type(fig.canvas) in (FigureCanvasBase, FigureCanvasAgg):
+                canvas = FigureCanvasAgg(fig)  # its renderer measures the labels
+                with _dpi(fig, dpi):
+                    freeze_ticks(fig)
+                    canvas.draw()
+                _write_png(canvas, tmp, dpi)
+            else:
+                fig.savefig(tmp, dpi=dpi, pil_kwargs={"compress_level": 3})
     finally:
         plt = sys.modules.get("matplotlib.pyplot")
         if plt is not None:  # a figure of pyplot stays open until closed
             plt.close(fig)
     return path
+
+
+def _write_png(canvas: FigureCanvasAgg, path, dpi: float) -> None:
+    """The drawn ``canvas`` as the PNG ``path``, what ``savefig`` writes but in RGB when
+    the image is opaque (every figure here: no alpha channel to compress) and at zlib
+    level 3 instead of 6: compressing was a fifth of the time of writing a figure (the
+    files are a few per cent smaller than savefig's RGBA at level 6)."""
+    from PIL import Image, PngImagePlugin
+
+    rgba = np.asarray(canvas.buffer_rgba())
+    opaque = bool(rgba[..., 3].min() == 255)
+    image = Image.fromarray(np.ascontiguousarray(rgba[..., :3]) if opaque else rgba)
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{mpl.__version__}, https://matplotlib.org/")
+    image.save(path, format="png", compress_level=3, dpi=(dpi, dpi), pnginfo=info)
 
 
 @contextlib.contextmanager
