@@ -114,15 +114,32 @@ def _draw(ax, axis, name: str, locs, labels, params, renderer) -> None:
         # the transforms matplotlib's tick labels use, ``size + pad`` points off the spine
         get = getattr(ax, f"get_{name}axis_text{k + 1}_transform")
         ttr, va, ha = get(size + pad)
+        texts = []
         for loc, lab in zip(locs, labels):
             text = Text(*((loc, float(k)) if name == "x" else (float(k), loc)), lab, transform=ttr,
                         va=va, ha=ha, fontsize=labelsize, color=labelcolor, zorder=zorder)
             ax.add_artist(text)
             text.set_clip_on(False)
+            texts.append(text)
+        for text in _widest(texts, name, renderer):
             bb = text.get_window_extent(renderer)
             extent = max(extent, (bb.height if name == "x" else bb.width) * 72 / dpi)
     axis.set_major_locator(NullLocator())
     _place_label(ax, axis, name, size + pad + extent if extent else 0.0)
+
+
+def _widest(texts: list, name: str, renderer) -> list:
+    """The tick labels that reach farthest from the spine (the widest on a y axis, the
+    tallest on an x axis), by their glyphs' extent alone: a label's whole layout is
+    measured only for those (a text's layout cost as much as drawing it)."""
+    if len(texts) < 2 or any("$" in t.get_text() for t in texts):  # mathtext: measure all
+        return texts
+    prop = texts[0].get_fontproperties()
+    size = [renderer.get_text_width_height_descent(t.get_text(), prop, ismath=False)
+            for t in texts]
+    key = [w if name == "y" else h for w, h, _ in size]  # h: the height with the descent
+    top = max(key)
+    return [t for t, v in zip(texts, key) if v == top]
 
 
 def _place_label(ax, axis, name: str, extent: float) -> None:
