@@ -64,6 +64,11 @@ def test_the_axes_the_plain_ticks_cannot_draw_are_left_to_matplotlib():
     # 2 x axes (the twin's is hidden), 3 y axes; the log scale and the offset are left
     assert freeze_ticks(plain) == 5
     assert freeze_ticks(other) == 3
+    # constrained layout resizes the axes at the draw, and their ticks with them
+    laid_out = _sample("plain")
+    laid_out.set_layout_engine("constrained")
+    FigureCanvasAgg(laid_out)
+    assert freeze_ticks(laid_out) == 0
 
 
 @pytest.fixture(scope="module")

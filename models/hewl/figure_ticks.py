@@ -13,8 +13,8 @@ grid and a text per label; the axis label is placed where matplotlib would place
 
 An axis with anything this does not reproduce (a scale other than linear, minor ticks, an
 offset or scientific-notation text, tick parameters beyond marks, labels and grid) is left
-to matplotlib, as is a figure that is not saved: the figure functions return ordinary,
-interactive figures.
+to matplotlib, as is a figure with a layout engine (its axes move at the draw) and a
+figure that is not saved: the figure functions return ordinary, interactive figures.
 """
 
 from __future__ import annotations
@@ -39,7 +39,11 @@ def freeze_ticks(fig) -> int:
     """Draw the major ticks of every linear axis of ``fig`` as plain artists (module
     docstring) and switch off the axis's own ticks. ``fig``'s canvas must be the one it
     is saved with, at the dpi it is saved at (the labels' extents place the axis labels).
-    Returns the number of axes' axes (x or y) frozen."""
+    Returns the number of axes' axes (x or y) frozen: none in a figure with a layout
+    engine (constrained or tight layout moves the axes at the draw, after which
+    matplotlib's locators may choose other ticks for the new lengths)."""
+    if fig.get_layout_engine() is not None:
+        return 0
     renderer = fig.canvas.get_renderer()
     # every axis's ticks first: axes that share an axis share its locator, which the
     # drawing switches off
@@ -116,8 +120,9 @@ def _draw(ax, axis, name: str, locs, labels, params, renderer) -> None:
         ttr, va, ha = get(size + pad)
         texts = []
         for loc, lab in zip(locs, labels):
-            text = Text(*((loc, float(k)) if name == "x" else (float(k), loc)), lab, transform=ttr,
-                        va=va, ha=ha, fontsize=labelsize, color=labelcolor, zorder=zorder)
+            xy = (loc, float(k)) if name == "x" else (float(k), loc)
+            text = Text(*xy, lab, transform=ttr, va=va, ha=ha, fontsize=labelsize,
+                        color=labelcolor, zorder=zorder)
             ax.add_artist(text)
             text.set_clip_on(False)
             texts.append(text)
@@ -149,8 +154,9 @@ def _place_label(ax, axis, name: str, extent: float) -> None:
     off = (extent + axis.labelpad) / 72
     sign = -1 if pos in ("bottom", "left") else 1
     dpi_tr = ax.get_figure(root=False).dpi_scale_trans
+    edge = 0.0 if pos in ("bottom", "left") else 1.0
     if name == "x":
-        xy, shift = (0.5, 0.0 if pos == "bottom" else 1.0), ScaledTranslation(0, sign * off, dpi_tr)
+        xy, shift = (0.5, edge), ScaledTranslation(0, sign * off, dpi_tr)
     else:
-        xy, shift = (0.0 if pos == "left" else 1.0, 0.5), ScaledTranslation(sign * off, 0, dpi_tr)
+        xy, shift = (edge, 0.5), ScaledTranslation(sign * off, 0, dpi_tr)
     axis.set_label_coords(*xy, transform=ax.transAxes + shift)
