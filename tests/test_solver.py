@@ -18,6 +18,9 @@ from pog.simulation import Scheduled, ZeroCrossing, simulate
 
 pytestmark = pytest.mark.skipif(find_c_compiler() is None, reason="needs a C compiler")
 
+#: the compiled kernel's methods: Rodas4 and Rodas5P
+KERNEL_METHODS = ["rodas", "rodas5p"]
+
 
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory):
@@ -143,7 +146,8 @@ def test_reflected_inertia_decay_in_compiled_kernels(cache, method):
     np.testing.assert_allclose(r["E_J"], 0.5 * J * r["w"] ** 2, rtol=1e-12)
 
 
-def test_gear_ratio_from_time_table_matches_radau(cache):
+@pytest.mark.parametrize("method", KERNEL_METHODS)
+def test_gear_ratio_from_time_table_matches_radau(cache, method):
     """The HEWL pattern on one inertia: a gear ratio R(t) from a linear TimeTable (kinks at
     scheduled restarts) drives L(t) = J_w + J_m/R(t)² (energy reading, with dR/dt), a
     saturated PI holds the speed. rodas (generated C) and Radau (generated Python) agree,
@@ -159,8 +163,8 @@ def test_gear_ratio_from_time_table_matches_radau(cache):
     assert not cm.L_const and cm.dt_symbolic  # ∂F/∂t from the generated ∂r/∂t, ∂L/∂t
     grid = np.linspace(0, 3, 301)
     ref = simulate(cm, (0, 3), method="Radau", rtol=1e-10, atol=1e-12, t_eval=grid)
-    r = simulate(cm, (0, 3), method="rodas", rtol=1e-8, atol=1e-10, t_eval=grid)
-    assert r.stats["method"] == "rodas"
+    r = simulate(cm, (0, 3), method=method, rtol=1e-8, atol=1e-10, t_eval=grid)
+    assert r.stats["method"] == method
     scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
     assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
     # the PI saturates while the ratio steps the inertia up (the Min/Max kinks are crossed)
@@ -206,20 +210,22 @@ class Ratio:
         return 0.5 * math.cos(t)
 
 
-def test_nonlinear_stiff_model_matches_radau(cache):
+@pytest.mark.parametrize("method", KERNEL_METHODS)
+def test_nonlinear_stiff_model_matches_radau(cache, method):
     cm = compile_model(pog.derive(nonlinear_graph()), backend="c", cache_dir=cache)
     grid = np.linspace(0, 3, 61)
     kw = dict(inputs={"T_in": lambda t: 3.0 * math.sin(2 * t)}, params={"R_q": Ratio()},
               t_eval=grid)
     # the reference at 1e-10: its error (~1e-10) is far inside the check's 1e-6
     ref = simulate(cm, (0, 3), {"w1": 1.0}, method="Radau", rtol=1e-10, atol=1e-12, **kw)
-    r = simulate(cm, (0, 3), {"w1": 1.0}, method="rodas", rtol=1e-8, atol=1e-10, **kw)
+    r = simulate(cm, (0, 3), {"w1": 1.0}, method=method, rtol=1e-8, atol=1e-10, **kw)
     scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
     assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
     assert r.energy_balance.relative_error < 1e-6
 
 
-def test_time_varying_full_energy_matrix(cache):
+@pytest.mark.parametrize("method", KERNEL_METHODS)
+def test_time_varying_full_energy_matrix(cache, method):
     """L(t) = [[J1, Jc(t)], [Jc(t), J2]] (energy reading): each stage solves with L at its
     own time; the result matches Radau and the balance with the exchanged power closes."""
     g = pog.Graph("tvbody")
@@ -243,7 +249,7 @@ def test_time_varying_full_energy_matrix(cache):
               t_eval=grid)
     # the reference at 1e-10: its error (~1e-10) is far inside the check's 2e-7
     ref = simulate(cm, (0, 5), {"w1": 1.0}, method="Radau", rtol=1e-10, atol=1e-12, **kw)
-    r = simulate(cm, (0, 5), {"w1": 1.0}, method="rodas", rtol=1e-8, atol=1e-11, **kw)
+    r = simulate(cm, (0, 5), {"w1": 1.0}, method=method, rtol=1e-8, atol=1e-11, **kw)
     np.testing.assert_allclose(r.x, ref.x, rtol=0, atol=2e-7)
     assert r.energy_balance.relative_error < 1e-6
 
@@ -289,7 +295,8 @@ def star_graph(k=6):
     return g
 
 
-def test_star_topology_sparse_lu_matches_radau(cache):
+@pytest.mark.parametrize("method", KERNEL_METHODS)
+def test_star_topology_sparse_lu_matches_radau(cache, method):
     """Badly scaled (inductances 1e-4 H next to inertias of 40 kg m²) and wide-banded: the
     kernel factorises with the sparse LU in a minimum-degree order, with diagonal pivots
     that pass the scaled threshold test, and agrees with Radau; the balance closes."""
@@ -299,7 +306,7 @@ def test_star_topology_sparse_lu_matches_radau(cache):
     grid = np.linspace(0, 0.5, 26)
     kw = dict(inputs={"V_in": lambda t: 100.0 * min(1.0, t / 0.1)}, t_eval=grid)
     ref = simulate(cm, (0, 0.5), method="Radau", rtol=1e-10, atol=1e-10, **kw)
-    r = simulate(cm, (0, 0.5), method="rodas", rtol=1e-8, atol=1e-9, **kw)
+    r = simulate(cm, (0, 0.5), method=method, rtol=1e-8, atol=1e-9, **kw)
     assert r.stats["sparse_lu"] and r.stats["nlu_pivoting"] < r.stats["nlu"]
     scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
     assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
@@ -345,10 +352,11 @@ def test_lossless_balance_closes(cache):
 # events
 # ----------------------------------------------------------------------------------------
 
-def test_zero_crossing_time(rc):
+@pytest.mark.parametrize("method", KERNEL_METHODS)
+def test_zero_crossing_time(rc, method):
     """v = 5 e^{−t} crosses 1 at ln 5, located on the dense output."""
     r = simulate(rc, (0, 3), {"v": 5.0}, events=[ZeroCrossing("low", "v - 1", direction=-1)],
-                 method="rodas", rtol=1e-10, atol=1e-12)
+                 method=method, rtol=1e-10, atol=1e-12)
     assert [e.name for e in r.events] == ["low"]
     assert r.events[0].time == pytest.approx(math.log(5.0), abs=1e-8)
     assert r.events[0].states["v"] == pytest.approx(1.0, abs=1e-8)
@@ -389,7 +397,8 @@ def test_scheduled_reset(rc):
     assert [e.name for e in r.events] == ["kick"]
 
 
-def test_block_events_hysteresis(cache):
+@pytest.mark.parametrize("method", KERNEL_METHODS)
+def test_block_events_hysteresis(cache, method):
     """Torque 20 while the relay is off, none while on; it switches on at ω = 8 (t = τ ln 5)
     and off at ω = 2 (τ ln 4 later), τ = J/b — block events with their discrete modes."""
     J, B = 0.5, 2.0
@@ -397,7 +406,7 @@ def test_block_events_hysteresis(cache):
                                          Sum("off", ["one", "h"], "+-"), Gain("g", "off", 20.0))
     loop.drive("T_in", "g")
     cm = compile_model(loop, backend="c", cache_dir=cache)
-    r = simulate(cm, (0, 3), method="rodas", rtol=1e-10, atol=1e-12)
+    r = simulate(cm, (0, 3), method=method, rtol=1e-10, atol=1e-12)
     tau = J / B
     times = [e.time for e in r.events]
     assert [e.name for e in r.events[:2]] == ["h: off → on", "h: on → off"]
@@ -468,6 +477,9 @@ def test_method_choice(cache):
     r_fb = simulate(cm_np, (0, 1), {"v": 1.0}, inputs={"F_in": 0.0}, method="rodas",
                     rtol=1e-9, atol=1e-12)
     assert r_fb.stats["method"] == "Radau" and r_fb.stats["requested_method"] == "rodas"
+    r_5p = simulate(cm_np, (0, 1), {"v": 1.0}, inputs={"F_in": 0.0}, method="rodas5p",
+                    rtol=1e-9, atol=1e-12)
+    assert r_5p.stats["method"] == "Radau" and r_5p.stats["requested_method"] == "rodas5p"
     assert r_c["v"][-1] == pytest.approx(r_np["v"][-1], abs=1e-7)
 
 

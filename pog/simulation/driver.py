@@ -30,7 +30,8 @@ from .result import Result, Trajectory, make_result, resample
 
 __all__ = ["simulate", "run"]
 
-for _name, _solver in (("rodas", rodas.run), ("fixed-trapezoidal", trapezoidal.run),
+for _name, _solver in (("rodas", rodas.run), ("rodas5p", rodas.run),
+                       ("fixed-trapezoidal", trapezoidal.run),
                        *((m, scipy_ivp.run) for m in scipy_ivp.METHODS)):
     register_solver(_name, _solver, replace=True)
 
@@ -57,7 +58,7 @@ def simulate(model: Any, t_span: tuple[float, float], x0: Any = None, *, inputs:
 
     ``method``: one of :data:`~pog.simulation.problem.METHODS` — ``"rodas"``, the compiled
     Rodas4 (the default ``"auto"`` when the C backend is loaded and the model's band is
-    narrow enough, else ``"Radau"``); ``"Radau"``, ``"BDF"``, ``"LSODA"``, ``"RK45"`` of
+    narrow enough, else ``"Radau"``); ``"rodas5p"``, the compiled Rodas5P (order 5); ``"Radau"``, ``"BDF"``, ``"LSODA"``, ``"RK45"`` of
     scipy; ``"fixed-trapezoidal"`` with the step ``dt`` (s). ``rtol``/``atol`` for the
     variable-step ones. Output at ``t_eval``, or every ``dt_out`` seconds, else at every
     solver step (every ``dt`` for the fixed step). ``events``: :class:`ZeroCrossing` and
@@ -91,9 +92,11 @@ def simulate(model: Any, t_span: tuple[float, float], x0: Any = None, *, inputs:
 
 
 def _resolve(compiled: Any, method: str) -> str:
-    """The solver that runs ``method`` for this model (``"auto"``/``"rodas"`` become
-    ``"rodas"`` when the compiled kernel can run it, else ``"Radau"``)."""
-    return rodas.choose(compiled, method) if method in ("auto", "rodas") else method
+    """The solver that runs ``method`` for this model (``"auto"`` becomes ``"rodas"``, and
+    it, ``"rodas"`` and ``"rodas5p"`` stay when the compiled kernel can run the model, else
+    ``"Radau"``)."""
+    return rodas.choose(compiled, method) if method in ("auto", *rodas.KERNEL_METHODS) \
+        else method
 
 
 def run(problem: Problem, *, requested: str | None = None) -> Result:

@@ -32,7 +32,7 @@ __all__ = ["Problem", "SolverOptions", "Signals", "METHODS", "OPTIONS", "initial
 
 #: the built-in integration methods of :func:`pog.simulate` (:func:`methods` adds the
 #: registered ones)
-METHODS = ("auto", "rodas", "Radau", "BDF", "LSODA", "RK45", "fixed-trapezoidal")
+METHODS = ("auto", "rodas", "rodas5p", "Radau", "BDF", "LSODA", "RK45", "fixed-trapezoidal")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,9 +1,11 @@
-"""The compiled Rosenbrock method: Rodas4 (Hairer & Wanner), an adaptive L-stable, stiffly
-accurate method of order 4 (embedded order 3) with the exact Jacobian, whose whole loop
-(stages, band or sparse LU of ``L/(hγ) − ∂r/∂x``, step-size control, dense output, event
-location) runs in the model's C library (``pog_rodas``). This module drives it: segments
-between scheduled times, restarts after events, inputs and user event functions called
-back into Python only when they are Python functions."""
+"""The compiled Rosenbrock methods: Rodas4 (Hairer & Wanner; ``method="rodas"``), an
+adaptive L-stable, stiffly accurate method of order 4 (embedded order 3) with the exact
+Jacobian, and Rodas5P (Steinebach 2023; ``method="rodas5p"``), order 5 (embedded 4) with
+8 stages and the same one LU per step, whose whole loop (stages, band or sparse LU of
+``L/(hγ) − ∂r/∂x``, step-size control, dense output, event location) runs in the model's
+C library (``pog_rodas``). This module drives it: segments between scheduled times,
+restarts after events, inputs and user event functions called back into Python only when
+they are Python functions."""
 
 from __future__ import annotations
 
@@ -19,7 +21,10 @@ from .diagnostics import BUDGET_HINT, Budget, Probe
 from .events import EventHandler
 from .result import Trajectory
 
-__all__ = ["run", "choose", "kernel_options", "failure", "MAX_FLOPS"]
+__all__ = ["run", "choose", "kernel_options", "failure", "MAX_FLOPS", "KERNEL_METHODS"]
+
+#: the methods of the compiled kernel → their code in ``pog_rodas``'s ``iopt[13]``
+KERNEL_METHODS = {"rodas": 0, "rodas5p": 1}
 
 #: Keep the LUs of ``L(t)`` and of the Rosenbrock matrix while ``L``'s values repeat (a
 #: gear ratio from a time table is constant on most of a cycle); False refactorises at
@@ -41,8 +46,8 @@ _FAILURES = {
 
 
 def choose(compiled: Any, method: str) -> str:
-    """``"rodas"`` when the compiled kernel can run this model (``method`` "auto" or
-    "rodas"), else ``"Radau"``."""
+    """``method`` (``"rodas"`` for "auto") when the compiled kernel can run this model
+    (``method`` "auto", "rodas" or "rodas5p"), else ``"Radau"``."""
     if compiled.kernel is None:
         return "Radau"
     # one zero-crossing function per block event (what the kernel's event masks assume)
@@ -51,7 +56,7 @@ def choose(compiled: Any, method: str) -> str:
         return "Radau"
     if method == "auto" and compiled.band_structure()["flops"] > MAX_FLOPS:
         return "Radau"
-    return "rodas"
+    return "rodas" if method == "auto" else method
 
 
 def kernel_options(problem: Any, band: dict, need_cb: bool, nint: int
@@ -76,7 +81,8 @@ def kernel_options(problem: Any, band: dict, need_cb: bool, nint: int
         nonauto = 2 if (compiled.t_explicit and compiled.dt_symbolic and not need_cb) else 1
     iopt = np.array([band["kl"], band["ku"], npw, nonauto, int(compiled.jac_const),
                      int(L_frozen), int(compiled.L_diagonal), 2000, int(grid_mode), nint,
-                     band["L_kl"], band["L_ku"], int(HOLD_L)], dtype=np.int32)
+                     band["L_kl"], band["L_ku"], int(HOLD_L),
+                     KERNEL_METHODS.get(options.method, 0)], dtype=np.int32)
     dopt = np.array([options.rtol, options.atol, max(options.atol, 1e-12), hmax,
                      float(options.max_steps)])
     return iopt, dopt
@@ -115,7 +121,7 @@ class _Workspace:
         self.wb = np.zeros(max(len(cm.runtime_names), 1))
         self.xbuf, self.gbuf = np.zeros(int(cm.n)), np.zeros(max(nuser, 1))
         self.pv = np.zeros(max(npar, 1))
-        self.iopt, self.dopt = np.zeros(13, dtype=np.int32), np.zeros(5)
+        self.iopt, self.dopt = np.zeros(14, dtype=np.int32), np.zeros(5)
         self.evdir = np.zeros(max(nev, 1))
         self.evact = np.zeros(max(nev, 1), dtype=np.int32)
         self.count, self.gidx = np.zeros(1, dtype=np.int32), np.zeros(1, dtype=np.int32)
@@ -355,7 +361,8 @@ def _segment(k: _Kernel, o: _Output, t: float, t_next: float, wall0: float,
 
 
 def run(problem: Any, handler: EventHandler, out: Trajectory, progress: Any) -> dict:
-    """Integrate ``problem`` with the compiled Rodas4 kernel, firing events through
+    """Integrate ``problem`` with the compiled Rosenbrock kernel (Rodas4, or Rodas5P for
+    ``method="rodas5p"``), firing events through
     ``handler`` and appending the samples to ``out``; returns the solver statistics."""
     k = _Kernel(problem, handler)
     grid = problem.grid

@@ -1,16 +1,22 @@
-/* rodas.c - Rodas4: the adaptive Rosenbrock method for L(t) x' = r(t, x, u, p, w), with
-   events and dense output.
+/* rodas.c - Rodas4 and Rodas5P: adaptive Rosenbrock methods for L(t) x' = r(t, x, u, p, w),
+   with events and dense output.
 
-   Method: Hairer & Wanner, Solving ODEs II, §IV.7 (coefficients of their code RODAS,
-   order 4 with an embedded order-3 solution): L-stable, stiffly accurate, exact Jacobian,
-   one LU of E = L/(h γ) − ∂r/∂x per step. With the stage increments k_i (all at (t0, x0)):
+   Method: Hairer & Wanner, Solving ODEs II, §IV.7: L-stable, stiffly accurate, exact
+   Jacobian, one LU of E = L/(h γ) − ∂r/∂x per step; the coefficients of Rodas4 (their code
+   RODAS, order 4 with an embedded order-3 solution, 6 stages) or of Rodas5P (Steinebach
+   2023, order 5 with an embedded order 4, 8 stages): rodas_methods.h, chosen by iopt[13].
+   With the stage increments k_i (all at (t0, x0)):
        E k_i = L̂ F(t0 + α_i h, x0 + Σ_j a_ij k_j) + L0 Σ_j (c_ij / h) k_j + γ_i h L0 ∂F/∂t,
-   where F = L(t)⁻¹ r and L̂ F = r when L is constant. x1 = x0 + Σ a_6j k_j + k_6 and the
-   error estimate is k_6 (weighted RMS norm, atol + rtol max(|x0|, |x1|)); the step size
-   follows Gustafsson's predictive controller. Quadratures q' = P(t, x) (powers, for the
-   energy balance) follow each accepted step by Simpson's rule on the dense output
-   (quad_at): they need no stages and take no part in the step size control.
-   Dense output: x(t0 + θh) = (1−θ) x0 + θ (x1 + (1−θ)(d2 + θ d3)).
+   where F = L(t)⁻¹ r and L̂ F = r when L is constant. x1 = x0 + Σ a_sj k_j + k_s and the
+   error estimate is k_s (weighted RMS norm, atol + rtol max(|x0|, |x1|)); the step size
+   follows Gustafsson's predictive controller (exponent 1/(q+1), q the embedded order).
+   Quadratures q' = P(t, x) (powers, for the energy balance) follow each accepted step on
+   the dense output (quad_at), by Simpson's rule for Rodas4 and by the 4-point
+   Gauss–Lobatto rule (order 6) for Rodas5P, whose longer steps Simpson's rule would
+   not integrate to the accuracy of the states: they need no stages and take no part in
+   the step size control.
+   Dense output: x(t0 + θh) = (1−θ) x0 + θ (x1 + (1−θ)(d2 + θ d3)) for Rodas4,
+   (1−θ) x0 + θ (x1 + (1−θ)(d2 + θ (d3 + θ d4))) for Rodas5P.
    Events: sign changes of the active event functions between accepted steps, located by
    the Illinois method on the dense output; the run stops just past the zero.
    Linear algebra: E as a band in the ordering iperm (band_lu.h), or the sparse LU of the
@@ -26,6 +32,7 @@
 #include "sparse_lu.h"
 #include "linear.h"
 #include "rodas.h"
+#include "rodas_methods.h"
 
 /* what the stage evaluations share */
 typedef struct {
@@ -112,22 +119,44 @@ static int crossed(double g0, double g1, double dir) {
     return (g0 < 0 && g1 >= 0) || (g0 > 0 && g1 <= 0);
 }
 
-/* Q(t0 + θh) for the quadratures (out[n..n+npw)): Q0 + h ∫₀^θ of the parabola through
-   (0, P0), (1/2, Pm), (1, P1); θ = 1 is Simpson's rule */
+/* Q(t0 + θh) for the quadratures (out[n..n+npw)): Q0 + h ∫₀^θ of the polynomial through
+   the powers at the nodes. pb NULL: the parabola through (0, P0), (1/2, Pa), (1, P1) (θ = 1
+   is Simpson's rule); else the cubic through (0, P0), (θa, Pa), (θb, Pb), (1, P1) with the
+   Lobatto nodes θa,b = (1 ∓ 1/√5)/2 (θ = 1 is the 4-point Gauss–Lobatto rule, weights
+   1/12, 5/12, 5/12, 1/12): w_k(θ) = ∫₀^θ ℓ_k, ℓ_k the Lagrange basis of node k. */
 static void quad_at(double th, double h, int n, int npw, const double *y0, const double *p0,
-                    const double *pm, const double *p1, double *out) {
+                    const double *pa, const double *pb, const double *p1, double *out) {
     const double t2 = th * th, t3 = t2 * th;
-    const double w0 = h * (2.0 / 3.0 * t3 - 1.5 * t2 + th);
-    const double wm = h * (-4.0 / 3.0 * t3 + 2.0 * t2);
-    const double w1 = h * (2.0 / 3.0 * t3 - 0.5 * t2);
-    for (int i = 0; i < npw; i++) out[n + i] = y0[n + i] + w0 * p0[i] + wm * pm[i] + w1 * p1[i];
+    if (!pb) {
+        const double w0 = h * (2.0 / 3.0 * t3 - 1.5 * t2 + th);
+        const double wm = h * (-4.0 / 3.0 * t3 + 2.0 * t2);
+        const double w1 = h * (2.0 / 3.0 * t3 - 0.5 * t2);
+        for (int i = 0; i < npw; i++)
+            out[n + i] = y0[n + i] + w0 * p0[i] + wm * pa[i] + w1 * p1[i];
+        return;
+    }
+    const double t4 = t3 * th;
+    const double w0 = h * (th - 3.0 * t2 + 10.0 / 3.0 * t3 - 1.25 * t4);
+    const double wa = h * (4.0450849718747371 * t2 - 6.4235032770828076 * t3
+                           + 2.7950849718747371 * t4);
+    const double wb = h * (-1.5450849718747371 * t2 + 4.7568366104161409 * t3
+                           - 2.7950849718747371 * t4);
+    const double w1 = h * (0.5 * t2 - 5.0 / 3.0 * t3 + 1.25 * t4);
+    for (int i = 0; i < npw; i++)
+        out[n + i] = y0[n + i] + w0 * p0[i] + wa * pa[i] + wb * pb[i] + w1 * p1[i];
 }
 
-/* dense output of the last step at θ into out (N values) */
-static void dense_at(double th, int N, const double *y0, const double *y1, const double *d2,
-                     const double *d3, double *out) {
-    for (int i = 0; i < N; i++)
-        out[i] = (1 - th) * y0[i] + th * (y1[i] + (1 - th) * (d2[i] + th * d3[i]));
+/* dense output of the last step at θ into out (n values; d4 NULL: Rodas4's cubic) */
+static void dense_at(double th, int n, const double *y0, const double *y1, const double *d2,
+                     const double *d3, const double *d4, double *out) {
+    if (!d4) {
+        for (int i = 0; i < n; i++)
+            out[i] = (1 - th) * y0[i] + th * (y1[i] + (1 - th) * (d2[i] + th * d3[i]));
+    } else {
+        for (int i = 0; i < n; i++)
+            out[i] = (1 - th) * y0[i]
+                + th * (y1[i] + (1 - th) * (d2[i] + th * (d3[i] + th * d4[i])));
+    }
 }
 
 /* all event functions (internal ones, then the user's through evcb) at (t, x) */
@@ -149,33 +178,19 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
               const double *evdir, const int *evact, const double *grid, int ngrid,
               int *gidx, double *Tout, double *Zout, int cap, int *count, double *stats,
               double *evout, const int *iperm_L, const int *lpos_L, const int *spl) {
-    static const double
-        A21 = 1.544, A31 = 0.9466785280815826, A32 = 0.2557011698983284,
-        A41 = 3.314825187068521, A42 = 2.896124015972201, A43 = 0.9986419139977817,
-        A51 = 1.221224509226641, A52 = 6.019134481288629, A53 = 12.53708332932087,
-        A54 = -0.687886036105895,
-        C21 = -5.6688, C31 = -2.430093356833875, C32 = -0.2063599157091915,
-        C41 = -0.1073529058151375, C42 = -9.594562251023355, C43 = -20.47028614809616,
-        C51 = 7.496443313967647, C52 = -10.24680431464352, C53 = -33.99990352819905,
-        C54 = 11.70890893206160, C61 = 8.083246795921522, C62 = -7.981132988064893,
-        C63 = -31.52159432874371, C64 = 16.31930543123136, C65 = -6.058818238834054,
-        GAMMA = 0.25, AL2 = 0.386, AL3 = 0.21, AL4 = 0.63,
-        GM1 = 0.25, GM2 = -0.1043, GM3 = 0.1035, GM4 = -0.3620000000000023e-01,
-        D21 = 10.12623508344586, D22 = -7.487995877610167, D23 = -34.80091861555747,
-        D24 = -7.992771707568823, D25 = 1.025137723295662,
-        D31 = -0.6762803392801253, D32 = 6.087714651680015, D33 = 16.43084320892478,
-        D34 = 24.76722511418386, D35 = -6.594389125716872;
     const double SAFE = 0.9, FACMIN = 0.2, FACMAX = 6.0, EPS = 2.220446049250313e-16;
     const int n = POG_N, kl = iopt[0], ku = iopt[1], npw = iopt[2], nonauto = iopt[3];
     const int jac_const = iopt[4], L_const = iopt[5], L_diag = iopt[6], max_acc = iopt[7];
     const int grid_mode = iopt[8], nint = iopt[9], klL = iopt[10], kuL = iopt[11];
+    const pog_rosenbrock *M = iopt[13] == 1 ? &POG_RODAS5P : &POG_RODAS4;
+    const int ns = M->s, na = M->na;
     const int N = n + npw, ld = 2 * kl + ku + 1, nev = nint + nuev, ldL = 2 * klL + kuL + 1;
     const double rtol = dopt[0], atol = dopt[1], hmax = dopt[3];
     const double budget = dopt[4];
     int status = 0;
-    size_t nd = (size_t)ld * n + (L_const || L_diag ? 0 : (size_t)ldL * n) + 21 * (size_t)N
+    size_t nd = (size_t)ld * n + (L_const || L_diag ? 0 : (size_t)ldL * n) + 25 * (size_t)N
         + 3 * (size_t)n + 4 * (size_t)POG_NL + POG_NNZ + POG_NDT
-        + 3 * (size_t)nev + (spl[0] ? (size_t)sp_size(spl, n) : 0) + 3 * (size_t)npw + 16;
+        + 3 * (size_t)nev + (spl[0] ? (size_t)sp_size(spl, n) : 0) + 4 * (size_t)npw + 16;
     double *mem = (double *)calloc(nd, sizeof(double));
     int *piv = (int *)malloc(sizeof(int) * 2 * (size_t)(n + 1));
     if (!mem || !piv) { free(mem); free(piv); return -4; }
@@ -186,10 +201,11 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
     S.tmp = q; q += 2 * (size_t)n; SLt.tmp = q; q += n;  /* sp_factor: 2n of scratch */
     double *y0 = q; q += N; double *y1 = q; q += N; double *ys = q; q += N;
     double *dy1 = q; q += N; double *dy = q; q += N; double *fx = q; q += N;
-    double *k1 = q; q += N; double *k2 = q; q += N; double *k3 = q; q += N;
-    double *k4 = q; q += N; double *k5 = q; q += N; double *k6 = q; q += N;
+    double *kk[POG_RODAS_MAXS];
+    for (int i = 0; i < POG_RODAS_MAXS; i++) { kk[i] = q; q += N; }
+    double *k1 = kk[0];
     double *cs = q; q += N; double *d2 = q; q += N;
-    double *d3 = q; q += N; double *zi = q; q += N; double *tmpn = q; q += N;
+    double *d3 = q; q += N; double *d4 = q; q += N; double *tmpn = q; q += N;
     double *ftmp = q; q += N; double *g0 = q; q += nev + 1; double *g1 = q; q += nev + 1;
     double *gt = q; q += nev + 1;
     double *lv0 = q; q += POG_NL; double *lvt = q; q += POG_NL;
@@ -197,10 +213,13 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
     double *jv = q; q += POG_NNZ;
     double *dtv = q; q += POG_NDT;
     double *pq0 = q; q += npw; double *pqm = q; q += npw; double *pq1 = q; q += npw;
+    double *pqb = q; q += npw;  /* Rodas5P's second interior node */
     int p0_ok = 0;  /* pq0 = P(t, y0) */
     const int spon = spl[0] > 0;
     if (spon) { S.sp = spl; S.spv = q; q += sp_size(spl, n); }
-    (void)zi; (void)q;
+    (void)q;
+    if (M->nd < 3) d4 = NULL;
+    if (!M->lobatto) pqb = NULL;
     const int hold = iopt[12];
     pog_ctx c = {u, w, uwcb, p, L_const, L_diag, lr, lc, lv0, lvt, lvh, &SLt, lpos_L,
                  &stats[0], 0, 0, 0, hold, 0.0, 0.0, 0.0};
@@ -272,7 +291,7 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
             }
             if (c.failed) { status = c.failed == 2 ? -2 : -5; break; }
         }
-        const double fac = 1.0 / (h * GAMMA);
+        const double fac = 1.0 / (h * M->gamma);
         if (!have_lu || h != h_lu) {
             stats[4] += 1;
             S.sparse = 0;
@@ -296,77 +315,93 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
             }
             have_lu = 1; h_lu = h;
         }
-        /* stage solve: k = E⁻¹ (F_i + hd fx + L0 cs/h...) with cs the Σ c_ij k_j (scaled) */
-#define STAGE(K, F, HD, WITHC)                                                          \
-        do {                                                                            \
-            if ((HD) != 0.0) for (int i = 0; i < n; i++) (K)[i] = (F)[i] + (HD) * fx[i];   \
-            else memcpy(K, F, sizeof(double) * n);                                      \
-            if (WITHC) L_mul_add(lv0, lr, lc, cs, K);                                   \
-            lin_solve(&S, K);                                                           \
-        } while (0)
-        const double hd1 = nonauto ? h * GM1 : 0.0, hd2 = nonauto ? h * GM2 : 0.0;
-        const double hd3 = nonauto ? h * GM3 : 0.0, hd4 = nonauto ? h * GM4 : 0.0;
-        STAGE(k1, dy1, hd1, 0);
-        for (int i = 0; i < n; i++) ys[i] = y0[i] + A21 * k1[i];
-        eval_F(&c, t + AL2 * h, ys, dy, NULL, 0, ftmp);
-        for (int i = 0; i < n; i++) cs[i] = (C21 / h) * k1[i];
-        STAGE(k2, dy, hd2, 1);
-        for (int i = 0; i < n; i++) ys[i] = y0[i] + A31 * k1[i] + A32 * k2[i];
-        eval_F(&c, t + AL3 * h, ys, dy, NULL, 0, ftmp);
-        for (int i = 0; i < n; i++) cs[i] = (C31 * k1[i] + C32 * k2[i]) / h;
-        STAGE(k3, dy, hd3, 1);
-        for (int i = 0; i < n; i++) ys[i] = y0[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i];
-        eval_F(&c, t + AL4 * h, ys, dy, NULL, 0, ftmp);
-        for (int i = 0; i < n; i++) cs[i] = (C41 * k1[i] + C42 * k2[i] + C43 * k3[i]) / h;
-        STAGE(k4, dy, hd4, 1);
-        for (int i = 0; i < n; i++)
-            ys[i] = y0[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i];
-        eval_F(&c, t + h, ys, dy, NULL, 0, ftmp);
-        for (int i = 0; i < n; i++)
-            cs[i] = (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i]) / h;
-        STAGE(k5, dy, 0.0, 1);
-        for (int i = 0; i < n; i++) ys[i] += k5[i];        /* embedded solution */
-        eval_F(&c, t + h, ys, dy, NULL, 0, ftmp);
-        for (int i = 0; i < n; i++)
-            cs[i] = (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i] + C65 * k5[i]) / h;
-        STAGE(k6, dy, 0.0, 1);
-#undef STAGE
+        /* the stages: k_i = E⁻¹ (L̂ F_i + hγ_i L0 ∂F/∂t + L0 cs), cs = Σ_j (c_ij/h) k_j;
+           stage i ≥ na evaluates at the previous stage's point plus k_(i−1) (sums in the
+           order of the method's formulas: Rodas4's rounding is that of its code) */
+        for (int i = 0; i < ns; i++) {
+            double *K = kk[i];
+            const double *F = dy1;
+            if (i > 0) {
+                if (i < na) {
+                    const double *ai = M->a[i];
+                    for (int l = 0; l < n; l++) ys[l] = y0[l] + ai[0] * k1[l];
+                    for (int j = 1; j < i; j++) {
+                        const double aij = ai[j], *kj = kk[j];
+                        for (int l = 0; l < n; l++) ys[l] += aij * kj[l];
+                    }
+                } else {
+                    const double *kp = kk[i - 1];
+                    for (int l = 0; l < n; l++) ys[l] += kp[l];
+                }
+                eval_F(&c, i < na ? t + M->alpha[i] * h : t + h, ys, dy, NULL, 0, ftmp);
+                F = dy;
+                const double *ci = M->c[i];
+                if (i == 1) for (int l = 0; l < n; l++) cs[l] = (ci[0] / h) * k1[l];
+                else {
+                    for (int l = 0; l < n; l++) cs[l] = ci[0] * k1[l];
+                    for (int j = 1; j < i; j++) {
+                        const double cij = ci[j], *kj = kk[j];
+                        for (int l = 0; l < n; l++) cs[l] += cij * kj[l];
+                    }
+                    for (int l = 0; l < n; l++) cs[l] /= h;
+                }
+            }
+            const double hd = nonauto ? h * M->gm[i] : 0.0;
+            if (hd != 0.0) for (int l = 0; l < n; l++) K[l] = F[l] + hd * fx[l];
+            else memcpy(K, F, sizeof(double) * n);
+            if (i > 0) L_mul_add(lv0, lr, lc, cs, K);
+            lin_solve(&S, K);
+        }
+        const double *kerr = kk[ns - 1];
         if (c.failed) { status = c.failed == 2 ? -2 : -5; break; }
         double err = 0.0;
         for (int i = 0; i < n; i++) {
-            y1[i] = ys[i] + k6[i];
+            y1[i] = ys[i] + kerr[i];
             double sk = atol + rtol * pog_max(fabs(y0[i]), fabs(y1[i]));
-            double e = k6[i] / sk;
+            double e = kerr[i] / sk;
             err += e * e;
         }
         err = sqrt(err / n);
         if (!isfinite(err)) err = 1e10;
-        double f = pog_max(1.0 / FACMAX, pog_min(1.0 / FACMIN, pow(err, 0.25) / SAFE));
+        double f = pog_max(1.0 / FACMAX, pog_min(1.0 / FACMIN, pow(err, M->expo) / SAFE));
         double hnew = h / f;
         if (err <= 1.0) {
             /* accepted; predictive controller of Gustafsson */
             if (hacc > 0) {
-                double fg = (hacc / h) * pow(err * err / erracc, 0.25) / SAFE;
+                double fg = (hacc / h) * pow(err * err / erracc, M->expo) / SAFE;
                 fg = pog_max(1.0 / FACMAX, pog_min(1.0 / FACMIN, fg));
                 f = pog_max(f, fg);
                 hnew = h / f;
             }
             hacc = h; erracc = pog_max(1e-2, err);
-            for (int i = 0; i < n; i++) {
-                d2[i] = D21 * k1[i] + D22 * k2[i] + D23 * k3[i] + D24 * k4[i] + D25 * k5[i];
-                d3[i] = D31 * k1[i] + D32 * k2[i] + D33 * k3[i] + D34 * k4[i] + D35 * k5[i];
+            for (int r = 0; r < M->nd; r++) {
+                double *dr = r == 0 ? d2 : r == 1 ? d3 : d4;
+                const double *hr = M->d[r];
+                const int nk = M->nd < 3 ? ns - 1 : ns;  /* Rodas4's reads k1..k5 */
+                for (int l = 0; l < n; l++) dr[l] = hr[0] * k1[l];
+                for (int j = 1; j < nk; j++) {
+                    const double hj = hr[j], *kj = kk[j];
+                    for (int l = 0; l < n; l++) dr[l] += hj * kj[l];
+                }
             }
             double t1 = last ? t_end : t + h;
             if (npw) {
-                /* the quadratures Q' = P: Simpson's rule on the dense output over the step,
-                   and within it the integral of the parabola through P(t0), P(t0 + h/2),
-                   P(t1) (grid points, events) */
-                dense_at(0.5, n, y0, y1, d2, d3, tmpn);
-                uw_at(&c, t + 0.5 * h);
-                pog_pow(t + 0.5 * h, tmpn, u, p, w, pqm);
+                /* the quadratures Q' = P: Simpson's (Lobatto's) rule on the dense output
+                   over the step, and within it the integral of the parabola (cubic) through
+                   P at the nodes (grid points, events) */
+                const double tha = pqb ? 0.27639320225002106 : 0.5;
+                dense_at(tha, n, y0, y1, d2, d3, d4, tmpn);
+                uw_at(&c, t + tha * h);
+                pog_pow(t + tha * h, tmpn, u, p, w, pqm);
+                if (pqb) {
+                    const double thb = 0.7236067977499789;
+                    dense_at(thb, n, y0, y1, d2, d3, d4, tmpn);
+                    uw_at(&c, t + thb * h);
+                    pog_pow(t + thb * h, tmpn, u, p, w, pqb);
+                }
                 uw_at(&c, t1);
                 pog_pow(t1, y1, u, p, w, pq1);
-                quad_at(1.0, h, n, npw, y0, pq0, pqm, pq1, y1);
+                quad_at(1.0, h, n, npw, y0, pq0, pqm, pqb, pq1, y1);
             }
             double th_stop = 1.0;
             int fired = -1;
@@ -380,7 +415,7 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
                     for (int it = 0; it < 100 && (hi - lo) * h > 4 * EPS * pog_max(1.0, fabs(t1)); it++) {
                         double th = (ghi != glo) ? (lo * ghi - hi * glo) / (ghi - glo) : 0.5 * (lo + hi);
                         if (!(th > lo && th < hi)) th = 0.5 * (lo + hi);
-                        dense_at(th, n, y0, y1, d2, d3, tmpn);
+                        dense_at(th, n, y0, y1, d2, d3, d4, tmpn);
                         eval_g(&c, t + th * h, tmpn, evcb, xbuf, gbuf, nint, nuev, gt);
                         double gm = gt[k];
                         if (crossed(glo, gm, evdir[k]) || gm == 0.0) {
@@ -400,8 +435,8 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
             }
             double tlim = fired >= 0 ? (th_stop >= 1.0 ? t1 : t + th_stop * h) : t1;
             if (fired >= 0 && th_stop < 1.0) {
-                dense_at(th_stop, n, y0, y1, d2, d3, ys);
-                quad_at(th_stop, h, n, npw, y0, pq0, pqm, pq1, ys);
+                dense_at(th_stop, n, y0, y1, d2, d3, d4, ys);
+                quad_at(th_stop, h, n, npw, y0, pq0, pqm, pqb, pq1, ys);
             } else memcpy(ys, y1, sizeof(double) * N);
             /* output */
             if (grid_mode) {
@@ -411,8 +446,8 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
                     if (tg == tlim) memcpy(dst, ys, sizeof(double) * N);
                     else {
                         double th = (tg - t) / h;
-                        dense_at(th, n, y0, y1, d2, d3, dst);
-                        quad_at(th, h, n, npw, y0, pq0, pqm, pq1, dst);
+                        dense_at(th, n, y0, y1, d2, d3, d4, dst);
+                        quad_at(th, h, n, npw, y0, pq0, pqm, pqb, pq1, dst);
                     }
                     Tout[*count] = tg;
                     (*count)++; (*gidx)++;

@@ -1,4 +1,4 @@
-/* rodas.h - the interface of the Rodas4 kernel (rodas.c: the method), for the drivers
+/* rodas.h - the interface of the Rosenbrock kernel (rodas.c: Rodas4 or Rodas5P), for the drivers
    that call it (rodas_batch.c): the signature of pog_rodas and the meaning of each of
    its arguments. */
 #ifndef POG_RODAS_H
@@ -8,7 +8,7 @@
    functions at t; nonzero return: the callback failed */
 typedef int (*pog_cb)(double t);
 
-/* Rodas4 from tio[0] towards t_end; its arguments:
+/* Rodas4 (or Rodas5P) from tio[0] towards t_end; its arguments:
        t_end        the end of this call's interval (s)
        tio (2)      in: the start time and the first step size (0: chosen here); out: the
                     time reached and the next step size
@@ -26,7 +26,8 @@ typedef int (*pog_cb)(double t);
                     step (0), number of internal event functions in use (0 or POG_NEV), kl
                     and ku of L alone in its ordering iperm_L (band positions lpos_L),
                     hold (1: keep the LU of L(t) and of E while L's values repeat, and
-                    take L̂F = r where L(t) = L(t0) exactly; 0: refactorise at every stage)
+                    take L̂F = r where L(t) = L(t0) exactly; 0: refactorise at every stage),
+                    the method (0 Rodas4, 1 Rodas5P: rodas_methods.h)
        dopt         rtol, atol, atol of the quadratures, hmax, budget of r evaluations
        iperm, jpos, lpos
                     the band ordering of E and the band storage indices of the Jacobian
