@@ -146,8 +146,7 @@ def test_reflected_inertia_decay_in_compiled_kernels(cache, method):
     np.testing.assert_allclose(r["E_J"], 0.5 * J * r["w"] ** 2, rtol=1e-12)
 
 
-@pytest.mark.parametrize("method", KERNEL_METHODS)
-def test_gear_ratio_from_time_table_matches_radau(cache, method):
+def test_gear_ratio_from_time_table_matches_radau(cache):
     """The HEWL pattern on one inertia: a gear ratio R(t) from a linear TimeTable (kinks at
     scheduled restarts) drives L(t) = J_w + J_m/R(t)² (energy reading, with dR/dt), a
     saturated PI holds the speed. rodas (generated C) and Radau (generated Python) agree,
@@ -163,13 +162,14 @@ def test_gear_ratio_from_time_table_matches_radau(cache, method):
     assert not cm.L_const and cm.dt_symbolic  # ∂F/∂t from the generated ∂r/∂t, ∂L/∂t
     grid = np.linspace(0, 3, 301)
     ref = simulate(cm, (0, 3), method="Radau", rtol=1e-10, atol=1e-12, t_eval=grid)
-    r = simulate(cm, (0, 3), method=method, rtol=1e-8, atol=1e-10, t_eval=grid)
-    assert r.stats["method"] == method
-    scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
-    assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
-    # the PI saturates while the ratio steps the inertia up (the Min/Max kinks are crossed)
-    assert np.max(np.abs(r["pi"])) == pytest.approx(3.0)
-    assert abs(r.energy_balance.relative_error) < 1e-6
+    for method in KERNEL_METHODS:
+        r = simulate(cm, (0, 3), method=method, rtol=1e-8, atol=1e-10, t_eval=grid)
+        assert r.stats["method"] == method
+        scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
+        assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
+        # the PI saturates while the ratio steps the inertia up (the Min/Max kinks are crossed)
+        assert np.max(np.abs(r["pi"])) == pytest.approx(3.0)
+        assert abs(r.energy_balance.relative_error) < 1e-6
 
 
 # ----------------------------------------------------------------------------------------
@@ -210,22 +210,21 @@ class Ratio:
         return 0.5 * math.cos(t)
 
 
-@pytest.mark.parametrize("method", KERNEL_METHODS)
-def test_nonlinear_stiff_model_matches_radau(cache, method):
+def test_nonlinear_stiff_model_matches_radau(cache):
     cm = compile_model(pog.derive(nonlinear_graph()), backend="c", cache_dir=cache)
     grid = np.linspace(0, 3, 61)
     kw = dict(inputs={"T_in": lambda t: 3.0 * math.sin(2 * t)}, params={"R_q": Ratio()},
               t_eval=grid)
     # the reference at 1e-10: its error (~1e-10) is far inside the check's 1e-6
     ref = simulate(cm, (0, 3), {"w1": 1.0}, method="Radau", rtol=1e-10, atol=1e-12, **kw)
-    r = simulate(cm, (0, 3), {"w1": 1.0}, method=method, rtol=1e-8, atol=1e-10, **kw)
-    scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
-    assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
-    assert r.energy_balance.relative_error < 1e-6
+    for method in KERNEL_METHODS:
+        r = simulate(cm, (0, 3), {"w1": 1.0}, method=method, rtol=1e-8, atol=1e-10, **kw)
+        scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
+        assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
+        assert r.energy_balance.relative_error < 1e-6
 
 
-@pytest.mark.parametrize("method", KERNEL_METHODS)
-def test_time_varying_full_energy_matrix(cache, method):
+def test_time_varying_full_energy_matrix(cache):
     """L(t) = [[J1, Jc(t)], [Jc(t), J2]] (energy reading): each stage solves with L at its
     own time; the result matches Radau and the balance with the exchanged power closes."""
     g = pog.Graph("tvbody")
@@ -249,9 +248,10 @@ def test_time_varying_full_energy_matrix(cache, method):
               t_eval=grid)
     # the reference at 1e-10: its error (~1e-10) is far inside the check's 2e-7
     ref = simulate(cm, (0, 5), {"w1": 1.0}, method="Radau", rtol=1e-10, atol=1e-12, **kw)
-    r = simulate(cm, (0, 5), {"w1": 1.0}, method=method, rtol=1e-8, atol=1e-11, **kw)
-    np.testing.assert_allclose(r.x, ref.x, rtol=0, atol=2e-7)
-    assert r.energy_balance.relative_error < 1e-6
+    for method in KERNEL_METHODS:
+        r = simulate(cm, (0, 5), {"w1": 1.0}, method=method, rtol=1e-8, atol=1e-11, **kw)
+        np.testing.assert_allclose(r.x, ref.x, rtol=0, atol=2e-7)
+        assert r.energy_balance.relative_error < 1e-6
 
 
 def test_chain_uses_a_narrow_band_and_matches_radau(cache):
@@ -295,8 +295,7 @@ def star_graph(k=6):
     return g
 
 
-@pytest.mark.parametrize("method", KERNEL_METHODS)
-def test_star_topology_sparse_lu_matches_radau(cache, method):
+def test_star_topology_sparse_lu_matches_radau(cache):
     """Badly scaled (inductances 1e-4 H next to inertias of 40 kg m²) and wide-banded: the
     kernel factorises with the sparse LU in a minimum-degree order, with diagonal pivots
     that pass the scaled threshold test, and agrees with Radau; the balance closes."""
@@ -306,11 +305,12 @@ def test_star_topology_sparse_lu_matches_radau(cache, method):
     grid = np.linspace(0, 0.5, 26)
     kw = dict(inputs={"V_in": lambda t: 100.0 * min(1.0, t / 0.1)}, t_eval=grid)
     ref = simulate(cm, (0, 0.5), method="Radau", rtol=1e-10, atol=1e-10, **kw)
-    r = simulate(cm, (0, 0.5), method=method, rtol=1e-8, atol=1e-9, **kw)
-    assert r.stats["sparse_lu"] and r.stats["nlu_pivoting"] < r.stats["nlu"]
-    scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
-    assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
-    assert r.energy_balance.relative_error < 1e-6
+    for method in KERNEL_METHODS:
+        r = simulate(cm, (0, 0.5), method=method, rtol=1e-8, atol=1e-9, **kw)
+        assert r.stats["sparse_lu"] and r.stats["nlu_pivoting"] < r.stats["nlu"]
+        scale = np.max(np.abs(ref.x), axis=1, keepdims=True)
+        assert np.max(np.abs(r.x - ref.x) / scale) < 1e-6
+        assert r.energy_balance.relative_error < 1e-6
 
 
 def test_a_filter_reading_many_states_through_a_large_gain_keeps_the_sparse_lu(cache):

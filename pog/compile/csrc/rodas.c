@@ -146,6 +146,46 @@ static void quad_at(double th, double h, int n, int npw, const double *y0, const
         out[n + i] = y0[n + i] + w0 * p0[i] + wa * pa[i] + wb * pb[i] + w1 * p1[i];
 }
 
+/* out = base + Σ_{j<m} c_j k_j (base NULL: the sum alone), divided by div unless div = 0:
+   one pass with the terms summed left to right as the method's formulas write them (the
+   rounding of the unrolled code), for m = 1..POG_RODAS_MAXS */
+#define POG_K1 c[0] * k[0][l]
+#define POG_K2 POG_K1 + c[1] * k[1][l]
+#define POG_K3 POG_K2 + c[2] * k[2][l]
+#define POG_K4 POG_K3 + c[3] * k[3][l]
+#define POG_K5 POG_K4 + c[4] * k[4][l]
+#define POG_K6 POG_K5 + c[5] * k[5][l]
+#define POG_K7 POG_K6 + c[6] * k[6][l]
+#define POG_K8 POG_K7 + c[7] * k[7][l]
+#define POG_COMB(SUM)                                                                  \
+    do {                                                                               \
+        if (base) for (int l = 0; l < n; l++) out[l] = base[l] + SUM;                  \
+        else if (div != 0.0) for (int l = 0; l < n; l++) out[l] = (SUM) / div;         \
+        else for (int l = 0; l < n; l++) out[l] = SUM;                                 \
+    } while (0)
+static void lin_comb(int n, double *out, const double *base, const double *c,
+                     double *const *k, int m, double div) {
+    switch (m) {
+    case 1: POG_COMB(POG_K1); break;
+    case 2: POG_COMB(POG_K2); break;
+    case 3: POG_COMB(POG_K3); break;
+    case 4: POG_COMB(POG_K4); break;
+    case 5: POG_COMB(POG_K5); break;
+    case 6: POG_COMB(POG_K6); break;
+    case 7: POG_COMB(POG_K7); break;
+    default: POG_COMB(POG_K8); break;
+    }
+}
+#undef POG_COMB
+#undef POG_K1
+#undef POG_K2
+#undef POG_K3
+#undef POG_K4
+#undef POG_K5
+#undef POG_K6
+#undef POG_K7
+#undef POG_K8
+
 /* dense output of the last step at θ into out (n values; d4 NULL: Rodas4's cubic) */
 static void dense_at(double th, int n, const double *y0, const double *y1, const double *d2,
                      const double *d3, const double *d4, double *out) {
@@ -322,14 +362,8 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
             double *K = kk[i];
             const double *F = dy1;
             if (i > 0) {
-                if (i < na) {
-                    const double *ai = M->a[i];
-                    for (int l = 0; l < n; l++) ys[l] = y0[l] + ai[0] * k1[l];
-                    for (int j = 1; j < i; j++) {
-                        const double aij = ai[j], *kj = kk[j];
-                        for (int l = 0; l < n; l++) ys[l] += aij * kj[l];
-                    }
-                } else {
+                if (i < na) lin_comb(n, ys, y0, M->a[i], kk, i, 0.0);
+                else {
                     const double *kp = kk[i - 1];
                     for (int l = 0; l < n; l++) ys[l] += kp[l];
                 }
@@ -337,14 +371,7 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
                 F = dy;
                 const double *ci = M->c[i];
                 if (i == 1) for (int l = 0; l < n; l++) cs[l] = (ci[0] / h) * k1[l];
-                else {
-                    for (int l = 0; l < n; l++) cs[l] = ci[0] * k1[l];
-                    for (int j = 1; j < i; j++) {
-                        const double cij = ci[j], *kj = kk[j];
-                        for (int l = 0; l < n; l++) cs[l] += cij * kj[l];
-                    }
-                    for (int l = 0; l < n; l++) cs[l] /= h;
-                }
+                else lin_comb(n, cs, NULL, ci, kk, i, h);
             }
             const double hd = nonauto ? h * M->gm[i] : 0.0;
             if (hd != 0.0) for (int l = 0; l < n; l++) K[l] = F[l] + hd * fx[l];
@@ -376,13 +403,8 @@ int pog_rodas(double t_end, double *tio, double *z, double *u, double *w, pog_cb
             hacc = h; erracc = pog_max(1e-2, err);
             for (int r = 0; r < M->nd; r++) {
                 double *dr = r == 0 ? d2 : r == 1 ? d3 : d4;
-                const double *hr = M->d[r];
-                const int nk = M->nd < 3 ? ns - 1 : ns;  /* Rodas4's reads k1..k5 */
-                for (int l = 0; l < n; l++) dr[l] = hr[0] * k1[l];
-                for (int j = 1; j < nk; j++) {
-                    const double hj = hr[j], *kj = kk[j];
-                    for (int l = 0; l < n; l++) dr[l] += hj * kj[l];
-                }
+                /* Rodas4's reads k1..k5 */
+                lin_comb(n, dr, NULL, M->d[r], kk, M->nd < 3 ? ns - 1 : ns, 0.0);
             }
             double t1 = last ? t_end : t + h;
             if (npw) {
