@@ -222,8 +222,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="also the savings against pump_offset, st.C_s and Delta_T, one at a "
                         "time on the first cycle, and Delta_T on the paper cycle if the "
                         "first never enters REQ (sensitivity.csv/.md/.png)")
-    c.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="processes for the sensitivity's runs (default: all cores)")
+    c.add_argument("--jobs", "--workers", dest="workers", type=int, default=None, metavar="N",
+                   help="processes for the runs (default: all cores; 1: one after the "
+                        "other; the same numbers either way)")
     c.set_defaults(func=_compare)
 
     o = sub.add_parser("optimize", help="the optimal energy management of a cycle on the "
@@ -489,13 +490,13 @@ def _compare(args) -> int:
     overrides = parse_overrides(args.set)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     if workers < 1:
-        raise pog.ParameterError(f"--workers must be at least 1, not {workers}",
-                                 where="--workers")
+        raise pog.ParameterError(f"--jobs must be at least 1, not {workers}",
+                                 where="--jobs")
     out = output_folder(args.out, args.force)
     cycles = args.cycle or DEFAULT_CYCLES
     with locked(out):
         result, runs = compare(cycles, overrides=overrides, losses=not args.no_losses,
-                               ems=args.ems)
+                               ems=args.ems, jobs=workers)
         files = write_comparison(result, runs, out, figures=not args.no_figures)
         print(table_md(result))
         if args.sensitivity:

@@ -186,37 +186,15 @@ def compare_cycle(cycle: str | Cycle, *, overrides: Mapping[str, float] | None =
     is the one with ``overrides``' own ``loss_model``, default off). ``fair``: also the
     like-for-like comparison (:mod:`hewl.fair`): the charge-sustaining hybrid
     (``charge_sustaining``), the conventional machine's work-speed band
-    (``work_speed_band``) and the savings over it (``savings_fair``)."""
+    (``work_speed_band``) and the savings over it (``savings_fair``). The runs are the
+    tasks of :func:`hewl.compare_runs.cycle_tasks`, run here one after the other."""
+    from .compare_runs import assemble, cycle_tasks, run_tasks
+
     cyc = cycle if isinstance(cycle, Cycle) else _cycle_for(cycle)
-    hyb = simulate_hewl(cyc, kind=kind, overrides=overrides)
-    conv = simulate_conventional(cyc, overrides=overrides)
-    eng = EngineMaps()
-    hm = _hybrid_metrics(hyb, eng)
-    cm = machine_metrics(conv.columns, conv.summary["fuel_g"], eng)
-    cm["energy_balance"] = conv.summary["energy_balance"]
-    entry = {"hybrid": hm, "conventional": cm,
-             "savings_pct": _savings(cm["fuel_g"], hm["fuel_g"]),
-             "savings_uncorrected_pct": _savings(cm["fuel_g"], hm["fuel_burnt_g"]),
-             "duration_s": float(hyb.columns["t"][-1])}
-    if repeated:
-        rep = repeated_hybrid(cyc, kind=kind, overrides=overrides, eng=eng)
-        hm["repeated"] = rep
-        entry["savings_repeated_pct"] = _savings(cm["fuel_g"], rep["fuel_g"])
-    if fair:
-        _fair(entry, cyc, kind, overrides, cm["fuel_g"], hyb, conv)
-    if losses:
-        key, lm_value = variant_key(overrides)
-        ov = {**(overrides or {}), "loss_model": lm_value}
-        lm = _hybrid_metrics(simulate_hewl(cyc, kind=kind, overrides=ov), eng)
-        tag = key.removeprefix("hybrid_")
-        entry[key] = lm
-        entry[f"savings_{tag}_pct"] = _savings(cm["fuel_g"], lm["fuel_g"])
-        entry[f"savings_{tag}_uncorrected_pct"] = _savings(cm["fuel_g"], lm["fuel_burnt_g"])
-        if repeated:
-            rep = repeated_hybrid(cyc, kind=kind, eng=eng, overrides=ov)
-            lm["repeated"] = rep
-            entry[f"savings_{tag}_repeated_pct"] = _savings(cm["fuel_g"], rep["fuel_g"])
-    return entry, hyb, conv
+    tasks = cycle_tasks(cyc, overrides=overrides, kind=kind, losses=losses,
+                        repeated=repeated, fair=fair)
+    done = dict(zip(tasks, run_tasks(list(tasks.values()))))
+    return assemble(cyc, done, overrides=overrides)
 
 
 def variant_key(overrides: Mapping[str, float] | None) -> tuple[str, float]:
@@ -225,32 +203,6 @@ def variant_key(overrides: Mapping[str, float] | None) -> tuple[str, float]:
     defaults) has the loss model, else ``("hybrid_losses", 1.0)``."""
     on = bool({**defaults(), **(overrides or {})}["loss_model"])
     return ("hybrid_lossless", 0.0) if on else ("hybrid_losses", 1.0)
-
-
-def _fair(entry: dict[str, Any], cyc: Cycle, kind: str,
-          overrides: Mapping[str, float] | None, conv_g: float, hyb, conv) -> None:
-    """The like-for-like entries of a cycle (:func:`compare_cycle`, ``fair``; module
-    docstring), the conventional machine at 1800 rpm being ``conv``."""
-    from .fair import (charge_sustaining, cycle_following, following_note, loss_symmetry,
-                       savings_range, work_speed_band)
-
-    cs = charge_sustaining(cyc, kind=kind, overrides=overrides, run=hyb)
-    band = work_speed_band(cyc, overrides=overrides, compiled=conv.compiled)
-    vals = {**defaults(), **(overrides or {})}
-    if "1800" not in band:
-        band["1800"] = {"fuel_g": conv_g, "speed_max_error": conv.summary["speed_max_error"],
-                        "pump_shortfall_pct": conv.summary["pump_shortfall_pct"],
-                        "following": cycle_following(conv.columns, vals)}
-    band = dict(sorted(band.items(), key=lambda kv: float(kv[0])))
-    entry["charge_sustaining"] = cs
-    entry["work_speed_band"] = band
-    entry["savings_fair"] = savings_range(cs["fuel_g"], {k: b["fuel_g"]
-                                                         for k, b in band.items()})
-    entry["following"] = {"hybrid": cs["following"],
-                          "conventional": {k: b["following"] for k, b in band.items()},
-                          "notes": following_note(cs["following"],
-                                                  {k: b["following"] for k, b in band.items()})}
-    entry["loss_symmetry"] = loss_symmetry(hyb, conv, vals)
 
 
 def like_for_like_summary(entry: Mapping[str, Any]) -> dict[str, Any]:
@@ -266,22 +218,30 @@ def like_for_like_summary(entry: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, float] | None = None,
-            losses: bool = True, repeated: bool = True, fair: bool = True, ems: bool = False
-            ) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
+            losses: bool = True, repeated: bool = True, fair: bool = True, ems: bool = False,
+            jobs: int = 1) -> tuple[dict[str, Any], dict[str, tuple[Any, Any]]]:
     """``{"cycles": {name: entry}}`` and the runs by cycle name; ``ems`` adds each cycle's
     rows of rule (7), ECMS, A-ECMS, the DP replayed and the DP bound
     (:func:`hewl.ems_rows.ems_rows`) as ``entry["ems"]``, rule (7)'s being the like-for-like
-    ``charge_sustaining`` (with ``fair``)."""
+    ``charge_sustaining`` (with ``fair``). ``jobs``: processes for the runs (the tasks of
+    :mod:`hewl.compare_runs`, every cycle's at once; the same result as ``jobs=1``, digit
+    for digit); with more than one the runs come back as
+    :class:`hewl.compare_runs.RunView` (their columns, summary and parameters)."""
     from .postprocess import default_solver, hewl_provenance
 
     cycles = list(cycles)
     out: dict[str, Any] = {"cycles": {}}
     runs = {}
     with progress_bar(len(cycles), "compare", unit="cycle") as bar:
-        for name in cycles:
-            bar.set_postfix_str(name)
-            entry, hyb, conv = compare_cycle(name, overrides=overrides, losses=losses,
-                                             repeated=repeated, fair=fair)
+        entries = (_compare_pooled(cycles, overrides, losses, repeated, fair, jobs, bar)
+                   if jobs > 1 else None)
+        for i, name in enumerate(cycles):
+            if entries is None:
+                bar.set_postfix_str(name)
+                entry, hyb, conv = compare_cycle(name, overrides=overrides, losses=losses,
+                                                 repeated=repeated, fair=fair)
+            else:
+                entry, hyb, conv = entries[i]
             key = pathlib.Path(name).stem if os.sep in name or name.endswith(".csv") else name
             if ems:
                 from .ems_rows import ems_rows
@@ -291,11 +251,39 @@ def compare(cycles: Iterable[str] = DEFAULT_CYCLES, *, overrides: Mapping[str, f
             runs[key] = (hyb, conv)
             if "charge_sustaining" in entry:
                 out.setdefault("like_for_like", {})[key] = like_for_like_summary(entry)
-            bar.update()
+            if entries is None:
+                bar.update()
     out["provenance"] = hewl_provenance(cycles=cycles, model="elastic", overrides=overrides,
                                         solver=default_solver(), losses=losses,
                                         repeated=repeated)
     return out, runs
+
+
+def _compare_pooled(cycles: list[str], overrides, losses: bool, repeated: bool, fair: bool,
+                    jobs: int, bar) -> list[tuple[dict[str, Any], Any, Any]]:
+    """:func:`compare_cycle` of every cycle, their tasks on ``jobs`` processes
+    (:func:`hewl.compare_runs.schedule`); ``bar`` counts the cycles done."""
+    from .compare_runs import assemble, cycle_tasks, run_tasks, schedule
+
+    cycs = [_cycle_for(name) for name in cycles]
+    per = [cycle_tasks(c, overrides=overrides, losses=losses, repeated=repeated, fair=fair,
+                       view=True) for c in cycs]
+    order, after = schedule(per)
+    left = [len(t) for t in per]
+
+    def done(j: int) -> None:
+        i = order[j][0]
+        left[i] -= 1
+        if not left[i]:
+            bar.set_postfix_str(cycles[i])
+            bar.update()
+
+    values = run_tasks([per[i][k] for i, k in order], jobs, done, after)
+    got: list[dict[str, Any]] = [{} for _ in cycs]
+    for (i, k), v in zip(order, values):
+        got[i][k] = v
+    return [assemble(c, {k: got[i][k] for k in per[i]}, overrides=overrides)
+            for i, c in enumerate(cycs)]
 
 
 #: the one-at-a-time sensitivity grid: parameter → values (SI); the middle ones are defaults
@@ -346,25 +334,6 @@ def _hybrid_point(cyc: Cycle, ov: Mapping[str, float]) -> dict[str, Any]:
         return _hybrid_metrics(simulate_hewl(cyc, overrides=ov), EngineMaps())
 
 
-def _run_all(tasks: list[tuple], workers: int) -> list[Any]:
-    """``[f(*args) for f, *args in tasks]``, on ``workers`` processes when more than one
-    (only the small metric dicts travel back)."""
-    if workers <= 1 or len(tasks) <= 1:
-        return [f(*args) for f, *args in tasks]
-    import concurrent.futures as cf
-    import multiprocessing as mp
-
-    from pog.study.workers import exit_with_parent
-
-    # the workers end with this process, even when it is killed (kill -9)
-    with cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
-                                mp_context=mp.get_context("spawn"),
-                                initializer=exit_with_parent,
-                                initargs=(os.getpid(),)) as pool:
-        futures = [pool.submit(f, *args) for f, *args in tasks]
-        return [fu.result() for fu in futures]
-
-
 def sensitivity(cycle: str | Cycle = "realistic", grid: Mapping[str, Iterable[float]] | None = None,
                 *, overrides: Mapping[str, float] | None = None, losses: bool = True,
                 workers: int = 1) -> list[dict[str, Any]]:
@@ -388,7 +357,9 @@ def sensitivity(cycle: str | Cycle = "realistic", grid: Mapping[str, Iterable[fl
         tasks.append((_hybrid_point, cyc, {**ov, "loss_model": 0.0}))
         if losses:
             tasks.append((_hybrid_point, cyc, {**ov, "loss_model": 1.0}))
-    out = iter(_run_all(tasks, workers))
+    from .compare_runs import run_tasks
+
+    out = iter(run_tasks(tasks, workers))
     conv = {k: next(out) for k in first}
     rows = []
     for (name, val, ov), key in zip(points, ckeys):
@@ -665,11 +636,20 @@ def table_md(result: Mapping[str, Any]) -> str:
             + (lfl + "\n" if lfl else "") + "\n".join(notes) + "\n" + tail)
 
 
+def _margins(width: float, height: float, *, left: float = 0.75, right: float = 0.2,
+             bottom: float = 0.5, top: float = 0.35) -> dict[str, float]:
+    """Fixed margins (inches → figure fractions) of a figure ``width`` × ``height``
+    (inches): the labels are of known size, and matplotlib's constrained layout measured
+    every text of a figure before drawing it (a third of the figures' time)."""
+    return dict(left=left / width, right=1 - right / width, bottom=bottom / height,
+                top=1 - top / height)
+
+
 def _fig_bsfc(runs, eng: EngineMaps):
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(9, 6.5), layout="constrained")
-    ax = fig.subplots()
+    fig = Figure(figsize=(9, 6.5))
+    ax = fig.subplots(gridspec_kw=_margins(9, 6.5))
     w = np.linspace(700, 2250, 100) * RPM
     T = np.linspace(0, 1250, 100)
     W, TT = np.meshgrid(w, T)
@@ -701,8 +681,9 @@ def _fig_bsfc(runs, eng: EngineMaps):
 def _fig_fuel(runs, result):
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(10, 3.2 * len(runs)), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(len(runs), 1))
+    fig = Figure(figsize=(10, 3.2 * len(runs)))
+    axes = np.atleast_1d(fig.subplots(len(runs), 1, gridspec_kw=dict(
+        hspace=0.35, **_margins(10, 3.2 * len(runs), top=0.3))))
     for ax, (name, (hyb, conv)) in zip(axes, runs.items()):
         for run, lab in ((hyb, "hybrid (burnt)"), (conv, "conventional")):
             c = run.columns
@@ -738,8 +719,10 @@ def _fig_energy(result):
     from matplotlib.figure import Figure
 
     cycles = list(result["cycles"])
-    fig = Figure(figsize=(10, 2.6 * len(cycles) + 0.8), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(len(cycles), 1))
+    fig = Figure(figsize=(10, 2.6 * len(cycles) + 0.8))
+    axes = np.atleast_1d(fig.subplots(len(cycles), 1, gridspec_kw=dict(
+        hspace=0.55, **_margins(10, 2.6 * len(cycles) + 0.8, left=1.25, right=1.45,
+                                top=0.3))))
     for ax, name in zip(axes, cycles):
         e = result["cycles"][name]
         cb = e["conventional"]["energy_balance"]

@@ -88,6 +88,11 @@ def _run(cyc: Cycle, kind: str, overrides: Mapping[str, float], V0: float,
     run = simulate_hewl(cyc, kind=kind, overrides=ov, compiled=reuse.get(key),
                         strategy=strategy, s=s)
     reuse[key] = run.compiled
+    return _record(run, V0)
+
+
+def _record(run, V0: float) -> dict[str, Any]:
+    """What the search keeps of a run from ``V0`` (:func:`_run`)."""
     V_end = float(run.columns["V_s"][-1])
     C_s = run.values["st.C_s"]
     em = run.summary.get("energy_management", {})
@@ -115,6 +120,15 @@ def _run_key(run, overrides: Mapping[str, float]) -> tuple[str, ...]:
     management from its summary; rule (7) has none there)."""
     return loop_key(run.summary.get("energy_management", {}).get("strategy", "rule7"),
                     {**overrides, "V_s0": run.values["V_s0"]})
+
+
+def _same_run(run, strategy: str, s: float | None, kind: str,
+              values: Mapping[str, float]) -> bool:
+    """Whether ``run`` is the run rule (7)'s search would make first: the model ``kind``,
+    rule (7) (no energy management of another strategy) and ``values`` exactly."""
+    return (run is not None and strategy == "rule7" and s is None
+            and "energy_management" not in run.summary
+            and run.summary.get("model") == kind and dict(run.values) == dict(values))
 
 
 def _initial_mode(overrides: Mapping[str, float]) -> str:
@@ -199,7 +213,9 @@ def charge_sustaining(cyc: Cycle, *, kind: str = "elastic",
     fuel at the default start corrected by the measured slope
     (``fuel_slope_corrected_g``). ``run``: a hybrid run on ``cyc`` with ``overrides``
     (:func:`hewl.simulation.simulate_hewl`), whose compiled loop the runs with its
-    :func:`loop_key` reuse (another strategy's run is not reused). ``strategy`` and
+    :func:`loop_key` reuse (another strategy's run is not reused); a rule-(7) run whose
+    parameters are the search's first start's is that first run (:func:`_same_run`), not
+    simulated again. ``strategy`` and
     ``s_g_per_J`` (``None`` for rule (7)) say which energy management was searched."""
     from .params import defaults
 
@@ -217,7 +233,14 @@ def charge_sustaining(cyc: Cycle, *, kind: str = "elastic",
         factor = runs[-1].get("s_g_per_J") if factor is None else factor
         return runs[-1]
 
-    first = evaluate(min(max(vals.get("V_s0", vals["V_s_ref"]), lo), hi))
+    V_first = min(max(vals.get("V_s0", vals["V_s_ref"]), lo), hi)
+    if _same_run(run, strategy, s, kind, {**vals, "V_s0": float(V_first)}):
+        # the given run is the search's first: the same loop, start and parameters
+        # (simulated again it gives the same numbers, bit for bit)
+        runs.append(_record(run, V_first))
+        first = runs[-1]
+    else:
+        first = evaluate(V_first)
     zero, bracket, jump = (first if abs(first["residual_V"]) <= tol else None), None, False
     if zero is None:
         bracket = _bracket(evaluate, first, lo, hi, tol, max_runs, runs)
