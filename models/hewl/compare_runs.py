@@ -245,9 +245,9 @@ def _quiet_worker(parent: int) -> None:
 def run_tasks(tasks: Sequence[tuple], jobs: int = 1,
               done: Callable[[int], None] | None = None,
               after: Sequence[int | None] | None = None) -> list[Any]:
-    """``[f(*args) for f, *args in tasks]``, on ``jobs`` processes when more than one
-    (started in the order given; a process's warnings are given again here, its user's
-    error raised here). ``done(i)`` is called as task ``i`` ends. ``after[i]``: a task
+    """``[f(*args) for f, *args in tasks]``, on ``jobs`` processes when more than one: this
+    one and ``jobs − 1`` workers (started in the order given; a worker's warnings are
+    given again here, its user's error raised here). ``done(i)`` is called as task ``i`` ends. ``after[i]``: a task
     (an earlier one) that task ``i`` waits for on the pool, or ``None``: the first run of
     a compiled loop, which on an empty cache generates and builds it, before the runs
     that would otherwise generate the same loop at the same time."""
@@ -258,43 +258,59 @@ def run_tasks(tasks: Sequence[tuple], jobs: int = 1,
             if done is not None:
                 done(i)
         return out
+    import collections
     import concurrent.futures as cf
     import multiprocessing as mp
 
     results: list[Any] = [None] * len(tasks)
-    # new interpreters, not forks: a fork of a process with threads may hang, and the
-    # workers' CPU time is counted as this process's children's
-    pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(tasks)),
-                                  mp_context=mp.get_context("spawn"),
-                                  initializer=_quiet_worker, initargs=(os.getpid(),))
     after = list(after) if after is not None else [None] * len(tasks)
     waiting: dict[int, list[int]] = {}
     for i, j in enumerate(after):
         if j is not None:
             waiting.setdefault(j, []).append(i)
+    ready = collections.deque(i for i, j in enumerate(after) if j is None)
     futures: dict[Any, int] = {}
+    # this process is one of the ``jobs``: it runs a task whenever the pool has enough
+    # (one running and one queued per worker, so that none waits for this process)
+    workers = min(jobs, len(tasks)) - 1
+    # new interpreters, not forks: a fork of a process with threads may hang, and the
+    # workers' CPU time is counted as this process's children's
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                  initializer=_quiet_worker, initargs=(os.getpid(),))
 
-    def submit(i: int) -> None:
-        f, *args = tasks[i]
-        futures[pool.submit(_in_process, f, args)] = i
+    def finish(i: int, value: Any) -> None:
+        results[i] = value
+        ready.extend(waiting.pop(i, ()))
+        if done is not None:
+            done(i)
 
-    try:
-        for i, j in enumerate(after):
-            if j is None:
-                submit(i)
-        while futures:
-            fu = next(cf.as_completed(futures))
+    def harvest(block: bool) -> None:
+        if not futures:
+            return
+        ended, _ = cf.wait(futures, timeout=None if block else 0,
+                           return_when=cf.FIRST_COMPLETED)
+        for fu in ended:
             i = futures.pop(fu)
             value, caught = fu.result()
             for message, category in caught:
                 warnings.warn(message, category, stacklevel=1)
             if isinstance(value, _Failed):
                 raise value.error()
-            results[i] = value
-            for k in waiting.pop(i, ()):
-                submit(k)
-            if done is not None:
-                done(i)
+            finish(i, value)
+
+    try:
+        while ready or futures:
+            while ready and len(futures) < 2 * workers:
+                i = ready.popleft()
+                f, *args = tasks[i]
+                futures[pool.submit(_in_process, f, args)] = i
+            if ready:
+                i = ready.popleft()
+                f, *args = tasks[i]
+                finish(i, f(*args))
+                harvest(block=False)
+            else:
+                harvest(block=True)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     return results
