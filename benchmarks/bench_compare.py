@@ -16,8 +16,11 @@
   profile sees one process), under ``cProfile`` with CPU time as its clock; its largest
   cumulative entries and their shares.
 
-Run: ``python benchmarks/bench_compare.py [--runs 3] [--baseline DIR] [--jobs N] [--cold]
-[--profile]``.
+``--serial`` adds this tree with ``--jobs 1`` to the warm runs (a third command,
+interleaved).
+
+Run: ``python benchmarks/bench_compare.py [--runs 3] [--baseline DIR] [--jobs N] [--serial]
+[--cold] [--profile]``.
 """
 
 from __future__ import annotations
@@ -33,18 +36,10 @@ import sys
 import tempfile
 import time
 
+# the child's environment: its tree's pog and hewl first, matplotlib without a display
+from bench_command import _env  # noqa: E402 - this script's folder is on the path
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-
-
-def _env(tree: pathlib.Path, cache: str | None = None) -> dict:
-    # the child runs in ``tree`` (``cwd=tree``): ``python -m`` puts the working directory
-    # before PYTHONPATH, so a baseline run from this checkout would import this one's pog
-    env = dict(os.environ)
-    env["PYTHONPATH"] = f"{tree}{os.pathsep}{tree / 'models'}"
-    env["MPLBACKEND"] = "Agg"
-    if cache is not None:
-        env["POG_CACHE_DIR"] = cache
-    return env
 
 
 def command(tree: pathlib.Path, out: str, extra: list[str], cache: str | None = None
@@ -146,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--baseline", type=pathlib.Path, default=None)
     ap.add_argument("--jobs", type=int, default=None, help="this tree's --jobs")
+    ap.add_argument("--serial", action="store_true",
+                    help="also this tree with --jobs 1, interleaved (not on the empty cache)")
     ap.add_argument("--cold", action="store_true")
     ap.add_argument("--profile", action="store_true")
     args = ap.parse_args(argv)
@@ -155,6 +152,9 @@ def main(argv: list[str] | None = None) -> int:
     extra = {k: [] for k in trees}
     if args.jobs is not None:
         extra["this"] = ["--jobs", str(args.jobs)]
+    if args.serial:
+        trees["this --jobs 1"] = ROOT
+        extra["this --jobs 1"] = ["--jobs", "1"]
     print(f"hewl compare, {os.cpu_count()} cores, load {_load()} at the start", flush=True)
     w = warm(trees, args.runs, extra)
     for name, (wall, cpu) in w["medians"].items():
@@ -163,8 +163,11 @@ def main(argv: list[str] | None = None) -> int:
         (tw, tc), (bw, bc) = w["medians"]["this"], w["medians"]["baseline"]
         print(f"warm this / baseline: wall {tw / bw:.2f}, CPU {tc / bc:.2f}")
     print(f"comparison.json of the trees: {w['results']}")
+    if "this --jobs 1" in trees:
+        (sw, sc), (bw, bc) = w["medians"]["this --jobs 1"], w["medians"]["baseline"]
+        print(f"warm this --jobs 1 / baseline: wall {sw / bw:.2f}, CPU {sc / bc:.2f}")
     if args.cold:
-        c = cold(trees, extra)
+        c = cold({k: t for k, t in trees.items() if k != "this --jobs 1"}, extra)
         if "baseline" in c:
             (tw, tc), (bw, bc) = c["this"], c["baseline"]
             print(f"empty cache this / baseline: wall {tw / bw:.2f}, CPU {tc / bc:.2f}")

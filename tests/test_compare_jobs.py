@@ -9,28 +9,15 @@ import json
 import pickle
 
 import pytest
+from test_hewl_compare_fair import SHORT  # a 14 s cycle: two gears, digging, reverse
+
+import pog
+import pog.compile.c_backend as c_backend
 from hewl import fair
 from hewl.cli import main
 from hewl.compare_runs import _in_process, _variant
 from hewl.cycle import loads_cycle
 
-import pog
-import pog.compile.c_backend as c_backend
-
-# a 14 s cycle: two gears forward, digging, a mass step, reverse (as test_hewl_compare_fair's)
-SHORT = """t [s],v [km/h],gear,F_dig [kN],P_pp [kW],M [kg]
-0,0,+1,0,30,14400
-1,0,+2,,,
-3,6,+1,,40,
-4,3,,0,60,
-5,,,50,,
-6,1,,0,80,14400
-6.01,,,,,16400
-7,0,-2,,60,
-9,-6,,,,
-11,0,,,30,
-14,0,+1,0,30,14400
-"""
 # C_s = 100 F: rule (7)'s Q_req is clamped, which every hybrid run says as a warning
 OPTIONS = ["--no-losses", "--no-figures", "--force", "-q", "--set", "st.C_s=100"]
 WARNING = "hewl: warning: Q_req for Delta_T = 30 s and C_s = 100 F"

@@ -273,9 +273,10 @@ def run_tasks(tasks: Sequence[tuple], jobs: int = 1,
     # this process is one of the ``jobs``: it runs a task whenever the pool has enough
     # (one running and one queued per worker, so that none waits for this process)
     workers = min(jobs, len(tasks)) - 1
-    # new interpreters, not forks: a fork of a process with threads may hang, and the
-    # workers' CPU time is counted as this process's children's
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+    # the platform's way, as pog.study's pool: on Linux a fork of this process, whose
+    # imports the workers share (a new interpreter, elsewhere, imports pog, sympy and scipy
+    # again: about 3 s of CPU per worker)
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(),
                                   initializer=_quiet_worker, initargs=(os.getpid(),))
 
     def finish(i: int, value: Any) -> None:
