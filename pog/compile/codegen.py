@@ -22,6 +22,7 @@ import sympy as sp
 
 from ..errors import ModelError
 from ..expr import TIME
+from .derivative import Gradients, holds
 from .held import held
 from .sources import c_model_source
 
@@ -296,22 +297,16 @@ def jacobian_entries(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol]
     back = {v: k for k, v in fwd.items()}
     fmemo: dict = {}
     bmemo: dict = {}
+    # sympy's rules, each shared subexpression differentiated once for all rows and states
+    grads = Gradients(fwd.get(s, s) for s in states)
+    odd = (sp.re, sp.im, sp.DiracDelta, sp.Derivative)
+    seen: dict = {}
     for i, (e, er) in enumerate(zip(exprs, held(exprs, fwd, fmemo))):
-        found = sorted((e.free_symbols & index.keys()), key=lambda s: index[s])
-        if not found:
-            continue
-        for s in found:
-            d = sp.diff(er, fwd.get(s, s))
-            if d.has(sp.re, sp.im):
-                # every quantity is real, but sympy cannot prove that of a quotient by a
-                # parameter (it might be zero), and writes |f/p|' with re() and im(): take
-                # |f| = f sgn f, whose derivative is sgn(f) f' almost everywhere
-                d = sp.diff(er.replace(sp.Abs, lambda a: a * sp.sign(a)), fwd.get(s, s))
-            if d.has(sp.DiracDelta):
-                d = d.replace(sp.DiracDelta, lambda *a: sp.Integer(0))
-            if d.has(sp.Derivative):
-                d = d.replace(lambda a: isinstance(a, sp.Derivative) and a.expr.func in
-                              (sp.sign, sp.Heaviside), lambda a: sp.Integer(0))
+        grad = grads.gradient(er)
+        for s in sorted((s for s in states if fwd.get(s, s) in grad), key=index.get):
+            d = grad[fwd.get(s, s)]
+            if holds(d, odd, seen):
+                d = _almost_everywhere(d, er, fwd.get(s, s))
             d = held([d], back, bmemo)[0]
             if d != 0:
                 rows.append(i)
@@ -320,25 +315,39 @@ def jacobian_entries(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol]
     return rows, cols, vals
 
 
+def _almost_everywhere(d: sp.Expr, er: sp.Expr, x: sp.Symbol) -> sp.Expr:
+    """``d = ∂er/∂x`` without what sympy writes for a real quantity it cannot prove real
+    (``re``, ``im``) and with the derivatives of steps and signs (``δ``) zero: the
+    derivative almost everywhere, what a Newton iteration can use."""
+    if d.has(sp.re, sp.im):
+        # every quantity is real, but sympy cannot prove that of a quotient by a parameter
+        # (it might be zero), and writes |f/p|' with re() and im(): take |f| = f sgn f,
+        # whose derivative is sgn(f) f' almost everywhere
+        d = sp.diff(er.replace(sp.Abs, lambda a: a * sp.sign(a)), x)
+    if d.has(sp.DiracDelta):
+        d = d.replace(sp.DiracDelta, lambda *a: sp.Integer(0))
+    if d.has(sp.Derivative):
+        d = d.replace(lambda a: isinstance(a, sp.Derivative) and a.expr.func in
+                      (sp.sign, sp.Heaviside), lambda a: sp.Integer(0))
+    return d
+
+
 def time_derivatives(exprs: Sequence[sp.Expr], tsym: sp.Symbol) -> list[sp.Expr] | None:
     """``∂e/∂t`` of each expression (explicit time only; the same almost-everywhere rules as
     :func:`jacobian_entries`: a Piecewise of a time table differentiates branch by branch,
     its breakpoints are solver restarts). ``None`` when some derivative cannot be written
     as code (the kernel then differences in t)."""
-    out: list[sp.Expr] = []
-    for e in exprs:
-        e = sp.sympify(e)
-        if tsym not in e.free_symbols:
-            out.append(sp.Integer(0))
-            continue
-        try:
-            _, _, entries = jacobian_entries([e], [tsym])
-        except Exception:  # noqa: BLE001 - an expression sympy cannot differentiate
-            return None
-        d = entries[0] if entries else sp.Integer(0)
+    exprs = [sp.sympify(e) for e in exprs]
+    # one pass for all: the expressions share subexpressions, differentiated once
+    try:
+        rows, _, entries = jacobian_entries(exprs, [tsym])
+    except Exception:  # noqa: BLE001 - an expression sympy cannot differentiate
+        return None
+    out: list[sp.Expr] = [sp.Integer(0)] * len(exprs)
+    for i, d in zip(rows, entries):
         if d.has(sp.Derivative, sp.Subs):
             return None
-        out.append(d)
+        out[i] = d
     return out
 
 
