@@ -393,12 +393,28 @@ def _python_source(g: _Groups, access: Mapping[str, str], n: int) -> str:
     return "\n".join(src)
 
 
+# gcc spends twice the build time on the generated straight-line functions at -O2 as at
+# -O1 (0.8 against 0.4 s CPU for the wheel loader's), and their run time is a small part of
+# a run's (pog_jac 0.44 against 0.51 us a call; the paper run's simulation and results the
+# same): the kernels after them keep the command line's level. Other compilers ignore it.
+_C_QUICK = """\
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("O1")
+#endif"""
+_C_QUICK_END = """\
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif"""
+
+
 def _c_source(g: _Groups, access: Mapping[str, str], n: int, m: int, nw: int) -> str:
     cp = _CPrinter()
     functions = [_c_function(name, exprs, access, cp) for name, exprs in (
         ("pog_rhs", g.rhs), ("pog_jac", g.jac), ("pog_L", g.L), ("pog_out", g.outputs),
         ("pog_pow", g.powers), ("pog_events", g.events), ("pog_dt", g.dt),
         ("pog_en", g.energies))]
+    functions = [_C_QUICK, *functions, _C_QUICK_END]
     sizes = _C_SIZES.format(n=n, m=m, nnz=len(g.jac), nL=len(g.L), ny=len(g.outputs),
                             npw=len(g.powers), nen=len(g.energies), nev=len(g.events),
                             nw=nw)
