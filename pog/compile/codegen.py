@@ -303,7 +303,7 @@ def jacobian_entries(rhs: Sequence[sp.Expr], states: Sequence[sp.Symbol]
     seen: dict = {}
     for i, (e, er) in enumerate(zip(exprs, held(exprs, fwd, fmemo))):
         grad = grads.gradient(er)
-        for s in sorted((s for s in states if fwd.get(s, s) in grad), key=index.get):
+        for s in sorted((s for s in states if fwd.get(s, s) in grad), key=lambda s: index[s]):
             d = grad[fwd.get(s, s)]
             if holds(d, odd, seen):
                 d = _almost_everywhere(d, er, fwd.get(s, s))
