@@ -79,7 +79,8 @@ def test_time_derivatives_of_a_table_and_a_product():
     for point in ({t: 0.4, x: 1.3}, {t: 1.7, x: -0.6}, {t: 2.2, x: 2.5}):
         for e, de in zip(exprs, d):
             h = 1e-6
-            fd = (_num(e, {**point, t: point[t] + h}) - _num(e, {**point, t: point[t] - h})) / (2 * h)
+            up, dn = {**point, t: point[t] + h}, {**point, t: point[t] - h}
+            fd = (_num(e, up) - _num(e, dn)) / (2 * h)
             assert _num(de, point) == pytest.approx(fd, rel=1e-6, abs=1e-6)
 
 
