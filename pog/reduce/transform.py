@@ -31,6 +31,7 @@ from ..names import suggest
 from ..symbolic import Model, PowerBalance, StateSlot, linear_split
 from ..symbolic.lazy import LazyMapping as _Lazy
 from ..symbolic.matrices import immutable_sparse
+from ..symbolic.monomials import times
 
 __all__ = ["ReducedModel", "ReductionReport", "congruence"]
 
@@ -216,7 +217,7 @@ def _times(a: sp.Expr, b: sp.Expr) -> sp.Expr:
         return b
     if b == 1:
         return a
-    return a * b
+    return times(a, b)
 
 
 def _matmul(X: Rows, Y: Rows) -> Rows:

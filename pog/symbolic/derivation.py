@@ -30,6 +30,7 @@ from ..graph import (Connection, Graph, NonlinearStatic, Parameter, Section, Sou
 from .lazy import LazyMapping
 from .matrices import immutable_column, immutable_sparse
 from .model import Model, StateSlot
+from .monomials import times
 
 __all__ = ["derive", "linear_split", "check_graph"]
 
@@ -119,8 +120,10 @@ class _Signal:
         if self.dim == 1 and all(v.shape == (1, 1) for v in (*self.x.values(),
                                                              *self.u.values())):
             # scalar signals (most of a drivetrain): one sum, not 1×1 matrix products
-            terms = [v[0, 0] * xsym[k][0, 0] for k, v in self.x.items() if xsym[k].rows == 1]
-            terms += [v[0, 0] * usym[k][0, 0] for k, v in self.u.items() if usym[k].rows == 1]
+            terms = [times(v[0, 0], xsym[k][0, 0]) for k, v in self.x.items()
+                     if xsym[k].rows == 1]
+            terms += [times(v[0, 0], usym[k][0, 0]) for k, v in self.u.items()
+                      if usym[k].rows == 1]
             if len(terms) == len(self.x) + len(self.u):
                 if self.n is not None:
                     terms.append(self.n[0, 0])
@@ -170,7 +173,7 @@ def _expanded_dot(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
         ta, tb = sp.Add.make_args(a[i, 0]), sp.Add.make_args(b[i, 0])
         if not all(_monomial(t) for t in (*ta, *tb)):
             return sp.expand(_dot(a, b))
-        terms.extend(x * y for x in ta for y in tb)
+        terms.extend(times(x, y) for x in ta for y in tb)
     return sp.Add(*terms)
 
 
@@ -188,7 +191,7 @@ def _mul(G: sp.Matrix, M: sp.Matrix) -> sp.Matrix:
         if g == 1:
             return M
         if M.shape == (1, 1):  # scalar chains: skip sympy's matrix product machinery
-            return _m1(g * M[0, 0])
+            return _m1(times(g, M[0, 0]))
         return -M if g == -1 else M * g
     return G * M[0, 0] if isinstance(M, _Scalar) else G * M
 
@@ -232,6 +235,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
 
     received_cache: dict[str, _Signal] = {}
     sent_cache: dict[tuple[str, str], _Signal] = {}
+    static_cache: dict[str, _Signal] = {}
 
     def sent(section: Section, toward: str) -> _Signal:
         """What the block at the far end of ``section`` sends toward ``toward``."""
@@ -244,7 +248,7 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
         if ob.role == "static":
             r = received(other)
             if hasattr(ob, "coefficient"):
-                return r.scaled(resolve(ob.coefficient))
+                return static_sent(other)
             v = r.expression(xsym, usym)[0, 0]
             out = _Signal(1)
             out.n = _m1(resolve(_m1(cast(NonlinearStatic, ob).output(v)))[0, 0])
@@ -263,6 +267,13 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
                 sent_cache[key] = total.scaled(G if out_port else G.T)
             return sent_cache[key]
         raise ModelError(f"cannot derive through {ob.role} {other!r}", where=other)
+
+    def static_sent(name: str) -> _Signal:
+        """``β v``: what the linear static block ``name`` sends (the same toward each side)."""
+        if name not in static_cache:
+            ob = cast(Static, graph.block(name))
+            static_cache[name] = received(name).scaled(resolve(ob.coefficient))
+        return static_cache[name]
 
     def received(name: str) -> _Signal:
         if name not in received_cache:
@@ -340,7 +351,10 @@ def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     for block in blocks:
         if block.role == "static":
             v = received(block.name).expression(xsym, usym)
-            f = _static_output(graph, block, received(block.name), xsym, usym, resolve)
+            if hasattr(block, "coefficient"):
+                f = static_sent(block.name).expression(xsym, usym)
+            else:
+                f = _static_output(graph, block, received(block.name), xsym, usym, resolve)
             dissipation[block.name] = _expanded_dot(v, f)
 
     def section_variables() -> dict[str, tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]]:
@@ -388,15 +402,22 @@ def _state_slots(stores: Iterable[Storage], resolve
     layout: list[StateSlot] = []
     for b in stores:
         syms = [symbol_for(s) for s in b.states]
-        xsym[b.name] = sp.Matrix(syms)
+        xsym[b.name] = immutable_column(syms)
         K = getattr(b, "stiffness", None)
         layout.append(StateSlot(b.name, b.type_name, b.quantity, b.kind, len(states),
-                                len(states) + len(syms),
-                                sp.ImmutableMatrix(resolve(b.coefficient)),
-                                None if K is None else sp.ImmutableMatrix(resolve(K)),
-                                b.time_varying))
+                                len(states) + len(syms), _frozen(resolve(b.coefficient)),
+                                None if K is None else _frozen(resolve(K)), b.time_varying))
         states.extend(syms)
     return xsym, states, layout
+
+
+def _frozen(M: sp.Matrix) -> sp.ImmutableMatrix:
+    """``sp.ImmutableMatrix(M)``, from ``M``'s own entries (not the general creation path)."""
+    if isinstance(M, sp.ImmutableDenseMatrix):
+        return M
+    if isinstance(M, sp.MutableDenseMatrix):
+        return M.as_immutable()
+    return sp.ImmutableMatrix(M)
 
 
 def _scatter(dok: dict[tuple[int, int], sp.Expr], r0: int, c0: int, M: sp.Matrix) -> None:
@@ -406,7 +427,7 @@ def _scatter(dok: dict[tuple[int, int], sp.Expr], r0: int, c0: int, M: sp.Matrix
         if v == 0:
             continue
         key = (r0 + i, c0 + j)
-        val = dok.get(key, 0) + v
+        val = dok[key] + v if key in dok else v
         if val == 0:
             dok.pop(key, None)
         else:
@@ -439,8 +460,7 @@ def _conjugate_name(input_name: str) -> str:
 
 
 def _static_output(graph, b, sig, xsym, usym, resolve) -> sp.Matrix:
-    if hasattr(b, "coefficient"):
-        return sig.scaled(resolve(b.coefficient)).expression(xsym, usym)
+    """``f(v)`` of the nonlinear static block ``b`` on what it receives, ``sig``."""
     v = sig.expression(xsym, usym)[0, 0]
     return resolve(sp.Matrix([[b.output(v)]]))
 
@@ -487,6 +507,21 @@ def check_graph(graph: Graph) -> None:
         b for b in blocks if isinstance(b, NonlinearStatic)]))
 
 
+def _positive_monomial(e: sp.Expr) -> bool:
+    """Whether ``e`` is positive once its symbols are: a positive number times powers of
+    symbols (``J_1``, ``1/K_1``, ``2 m r²``), judged without sympy's assumption system
+    (which took a tenth of the derivation of a long chain, one store at a time)."""
+    if e.is_Symbol:
+        return True
+    if e.is_Pow:
+        return e.base.is_Symbol and e.exp.is_Rational
+    if e.is_Mul:
+        c, rest = e.as_coeff_Mul()
+        return (c.is_Rational and c > 0 and
+                all(_positive_monomial(a) and not a.is_Mul for a in sp.Mul.make_args(rest)))
+    return e.is_Rational and e > 0
+
+
 def _check_coefficients(graph: Graph, stores: Iterable[Storage]) -> None:
     """Energy coefficients must be symmetric and positive; those with numeric values are
     checked numerically, symbolic ones by their sign where sympy can tell."""
@@ -506,7 +541,7 @@ def _check_coefficients(graph: Graph, stores: Iterable[Storage]) -> None:
         for i in range(L.rows):
             # physical parameters are positive: judge the sign of the diagonal under that
             # assumption, so that "-J_1" is caught while "J_1" is accepted (a lone symbol is)
-            if L[i, i].is_Symbol:
+            if _positive_monomial(L[i, i]):
                 continue
             d = L[i, i].xreplace({s: sp.Dummy(s.name, positive=True) for s in L[i, i].free_symbols})
             if d.is_zero:
@@ -542,7 +577,7 @@ def _check_dissipation(graph: Graph, statics: Iterable[Static]) -> None:
             raise CoefficientError(f"{where}: dissipation coefficient is not symmetric",
                                    where=b.name, hint=hint)
         for i in range(beta.rows):
-            if beta[i, i].is_Symbol:
+            if _positive_monomial(beta[i, i]):
                 continue
             d = beta[i, i].xreplace({s: sp.Dummy(s.name, positive=True)
                                      for s in beta[i, i].free_symbols})
@@ -632,16 +667,37 @@ def _eigenvalues_with(M: sp.Matrix, values: Mapping[sp.Basic, float]):
         return None
 
 
+def _symbols_of(e: sp.Basic, out: set[sp.Basic], seen: set[sp.Basic]) -> None:
+    """Add ``e.free_symbols`` and ``e``'s applied functions (``J(t)``) to ``out``, in one walk
+    of the sums, products and powers (``seen``: the subexpressions already walked); other
+    nodes (a ``Derivative``, an ``Integral`` binding its variable) ask sympy."""
+    stack = [e]
+    while stack:
+        a = stack.pop()
+        if a in seen:
+            continue
+        seen.add(a)
+        if a.is_Symbol:
+            out.add(a)
+        elif a.is_Add or a.is_Mul or a.is_Pow:
+            stack.extend(a.args)
+        elif isinstance(a, sp.core.function.AppliedUndef):
+            out.add(a)
+            stack.extend(a.args)
+        elif not a.is_Number:
+            out |= a.free_symbols
+            out |= a.atoms(sp.core.function.AppliedUndef)
+
+
 def _collect_parameters(graph: Graph, doks, exprs, states, inputs) -> dict[str, Parameter]:
     """The declared parameters plus every other symbol the model uses (as symbolic ones)."""
     used: set[sp.Basic] = set()
+    seen: set[sp.Basic] = set()
     for dok in doks:
         for v in dok.values():
-            used |= v.free_symbols
-            used |= v.atoms(sp.core.function.AppliedUndef)
+            _symbols_of(v, used, seen)
     for e in exprs:
-        used |= e.free_symbols
-        used |= e.atoms(sp.core.function.AppliedUndef)
+        _symbols_of(e, used, seen)
     params = dict(graph.parameters)
     declared = {p.symbol for p in params.values()} | {symbol_for(p.name) for p in params.values()}
     skip = set(states) | set(inputs) | {TIME}
