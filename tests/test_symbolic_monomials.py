@@ -4,7 +4,7 @@ import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pog.symbolic.monomials import times
+from pog.symbolic.monomials import power, replaced, times
 
 t = sp.Symbol("t")
 x, y, z = sp.symbols("x y z")
@@ -53,3 +53,34 @@ def test_times_of_a_chain_stage():
                (n ** 2, n ** -2), (sp.Integer(2), c + d), (sp.Rational(1, 2), 2 * (c + d)),
                (n, 1 / n), (J, J), (J, t ** -1)]:
         assert sp.srepr(times(*fs)) == sp.srepr(sp.Mul(*fs)), fs
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(factor(), min_size=1, max_size=3), st.integers(-3, 3))
+def test_power_is_sympys_power(factors, n):
+    b = sp.Mul(*factors)
+    if b == 0 and n < 0:
+        return
+    expected = sp.Pow(b, sp.Integer(n))
+    got = power(b, sp.Integer(n))
+    assert sp.srepr(got) == sp.srepr(expected)
+
+
+@settings(max_examples=300, deadline=None)
+@given(factor(), st.dictionaries(st.sampled_from([x, y, J, z ** 2, x + y]), factor(),
+                                 max_size=3))
+def test_replaced_is_xreplace(e, rule):
+    try:
+        expected = e.xreplace(rule)
+    except (ZeroDivisionError, ValueError):
+        return
+    assert sp.srepr(replaced(e, rule)) == sp.srepr(expected)
+
+
+def test_replaced_in_a_power_balance():
+    """A gear stage's dissipation with its two speeds put as one body's (``v = n w``)."""
+    n, w, v, d, c, W = sp.symbols("n w v d c W")
+    P = sp.expand(d * (n * w - v) ** 2 + c * v ** 2)
+    rule = {w: W, v: n * W}
+    assert sp.srepr(replaced(P, rule)) == sp.srepr(P.xreplace(rule))
+    assert replaced(P, rule) == c * n ** 2 * W ** 2

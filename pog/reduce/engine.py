@@ -23,6 +23,7 @@ from ..expr import TIME
 from ..graph import EFFORT, FLOW
 from ..names import suggest
 from ..symbolic import Model, StateSlot
+from ..symbolic.monomials import times
 from .transform import (SIMPLIFY_LIMIT, ReducedModel, ReductionReport, Rows, _apply, _display,
                          _Point, _rows, _sparse, _state_index, _tidy_ratio, _times)
 
@@ -51,6 +52,7 @@ def _resolve_elements(model: Model, elements: Sequence[str] | str, rigid: bool) 
         elements = [elements]
     by_name = {b.name: b for b in model.slots}
     out = []
+    named: set[str] = set()  # a name given twice counts once (slot names are unique)
     for e in elements:
         if not isinstance(e, str) or e not in by_name:
             raise ReductionError(f"no element {e!r} in model {model.name!r}", where=str(e),
@@ -68,8 +70,9 @@ def _resolve_elements(model: Model, elements: Sequence[str] | str, rigid: bool) 
                 f"element {e!r} is {_article(b.type_name)} (an effort store), not an inertia", where=e,
                 hint="reduce_massless removes inertias/masses (flow stores); for K → ∞ use "
                      "pog.reduce_rigid")
-        if b in out:
+        if b.name in named:
             continue
+        named.add(b.name)
         out.append(b)
     return out
 
@@ -237,16 +240,25 @@ def _priority(model: Model, values: Mapping[str, float] | None, Br: Rows, Lr: Ro
     """The priority of a state as independent (smaller sorts first): driven by an input,
     then a numeric ``L_ii`` before a symbolic one, then larger ``L_ii``, then earlier in x."""
     vals = _numeric_values(model, values)
+    memo: dict[int, tuple] = {}
 
     def priority(i: int) -> tuple:
+        if i in memo:
+            return memo[i]
         driven = 0 if Br.get(i) else 1
         d = Lr.get(i, {}).get(i, sp.Integer(0))
-        try:
-            Lv = float(d.xreplace(vals).subs(TIME, 0)) if not d.is_number else float(d)
-            known = 0
-        except (TypeError, ValueError):
-            Lv, known = 0.0, 1
-        return (driven, known, -Lv, i)
+        v = d.xreplace(vals) if not d.is_number else d
+        fs = v.free_symbols
+        if fs and TIME not in fs:
+            Lv, known = 0.0, 1  # a parameter without a value (float() would say so, slower)
+        else:
+            try:
+                Lv = float(v.subs(TIME, 0)) if not v.is_number else float(v)
+                known = 0
+            except (TypeError, ValueError):
+                Lv, known = 0.0, 1
+        memo[i] = (driven, known, -Lv, i)
+        return memo[i]
 
     return priority
 
@@ -502,7 +514,7 @@ def _solve(Rrows: Mapping[int, Mapping[_Col, sp.Expr]], num, rows: Sequence[int]
                 continue
             if j in Dset:  # pragma: no cover - Gauss–Jordan removed every other pivot column
                 raise ReductionError("internal: elimination left a dependent state")
-            row[j] = -v / p
+            row[j] = times(-v, sp.Pow(p, -1))  # -v / p
         out[d] = row
     return out
 
@@ -516,7 +528,7 @@ def _verify(Rrows, rows, X, I, point: _Point, *, exact: bool, where) -> None:
                 if j == i:
                     terms.append(v)
                 elif j in X and i in X[j]:
-                    terms.append(v * X[j][i])
+                    terms.append(times(v, X[j][i]))
             e = sp.Add(*terms)
             if e == 0:
                 continue

@@ -31,7 +31,7 @@ from ..names import suggest
 from ..symbolic import Model, PowerBalance, StateSlot, linear_split
 from ..symbolic.lazy import LazyMapping as _Lazy
 from ..symbolic.matrices import immutable_sparse
-from ..symbolic.monomials import times
+from ..symbolic.monomials import replaced, symbols_of, times
 
 __all__ = ["ReducedModel", "ReductionReport", "congruence"]
 
@@ -291,6 +291,15 @@ def _tidy_ratio(e: sp.Expr) -> sp.Expr:
         return e
 
 
+def _symbols(M: sp.MatrixBase) -> set[sp.Basic]:
+    """The symbols (and applied functions ``f(t)``) of ``M``'s entries, in one walk."""
+    out: set[sp.Basic] = set()
+    seen: set[sp.Basic] = set()
+    for v in M.todok().values():
+        symbols_of(v, out, seen)
+    return out
+
+
 def _undefs(e: sp.Basic) -> set:
     return e.atoms(sp.core.function.AppliedUndef)
 
@@ -481,9 +490,10 @@ def _apply(model: Model, T1rows: Rows, new_syms: list[sp.Symbol], *, removed: se
     recon = _reconstruction(model, T1rows, x1, removed)
     removed_syms = [model.states[i] for i in sorted(removed)]
     state_set = set(model.states)
+    symbols = {nm: _symbols(M) for nm, M in (("L", model.L), ("A", model.A), ("B", model.B))}
 
-    def has_states(M) -> bool:
-        return bool(M.free_symbols & state_set)
+    def has_states(nm: str) -> bool:
+        return bool(symbols[nm] & state_set)
 
     sub_states = dict(recon)
     for s in removed_syms:
@@ -493,16 +503,16 @@ def _apply(model: Model, T1rows: Rows, new_syms: list[sp.Symbol], *, removed: se
         return _map(rows, lambda v: v.xreplace(sub_states) if v.free_symbols & state_set else v)
 
     Lr, Ar, Br, Cr = _rows(model.L), _rows(model.A), _rows(model.B), _rows(model.C)
-    for nm, M in (("L", model.L), ("A", model.A), ("B", model.B)):
-        if removed_syms and M.free_symbols & set(removed_syms):
-            bad = ", ".join(map(_display, sorted(M.free_symbols & set(removed_syms), key=str)))
+    for nm in ("L", "A", "B"):
+        if removed_syms and symbols[nm] & set(removed_syms):
+            bad = ", ".join(map(_display, sorted(symbols[nm] & set(removed_syms), key=str)))
             raise ReductionError(f"{nm} holds a gain modulated by {bad}, a state the reduction "
                                  "removes", where=bad, hint="keep that element elastic")
-    if has_states(model.L):
+    if has_states("L"):
         Lr = on_motion(Lr)
-    if has_states(model.A):
+    if has_states("A"):
         Ar = on_motion(Ar)
-    if has_states(model.B):
+    if has_states("B"):
         Br = on_motion(Br)
 
     T1dot = _time_derivative(T1rows, rates)
@@ -514,12 +524,12 @@ def _apply(model: Model, T1rows: Rows, new_syms: list[sp.Symbol], *, removed: se
     B1 = _matmul(T1T, Br)
     C1 = _matmul(Cr, T1rows)
     nl = [v for v in model.nonlinear]
-    nl_sub = [v.xreplace(sub_states) if v != 0 else v for v in nl]
+    nl_sub = [replaced(v, sub_states) if v != 0 else v for v in nl]
     n1_vec = []
     for j in range(n1):
         terms = [_times(v, nl_sub[i]) for i, v in T1T.get(j, {}).items() if nl_sub[i] != 0]
         n1_vec.append(sp.Add(*terms) if terms else sp.Integer(0))
-    ny = [v.xreplace(sub_states) if v != 0 else v for v in model.output_nonlinear]
+    ny = [replaced(v, sub_states) if v != 0 else v for v in model.output_nonlinear]
     Dm = model.D
     if simplify:
         L1, A1, B1, C1 = (_map(M, _tidy) for M in (L1, A1, B1, C1))
@@ -547,8 +557,10 @@ def _apply(model: Model, T1rows: Rows, new_syms: list[sp.Symbol], *, removed: se
     C_removed = {i: r for i, r in C_removed.items() if r}
     if C_removed and forces is not None:
         Dm = _outputs_on_constraint(model, C_removed, force_values(), x1, C1, Dm, ny)
-    dissipation = {k: v.xreplace(sub_states) for k, v in model.dissipation.items()}
-    supply = {k: v.xreplace(sub_states) for k, v in model.supply.items()}
+    # the powers with the parent states put as x = T1 x1 (sympy's xreplace, products of
+    # monomials formed directly: this was half of the reduction of a long chain)
+    dissipation = {k: replaced(v, sub_states) for k, v in model.dissipation.items()}
+    supply = {k: replaced(v, sub_states) for k, v in model.supply.items()}
     if simplify:
         dissipation = {k: _tidy(v) for k, v in dissipation.items()}
         supply = {k: _tidy(v) for k, v in supply.items()}

@@ -30,7 +30,7 @@ from ..graph import (Connection, Graph, NonlinearStatic, Parameter, Section, Sou
 from .lazy import LazyMapping
 from .matrices import immutable_column, immutable_sparse
 from .model import Model, StateSlot
-from .monomials import times
+from .monomials import symbols_of, times
 
 __all__ = ["derive", "linear_split", "check_graph"]
 
@@ -667,37 +667,15 @@ def _eigenvalues_with(M: sp.Matrix, values: Mapping[sp.Basic, float]):
         return None
 
 
-def _symbols_of(e: sp.Basic, out: set[sp.Basic], seen: set[sp.Basic]) -> None:
-    """Add ``e.free_symbols`` and ``e``'s applied functions (``J(t)``) to ``out``, in one walk
-    of the sums, products and powers (``seen``: the subexpressions already walked); other
-    nodes (a ``Derivative``, an ``Integral`` binding its variable) ask sympy."""
-    stack = [e]
-    while stack:
-        a = stack.pop()
-        if a in seen:
-            continue
-        seen.add(a)
-        if a.is_Symbol:
-            out.add(a)
-        elif a.is_Add or a.is_Mul or a.is_Pow:
-            stack.extend(a.args)
-        elif isinstance(a, sp.core.function.AppliedUndef):
-            out.add(a)
-            stack.extend(a.args)
-        elif not a.is_Number:
-            out |= a.free_symbols
-            out |= a.atoms(sp.core.function.AppliedUndef)
-
-
 def _collect_parameters(graph: Graph, doks, exprs, states, inputs) -> dict[str, Parameter]:
     """The declared parameters plus every other symbol the model uses (as symbolic ones)."""
     used: set[sp.Basic] = set()
     seen: set[sp.Basic] = set()
     for dok in doks:
         for v in dok.values():
-            _symbols_of(v, used, seen)
+            symbols_of(v, used, seen)
     for e in exprs:
-        _symbols_of(e, used, seen)
+        symbols_of(e, used, seen)
     params = dict(graph.parameters)
     declared = {p.symbol for p in params.values()} | {symbol_for(p.name) for p in params.values()}
     skip = set(states) | set(inputs) | {TIME}

@@ -19,6 +19,7 @@ from ..errors import ParameterError
 from ..expr import TIME
 from ..graph import Parameter
 from ..names import suggest
+from .monomials import symbols_of
 
 if TYPE_CHECKING:
     import scipy.signal
@@ -191,9 +192,10 @@ class Model:
     def free_symbols(self) -> set[sp.Basic]:
         """Every symbol (and time-varying quantity ``f(t)``) the matrices depend on."""
         out: set[sp.Basic] = set()
+        seen: set[sp.Basic] = set()
         for M in (self.L, self.A, self.B, self.C, self.D, self.nonlinear, self.output_nonlinear):
-            out |= M.free_symbols
-            out |= M.atoms(sp.core.function.AppliedUndef)
+            for v in M.todok().values():
+                symbols_of(v, out, seen)
         return out
 
     @property
@@ -233,7 +235,7 @@ class Model:
         for name, p in self.parameters.items():
             v = overrides.get(name, p.value)
             if v is None:
-                if p.symbol in self.free_symbols and not p.time_varying:
+                if strict and not p.time_varying and p.symbol in self.free_symbols:
                     missing.append(name)
                 continue
             out[p.symbol] = float(v)

@@ -19,7 +19,7 @@ from functools import cmp_to_key
 import sympy as sp
 from sympy.core.function import AppliedUndef
 
-__all__ = ["times"]
+__all__ = ["times", "power", "replaced", "symbols_of"]
 
 _ORDER = cmp_to_key(sp.Basic.compare)  # the key of sympy's own sort of Mul arguments
 
@@ -94,3 +94,52 @@ def times(*factors: sp.Expr) -> sp.Expr:
     # the arguments are sympy's canonical ones, so the product built from them is the one
     # sympy's evaluation gives (tests/test_symbolic_monomials.py holds them equal)
     return sp.Mul._from_args(args, True)
+
+
+def power(b: sp.Expr, n: sp.Integer) -> sp.Expr:
+    """``sympy.Pow(b, n)`` (the same expression) for an integer ``n``: a product of monomial
+    factors is raised factor by factor, as sympy's ``Mul._eval_power`` does; any other base
+    is left to sympy."""
+    if b.is_Mul and b.is_commutative and not any(a.is_Add for a in b.args):
+        return times(*[sp.Pow(a, n) for a in b.args])
+    return sp.Pow(b, n)
+
+
+def replaced(e: sp.Basic, rule: dict) -> sp.Basic:
+    """``e.xreplace(rule)`` (the same expression): each node with a replaced argument rebuilt
+    by its evaluated constructor, products by :func:`times` and integer powers by
+    :func:`power`."""
+    if e in rule:
+        return rule[e]
+    if not e.args:
+        return e
+    args = [replaced(a, rule) for a in e.args]
+    if all(a is b for a, b in zip(args, e.args)):
+        return e
+    if e.is_Mul:
+        return times(*args)
+    if e.is_Pow and args[1].is_Integer:
+        return power(args[0], args[1])
+    return e.func(*args)
+
+
+def symbols_of(e: sp.Basic, out: set[sp.Basic], seen: set[sp.Basic]) -> None:
+    """Add ``e.free_symbols`` and ``e``'s applied functions (``J(t)``) to ``out``, in one walk
+    of the sums, products and powers (``seen``: the subexpressions already walked); other
+    nodes (a ``Derivative``, an ``Integral`` binding its variable) ask sympy."""
+    stack = [e]
+    while stack:
+        a = stack.pop()
+        if a in seen:
+            continue
+        seen.add(a)
+        if a.is_Symbol:
+            out.add(a)
+        elif a.is_Add or a.is_Mul or a.is_Pow:
+            stack.extend(a.args)
+        elif isinstance(a, sp.core.function.AppliedUndef):
+            out.add(a)
+            stack.extend(a.args)
+        elif not a.is_Number:
+            out |= a.free_symbols
+            out |= a.atoms(sp.core.function.AppliedUndef)
