@@ -11,6 +11,7 @@ from typing import Mapping, Sequence
 
 import sympy as sp
 
+from ..symbolic.collector import without_collector
 from ..symbolic import Model
 from .transform import ReducedModel
 from .engine import _constrain, _resolve_elements
@@ -18,6 +19,7 @@ from .engine import _constrain, _resolve_elements
 __all__ = ["reduce_massless"]
 
 
+@without_collector
 def reduce_massless(model: Model, elements: Sequence[str] | str, *,
                     keep: Sequence[str | sp.Symbol] | None = None,
                     values: Mapping[str, float] | None = None, name: str | None = None,

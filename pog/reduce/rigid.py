@@ -15,6 +15,7 @@ import sympy as sp
 
 from ..errors import ReductionError
 from ..expr import TIME
+from ..symbolic.collector import without_collector
 from ..symbolic import Model
 from .transform import ReducedModel, _display, _rows, _undefs
 from .engine import _constrain, _is_elastic, _numeric_values, _resolve_elements
@@ -74,6 +75,7 @@ def _num(e: sp.Expr, vals: Mapping[sp.Basic, float], t: float, where: str) -> fl
     return float(e)
 
 
+@without_collector
 def reduce_rigid(model: Model, elements: Sequence[str] | str | None = None, *,
                  above: float | None = None, values: Mapping[str, float] | None = None,
                  keep: Sequence[str | sp.Symbol] | None = None, name: str | None = None,

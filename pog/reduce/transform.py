@@ -28,6 +28,7 @@ from ..errors import ReductionError
 from ..expr import TIME
 from ..graph import Parameter
 from ..names import suggest
+from ..symbolic.collector import without_collector
 from ..symbolic import Model, PowerBalance, StateSlot, linear_split
 from ..symbolic.lazy import LazyMapping as _Lazy
 from ..symbolic.matrices import immutable_sparse
@@ -347,6 +348,7 @@ def _display(s: sp.Basic) -> str:
 # ----------------------------------------------------------------------------------------
 
 
+@without_collector
 def congruence(model: Model, T1: Any, *, states: Sequence[str | sp.Symbol] | None = None,
                name: str | None = None, rates: Mapping[sp.Basic, Any] | None = None,
                simplify: bool | None = None) -> ReducedModel:

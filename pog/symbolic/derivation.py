@@ -27,6 +27,7 @@ from ..errors import CoefficientError, ModelError
 from ..expr import TIME
 from ..graph import (Connection, Graph, NonlinearStatic, Parameter, Section, Source, Static,
                      Storage, symbol_for)
+from .collector import without_collector
 from .lazy import LazyMapping
 from .matrices import immutable_column, immutable_sparse
 from .model import Model, StateSlot
@@ -196,6 +197,7 @@ def _mul(G: sp.Matrix, M: sp.Matrix) -> sp.Matrix:
     return G * M[0, 0] if isinstance(M, _Scalar) else G * M
 
 
+@without_collector
 def derive(graph: Graph, *, conjugate_outputs: bool = True) -> Model:
     """Derive the POG state-space model of ``graph``.
 
