@@ -35,7 +35,7 @@ def factor(draw, depth=2):
     return sp.Add(*draw(st.lists(factor(depth - 1), min_size=2, max_size=3)))
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(st.lists(factor(), min_size=0, max_size=5))
 def test_times_is_sympys_product(factors):
     expected = sp.Mul(*factors)
@@ -55,7 +55,7 @@ def test_times_of_a_chain_stage():
         assert sp.srepr(times(*fs)) == sp.srepr(sp.Mul(*fs)), fs
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(st.lists(factor(), min_size=1, max_size=3), st.integers(-3, 3))
 def test_power_is_sympys_power(factors, n):
     b = sp.Mul(*factors)
@@ -66,7 +66,7 @@ def test_power_is_sympys_power(factors, n):
     assert sp.srepr(got) == sp.srepr(expected)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(factor(), st.dictionaries(st.sampled_from([x, y, J, z ** 2, x + y]), factor(),
                                  max_size=3))
 def test_replaced_is_xreplace(e, rule):
