@@ -41,7 +41,7 @@ def _gather(e: sp.Basic, coeff: sp.Rational, powers: dict) -> sp.Rational | None
         return None
     if e.is_Mul:
         for a in e.args:
-            coeff = _gather(a, coeff, powers)  # type: ignore[arg-type]
+            coeff = _gather(a, coeff, powers)
             if coeff is None or a.is_Mul:
                 return None
         return coeff
@@ -73,7 +73,7 @@ def times(*factors: sp.Expr) -> sp.Expr:
     coeff: sp.Rational | None = sp.S.One
     powers: dict[sp.Basic, int] = {}
     for f in factors:
-        coeff = _gather(f, coeff, powers)  # type: ignore[arg-type]
+        coeff = _gather(f, coeff, powers)
         if coeff is None:
             return sp.Mul(*factors)
     if coeff == 0:
