@@ -87,9 +87,13 @@ def plain_congruence(model: pog.Model, T1: sp.ImmutableSparseMatrix):
 
 
 def _model_hash(m) -> str:
+    # a matrix by its shape and its nonzero entries in (row, column) order: ``srepr`` of a
+    # sparse matrix spells out every entry, zeros included (quadratic: about a minute per
+    # matrix of the 1000-stage chain); ``args`` keeps the order the entries were stored in
     h = hashlib.sha256()
     for M in (m.L, m.A, m.B, m.C, m.D, m.nonlinear, m.output_nonlinear):
-        h.update(sp.srepr(M).encode())
+        h.update(repr(M.shape).encode())
+        h.update(sp.srepr(sorted(M.todok().items())).encode())
         h.update(repr(M.args).encode())
     for part in (m.dissipation, m.supply, dict(m.section_variables)):
         h.update(sp.srepr(sorted(part.items())).encode())
