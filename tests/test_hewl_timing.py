@@ -35,6 +35,29 @@ def test_command_seconds_count_from_the_process_start():
         assert seconds <= float(f.read().split()[0])
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_command_seconds_leave_out_what_ran_before_an_exec(tmp_path):
+    """``bash -c 'pip install … && hewl simulate'`` runs hewl in the shell's own process
+    (its last command is exec-ed): the time the shell spent before it is not the
+    command's (the Quick start's first run once reported pip's install as its own)."""
+    import os
+    import shutil
+    import subprocess
+
+    bash = shutil.which("bash")
+    if bash is None:
+        pytest.skip("needs bash")
+    code = "import hewl.cli as c; print(c._command_seconds())"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    t0 = time.perf_counter()
+    out = subprocess.run([bash, "-c", f'sleep 2.5; exec "{sys.executable}" -c "{code}"'],
+                         capture_output=True, text=True, timeout=120, env=env)
+    whole = time.perf_counter() - t0  # the shell's 2.5 s, then the interpreter's run
+    assert out.returncode == 0, out.stderr
+    seconds = float(out.stdout.strip().splitlines()[-1])
+    assert 0.0 < seconds < whole - 2.0  # hewl's (and pog's) import, not the shell's sleep
+
+
 def test_the_command_exits_with_mains_code_and_runs_the_exit_handlers(tmp_path):
     """``hewl.cli.run`` (``python -m hewl``, the ``hewl`` script) exits with the code of
     :func:`hewl.cli.main` after its fast teardown, and exit handlers still run: a user's

@@ -20,6 +20,7 @@ import os
 import pathlib
 import sys
 import tempfile
+import time
 import traceback
 import warnings
 from typing import NoReturn, Sequence
@@ -369,26 +370,37 @@ def _simulate(args) -> int:
             return _keep_partial(exc, out, record)
         run.summary["provenance"] = record(method_run=run.result.stats.get("method"))
         files = write_outputs(run, out, figures=not args.no_figures)
-        command = _command_seconds()
-        if command is not None:  # the whole command: imports, figures and files included
-            run.summary["timing_s"]["command"] = command
-            atomic_write(out / "summary.json", json.dumps(run.summary, indent=2) + "\n")
+        # the whole command: imports, figures and files included
+        run.summary["timing_s"]["command"] = _command_seconds()
+        atomic_write(out / "summary.json", json.dumps(run.summary, indent=2) + "\n")
     print(summary_table(run.summary))
     print(f"wrote {', '.join(f.name for f in files)} to {out}")
     return 0
 
 
-def _command_seconds() -> float | None:
-    """Seconds since this process started, its imports included (from ``/proc``: Linux);
-    ``None`` where that is not known."""
+#: the longest the interpreter's own start (before ``hewl`` is imported) is taken to
+#: last; a longer gap is time of the process before this interpreter ran (s)
+_INTERPRETER_START_MAX = 1.0
+
+
+def _command_seconds() -> float:
+    """Seconds since this command started, its imports included: from the process's start
+    (``/proc``: Linux), unless the process ran something else before this interpreter —
+    ``bash -c 'pip install … && hewl simulate'`` ``exec``-s its last command in the shell's
+    own process, whose start is the shell's — then from the start of ``hewl``'s import
+    (the interpreter's own start, tens of ms, left out; also where ``/proc`` is not)."""
+    import hewl
+
+    since_import = time.time() - hewl._IMPORT_STARTED
     try:
         with open("/proc/self/stat", encoding="ascii") as f:
             fields = f.read().rsplit(")", 1)[1].split()
         start = float(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22: starttime
         with open("/proc/uptime", encoding="ascii") as f:
-            return max(float(f.read().split()[0]) - start, 0.0)
+            since_start = max(float(f.read().split()[0]) - start, 0.0)
     except (OSError, ValueError, IndexError, AttributeError):
-        return None
+        return since_import
+    return since_start if since_start <= since_import + _INTERPRETER_START_MAX else since_import
 
 
 def _keep_partial(exc, out: pathlib.Path, record) -> int:
