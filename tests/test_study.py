@@ -385,3 +385,19 @@ def test_hewl_sweep_matches_simulate_hewl(tmp_path, hewl_run):
     for k in ("fuel_g", "speed_rms_error", "vs_min", "vs_max", "energy_balance_error"):
         assert row[k] == pytest.approx(ref[k], rel=1e-9, abs=1e-12), k
     assert row["n_mode_switches"] == len(ref["modes"]) - 1
+
+
+def test_the_default_worker_count_is_the_cores_this_process_may_use(monkeypatch):
+    """A process pinned to one core (``taskset``, a container's cpuset) on a many-core
+    machine gets one worker by default, not one per core of the machine."""
+    import os
+
+    from pog.study.workers import usable_cpus
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 64)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {3}, raising=False)
+    assert usable_cpus() == 1
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 5}, raising=False)
+    assert usable_cpus() == 3
+    monkeypatch.delattr(os, "sched_getaffinity", raising=False)
+    assert usable_cpus() == 64

@@ -496,11 +496,13 @@ def _sweep(args) -> int:
 
 
 def _compare(args) -> int:
+    from pog.study.workers import usable_cpus
+
     from .compare import DEFAULT_CYCLES, compare, table_md, write_comparison
     from .simulation import parse_overrides
 
     overrides = parse_overrides(args.set)
-    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    workers = args.workers if args.workers is not None else usable_cpus()
     if workers < 1:
         raise pog.ParameterError(f"--jobs must be at least 1, not {workers}",
                                  where="--jobs")

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from .runner import _Progress
 
 __all__ = ["EXECUTORS", "RUNNERS", "run_serial", "run_processes", "run_dask",
-           "exit_with_parent"]
+           "exit_with_parent", "usable_cpus"]
 
 #: the executors of :meth:`Study.run`
 EXECUTORS = ("serial", "processes", "dask")
@@ -66,6 +66,16 @@ def _init_worker(token: str, payload: bytes, parent: int | None = None) -> None:
 
 #: seconds between two looks of the watchdog at the parent process
 WATCH_INTERVAL = 0.5
+
+
+def usable_cpus() -> int:
+    """The number of cores this process may run on: its CPU affinity where the platform
+    tells it (``taskset``, a container's cpuset), else ``os.cpu_count()`` (which counts
+    the whole machine's cores), at least 1. The default number of worker processes."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except (AttributeError, OSError):  # no affinity on this platform
+        return os.cpu_count() or 1
 
 
 def exit_with_parent(parent: int) -> None:
@@ -225,7 +235,7 @@ def run_processes(case: Any, todo: list[Item], st: _Store, bar: _Progress, token
         raise StudyError(f"the case cannot be sent to worker processes: {exc}",
                          hint="define the case function at module level (not a lambda "
                               "or a closure), or use executor='serial'") from None
-    n = min(workers or os.cpu_count() or 1, len(todo))
+    n = min(workers or usable_cpus(), len(todo))
     units = _units(todo, case, n)
     n = min(n, len(units))
     pool = ProcessPoolExecutor(max_workers=n, initializer=_init_worker,
