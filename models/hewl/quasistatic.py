@@ -59,6 +59,7 @@ from typing import Mapping
 import numpy as np
 import pog
 import pog.compile
+from pog.compile.cache import sha256
 from pog.graph.fingerprint import code_version, digest, file_digest
 from pog.io import atomic_write
 
@@ -178,7 +179,6 @@ def _cached_relations(values: Mapping[str, float], which: str, key: tuple):
     (the machine's values and everything the code is made from: pog's code, the d-q graph's
     and this module's files; sympy's version is left out, as pog's own cache leaves it),
     or solved and recorded."""
-    import hashlib
     import json
 
     root = pog.compile.cache_dir()
@@ -189,7 +189,7 @@ def _cached_relations(values: Mapping[str, float], which: str, key: tuple):
         rec = json.loads(path.read_text(encoding="utf-8"))
         texts = [rec["current"], rec["losses"]]
         if (rec.get("format") != _RELATIONS_FORMAT
-                or rec.get("sha256") != hashlib.sha256("\0".join(texts).encode()).hexdigest()):
+                or rec.get("sha256") != sha256("\0".join(texts))):
             raise ValueError("not this layout, or not the text written")
         return tuple(_run_code(t) for t in texts)
     except (OSError, ValueError, KeyError, TypeError, SyntaxError):
@@ -200,7 +200,7 @@ def _cached_relations(values: Mapping[str, float], which: str, key: tuple):
         try:
             atomic_write(path, json.dumps(
                 {"format": _RELATIONS_FORMAT, "current": texts[0], "losses": texts[1],
-                 "sha256": hashlib.sha256("\0".join(texts).encode()).hexdigest()}))
+                 "sha256": sha256("\0".join(texts))}))
         except OSError:  # a cache that cannot be written: the next process solves again
             pass
     return funcs

@@ -11,7 +11,6 @@ and the summary figures.
 from __future__ import annotations
 
 import dataclasses
-import gc
 import json
 import os
 import pathlib
@@ -311,19 +310,16 @@ def write_outputs(run: HewlRun, out: str | os.PathLike, *, figures: bool = True)
     written = [atomic_write(out / "results.csv", results_csv(run.columns)),
                atomic_write(out / "summary.json", json.dumps(run.summary, indent=2) + "\n")]
     if figures:
+        from pog.symbolic.collector import collector_paused
+
         from .figures import fig7, fig8, fig9, fig10, fig_electric, save_figure
         # without the garbage collector's passes over every object of the run while
         # matplotlib makes its tens of thousands (a tenth of the figures' time); what the
         # figures leave is collected after
-        was = gc.isenabled()
-        gc.disable()
-        try:
+        with collector_paused():
             for name, f in (("fig7.png", fig7), ("fig8.png", fig8), ("fig9.png", fig9),
                             ("fig10.png", fig10), ("fig_electric.png", fig_electric)):
                 written.append(save_figure(f(run), out / name))
-        finally:
-            if was:
-                gc.enable()
     return written
 
 

@@ -7,7 +7,8 @@ a third of deriving and half of reducing the 1000-stage chain. sympy's expressio
 reference cycles the collector would have to free meanwhile (they are trees of immutable
 nodes), so the collector is paused for the duration and resumed as it was; whatever cyclic
 garbage was made is collected at its next pass. Results are unchanged: only when memory is
-reclaimed moves.
+reclaimed moves. The same pause serves other work that makes many objects that stay
+alive until it ends (a program drawing its figures, say).
 """
 
 from __future__ import annotations
