@@ -228,7 +228,7 @@ class _CPrinter:
                 return super()._print_Pow(e)
 
         # no math macros (M_SQRT2, M_LN2, ...): plain C99 calls and literals; the held
-        # Min/Max of pog.compile.minmax print as C99's fmin/fmax, as Min/Max do
+        # Min/Max of pog.compile.held print as C99's fmin/fmax, as Min/Max do
         self.printer = P({"math_macros": {},
                           "user_functions": {"HeldMin": "fmin", "HeldMax": "fmax"}})
 
